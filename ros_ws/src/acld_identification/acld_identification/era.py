@@ -71,6 +71,9 @@ class EraMode:
         Discrete pole (upper half plane).
     flags : tuple of str
         Why the mode is considered spurious (empty for a good mode).
+    shape : tuple of complex
+        The mode's residue C_i B_i (outputs x inputs, row-major): its shape over every
+        input/output pair, compared across model orders by the stabilization diagram.
     """
 
     frequency_hz: float
@@ -81,6 +84,7 @@ class EraMode:
     emac_input: float
     eigenvalue: complex
     flags: tuple[str, ...] = ()
+    shape: tuple[complex, ...] = ()
 
     @property
     def spurious(self) -> bool:
@@ -199,7 +203,7 @@ def mpc(vector: np.ndarray) -> float:
     re, im = vector.real, vector.imag
     sxx, syy, sxy = re @ re, im @ im, re @ im
     total = sxx + syy
-    if total == 0:
+    if not total > 0:
         return 0.0
     return float(((sxx - syy) ** 2 + 4 * sxy**2) / total**2)
 
@@ -303,7 +307,6 @@ def _grade(A, B, C, observability, controllability, dt, rows, cols):
         data_in[:, i] = Vinv[i] @ controllability[:, k_in[i] * m : (k_in[i] + 1) * m]
     emac_out = _coherence(Cm * lam[None, :] ** k_out[None, :], data_out)
     emac_in = _coherence((Bm * lam[:, None] ** k_in[:, None]).T, data_in)
-    nyquist = 0.5 / dt
     modes = []
     real_poles = []
     for i, eigenvalue in enumerate(lam):
@@ -312,38 +315,55 @@ def _grade(A, B, C, observability, controllability, dt, rows, cols):
             continue
         if eigenvalue.imag < 0:
             continue
-        s_pole = np.log(eigenvalue) / dt
-        wn = abs(s_pole)
-        zeta = -s_pole.real / wn
-        frequency = wn / (2 * math.pi)
         residues = np.outer(Cm[:, i], Bm[i, :])
-        indicator = float(emac_out[i] * emac_in[i])
-        collinearity = mpc(residues)
-        flags = []
-        if indicator < EMAC_MIN:
-            flags.append(f"EMAC {indicator:.2f} < {EMAC_MIN}")
-        if collinearity < MPC_MIN:
-            flags.append(f"MPC {collinearity:.2f} < {MPC_MIN}")
-        if zeta <= 0:
-            flags.append("unstable")
-        elif zeta >= DAMPING_MAX:
-            flags.append(f"damping {zeta:.2f} >= {DAMPING_MAX}")
-        if frequency > NYQUIST_FRACTION * nyquist:
-            flags.append("near Nyquist")
-        modes.append(
-            EraMode(
-                frequency_hz=float(frequency),
-                damping_ratio=float(zeta),
-                emac=indicator,
-                mpc=collinearity,
-                emac_output=float(emac_out[i]),
-                emac_input=float(emac_in[i]),
-                eigenvalue=complex(eigenvalue),
-                flags=tuple(flags),
-            )
-        )
+        modes.append(grade_mode(eigenvalue, dt, float(emac_out[i]), float(emac_in[i]), residues))
     modes.sort(key=lambda mode: mode.frequency_hz)
     return modes, np.sort(np.array(real_poles, dtype=float))
+
+
+def grade_mode(eigenvalue: complex, dt: float, emac_output: float, emac_input: float, residues) -> EraMode:
+    """One discrete pole (upper half plane) as an :class:`EraMode`, flagged by the table above.
+
+    Parameters
+    ----------
+    eigenvalue : complex
+        Discrete pole.
+    dt : float
+        Sample period (s).
+    emac_output, emac_input : float
+        Output and input EMAC, 0..1 (their product is the EMAC).
+    residues : ndarray, shape (outputs, inputs)
+        C_i B_i of the mode (complex), for the MPC and the shape.
+    """
+    s_pole = np.log(complex(eigenvalue)) / dt
+    wn = abs(s_pole)
+    zeta = -s_pole.real / wn
+    frequency = wn / (2 * math.pi)
+    residues = np.atleast_2d(np.asarray(residues, dtype=complex))
+    indicator = float(emac_output * emac_input)
+    collinearity = mpc(residues)
+    flags = []
+    if indicator < EMAC_MIN:
+        flags.append(f"EMAC {indicator:.2f} < {EMAC_MIN}")
+    if collinearity < MPC_MIN:
+        flags.append(f"MPC {collinearity:.2f} < {MPC_MIN}")
+    if zeta <= 0:
+        flags.append("unstable")
+    elif zeta >= DAMPING_MAX:
+        flags.append(f"damping {zeta:.2f} >= {DAMPING_MAX}")
+    if frequency > NYQUIST_FRACTION * 0.5 / dt:
+        flags.append("near Nyquist")
+    return EraMode(
+        frequency_hz=float(frequency),
+        damping_ratio=float(zeta),
+        emac=indicator,
+        mpc=collinearity,
+        emac_output=float(emac_output),
+        emac_input=float(emac_input),
+        eigenvalue=complex(eigenvalue),
+        flags=tuple(flags),
+        shape=tuple(complex(v) for v in residues.ravel()),
+    )
 
 
 def remove_modes(result: EraResult, drop_spurious: bool = True, drop_negative_real: bool = True) -> EraResult:
@@ -476,20 +496,34 @@ def stabilization(markov: np.ndarray, dt: float, orders, rows: int | None = None
 
 @dataclass(frozen=True)
 class Identification:
-    """The whole OKID -> ERA pipeline's outcome.
+    """The whole identification's outcome (OKID -> ERA, or subspace), validated.
 
     Attributes
     ----------
-    okid : OkidResult
-        Markov parameters and observer diagnostics (identification part of the data).
+    okid : OkidResult or None
+        Markov parameters and observer diagnostics (OKID-ERA only).
     realization : EraResult
-        ERA at the chosen order, every mode graded (spurious ones included).
+        The realization at the chosen order, every mode graded (spurious ones included).
     model : EraResult
         The realization with spurious modes and negative real poles removed (discrete).
-    plant : acld_plant.statespace.PlantModel
+    plant : PlantModel
         ``model`` in continuous time (dt = 0), inputs/outputs named.
     fit_percent : ndarray, shape (outputs,)
         Simulation fit of ``model`` on the held-out data (percent).
+    method : str
+        ``okid-era`` or ``subspace`` (the one ``auto`` picked).
+    order_selection : dict
+        How the order was chosen: ``rule`` ("given" or "stabilization"), the orders of the
+        diagram, the stable modes found, and for ``auto`` each method's validation fit.
+    stable_orders : list of tuple of int
+        Per mode of ``model``: the orders at which it is stable (empty when not assessed).
+    intervals : ndarray, shape (modes, 2, 2)
+        Per mode of ``model``: 95 % intervals [frequency (Hz), damping] x [low, high]
+        (NaN when not computed); see :mod:`acld_identification.uncertainty`.
+    diagram : list of (int, list of EraMode)
+        The stabilization diagram (empty when the order was given).
+    closed_loop : object
+        The closed-loop test of the data (:class:`acld_identification.closed_loop.LoopTest`).
     """
 
     okid: object
@@ -497,6 +531,135 @@ class Identification:
     model: EraResult
     plant: object
     fit_percent: np.ndarray
+    method: str = "okid-era"
+    order_selection: dict = field(default_factory=dict)
+    stable_orders: list = field(default_factory=list)
+    intervals: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    diagram: list = field(default_factory=list)
+    closed_loop: object = None
+
+
+METHODS = ("okid-era", "subspace", "auto")
+
+
+def _stabilized(realization: EraResult, diagram, order_given: bool):
+    """Grade by the stabilization diagram (unless the order was given): modes, stable orders."""
+    from acld_identification import stabilization as stab
+
+    if order_given or not diagram:
+        return realization, [() for _ in realization.modes], []
+    chains = stab.stable_modes(diagram, realization.dt)
+    modes, stable_orders = stab.classify(realization.modes, chains, realization.order)
+    return replace(realization, modes=modes), stable_orders, chains
+
+
+def _okid_era(fit_part, dt, order, options, progress):
+    """OKID -> ERA at the given order or the stabilization diagram's; returns a candidate."""
+    from acld_identification import stabilization as stab
+    from acld_identification import uncertainty
+    from acld_identification.okid import okid
+
+    rows, cols = options["rows"], options["cols"]
+    n_markov = rows + cols + 2 if options["n_markov"] is None else options["n_markov"]
+    ok = okid(
+        fit_part.u,
+        fit_part.y,
+        n_markov,
+        observer_order=options["observer_order"],
+        max_observer_order=options["max_observer_order"],
+        progress=progress,
+    )
+    orders = list(range(2, options["max_order"] + 1, 2))
+    diagram = []
+    if order is None and not ok.exact:
+        diagram = stabilization(ok.markov, dt, orders, rows, cols)
+        chains = stab.stable_modes(diagram, dt)
+        if chains:
+            order = stab.select_order(diagram, chains)
+        else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
+            diagram = []
+    realization = era(
+        ok.markov, dt, order=order, rows=rows, cols=cols, max_order=options["max_order"], exact=ok.exact
+    )
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram)
+
+    def replicate(us, ys):
+        again = okid(us, ys, n_markov, observer_order=ok.observer_order)
+        return era(again.markov, dt, order=realization.order, rows=rows, cols=cols).modes
+
+    return {
+        "okid": ok,
+        "realization": realization,
+        "stable_orders": stable_orders,
+        "diagram": diagram,
+        "chains": chains,
+        "replicates": lambda: [replicate(us, ys) for us, ys in uncertainty.blocks_of(fit_part)],
+        "detail": {"observer_order": ok.observer_order, "hankel_block_rows": rows, "hankel_block_cols": cols},
+    }
+
+
+def _subspace(fit_part, dt, order, options):
+    """PO-MOESP at the given order or the stabilization diagram's; returns a candidate."""
+    from acld_identification import stabilization as stab
+    from acld_identification import subspace as sub
+    from acld_identification import uncertainty
+
+    q = len(fit_part.outputs)
+    pairs = list(zip(fit_part.u, fit_part.y, strict=True))
+    top = options["max_order"] if order is None else max(options["max_order"], order)
+    horizon = options.get("horizon") or sub.horizon_for(top, q, dt, options["low_hz"])
+    m = len(fit_part.inputs)
+    if not options.get("horizon"):  # short records: at least 3 Hankel columns per row
+        samples = sum(seg.shape[1] for seg in fit_part.y)
+        horizon = max(sub.horizon_for(top, q), min(horizon, samples // (6 * (m + q) + 2)))
+    fac = sub.factor(fit_part.u, fit_part.y, horizon, blocks=uncertainty.BLOCKS)
+    diagram = []
+    U, sv = sub.observability(fac)
+    if order is None:
+        diagram = sub.stabilization(fac, pairs, dt, range(2, options["max_order"] + 1, 2))
+        chains = stab.stable_modes(diagram, dt)
+        if chains:
+            order = stab.select_order(diagram, chains)
+        else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
+            diagram = []
+            order = choose_order(sv, max_order=min(options["max_order"], U.shape[1] - q))
+    model = sub.realize(fac, pairs, int(order), U, sv)
+    scaled_C = model.C / fac.y_scale[:, None]
+    scaled_B = model.B * fac.u_scale[None, :]
+    modes = sub.grade(model.A, scaled_B, scaled_C, model.observability, dt)
+    # Residues (shapes) in data units for the plant; grading is scale free.
+    lam = np.linalg.eigvals(model.A)
+    real_poles = np.sort(lam[np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))].real)
+    realization = EraResult(
+        model.A, model.B, model.C, model.D, dt, int(order), sv, modes, real_poles, horizon, horizon
+    )
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram)
+
+    def replicate(k):
+        Uk, svk = sub.observability(fac, fac.G - fac.blocks[k])
+        A, C = sub.system_matrices(Uk, svk, int(order), q)
+        return uncertainty.poles(A, dt)
+
+    return {
+        "okid": None,
+        "realization": realization,
+        "stable_orders": stable_orders,
+        "diagram": diagram,
+        "chains": chains,
+        "replicates": lambda: [replicate(k) for k in range(len(fac.blocks))],
+        "detail": {"horizon": horizon},
+    }
+
+
+def _validate(model: EraResult, check_part, outputs: int) -> np.ndarray:
+    fits, weights = [], []
+    for seg_u, seg_y in zip(check_part.u, check_part.y, strict=True):
+        if seg_y.shape[1] > 10 * model.order:
+            fits.append(fit_percent(model.A, model.B, model.C, model.D, seg_u, seg_y))
+            weights.append(seg_y.shape[1])
+    if not fits:
+        return np.full(outputs, np.nan)
+    return np.average(np.array(fits), axis=0, weights=weights)
 
 
 def identify(
@@ -513,18 +676,69 @@ def identify(
     continuous: bool = True,
     meta: dict | None = None,
     progress=None,
+    method: str = "okid-era",
+    intervals: bool = True,
+    low_hz: float = 1.0,
+    horizon: int | None = None,
 ) -> Identification:
-    """OKID then ERA on :class:`acld_identification.signals.Signals`, validated on held-out data.
+    """Identify the plant from :class:`acld_identification.signals.Signals`, validated on held-out data.
 
     The first ``1 - validation_fraction`` of the samples identify the model, the rest measure
-    its fit. The plant is continuous (dt = 0, exact inverse of the zero-order hold) unless
-    ``continuous`` is False (then dt = the sample period).
+    its fit. Without ``order``, the order comes from the stabilization diagram (orders 2, 4,
+    ..., ``max_order``; :mod:`acld_identification.stabilization`) and the modes that are not
+    stable across orders are removed. The plant is continuous (dt = 0, exact inverse of the
+    zero-order hold) unless ``continuous`` is False (then dt = the sample period).
+
+    Parameters
+    ----------
+    signals : Signals
+        Aligned, detrended data (inputs in N and V, output in m).
+    order : int, optional
+        Model order (states); by default from the stabilization diagram.
+    validation_fraction : float
+        Fraction of the samples held out for the fit, in [0, 0.9).
+    observer_order, max_observer_order, n_markov, rows, cols :
+        OKID / ERA options (see :func:`acld_identification.okid.okid` and :func:`era`).
+    max_order : int
+        Highest order of the stabilization diagram.
+    keep_spurious : bool
+        Keep the modes flagged spurious (and unstable poles) in the model.
+    continuous : bool
+        Continuous-time plant (else discrete, dt = sample period).
+    meta : dict, optional
+        Extra provenance for the plant file.
+    progress : callable, optional
+        OKID progress callback.
+    method : {"okid-era", "subspace", "auto"}
+        ``auto`` identifies with both and keeps the one with the better fit on the held-out
+        data.
+    intervals : bool
+        Compute the 95 % intervals (delete-one-block jackknife, 10 more identifications).
+    low_hz : float
+        Lowest frequency of interest (Hz); sets the subspace horizon.
+    horizon : int, optional
+        Subspace past/future block rows (default from ``max_order`` and ``low_hz``).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        Bad options, too little data for the order, closed-loop data for the subspace method,
+        or a result that is no plant (unstable, or no mode left).
     """
-    from acld_identification.okid import okid
-    from acld_plant.statespace import PlantModel
+    from acld_core.linsys import PlantModel
+    from acld_identification import closed_loop as loop
+    from acld_identification import uncertainty
 
     if not 0 <= validation_fraction < 0.9:
         raise IdentificationError(f"validation_fraction must be in [0, 0.9), got {validation_fraction!r}")
+    if method not in METHODS:
+        raise IdentificationError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if order is not None and (not isinstance(order, (int, np.integer)) or order < 1):
+        raise IdentificationError(f"order must be a positive integer or None, got {order!r}")
     if validation_fraction > 0:
         fit_part, check_part = signals.split(validation_fraction)
     else:
@@ -533,28 +747,91 @@ def identify(
         rows = 100 if cols is None else cols
     if cols is None:
         cols = rows
-    n_markov = rows + cols + 2 if n_markov is None else n_markov
-    ok = okid(
-        fit_part.u,
-        fit_part.y,
-        n_markov,
-        observer_order=observer_order,
-        max_observer_order=max_observer_order,
-        progress=progress,
+    loop_test = loop.detect(fit_part)
+    if loop_test.closed and method == "subspace":
+        raise IdentificationError(
+            f"closed-loop data ({loop_test.describe()}): the subspace method is biased in closed "
+            "loop; use --method okid-era, or record the session with the controller off"
+        )
+    options = {
+        "rows": rows,
+        "cols": cols,
+        "n_markov": n_markov,
+        "observer_order": observer_order,
+        "max_observer_order": max_observer_order,
+        "max_order": max_order,
+        "low_hz": low_hz,
+        "horizon": horizon,
+    }
+    wanted = ["okid-era", "subspace"] if method == "auto" else [method]
+    if loop_test.closed and method == "auto":
+        wanted = ["okid-era"]
+    candidates = {}
+    errors = {}
+    for name in wanted:
+        try:
+            if name == "okid-era":
+                candidate = _okid_era(fit_part, signals.dt, order, options, progress)
+            else:
+                candidate = _subspace(fit_part, signals.dt, order, options)
+            candidate["model"] = remove_modes(candidate["realization"], drop_spurious=not keep_spurious)
+            candidate["fit"] = _validate(candidate["model"], check_part, len(signals.outputs))
+            candidates[name] = candidate
+        except IdentificationError as err:
+            if method != "auto":
+                raise
+            errors[name] = str(err)
+    if not candidates:
+        raise IdentificationError(
+            "no method identified a model: " + "; ".join(f"{k}: {v}" for k, v in errors.items())
+        )
+    chosen = max(
+        candidates, key=lambda name: float(np.nan_to_num(np.mean(candidates[name]["fit"]), nan=-1e9))
     )
-    realization = era(
-        ok.markov, signals.dt, order=order, rows=rows, cols=cols, max_order=max_order, exact=ok.exact
-    )
-    model = remove_modes(realization, drop_spurious=not keep_spurious)
-    fits = []
-    weights = []
-    for seg_u, seg_y in zip(check_part.u, check_part.y, strict=True):
-        if seg_y.shape[1] > 10 * model.order:
-            fits.append(fit_percent(model.A, model.B, model.C, model.D, seg_u, seg_y))
-            weights.append(seg_y.shape[1])
-    fit = (
-        np.average(np.array(fits), axis=0, weights=weights) if fits else np.full(len(signals.outputs), np.nan)
-    )
+    candidate = candidates[chosen]
+    realization, model, fit = candidate["realization"], candidate["model"], candidate["fit"]
+    poles = np.linalg.eigvals(model.A)
+    if not keep_spurious:
+        if not model.modes:
+            raise IdentificationError(
+                f"no mode survived ({chosen}, order {realization.order}): the data do not identify "
+                "a plant (too little excitation, or closed-loop data)"
+            )
+        if np.any(np.abs(poles) >= 1.0):
+            raise IdentificationError(
+                f"the identified model is unstable (largest |pole| {np.max(np.abs(poles)):.4f}, {chosen}): "
+                "refusing to write it"
+            )
+    # Stable orders of the kept modes, and their intervals.
+    stable_of = {
+        complex(mode.eigenvalue): orders
+        for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
+    }
+    stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
+    ci = np.full((len(model.modes), 2, 2), np.nan)
+    if intervals and model.modes:
+        try:
+            replicates = candidate["replicates"]()
+            full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
+            matched = np.array([uncertainty.match(model.modes, rep, signals.dt) for rep in replicates])
+            ci = uncertainty.jackknife_intervals(full, matched)
+        except IdentificationError:
+            pass  # too little data per replicate: intervals stay NaN
+    selection = {
+        "rule": "stabilization" if candidate["diagram"] else "given" if order is not None else "rank",
+        "order": int(realization.order),
+        "orders": [int(o) for o, _ in candidate["diagram"]],
+        "stable_modes": [
+            {"frequency_hz": c.frequency_hz, "damping_ratio": c.damping_ratio, "orders": list(c.orders)}
+            for c in candidate["chains"]
+        ],
+        "methods": {
+            name: {"fit_percent": [float(f) for f in c["fit"]], **c["detail"]}
+            for name, c in candidates.items()
+        },
+        "method_errors": errors,
+        "closed_loop": loop_test.as_dict(),
+    }
     if continuous:
         A, B, C, D = to_continuous(model.A, model.B, model.C, model.D, signals.dt)
         dt = 0.0
@@ -569,13 +846,12 @@ def identify(
         inputs=tuple(signals.inputs),
         outputs=tuple(signals.outputs),
         meta={
-            "source": "era",
+            "source": "era" if chosen == "okid-era" else "subspace",
+            "method": chosen,
             "sample_period_s": signals.dt,
-            "observer_order": ok.observer_order,
+            **candidate["detail"],
             "era_order": realization.order,
             "model_order": model.order,
-            "hankel_block_rows": rows,
-            "hankel_block_cols": cols,
             "fit_percent": [float(f) for f in fit],
             "removed_modes": [
                 mode.as_dict() for mode in realization.modes if mode.spurious and not keep_spurious
@@ -583,4 +859,16 @@ def identify(
             **(meta or {}),
         },
     )
-    return Identification(ok, realization, model, plant, fit)
+    return Identification(
+        candidate["okid"],
+        realization,
+        model,
+        plant,
+        fit,
+        method=chosen,
+        order_selection=selection,
+        stable_orders=stable_orders,
+        intervals=ci,
+        diagram=candidate["diagram"],
+        closed_loop=loop_test,
+    )

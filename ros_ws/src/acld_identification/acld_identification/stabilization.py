@@ -1,0 +1,231 @@
+"""Model order and spurious modes from a stabilization diagram.
+
+A stabilization diagram lists the modes identified at increasing model orders (from one
+factorization: :func:`acld_identification.era.stabilization`, or the subspace one). Physical
+modes stay put as the order grows; noise and computational modes wander. Here a pole at order
+n_k *continues* a pole at the previous order n_(k-1) when
+
+============  ================================================================  ==========
+criterion     meaning                                                           default
+============  ================================================================  ==========
+frequency     |f_k - f_(k-1)| / f_(k-1)                                          < 1 %
+damping       |zeta_k - zeta_(k-1)| / zeta_(k-1)                                 < 10 %
+shape         MAC of the residues C_i B_i (every input/output pair)             > 0.95
+============  ================================================================  ==========
+
+Only admissible poles enter (0 < zeta < 0.5, below 0.9 of the Nyquist frequency). A *stable
+mode* is a chain of continued poles over at least ``min_orders`` consecutive orders of the
+diagram. The model order chosen is the lowest order of the diagram at which every stable mode
+has a pole (and which is at least the number of states those modes need). In the realization
+at that order, the modes that belong to a stable chain are kept whatever their EMAC and MPC
+(a mode stable across orders is never removed as spurious); the other modes are flagged
+"not stable across orders" and removed by modal truncation.
+
+References
+----------
+B. Peeters, G. De Roeck, "Stochastic system identification for operational modal analysis: a
+review", J. Dynamic Systems, Measurement, and Control 123(4), 2001.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from acld_identification.errors import IdentificationError
+
+FREQUENCY_TOL = 0.01
+DAMPING_TOL = 0.10
+MAC_MIN = 0.95
+MIN_ORDERS = 6
+NOT_STABLE = "not stable across orders"
+
+
+def mac(a, b) -> float:
+    """Modal assurance criterion |a^H b|^2 / (|a|^2 |b|^2) of two complex vectors (0..1)."""
+    a = np.asarray(a, dtype=complex).ravel()
+    b = np.asarray(b, dtype=complex).ravel()
+    if a.size != b.size:
+        raise IdentificationError(f"MAC of vectors of {a.size} and {b.size} entries")
+    den = float(np.vdot(a, a).real * np.vdot(b, b).real)
+    return float(abs(np.vdot(a, b)) ** 2 / den) if den > 0 else 0.0
+
+
+def admissible(mode, dt: float) -> bool:
+    """A pole that can be a structural mode: 0 < zeta < 0.5, below 0.9 of the Nyquist frequency."""
+    return 0 < mode.damping_ratio < 0.5 and mode.frequency_hz < 0.9 * 0.5 / dt
+
+
+@dataclass(frozen=True)
+class StableMode:
+    """A chain of continued poles across model orders.
+
+    Attributes
+    ----------
+    frequency_hz, damping_ratio : float
+        Median over the chain (Hz, dimensionless).
+    orders : tuple of int
+        Orders of the diagram at which the chain has a pole.
+    members : tuple
+        The chain's modes, one per order (same objects as in the diagram).
+    """
+
+    frequency_hz: float
+    damping_ratio: float
+    orders: tuple[int, ...]
+    members: tuple
+
+
+def _continues(new, old, frequency_tol, damping_tol, mac_min) -> bool:
+    if abs(new.frequency_hz - old.frequency_hz) > frequency_tol * old.frequency_hz:
+        return False
+    if abs(new.damping_ratio - old.damping_ratio) > damping_tol * old.damping_ratio:
+        return False
+    if new.shape and old.shape and len(new.shape) == len(old.shape):
+        return mac(new.shape, old.shape) > mac_min
+    return True
+
+
+def stable_modes(
+    diagram,
+    dt: float,
+    frequency_tol: float = FREQUENCY_TOL,
+    damping_tol: float = DAMPING_TOL,
+    mac_min: float = MAC_MIN,
+    min_orders: int = MIN_ORDERS,
+) -> list[StableMode]:
+    """Chains of poles continued across consecutive orders of ``diagram``.
+
+    Parameters
+    ----------
+    diagram : list of (int, list of EraMode)
+        Orders ascending, with the modes identified at each.
+    dt : float
+        Sample period (s).
+    frequency_tol, damping_tol : float
+        Relative tolerances between consecutive orders.
+    mac_min : float
+        Least MAC of the shapes between consecutive orders.
+    min_orders : int
+        Least number of consecutive orders of a stable mode.
+
+    Returns
+    -------
+    list of StableMode, ascending in frequency.
+    """
+    if not diagram:
+        raise IdentificationError("the stabilization diagram is empty (no order could be realized)")
+    diagram = sorted(diagram, key=lambda entry: entry[0])
+    open_chains: list[list[tuple[int, object]]] = []
+    closed: list[list[tuple[int, object]]] = []
+    for order, modes in diagram:
+        candidates = [mode for mode in modes if admissible(mode, dt)]
+        taken: set[int] = set()
+        continued = []
+        # Each chain takes the closest compatible pole of this order (by frequency), at most one.
+        for chain in sorted(open_chains, key=lambda c: -len(c)):
+            last = chain[-1][1]
+            best, best_distance = None, np.inf
+            for index, mode in enumerate(candidates):
+                if index in taken or not _continues(mode, last, frequency_tol, damping_tol, mac_min):
+                    continue
+                distance = abs(mode.frequency_hz - last.frequency_hz) / last.frequency_hz
+                if distance < best_distance:
+                    best, best_distance = index, distance
+            if best is None:
+                closed.append(chain)
+                continue
+            taken.add(best)
+            chain.append((order, candidates[best]))
+            continued.append(chain)
+        for index, mode in enumerate(candidates):
+            if index not in taken:
+                continued.append([(order, mode)])
+        open_chains = continued
+    closed.extend(open_chains)
+    closed = _merge(sorted(closed, key=lambda c: c[0][0]), frequency_tol, damping_tol)
+    out = []
+    for chain in closed:
+        if len(chain) < min_orders:
+            continue
+        members = tuple(mode for _, mode in chain)
+        out.append(
+            StableMode(
+                frequency_hz=float(np.median([m.frequency_hz for m in members])),
+                damping_ratio=float(np.median([m.damping_ratio for m in members])),
+                orders=tuple(order for order, _ in chain),
+                members=members,
+            )
+        )
+    out.sort(key=lambda chain: chain.frequency_hz)
+    return out
+
+
+def _merge(chains, frequency_tol, damping_tol):
+    """Join chains of one mode interrupted at some order (no order in common, medians agree)."""
+    merged: list[list] = []
+    for chain in chains:
+        f = np.median([mode.frequency_hz for _, mode in chain])
+        z = np.median([mode.damping_ratio for _, mode in chain])
+        orders = {order for order, _ in chain}
+        for other in merged:
+            f2 = np.median([mode.frequency_hz for _, mode in other])
+            z2 = np.median([mode.damping_ratio for _, mode in other])
+            if (
+                abs(f - f2) <= frequency_tol * f2
+                and abs(z - z2) <= damping_tol * z2
+                and not orders & {order for order, _ in other}
+            ):
+                other.extend(chain)
+                other.sort(key=lambda entry: entry[0])
+                break
+        else:
+            merged.append(list(chain))
+    return merged
+
+
+def select_order(diagram, chains: list[StableMode]) -> int:
+    """Lowest order of ``diagram`` at which every stable mode has a pole (at least 2 per mode).
+
+    Falls back to the order at which the most stable modes have a pole when no order holds
+    them all (chains that end before others begin).
+    """
+    orders = sorted(order for order, _ in diagram)
+    if not chains:
+        return orders[0]
+    need = 2 * len(chains)
+    best, best_count = orders[-1], -1
+    for order in orders:
+        count = sum(order in chain.orders for chain in chains)
+        if count == len(chains) and order >= need:
+            return order
+        if count > best_count:
+            best, best_count = order, count
+    return best
+
+
+def classify(modes, chains: list[StableMode], order: int):
+    """The modes of the realization at ``order`` with stable ones cleared and others flagged.
+
+    Returns (modes, stable_orders) where ``stable_orders[i]`` is the tuple of orders of the
+    chain that mode i belongs to (empty when it belongs to none).
+    """
+    at_order = {}
+    for chain in chains:
+        for chain_order, member in zip(chain.orders, chain.members, strict=True):
+            if chain_order == order:
+                at_order[complex(member.eigenvalue)] = chain.orders
+    out, stable_orders = [], []
+    for mode in modes:
+        orders = next(
+            (value for key, value in at_order.items() if abs(key - complex(mode.eigenvalue)) < 1e-9),
+            (),
+        )
+        if orders:
+            out.append(replace(mode, flags=()))
+        else:
+            flags = mode.flags if NOT_STABLE in mode.flags else (*mode.flags, NOT_STABLE)
+            out.append(replace(mode, flags=flags))
+        stable_orders.append(tuple(int(o) for o in orders))
+    return out, stable_orders

@@ -1,0 +1,435 @@
+"""Subspace identification (PO-MOESP): a discrete state-space model straight from input/output data.
+
+The data are stacked in block Hankel matrices of ``horizon`` block rows: past inputs U_p and
+outputs Y_p (the instruments), future inputs U_f and outputs Y_f. The LQ factorization
+
+    [U_f; U_p; Y_p; Y_f] = L Q^T,   L lower block triangular, blocks (L11; L21 L22; L31 L32 L33),
+
+removes the future inputs (projection onto their orthogonal complement) and keeps, in L32, the
+part of the future outputs explained by the past: its column space is the extended
+observability matrix Gamma = [C; C A; ...; C A^(horizon-1)] whatever the (white) output and
+process noise, which the past instruments are uncorrelated with in open loop. From the SVD
+L32 = U S V^T truncated to ``order``: Gamma = U_n S_n^1/2, C = Gamma[:outputs], A from the shift
+invariance Gamma[outputs:] = Gamma[:-outputs] A (least squares). Then B, D and one initial state
+per segment are the linear least-squares fit of the simulated output to the data (the model is
+linear in them once A and C are fixed).
+
+One factorization serves every order n <= horizon x outputs (the stabilization diagram), and,
+accumulated per data segment, the delete-one-segment replicates of the uncertainty estimate.
+
+In closed loop (input correlated with past noise through a controller) the past-output
+instruments are no longer uncorrelated with the future noise: the estimate is biased, and the
+callers refuse such data for this method (see :mod:`acld_identification.closed_loop`).
+
+Data convention: arrays of shape (channels, samples), or lists of such segments (split at gaps);
+no Hankel column straddles a segment boundary. Units are those of the data.
+
+References
+----------
+M. Verhaegen, "Identification of the deterministic part of MIMO state space models given in
+innovations form from input-output data", Automatica 30(1), 1994.
+P. Van Overschee, B. De Moor, Subspace Identification for Linear Systems, Kluwer, 1996.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.signal import lfilter
+
+from acld_identification.errors import IdentificationError
+from acld_identification.okid import _segments
+
+
+@dataclass(frozen=True)
+class SubspaceFactor:
+    """Gram matrix of the stacked Hankel data: what every order and every replicate reuses.
+
+    Attributes
+    ----------
+    G : ndarray, shape (w, w)
+        Z Z^T for the stacked (scaled) Hankel data Z = [U_f; U_p; Y_p; Y_f],
+        w = 2 horizon (inputs + outputs).
+    blocks : list of ndarray, shape (w, w)
+        The same sum split into contiguous blocks of Hankel columns (time), for the
+        delete-one-block replicates; sum(blocks) == G.
+    horizon : int
+        Block rows of the past and of the future.
+    inputs, outputs : int
+    columns : int
+        Hankel columns (time instants) in G.
+    u_scale, y_scale : ndarray
+        RMS of each input and output channel used to scale the data (data units).
+    """
+
+    G: np.ndarray
+    blocks: list
+    horizon: int
+    inputs: int
+    outputs: int
+    columns: int
+    u_scale: np.ndarray
+    y_scale: np.ndarray
+
+
+def _layout(s: int, m: int, q: int) -> list[tuple[int, int]]:
+    """(channel, lag) of every row of Z; channels 0..m-1 inputs, m..m+q-1 outputs."""
+    spec = [(b, lag) for lag in range(s) for b in range(m)]  # future inputs
+    spec += [(b, lag) for lag in range(-s, 0) for b in range(m)]  # past inputs
+    spec += [(m + c, lag) for lag in range(-s, 0) for c in range(q)]  # past outputs
+    spec += [(m + c, lag) for lag in range(s) for c in range(q)]  # future outputs
+    return spec
+
+
+def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
+    """Z Z^T of the Hankel columns t = t0..t1-1 of the signals ``w`` (channels, samples).
+
+    Entry ((a, l1), (b, l2)) is sum_t w_a(t + l1) w_b(t + l2), lags -s..s-1. Per channel pair
+    the first lag row and column are direct dot products; every other entry follows along its
+    diagonal by adding the product entering at t1 and removing the one leaving at t0. O(N s)
+    instead of O(N s^2); no Hankel matrix is formed.
+    """
+    c = w.shape[0]
+    lags = 2 * s
+    q = c - m
+    core = np.empty((c, c, lags, lags))  # core[a, b, i, j]: lags i - s and j - s
+    for a in range(c):
+        wa0 = w[a, t0 - s : t1 - s]
+        for b in range(c):
+            first_row = np.array([wa0 @ w[b, t0 - s + j : t1 - s + j] for j in range(lags)])
+            first_col = np.array([w[a, t0 - s + i : t1 - s + i] @ w[b, t0 - s : t1 - s] for i in range(lags)])
+            enter = np.outer(w[a, t1 - s : t1 + s - 1], w[b, t1 - s : t1 + s - 1])
+            leave = np.outer(w[a, t0 - s : t0 + s - 1], w[b, t0 - s : t0 + s - 1])
+            step = enter - leave
+            block = np.empty((lags, lags))
+            block[0], block[:, 0] = first_row, first_col
+            for i in range(1, lags):
+                block[i, 1:] = block[i - 1, :-1] + step[i - 1, : lags - 1]
+            core[a, b] = block
+    spec = _layout(s, m, q)
+    index_c = np.array([ch for ch, _ in spec])
+    index_l = np.array([lag + s for _, lag in spec])
+    return core[index_c[:, None], index_c[None, :], index_l[:, None], index_l[None, :]]
+
+
+def horizon_for(max_order: int, outputs: int, dt: float | None = None, low_hz: float | None = None) -> int:
+    """Block rows: horizon x outputs >= max_order + 2, and (given dt and the lowest frequency of
+    interest) at least 0.6 of that frequency's period, at most 150.
+
+    A horizon much shorter than the period leaves a slow mode's poles indistinguishable in the
+    shift invariance: on 40 s of a 1 Hz / 2.7 Hz system sampled at 200 Hz a horizon of 30 loses
+    both, 120 finds both within 0.1 % in frequency.
+    """
+    need = max(4, math.ceil((max_order + 2) / outputs))
+    if dt is not None and low_hz is not None and low_hz > 0:
+        need = max(need, min(150, math.ceil(0.6 / (low_hz * dt))))
+    return need
+
+
+def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
+    """Scale the data and form the Gram matrix of its stacked Hankel matrices.
+
+    Parameters
+    ----------
+    u : ndarray, shape (inputs, samples), or list of segments
+        Inputs, detrended (data units).
+    y : ndarray, shape (outputs, samples), or list of segments
+        Outputs, detrended (data units).
+    horizon : int
+        Past and future block rows.
+    blocks : int
+        Number of contiguous blocks of Hankel columns kept apart (for replicates).
+
+    Returns
+    -------
+    SubspaceFactor
+
+    Raises
+    ------
+    IdentificationError
+        Bad shapes or values, a zero channel, or fewer Hankel columns than twice its rows.
+    """
+    pairs = _segments(u, y)
+    if not isinstance(horizon, (int, np.integer)) or horizon < 2:
+        raise IdentificationError(f"horizon must be an integer >= 2, got {horizon!r}")
+    if not isinstance(blocks, (int, np.integer)) or blocks < 1:
+        raise IdentificationError(f"blocks must be a positive integer, got {blocks!r}")
+    s = int(horizon)
+    m, q = pairs[0][0].shape[0], pairs[0][1].shape[0]
+    width = 2 * s * (m + q)
+    columns = sum(max(0, seg_u.shape[1] - 2 * s + 1) for seg_u, _ in pairs)
+    if columns < 2 * width:
+        raise IdentificationError(
+            f"{columns} Hankel columns for {width} rows (horizon {s}, {m} inputs, {q} outputs): "
+            f"at least {2 * width + 2 * s - 1} samples are needed, "
+            f"{sum(seg_u.shape[1] for seg_u, _ in pairs)} given"
+        )
+    u_scale = np.sqrt(np.mean(np.hstack([seg_u for seg_u, _ in pairs]) ** 2, axis=1))
+    y_scale = np.sqrt(np.mean(np.hstack([seg_y for _, seg_y in pairs]) ** 2, axis=1))
+    for name, scale in (("u", u_scale), ("y", y_scale)):
+        if np.any(scale == 0):
+            raise IdentificationError(
+                f"{name} has a channel that is identically zero: {np.flatnonzero(scale == 0)}"
+            )
+    # Hankel columns numbered over all segments; block k holds columns k*per .. (k+1)*per - 1.
+    per = columns / blocks
+    grams = [np.zeros((width, width)) for _ in range(blocks)]
+    offset = 0
+    for seg_u, seg_y in pairs:
+        w = np.vstack([seg_u / u_scale[:, None], seg_y / y_scale[:, None]])
+        first, last = s, w.shape[1] - s + 1
+        if last <= first:
+            continue
+        for k in range(blocks):
+            lo = max(first, first + round(k * per) - offset)
+            hi = min(last, first + round((k + 1) * per) - offset)
+            if hi > lo:
+                grams[k] += hankel_gram(w, s, m, lo, hi)
+        offset += last - first
+    G = np.sum(grams, axis=0)
+    return SubspaceFactor(G, grams, s, m, q, columns, u_scale, y_scale)
+
+
+def observability(fac: SubspaceFactor, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Left singular vectors and singular values of L32 (the past-explained future outputs).
+
+    L is the lower Cholesky factor of the Gram matrix (Z = L Q^T). Returns (U, s): U shape
+    (horizon x outputs, k), s shape (k,), descending.
+    """
+    G = fac.G if G is None else G
+    s, m, q = fac.horizon, fac.inputs, fac.outputs
+    ridge = 1e-13 * np.trace(G) / G.shape[0]
+    try:
+        L = scipy.linalg.cholesky(G + ridge * np.eye(G.shape[0]), lower=True, check_finite=False)
+    except np.linalg.LinAlgError as err:
+        raise IdentificationError(
+            "the stacked data are rank deficient (an input that is not persistently exciting?)"
+        ) from err
+    a = s * m
+    b = a + s * (m + q)
+    L32 = L[b:, a:b]
+    U, sv, _ = np.linalg.svd(L32, full_matrices=False)
+    return U, sv
+
+
+def system_matrices(U: np.ndarray, sv: np.ndarray, order: int, outputs: int) -> tuple[np.ndarray, np.ndarray]:
+    """A and C (scaled outputs) of ``order`` states from the observability subspace."""
+    if not 1 <= order <= U.shape[1] - outputs:
+        raise IdentificationError(
+            f"order {order} needs horizon x outputs > {order + outputs}; the factor has {U.shape[0]} rows"
+        )
+    gamma = U[:, :order] * np.sqrt(sv[:order])
+    C = gamma[:outputs]
+    A = np.linalg.lstsq(gamma[:-outputs], gamma[outputs:], rcond=None)[0]
+    return A, C
+
+
+def _filtered(lam: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """z_i,b(k) = sum_{j<k} lam_i^(k-1-j) u_b(j): shape (n, m, samples), complex."""
+    n, (m, N) = lam.size, u.shape
+    z = np.empty((n, m, N), dtype=complex)
+    for i, eigenvalue in enumerate(lam):
+        z[i] = lfilter([0.0, 1.0], [1.0, -eigenvalue], u, axis=1)
+    return z
+
+
+def input_matrices(
+    A: np.ndarray, C: np.ndarray, pairs, estimate_x0: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """B and D by least squares of the simulated output on the data (A, C fixed).
+
+    y(k) = C A^k x0 + sum_{j<k} C A^(k-1-j) B u(j) + D u(k) is linear in B, D and x0 (one x0 per
+    segment). Solved through the normal equations accumulated segment by segment.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    C : ndarray, shape (q, n)
+    pairs : list of (u, y)
+        Segments, u (m, N), y (q, N), in the units of the model.
+    estimate_x0 : bool
+        Fit an initial state per segment (else x0 = 0).
+
+    Returns
+    -------
+    B : ndarray, shape (n, m)
+    D : ndarray, shape (q, m)
+    """
+    n, q = A.shape[0], C.shape[0]
+    m = pairs[0][0].shape[0]
+    lam, V = np.linalg.eig(A)
+    Vinv = np.linalg.inv(V)
+    CV = C @ V  # (q, n)
+    shared = n * m + q * m
+    extra = n if estimate_x0 else 0
+    size = shared + extra * len(pairs)
+    G = np.zeros((size, size))
+    h = np.zeros(size)
+    for index, (u, y) in enumerate(pairs):
+        N = u.shape[1]
+        z = _filtered(lam, u)  # (n, m, N)
+        columns = np.empty((q, N, shared + extra))
+        # Regressor of B[a, b]: Re(sum_i CV[:, i] Vinv[i, a] z[i, b]).
+        for qq in range(q):
+            M = (CV[qq][:, None] * Vinv).T  # (a, i)
+            for b in range(m):
+                columns[qq, :, b : n * m : m] = (M @ z[:, b, :]).real.T
+        for qq in range(q):
+            for b in range(m):
+                block = np.zeros((q, N))
+                block[qq] = u[b]
+                columns[:, :, n * m + qq * m + b] = block
+        if extra:
+            powers = lam[None, :] ** np.arange(N)[:, None]  # (N, n)
+            for qq in range(q):
+                columns[qq, :, shared:] = ((powers * CV[qq][None, :]) @ Vinv).real
+        X = columns.reshape(q * N, -1)
+        target = y.reshape(-1)
+        idx = np.r_[np.arange(shared), shared + extra * index + np.arange(extra)].astype(int)
+        G[np.ix_(idx, idx)] += X.T @ X
+        h[idx] += X.T @ target
+    theta = np.linalg.lstsq(G, h, rcond=None)[0]
+    B = theta[: n * m].reshape(n, m)
+    D = theta[n * m : shared].reshape(q, m)
+    return B, D
+
+
+@dataclass(frozen=True)
+class SubspaceModel:
+    """A discrete model identified by PO-MOESP.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        Discrete realization in data units, shapes (n, n), (n, m), (q, n), (q, m).
+    order : int
+    singular_values : ndarray
+        Singular values of L32 (scaled data), descending: the subspace's analogue of ERA's
+        Hankel singular values.
+    horizon : int
+    observability : ndarray, shape (horizon x q, n)
+        Extended observability matrix of the realization (scaled outputs).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    order: int
+    singular_values: np.ndarray
+    horizon: int
+    observability: np.ndarray
+
+
+def realize(fac: SubspaceFactor, pairs, order: int, U=None, sv=None) -> SubspaceModel:
+    """The model of ``order`` states from a factor and the data (for B and D)."""
+    if U is None or sv is None:
+        U, sv = observability(fac)
+    A, C = system_matrices(U, sv, order, fac.outputs)
+    scaled = [(u / fac.u_scale[:, None], y / fac.y_scale[:, None]) for u, y in pairs]
+    B, D = input_matrices(A, C, scaled)
+    # Undo the scaling: u = Su us, y = Sy ys.
+    B = B / fac.u_scale[None, :]
+    C = fac.y_scale[:, None] * C
+    D = fac.y_scale[:, None] * D / fac.u_scale[None, :]
+    gamma = U[:, :order] * np.sqrt(sv[:order])
+    return SubspaceModel(A, B, C, D, order, sv, fac.horizon, gamma)
+
+
+def subspace(u, y, order: int, horizon: int | None = None) -> SubspaceModel:
+    """Identify a discrete model of ``order`` states by PO-MOESP.
+
+    Parameters
+    ----------
+    u : ndarray, shape (inputs, samples), or list of segments
+        Inputs, detrended (e.g. N, V).
+    y : ndarray, shape (outputs, samples), or list of segments
+        Outputs, detrended (e.g. m).
+    order : int
+        Number of states.
+    horizon : int, optional
+        Past and future block rows; by default :func:`horizon_for` (order).
+
+    Returns
+    -------
+    SubspaceModel
+
+    Raises
+    ------
+    IdentificationError
+        Bad data, too few samples for the horizon, or an order the horizon cannot hold.
+    """
+    pairs = _segments(u, y)
+    if not isinstance(order, (int, np.integer)) or order < 1:
+        raise IdentificationError(f"order must be a positive integer, got {order!r}")
+    q = pairs[0][1].shape[0]
+    horizon = horizon_for(int(order), q) if horizon is None else horizon
+    fac = factor(pairs_u(pairs), pairs_y(pairs), horizon)
+    return realize(fac, pairs, int(order))
+
+
+def pairs_u(pairs):
+    return [seg_u for seg_u, _ in pairs]
+
+
+def pairs_y(pairs):
+    return [seg_y for _, seg_y in pairs]
+
+
+def grade(A: np.ndarray, B: np.ndarray, C: np.ndarray, gamma: np.ndarray, dt: float):
+    """Modes of a subspace model as :class:`acld_identification.era.EraMode`.
+
+    EMAC here is the output side only (block row k of the data's observability subspace
+    against the first one propagated by lambda^k, k where |lambda|^k = 0.1 or the last block);
+    there is no controllability matrix, so ``emac_input`` is 1. MPC and shape come from the
+    residues C_i B_i.
+    """
+    from acld_identification import era
+
+    q = C.shape[0]
+    rows = gamma.shape[0] // q
+    lam, V = np.linalg.eig(A)
+    Vinv = np.linalg.inv(V)
+    Bm, Cm = Vinv @ B, C @ V
+    gamma_m = gamma @ V
+    with np.errstate(divide="ignore"):
+        decay = np.log(era.EMAC_DECAY) / np.log(np.minimum(np.abs(lam), 1 - 1e-12))
+    k_out = np.clip(np.round(decay), 1, rows - 1).astype(int)
+    data = np.array([gamma_m[k * q : (k + 1) * q, i] for i, k in enumerate(k_out)]).T
+    predicted = gamma_m[:q] * lam[None, :] ** k_out[None, :]
+    emac = era._coherence(predicted, data)
+    modes = []
+    for i, eigenvalue in enumerate(lam):
+        if eigenvalue.imag <= 1e-12 * max(1.0, abs(eigenvalue)):
+            continue
+        modes.append(era.grade_mode(eigenvalue, dt, float(emac[i]), 1.0, np.outer(Cm[:, i], Bm[i, :])))
+    modes.sort(key=lambda mode: mode.frequency_hz)
+    return modes
+
+
+def stabilization(fac: SubspaceFactor, pairs, dt: float, orders, shape_samples: int = 5000):
+    """Modes for each model order from one factorization (for a stabilization diagram).
+
+    B (for the shapes) is fitted on at most ``shape_samples`` samples per order.
+
+    Returns a list of (order, modes) with ``modes`` a list of EraMode.
+    """
+    U, sv = observability(fac)
+    budget, short = shape_samples, []
+    for u, y in pairs:
+        if budget <= 0:
+            break
+        short.append((u[:, :budget] / fac.u_scale[:, None], y[:, :budget] / fac.y_scale[:, None]))
+        budget -= short[-1][0].shape[1]
+    out = []
+    for order in orders:
+        if order < 1 or order > U.shape[1] - fac.outputs or sv[order - 1] <= sv[0] * 1e-12:
+            continue
+        A, C = system_matrices(U, sv, int(order), fac.outputs)
+        B, _ = input_matrices(A, C, short)
+        gamma = U[:, :order] * np.sqrt(sv[:order])
+        out.append((int(order), grade(A, B, C, gamma, dt)))
+    return out
