@@ -1,10 +1,9 @@
-"""Recorder, player and the bag verbs as processes on a live graph."""
+"""Recorder, player and the bag verbs as processes on a live graph, run as a user types them."""
 
 from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
@@ -19,10 +18,8 @@ TIP = "/acld/tip_displacement"
 
 
 def _recorder(launch, path, *extra):
-    return launch(
-        [sys.executable, "-m", "acld_identification.bag_cli", "record", "-o", str(path), *extra],
-        name="record",
-    )
+    selection = extra or ("--topics", TIP, "/clock")
+    return launch(["ros2", "bag", "record", "-o", str(path), *selection], name="record")
 
 
 def _publish_burst(ros, count, rate_hz=2000.0, recorders=1):
@@ -89,7 +86,7 @@ def test_recorder_keeps_every_message_of_a_burst_and_rosbags_reads_them(launch, 
     assert last.vector.z == pytest.approx(n_tip * 1e-6)
     # The bag verbs: info prints the counts; play republishes every message.
     text = subprocess.run(
-        [sys.executable, "-m", "acld_identification.bag_cli", "info", str(path)],
+        ["ros2", "bag", "info", str(path)],
         capture_output=True,
         text=True,
         check=True,
@@ -100,7 +97,7 @@ def test_recorder_keeps_every_message_of_a_burst_and_rosbags_reads_them(launch, 
     received = ros.collect(Vector3Stamped, TIP, 10000)
     player = launch(
         # --delay: a new participant can take a DDS announcement period (about 2 s) to be seen.
-        [sys.executable, "-m", "acld_identification.bag_cli", "play", str(path), "--clock", "--delay", "4"],
+        ["ros2", "bag", "play", str(path), "--lockstep", "--delay", "4"],
         name="play",
     )
     ros.spin_until(lambda: len(received) >= n_tip or not player.alive(), 60.0)
@@ -131,7 +128,7 @@ def test_sigterm_finalizes_and_sigkill_leaves_the_last_chunks(launch, ros, tmp_p
     assert prefix.topic(TIP).message_count == n_tip
     # Playing the killed recording is refused with the readable prefix named.
     result = subprocess.run(
-        [sys.executable, "-m", "acld_identification.bag_cli", "play", str(killed)],
+        ["ros2", "bag", "play", str(killed)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -144,6 +141,6 @@ def test_recorder_refuses_to_overwrite(launch, tmp_path):
     path = tmp_path / "exists"
     path.mkdir()
     recorder = _recorder(launch, path)
-    assert recorder.wait(30.0) == 2
-    assert "refusing to overwrite" in recorder.output()
+    assert recorder.wait(30.0) == 1
+    assert f"Output folder '{path}' already exists." in recorder.output()
     assert wait_for(lambda: not recorder.alive(), 1.0)

@@ -569,13 +569,19 @@ def _nest(flat: dict) -> dict:
 # bag verbs (implemented by acld_identification)
 
 
-def cmd_bag(args: argparse.Namespace) -> int:
+def _bag_cli():
+    """acld_identification's bag verbs, or None where that package is not installed."""
     try:
-        bag_cli = importlib.import_module("acld_identification.bag_cli")
-    except ImportError as err:
-        raise CommandError(f"the bag verbs need acld_identification: {err}") from err
-    entry = getattr(bag_cli, f"{args.bag_verb}_main")
-    return int(entry(list(args.bag_args)))
+        return importlib.import_module("acld_identification.bag_cli")
+    except ImportError:
+        return None
+
+
+def cmd_bag(args: argparse.Namespace) -> int:
+    bag_cli = _bag_cli()
+    if bag_cli is None:
+        raise CommandError("the bag verbs need the acld_identification package (make build)")
+    return int(bag_cli.VERBS[args.bag_verb][2](args))
 
 
 def cmd_security(args: argparse.Namespace) -> int:
@@ -664,13 +670,10 @@ def build_parser() -> argparse.ArgumentParser:
     set_.add_argument("--timeout", type=float, default=5.0)
 
     bag = verbs.add_parser("bag", help=VERBS["bag"]).add_subparsers(dest="bag_verb", required=True)
-    for name, text in (
-        ("record", "Record ROS data to a bag"),
-        ("play", "Play back ROS data from a bag"),
-        ("info", "Print information about a bag to the screen"),
-    ):
-        sub = bag.add_parser(name, help=text, add_help=False)
-        sub.add_argument("bag_args", nargs=argparse.REMAINDER)
+    bag_cli = _bag_cli()
+    if bag_cli is not None:
+        for name, (text, add_arguments, _run) in bag_cli.VERBS.items():
+            add_arguments(bag.add_parser(name, help=text, description=text))
     security = verbs.add_parser("security", help=VERBS["security"], add_help=False)
     security.add_argument("security_args", nargs=argparse.REMAINDER)
     return parser

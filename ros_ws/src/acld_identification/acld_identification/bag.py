@@ -175,6 +175,13 @@ def leading_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def default_bag_name() -> str:
+    """rosbag2's default bag name: rosbag2_YYYY_MM_DD-HH_MM_SS (local time)."""
+    import datetime
+
+    return datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+
 # --------------------------------------------------------------------------------------------
 # QoS profiles as plain data
 
@@ -255,7 +262,7 @@ class BagInfo:
     path : Path
         The bag directory.
     storage_file : Path
-        The MCAP file.
+        The (first) MCAP file.
     topics : tuple of BagTopic
         Topics, in channel order, with message counts.
     message_count : int
@@ -270,6 +277,10 @@ class BagInfo:
         Why the bag is not complete ('' when finalized and intact).
     custom_data : dict
         rosbag2 ``custom_data`` of metadata.yaml (the testbed stores the beam's parameters).
+    storage_files : tuple of Path
+        Every MCAP file of the bag, in order (more than one when the recording was split).
+    ros_distro : str
+        The ROS distribution that wrote the bag ('' when the bag does not say).
     """
 
     path: Path
@@ -282,6 +293,8 @@ class BagInfo:
     finalized: bool
     problem: str = ""
     custom_data: dict[str, str] = field(default_factory=dict)
+    storage_files: tuple[Path, ...] = ()
+    ros_distro: str = ""
 
     @property
     def duration_ns(self) -> int:
@@ -302,7 +315,7 @@ class BagWriter:
     ----------
     path : str or Path
         Bag directory ``NAME``; must not exist. ``NAME/NAME_0.mcap`` and ``NAME/metadata.yaml``
-        are created.
+        are created (``NAME_1.mcap`` and so on when the recording is split).
     chunk_period_s : float
         A chunk is closed (compressed, written and flushed to the OS) at the latest this many
         seconds (wall clock) after it was opened, on the next write or :meth:`flush_due`.
@@ -310,6 +323,13 @@ class BagWriter:
         A chunk is also closed when it grows beyond this size.
     custom_data : mapping of str to str
         rosbag2 ``custom_data`` stored in metadata.yaml (may be updated until :meth:`close`).
+    max_file_size_bytes : int
+        Split: a new storage file is started before a message that would be written to a file
+        of at least this many bytes (rosbag2's ``--max-bag-size``); 0 (default) never splits.
+    max_file_duration_ns : int
+        Split: a new storage file is started before a message whose log time is at least this
+        many nanoseconds after the file's first one (rosbag2's ``--max-bag-duration``); 0
+        (default) never splits.
     """
 
     def __init__(
@@ -318,11 +338,17 @@ class BagWriter:
         chunk_period_s: float = 1.0,
         chunk_size_bytes: int = 1 << 20,
         custom_data: Mapping[str, str] | None = None,
+        max_file_size_bytes: int = 0,
+        max_file_duration_ns: int = 0,
     ):
-        from mcap.writer import CompressionType, Writer
-
         if not (isinstance(chunk_period_s, (int, float)) and 0 < chunk_period_s <= 60):
             raise BagError(f"chunk_period_s must be in (0, 60] s, got {chunk_period_s!r}")
+        for name, value in (
+            ("max_file_size_bytes", max_file_size_bytes),
+            ("max_file_duration_ns", max_file_duration_ns),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise BagError(f"{name} must be an integer >= 0 (0: no split), got {value!r}")
         self.path = Path(path)
         if self.path.exists():
             raise BagExistsError(f"bag {self.path} already exists; refusing to overwrite it")
@@ -332,23 +358,67 @@ class BagWriter:
             self.path.mkdir(parents=True)
         except FileExistsError as err:
             raise BagExistsError(f"bag {self.path} already exists; refusing to overwrite it") from err
-        self.storage_file = self.path / f"{self.path.name}_0.mcap"
-        self._stream = self.storage_file.open("xb")
-        self._writer = Writer(
-            self._stream, chunk_size=int(chunk_size_bytes), compression=CompressionType.ZSTD
-        )
-        self._writer.start(profile="ros2", library="acld_identification")
+        self._chunk_size = int(chunk_size_bytes)
+        self._max_size = int(max_file_size_bytes)
+        self._max_duration_ns = int(max_file_duration_ns)
         self._chunk_period_ns = int(chunk_period_s * 1e9)
         self._chunk_opened_ns: int | None = None
-        self._schemas: dict[str, int] = {}
+        self._definitions: dict[str, str] = {}
         self._topics: dict[str, BagTopic] = {}
-        self._channels: dict[str, int] = {}
         self._counts: dict[str, int] = {}
         self._sequence = 0
         self._start_ns: int | None = None
         self._end_ns = 0
+        #: Per storage file: [path, first log time or None, last log time, message count].
+        self._files: list[list[Any]] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self._closed = False
+        self._open_file()
+
+    def _open_file(self) -> None:
+        """Start storage file ``NAME_<k>.mcap`` and declare every topic known so far in it."""
+        from mcap.writer import CompressionType, Writer
+
+        self.storage_file = self.path / f"{self.path.name}_{len(self._files)}.mcap"
+        self._stream = self.storage_file.open("xb")
+        self._writer = Writer(self._stream, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="acld_identification")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._files.append([self.storage_file, None, 0, 0])
+        self._pending_bytes = 0
+        self._chunk_opened_ns = None
+        for topic in self._topics.values():
+            self._register(topic)
+
+    def _register(self, topic: BagTopic) -> None:
+        if topic.type not in self._schemas:
+            self._schemas[topic.type] = self._writer.register_schema(
+                name=topic.type, encoding="ros2msg", data=self._definitions[topic.type].encode("utf-8")
+            )
+        metadata = {"offered_qos_profiles": qos_to_yaml(topic.offered_qos_profiles)}
+        if topic.type_description_hash:
+            metadata["topic_type_hash"] = topic.type_description_hash
+        self._channels[topic.name] = self._writer.register_channel(
+            topic=topic.name, message_encoding="cdr", schema_id=self._schemas[topic.type], metadata=metadata
+        )
+
+    def _finish_file(self) -> None:
+        """Write the open file's summary and the rosbag2 metadata record, and close it."""
+        serialized = yaml.safe_dump(self._metadata()["rosbag2_bagfile_information"], sort_keys=False)
+        try:
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized, "ros_distro": "jazzy"})
+            self._writer.finish()
+        finally:
+            self._stream.close()
+
+    def _split_due(self, log_time_ns: int) -> bool:
+        current = self._files[-1]
+        if current[3] == 0:
+            return False
+        if self._max_duration_ns and log_time_ns - current[1] >= self._max_duration_ns:
+            return True
+        return bool(self._max_size) and self._stream.tell() + self._pending_bytes >= self._max_size
 
     def __enter__(self) -> BagWriter:
         return self
@@ -364,6 +434,11 @@ class BagWriter:
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         return dict(self._counts)
+
+    @property
+    def storage_files(self) -> tuple[Path, ...]:
+        """The storage files written so far, in order."""
+        return tuple(entry[0] for entry in self._files)
 
     def add_topic(
         self,
@@ -381,45 +456,45 @@ class BagWriter:
             if self._topics[name].type != type_name:
                 raise BagError(f"topic {name} already added with type {self._topics[name].type}")
             return
-        if type_name not in self._schemas:
+        if type_name not in self._definitions:
             text = definition if definition is not None else message_definition(type_name)
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding="ros2msg", data=text.encode("utf-8")
-            )
-        digest = type_hash(type_name)
-        metadata = {"offered_qos_profiles": qos_to_yaml(offered_qos_profiles)}
-        if digest:
-            metadata["topic_type_hash"] = digest
-        self._channels[name] = self._writer.register_channel(
-            topic=name, message_encoding="cdr", schema_id=self._schemas[type_name], metadata=metadata
-        )
-        self._topics[name] = BagTopic(
+            self._definitions[type_name] = text
+        topic = BagTopic(
             name=name,
             type=type_name,
             offered_qos_profiles=tuple(dict(p) for p in offered_qos_profiles),
-            type_description_hash=digest,
+            type_description_hash=type_hash(type_name),
         )
+        self._register(topic)
+        self._topics[name] = topic
         self._counts[name] = 0
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one raw CDR message; ``log_time_ns`` = receive time, publish time = its stamp."""
         self._check_open()
-        channel = self._channels.get(topic)
-        if channel is None:
+        if topic not in self._channels:
             raise BagError(f"topic {topic!r} was not added to bag {self.path}; call add_topic first")
         log_time_ns = int(log_time_ns)
         publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        if self._split_due(log_time_ns):
+            self._finish_file()
+            self._open_file()
         self._writer.add_message(
-            channel_id=channel,
+            channel_id=self._channels[topic],
             log_time=log_time_ns,
             data=bytes(data),
             publish_time=publish_time_ns,
             sequence=self._sequence,
         )
         self._sequence += 1
+        self._pending_bytes += len(data) + 31  # message record overhead
         self._counts[topic] += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
         self._end_ns = max(self._end_ns, log_time_ns)
+        current = self._files[-1]
+        current[1] = log_time_ns if current[1] is None else min(current[1], log_time_ns)
+        current[2] = max(current[2], log_time_ns)
+        current[3] += 1
         if self._chunk_opened_ns is None:
             self._chunk_opened_ns = time.monotonic_ns()
         else:
@@ -438,19 +513,21 @@ class BagWriter:
         """Close the open chunk now and hand everything written to the operating system."""
         self._check_open()
         self._writer.flush()
+        self._stream.flush()
+        self._pending_bytes = 0
         self._chunk_opened_ns = None
 
     def close(self) -> BagInfo:
-        """Finish the MCAP summary (statistics, indexes, rosbag2 metadata) and metadata.yaml."""
+        """Finish the MCAP summary (statistics, indexes, rosbag2 metadata) and metadata.yaml.
+
+        The returned info is read from the summaries just written (it does not rescan the bag).
+        """
         if self._closed:
             return read_info(self.path)
         metadata = self._metadata()
         try:
-            serialized = yaml.safe_dump(metadata["rosbag2_bagfile_information"], sort_keys=False)
-            self._writer.add_metadata("rosbag2", {"serialized_metadata": serialized, "ros_distro": "jazzy"})
-            self._writer.finish()
+            self._finish_file()
         finally:
-            self._stream.close()
             self._closed = True
         temporary = self.path / (METADATA_FILE + ".part")
         temporary.write_text(yaml.safe_dump(metadata, sort_keys=False), encoding="utf-8")
@@ -487,14 +564,15 @@ class BagWriter:
                 ],
                 "compression_format": "",
                 "compression_mode": "",
-                "relative_file_paths": [self.storage_file.name],
+                "relative_file_paths": [entry[0].name for entry in self._files],
                 "files": [
                     {
-                        "path": self.storage_file.name,
-                        "starting_time": {"nanoseconds_since_epoch": start},
-                        "duration": {"nanoseconds": duration},
-                        "message_count": total,
+                        "path": file_path.name,
+                        "starting_time": {"nanoseconds_since_epoch": first or 0},
+                        "duration": {"nanoseconds": max(0, last - (first or 0))},
+                        "message_count": count,
                     }
+                    for file_path, first, last, count in self._files
                 ],
                 "custom_data": {str(k): str(v) for k, v in self.custom_data.items()} or None,
                 "ros_distro": "jazzy",
@@ -506,69 +584,110 @@ class BagWriter:
 # Reader
 
 
-def _storage_file(path: Path) -> Path:
-    """The MCAP file of a bag directory (or the file itself); raise for missing/foreign paths."""
+def _file_order(path: Path) -> tuple[int, str]:
+    """Sort key of ``NAME_<k>.mcap``: the split index k, then the name."""
+    head, _, tail = path.stem.rpartition("_")
+    return (int(tail) if head and tail.isdigit() else -1, path.name)
+
+
+def _storage_files(path: Path) -> list[Path]:
+    """The MCAP files of a bag directory (or the file itself); raise for missing/foreign paths."""
     if not path.exists():
         raise BagNotFoundError(f"no bag at {path}")
     if path.is_file():
-        return path
+        return [path]
     metadata = path / METADATA_FILE
     if metadata.is_file():
         try:
             document = yaml.safe_load(metadata.read_text(encoding="utf-8")) or {}
             info = document["rosbag2_bagfile_information"]
             storage = info.get("storage_identifier", "")
-            relative = info.get("relative_file_paths") or []
+            relative = list(info.get("relative_file_paths") or [])
         except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as err:
             raise ForeignBagError(f"{metadata} is not a rosbag2 metadata file: {err}") from err
         if storage != "mcap":
             raise ForeignBagError(f"bag {path} uses storage {storage!r}; only 'mcap' is supported")
-        if len(relative) != 1:
-            raise ForeignBagError(f"bag {path} has {len(relative)} storage files; one was expected")
-        candidate = path / relative[0]
-        if not candidate.is_file():
-            raise TruncatedBagError(
-                f"bag {path}: storage file {candidate.name} listed in metadata is missing"
-            )
-        return candidate
-    candidates = sorted(path.glob("*.mcap"))
+        if not relative:
+            raise ForeignBagError(f"bag {path}: metadata.yaml lists no storage file")
+        files = [path / name for name in relative]
+        for candidate in files:
+            if not candidate.is_file():
+                raise TruncatedBagError(
+                    f"bag {path}: storage file {candidate.name} listed in metadata is missing"
+                )
+        return files
+    candidates = sorted(path.glob("*.mcap"), key=_file_order)
     if not candidates:
         if any(path.iterdir()):
             raise ForeignBagError(f"{path} holds neither metadata.yaml nor an .mcap file: not a rosbag2 bag")
         raise EmptyBagError(f"bag directory {path} is empty (no metadata.yaml, no .mcap file)")
-    if len(candidates) > 1:
-        raise ForeignBagError(f"bag {path} has no metadata.yaml and {len(candidates)} .mcap files")
-    return candidates[0]
+    return candidates
 
 
-def _custom_data(path: Path, rosbag2_record: Mapping[str, str] | None) -> dict[str, str]:
-    text = None
+def _storage_file(path: Path) -> Path:
+    """The first MCAP file of a bag (see :func:`_storage_files`)."""
+    return _storage_files(path)[0]
+
+
+def _bag_metadata(path: Path, rosbag2_record: Mapping[str, str] | None) -> dict[str, Any]:
+    """rosbag2_bagfile_information from metadata.yaml, else from the MCAP ``rosbag2`` record."""
     metadata = path / METADATA_FILE if path.is_dir() else None
     if metadata is not None and metadata.is_file():
         try:
             document = yaml.safe_load(metadata.read_text(encoding="utf-8")) or {}
-            return dict(document["rosbag2_bagfile_information"].get("custom_data") or {})
-        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+            return dict(document["rosbag2_bagfile_information"])
+        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError):
             return {}
     if rosbag2_record and "serialized_metadata" in rosbag2_record:
-        text = rosbag2_record["serialized_metadata"]
         try:
-            return dict((yaml.safe_load(text) or {}).get("custom_data") or {})
-        except (yaml.YAMLError, AttributeError, TypeError):
-            return {}
+            found = dict(yaml.safe_load(rosbag2_record["serialized_metadata"]) or {})
+        except (yaml.YAMLError, TypeError, ValueError):
+            found = {}
+        found.setdefault("ros_distro", rosbag2_record.get("ros_distro", ""))
+        return found
     return {}
+
+
+def _custom_data(path: Path, rosbag2_record: Mapping[str, str] | None) -> dict[str, str]:
+    try:
+        found = _bag_metadata(path, rosbag2_record).get("custom_data") or {}
+        return {str(k): str(v) for k, v in found.items()}
+    except (AttributeError, TypeError):
+        return {}
+
+
+def _ros_distro(path: Path, rosbag2_record: Mapping[str, str] | None) -> str:
+    return str(_bag_metadata(path, rosbag2_record).get("ros_distro") or "")
+
+
+def _qos_from_channel(channel: Any) -> tuple[dict[str, Any], ...]:
+    text = channel.metadata.get("offered_qos_profiles", "")
+    try:
+        return tuple(yaml.safe_load(text) or ()) if text else ()
+    except yaml.YAMLError:
+        return ()
+
+
+def _check_magic(bag_path: Path, storage: Path) -> None:
+    with storage.open("rb") as stream:
+        magic = stream.read(len(MCAP_MAGIC))
+    if len(magic) < len(MCAP_MAGIC):
+        raise EmptyBagError(f"bag {bag_path}: {storage.name} has {len(magic)} bytes, no MCAP header")
+    if magic != MCAP_MAGIC:
+        raise ForeignBagError(f"bag {bag_path}: {storage.name} is not an MCAP file (bad magic)")
 
 
 class BagReader:
     """Read a rosbag2-layout MCAP bag written by the testbed or by rosbag2.
 
-    Reading streams the file from the start, so a bag whose writer was killed is readable up to
-    its last complete chunk. Iterate :meth:`messages`; :attr:`info` describes what was read.
+    Reading streams the files from the start, so a bag whose writer was killed is readable up
+    to its last complete chunk. Iterate :meth:`messages`; :attr:`info` describes what was read.
+    A split bag (``NAME_0.mcap``, ``NAME_1.mcap``, ...) is read file after file.
 
     Parameters
     ----------
     path : str or Path
-        The bag directory (or its .mcap file).
+        The bag directory (or one .mcap file).
     allow_truncated : bool
         False (default): :meth:`messages` raises TruncatedBagError after yielding the readable
         prefix of an unfinished bag. True: the prefix is yielded and ``info.problem`` says why
@@ -578,17 +697,9 @@ class BagReader:
     def __init__(self, path: str | os.PathLike, allow_truncated: bool = False):
         self.path = Path(path)
         self.allow_truncated = bool(allow_truncated)
-        self.storage_file = _storage_file(self.path)
-        with self.storage_file.open("rb") as stream:
-            magic = stream.read(len(MCAP_MAGIC))
-        if len(magic) < len(MCAP_MAGIC):
-            raise EmptyBagError(
-                f"bag {self.path}: {self.storage_file.name} has {len(magic)} bytes, no MCAP header"
-            )
-        if magic != MCAP_MAGIC:
-            raise ForeignBagError(
-                f"bag {self.path}: {self.storage_file.name} is not an MCAP file (bad magic)"
-            )
+        self.storage_files = tuple(_storage_files(self.path))
+        self.storage_file = self.storage_files[0]
+        _check_magic(self.path, self.storage_file)
         self.info: BagInfo | None = None
 
     def __enter__(self) -> BagReader:
@@ -605,108 +716,121 @@ class BagReader:
         ForeignBagError
             Profile is not ros2 or a channel is not CDR.
         TruncatedBagError
-            After the readable prefix, when the file ends early and ``allow_truncated`` is False.
+            After the readable prefix, when a file ends early and ``allow_truncated`` is False.
         """
         from mcap.exceptions import EndOfFile, McapError
         from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema, Statistics
         from mcap.stream_reader import StreamReader
 
         wanted = None if topics is None else set(topics)
-        schemas: dict[int, str] = {}
-        channels: dict[int, Channel] = {}
-        counts: dict[int, int] = {}
+        topic_types: dict[str, str] = {}
+        topic_qos: dict[str, tuple[dict[str, Any], ...]] = {}
+        topic_hash: dict[str, str] = {}
+        counts: dict[str, int] = {}
         start_ns: int | None = None
         end_ns = 0
         problem = ""
-        finalized = False
-        saw_footer = False
+        read_problem = False
+        all_footers = True
         rosbag2_record: dict[str, str] | None = None
-        size = self.storage_file.stat().st_size
-        with self.storage_file.open("rb") as stream:
-            reader = StreamReader(stream, skip_magic=False, emit_chunks=False, validate_crcs=True)
-            records = reader.records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    break
-                except EndOfFile:
-                    problem = (
-                        f"file ends without an MCAP footer after {sum(counts.values())} messages "
-                        "(recording was not finalized, or the file was cut)"
-                    )
-                    break
-                except (McapError, EOFError, struct.error, ValueError, OSError) as err:
-                    problem = f"file ends early or is damaged after {sum(counts.values())} messages ({err})"
-                    break
-                except Exception as err:  # zstd errors have no common base class
-                    problem = (
-                        f"file ends early or is damaged after {sum(counts.values())} messages "
-                        f"({type(err).__name__}: {err})"
-                    )
-                    break
-                if isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        problem = f"message on unknown channel {record.channel_id}"
+        size = 0
+        for storage in self.storage_files:
+            _check_magic(self.path, storage)
+            size += storage.stat().st_size
+            schemas: dict[int, str] = {}
+            channels: dict[int, Channel] = {}
+            saw_footer = False
+            with storage.open("rb") as stream:
+                reader = StreamReader(stream, skip_magic=False, emit_chunks=False, validate_crcs=True)
+                records = reader.records
+                while True:
+                    try:
+                        record = next(records)
+                    except StopIteration:
                         break
-                    counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-                    start_ns = record.log_time if start_ns is None else min(start_ns, record.log_time)
-                    end_ns = max(end_ns, record.log_time)
-                    if wanted is None or channel.topic in wanted:
-                        yield BagMessage(
-                            topic=channel.topic,
-                            type=schemas.get(channel.schema_id, ""),
-                            data=record.data,
-                            log_time_ns=record.log_time,
-                            publish_time_ns=record.publish_time,
+                    except EndOfFile:
+                        problem = (
+                            f"{storage.name} ends without an MCAP footer after {sum(counts.values())} "
+                            "messages (recording was not finalized, or the file was cut)"
                         )
-                elif isinstance(record, Header):
-                    if record.profile != "ros2":
-                        raise ForeignBagError(
-                            f"bag {self.path}: MCAP profile is {record.profile!r}, expected 'ros2'"
+                        break
+                    except (McapError, EOFError, struct.error, ValueError, OSError) as err:
+                        problem = (
+                            f"{storage.name} ends early or is damaged after {sum(counts.values())} "
+                            f"messages ({err})"
                         )
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    if record.message_encoding != "cdr":
-                        raise ForeignBagError(
-                            f"bag {self.path}: topic {record.topic} has message encoding "
-                            f"{record.message_encoding!r}, expected 'cdr'"
+                        break
+                    except Exception as err:  # zstd errors have no common base class
+                        problem = (
+                            f"{storage.name} ends early or is damaged after {sum(counts.values())} "
+                            f"messages ({type(err).__name__}: {err})"
                         )
-                    channels.setdefault(record.id, record)
-                elif isinstance(record, Metadata) and record.name == "rosbag2":
-                    rosbag2_record = dict(record.metadata)
-                elif isinstance(record, (DataEnd, Statistics)):
-                    pass
-                elif isinstance(record, Footer):
-                    saw_footer = True
-        if not problem and not saw_footer:
-            problem = "file ends without an MCAP footer (recording was not finalized)"
+                        break
+                    if isinstance(record, Message):
+                        channel = channels.get(record.channel_id)
+                        if channel is None:
+                            problem = f"message on unknown channel {record.channel_id} in {storage.name}"
+                            break
+                        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                        start_ns = record.log_time if start_ns is None else min(start_ns, record.log_time)
+                        end_ns = max(end_ns, record.log_time)
+                        if wanted is None or channel.topic in wanted:
+                            yield BagMessage(
+                                topic=channel.topic,
+                                type=schemas.get(channel.schema_id, ""),
+                                data=record.data,
+                                log_time_ns=record.log_time,
+                                publish_time_ns=record.publish_time,
+                            )
+                    elif isinstance(record, Header):
+                        if record.profile != "ros2":
+                            raise ForeignBagError(
+                                f"bag {self.path}: MCAP profile is {record.profile!r}, expected 'ros2'"
+                            )
+                    elif isinstance(record, Schema):
+                        schemas[record.id] = record.name
+                    elif isinstance(record, Channel):
+                        if record.message_encoding != "cdr":
+                            raise ForeignBagError(
+                                f"bag {self.path}: topic {record.topic} has message encoding "
+                                f"{record.message_encoding!r}, expected 'cdr'"
+                            )
+                        if record.id not in channels:
+                            channels[record.id] = record
+                            if record.topic not in topic_types:
+                                topic_types[record.topic] = schemas.get(record.schema_id, "")
+                                topic_qos[record.topic] = _qos_from_channel(record)
+                                topic_hash[record.topic] = record.metadata.get("topic_type_hash", "")
+                                counts.setdefault(record.topic, 0)
+                    elif isinstance(record, Metadata) and record.name == "rosbag2":
+                        rosbag2_record = dict(record.metadata)
+                    elif isinstance(record, (DataEnd, Statistics)):
+                        pass
+                    elif isinstance(record, Footer):
+                        saw_footer = True
+            if not problem and not saw_footer:
+                problem = f"{storage.name} ends without an MCAP footer (recording was not finalized)"
+            if problem:
+                read_problem = not saw_footer
+                all_footers = False
+                break
         has_metadata = self.path.is_dir() and (self.path / METADATA_FILE).is_file()
-        finalized = saw_footer and not problem and (has_metadata or self.path.is_file())
-        if saw_footer and not problem and not finalized:
+        finalized = all_footers and not problem and (has_metadata or self.path.is_file())
+        if all_footers and not problem and not finalized:
             problem = "metadata.yaml is missing (recording was not finalized)"
-        topics_info = []
-        for channel_id, channel in channels.items():
-            qos_text = channel.metadata.get("offered_qos_profiles", "")
-            try:
-                qos = tuple(yaml.safe_load(qos_text) or ()) if qos_text else ()
-            except yaml.YAMLError:
-                qos = ()
-            topics_info.append(
-                BagTopic(
-                    name=channel.topic,
-                    type=schemas.get(channel.schema_id, ""),
-                    offered_qos_profiles=qos,
-                    type_description_hash=channel.metadata.get("topic_type_hash", ""),
-                    message_count=counts.get(channel_id, 0),
-                )
-            )
         self.info = BagInfo(
             path=self.path,
             storage_file=self.storage_file,
-            topics=tuple(topics_info),
+            topics=tuple(
+                BagTopic(
+                    name=name,
+                    type=type_name,
+                    offered_qos_profiles=topic_qos[name],
+                    type_description_hash=topic_hash[name],
+                    message_count=counts.get(name, 0),
+                )
+                for name, type_name in topic_types.items()
+            ),
             message_count=sum(counts.values()),
             start_ns=start_ns or 0,
             end_ns=end_ns,
@@ -714,8 +838,10 @@ class BagReader:
             finalized=finalized,
             problem=problem,
             custom_data=_custom_data(self.path, rosbag2_record),
+            storage_files=self.storage_files,
+            ros_distro=_ros_distro(self.path, rosbag2_record),
         )
-        if problem and not saw_footer and not self.allow_truncated:
+        if read_problem and not self.allow_truncated:
             raise TruncatedBagError(
                 f"bag {self.path} is truncated: {problem}; readable prefix: {describe_prefix(self.info)}",
                 readable=self.info,
@@ -728,8 +854,100 @@ def describe_prefix(info: BagInfo) -> str:
     return f"{info.message_count} messages ({per_topic}) over {info.duration_ns / 1e9:.3f} s"
 
 
+def _summary_info(path: Path, files: Sequence[Path]) -> BagInfo | None:
+    """The bag's info from the MCAP summaries alone (footer, statistics, channels, schemas).
+
+    Reads a few kilobytes at the end of each file, whatever the bag's length. None when a file
+    has no usable summary (a recording that was not finalized): the caller scans instead.
+    """
+    from mcap.reader import SeekingReader
+
+    topic_types: dict[str, str] = {}
+    topic_qos: dict[str, tuple[dict[str, Any], ...]] = {}
+    topic_hash: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    start_ns: int | None = None
+    end_ns = 0
+    size = 0
+    rosbag2_record: dict[str, str] | None = None
+    has_metadata = path.is_dir() and (path / METADATA_FILE).is_file()
+    for storage in files:
+        _check_magic(path, storage)
+        file_size = storage.stat().st_size
+        size += file_size
+        if file_size < 2 * len(MCAP_MAGIC):
+            return None
+        with storage.open("rb") as stream:
+            stream.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                return None
+            stream.seek(0)
+            try:
+                reader = SeekingReader(stream, validate_crcs=True)
+                header = reader.get_header()
+                summary = reader.get_summary()
+                if summary is None or summary.statistics is None:
+                    return None
+                if not has_metadata:
+                    for record in reader.iter_metadata():
+                        if record.name == "rosbag2":
+                            rosbag2_record = dict(record.metadata)
+            except Exception:  # any damage: the scan says what it is
+                return None
+        if header.profile != "ros2":
+            raise ForeignBagError(f"bag {path}: MCAP profile is {header.profile!r}, expected 'ros2'")
+        statistics = summary.statistics
+        for channel_id in sorted(summary.channels):
+            channel = summary.channels[channel_id]
+            if channel.message_encoding != "cdr":
+                raise ForeignBagError(
+                    f"bag {path}: topic {channel.topic} has message encoding "
+                    f"{channel.message_encoding!r}, expected 'cdr'"
+                )
+            if channel.topic not in topic_types:
+                schema = summary.schemas.get(channel.schema_id)
+                topic_types[channel.topic] = schema.name if schema is not None else ""
+                topic_qos[channel.topic] = _qos_from_channel(channel)
+                topic_hash[channel.topic] = channel.metadata.get("topic_type_hash", "")
+                counts[channel.topic] = 0
+            counts[channel.topic] += int(statistics.channel_message_counts.get(channel_id, 0))
+        if statistics.message_count:
+            first = int(statistics.message_start_time)
+            start_ns = first if start_ns is None else min(start_ns, first)
+            end_ns = max(end_ns, int(statistics.message_end_time))
+    finalized = has_metadata or path.is_file()
+    return BagInfo(
+        path=path,
+        storage_file=files[0],
+        topics=tuple(
+            BagTopic(
+                name=name,
+                type=type_name,
+                offered_qos_profiles=topic_qos[name],
+                type_description_hash=topic_hash[name],
+                message_count=counts[name],
+            )
+            for name, type_name in topic_types.items()
+        ),
+        message_count=sum(counts.values()),
+        start_ns=start_ns or 0,
+        end_ns=end_ns,
+        size_bytes=size,
+        finalized=finalized,
+        problem="" if finalized else "metadata.yaml is missing (recording was not finalized)",
+        custom_data=_custom_data(path, rosbag2_record),
+        storage_files=tuple(files),
+        ros_distro=_ros_distro(path, rosbag2_record),
+    )
+
+
 def read_info(path: str | os.PathLike) -> BagInfo:
-    """Scan a bag and describe it; a truncated bag is described by its readable prefix."""
+    """Describe a bag: from the MCAP summaries of a finalized bag (a few kilobytes, whatever
+    its length), else by scanning it (a truncated bag is described by its readable prefix)."""
+    path = Path(path)
+    info = _summary_info(path, _storage_files(path))
+    if info is not None:
+        return info
     reader = BagReader(path, allow_truncated=True)
     for _ in reader.messages():
         pass
@@ -749,38 +967,55 @@ def read_messages(
     return messages, reader.info
 
 
-def format_info(info: BagInfo) -> str:
-    """Human-readable summary in the layout of ``ros2 bag info``."""
+def _info_time(ns: int) -> str:
+    """A time point as rosbag2's info prints it: local date and time, then seconds.nanoseconds.
+
+    Integer arithmetic throughout, so the nanoseconds are exact.
+    """
     import datetime
 
-    def stamp(ns: int) -> str:
-        moment = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
-        return f"{moment:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns / 1e9:.9f})"
+    seconds, nanoseconds = divmod(int(ns), 1_000_000_000)
+    moment = datetime.datetime.fromtimestamp(seconds).astimezone()
+    date = f"{moment:%b} {moment.day:2d} {moment:%Y}"
+    return f"{date} {moment:%H:%M:%S}.{nanoseconds:09d} ({seconds}.{nanoseconds:09d})"
 
-    def size(n: int) -> str:
-        for unit in ("B", "KiB", "MiB", "GiB"):
-            if n < 1024 or unit == "GiB":
-                return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
-            n /= 1024
-        return f"{n} B"
 
+def _info_size(n: int) -> str:
+    """A byte count as rosbag2's info prints it (B without decimals, then KiB ... TiB)."""
+    size, index = float(n), 0
+    units = ("B", "KiB", "MiB", "GiB", "TiB")
+    while size >= 1024 and index < 4:
+        size /= 1024
+        index += 1
+    return f"{size:.0f} B" if index == 0 else f"{size:.1f} {units[index]}"
+
+
+def format_info(info: BagInfo) -> str:
+    """The bag as ``ros2 bag info`` prints it (rosbag2's layout, times in local time).
+
+    After rosbag2's lines, the testbed adds ``Custom data:`` when the bag has some, and
+    ``Status: NOT FINALIZED`` for the readable prefix of a recording that was not finalized.
+    """
+    pad = " " * 19
+    files = [p.name for p in (info.storage_files or (info.storage_file,))]
+    seconds, nanoseconds = divmod(info.duration_ns, 1_000_000_000)
     out = io.StringIO()
-    out.write(f"Files:             {info.storage_file.name}\n")
-    out.write(f"Bag size:          {size(info.size_bytes)}\n")
+    out.write("\n")
+    out.write("Files:             " + f"\n{pad}".join(files) + "\n")
+    out.write(f"Bag size:          {_info_size(info.size_bytes)}\n")
     out.write("Storage id:        mcap\n")
-    out.write(f"Duration:          {info.duration_ns / 1e9:.9f}s\n")
-    out.write(f"Start:             {stamp(info.start_ns)}\n")
-    out.write(f"End:               {stamp(info.end_ns)}\n")
+    out.write(f"ROS Distro:        {info.ros_distro or 'unknown'}\n")
+    out.write(f"Duration:          {seconds}.{nanoseconds:09d}s\n")
+    out.write(f"Start:             {_info_time(info.start_ns)}\n")
+    out.write(f"End:               {_info_time(info.start_ns + info.duration_ns)}\n")
     out.write(f"Messages:          {info.message_count}\n")
-    width = max((len(t.name) for t in info.topics), default=0)
-    for index, topic in enumerate(info.topics):
-        label = "Topic information: " if index == 0 else " " * 19
-        out.write(
-            f"{label}Topic: {topic.name:<{width}} | Type: {topic.type} | Count: {topic.message_count} "
-            "| Serialization Format: cdr\n"
-        )
-    if not info.topics:
-        out.write("Topic information:\n")
+    lines = [
+        f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | Serialization Format: cdr"
+        for t in info.topics
+    ]
+    out.write("Topic information: " + f"\n{pad}".join(lines) + "\n")
+    out.write("Service:           0\n")
+    out.write("Service information: \n")
     if info.custom_data:
         out.write("Custom data:       " + ", ".join(f"{k}={v}" for k, v in info.custom_data.items()) + "\n")
     if not info.finalized:

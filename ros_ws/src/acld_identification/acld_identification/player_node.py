@@ -1,16 +1,19 @@
-"""``acld_player``: replay a bag onto its topics.
+"""``acld_player``: replay a bag onto its topics (what ``ros2 bag play`` runs).
 
-With the recorded timing (log times) scaled by ``rate``, or, with ``clock`` true, as fast as
-the graph allows: messages are published back to back and acknowledged by the subscribers (reliable
-QoS) in blocks of ACK_EVERY, and /clock is published from the recorded stamps. A missing, foreign,
-empty or truncated bag is refused at start with what could be read (``allow_truncated`` plays
-the readable prefix of a cut recording).
+With the recorded timing (log times) scaled by ``rate``, optionally publishing /clock at a
+fixed rate from the playback time (rosbag2's ``--clock HZ``), or in lockstep: as fast as the
+graph allows, messages published back to back and acknowledged by the subscribers (reliable
+QoS) in blocks of ACK_EVERY, /clock published from the recorded stamps before each message. A
+missing, foreign, empty or truncated bag is refused at start with what could be read
+(``allow_truncated`` plays the readable prefix of a cut recording).
 """
 
 from __future__ import annotations
 
+import re
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.duration import Duration
@@ -25,6 +28,7 @@ from acld_plant.ros_common import (
     finite_in_range,
     float_descriptor,
     guard_parameter_sets,
+    ns_to_stamp,
     refuse,
     run_node,
     string_descriptor,
@@ -32,8 +36,72 @@ from acld_plant.ros_common import (
 
 #: Longest wait for subscribers to be matched before playing, s.
 DISCOVERY_TIMEOUT_S = 10.0
-#: In --clock mode, wait for the subscribers' acknowledgements after this many messages.
+#: The graph's subscriber counts must stay unchanged this long before playing, s.
+DISCOVERY_SETTLE_S = 0.5
+#: In lockstep, wait for the subscribers' acknowledgements after this many messages.
 ACK_EVERY = 500
+#: Period of the progress line, s.
+PROGRESS_PERIOD_S = 0.2
+
+
+@dataclass(frozen=True)
+class PlayOptions:
+    """What ``ros2 bag play`` was asked (rosbag2's play options and the testbed's).
+
+    Attributes
+    ----------
+    rate : float
+        Playback speed factor (> 0); not used in lockstep.
+    clock_hz : float
+        Publish /clock at this rate from the playback time, Hz; 0: no /clock (the bag's own
+        /clock is excluded when > 0).
+    lockstep : bool
+        Back to back, paced by acknowledgements, /clock from the recorded stamps.
+    loop : bool
+        Start again at the end, until stopped.
+    topics, exclude_topics : tuple of str
+        Only these topics (all when empty); never these.
+    regex, exclude_regex : str
+        Only topics with a match of ``regex`` (when given); none with a match of ``exclude_regex``.
+    delay_s : float
+        Sleep before playing (each loop), s.
+    start_offset_s : float
+        Start this far into the bag, s.
+    playback_duration_s : float
+        Stop after this much bag time, s; negative: to the end.
+    wait_for_all_acked_ms : int
+        At the end, wait this long for every subscriber's acknowledgement, ms (0: forever;
+        negative: the default of 2 s).
+    allow_truncated : bool
+        Play the readable prefix of a bag that was not finalized.
+    progress : bool
+        Print rosbag2's progress line (``Bag Time ... Duration ...``) on stdout.
+    """
+
+    rate: float = 1.0
+    clock_hz: float = 0.0
+    lockstep: bool = False
+    loop: bool = False
+    topics: tuple[str, ...] = ()
+    regex: str = ""
+    exclude_regex: str = ""
+    exclude_topics: tuple[str, ...] = ()
+    delay_s: float = 0.0
+    start_offset_s: float = 0.0
+    playback_duration_s: float = -1.0
+    wait_for_all_acked_ms: int = -1
+    allow_truncated: bool = False
+    progress: bool = False
+
+    def plays(self, topic: str) -> bool:
+        """True when ``topic`` is to be played."""
+        if self.topics and topic not in self.topics:
+            return False
+        if self.regex and not re.search(self.regex, topic):
+            return False
+        if topic in self.exclude_topics or (self.exclude_regex and re.search(self.exclude_regex, topic)):
+            return False
+        return not (self.clock_hz > 0 and topic == "/clock")
 
 
 def _qos(profiles) -> QoSProfile:
@@ -55,43 +123,52 @@ def _qos(profiles) -> QoSProfile:
 
 
 class PlayerNode(Node):
-    """Publishes a bag's messages; ends when the bag is played."""
+    """Publishes a bag's messages; ends when the bag is played (never with ``loop``).
 
-    def __init__(
-        self,
-        bag_path: str | None = None,
-        rate: float | None = None,
-        clock: bool | None = None,
-        allow_truncated: bool = False,
-        wait_s: float = 1.0,
-    ):
+    The ROS parameters ``bag``, ``rate``, ``lockstep`` and ``clock_hz`` are the node form
+    (``ros2 run acld_identification play --ros-args -p bag:=BAG``); ``options`` (from
+    ``ros2 bag play``) gives them their values otherwise.
+    """
+
+    def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None):
         super().__init__("acld_player")
         from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
+        options = options or PlayOptions()
         self.declare_parameter(
             "bag", bag_path or "", string_descriptor("bag directory to play", read_only=True)
         )
         self.declare_parameter(
-            "rate",
-            1.0 if rate is None else float(rate),
-            float_descriptor("playback speed factor (1 = recorded)"),
+            "rate", float(options.rate), float_descriptor("playback speed factor (1 = recorded)")
         )
         self.declare_parameter(
-            "clock",
-            bool(clock),
+            "lockstep",
+            bool(options.lockstep),
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_BOOL,
-                description="drive /clock from the recorded stamps, as fast as the graph acknowledges",
+                description="play as fast as the subscribers acknowledge, /clock from the recorded stamps",
                 read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "clock_hz",
+            float(options.clock_hz),
+            float_descriptor(
+                "publish /clock at this rate from the playback time, Hz (0: off)", read_only=True
             ),
         )
         path = Path(self.get_parameter("bag").value)
         self._rate = float(self.get_parameter("rate").value)
-        # Not ``self._clock``: that is rclpy's own Node attribute.
-        self._drive_clock = bool(self.get_parameter("clock").value)
-        reason = _rate_problem(self._rate)
-        if reason:
-            raise ValueError(reason)
+        self._lockstep = bool(self.get_parameter("lockstep").value)
+        clock_hz = float(self.get_parameter("clock_hz").value)
+        for reason in (_rate_problem(self._rate), finite_in_range("clock_hz", clock_hz, 0.0, 1e4)):
+            if reason:
+                raise ValueError(reason)
+        if self._lockstep and clock_hz > 0:
+            raise ValueError("lockstep publishes /clock from the recorded stamps; clock_hz must be 0 with it")
+        self.options = options = PlayOptions(
+            **{**options.__dict__, "rate": self._rate, "clock_hz": clock_hz, "lockstep": self._lockstep}
+        )
         self._reanchor = False
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
@@ -99,29 +176,32 @@ class PlayerNode(Node):
         info = bag.read_info(path)  # raises for missing, foreign or empty bags
         if info.message_count == 0:
             raise bag.EmptyBagError(f"bag {path} holds no messages")
-        if not info.finalized and not allow_truncated:
+        if not info.finalized and not options.allow_truncated:
             raise TruncatedBagError(
                 f"bag {path} is truncated ({info.problem}); readable prefix: {bag.describe_prefix(info)}; "
-                "play it anyway with allow_truncated",
+                "play it anyway with --allow-truncated",
                 readable=info,
             )
         self.info = info
         self._path = path
-        self._allow = allow_truncated
-        self._wait_s = wait_s
         self._pubs = {
             topic.name: self.create_publisher(
                 message_class(topic.type), topic.name, _qos(topic.offered_qos_profiles)
             )
             for topic in info.topics
-            if topic.message_count > 0
+            if topic.message_count > 0 and options.plays(topic.name)
         }
+        if not self._pubs:
+            raise bag.EmptyBagError(f"bag {path} has no messages on the topics selected for playing")
         self._clock_publisher = None
-        if self._drive_clock and "/clock" not in self._pubs:
+        if clock_hz > 0 or (self._lockstep and "/clock" not in self._pubs):
             from rosgraph_msgs.msg import Clock
 
             self._clock_publisher = self.create_publisher(Clock, "/clock", 10)
         self.published = 0
+        self._next_clock = 0.0
+        self._next_progress = 0.0
+        self._status = "R"
 
     def _on_set(self, parameters):
         for parameter in parameters:
@@ -137,53 +217,131 @@ class PlayerNode(Node):
                 self._rate = float(parameter.value)
                 self._reanchor = True
 
-    def spin_forever(self) -> None:
-        """Play the bag once (called by run_node), then return."""
+    # ----------------------------------------------------------------------------------------
+
+    def _wait_for_discovery(self) -> None:
+        """Until every subscriber the graph lists is matched and the counts are stable for
+        DISCOVERY_SETTLE_S (at most DISCOVERY_TIMEOUT_S)."""
         import rclpy
 
-        # Let discovery settle: at least wait_s, then until every subscriber the graph lists for
-        # a topic is matched with its publisher (at most DISCOVERY_TIMEOUT_S).
         start = time.monotonic()
-        while True:
+        last, stable_since = None, start
+        while time.monotonic() - start < DISCOVERY_TIMEOUT_S:
             rclpy.spin_once(self, timeout_sec=0.05)
-            elapsed = time.monotonic() - start
-            settled = all(
-                publisher.get_subscription_count() >= self.count_subscribers(topic)
+            counts = tuple(
+                (publisher.get_subscription_count(), self.count_subscribers(topic))
                 for topic, publisher in self._pubs.items()
             )
-            if (elapsed >= self._wait_s and settled) or elapsed >= DISCOVERY_TIMEOUT_S:
-                break
-        start_wall = time.monotonic_ns()
-        first_log = None
-        for message in bag.BagReader(self._path, allow_truncated=self._allow).messages():
-            publisher = self._pubs.get(message.topic)
-            if publisher is None:
-                continue
-            if self._drive_clock:
-                if self._clock_publisher is not None and message.topic != "/clock":
-                    from rosgraph_msgs.msg import Clock
+            if counts != last:
+                last, stable_since = counts, time.monotonic()
+            matched = all(have >= listed for have, listed in counts)
+            if matched and time.monotonic() - stable_since >= DISCOVERY_SETTLE_S:
+                return
 
-                    clock = Clock()
-                    clock.clock.sec, clock.clock.nanosec = divmod(message.publish_time_ns, 1_000_000_000)
-                    self._clock_publisher.publish(clock)
-                publisher.publish(message.data)
-                if (self.published + 1) % ACK_EVERY == 0:  # pace to what the graph has taken
-                    publisher.wait_for_all_acked(Duration(seconds=2.0))
+    def _sleep(self, seconds: float, bag_now=None) -> None:
+        """Spin for ``seconds`` (parameter services, /clock, progress line)."""
+        import rclpy
+
+        deadline = time.monotonic() + seconds
+        while True:
+            self._tick(bag_now)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            rclpy.spin_once(self, timeout_sec=min(left, 0.02 if self._clock_publisher else 0.05))
+
+    def _tick(self, bag_now) -> None:
+        """/clock at clock_hz and the progress line, from the playback time ``bag_now()`` (ns)."""
+        if bag_now is None:
+            return
+        now = time.monotonic()
+        if self.options.clock_hz > 0 and now >= self._next_clock:
+            self._next_clock = max(self._next_clock + 1.0 / self.options.clock_hz, now)
+            self._publish_clock(bag_now())
+        if self.options.progress and now >= self._next_progress:
+            self._next_progress = now + PROGRESS_PERIOD_S
+            self._print_progress(bag_now())
+
+    def _publish_clock(self, stamp_ns: int) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        self._clock_publisher.publish(Clock(clock=ns_to_stamp(int(stamp_ns))))
+
+    def _print_progress(self, stamp_ns: int) -> None:
+        """rosbag2's progress line: bag time, time into the bag / its duration, status."""
+        elapsed = (stamp_ns - self.info.start_ns) / 1e9
+        print(
+            f" Bag Time {stamp_ns / 1e9:13.6f}  Duration {elapsed:.6f}/{self.info.duration_ns / 1e9:.6f} "
+            f"[{self._status}] \r",
+            end="",
+            flush=True,
+        )
+
+    def spin_forever(self) -> None:
+        """Play the bag (called by run_node), then return; with ``loop``, until stopped."""
+        self._wait_for_discovery()
+        options = self.options
+        first_ns = self.info.start_ns + int(options.start_offset_s * 1e9)
+        while True:
+            if options.delay_s > 0:
+                self._status = "D"
+                self._sleep(options.delay_s, lambda: first_ns)
+                self._status = "R"
+            self._play_once(first_ns)
+            if not options.loop:
+                break
+        timeout_ms = options.wait_for_all_acked_ms
+        for publisher in self._pubs.values():
+            if timeout_ms == 0:
+                while not publisher.wait_for_all_acked(Duration(seconds=1.0)):
+                    pass
             else:
-                if first_log is None or self._reanchor:
+                publisher.wait_for_all_acked(
+                    Duration(nanoseconds=(timeout_ms if timeout_ms > 0 else 2000) * 1_000_000)
+                )
+        if options.progress:
+            print()
+        print(f"played {self.published} messages from {self._path}", file=sys.stderr)
+
+    def _play_once(self, first_ns: int) -> None:
+        options = self.options
+        last_ns = (
+            first_ns + int(options.playback_duration_s * 1e9) if options.playback_duration_s >= 0 else None
+        )
+        anchor_wall, anchor_bag = time.monotonic_ns(), first_ns
+
+        def bag_now() -> int:
+            return anchor_bag + int((time.monotonic_ns() - anchor_wall) * self._rate)
+
+        reader = bag.BagReader(self._path, allow_truncated=options.allow_truncated)
+        for message in reader.messages(self._pubs):
+            if message.log_time_ns < first_ns:
+                continue
+            if last_ns is not None and message.log_time_ns > last_ns:
+                break
+            publisher = self._pubs[message.topic]
+            if self._lockstep:
+                if self._clock_publisher is not None and message.topic != "/clock":
+                    self._publish_clock(message.publish_time_ns)
+                publisher.publish(message.data)
+                if (self.published + 1) % ACK_EVERY == 0:
+                    # Pace to what the graph has taken, on every topic: a writer's history
+                    # holds at most 2 * ACK_EVERY messages per topic.
+                    for each in self._pubs.values():
+                        each.wait_for_all_acked(Duration(seconds=10.0))
+                if options.progress:
+                    self._tick(lambda m=message: m.log_time_ns)
+            else:
+                if self._reanchor:
                     # A live change of ``rate`` applies from here on, with no jump in time.
-                    start_wall, first_log, self._reanchor = time.monotonic_ns(), message.log_time_ns, False
-                due = start_wall + (message.log_time_ns - first_log) / self._rate
-                while True:
-                    wait = (due - time.monotonic_ns()) / 1e9
-                    if wait <= 0:
-                        break
-                    rclpy.spin_once(self, timeout_sec=min(wait, 0.05))
+                    anchor_bag, anchor_wall, self._reanchor = bag_now(), time.monotonic_ns(), False
+                wait_s = (message.log_time_ns - bag_now()) / self._rate / 1e9
+                if wait_s > 0:
+                    self._sleep(wait_s, bag_now)
+                else:
+                    self._tick(bag_now)
                 publisher.publish(message.data)
             self.published += 1
-        for publisher in self._pubs.values():
-            publisher.wait_for_all_acked(Duration(seconds=2.0))
-        print(f"played {self.published} messages from {self._path}", file=sys.stderr)
 
 
 def _rate_problem(rate) -> str | None:
@@ -195,13 +353,8 @@ def _rate_problem(rate) -> str | None:
 
 
 def main(args: list[str] | None = None) -> int:
-    argv = list(sys.argv if args is None else args)
-    # Bare positional use: ``play BAG [--rate R] [--clock]`` besides the ROS parameter form.
-    from acld_identification.bag_cli import play_main
-
-    if len(argv) > 1 and not argv[1].startswith("--ros-args"):
-        return play_main(argv[1:])
-    return run_node(PlayerNode, argv)
+    """The player node with its ROS parameters (``--ros-args -p bag:=BAG -p rate:=2.0``)."""
+    return run_node(PlayerNode, list(sys.argv if args is None else args))
 
 
 if __name__ == "__main__":

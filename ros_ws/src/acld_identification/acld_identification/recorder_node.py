@@ -1,34 +1,31 @@
 """``acld_recorder``: record the session's topics to a rosbag2-layout MCAP bag.
 
-Subscribes with ``raw=True`` and writes the CDR bytes untouched (log time = receive time,
-publish time = the message's header stamp where it has one). The contract topics are
-subscribed at once (reliable, deep queue); ``/parameter_events``, ``/diagnostics`` and the
-extra ``topics`` as soon as a publisher is discovered, with a QoS compatible with every
-publisher's. Chunks are closed at least every second, so a SIGKILL loses at most the last
-second; SIGINT/SIGTERM finalize the bag.
+Subscribes with ``raw=True`` and writes the CDR bytes untouched (log time = receive time, or
+the ROS time with ``use_sim_time``; publish time = the message's header stamp where it has
+one). The contract topics are subscribed at once (reliable, deep queue); ``/parameter_events``,
+``/diagnostics`` and the other selected topics as soon as a publisher is discovered, with a QoS
+compatible with every publisher's. Chunks are closed at least every second, so a SIGKILL loses
+at most the last second.
+
+SIGINT and SIGTERM finalize the bag (:func:`run_recorder`): the signal only sets a flag that
+the spin loop checks, so the finalization runs in the main thread with the ROS context still
+up, and no exception lands in the middle of a write.
 """
 
 from __future__ import annotations
 
-import datetime
+import re
 import signal
 import sys
 import time
+from dataclasses import dataclass
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from acld_core.contract import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_identification import bag
-from acld_plant.ros_common import (
-    CLOCK_TOPIC,
-    DIAGNOSTICS_TOPIC,
-    SPEAKER_TOPIC,
-    TIP_TOPIC,
-    VOLTAGE_TOPIC,
-    guard_parameter_sets,
-    run_node,
-    string_descriptor,
-)
+from acld_plant.ros_common import guard_parameter_sets, string_descriptor
 
 CONTRACT_TOPICS = {
     TIP_TOPIC: "geometry_msgs/msg/Vector3Stamped",
@@ -52,11 +49,50 @@ BEAM_PARAMETERS = (
 )
 #: Subscription queue depth: deep enough that a burst is never overwritten before it is taken.
 QUEUE_DEPTH = 10000
+#: Longest time the finalization spends writing what was queued at the stop, s.
+DRAIN_LIMIT_S = 5.0
 
 
-def default_bag_name() -> str:
-    """rosbag2's default name: rosbag2_YYYY_MM_DD-HH_MM_SS (local time)."""
-    return datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+@dataclass(frozen=True)
+class RecordSelection:
+    """Which topics a recorder records (rosbag2's record options).
+
+    Attributes
+    ----------
+    topics : tuple of str
+        Topics recorded by name.
+    all_topics : bool
+        Every topic (hidden ones only with ``include_hidden``).
+    regex : str
+        Topics whose name contains a match of this regular expression.
+    exclude_regex : str
+        Topics whose name contains a match are not recorded (on top of the others).
+    exclude_topics : tuple of str
+        Topics not recorded (on top of the others).
+    include_hidden : bool
+        Hidden topics (a name part starting with ``_``) too.
+    contract : bool
+        The testbed's contract topics, ``/parameter_events`` and ``/diagnostics`` always (the
+        ``acld_recorder`` node's default); False for ``ros2 bag record``.
+    """
+
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    regex: str = ""
+    exclude_regex: str = ""
+    exclude_topics: tuple[str, ...] = ()
+    include_hidden: bool = False
+    contract: bool = True
+
+    def wants(self, topic: str) -> bool:
+        """True when ``topic`` is to be recorded."""
+        if not self.include_hidden and any(part.startswith("_") for part in topic.split("/")):
+            return False
+        if topic in self.exclude_topics or (self.exclude_regex and re.search(self.exclude_regex, topic)):
+            return False
+        if self.contract and (topic in CONTRACT_TOPICS or topic in DISCOVERED_TOPICS):
+            return True
+        return self.all_topics or topic in self.topics or bool(self.regex and re.search(self.regex, topic))
 
 
 def message_class(type_name: str):
@@ -105,13 +141,46 @@ def subscription_qos(infos) -> QoSProfile:
 
 
 class RecorderNode(Node):
-    """Records topics to the bag named by the ``output`` parameter (refuses to overwrite)."""
+    """Records topics to the bag named by the ``output`` parameter (refuses to overwrite).
 
-    def __init__(self, output: str | None = None, topics: list[str] | None = None, all_topics: bool = False):
-        super().__init__("acld_recorder")
+    Parameters
+    ----------
+    output : str
+        Bag directory (default rosbag2's timestamped name).
+    topics, all_topics : list of str, bool
+        The node form's selection: the contract topics always, plus ``topics`` (``'*'``: every
+        topic), or every topic with ``all_topics``. Ignored when ``selection`` is given.
+    selection : RecordSelection
+        The selection of ``ros2 bag record``.
+    node_name : str
+        Name of the node.
+    max_bag_size : int
+        Split the bag into a new file at this size, bytes (0: never).
+    max_bag_duration_s : int
+        Split the bag into a new file after this long, s (0: never).
+    custom_data : dict of str to str
+        Stored in metadata.yaml's ``custom_data``.
+    polling_interval_s : float
+        Period of topic discovery, s.
+    """
+
+    def __init__(
+        self,
+        output: str | None = None,
+        topics: list[str] | None = None,
+        all_topics: bool = False,
+        *,
+        selection: RecordSelection | None = None,
+        node_name: str = "acld_recorder",
+        max_bag_size: int = 0,
+        max_bag_duration_s: int = 0,
+        custom_data: dict[str, str] | None = None,
+        polling_interval_s: float = 0.25,
+    ):
+        super().__init__(node_name)
         self.declare_parameter(
             "output",
-            output or default_bag_name(),
+            output or bag.default_bag_name(),
             string_descriptor("bag directory to create (rosbag2 layout; never overwritten)", read_only=True),
         )
         from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -127,15 +196,26 @@ class RecorderNode(Node):
         )
         guard_parameter_sets(self)
         path = self.get_parameter("output").value
-        extra = [t for t in self.get_parameter("topics").value if t]
-        self._all = all_topics or "*" in extra
-        self._wanted = set(CONTRACT_TOPICS) | set(DISCOVERED_TOPICS) | {t for t in extra if t != "*"}
-        self._writer = bag.BagWriter(path)
+        if selection is None:
+            extra = [t for t in self.get_parameter("topics").value if t]
+            selection = RecordSelection(
+                topics=tuple(t for t in extra if t != "*"), all_topics=all_topics or "*" in extra
+            )
+        self._selection = selection
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._writer = bag.BagWriter(
+            path,
+            custom_data=custom_data,
+            max_file_size_bytes=int(max_bag_size),
+            max_file_duration_ns=int(max_bag_duration_s) * 1_000_000_000,
+        )
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
         self._subs = {}
         self._received = 0
         for topic, type_name in CONTRACT_TOPICS.items():
+            if not selection.wants(topic):
+                continue
             qos = QoSProfile(
                 depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
             )
@@ -145,7 +225,7 @@ class RecorderNode(Node):
         self._beam_client = self.create_client(GetParameters, f"/{BEAM_NODE}/get_parameters")
         self._beam_asked = False
         self._discover()
-        self._timer = self.create_timer(0.25, self._tick)
+        self._timer = self.create_timer(float(polling_interval_s), self._tick)
         self.get_logger().info(f"recording to {self._writer.path}")
 
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
@@ -157,8 +237,8 @@ class RecorderNode(Node):
         )
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        received = time.time_ns()
-        if self._writer.closed:
+        received = self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+        if self._writer.closed or received <= 0:  # sim time: nothing is written before /clock
             return
         if topic not in self._writer.counts:
             infos = self.get_publishers_info_by_topic(topic)
@@ -211,7 +291,7 @@ class RecorderNode(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or not types:
                 continue
-            if not (self._all or topic in self._wanted):
+            if not self._selection.wants(topic):
                 continue
             if "/msg/" not in types[0]:
                 continue
@@ -232,23 +312,32 @@ class RecorderNode(Node):
 
     def _drain(self) -> None:
         """Write what is still queued in the subscriptions (received, not yet taken) when the
-        node stops: a backlog at Ctrl-C is part of the session."""
+        node stops: a backlog at Ctrl-C is part of the session.
+
+        Only messages received before the stop are taken (the graph may still be publishing:
+        taking until the queue is empty might never end), and at most DRAIN_LIMIT_S is spent.
+        """
+        stop_ns = time.time_ns()
+        deadline = time.monotonic() + DRAIN_LIMIT_S
         for topic, subscription in list(self._subs.items()):
             try:
                 with subscription.handle:
-                    while True:
+                    while time.monotonic() < deadline:
                         taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
                         if taken is None:
                             break
+                        received = (taken[1] or {}).get("received_timestamp") or 0
+                        if received > stop_ns:
+                            break
                         self._on_message(topic, taken[0])
-            except Exception as err:  # the context may already be shut down (SIGTERM)
+            except Exception as err:  # a subscription that cannot be taken from any more
                 print(f"recorder: could not drain {topic}: {err}", file=sys.stderr)
 
     def close(self) -> None:
         """Finalize the bag (summary, statistics, metadata.yaml).
 
-        A second Ctrl-C or SIGTERM (``ros2 run`` forwards the signal its process group got too)
-        is ignored while the bag is finalized, so it cannot leave a half-written summary.
+        A second Ctrl-C or SIGTERM is ignored while the bag is finalized, so it cannot leave a
+        half-written summary.
         """
         if self._writer.closed:
             return
@@ -263,7 +352,7 @@ class RecorderNode(Node):
             info = self._writer.close()
         finally:
             for signum, handler in previous.items():
-                if handler is not None:  # None: installed outside Python (rclpy), leave it ignored
+                if handler is not None:  # None: installed outside Python, leave it ignored
                     signal.signal(signum, handler)
         print(
             f"recorded {info.message_count} messages to {info.path} ({bag.describe_prefix(info)})",
@@ -271,8 +360,61 @@ class RecorderNode(Node):
         )
 
 
+def run_recorder(factory, args: list[str] | None = None) -> int:
+    """Run a recorder until SIGINT or SIGTERM, then finalize its bag; the exit code.
+
+    rclpy's own signal handling is off: it shuts the context down from its signal thread
+    while the main thread may still be writing or finalizing, which made the drain and
+    ``destroy_node`` fail now and then (an RCLError traceback after the bag was finalized).
+    Here the handlers only set a flag and wake the executor; the loop sees it within one
+    turn, and the bag is drained, finalized and the node destroyed with the context still up.
+    A second signal during the finalization is ignored (it would leave a half-written summary).
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    wake = None
+
+    def on_signal(_signum, _frame) -> None:
+        stop.set()
+        if wake is not None:
+            wake.trigger()
+
+    previous = {signum: signal.signal(signum, on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    executor = None
+    try:
+        try:
+            node = factory()
+        except (ValueError, OSError, RuntimeError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        wake = node.create_guard_condition(lambda: None)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
+    finally:
+        for signum in previous:
+            signal.signal(signum, signal.SIG_IGN)
+        if node is not None:
+            node.close()
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(RecorderNode, args)
+    return run_recorder(RecorderNode, args)
 
 
 if __name__ == "__main__":
