@@ -26,7 +26,7 @@ import numpy as np
 
 BENCH_DIR = Path(__file__).resolve().parent
 ROOT = BENCH_DIR.parent
-SOURCE_PACKAGES = ("acld_plant", "acld_controller", "acld_identification", "acld_bringup")
+SOURCE_PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml")))
 
 
 class BenchError(RuntimeError):

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("acld_plant", "acld_controller", "acld_identification", "acld_bringup")
+PACKAGES = sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml"))
 for _package in PACKAGES:
     _source = str(ROOT / "ros_ws" / "src" / _package)
     if _source not in sys.path:

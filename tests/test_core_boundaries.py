@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("acld_plant", "acld_controller", "acld_identification", "acld_bringup")
+#: Every package of the workspace, the foundation first.
+PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml")))
 
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
 ROS_SHELL = {"ros_common", "ros2_fallback", "graph", "experiment", "bag_cli"}
@@ -81,4 +82,14 @@ def test_the_blocker_really_blocks():
 
 def test_the_core_of_each_package_exists():
     names = {name for _package, name in CORE}
-    assert {"statespace", "errors"} <= names
+    assert {"contract", "linsys", "formats", "slicot", "errors"} <= names
+
+
+FOUNDATION = [name for package, name in modules() if package == "acld_core"]
+
+
+@pytest.mark.parametrize("name", FOUNDATION)
+def test_the_foundation_imports_no_other_package_of_the_testbed(name):
+    others = [package for package in PACKAGES if package != "acld_core"]
+    result = import_without(["rclpy", "matplotlib", *others], f"acld_core.{name}")
+    assert result.returncode == 0, result.stderr[-2000:]

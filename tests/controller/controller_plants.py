@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from acld_plant.statespace import PlantModel
+from acld_core.linsys import PlantModel
 
 
 def modal_plant(

@@ -17,8 +17,9 @@ from controller_plants import modal_plant
 from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, design_controller, loop_modes
 from acld_controller.design_cli import main
-from acld_controller.sampling import close_loop, zoh
-from acld_plant.statespace import write_plant
+from acld_controller.loop import close_loop
+from acld_core.formats import write_plant
+from acld_core.linsys import zoh
 
 DT = 0.005
 

@@ -14,7 +14,6 @@ from acld_controller.hinf import (
     HinfWeights,
     augment,
     design_hinf,
-    hinf_norm,
     lft,
     normalized_plant,
     synthesize,
@@ -22,8 +21,8 @@ from acld_controller.hinf import (
     weights_from_mapping,
     wplane_plant,
 )
-from acld_controller.sampling import close_loop, zoh
-from acld_plant.statespace import frequency_response
+from acld_controller.loop import close_loop
+from acld_core.linsys import frequency_response, hinf_norm, zoh
 
 DT = 0.005
 

@@ -9,7 +9,8 @@ import pytest
 from scipy.signal import dlsim
 
 from acld_controller.errors import LawError
-from acld_controller.law import OFF, Controller
+from acld_controller.law import Controller
+from acld_core.contract import CONTROLLER_OFF
 
 DT = 0.005
 
@@ -89,7 +90,7 @@ def test_switch_to_off_ramps_the_voltage_down():
     for k in range(1, 200):
         controller.step(y[k], k)
     v_before = controller.last_voltage
-    controller.switch(OFF)
+    controller.switch(CONTROLLER_OFF)
     v_next = controller.step(y[200], 200).voltage_v
     assert abs(v_next - v_before) <= (1 - controller.decay) * abs(v_before) + 1e-12
     for k in range(201, 300):

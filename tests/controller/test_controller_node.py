@@ -20,7 +20,8 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
 
 from acld_controller.design import built_in_plant, cached_design
-from acld_controller.law import OFF, Controller
+from acld_controller.law import Controller
+from acld_core.contract import CONTROLLER_OFF
 from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 
 pytestmark = pytest.mark.ros
@@ -28,7 +29,7 @@ pytestmark = pytest.mark.ros
 TIP, VOLTAGE = "/acld/tip_displacement", "/acld/control_voltage"
 DT = 0.005
 DT_NS = 5_000_000
-SCHEDULE = ("hinf", "pd", OFF, "hinf")
+SCHEDULE = ("hinf", "pd", CONTROLLER_OFF, "hinf")
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +159,7 @@ def _replay_with_gaps(laws, sent, by_k, answers):
     replica = Controller(dict(laws), SCHEDULE[0], 200.0, dt=DT)
     shadows = {name: Controller(dict(laws), name, 200.0, dt=DT) for name in laws}
     position, checks, previous_v = 0, [], None
-    previous_in = {name: 0.0 for name in (*laws, OFF)}
+    previous_in = {name: 0.0 for name in (*laws, CONTROLLER_OFF)}
     for k, y, v in zip(sent, ys, vs, strict=True):
         out = _clone(replica).step(y, k).voltage_v
         if not math.isclose(out, v, rel_tol=1e-7, abs_tol=1e-9) and position + 1 < len(SCHEDULE):
@@ -166,7 +167,7 @@ def _replay_with_gaps(laws, sent, by_k, answers):
             name = SCHEDULE[position]
             mismatch = replica.switch(name)
             out = _clone(replica).step(y, k).voltage_v
-            incoming = 0.0 if name == OFF else _clone(shadows[name]).step(y, k).voltage_v
+            incoming = 0.0 if name == CONTROLLER_OFF else _clone(shadows[name]).step(y, k).voltage_v
             checks.append(
                 (
                     k,

@@ -11,8 +11,9 @@ import pytest
 from controller_plants import modal_plant
 
 from acld_controller.design import built_in_plant, cached_design, loop_modes
+from acld_controller.loop import close_loop
 from acld_controller.robustness import TEMPERATURES_C, assess, eq18_bound, matched_effort, voltage_response
-from acld_controller.sampling import close_loop, zoh
+from acld_core.linsys import zoh
 
 DT = 0.005
 

@@ -10,10 +10,10 @@ import scipy.signal
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 
+from acld_core.formats import read_plant
 from acld_identification import bag, era, era_cli, signals
 from acld_identification.errors import SignalError
 from acld_plant.beam import beam_model
-from acld_plant.statespace import read_plant
 
 DT = 0.005
 SENSOR_NOISE_M = 20e-6  # the beam's default laser noise

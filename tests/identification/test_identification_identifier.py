@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_identification_okid_era import DT, GAINS, TRUTH, _modal_system
 
-from acld_plant.statespace import read_plant
+from acld_core.formats import read_plant
 
 pytestmark = pytest.mark.ros
 
@@ -19,7 +19,8 @@ def test_identify_service_answers_with_the_modes_and_writes_the_plant(launch, ro
     from geometry_msgs.msg import Vector3Stamped
     from std_srvs.srv import Trigger
 
-    from acld_plant.ros_common import SIGNAL_QOS, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC, ns_to_stamp
+    from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp
+    from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
 
     out = tmp_path / "live_plant.yaml"
     launch(["ros2", "run", "acld_identification", "identifier", "--ros-args", "-p", f"output:={out}"])

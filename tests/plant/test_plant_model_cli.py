@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from acld_core.contract import PLANT_FORMAT
+from acld_core.formats import read_plant
 from acld_plant.beam import beam_model
 from acld_plant.model_cli import main
-from acld_plant.statespace import PLANT_FORMAT, read_plant
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

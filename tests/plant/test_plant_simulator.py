@@ -8,17 +8,14 @@ like the treated beam's first two modes).
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
+from acld_core.linsys import PlantModel
 from acld_plant.errors import AcldPlantError, SimulatorError
 from acld_plant.simulator import BeamSimulator, zoh_matrices
-from acld_plant.statespace import PlantModel
 
 FS = 200.0
 DT = 1.0 / FS
@@ -260,16 +257,6 @@ def test_discrete_or_misnamed_models_are_refused():
         BeamSimulator(renamed)
     with pytest.raises(AcldPlantError):
         zoh_matrices(model.A, model.B, 0.0)
-
-
-def test_core_modules_import_without_rclpy():
-    source = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "acld_plant"
-    code = (
-        "import sys; sys.modules['rclpy'] = None\n"
-        "import acld_plant.simulator, acld_plant.signals\n"
-        "assert 'rclpy' not in [m for m in sys.modules if sys.modules[m] is not None]\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=source, env={"PYTHONPATH": str(source)})
 
 
 def test_an_absurd_but_finite_speaker_force_is_clamped_and_counted():

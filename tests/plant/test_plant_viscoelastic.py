@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from acld_core.linsys import frequency_response
 from acld_plant import viscoelastic as ve
 from acld_plant.beam import build_structure, realize
 from acld_plant.errors import ViscoelasticError
 from acld_plant.stack import load_stack
-from acld_plant.statespace import frequency_response
 
 BAND = np.logspace(0.0, math.log10(200.0), 120)
 

@@ -19,9 +19,9 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from acld_core.linsys import PlantModel
 from acld_plant.ros_common import ns_to_stamp
 from acld_plant.simulator import BeamSimulator
-from acld_plant.statespace import PlantModel
 
 TIP = "/acld/tip_displacement"
 VOLTAGE = "/acld/control_voltage"

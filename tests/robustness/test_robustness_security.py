@@ -154,7 +154,8 @@ def test_any_participant_on_the_domain_commands_the_actuator_and_sets_parameters
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    from acld_plant.ros_common import SIGNAL_QOS, VOLTAGE_TOPIC
+    from acld_core.contract import VOLTAGE_TOPIC
+    from acld_plant.ros_common import SIGNAL_QOS
 
     beam = launch(["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=realtime"], name="beam")
     applied = []

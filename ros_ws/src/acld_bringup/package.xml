@@ -7,6 +7,7 @@
   <maintainer email="maintainers@acld-testbed.org">ACLD testbed maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>acld_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

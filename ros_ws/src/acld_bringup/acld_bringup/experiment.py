@@ -49,13 +49,11 @@ import yaml
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, LAWS, MANIFEST, MANIFEST_FORMAT, STACKS
 
-MANIFEST = "manifest.yaml"
-MANIFEST_FORMAT = "acld-experiment/1"
-TREATMENTS = ("acld", "acpcld")
 TEMPERATURES_C = (20.0, 50.0)
-STACKS = ("paper", "stiff")
-LAWS = ("off", "pd", "hinf")
+#: Session order of the controllers: open loop first, then the laws as the paper shows them.
+SESSION_LAWS = (CONTROLLER_OFF, *reversed(LAWS))
 SIGNALS = ("sine", "white")
 DESIGN_TEMPERATURE_C = 20.0
 
@@ -103,10 +101,10 @@ class Session:
 class Plan:
     """What the experiment runs (built by :func:`make_plan`, pure)."""
 
-    treatments: tuple[str, ...] = TREATMENTS
+    treatments: tuple[str, ...] = ACTIVE_TREATMENTS
     temperatures_c: tuple[float, ...] = TEMPERATURES_C
     stacks: tuple[str, ...] = STACKS
-    laws: tuple[str, ...] = LAWS
+    laws: tuple[str, ...] = SESSION_LAWS
     signals: tuple[str, ...] = SIGNALS
     identification: bool = True
     effort: bool = True
@@ -684,7 +682,7 @@ def seed_design_cache(stack: str, treatment: str, law: str, controller_file: Pat
     by :func:`acld_controller.design.design_key` of that plant.
     """
     from acld_controller.design import built_in_plant, default_cache_dir, design_key
-    from acld_controller.sampling import SAMPLE_PERIOD_S
+    from acld_core.contract import SAMPLE_PERIOD_S
 
     plant = built_in_plant(treatment, DESIGN_TEMPERATURE_C, stack)
     path = default_cache_dir() / f"{law}-{design_key(plant, law, None, SAMPLE_PERIOD_S)}.yaml"
@@ -745,12 +743,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--results", default="results", help="results directory (default results)")
     parser.add_argument("--jobs", type=int, default=2, help="sessions run at the same time (default 2)")
-    parser.add_argument("--treatments", default=",".join(TREATMENTS))
+    parser.add_argument("--treatments", default=",".join(ACTIVE_TREATMENTS))
     parser.add_argument(
         "--temperatures", default=",".join(f"{t:g}" for t in TEMPERATURES_C), help="C, comma-separated"
     )
     parser.add_argument("--stacks", default=",".join(STACKS))
-    parser.add_argument("--laws", default=",".join(LAWS))
+    parser.add_argument("--laws", default=",".join(SESSION_LAWS))
     parser.add_argument("--signals", default=",".join(SIGNALS))
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument("--no-identification", action="store_true")

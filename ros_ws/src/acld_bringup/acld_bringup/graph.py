@@ -49,6 +49,7 @@ from typing import Any
 import yaml
 
 from acld_bringup.errors import GraphError
+from acld_core.contract import CLOCK_MODES, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
 
 #: Roles of the graph's children, in start order.
 START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "beam")
@@ -69,10 +70,6 @@ EXECUTABLES: dict[str, tuple[str, str, str]] = {
     "excitation": ("acld_bringup", "graph", "acld_excitation"),
 }
 
-TREATMENTS = ("acld", "acpcld", "pcld", "bare")
-LAWS = ("hinf", "pd", "off")
-SIGNALS = ("off", "sine", "white", "chirp", "impulse")
-CLOCKS = ("lockstep", "realtime")
 
 #: Exit status of ``graph`` when a child died on its own.
 EXIT_CHILD_DIED = 3
@@ -99,7 +96,7 @@ class SessionOptions:
     law : str
         Controller law at start: ``hinf``, ``pd`` or ``off``; None runs no controller.
     signal : str
-        Speaker signal, one of ``SIGNALS``.
+        Speaker signal, one of ``SPEAKER_SIGNALS``.
     duration_s : float
         Session length: sim seconds in lockstep, wall seconds in realtime.
     clock : str
@@ -139,12 +136,12 @@ class SessionOptions:
     def __post_init__(self) -> None:
         if self.treatment not in TREATMENTS:
             raise GraphError(f"treatment must be one of {TREATMENTS}, got {self.treatment!r}")
-        if self.law is not None and self.law not in LAWS:
-            raise GraphError(f"law must be one of {LAWS} or None, got {self.law!r}")
-        if self.signal not in SIGNALS:
-            raise GraphError(f"signal must be one of {SIGNALS}, got {self.signal!r}")
-        if self.clock not in CLOCKS:
-            raise GraphError(f"clock must be one of {CLOCKS}, got {self.clock!r}")
+        if self.law is not None and self.law not in CONTROLLERS:
+            raise GraphError(f"law must be one of {CONTROLLERS} or None, got {self.law!r}")
+        if self.signal not in SPEAKER_SIGNALS:
+            raise GraphError(f"signal must be one of {SPEAKER_SIGNALS}, got {self.signal!r}")
+        if self.clock not in CLOCK_MODES:
+            raise GraphError(f"clock must be one of {CLOCK_MODES}, got {self.clock!r}")
         if not (math.isfinite(self.temperature_c) and -50.0 <= self.temperature_c <= 150.0):
             raise GraphError(f"temperature_c must lie in [-50, 150] C, got {self.temperature_c!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -154,8 +151,8 @@ class SessionOptions:
                 f"excitation_v must be a non-negative RMS voltage in V, got {self.excitation_v!r}"
             )
         for time_s, law in self.swaps:
-            if law not in LAWS:
-                raise GraphError(f"swap law must be one of {LAWS}, got {law!r}")
+            if law not in CONTROLLERS:
+                raise GraphError(f"swap law must be one of {CONTROLLERS}, got {law!r}")
             if not (math.isfinite(time_s) and 0 <= time_s < self.duration_s):
                 raise GraphError(f"swap time must lie in [0, duration_s={self.duration_s}) s, got {time_s!r}")
         for time_s, node, name, _ in self.changes:
@@ -570,7 +567,7 @@ class GraphMonitor:
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
 
-        from acld_plant.ros_common import CLOCK_TOPIC
+        from acld_core.contract import CLOCK_TOPIC
 
         self._rclpy = rclpy
         self.context = Context()
@@ -767,10 +764,9 @@ def excitation_main(args: Sequence[str]) -> int:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
+    from acld_core.contract import CLOCK_TOPIC, VOLTAGE_TOPIC
     from acld_plant.ros_common import (
-        CLOCK_TOPIC,
         SIGNAL_QOS,
-        VOLTAGE_TOPIC,
         float_descriptor,
         int_descriptor,
         ns_to_stamp,
@@ -839,14 +835,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--temperature", type=float, default=20.0, help="beam temperature, C (default 20)")
     parser.add_argument("--stack", default="paper", help="paper, stiff or a stack file (default paper)")
     parser.add_argument(
-        "--controller", choices=(*LAWS, "none"), default="hinf", help="law at start; none: no controller node"
+        "--controller",
+        choices=(*CONTROLLERS, "none"),
+        default="hinf",
+        help="law at start; none: no controller node",
     )
     parser.add_argument("--controller-file", default="", help="controller.yaml for the controller node")
-    parser.add_argument("--signal", choices=SIGNALS, default="white", help="speaker signal (default white)")
+    parser.add_argument(
+        "--signal", choices=SPEAKER_SIGNALS, default="white", help="speaker signal (default white)"
+    )
     parser.add_argument(
         "--duration", type=float, default=10.0, help="sim s in lockstep, wall s in realtime (default 10)"
     )
-    parser.add_argument("--clock", choices=CLOCKS, default="lockstep")
+    parser.add_argument("--clock", choices=CLOCK_MODES, default="lockstep")
     parser.add_argument("--bag", default=None, help="bag directory (default results/session-YYYYmmdd-HHMMSS)")
     parser.add_argument(
         "--params-file",

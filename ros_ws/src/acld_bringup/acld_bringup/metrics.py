@@ -37,10 +37,8 @@ import yaml
 from scipy.signal import welch
 
 from acld_bringup.errors import MetricsError
+from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
 
-TIP_TOPIC = "/acld/tip_displacement"
-VOLTAGE_TOPIC = "/acld/control_voltage"
-SPEAKER_TOPIC = "/acld/speaker"
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
 MIN_IDENTIFICATION_SAMPLES = 1000
 #: Band searched for the first mode, Hz (the treated beam's first mode is near 7 Hz).

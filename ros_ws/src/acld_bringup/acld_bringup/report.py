@@ -177,9 +177,9 @@ def figure_model_tf(path: Path, stack: str) -> Path:
 def figure_identified_tf(figures: Path, identified: Mapping[str, Path], stack: str) -> dict[str, Path]:
     """Figure 9: open-loop transfer functions identified by ERA against the model (20 C), one
     figure per treatment, drawn by the identification package's plot."""
+    from acld_core.formats import read_plant
     from acld_identification.plots import frequency_responses
     from acld_plant.beam import beam_model
-    from acld_plant.statespace import read_plant
 
     out = {}
     for treatment in ("acld", "acpcld"):
@@ -417,7 +417,7 @@ def _resolve(results: Path, recorded: str) -> Path:
 
 def first_mode_gap_db(identified: Mapping[str, Path]) -> dict[str, float | None]:
     """ACLD minus AC/PCLD peak gain (dB) near the first mode of the identified plants, per input."""
-    from acld_plant.statespace import read_plant
+    from acld_core.formats import read_plant
 
     if not {"acld", "acpcld"} <= set(identified):
         return {}

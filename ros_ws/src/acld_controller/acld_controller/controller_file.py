@@ -24,10 +24,10 @@ import numpy as np
 import yaml
 
 from acld_controller.errors import ControllerFileError
-from acld_plant.statespace import plain_yaml_value, read_format_document
+from acld_core.contract import LAWS
+from acld_core.formats import plain_yaml_value, read_format_document
 
 CONTROLLER_FORMAT = "acld-controller/1"
-LAWS = ("hinf", "pd")
 
 
 @dataclass(frozen=True)

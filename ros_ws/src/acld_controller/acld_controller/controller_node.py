@@ -28,13 +28,13 @@ from rclpy.node import Node
 from acld_controller.controller_file import ControllerFile, read_controller
 from acld_controller.design import built_in_plant, cached_design
 from acld_controller.errors import AcldControllerError
-from acld_controller.law import OFF, Controller, InputImpulse
+from acld_controller.law import Controller, InputImpulse
+from acld_controller.loop import close_loop
 from acld_controller.pd import PdOptions, pd_wplane
-from acld_controller.sampling import SAMPLE_PERIOD_S, close_loop, tustin, zoh
+from acld_core.contract import CONTROLLERS, SAMPLE_PERIOD_S, TIP_TOPIC, TREATMENTS, VOLTAGE_TOPIC
+from acld_core.linsys import tustin, zoh
 from acld_plant.ros_common import (
     SIGNAL_QOS,
-    TIP_TOPIC,
-    VOLTAGE_TOPIC,
     DiagnosticsPublisher,
     accept,
     finite_in_range,
@@ -47,8 +47,6 @@ from acld_plant.ros_common import (
     string_descriptor,
 )
 
-CONTROLLERS = ("hinf", "pd", OFF)
-TREATMENTS = ("acld", "acpcld", "pcld", "bare")
 #: Bounds of the live gains (V/m and V s/m) and of the voltage limit (V).
 GAIN_LIMIT = 1e7
 VOLTAGE_LIMIT_MAX_V = 1000.0

@@ -21,11 +21,11 @@ import yaml
 from acld_controller.controller_file import ControllerFile, read_controller, write_controller
 from acld_controller.errors import ControllerFileError, DesignError
 from acld_controller.hinf import HinfDesign, HinfWeights, design_hinf, weights_from_mapping
+from acld_controller.loop import close_loop
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
-from acld_controller.sampling import SAMPLE_PERIOD_S, Matrices, close_loop, zoh
-from acld_plant.statespace import Mode, PlantModel
+from acld_core.contract import LAWS, SAMPLE_PERIOD_S
+from acld_core.linsys import Matrices, Mode, PlantModel, zoh
 
-LAWS = ("hinf", "pd")
 #: Bumped whenever a change of the design code changes its results (invalidates caches).
 DESIGN_VERSION = 2
 #: Designs shipped with the package for the node's default models (same names as the cache).

@@ -25,8 +25,9 @@ from acld_controller.design import LAWS, built_in_plant, design_controller, read
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions
+from acld_core.errors import AcldCoreError, SlicotError
+from acld_core.formats import read_plant
 from acld_plant.errors import AcldPlantError
-from acld_plant.statespace import read_plant
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,10 +76,10 @@ def main(argv: list[str] | None = None) -> int:
             read_design_file(args.design_file) if args.design_file else (HinfWeights(), PdOptions())
         )
         design = design_controller(plant, args.law, hinf_weights=weights, pd_options=options)
-    except SynthesisError as err:
+    except (SynthesisError, SlicotError) as err:
         print(f"design: {err}", file=sys.stderr)
         return 1
-    except (AcldControllerError, AcldPlantError, ValueError, OSError) as err:
+    except (AcldControllerError, AcldCoreError, AcldPlantError, ValueError, OSError) as err:
         print(f"design: {err}", file=sys.stderr)
         return 2
     summary = dict(design.summary)

@@ -57,7 +57,6 @@ singular perturbation approximations", CDC 1991.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
@@ -65,19 +64,21 @@ from typing import Any
 import numpy as np
 
 from acld_controller.errors import DesignError, SynthesisError
-from acld_controller.sampling import (
-    SAMPLE_PERIOD_S,
+from acld_controller.loop import channel, check_plant, close_loop
+from acld_core import slicot
+from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.linsys import (
     Matrices,
-    channel,
-    check_plant,
-    close_loop,
-    fast_response,
+    PlantModel,
+    balanced_truncation,
+    hinf_norm,
     inverse_tustin,
     modal_truncation,
+    normalize_abcd,
+    sweep_norm,
     tustin,
     zoh,
 )
-from acld_plant.statespace import PlantModel, normalize_abcd
 
 
 @dataclass(frozen=True)
@@ -262,7 +263,7 @@ def w3_weight(weights: HinfWeights) -> Matrices | None:
 
 def weight_responses(weights: HinfWeights, target_hz: float, gain: float, frequency_hz) -> dict:
     """|W1^-1| and |W2^-1| over ``frequency_hz`` (Figure 10); W1 in noise units, W2^-1 in V."""
-    from acld_plant.statespace import frequency_response
+    from acld_core.linsys import frequency_response
 
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     w1 = frequency_response(*w1_weight(weights, target_hz, gain), f)[0, 0]
@@ -303,58 +304,6 @@ def wplane_plant(plant: PlantModel, dt: float, prewarp_hz: float) -> Matrices:
         plant = PlantModel(*reduced, dt=0.0, inputs=plant.inputs, outputs=plant.outputs, meta=plant.meta)
     sampled = zoh(plant, dt)
     return inverse_tustin(sampled.A, sampled.B, sampled.C, sampled.D, dt, prewarp_hz)
-
-
-def balanced_truncation(
-    A, B, C, D, order: int | None, rel_tol: float = 1e-7, balanced: bool = False
-) -> tuple[Matrices, np.ndarray]:
-    """Square-root balanced truncation (SLICOT AB09AD/AB09MD).
-
-    ``balanced=False`` uses the balancing-free variant (JOB='N', the Schur method of Safonov
-    and Chiang in Varga's square-root form), numerically the safest for reducing controllers;
-    ``balanced=True`` (JOB='B') returns balanced coordinates, the best scaled realization to
-    hand to the synthesis. Both give the same transfer function. Unstable poles are kept
-    (AB09MD separates them first). ``order`` None keeps the states whose Hankel singular
-    value exceeds ``rel_tol`` times the largest. Returns the reduced matrices and the Hankel
-    singular values of the stable part.
-    """
-    try:
-        from slycot import ab09ad, ab09md
-    except ImportError as err:  # pragma: no cover - slycot is pinned in requirements.txt
-        raise SynthesisError("balanced reduction needs slycot (pip install slycot)") from err
-    A, B, C, D = normalize_abcd(A, B, C, D)
-    n, m = B.shape
-    p = C.shape[0]
-    job = "B" if balanced else "N"
-    unstable = int(np.sum(np.linalg.eigvals(A).real >= 0))
-    if order is not None and order >= n and not balanced:
-        return (A, B, C, D), np.array([])
-    if unstable and order is not None and order < unstable:
-        raise DesignError(f"cannot reduce to order {order}: the system has {unstable} unstable poles")
-
-    def run(nr: int):
-        if unstable:
-            out = ab09md("C", job, "N", n, m, p, A, B, C, alpha=0.0, nr=nr, tol=0.0)
-            return out[0], out[1], out[2], out[3], out[5]
-        return ab09ad("C", job, "N", n, m, p, A, B, C, nr=nr, tol=0.0)
-
-    try:
-        with warnings.catch_warnings():
-            # AB09AD warns when the requested order exceeds the minimal one and lowers it.
-            warnings.simplefilter("ignore")
-            if order is None and balanced and not unstable:
-                # Balanced coordinates are ordered by Hankel singular value: truncate by slicing.
-                nr, Ar, Br, Cr, hsv = run(n)
-                hsv = np.asarray(hsv)
-                nr = min(nr, max(1, int(np.sum(hsv > rel_tol * hsv[0]))))
-            else:
-                if order is None:
-                    hsv = np.asarray(run(n)[4])
-                    order = unstable + max(1, int(np.sum(hsv > rel_tol * hsv[0]))) if hsv.size else n
-                nr, Ar, Br, Cr, hsv = run(order)
-    except (ValueError, ArithmeticError) as err:
-        raise SynthesisError(f"balanced truncation (AB09AD/AB09MD) failed: {err}") from err
-    return normalize_abcd(Ar[:nr, :nr], Br[:nr, :], Cr[:, :nr], D), np.asarray(hsv)
 
 
 # --------------------------------------------------------------------------- augmented plant
@@ -462,25 +411,6 @@ def lft(P: AugmentedPlant, F: Matrices) -> Matrices:
     return Acl, Bcl, Ccl, Dcl
 
 
-def hinf_norm(A, B, C, D, dt: float = 0.0, tol: float = 1e-8) -> float:
-    """H-infinity norm by SLICOT AB13DD (Bruinsma-Steinbuch); inf when unstable."""
-    try:
-        from slycot import ab13dd
-    except ImportError as err:  # pragma: no cover - slycot is pinned in requirements.txt
-        raise SynthesisError("the H-infinity norm needs slycot (pip install slycot)") from err
-    A, B, C, D = normalize_abcd(A, B, C, D)
-    poles = np.linalg.eigvals(A)
-    if (dt > 0 and np.any(np.abs(poles) >= 1)) or (dt == 0 and np.any(poles.real >= 0)):
-        return math.inf
-    n, m = B.shape
-    p = C.shape[0]
-    try:
-        gpeak, _fpeak = ab13dd("D" if dt > 0 else "C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, tol)
-    except (ValueError, ArithmeticError) as err:
-        raise SynthesisError(f"AB13DD failed: {err}") from err
-    return float(gpeak)
-
-
 # --------------------------------------------------------------------------- synthesis
 
 
@@ -527,21 +457,11 @@ def suboptimal_controller(
     returned controller does not meet, so the gamma iteration is done here by bisection on
     feasibility and every result is checked with an independent norm computation.
     """
-    try:
-        from slycot import sb10ad
-        from slycot.exceptions import SlycotArithmeticError, SlycotParameterError
-    except ImportError as err:  # pragma: no cover - slycot is pinned in requirements.txt
-        raise SynthesisError("H-infinity synthesis needs slycot (pip install slycot)") from err
-    n = P.A.shape[0]
-    n_out, n_in = P.D.shape
-    try:
-        result = sb10ad(n, n_in, n_out, 1, 1, float(gamma), P.A, P.B, P.C, P.D, job=4)
-    except SlycotArithmeticError:
+    found = slicot.hinf_controller(P.A, P.B, P.C, P.D, n_controls=1, n_measurements=1, gamma=gamma)
+    if found is None:
         return None
-    except (SlycotParameterError, ValueError) as err:
-        raise SynthesisError(f"SB10AD refused the augmented plant: {err}") from err
-    _gamma, Ak, Bk, Ck, Dk = result[:5]
-    rcond = tuple(float(r) for r in result[9])
+    Ak, Bk, Ck, Dk = found.A, found.B, found.C, found.D
+    rcond = found.rcond
     F = normalize_abcd(Ak, Bk, Ck, Dk)
     if verify:
         # SB10AD can accept a level close to the optimum with ill-conditioned Riccati
@@ -549,21 +469,6 @@ def suboptimal_controller(
         if not sweep_norm(*lft(P, F)) <= gamma * (1.0 + 1e-3):
             return None
     return F, rcond
-
-
-def sweep_norm(A, B, C, D, points: int = 300) -> float:
-    """Largest singular value over a frequency grid (continuous time); inf when unstable.
-
-    The grid is log-spaced from 1e-3 to 1e5 rad/s with the frequencies of the lightly damped
-    poles added, where peaks sit. It bounds the H-infinity norm from below; the search uses it
-    as a cheap screen and the final design is checked with AB13DD (:func:`hinf_norm`).
-    """
-    poles = np.linalg.eigvals(A)
-    if poles.size and np.max(poles.real) >= 0:
-        return math.inf
-    omega = np.concatenate([np.logspace(-3, 5, points), np.abs(poles.imag[poles.imag > 0])])
-    response = fast_response(A, B, C, D, omega / (2 * math.pi))
-    return float(np.max(np.linalg.svd(np.moveaxis(response, 2, 0), compute_uv=False)))
 
 
 def optimal_gamma(P: AugmentedPlant, rtol: float = 1e-3, upper: float = 1.0) -> float:

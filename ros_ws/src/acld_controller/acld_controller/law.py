@@ -41,8 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acld_controller.errors import LawError
-
-OFF = "off"
+from acld_core.contract import CONTROLLER_OFF
 
 
 def _check_matrices(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -202,8 +201,8 @@ class Controller:
             self.set_law(name, matrices)
         self.voltage_limit_v = 1.0
         self.set_voltage_limit(voltage_limit_v)
-        if active != OFF and active not in self.laws:
-            raise LawError(f"active law must be one of {[*self.laws, OFF]}, got {active!r}")
+        if active != CONTROLLER_OFF and active not in self.laws:
+            raise LawError(f"active law must be one of {[*self.laws, CONTROLLER_OFF]}, got {active!r}")
         self.active = active
         self.offset = 0.0
         self.last_voltage = 0.0
@@ -220,7 +219,7 @@ class Controller:
     # ------------------------------------------------------------------ configuration
     def set_law(self, name: str, matrices: tuple) -> None:
         """Install (or replace) law ``name``; a replaced active law switches bumplessly."""
-        if name == OFF:
+        if name == CONTROLLER_OFF:
             raise LawError("'off' is the zero law and cannot be replaced")
         law = DiscreteLaw(*matrices)
         old = self.laws.get(name)
@@ -240,15 +239,15 @@ class Controller:
 
     def switch(self, name: str) -> float:
         """Make ``name`` (a law or ``off``) active from the next sample; returns the mismatch, V."""
-        if name != OFF and name not in self.laws:
-            raise LawError(f"unknown law {name!r}; available: {[*self.laws, OFF]}")
+        if name != CONTROLLER_OFF and name not in self.laws:
+            raise LawError(f"unknown law {name!r}; available: {[*self.laws, CONTROLLER_OFF]}")
         if name == self.active:
             return 0.0
         self.active = name
         return self._begin_switch(name)
 
     def _begin_switch(self, name: str) -> float:
-        incoming = 0.0 if name == OFF else self.laws[name].last_output
+        incoming = 0.0 if name == CONTROLLER_OFF else self.laws[name].last_output
         self.offset = self.last_voltage - incoming
         self.switches += 1
         self.last_switch_mismatch_v = self.offset
@@ -263,7 +262,7 @@ class Controller:
         """One sample for every law; returns the applied voltage."""
         limit = self.voltage_limit_v
         outputs = {name: law.output(y) for name, law in self.laws.items()}
-        own = 0.0 if self.active == OFF else outputs[self.active]
+        own = 0.0 if self.active == CONTROLLER_OFF else outputs[self.active]
         self.offset *= self.decay
         command = own + self.offset
         voltage = min(max(command, -limit), limit)

@@ -35,19 +35,17 @@ import numpy as np
 
 from acld_controller.errors import DesignError
 from acld_controller.hinf import target_mode_hz, wplane_plant
-from acld_controller.sampling import (
-    SAMPLE_PERIOD_S,
+from acld_controller.loop import channel, check_plant, close_loop
+from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.linsys import (
     Matrices,
-    channel,
-    check_plant,
-    close_loop,
+    PlantModel,
     match_poles,
     modes_from_poles,
     sampled_poles_to_s,
     tustin,
     zoh,
 )
-from acld_plant.statespace import PlantModel
 
 
 @dataclass(frozen=True)

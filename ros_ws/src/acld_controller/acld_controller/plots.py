@@ -14,10 +14,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from acld_controller.hinf import HinfDesign, weight_responses
+from acld_controller.loop import channel, close_loop
 from acld_controller.pd import PdDesign
 from acld_controller.robustness import assess, frequency_grid, law_response
-from acld_controller.sampling import SAMPLE_PERIOD_S, Matrices, channel, close_loop, zoh
-from acld_plant.statespace import PlantModel, frequency_response
+from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.linsys import Matrices, PlantModel, frequency_response, zoh
 
 
 def _db(values) -> np.ndarray:

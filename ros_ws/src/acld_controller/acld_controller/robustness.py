@@ -26,8 +26,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from acld_controller.errors import DesignError
-from acld_controller.sampling import SAMPLE_PERIOD_S, Matrices, channel, close_loop, fast_response, zoh
-from acld_plant.statespace import PlantModel
+from acld_controller.loop import channel, close_loop
+from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.linsys import Matrices, PlantModel, fast_response, zoh
 
 #: Temperatures of the robustness matrix, C.
 TEMPERATURES_C = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)

@@ -67,8 +67,8 @@ class IdentifierNode(Node):
         self._values[name].append({"x": x, "y": y, "z": z}[SIGNALS[name][1]])
 
     def _identify(self, request, response):
+        from acld_core.formats import write_plant
         from acld_identification import era
-        from acld_plant.statespace import write_plant
 
         inputs = tuple(n.strip() for n in str(self.get_parameter("inputs").value).split(",") if n.strip())
         order = int(self.get_parameter("order").value) or None

@@ -31,6 +31,8 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import minimize_scalar
 
+from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
+from acld_core.linsys import Mode, PlantModel
 from acld_plant.errors import ModelError, StackError, ViscoelasticError
 from acld_plant.fe import (
     TREATMENTS,
@@ -41,7 +43,6 @@ from acld_plant.fe import (
     quadratic_eigenvalues,
 )
 from acld_plant.stack import Stack, load_stack
-from acld_plant.statespace import PLANT_INPUTS, PLANT_OUTPUTS, Mode, PlantModel
 from acld_plant.viscoelastic import (
     SERIES_KINDS,
     VALID_TEMPERATURE_C,

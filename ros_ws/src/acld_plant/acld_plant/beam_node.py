@@ -48,12 +48,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from acld_plant.ros_common import (
+from acld_core.contract import (
+    APPLIED_VOLTAGE_TOPIC,
+    CLOCK_MODES,
     CLOCK_TOPIC,
-    SIGNAL_QOS,
     SPEAKER_TOPIC,
     TIP_TOPIC,
+    TREATMENTS,
     VOLTAGE_TOPIC,
+)
+from acld_core.formats import read_plant
+from acld_core.linsys import PlantModel
+from acld_plant.ros_common import (
+    SIGNAL_QOS,
     DiagnosticsPublisher,
     SubscriptionWaiter,
     accept,
@@ -69,13 +76,9 @@ from acld_plant.ros_common import (
     string_descriptor,
 )
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, BeamSimulator
-from acld_plant.statespace import PlantModel, read_plant
 
 #: Extension topic: the inputs the plant actually received (x: V, z: N), stamped t_k.
-APPLIED_TOPIC = "/acld/applied_voltage"
 
-TREATMENTS = ("acld", "acpcld", "pcld", "bare")
-CLOCK_MODES = ("realtime", "lockstep")
 WAITABLE_INPUTS = ("control_voltage", "speaker")
 try:  # the core's validity range of the viscoelastic fit
     from acld_plant.viscoelastic import VALID_TEMPERATURE_C
@@ -156,7 +159,7 @@ class BeamNode(Node):
 
         writer_qos = signal_publisher_qos(self._lockstep)
         self._tip_pub = self.create_publisher(Vector3Stamped, TIP_TOPIC, writer_qos)
-        self._applied_pub = self.create_publisher(Vector3Stamped, APPLIED_TOPIC, writer_qos)
+        self._applied_pub = self.create_publisher(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, writer_qos)
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, writer_qos) if self._lockstep else None
         inputs = [
             self.create_subscription(Vector3Stamped, VOLTAGE_TOPIC, self._on_voltage, SIGNAL_QOS),

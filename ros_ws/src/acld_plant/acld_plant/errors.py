@@ -10,10 +10,6 @@ class AcldPlantError(Exception):
     """Base class of every error raised by acld_plant."""
 
 
-class PlantFileError(AcldPlantError, ValueError):
-    """A plant file (format acld-statespace/1) is missing, unreadable or inconsistent."""
-
-
 class StackError(AcldPlantError, ValueError):
     """A layer-stack description is unknown, incomplete or physically invalid."""
 

@@ -46,10 +46,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from acld_core.contract import TREATMENTS
 from acld_plant.errors import ModelError
 from acld_plant.stack import Stack
 
-TREATMENTS = ("acld", "acpcld", "pcld", "bare")
 """Treatments: ACLD (voltage on the constraining layer), AC/PCLD (passive PCLD plus a bottom
 actuator driven by the voltage), PCLD (passive, no actuator), bare (the aluminium beam only)."""
 

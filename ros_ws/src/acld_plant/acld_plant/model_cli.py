@@ -27,6 +27,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from acld_core.errors import AcldCoreError
+from acld_core.formats import write_plant
+from acld_core.linsys import PlantModel
 from acld_plant.beam import (
     beam_model,
     first_mode_gain_db,
@@ -37,7 +40,6 @@ from acld_plant.beam import (
 )
 from acld_plant.errors import AcldPlantError
 from acld_plant.fe import TREATMENTS
-from acld_plant.statespace import PlantModel, write_plant
 from acld_plant.viscoelastic import SERIES_KINDS
 
 
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--out needs exactly one --treatment and one --temperature")
     try:
         return _run(args)
-    except AcldPlantError as err:
+    except (AcldPlantError, AcldCoreError) as err:
         print(f"model: {err}", file=sys.stderr)
         return 2
 

@@ -27,11 +27,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition
 
-TIP_TOPIC = "/acld/tip_displacement"
-VOLTAGE_TOPIC = "/acld/control_voltage"
-SPEAKER_TOPIC = "/acld/speaker"
-CLOCK_TOPIC = "/clock"
-DIAGNOSTICS_TOPIC = "/diagnostics"
+from acld_core.contract import DIAGNOSTICS_TOPIC
 
 #: The contract's QoS for every signal topic: reliable, keep-last 10.
 SIGNAL_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)

@@ -32,9 +32,9 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.signal import firwin
 
+from acld_core.contract import SPEAKER_SIGNALS
 from acld_plant.errors import SignalError
 
-SIGNAL_KINDS = ("off", "sine", "white", "chirp", "impulse")
 CHIRP_METHODS = ("linear", "logarithmic")
 #: Noise stream tag of the speaker's white noise (the laser uses another one).
 SPEAKER_NOISE_STREAM = 2
@@ -95,7 +95,7 @@ class SignalSpec:
     Attributes
     ----------
     kind : str
-        One of ``SIGNAL_KINDS``.
+        One of ``SPEAKER_SIGNALS``.
     amplitude_n : float
         Peak (sine, chirp, impulse) or standard deviation (white) of the force, N, in
         ``[0, force_limit_n]``.
@@ -135,8 +135,8 @@ class SignalSpec:
     force_limit_n: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.kind not in SIGNAL_KINDS:
-            raise SignalError(f"signal must be one of {', '.join(SIGNAL_KINDS)}, got {self.kind!r}")
+        if self.kind not in SPEAKER_SIGNALS:
+            raise SignalError(f"signal must be one of {', '.join(SPEAKER_SIGNALS)}, got {self.kind!r}")
         if self.chirp_method not in CHIRP_METHODS:
             raise SignalError(
                 f"chirp_method must be one of {', '.join(CHIRP_METHODS)}, got {self.chirp_method!r}"

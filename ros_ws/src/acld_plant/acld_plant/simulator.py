@@ -42,9 +42,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
+from acld_core.linsys import PlantModel
 from acld_plant.errors import SimulatorError
 from acld_plant.signals import GaussianSequence
-from acld_plant.statespace import PLANT_INPUTS, PLANT_OUTPUTS, PlantModel
 
 #: Default standard deviation of the laser's noise, m: the paper's sensor accuracy (20 um).
 DEFAULT_SENSOR_NOISE_M = 20e-6

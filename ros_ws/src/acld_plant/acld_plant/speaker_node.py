@@ -24,11 +24,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
 from acld_plant.errors import SignalError
 from acld_plant.ros_common import (
-    CLOCK_TOPIC,
     SIGNAL_QOS,
-    SPEAKER_TOPIC,
     DiagnosticsPublisher,
     accept,
     float_descriptor,

@@ -1,0 +1,91 @@
+"""The testbed's contract: the names, axes, units and formats that other tools rely on.
+
+A rig's data-acquisition node replaces the simulated beam on these topics, so every name here
+is defined once and imported wherever it is used. Every signal is a
+``geometry_msgs/msg/Vector3Stamped`` in SI units (REP 103) whose ``header.stamp`` is the
+sample instant; the voltage's stamp is the stamp of the measurement it answers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    """One signal of the loop as it travels on a topic.
+
+    Attributes
+    ----------
+    name : str
+        Signal name used in plant models and aligned signals (``tip_displacement``, ...).
+    topic : str
+        ROS topic carrying it.
+    axis : str
+        Field of ``Vector3Stamped.vector`` holding the value (``x``, ``y`` or ``z``).
+    unit : str
+        SI unit of the value.
+    """
+
+    name: str
+    topic: str
+    axis: str
+    unit: str
+
+    @property
+    def axis_index(self) -> int:
+        """Index of :attr:`axis` in (x, y, z)."""
+        return AXES.index(self.axis)
+
+
+AXES: Final = ("x", "y", "z")
+
+TIP_TOPIC: Final = "/acld/tip_displacement"
+VOLTAGE_TOPIC: Final = "/acld/control_voltage"
+SPEAKER_TOPIC: Final = "/acld/speaker"
+#: The beam's own record of the voltage it applied (an extension of the first contract).
+APPLIED_VOLTAGE_TOPIC: Final = "/acld/applied_voltage"
+CLOCK_TOPIC: Final = "/clock"
+DIAGNOSTICS_TOPIC: Final = "/diagnostics"
+
+#: The message type of every signal topic.
+SIGNAL_TYPE: Final = "geometry_msgs/msg/Vector3Stamped"
+
+TIP_DISPLACEMENT: Final = SignalSpec("tip_displacement", TIP_TOPIC, "z", "m")
+CONTROL_VOLTAGE: Final = SignalSpec("control_voltage", VOLTAGE_TOPIC, "x", "V")
+SPEAKER_FORCE: Final = SignalSpec("speaker_force", SPEAKER_TOPIC, "z", "N")
+#: Every signal by name.
+SIGNALS: Final = {spec.name: spec for spec in (TIP_DISPLACEMENT, CONTROL_VOLTAGE, SPEAKER_FORCE)}
+
+#: Input and output names of the beam's plant model, in this order.
+PLANT_INPUTS: Final = (SPEAKER_FORCE.name, CONTROL_VOLTAGE.name)
+PLANT_OUTPUTS: Final = (TIP_DISPLACEMENT.name,)
+
+#: Beam treatments: active constrained layer damping, active control with passive constrained
+#: layer damping, passive constrained layer damping only, the bare beam.
+TREATMENTS: Final = ("acld", "acpcld", "pcld", "bare")
+#: The two treatments with an actuator, compared by the paper and the experiment.
+ACTIVE_TREATMENTS: Final = ("acld", "acpcld")
+#: Built-in layer stacks (a stack file is accepted wherever a stack is).
+STACKS: Final = ("paper", "stiff")
+#: Control laws a controller file or a design holds.
+LAWS: Final = ("hinf", "pd")
+#: The controller node's ``controller`` parameter: a law, or no control.
+CONTROLLER_OFF: Final = "off"
+CONTROLLERS: Final = (*LAWS, CONTROLLER_OFF)
+#: The beam's clock modes.
+CLOCK_MODES: Final = ("realtime", "lockstep")
+#: The speaker's disturbance signals.
+SPEAKER_SIGNALS: Final = ("off", "sine", "white", "chirp", "impulse")
+
+#: The controller's sample period (s): the paper's 200 Hz loop.
+SAMPLE_PERIOD_S: Final = 0.005
+SAMPLE_RATE_HZ: Final = 1.0 / SAMPLE_PERIOD_S
+
+#: File formats (the ``format`` key of each YAML document).
+PLANT_FORMAT: Final = "acld-statespace/1"
+CONTROLLER_FORMAT: Final = "acld-controller/1"
+MANIFEST_FORMAT: Final = "acld-experiment/1"
+#: The experiment's manifest file name inside a results directory.
+MANIFEST: Final = "manifest.yaml"

@@ -1,0 +1,96 @@
+"""The testbed's YAML file formats: the shared reader and the plant file.
+
+Every testbed file is one YAML mapping with a ``format`` key (see :mod:`acld_core.contract`):
+the plant model ``acld-statespace/1`` (written by ``model`` and ``era``, read by ``design``),
+the controller ``acld-controller/1`` (its reader and writer live with the controller) and the
+experiment manifest ``acld-experiment/1``. The plant file holds ``format``, ``dt`` (0 for
+continuous time, else s), ``inputs`` (``[speaker_force, control_voltage]``), ``outputs``
+(``[tip_displacement]``), the matrices ``A``, ``B``, ``C``, ``D`` as nested lists and ``meta``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from acld_core.contract import PLANT_FORMAT
+from acld_core.errors import PlantFileError
+from acld_core.linsys import PlantModel
+
+
+def write_plant(path: str | Path, model: PlantModel) -> Path:
+    """Write ``model`` as a plant file (format acld-statespace/1) and return its path."""
+    path = Path(path)
+    document = {
+        "format": PLANT_FORMAT,
+        "dt": float(model.dt),
+        "inputs": list(model.inputs),
+        "outputs": list(model.outputs),
+        "A": model.A.tolist(),
+        "B": model.B.tolist(),
+        "C": model.C.tolist(),
+        "D": model.D.tolist(),
+        "meta": plain_yaml_value(model.meta),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", encoding="utf-8") as stream:
+        yaml.safe_dump(document, stream, sort_keys=False, default_flow_style=None, width=120)
+    return path
+
+
+def read_format_document(path: Path, what: str, expected_format: str, error: type[Exception]) -> dict:
+    """The YAML mapping in ``path`` whose ``format`` key is ``expected_format``.
+
+    Shared by the testbed's file formats; every problem raises ``error`` naming ``what`` (for
+    example "plant file"), the path and the cause.
+    """
+    try:
+        with path.open(encoding="utf-8") as stream:
+            document = yaml.safe_load(stream)
+    except OSError as err:
+        raise error(f"cannot read {what} {path}: {err.strerror}") from err
+    except yaml.YAMLError as err:
+        raise error(f"{what} {path} is not valid YAML: {err}") from err
+    if not isinstance(document, dict):
+        raise error(f"{what} {path} must hold a mapping, got {type(document).__name__}")
+    if document.get("format") != expected_format:
+        raise error(f"{what} {path} has format {document.get('format')!r}, expected {expected_format!r}")
+    return document
+
+
+def read_plant(path: str | Path) -> PlantModel:
+    """Read a plant file (format acld-statespace/1); raise PlantFileError naming the problem."""
+    path = Path(path)
+    document = read_format_document(path, "plant file", PLANT_FORMAT, PlantFileError)
+    missing = [key for key in ("dt", "inputs", "outputs", "A", "B", "C", "D") if key not in document]
+    if missing:
+        raise PlantFileError(f"plant file {path} lacks keys {missing}")
+    try:
+        return PlantModel(
+            A=document["A"],
+            B=document["B"],
+            C=document["C"],
+            D=document["D"],
+            dt=float(document["dt"]),
+            inputs=tuple(document["inputs"]),
+            outputs=tuple(document["outputs"]),
+            meta=dict(document.get("meta") or {}),
+        )
+    except (TypeError, ValueError) as err:
+        raise PlantFileError(f"plant file {path}: {err}") from err
+
+
+def plain_yaml_value(value: Any) -> Any:
+    """Convert numpy scalars and arrays inside ``value`` to plain Python for YAML."""
+    if isinstance(value, dict):
+        return {str(key): plain_yaml_value(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain_yaml_value(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,486 @@
+"""The one state-space model type of the testbed and every linear-systems helper it uses.
+
+SI units throughout: seconds, metres, newtons, volts; frequencies in Hz at the public
+boundary, rad/s inside. A model carries ``dt``: 0 for continuous time, otherwise the sample
+period in seconds. Matrices are checked and shaped once, by :func:`normalize_abcd`; a *mode*
+is defined once, by :func:`modes_from_poles`.
+
+Contents: the model (:class:`PlantModel`, :class:`Mode`), poles and modes, frequency
+responses, sampling (zero-order hold, prewarped Tustin and its inverse, alias-aware pole
+mapping), model reduction (modal truncation, balanced truncation) and system norms. SLICOT
+is reached through :mod:`acld_core.slicot` only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from acld_core import slicot
+from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SAMPLE_PERIOD_S
+from acld_core.errors import LinearSystemError
+
+Matrices = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+#: A pole is oscillatory (one of a mode's pair) when its imaginary part exceeds this fraction of
+#: its magnitude: repeated real poles that rounding splits into pairs stay real.
+OSCILLATORY_IMAG_FRACTION = 1e-8
+#: Poles slower than this (Hz) are not modes (rigid-body or integrator-like).
+MIN_MODE_FREQUENCY_HZ = 1e-3
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One vibration mode: natural frequency in Hz and damping ratio (dimensionless)."""
+
+    frequency_hz: float
+    damping_ratio: float
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """A linear time-invariant model x' = A x + B u, y = C x + D u.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    dt : float
+        0 for continuous time, else the sample period in seconds.
+    inputs, outputs : tuple of str
+        Signal names; for the beam ``PLANT_INPUTS`` (N, V) and ``PLANT_OUTPUTS`` (m).
+    meta : dict
+        Free-form provenance (source, treatment, temperature_c, stack, ...).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float = 0.0
+    inputs: tuple[str, ...] = PLANT_INPUTS
+    outputs: tuple[str, ...] = PLANT_OUTPUTS
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        A, B, C, D = normalize_abcd(self.A, self.B, self.C, self.D)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "D", D)
+        if not (math.isfinite(self.dt) and self.dt >= 0.0):
+            raise LinearSystemError(f"dt must be 0 (continuous) or a positive period in s, got {self.dt!r}")
+        if len(self.inputs) != B.shape[1]:
+            raise LinearSystemError(f"{len(self.inputs)} input names for B with {B.shape[1]} columns")
+        if len(self.outputs) != C.shape[0]:
+            raise LinearSystemError(f"{len(self.outputs)} output names for C with {C.shape[0]} rows")
+
+    @property
+    def n_states(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def is_continuous(self) -> bool:
+        """True for a continuous-time model (dt == 0)."""
+        return self.dt == 0.0
+
+    def to_control(self):
+        """Return the model as a ``control.StateSpace`` (imported lazily)."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D, self.dt if self.dt > 0 else 0)
+
+    def modes(self) -> list[Mode]:
+        """Modal frequencies (Hz) and damping ratios of the oscillatory poles, ascending."""
+        return modal_properties(self.A, self.dt)
+
+    def frequency_response(self, frequency_hz: np.ndarray) -> np.ndarray:
+        """Complex frequency response, shape (outputs, inputs, frequencies)."""
+        return frequency_response(self.A, self.B, self.C, self.D, frequency_hz, self.dt)
+
+
+def normalize_abcd(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Check and shape state-space matrices as float arrays; raise with the offending shapes."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    C = np.atleast_2d(np.asarray(C, dtype=float))
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise LinearSystemError(f"A must be square, got shape {A.shape}")
+    if B.shape[0] != n:
+        raise LinearSystemError(f"B must have {n} rows to match A {A.shape}, got shape {B.shape}")
+    if C.shape[1] != n:
+        raise LinearSystemError(f"C must have {n} columns to match A {A.shape}, got shape {C.shape}")
+    if D.shape != (C.shape[0], B.shape[1]):
+        raise LinearSystemError(f"D must have shape {(C.shape[0], B.shape[1])}, got {D.shape}")
+    for name, matrix in (("A", A), ("B", B), ("C", C), ("D", D)):
+        if not np.all(np.isfinite(matrix)):
+            raise LinearSystemError(f"{name} holds NaN or infinite entries")
+    return A, B, C, D
+
+
+def continuous_poles(A: np.ndarray, dt: float = 0.0) -> np.ndarray:
+    """Poles of A in the s-plane (rad/s); discrete poles are mapped by s = ln(z) / dt."""
+    poles = np.linalg.eigvals(np.asarray(A, dtype=float))
+    if dt > 0:
+        with np.errstate(divide="ignore"):
+            poles = np.log(poles.astype(complex)) / dt
+    return poles
+
+
+def modal_properties(
+    A: np.ndarray, dt: float = 0.0, min_frequency_hz: float = MIN_MODE_FREQUENCY_HZ
+) -> list[Mode]:
+    """Natural frequencies (Hz) and damping ratios of the modes of A, ascending.
+
+    Parameters
+    ----------
+    A : array_like
+        State matrix, shape (n, n).
+    dt : float
+        0 for continuous time, else the sample period in s (poles mapped by s = ln(z) / dt).
+    min_frequency_hz : float
+        Slower poles are not modes.
+    """
+    return modes_from_poles(continuous_poles(A, dt), min_frequency_hz)
+
+
+def frequency_response(A, B, C, D, frequency_hz, dt: float = 0.0) -> np.ndarray:
+    """Complex response C (zI - A)^-1 B + D at ``frequency_hz``; shape (outputs, inputs, freqs)."""
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    frequency_hz = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    omega = 2 * math.pi * frequency_hz
+    points = np.exp(1j * omega * dt) if dt > 0 else 1j * omega
+    # Diagonal balancing (a similarity: the response is unchanged) keeps stiff, badly scaled
+    # models such as the beam's accurate; then one Hessenberg reduction, cheap solves per frequency.
+    A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    B = B / scale[:, None]
+    C = C * scale[None, :]
+    H, Q = scipy.linalg.hessenberg(A, calc_q=True)
+    Bq = Q.T @ B
+    Cq = C @ Q
+    eye = np.eye(A.shape[0])
+    response = np.empty((C.shape[0], B.shape[1], frequency_hz.size), dtype=complex)
+    for k, point in enumerate(points):
+        response[:, :, k] = Cq @ np.linalg.solve(point * eye - H, Bq) + D
+    return response
+
+
+def fast_response(A, B, C, D, frequency_hz, dt: float = 0.0) -> np.ndarray:
+    """Frequency response like :func:`frequency_response`, by eigenvalues.
+
+    One eigendecomposition, then O(n) work per frequency (the Hessenberg path costs a dense
+    solve per frequency). Falls back to the Hessenberg path when the eigenvectors are
+    ill-conditioned (cond > 1e10, a nearly defective A). Shape (outputs, inputs, frequencies).
+    """
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    eigenvalues, vectors = np.linalg.eig(A)
+    if A.shape[0] == 0:
+        return np.repeat(D[:, :, None].astype(complex), f.size, axis=2)
+    if np.linalg.cond(vectors) > 1e10:
+        return frequency_response(A, B, C, D, f, dt)
+    Bm = np.linalg.solve(vectors, B)
+    Cm = C @ vectors
+    points = np.exp(2j * math.pi * f * dt) if dt > 0 else 2j * math.pi * f
+    weights = 1.0 / (points[None, :] - eigenvalues[:, None])  # (n, F)
+    response = np.einsum("pn,nm,nf->pmf", Cm, Bm, weights) + D[:, :, None]
+    return response
+
+
+def prewarp_constant(dt: float, prewarp_hz: float) -> float:
+    """Tustin constant ``c = w / tan(w dt / 2)`` (1/s) that makes the map exact at ``prewarp_hz``.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period in s, > 0.
+    prewarp_hz : float
+        Frequency in Hz where the map is exact, in (0, 1 / (2 dt)).
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise LinearSystemError(f"dt must be a positive sample period in s, got {dt!r}")
+    nyquist = 0.5 / dt
+    if not (math.isfinite(prewarp_hz) and 0 < prewarp_hz < nyquist):
+        raise LinearSystemError(
+            f"prewarp_hz must be in (0, {nyquist}) Hz for dt = {dt} s, got {prewarp_hz!r}"
+        )
+    omega = 2 * math.pi * prewarp_hz
+    return omega / math.tan(omega * dt / 2)
+
+
+def tustin(A, B, C, D, dt: float, prewarp_hz: float) -> Matrices:
+    """Continuous ``(A, B, C, D)`` to discrete by Tustin with prewarping at ``prewarp_hz``.
+
+    Uses the balanced form ``Ad = (I - A/c)^-1 (I + A/c)``, ``Bd = sqrt(2/c) (I - A/c)^-1 B``,
+    ``Cd = sqrt(2/c) C (I - A/c)^-1``, ``Dd = D + C (I - A/c)^-1 B / c``; shapes are kept.
+    """
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    alpha = 1.0 / prewarp_constant(dt, prewarp_hz)
+    n = A.shape[0]
+    M = np.eye(n) - alpha * A
+    if n and np.min(np.abs(np.linalg.eigvals(A) - 1 / alpha)) < 1e-9 / alpha:
+        raise LinearSystemError(f"A has a pole at s = {1 / alpha:.6g} 1/s: the Tustin map is singular there")
+    Minv = np.linalg.inv(M) if n else M
+    Ad = Minv @ (np.eye(n) + alpha * A)
+    Bd = math.sqrt(2 * alpha) * Minv @ B
+    Cd = math.sqrt(2 * alpha) * C @ Minv
+    Dd = D + alpha * C @ Minv @ B
+    return Ad, Bd, Cd, Dd
+
+
+def inverse_tustin(Ad, Bd, Cd, Dd, dt: float, prewarp_hz: float) -> Matrices:
+    """Discrete ``(Ad, Bd, Cd, Dd)`` to the w-plane, the exact inverse of :func:`tustin`."""
+    Ad, Bd, Cd, Dd = normalize_abcd(Ad, Bd, Cd, Dd)
+    c = prewarp_constant(dt, prewarp_hz)
+    n = Ad.shape[0]
+    M = np.eye(n) + Ad
+    if n and np.min(np.abs(np.linalg.eigvals(Ad) + 1.0)) < 1e-9:
+        raise LinearSystemError("Ad has an eigenvalue at z = -1 (the Nyquist frequency): no w-plane image")
+    Minv = np.linalg.inv(M) if n else M
+    A = c * (Ad - np.eye(n)) @ Minv
+    B = math.sqrt(2 * c) * Minv @ Bd
+    C = math.sqrt(2 * c) * Cd @ Minv
+    D = Dd - Cd @ Minv @ Bd
+    return A, B, C, D
+
+
+def zoh(plant: PlantModel, dt: float = SAMPLE_PERIOD_S) -> PlantModel:
+    """Exact zero-order-hold discretization of a continuous plant (matrix exponential).
+
+    A discrete plant is returned unchanged when its ``dt`` equals ``dt``; another period is an
+    error (resampling an identified model is not this package's business).
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise LinearSystemError(f"dt must be a positive sample period in s, got {dt!r}")
+    if not plant.is_continuous:
+        if abs(plant.dt - dt) > 1e-9 * dt:
+            raise LinearSystemError(f"plant is discrete with dt = {plant.dt} s, expected {dt} s")
+        return plant
+    # The same plant is sampled by the design, its checks and its report: remember a few.
+    for cached_plant, cached_dt, sampled in _ZOH_MEMO:
+        if cached_plant is plant and cached_dt == dt:
+            return sampled
+    sampled = _zoh(plant, dt)
+    _ZOH_MEMO.insert(0, (plant, dt, sampled))
+    del _ZOH_MEMO[8:]
+    return sampled
+
+
+_ZOH_MEMO: list[tuple[PlantModel, float, PlantModel]] = []
+
+
+def _zoh(plant: PlantModel, dt: float) -> PlantModel:
+    n, m = plant.B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = plant.A * dt
+    block[:n, n:] = plant.B * dt
+    expm = scipy.linalg.expm(block)
+    return PlantModel(
+        A=expm[:n, :n],
+        B=expm[:n, n:],
+        C=plant.C,
+        D=plant.D,
+        dt=dt,
+        inputs=plant.inputs,
+        outputs=plant.outputs,
+        meta={**plant.meta, "discretization": "zoh"},
+    )
+
+
+def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray | None = None) -> np.ndarray:
+    """Map z-plane poles to the s-plane, choosing the alias branch nearest a reference pole.
+
+    ``s = (ln z + 2 pi j k) / dt``. Without ``reference_s`` the principal branch is used. With
+    it (the open-loop continuous poles), each pole takes the branch that brings it nearest to a
+    reference pole with the same sampled image, so a plant mode above the Nyquist frequency
+    keeps its true frequency and damping in the closed-loop list.
+    """
+    poles_z = np.asarray(poles_z, dtype=complex)
+    with np.errstate(divide="ignore"):
+        principal = np.log(poles_z) / dt
+    if reference_s is None or len(reference_s) == 0:
+        return principal
+    reference_s = np.asarray(reference_s, dtype=complex)
+    ref_z = np.exp(reference_s * dt)
+    out = principal.copy()
+    step = 2 * math.pi / dt
+    for i, (z, s0) in enumerate(zip(poles_z, principal, strict=True)):
+        if not np.isfinite(s0):
+            continue
+        j = int(np.argmin(np.abs(ref_z - z)))
+        k = round((reference_s[j].imag - s0.imag) / step)
+        out[i] = s0 + 1j * k * step
+    return out
+
+
+def modes_from_poles(poles_s: np.ndarray, min_frequency_hz: float = MIN_MODE_FREQUENCY_HZ) -> list[Mode]:
+    """The modes of a set of s-plane poles, ascending in frequency: the one definition of a mode.
+
+    A mode is a finite pole in the upper half plane whose imaginary part exceeds
+    ``OSCILLATORY_IMAG_FRACTION`` of its magnitude (so real poles, such as the GHM dissipation
+    coordinates, and real poles that rounding split into pairs are not modes) and whose
+    natural frequency is at least ``min_frequency_hz``. Each pair is listed once.
+
+    Parameters
+    ----------
+    poles_s : array_like
+        Continuous-time poles in rad/s, shape (n,).
+    min_frequency_hz : float
+        Slower poles (Hz) are not modes.
+    """
+    modes = []
+    for pole in np.asarray(poles_s, dtype=complex).ravel():
+        if not np.isfinite(pole) or pole.imag <= OSCILLATORY_IMAG_FRACTION * abs(pole):
+            continue
+        wn = abs(pole)
+        if wn / (2 * math.pi) < min_frequency_hz:
+            continue
+        modes.append(Mode(frequency_hz=float(wn / (2 * math.pi)), damping_ratio=float(-pole.real / wn)))
+    modes.sort(key=lambda mode: mode.frequency_hz)
+    return modes
+
+
+def match_poles(reference_s: np.ndarray, candidates_s: np.ndarray) -> list[int]:
+    """Pair each reference pole with a distinct candidate pole, nearest first (global greedy).
+
+    The distance is ``|s_c - s_r| / |s_r|``; returns, per reference pole, the candidate's index
+    (or -1 when candidates ran out).
+    """
+    reference_s = np.asarray(reference_s, dtype=complex)
+    candidates_s = np.asarray(candidates_s, dtype=complex)
+    pairs = []
+    for i, ref in enumerate(reference_s):
+        scale = max(abs(ref), 1e-9)
+        for j, cand in enumerate(candidates_s):
+            pairs.append((abs(cand - ref) / scale, i, j))
+    pairs.sort()
+    chosen = [-1] * len(reference_s)
+    used: set[int] = set()
+    for _, i, j in pairs:
+        if chosen[i] == -1 and j not in used:
+            chosen[i] = j
+            used.add(j)
+    return chosen
+
+
+def modal_truncation(A, B, C, D, max_frequency_hz: float) -> Matrices:
+    """Keep the poles with ``|p| < 2 pi max_frequency_hz`` (continuous time), DC-matched.
+
+    The real Schur form is ordered slow-first, the slow and fast blocks are decoupled with a
+    Sylvester equation, and the fast block is residualized (its static gain ``-C_f A_f^-1 B_f``
+    is added to D), so the steady-state response is exact and the kept poles are the plant's
+    own. Cheap (one Schur decomposition) and well conditioned, this is how a finite-element
+    model with poles up to MHz is brought to the band that matters at 200 Hz sampling before
+    the sampled design plant is formed.
+    """
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    if not (math.isfinite(max_frequency_hz) and max_frequency_hz > 0):
+        raise LinearSystemError(
+            f"max_frequency_hz must be a positive frequency in Hz, got {max_frequency_hz!r}"
+        )
+    # Diagonal similarity scaling first: finite-element models mix entries of 1 and 1e12.
+    A, (scale, perm) = scipy.linalg.matrix_balance(A, separate=True)
+    T = np.eye(A.shape[0])[:, perm] * scale
+    B = np.linalg.solve(T, B)
+    C = C @ T
+    limit = 2 * math.pi * max_frequency_hz
+    T, Z, k = scipy.linalg.schur(A, output="real", sort=lambda re, im: math.hypot(re, im) < limit)
+    n = A.shape[0]
+    if k == n:
+        return A, B, C, D
+    T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
+    # [I X; 0 I] block-diagonalizes T when T11 X - X T22 = -T12.
+    X = scipy.linalg.solve_sylvester(T11, -T22, -T12)
+    Bz = Z.T @ B
+    Cz = C @ Z
+    B1 = Bz[:k] - X @ Bz[k:]
+    B2 = Bz[k:]
+    C1 = Cz[:, :k]
+    C2 = Cz[:, k:] + Cz[:, :k] @ X
+    if np.any(np.linalg.eigvals(T22).real >= 0):
+        raise LinearSystemError(
+            f"the plant has unstable poles above {max_frequency_hz} Hz: cannot residualize them"
+        )
+    D_new = D - C2 @ np.linalg.solve(T22, B2)
+    return T11, B1, C1, D_new
+
+
+def sweep_norm(A, B, C, D, points: int = 300) -> float:
+    """Largest singular value over a frequency grid (continuous time); inf when unstable.
+
+    The grid is log-spaced from 1e-3 to 1e5 rad/s with the frequencies of the lightly damped
+    poles added, where peaks sit. It bounds the H-infinity norm from below; the search uses it
+    as a cheap screen and the final design is checked with AB13DD (:func:`hinf_norm`).
+    """
+    poles = np.linalg.eigvals(A)
+    if poles.size and np.max(poles.real) >= 0:
+        return math.inf
+    omega = np.concatenate([np.logspace(-3, 5, points), np.abs(poles.imag[poles.imag > 0])])
+    response = fast_response(A, B, C, D, omega / (2 * math.pi))
+    return float(np.max(np.linalg.svd(np.moveaxis(response, 2, 0), compute_uv=False)))
+
+
+def hinf_norm(A, B, C, D, dt: float = 0.0, tol: float = 1e-8) -> float:
+    """H-infinity norm (SLICOT AB13DD, relative accuracy ``tol``); inf when unstable.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        Shapes (n, n), (n, m), (p, n), (p, m).
+    dt : float
+        0 for continuous time, else the sample period in s.
+    tol : float
+        Relative accuracy of the norm.
+    """
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    poles = np.linalg.eigvals(A)
+    if (dt > 0 and np.any(np.abs(poles) >= 1)) or (dt == 0 and np.any(poles.real >= 0)):
+        return math.inf
+    return slicot.peak_gain(A, B, C, D, discrete=dt > 0, tol=tol).gain
+
+
+def balanced_truncation(
+    A, B, C, D, order: int | None, rel_tol: float = 1e-7, balanced: bool = False
+) -> tuple[Matrices, np.ndarray]:
+    """Square-root balanced truncation (SLICOT AB09AD/AB09MD).
+
+    ``balanced=False`` uses the balancing-free variant (JOB='N', the Schur method of Safonov
+    and Chiang in Varga's square-root form), numerically the safest for reducing controllers;
+    ``balanced=True`` (JOB='B') returns balanced coordinates, the best scaled realization to
+    hand to the synthesis. Both give the same transfer function. Unstable poles are kept
+    (AB09MD separates them first). ``order`` None keeps the states whose Hankel singular
+    value exceeds ``rel_tol`` times the largest. Returns the reduced matrices and the Hankel
+    singular values of the stable part.
+    """
+    A, B, C, D = normalize_abcd(A, B, C, D)
+    n = A.shape[0]
+    unstable = int(np.sum(np.linalg.eigvals(A).real >= 0))
+    if order is not None and order >= n and not balanced:
+        return (A, B, C, D), np.array([])
+    if unstable and order is not None and order < unstable:
+        raise LinearSystemError(f"cannot reduce to order {order}: the system has {unstable} unstable poles")
+
+    def run(nr: int) -> slicot.BalancedReduction:
+        return slicot.balanced_reduction(A, B, C, nr, balanced=balanced, unstable=unstable, tol=0.0)
+
+    if order is None and balanced and not unstable:
+        # Balanced coordinates are ordered by Hankel singular value: truncate by slicing.
+        full = run(n)
+        hsv = full.hankel_singular_values
+        nr = min(full.order, max(1, int(np.sum(hsv > rel_tol * hsv[0]))))
+        reduced = (full.A[:nr, :nr], full.B[:nr, :], full.C[:, :nr], D)
+    else:
+        if order is None:
+            hsv = run(n).hankel_singular_values
+            order = unstable + max(1, int(np.sum(hsv > rel_tol * hsv[0]))) if hsv.size else n
+        result = run(order)
+        hsv = result.hankel_singular_values
+        reduced = (result.A, result.B, result.C, D)
+    return normalize_abcd(*reduced), np.asarray(hsv)
