@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from acld_plant.statespace import PlantModel
+from acld_core.linsys import PlantModel
 from acld_plant.viscoelastic import (
     FractionalZener,
     complex_shear_modulus,

@@ -1,0 +1,126 @@
+"""The beam in feedback with a voltage law, and the sampled design path every law follows.
+
+The controller runs at 200 Hz against a beam that holds each voltage over the sample period
+(zero-order hold). All designs of this package are therefore made on the *sampled* plant:
+
+1. a continuous plant is discretized exactly with a zero-order hold (what the beam does);
+   a discrete plant (an ERA fit, dt = 0.005 s) is used as it is;
+2. the discrete plant is mapped to the w-plane by the inverse Tustin transform prewarped at
+   the target mode, ``s = c (z - 1) / (z + 1)`` with ``c = w_t / tan(w_t dt / 2)``;
+3. the controller is designed there in continuous time and mapped back with the same Tustin
+   transform.
+
+The maps themselves (:func:`~acld_core.linsys.zoh`, :func:`~acld_core.linsys.tustin`,
+:func:`~acld_core.linsys.inverse_tustin`) live in :mod:`acld_core.linsys`.
+
+The bilinear map sends the imaginary axis onto the unit circle and the left half-plane into the
+unit disk, so stability and every H-infinity norm are preserved *exactly*: the discrete loop
+(ZOH plant, Tustin controller) is the w-plane loop, frequency-warped, with the frequency exact
+at the target mode. This is why the design needs no separate discretization error analysis and
+why a continuous model and an ERA model go through the same path.
+
+Conventions: state-space tuples ``(A, B, C, D)`` of float arrays; frequencies in Hz at the
+public boundary, rad/s inside; a *voltage law* ``K`` maps tip displacement (m) to control
+voltage (V) with positive feedback, ``v = K y`` (the paper's F is ``-K``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from acld_controller.errors import DesignError
+from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd
+
+
+def channel(plant: PlantModel, name: str) -> int:
+    """Index of input ``name`` in ``plant.inputs``; DesignError when absent."""
+    if name not in plant.inputs:
+        raise DesignError(f"plant has inputs {list(plant.inputs)}, it lacks {name!r}")
+    return plant.inputs.index(name)
+
+
+def check_plant(plant: PlantModel) -> None:
+    """Check that ``plant`` has the beam's signals (speaker_force, control_voltage -> one output)."""
+    if not isinstance(plant, PlantModel):
+        raise DesignError(f"plant must be a PlantModel, got {type(plant).__name__}")
+    channel(plant, "speaker_force")
+    channel(plant, "control_voltage")
+    if len(plant.outputs) != 1:
+        raise DesignError(f"plant must have one output (tip_displacement), got {list(plant.outputs)}")
+
+
+@dataclass(frozen=True)
+class Loop:
+    """A closed loop of the beam and a voltage law ``v = K (y + r)``.
+
+    Inputs ``[speaker_force (N), controller_input (m)]``, outputs ``[tip_displacement (m),
+    control_voltage (V)]``; ``dt`` 0 for continuous time. ``r`` is an additive signal at the
+    controller's input (the paper's 1 mV impulse "into the controller" of Figure 18, there in
+    metres of equivalent displacement).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles (s-plane for dt = 0, z-plane otherwise)."""
+        return np.linalg.eigvals(self.A)
+
+    @property
+    def spectral_abscissa(self) -> float:
+        """max Re(s) (continuous) or max |z| - 1 (discrete): negative means stable."""
+        poles = self.poles
+        if poles.size == 0:
+            return -math.inf
+        if self.dt > 0:
+            return float(np.max(np.abs(poles)) - 1.0)
+        return float(np.max(poles.real))
+
+    @property
+    def stable(self) -> bool:
+        """True when every closed-loop pole is strictly stable."""
+        return self.spectral_abscissa < -1e-12
+
+    def frequency_response(self, frequency_hz) -> np.ndarray:
+        """Complex response, shape (2, 2, frequencies)."""
+        return frequency_response(self.A, self.B, self.C, self.D, frequency_hz, self.dt)
+
+
+def close_loop(plant: PlantModel, K: Matrices, dt: float | None = None) -> Loop:
+    """Close ``plant`` (continuous or discrete) with the voltage law ``K = (Ak, Bk, Ck, Dk)``.
+
+    ``K`` must be in the same time domain as ``plant`` (``dt`` defaults to ``plant.dt``).
+    The algebraic loop through ``Dk`` and the plant's feedthrough is solved exactly.
+    """
+    check_plant(plant)
+    Ak, Bk, Ck, Dk = normalize_abcd(*K)
+    if Bk.shape[1] != 1 or Ck.shape[0] != 1:
+        raise DesignError(f"K must be single-input single-output, got B {Bk.shape}, C {Ck.shape}")
+    i_d = channel(plant, "speaker_force")
+    i_v = channel(plant, "control_voltage")
+    A, C = plant.A, plant.C
+    B1, B2 = plant.B[:, [i_d]], plant.B[:, [i_v]]
+    D1, D2 = plant.D[:, [i_d]], plant.D[:, [i_v]]
+    gain = 1.0 - float(Dk[0, 0] * D2[0, 0])
+    if abs(gain) < 1e-12:
+        raise DesignError("the loop is algebraically singular (1 - Dk D2 = 0)")
+    e = 1.0 / gain
+    n, nk = A.shape[0], Ak.shape[0]
+    # v = e (Ck xk + Dk C x + Dk D1 d + Dk r);  y = C x + D1 d + D2 v.
+    Vx = e * Dk @ C
+    Vk = e * Ck
+    Vd = e * Dk @ D1
+    Vr = e * Dk
+    Acl = np.block([[A + B2 @ Vx, B2 @ Vk], [Bk @ (C + D2 @ Vx), Ak + Bk @ D2 @ Vk]])
+    Bcl = np.block([[B1 + B2 @ Vd, B2 @ Vr], [Bk @ (D1 + D2 @ Vd), Bk @ (np.eye(1) + D2 @ Vr)]])
+    Ccl = np.block([[C + D2 @ Vx, D2 @ Vk], [Vx, Vk]])
+    Dcl = np.block([[D1 + D2 @ Vd, D2 @ Vr], [Vd, Vr]])
+    del n, nk
+    return Loop(Acl, Bcl, Ccl, Dcl, plant.dt if dt is None else dt)
