@@ -58,21 +58,33 @@ os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+from hypothesis import settings  # noqa: E402
+from hypothesis.database import DirectoryBasedExampleDatabase  # noqa: E402
+
 from support import Launcher, RosProbe  # noqa: E402
+
+# Property tests draw the same examples on every run (seeded by --hypothesis-seed in
+# pyproject.toml), after replaying the failing examples kept in the committed example database.
+settings.register_profile(
+    "acld",
+    database=DirectoryBasedExampleDatabase(str(ROOT / "tests" / "hypothesis-examples")),
+    print_blob=True,
+)
+settings.load_profile(os.environ.get("ACLD_HYPOTHESIS_PROFILE", "acld"))
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests that start processes get up to two reruns.
+    """Process tests are not rerun: a test that fails one run in ten has a race to find.
 
-    They depend on DDS discovery between fresh processes, which now and then takes one
-    announcement period (about 2 s here) and on a shared 2-core machine's timing; a test that
-    fails three times in a row fails. Core tests are never rerun.
+    ``ACLD_TEST_RERUNS=N`` reruns failing process tests N times, for diagnosing a suspected
+    race locally (the rerun count is reported); CI and ``make test`` run with none.
     """
+    reruns = int(os.environ.get("ACLD_TEST_RERUNS", "0"))
+    if reruns <= 0:
+        return
     for item in items:
         if "launch" in getattr(item, "fixturenames", ()):
-            item.add_marker(
-                pytest.mark.flaky(reruns=int(os.environ.get("ACLD_TEST_RERUNS", "2")), reruns_delay=1)
-            )
+            item.add_marker(pytest.mark.flaky(reruns=reruns, reruns_delay=1))
 
 
 @pytest.fixture
