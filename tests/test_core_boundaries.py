@@ -3,6 +3,7 @@ fresh interpreter in which those imports fail."""
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import textwrap
@@ -93,3 +94,41 @@ def test_the_foundation_imports_no_other_package_of_the_testbed(name):
     others = [package for package in PACKAGES if package != "acld_core"]
     result = import_without(["rclpy", "matplotlib", *others], f"acld_core.{name}")
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the testbed modules it imports anywhere in its text (function bodies too)."""
+    paths = {
+        f"{package}.{path.stem}": path
+        for package in PACKAGES
+        for path in (ROOT / "ros_ws" / "src" / package / package).glob("*.py")
+    }
+    graph: dict[str, set[str]] = {name: set() for name in paths}
+    for name, path in paths.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                targets = [node.module, *(f"{node.module}.{alias.name}" for alias in node.names)]
+            elif isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            else:
+                continue
+            graph[name].update(t for t in targets if t in paths and t != name)
+    return graph
+
+
+def test_no_import_cycles_not_even_through_imports_inside_functions():
+    graph = import_graph()
+    cycles = []
+    for start in graph:
+        # Depth-first search for a path back to start.
+        stack = [(start, [start])]
+        seen: set[str] = set()
+        while stack:
+            node, path = stack.pop()
+            for successor in graph[node]:
+                if successor == start:
+                    cycles.append(" -> ".join([*path, start]))
+                elif successor not in seen:
+                    seen.add(successor)
+                    stack.append((successor, [*path, successor]))
+    assert not cycles, "import cycles:\n" + "\n".join(sorted(set(cycles)))

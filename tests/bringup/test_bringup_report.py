@@ -13,6 +13,7 @@ from scipy.signal import cont2discrete, lfilter
 
 from acld_bringup import experiment, graph, report
 from acld_bringup import metrics as mx
+from acld_core.formats import write_manifest
 from acld_identification import bag
 
 DT = 0.005
@@ -135,7 +136,7 @@ def written(tmp_path_factory):
         "identified": {},
         "sessions": sessions,
     }  # fmt: skip
-    experiment.write_manifest(results, manifest)
+    write_manifest(results, manifest)
     path = report.write_report(results)
     return results, path, arrays
 

@@ -46,10 +46,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from acld_bringup.errors import ExperimentError
+from acld_bringup import report
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, LAWS, MANIFEST, MANIFEST_FORMAT, STACKS
+from acld_core.formats import write_manifest
 
 TEMPERATURES_C = (20.0, 50.0)
 #: Session order of the controllers: open loop first, then the laws as the paper shows them.
@@ -705,25 +706,6 @@ def clean_results(results: Path) -> None:
             path.unlink()
 
 
-def write_manifest(results: Path, manifest: dict[str, Any]) -> Path:
-    path = Path(results) / MANIFEST
-    path.write_text(yaml.safe_dump(manifest, sort_keys=False), encoding="utf-8")
-    return path
-
-
-def read_manifest(results: str | os.PathLike) -> dict[str, Any]:
-    path = Path(results) / MANIFEST
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ExperimentError(
-            f"no experiment manifest at {path}: {err.strerror}; run the experiment first"
-        ) from err
-    if not isinstance(document, dict) or document.get("format") != MANIFEST_FORMAT:
-        raise ExperimentError(f"{path} is not an experiment manifest ({MANIFEST_FORMAT})")
-    return document
-
-
 def model_first_mode_hz(stack: str, treatment: str, temperature_c: float) -> float:
     """Frequency (Hz) of the peak of the model's speaker -> tip response in 3..20 Hz."""
     from acld_plant.beam import beam_model
@@ -806,8 +788,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     status = 0 if not failed else 1
     if not args.no_report:
-        from acld_bringup import report
-
         report_start = time.monotonic()
         report.write_report(Path(args.results))
         manifest["report_wall_s"] = round(time.monotonic() - report_start, 3)

@@ -30,6 +30,8 @@ import numpy as np
 
 from acld_bringup import metrics as mx
 from acld_bringup.errors import ExperimentError, MetricsError
+from acld_core.errors import FormatError
+from acld_core.formats import read_manifest
 
 LAW_LABELS = {"off": "open loop", "pd": "PD", "hinf": "H-infinity", "none": "no controller", "swap": "swap"}
 LAW_STYLES = {"off": ("0.45", "-"), "pd": ("tab:orange", "--"), "hinf": ("tab:blue", "-")}
@@ -439,7 +441,6 @@ def first_mode_gap_db(identified: Mapping[str, Path]) -> dict[str, float | None]
 
 def write_report(results: str | os.PathLike, figures_only: bool = False) -> Path:
     """Compute everything from the bags under ``results`` and write the report; its path."""
-    from acld_bringup.experiment import read_manifest
 
     results = Path(results)
     manifest = read_manifest(results)
@@ -662,7 +663,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         path = write_report(Path(args.results))
-    except (ExperimentError, MetricsError) as err:
+    except (ExperimentError, FormatError, MetricsError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(path)

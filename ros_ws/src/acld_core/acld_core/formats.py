@@ -10,14 +10,15 @@ continuous time, else s), ``inputs`` (``[speaker_force, control_voltage]``), ``o
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from acld_core.contract import PLANT_FORMAT
-from acld_core.errors import PlantFileError
+from acld_core.contract import MANIFEST, MANIFEST_FORMAT, PLANT_FORMAT
+from acld_core.errors import FormatError, PlantFileError
 from acld_core.linsys import PlantModel
 
 
@@ -94,3 +95,27 @@ def plain_yaml_value(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def write_manifest(results: str | os.PathLike, manifest: dict[str, Any]) -> Path:
+    """Write an experiment's manifest (``manifest.yaml``, format acld-experiment/1) into the
+    results directory ``results``; return its path."""
+    if manifest.get("format") != MANIFEST_FORMAT:
+        raise FormatError(f"a manifest must have format {MANIFEST_FORMAT!r}, got {manifest.get('format')!r}")
+    path = Path(results) / MANIFEST
+    path.write_text(yaml.safe_dump(plain_yaml_value(manifest), sort_keys=False), encoding="utf-8")
+    return path
+
+
+def read_manifest(results: str | os.PathLike) -> dict[str, Any]:
+    """The manifest of the experiment whose results directory is ``results``.
+
+    Raises
+    ------
+    FormatError
+        No manifest there (the experiment has not run), or a file of another format.
+    """
+    path = Path(results) / MANIFEST
+    if not path.is_file():
+        raise FormatError(f"no experiment manifest at {path}; run the experiment first")
+    return read_format_document(path, "experiment manifest", MANIFEST_FORMAT, FormatError)
