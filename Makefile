@@ -42,6 +42,8 @@ bench: setup
 lint: $(REQ_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	@# Static type check of the rclpy-free foundation (configured in pyproject.toml).
+	$(VENV)/bin/mypy
 
 format: $(REQ_STAMP)
 	$(VENV)/bin/ruff check --fix .

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from acld_core import slicot
 from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SAMPLE_PERIOD_S
@@ -89,7 +90,7 @@ class PlantModel:
         """True for a continuous-time model (dt == 0)."""
         return self.dt == 0.0
 
-    def to_control(self):
+    def to_control(self) -> Any:
         """Return the model as a ``control.StateSpace`` (imported lazily)."""
         import control
 
@@ -104,7 +105,9 @@ class PlantModel:
         return frequency_response(self.A, self.B, self.C, self.D, frequency_hz, self.dt)
 
 
-def normalize_abcd(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def normalize_abcd(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Check and shape state-space matrices as float arrays; raise with the offending shapes."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.atleast_2d(np.asarray(B, dtype=float))
@@ -151,28 +154,30 @@ def modal_properties(
     return modes_from_poles(continuous_poles(A, dt), min_frequency_hz)
 
 
-def frequency_response(A, B, C, D, frequency_hz, dt: float = 0.0) -> np.ndarray:
+def frequency_response(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, frequency_hz: ArrayLike, dt: float = 0.0
+) -> np.ndarray:
     """Complex response C (zI - A)^-1 B + D at ``frequency_hz``; shape (outputs, inputs, freqs)."""
     A, B, C, D = normalize_abcd(A, B, C, D)
-    frequency_hz = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-    omega = 2 * math.pi * frequency_hz
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    omega = 2 * math.pi * f
     points = np.exp(1j * omega * dt) if dt > 0 else 1j * omega
     # Diagonal balancing (a similarity: the response is unchanged) keeps stiff, badly scaled
     # models such as the beam's accurate; then one Hessenberg reduction, cheap solves per frequency.
-    A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-    B = B / scale[:, None]
-    C = C * scale[None, :]
-    H, Q = scipy.linalg.hessenberg(A, calc_q=True)
-    Bq = Q.T @ B
-    Cq = C @ Q
+    balanced, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    H, Q = scipy.linalg.hessenberg(balanced, calc_q=True)
+    Bq = Q.T @ (B / scale[:, None])
+    Cq = (C * scale[None, :]) @ Q
     eye = np.eye(A.shape[0])
-    response = np.empty((C.shape[0], B.shape[1], frequency_hz.size), dtype=complex)
+    response = np.empty((C.shape[0], B.shape[1], f.size), dtype=complex)
     for k, point in enumerate(points):
         response[:, :, k] = Cq @ np.linalg.solve(point * eye - H, Bq) + D
     return response
 
 
-def fast_response(A, B, C, D, frequency_hz, dt: float = 0.0) -> np.ndarray:
+def fast_response(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, frequency_hz: ArrayLike, dt: float = 0.0
+) -> np.ndarray:
     """Frequency response like :func:`frequency_response`, by eigenvalues.
 
     One eigendecomposition, then O(n) work per frequency (the Hessenberg path costs a dense
@@ -215,7 +220,7 @@ def prewarp_constant(dt: float, prewarp_hz: float) -> float:
     return omega / math.tan(omega * dt / 2)
 
 
-def tustin(A, B, C, D, dt: float, prewarp_hz: float) -> Matrices:
+def tustin(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float, prewarp_hz: float) -> Matrices:
     """Continuous ``(A, B, C, D)`` to discrete by Tustin with prewarping at ``prewarp_hz``.
 
     Uses the balanced form ``Ad = (I - A/c)^-1 (I + A/c)``, ``Bd = sqrt(2/c) (I - A/c)^-1 B``,
@@ -235,7 +240,9 @@ def tustin(A, B, C, D, dt: float, prewarp_hz: float) -> Matrices:
     return Ad, Bd, Cd, Dd
 
 
-def inverse_tustin(Ad, Bd, Cd, Dd, dt: float, prewarp_hz: float) -> Matrices:
+def inverse_tustin(
+    Ad: ArrayLike, Bd: ArrayLike, Cd: ArrayLike, Dd: ArrayLike, dt: float, prewarp_hz: float
+) -> Matrices:
     """Discrete ``(Ad, Bd, Cd, Dd)`` to the w-plane, the exact inverse of :func:`tustin`."""
     Ad, Bd, Cd, Dd = normalize_abcd(Ad, Bd, Cd, Dd)
     c = prewarp_constant(dt, prewarp_hz)
@@ -370,7 +377,9 @@ def match_poles(reference_s: np.ndarray, candidates_s: np.ndarray) -> list[int]:
     return chosen
 
 
-def modal_truncation(A, B, C, D, max_frequency_hz: float) -> Matrices:
+def modal_truncation(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, max_frequency_hz: float
+) -> Matrices:
     """Keep the poles with ``|p| < 2 pi max_frequency_hz`` (continuous time), DC-matched.
 
     The real Schur form is ordered slow-first, the slow and fast blocks are decoupled with a
@@ -386,15 +395,15 @@ def modal_truncation(A, B, C, D, max_frequency_hz: float) -> Matrices:
             f"max_frequency_hz must be a positive frequency in Hz, got {max_frequency_hz!r}"
         )
     # Diagonal similarity scaling first: finite-element models mix entries of 1 and 1e12.
-    A, (scale, perm) = scipy.linalg.matrix_balance(A, separate=True)
-    T = np.eye(A.shape[0])[:, perm] * scale
-    B = np.linalg.solve(T, B)
-    C = C @ T
+    balanced, (scale, perm) = scipy.linalg.matrix_balance(A, separate=True)
+    similarity = np.eye(A.shape[0])[:, perm] * scale
+    B = np.linalg.solve(similarity, B)
+    C = np.asarray(C @ similarity)
     limit = 2 * math.pi * max_frequency_hz
-    T, Z, k = scipy.linalg.schur(A, output="real", sort=lambda re, im: math.hypot(re, im) < limit)
+    T, Z, k = scipy.linalg.schur(balanced, output="real", sort=lambda re, im: math.hypot(re, im) < limit)
     n = A.shape[0]
     if k == n:
-        return A, B, C, D
+        return np.asarray(balanced), B, C, D
     T11, T12, T22 = T[:k, :k], T[:k, k:], T[k:, k:]
     # [I X; 0 I] block-diagonalizes T when T11 X - X T22 = -T12.
     X = scipy.linalg.solve_sylvester(T11, -T22, -T12)
@@ -412,13 +421,14 @@ def modal_truncation(A, B, C, D, max_frequency_hz: float) -> Matrices:
     return T11, B1, C1, D_new
 
 
-def sweep_norm(A, B, C, D, points: int = 300) -> float:
+def sweep_norm(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, points: int = 300) -> float:
     """Largest singular value over a frequency grid (continuous time); inf when unstable.
 
     The grid is log-spaced from 1e-3 to 1e5 rad/s with the frequencies of the lightly damped
     poles added, where peaks sit. It bounds the H-infinity norm from below; the search uses it
     as a cheap screen and the final design is checked with AB13DD (:func:`hinf_norm`).
     """
+    A, B, C, D = normalize_abcd(A, B, C, D)
     poles = np.linalg.eigvals(A)
     if poles.size and np.max(poles.real) >= 0:
         return math.inf
@@ -427,7 +437,9 @@ def sweep_norm(A, B, C, D, points: int = 300) -> float:
     return float(np.max(np.linalg.svd(np.moveaxis(response, 2, 0), compute_uv=False)))
 
 
-def hinf_norm(A, B, C, D, dt: float = 0.0, tol: float = 1e-8) -> float:
+def hinf_norm(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float = 0.0, tol: float = 1e-8
+) -> float:
     """H-infinity norm (SLICOT AB13DD, relative accuracy ``tol``); inf when unstable.
 
     Parameters
@@ -447,7 +459,13 @@ def hinf_norm(A, B, C, D, dt: float = 0.0, tol: float = 1e-8) -> float:
 
 
 def balanced_truncation(
-    A, B, C, D, order: int | None, rel_tol: float = 1e-7, balanced: bool = False
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
+    D: ArrayLike,
+    order: int | None,
+    rel_tol: float = 1e-7,
+    balanced: bool = False,
 ) -> tuple[Matrices, np.ndarray]:
     """Square-root balanced truncation (SLICOT AB09AD/AB09MD).
 

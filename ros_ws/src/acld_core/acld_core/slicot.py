@@ -47,7 +47,9 @@ class PeakGain:
     frequency_rad: float
 
 
-def peak_gain(A, B, C, D, discrete: bool, tol: float) -> PeakGain:
+def peak_gain(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, discrete: bool, tol: float
+) -> PeakGain:
     """L-infinity norm of ``(A, B, C, D)`` by SLICOT AB13DD (Bruinsma-Steinbuch).
 
     Parameters
@@ -94,7 +96,9 @@ class BalancedReduction:
     hankel_singular_values: np.ndarray
 
 
-def balanced_reduction(A, B, C, order: int, balanced: bool, unstable: int, tol: float) -> BalancedReduction:
+def balanced_reduction(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, order: int, balanced: bool, unstable: int, tol: float
+) -> BalancedReduction:
     """Square-root balanced truncation of a continuous system to ``order`` states.
 
     Parameters
@@ -169,7 +173,15 @@ class HinfController:
 
 
 def hinf_controller(
-    A, B, C, D, n_controls: int, n_measurements: int, gamma: float, gtol: float = 0.0, actol: float = 0.0
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    D: np.ndarray,
+    n_controls: int,
+    n_measurements: int,
+    gamma: float,
+    gtol: float = 0.0,
+    actol: float = 0.0,
 ) -> HinfController | None:
     """The central H-infinity controller at level ``gamma`` (SLICOT SB10AD, JOB=4), or None.
 
