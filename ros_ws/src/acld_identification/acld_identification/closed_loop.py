@@ -25,6 +25,8 @@ from scipy.stats import f as f_dist
 LAGS = 10
 ALPHA = 1e-6
 MIN_EXPLAINED = 0.05
+#: Above this explained fraction the voltage is all feedback: no excitation of its own.
+NO_EXCITATION = 0.99
 
 
 @dataclass(frozen=True)

@@ -366,9 +366,15 @@ def grade_mode(eigenvalue: complex, dt: float, emac_output: float, emac_input: f
     )
 
 
-def remove_modes(result: EraResult, drop_spurious: bool = True, drop_negative_real: bool = True) -> EraResult:
-    """Modal truncation: drop the spurious modes (and negative real poles, which have no
-    continuous-time counterpart); the kept part is returned in real block-diagonal form."""
+def remove_modes(
+    result: EraResult,
+    drop_spurious: bool = True,
+    drop_negative_real: bool = True,
+    drop_unstable_real: bool = True,
+) -> EraResult:
+    """Modal truncation: drop the spurious modes, negative real poles (no continuous-time
+    counterpart) and real poles at or outside the unit circle (a passive structure has none);
+    the kept part is returned in real block-diagonal form."""
     lam, V = np.linalg.eig(result.A)
     Vinv = np.linalg.inv(V)
     Bm, Cm = Vinv @ result.B, result.C @ V
@@ -378,6 +384,8 @@ def remove_modes(result: EraResult, drop_spurious: bool = True, drop_negative_re
         is_real = abs(eigenvalue.imag) <= 1e-12 * max(1.0, abs(eigenvalue))
         if is_real:
             if drop_negative_real and eigenvalue.real <= 0:
+                continue
+            if drop_unstable_real and eigenvalue.real >= 1:
                 continue
             blocks_A.append(np.array([[eigenvalue.real]]))
             blocks_B.append(Bm[i : i + 1].real)
@@ -400,6 +408,8 @@ def remove_modes(result: EraResult, drop_spurious: bool = True, drop_negative_re
     C = np.hstack(blocks_C)
     kept = [mode for mode in result.modes if not (drop_spurious and mode.spurious)]
     real_poles = result.real_poles[result.real_poles > 0] if drop_negative_real else result.real_poles
+    if drop_unstable_real:
+        real_poles = real_poles[real_poles < 1]
     return replace(result, A=A, B=B, C=C, order=A.shape[0], modes=kept, real_poles=real_poles)
 
 
@@ -748,6 +758,12 @@ def identify(
     if cols is None:
         cols = rows
     loop_test = loop.detect(fit_part)
+    if loop_test.closed and loop_test.explained > loop.NO_EXCITATION:
+        raise IdentificationError(
+            f"closed-loop data ({loop_test.describe()}): the voltage carries no excitation of its "
+            "own, so the plant from the voltage cannot be told from the controller; record the "
+            "session with the controller off, or add a test signal to the voltage"
+        )
     if loop_test.closed and method == "subspace":
         raise IdentificationError(
             f"closed-loop data ({loop_test.describe()}): the subspace method is biased in closed "
@@ -790,6 +806,40 @@ def identify(
     )
     candidate = candidates[chosen]
     realization, model, fit = candidate["realization"], candidate["model"], candidate["fit"]
+    # Stable orders of the kept modes, and their intervals.
+    stable_of = {
+        complex(mode.eigenvalue): orders
+        for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
+    }
+    ci = np.full((len(model.modes), 2, 2), np.nan)
+    if intervals and model.modes:
+        try:
+            replicates = candidate["replicates"]()
+            full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
+            matched = np.array([uncertainty.match(model.modes, rep, signals.dt) for rep in replicates])
+            ci = uncertainty.jackknife_intervals(full, matched)
+        except IdentificationError:
+            pass  # too little data per replicate: intervals stay NaN
+        if candidate["diagram"] and not keep_spurious:
+            # A mode the data blocks do not reproduce is fitted noise, however stable across orders.
+            keep = [
+                uncertainty.reproduced(mode, bounds) for mode, bounds in zip(model.modes, ci, strict=True)
+            ]
+            if not all(keep):
+                dropped = {complex(m.eigenvalue) for m, k in zip(model.modes, keep, strict=True) if not k}
+                realization = replace(
+                    realization,
+                    modes=[
+                        replace(m, flags=(*m.flags, uncertainty.NOT_REPRODUCED))
+                        if complex(m.eigenvalue) in dropped
+                        else m
+                        for m in realization.modes
+                    ],
+                )
+                model = remove_modes(realization)
+                ci = ci[np.array(keep)]
+                fit = _validate(model, check_part, len(signals.outputs))
+    stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
     poles = np.linalg.eigvals(model.A)
     if not keep_spurious:
         if not model.modes:
@@ -802,21 +852,6 @@ def identify(
                 f"the identified model is unstable (largest |pole| {np.max(np.abs(poles)):.4f}, {chosen}): "
                 "refusing to write it"
             )
-    # Stable orders of the kept modes, and their intervals.
-    stable_of = {
-        complex(mode.eigenvalue): orders
-        for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
-    }
-    stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
-    ci = np.full((len(model.modes), 2, 2), np.nan)
-    if intervals and model.modes:
-        try:
-            replicates = candidate["replicates"]()
-            full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
-            matched = np.array([uncertainty.match(model.modes, rep, signals.dt) for rep in replicates])
-            ci = uncertainty.jackknife_intervals(full, matched)
-        except IdentificationError:
-            pass  # too little data per replicate: intervals stay NaN
     selection = {
         "rule": "stabilization" if candidate["diagram"] else "given" if order is not None else "rank",
         "order": int(realization.order),

@@ -1,6 +1,11 @@
-"""``ros2 run acld_identification era BAG``: OKID + ERA refit of the plant from a recorded session.
+"""``ros2 run acld_identification era BAG``: refit of the plant from a recorded session.
 
-Writes a plant file (format acld-statespace/1, continuous time unless ``--discrete``) that
+Methods: OKID + ERA, subspace (PO-MOESP), or ``auto`` (both, the better fit on the held-out data
+wins). The order comes from the stabilization diagram unless ``--order`` is given; each mode
+carries a 95 % interval on frequency and damping (delete-one-block jackknife). Closed-loop data
+(the voltage is a feedback of the output) are refused by the subspace method and identified by
+OKID + ERA from the measured inputs; a result that is no plant (unstable, no mode) is refused
+with exit status 2. Writes a plant file (format acld-statespace/1, continuous time unless ``--discrete``) that
 ``ros2 run acld_controller design --plant`` reads, prints the modes (``--json`` for machines)
 and draws the figures (``--plots DIR``).
 """
@@ -19,7 +24,19 @@ from acld_identification.errors import AcldIdentificationError
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run acld_identification era",
-        description="Identify the beam (OKID + ERA) from a recorded bag and write plant.yaml.",
+        description="Identify the beam (OKID + ERA or subspace) from a recorded bag and write plant.yaml.",
+    )
+    parser.add_argument(
+        "--method",
+        choices=("okid-era", "subspace", "auto"),
+        default="auto",
+        help="identification method (auto: both, the better validation fit wins)",
+    )
+    parser.add_argument(
+        "--max-order", type=int, default=40, help="highest order of the stabilization diagram (40)"
+    )
+    parser.add_argument(
+        "--no-intervals", action="store_true", help="skip the 95 %% intervals (10 fewer identifications)"
     )
     parser.add_argument("bag", help="bag directory (rosbag2 layout, MCAP storage)")
     parser.add_argument(
@@ -46,7 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--discrete", action="store_true", help="write the discrete model (dt = sample period)"
     )
     parser.add_argument("--allow-truncated", action="store_true", help="use the readable prefix of a cut bag")
-    parser.add_argument("--model-plant", type=Path, default=None, help="reference model for the plots")
+    parser.add_argument(
+        "--model-plant",
+        type=Path,
+        default=None,
+        help="reference plant file: its modes are listed against the identified ones (and plotted)",
+    )
     parser.add_argument(
         "--treatment", default=None, help="reference beam model treatment (default: from bag)"
     )
@@ -58,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _reference_model(args, parameters):
     """The model to compare with: --model-plant, else the beam model the bag's parameters name."""
     if args.model_plant is not None:
-        from acld_plant.statespace import read_plant
+        from acld_core.formats import read_plant
 
         return read_plant(args.model_plant), f"plant file {args.model_plant}"
     treatment = args.treatment or parameters.get("treatment")
@@ -79,6 +101,34 @@ def _reference_model(args, parameters):
         options["tip_mass_kg"] = tip
     model = beam_model(str(treatment), float(temperature), stack=str(stack), **options)
     return model, f"beam model {treatment} at {float(temperature):g} C, stack {stack}"
+
+
+def _interval(bounds) -> list[float] | None:
+    """[low, high] as JSON (None when the interval could not be computed)."""
+    low, high = (float(b) for b in bounds)
+    return None if not (low == low and high == high) else [low, high]
+
+
+def _against_model(identified, model_modes, nyquist_hz: float) -> list[dict]:
+    """Each model mode below ``nyquist_hz`` with the identified mode nearest in frequency (within
+    10 %) and the relative errors."""
+    out = []
+    for mode in model_modes:
+        nearest = min(identified, key=lambda m: abs(m.frequency_hz - mode.frequency_hz), default=None)
+        if nearest is not None and abs(nearest.frequency_hz - mode.frequency_hz) > 0.1 * mode.frequency_hz:
+            nearest = None
+        if mode.frequency_hz >= nyquist_hz:
+            continue  # above the sample rate's reach
+        entry = {"model_frequency_hz": mode.frequency_hz, "model_damping_ratio": mode.damping_ratio}
+        if nearest is not None:
+            entry.update(
+                frequency_hz=nearest.frequency_hz,
+                damping_ratio=nearest.damping_ratio,
+                frequency_error=(nearest.frequency_hz - mode.frequency_hz) / mode.frequency_hz,
+                damping_error=(nearest.damping_ratio - mode.damping_ratio) / mode.damping_ratio,
+            )
+        out.append(entry)
+    return out
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -105,6 +155,9 @@ def run(args: argparse.Namespace) -> dict:
         cols=args.hankel_rows,
         keep_spurious=args.keep_spurious,
         continuous=not args.discrete,
+        method=args.method,
+        max_order=args.max_order,
+        intervals=not args.no_intervals,
         meta={
             "bag": str(Path(args.bag).name),
             "samples": data.samples,
@@ -116,15 +169,22 @@ def run(args: argparse.Namespace) -> dict:
     output = {
         "order": result.model.order,
         "era_order": result.realization.order,
-        "observer_order": result.okid.observer_order,
+        "observer_order": result.okid.observer_order if result.okid is not None else None,
+        "method": result.method,
+        "order_selection": result.order_selection,
         "modes": [
             {
                 "frequency_hz": mode.frequency_hz,
                 "damping_ratio": mode.damping_ratio,
                 "emac": mode.emac,
                 "mpc": mode.mpc,
+                "frequency_hz_ci": _interval(ci[0]),
+                "damping_ratio_ci": _interval(ci[1]),
+                "stable_orders": list(orders),
             }
-            for mode in result.model.modes
+            for mode, ci, orders in zip(
+                result.model.modes, result.intervals, result.stable_orders, strict=True
+            )
         ],
         "removed_modes": [mode.as_dict() for mode in result.realization.modes if mode.spurious],
         "singular_values": [float(v) for v in result.realization.singular_values[:60]],
@@ -140,24 +200,40 @@ def run(args: argparse.Namespace) -> dict:
         "identify_s": identify_s,
     }
     if args.out is not None:
-        from acld_plant.statespace import write_plant
+        from acld_core.formats import write_plant
 
         write_plant(args.out, result.plant)
         output["plant_file"] = str(args.out)
+    reference, described = None, None
+    if args.model_plant is not None or args.plots is not None:
+        reference, described = _reference_model(args, parameters)
+        output["reference"] = described
+    if reference is not None:
+        output["model_modes"] = _against_model(result.model.modes, reference.modes(), 0.5 / data.dt)
     if args.plots is not None:
         from acld_identification import plots
 
         args.plots.mkdir(parents=True, exist_ok=True)
-        reference, described = _reference_model(args, parameters)
-        output["reference"] = described
         plots.frequency_responses(args.plots / "frequency_response.png", result.plant, reference)
         plots.singular_values(
             args.plots / "singular_values.png", result.realization.singular_values, result.realization.order
         )
-        diagram = era.stabilization(
-            result.okid.markov, data.dt, range(2, 41, 2), args.hankel_rows, args.hankel_rows
+        diagram = result.diagram
+        if not diagram and result.okid is not None:  # order given: the diagram for the figure only
+            diagram = era.stabilization(
+                result.okid.markov,
+                data.dt,
+                range(2, args.max_order + 1, 2),
+                args.hankel_rows,
+                args.hankel_rows,
+            )
+        plots.stabilization(
+            args.plots / "stabilization.png",
+            diagram,
+            f_max_hz=0.5 / data.dt,
+            stable=result.order_selection.get("stable_modes", []),
+            order=result.realization.order,
         )
-        plots.stabilization(args.plots / "stabilization.png", diagram)
         output["plots"] = sorted(str(p) for p in args.plots.glob("*.png"))
     return output
 
@@ -173,14 +249,31 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(output, indent=2))
     else:
         print(
-            f"order {output['order']} (ERA {output['era_order']}, observer {output['observer_order']}), "
-            f"fit {output['fit_percent']:.1f} % on held-out data, {output['samples']} samples"
+            f"{output['method']}: order {output['order']} (realization {output['era_order']}, "
+            f"{output['order_selection']['rule']}), fit {output['fit_percent']:.1f} % on held-out data, "
+            f"{output['samples']} samples"
         )
         for mode in output["modes"]:
+            f_ci, z_ci = mode["frequency_hz_ci"], mode["damping_ratio_ci"]
+            intervals = (
+                f"  95 %: [{f_ci[0]:.3f}, {f_ci[1]:.3f}] Hz, [{z_ci[0]:.4f}, {z_ci[1]:.4f}]"
+                if f_ci and z_ci
+                else ""
+            )
             print(
                 f"  {mode['frequency_hz']:9.3f} Hz  damping {mode['damping_ratio']:.4f}  "
-                f"EMAC {mode['emac']:.2f}  MPC {mode['mpc']:.2f}"
+                f"EMAC {mode['emac']:.2f}  MPC {mode['mpc']:.2f}{intervals}"
             )
+        for entry in output.get("model_modes", []):
+            if "frequency_hz" in entry:
+                print(
+                    f"  model {entry['model_frequency_hz']:9.3f} Hz {entry['model_damping_ratio']:.4f}: "
+                    f"frequency {100 * entry['frequency_error']:+.2f} %, "
+                    f"damping {100 * entry['damping_error']:+.1f} %"
+                )
+            else:
+                model = f"  model {entry['model_frequency_hz']:9.3f} Hz {entry['model_damping_ratio']:.4f}"
+                print(f"{model}: not identified")
         for mode in output["removed_modes"]:
             print(f"  removed {mode['frequency_hz']:9.3f} Hz ({'; '.join(mode['flags'])})")
         if output["sampling_issue_count"]:

@@ -67,17 +67,28 @@ def singular_values(path: Path, values: np.ndarray, order: int) -> Path:
     return path
 
 
-def stabilization(path: Path, diagram, f_max_hz: float = 100.0) -> Path:
-    """Stabilization diagram: modes per model order; filled = not spurious."""
+def stabilization(path: Path, diagram, f_max_hz: float = 100.0, stable=(), order: int | None = None) -> Path:
+    """Stabilization diagram: modes per model order; filled = not spurious by EMAC/MPC.
+
+    ``stable`` (the ``order_selection["stable_modes"]`` entries) are drawn as vertical lines at
+    their frequencies over their orders; ``order`` (the chosen one) as a horizontal line.
+    """
     plt = _figure()
     fig, ax = plt.subplots(figsize=(7, 5))
-    for order, modes in diagram:
+    for order_k, modes in diagram:
         good = [m.frequency_hz for m in modes if not m.spurious]
         bad = [m.frequency_hz for m in modes if m.spurious]
-        ax.plot(good, [order] * len(good), "o", color="C0", ms=4)
-        ax.plot(bad, [order] * len(bad), "x", color="C3", ms=4)
+        ax.plot(good, [order_k] * len(good), "o", color="C0", ms=4)
+        ax.plot(bad, [order_k] * len(bad), "x", color="C3", ms=4)
+    for chain in stable:
+        orders = chain["orders"]
+        ax.plot([chain["frequency_hz"]] * 2, [min(orders), max(orders)], "-", color="C2", lw=6, alpha=0.3)
+    if order is not None:
+        ax.axhline(order, color="k", ls="--", lw=1, label=f"chosen order {order}")
     ax.plot([], [], "o", color="C0", label="EMAC/MPC consistent")
-    ax.plot([], [], "x", color="C3", label="flagged spurious")
+    ax.plot([], [], "x", color="C3", label="flagged by EMAC/MPC")
+    if stable:
+        ax.plot([], [], "-", color="C2", lw=6, alpha=0.3, label="stable across orders")
     ax.set_xlim(0, f_max_hz)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("model order")

@@ -14,9 +14,11 @@ shape         MAC of the residues C_i B_i (every input/output pair)             
 ============  ================================================================  ==========
 
 Only admissible poles enter (0 < zeta < 0.5, below 0.9 of the Nyquist frequency). A *stable
-mode* is a chain of continued poles over at least ``min_orders`` consecutive orders of the
-diagram. The model order chosen is the lowest order of the diagram at which every stable mode
-has a pole (and which is at least the number of states those modes need). In the realization
+mode* is a chain of continued poles over at least ``min_orders`` (6) orders of the diagram
+whose median MPC is at least ``era.MPC_MIN`` (a normal mode's residues share one phase line;
+the noise modes a high order picks up, stable as they may be, do not). The model order
+chosen is the lowest order of the diagram at which every stable mode has a pole (and which is
+at least the number of states those modes need). In the realization
 at that order, the modes that belong to a stable chain are kept whatever their EMAC and MPC
 (a mode stable across orders is never removed as spurious); the other modes are flagged
 "not stable across orders" and removed by modal truncation.
@@ -145,11 +147,15 @@ def stable_modes(
         open_chains = continued
     closed.extend(open_chains)
     closed = _merge(sorted(closed, key=lambda c: c[0][0]), frequency_tol, damping_tol)
+    from acld_identification.era import MPC_MIN
+
     out = []
     for chain in closed:
         if len(chain) < min_orders:
             continue
         members = tuple(mode for _, mode in chain)
+        if np.median([m.mpc for m in members]) < MPC_MIN:
+            continue
         out.append(
             StableMode(
                 frequency_hz=float(np.median([m.frequency_hz for m in members])),
@@ -165,23 +171,20 @@ def stable_modes(
 def _merge(chains, frequency_tol, damping_tol):
     """Join chains of one mode interrupted at some order (no order in common, medians agree)."""
     merged: list[list] = []
+    summary: list[tuple[float, float, set]] = []
     for chain in chains:
-        f = np.median([mode.frequency_hz for _, mode in chain])
-        z = np.median([mode.damping_ratio for _, mode in chain])
+        f = float(np.median([mode.frequency_hz for _, mode in chain]))
+        z = float(np.median([mode.damping_ratio for _, mode in chain]))
         orders = {order for order, _ in chain}
-        for other in merged:
-            f2 = np.median([mode.frequency_hz for _, mode in other])
-            z2 = np.median([mode.damping_ratio for _, mode in other])
-            if (
-                abs(f - f2) <= frequency_tol * f2
-                and abs(z - z2) <= damping_tol * z2
-                and not orders & {order for order, _ in other}
-            ):
-                other.extend(chain)
-                other.sort(key=lambda entry: entry[0])
+        for index, (f2, z2, orders2) in enumerate(summary):
+            if abs(f - f2) <= frequency_tol * f2 and abs(z - z2) <= damping_tol * z2 and not orders & orders2:
+                merged[index].extend(chain)
+                merged[index].sort(key=lambda entry: entry[0])
+                orders2 |= orders
                 break
         else:
             merged.append(list(chain))
+            summary.append((f, z, set(orders)))
     return merged
 
 

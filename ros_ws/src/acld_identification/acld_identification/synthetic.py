@@ -16,7 +16,8 @@ writer (``writer="rosbags"``), on the contract topics ``/acld/tip_displacement``
 ``/acld/speaker`` (.vector.z, N) and ``/acld/control_voltage`` (.vector.x, V).
 
 A closed loop (``feedback_pd``) adds a PD law on the measured output to the voltage,
-v(k) = r(k) - kp y_m(k) - kd (y_m(k) - y_m(k-1)) / dt, as the controller node does.
+v(k) = r(k) - kp y_m(k) - kd (y_m(k) - y_m(k-1)) / dt, as the controller node does (the sign
+of kp, kd is that of the first mode's voltage gain, so that kd > 0 damps it).
 """
 
 from __future__ import annotations
@@ -178,7 +179,7 @@ def modal_system(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
         Ad, Bd, Cd = _mode_blocks(mode, case.dt)
         # Stationary variance of the unit-gain mode driven by unit white noise (Lyapunov).
         P = solve_discrete_lyapunov(Ad, Bd @ Bd.T)
-        unit_var = float(Cd @ P @ Cd.T)
+        unit_var = float((Cd @ P @ Cd.T)[0, 0])
         direction = rng.normal(size=m)
         direction /= np.linalg.norm(direction * np.asarray(case.input_rms))
         gains[index] = direction * mode.snr * case.noise_rms / math.sqrt(unit_var)
@@ -213,11 +214,14 @@ def simulate_case(case: Case) -> tuple[np.ndarray, np.ndarray]:
     kp, kd = case.feedback_pd
     if "control_voltage" not in case.inputs:
         raise IdentificationError("a closed-loop case needs the control_voltage input")
+    gains = modal_system(case)[4]
+    sign = 1.0 if gains[0, 1] >= 0 else -1.0  # velocity feedback that damps the first mode
+    kp, kd = sign * kp, sign * kd
     x = np.zeros(A.shape[0])
     y = np.empty((1, N))
     previous = 0.0
     for k in range(N):
-        measured = float(C @ x) + noise[0, k]
+        measured = float(C[0] @ x) + noise[0, k]
         u[1, k] = u[1, k] - kp * measured - kd * (measured - previous) / case.dt
         previous = measured
         y[0, k] = measured

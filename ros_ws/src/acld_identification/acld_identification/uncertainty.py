@@ -32,6 +32,11 @@ from acld_identification.stabilization import admissible
 BLOCKS = 10
 LEVEL = 0.95
 MATCH_TOLERANCE = 0.05
+#: A mode is reproduced by the data blocks when its 95 % interval is narrower than this in
+#: frequency (relative full width) and in damping (ratio of the bounds).
+REPRODUCED_FREQUENCY_WIDTH = 0.04
+REPRODUCED_DAMPING_RATIO = 4.0
+NOT_REPRODUCED = "not reproduced across data blocks"
 
 
 class Pole(NamedTuple):
@@ -156,3 +161,17 @@ def blocks_of(signals, blocks: int = BLOCKS):
             seen += n
         out.append((us, ys))
     return out
+
+
+def reproduced(mode, bounds: np.ndarray) -> bool:
+    """Whether the replicates reproduce ``mode``: its interval exists and is narrow.
+
+    ``bounds`` is the mode's entry of :func:`jackknife_intervals` (shape (2, 2)). A physical
+    mode is found in every replicate at nearly the same frequency and damping; a pole that
+    models one record's noise is not (its interval is missing or spans a factor in damping).
+    """
+    (f_low, f_high), (z_low, z_high) = np.asarray(bounds, dtype=float)
+    if not np.all(np.isfinite([f_low, f_high, z_low, z_high])) or z_low <= 0:
+        return False
+    width = (f_high - f_low) / mode.frequency_hz
+    return bool(width < REPRODUCED_FREQUENCY_WIDTH and z_high / z_low < REPRODUCED_DAMPING_RATIO)

@@ -1,0 +1,235 @@
+"""Identification against seeded synthetic truth: bags that carry it, every mode found, intervals
+that cover it, the order from the stabilization diagram, closed-loop data refused."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from acld_identification import era, signals, stabilization, synthetic, uncertainty
+from acld_identification.errors import IdentificationError
+
+#: Three modes: a close pair (5 % apart) and a lightly damped high mode whose envelope falls
+#: to 1/e within about 20 samples of 5 ms (85 Hz, 1.9 %: 1 / (zeta w) = 0.1 s ... 20 samples).
+PAIR_CASE = synthetic.Case(
+    "pair-and-high",
+    seed=31,
+    modes=(
+        synthetic.TruthMode(12.0, 0.010, 8.0),
+        synthetic.TruthMode(12.6, 0.015, 5.0),
+        synthetic.TruthMode(85.0, 0.019, 6.0),
+    ),
+    seconds=90.0,
+)
+
+
+def _signals(case, u, y):
+    stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(case.dt * 1e9)
+    series = {"tip_displacement": (stamps, y[0])}
+    series.update({name: (stamps, u[i]) for i, name in enumerate(case.inputs)})
+    return signals.align(series, inputs=case.inputs)
+
+
+def _nearest(modes, frequency):
+    return min(modes, key=lambda m: abs(m.frequency_hz - frequency))
+
+
+@pytest.mark.parametrize("writer", ["acld", "rosbags"])
+def test_synthetic_bags_carry_their_truth_and_their_samples(tmp_path, writer):
+    case = synthetic.Case("short", 3, (synthetic.TruthMode(7.0, 0.02, 5.0),), seconds=5.0)
+    u, y = synthetic.simulate_case(case)
+    path = synthetic.write_bag(tmp_path / "bag", case, u, y, writer=writer)
+    assert synthetic.read_truth(path) == case
+    data, _ = signals.signals_from_bag(path)
+    # The reader detrends each segment: compare with the detrended truth, to round-off.
+    from scipy.signal import detrend
+
+    assert len(data.y) == 1 and data.samples == case.samples
+    assert np.allclose(data.y[0], detrend(y, axis=1), rtol=0, atol=1e-12 * np.abs(y).max())
+    assert np.allclose(data.u[0], detrend(u, axis=1), rtol=0, atol=1e-12 * np.abs(u).max())
+
+
+def test_per_mode_snr_is_the_mode_rms_over_the_noise_rms():
+    case = synthetic.Case("snr", 4, (synthetic.TruthMode(5.0, 0.05, 4.0),), seconds=400.0, noise_rms=1.0)
+    u, y = synthetic.simulate_case(case)
+    # y = mode + unit noise: var(y) = snr^2 + 1, within the sampling error of 80,000 samples of a
+    # mode correlated over 1 / (zeta w) = 0.64 s (about 600 independent stretches: ~6 % on var).
+    assert np.var(y) == pytest.approx(4.0**2 + 1.0, rel=0.2)
+
+
+def test_subspace_finds_the_close_pair_and_the_fast_decaying_high_mode():
+    u, y = synthetic.simulate_case(PAIR_CASE)
+    result = era.identify(_signals(PAIR_CASE, u, y), method="subspace")
+    assert result.order_selection["rule"] == "stabilization"
+    assert len(result.model.modes) == 3
+    for truth, mode, bounds, orders in zip(
+        PAIR_CASE.modes, result.model.modes, result.intervals, result.stable_orders, strict=True
+    ):
+        assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz
+        # Damping within 4 jackknife half-widths of the truth (the interval is a 95 % one).
+        low, high = bounds[1]
+        assert low < mode.damping_ratio < high
+        half = max(mode.damping_ratio - low, high - mode.damping_ratio)
+        assert abs(mode.damping_ratio - truth.damping_ratio) < 4 * half
+        assert len(orders) >= 6  # stable across orders: never removed
+    assert result.fit_percent[0] > 70.0
+
+
+def test_okid_era_finds_every_mode_of_clean_data_and_keeps_only_stable_ones():
+    # OKID's ARX observer needs a long memory for output noise alone: at SNR 5-8 it is biased
+    # (the subspace method is not, above); at 20 times the SNR it resolves the pair.
+    case = dataclasses.replace(
+        PAIR_CASE, modes=tuple(dataclasses.replace(m, snr=20 * m.snr) for m in PAIR_CASE.modes)
+    )
+    u, y = synthetic.simulate_case(case)
+    result = era.identify(_signals(case, u, y), method="okid-era", intervals=False)
+    for truth in case.modes:
+        mode = _nearest(result.model.modes, truth.frequency_hz)
+        assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz
+    assert all(len(orders) >= 6 for orders in result.stable_orders)
+    removed = [m for m in result.realization.modes if m.spurious]
+    assert removed and all(
+        stabilization.NOT_STABLE in m.flags or uncertainty.NOT_REPRODUCED in m.flags for m in removed
+    )
+
+
+def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():
+    u, y = synthetic.simulate_case(PAIR_CASE)
+    data = _signals(PAIR_CASE, u, y)
+    result = era.identify(data, method="subspace", intervals=False)
+    chains = stabilization.stable_modes(result.diagram, PAIR_CASE.dt)
+    # Give every mode of the chosen realization a failing EMAC: the stable ones stay unflagged.
+    failing = [dataclasses.replace(m, emac=0.0, flags=("EMAC 0.00 < 0.3",)) for m in result.realization.modes]
+    modes, stable_orders = stabilization.classify(failing, chains, result.realization.order)
+    kept = [m for m in modes if not m.spurious]
+    assert len(kept) >= 3
+    for truth in PAIR_CASE.modes:
+        assert any(abs(m.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz for m in kept)
+    assert all(orders for m, orders in zip(modes, stable_orders, strict=True) if not m.spurious)
+
+
+def test_intervals_cover_the_truth_about_95_percent_of_the_time():
+    covered, total = 0, 0
+    for seed in range(8):
+        case = synthetic.random_case(100 + seed, n_modes=2, seconds=40.0, snr_range=(2.0, 20.0))
+        u, y = synthetic.simulate_case(case)
+        result = era.identify(_signals(case, u, y), method="subspace")
+        for truth in case.modes:
+            index = int(np.argmin([abs(m.frequency_hz - truth.frequency_hz) for m in result.model.modes]))
+            mode, bounds = result.model.modes[index], result.intervals[index]
+            if abs(mode.frequency_hz - truth.frequency_hz) > 0.05 * truth.frequency_hz:
+                total += 2  # a missed mode counts as two intervals that miss
+                continue
+            covered += int(bounds[0, 0] <= truth.frequency_hz <= bounds[0, 1])
+            covered += int(bounds[1, 0] <= truth.damping_ratio <= bounds[1, 1])
+            total += 2
+    # 32 intervals at a true coverage of 95 %: the count is binomial, mean 30.4, sd 1.2; 27
+    # (84 %) is about 3 sd below. All 32 covered would say the intervals are far too wide only
+    # together with the width check of the pair test; allowed.
+    assert covered >= 27, f"{covered} of {total} intervals cover the truth"
+
+
+def test_closed_loop_voltage_without_excitation_is_refused():
+    case = synthetic.Case(
+        "closed",
+        5,
+        (synthetic.TruthMode(6.6, 0.018, 10.0), synthetic.TruthMode(46.8, 0.027, 5.0)),
+        seconds=30.0,
+        input_rms=(0.1, 0.0),
+        feedback_pd=(0.0, 20.0),
+    )
+    u, y = synthetic.simulate_case(case)
+    data = _signals(case, u, y)
+    for method in ("okid-era", "subspace", "auto"):
+        with pytest.raises(IdentificationError, match="closed-loop data"):
+            era.identify(data, method=method)
+
+
+def test_closed_loop_with_a_test_signal_refuses_only_the_subspace_method():
+    case = synthetic.Case(
+        "closed-excited",
+        6,
+        (synthetic.TruthMode(6.6, 0.018, 10.0), synthetic.TruthMode(46.8, 0.027, 5.0)),
+        seconds=60.0,
+        input_rms=(0.1, 0.02),
+        feedback_pd=(0.0, 20.0),
+    )
+    u, y = synthetic.simulate_case(case)
+    data = _signals(case, u, y)
+    with pytest.raises(IdentificationError, match="biased in closed loop"):
+        era.identify(data, method="subspace")
+    result = era.identify(data, method="auto", intervals=False)
+    assert result.method == "okid-era" and result.closed_loop.closed
+    assert np.all(np.abs(np.linalg.eigvals(result.model.A)) < 1)
+
+
+def test_too_little_data_for_the_subspace_horizon_says_how_much_is_needed():
+    from acld_identification import subspace
+
+    rng = np.random.default_rng(1)
+    with pytest.raises(IdentificationError, match="samples are needed"):
+        subspace.factor(rng.normal(size=(2, 300)), rng.normal(size=(1, 300)), horizon=40)
+
+
+def test_hankel_gram_equals_the_product_of_the_stacked_hankel_matrix():
+    from acld_identification import subspace
+
+    w = np.random.default_rng(2).normal(size=(3, 200))
+    s, m = 6, 2
+    spec = subspace._layout(s, m, 1)
+    Z = np.array([[w[c, t + lag] for t in range(s, 200 - s + 1)] for c, lag in spec])
+    G = subspace.hankel_gram(w, s, m, s, 200 - s + 1)
+    assert np.allclose(G, Z @ Z.T, rtol=1e-12, atol=1e-10)
+
+
+def test_era_command_json_has_the_method_intervals_and_contract_keys(tmp_path):
+    u, y = synthetic.simulate_case(PAIR_CASE)
+    bag = synthetic.write_bag(tmp_path / "pair", PAIR_CASE, u, y, writer="rosbags")
+    done = subprocess.run(
+        ["ros2", "run", "acld_identification", "era", str(bag), "--json", "--out", str(tmp_path / "p.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    output = json.loads(done.stdout)
+    assert output["method"] in ("okid-era", "subspace")
+    assert output["order_selection"]["rule"] == "stabilization"
+    for key in ("order", "singular_values", "fit_percent"):
+        assert key in output
+    assert len(output["modes"]) == 3
+    for truth, mode in zip(PAIR_CASE.modes, output["modes"], strict=True):
+        assert set(mode) >= {"frequency_hz", "damping_ratio", "emac", "mpc"}
+        assert abs(mode["frequency_hz"] - truth.frequency_hz) < 0.005 * truth.frequency_hz
+        low, high = mode["frequency_hz_ci"]
+        assert low < mode["frequency_hz"] < high
+        low, high = mode["damping_ratio_ci"]
+        assert low < mode["damping_ratio"] < high
+        assert len(mode["stable_orders"]) >= 6
+
+
+def test_era_command_refuses_a_closed_loop_bag_with_a_nonzero_exit(tmp_path):
+    case = synthetic.Case(
+        "closed",
+        5,
+        (synthetic.TruthMode(6.6, 0.018, 10.0), synthetic.TruthMode(46.8, 0.027, 5.0)),
+        seconds=30.0,
+        input_rms=(0.1, 0.0),
+        feedback_pd=(0.0, 20.0),
+    )
+    u, y = synthetic.simulate_case(case)
+    bag = synthetic.write_bag(tmp_path / "closed", case, u, y)
+    out = tmp_path / "plant.yaml"
+    done = subprocess.run(
+        ["ros2", "run", "acld_identification", "era", str(bag), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2
+    assert "closed-loop data" in done.stderr
+    assert not out.exists()
