@@ -423,7 +423,8 @@ def collect(specs: tuple[NodeSpec, ...] = NODES) -> list[NodeDoc]:
                             close()
                         node.destroy_node()
         finally:
-            rclpy.try_shutdown()
+            if rclpy.ok():
+                rclpy.shutdown()
     return docs
 
 
