@@ -14,6 +14,7 @@ import importlib.util
 import itertools
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -23,9 +24,11 @@ from collections.abc import Sequence
 VERBS = {
     "run": "Run a package specific executable",
     "pkg": "Various package related sub-commands (list, executables, prefix)",
-    "node": "Various node related sub-commands (list)",
-    "topic": "Various topic related sub-commands (list, echo, hz)",
-    "param": "Various param related sub-commands (list, get, set, dump)",
+    "node": "Various node related sub-commands (list, info)",
+    "topic": "Various topic related sub-commands (list, echo, hz, info, type, pub)",
+    "service": "Various service related sub-commands (list, type, call)",
+    "param": "Various param related sub-commands (list, get, set, dump, load, describe)",
+    "interface": "Show information about ROS interfaces (list, show)",
     "bag": "Various rosbag related sub-commands (record, play, info)",
     "security": "Whether the middleware supports DDS-Security (check); sros2 verbs explain why not",
 }
@@ -173,11 +176,26 @@ def cmd_pkg(args: argparse.Namespace) -> int:
 # ------------------------------------------------------------------------------------------
 # graph verbs
 
+#: A participant that missed this process's first announcements is seen at its own next
+#: periodic announcement, up to Fast DDS's announcement period (3 s) later: list-type verbs
+#: watch the graph at least this long before they answer, s.
+DISCOVERY_MIN_S = 3.5
+#: ... and until nothing has changed for this long, s.
+DISCOVERY_QUIET_S = 1.0
+#: ... but never longer than this, s.
+DISCOVERY_LIMIT_S = 10.0
+#: rclpy's hidden-name prefix (ros2cli leaves hidden nodes, topics and services out).
+HIDDEN_PREFIX = "_"
+
+
+def is_hidden(name: str) -> bool:
+    return any(part.startswith(HIDDEN_PREFIX) for part in name.split("/"))
+
 
 class GraphNode:
-    """A short-lived rclpy node for one command; discovery is given ``spin_time`` seconds."""
+    """A short-lived, hidden rclpy node for one command."""
 
-    def __init__(self, spin_time: float = 1.0):
+    def __init__(self):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
@@ -186,44 +204,49 @@ class GraphNode:
         self.node = rclpy.create_node(f"_ros2cli_fallback_{os.getpid()}", start_parameter_services=False)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
-        self.spin_for(spin_time)
+        self._started = time.monotonic()
 
-    def settle(self, snapshot, quiet_s: float = 0.5, limit_s: float = 5.0):
-        """Spin until ``snapshot()`` has not changed for ``quiet_s`` (discovery is gradual)."""
-        deadline = time.monotonic() + limit_s
+    def settle(self, snapshot, minimum_s: float = DISCOVERY_MIN_S, quiet_s: float = DISCOVERY_QUIET_S):
+        """Spin until at least ``minimum_s`` since start and ``snapshot()`` unchanged for
+        ``quiet_s`` (discovery is gradual), at most DISCOVERY_LIMIT_S; the last snapshot."""
         last, stable_since = snapshot(), time.monotonic()
-        while time.monotonic() < deadline and time.monotonic() - stable_since < quiet_s:
-            self.spin_for(0.1)
+        while True:
+            now = time.monotonic()
+            if now - self._started >= DISCOVERY_LIMIT_S:
+                return last
+            if now - self._started >= minimum_s and now - stable_since >= quiet_s:
+                return last
+            self.spin_for(0.05)
             current = snapshot()
             if current != last:
                 last, stable_since = current, time.monotonic()
-        return last
 
-    def endpoints_known(self) -> tuple[bool, int]:
-        """(every discovered node's publishers are known, number of nodes).
-
-        Participants are discovered before their endpoints; every ROS node publishes
-        /rosout, so a node listed without publishers is still being discovered.
-        """
-        own = self.node.get_name()
-        nodes = [(n, ns) for n, ns in self.node.get_node_names_and_namespaces() if n != own]
-        for name, namespace in nodes:
+    def graph_snapshot(self):
+        """Nodes with their publishers: participants are discovered before their endpoints,
+        and every ROS node publishes /rosout, so a node without publishers is still coming."""
+        entries = []
+        for name, namespace in self.node.get_node_names_and_namespaces():
+            if name == self.node.get_name():
+                continue
             try:
-                if not self.node.get_publisher_names_and_types_by_node(name, namespace):
-                    return False, len(nodes)
+                publishers = len(self.node.get_publisher_names_and_types_by_node(name, namespace))
             except Exception:  # the node vanished between the two calls
-                return False, len(nodes)
-        return True, len(nodes)
+                publishers = 0
+            entries.append((namespace, name, publishers > 0))
+        return tuple(sorted(entries))
+
+    def settle_graph(self, minimum_s: float = DISCOVERY_MIN_S) -> None:
+        self.settle(self.graph_snapshot, minimum_s)
 
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
 
-    def spin_until(self, done, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
+    def spin_until(self, done, timeout: float | None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
         while not done():
-            if time.monotonic() > deadline:
+            if deadline is not None and time.monotonic() > deadline:
                 return False
             self.executor.spin_once(timeout_sec=0.05)
         return True
@@ -240,93 +263,342 @@ class GraphNode:
         self.close()
 
 
+def absolute_name(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
 def _full_name(namespace: str, name: str) -> str:
     return ("/" if namespace == "/" else namespace + "/") + name
 
 
-def node_names(graph: GraphNode) -> list[str]:
+def split_node_name(full_name: str) -> tuple[str, str]:
+    """``/ns/name`` -> (``name``, ``/ns``)."""
+    namespace, _, name = absolute_name(full_name).rpartition("/")
+    return name, namespace or "/"
+
+
+def node_names(graph: GraphNode, include_hidden: bool = False) -> list[str]:
     own = graph.node.get_name()
     return sorted(
         _full_name(namespace, name)
         for name, namespace in graph.node.get_node_names_and_namespaces()
-        if name != own
+        if name != own and name and (include_hidden or not name.startswith(HIDDEN_PREFIX))
     )
 
 
+def wait_for_node(graph: GraphNode, full_name: str, timeout: float, include_hidden: bool = False) -> None:
+    """Until the node is in the graph with its endpoints (a CommandError after ``timeout``)."""
+    name, namespace = split_node_name(full_name)
+
+    def known() -> bool:
+        if full_name not in node_names(graph, include_hidden=True):
+            return False
+        try:
+            return bool(graph.node.get_publisher_names_and_types_by_node(name, namespace))
+        except Exception:
+            return False
+
+    if not graph.spin_until(known, timeout):
+        raise CommandError("Node not found")
+
+
 def cmd_node(args: argparse.Namespace) -> int:
-    with GraphNode(args.spin_time) as graph:
-        names = graph.settle(lambda: node_names(graph))
-    if args.count_nodes:
-        print(len(names))
-    else:
-        for name in names:
-            print(name)
-    return 0
+    with GraphNode() as graph:
+        if args.node_verb == "list":
+            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
+            names = node_names(graph, include_hidden=args.all)
+            if args.count_nodes:
+                print(len(names))
+            else:
+                if len(set(names)) < len(names):
+                    print(
+                        "WARNING: Be aware that there are nodes in the graph that share an exact "
+                        "name, which can have unintended side effects.",
+                        file=sys.stderr,
+                    )
+                for name in names:
+                    print(name)
+            return 0
+        full_name = absolute_name(args.node_name)
+        try:
+            wait_for_node(graph, full_name, args.timeout, include_hidden=True)
+        except CommandError as err:
+            raise CommandError(f"Unable to find node '{args.node_name}'") from err
+        name, namespace = split_node_name(full_name)
+        node = graph.node
+
+        def lists():
+            return tuple(
+                tuple(sorted((n, tuple(t)) for n, t in getter(name, namespace)))
+                for getter in (
+                    node.get_subscriber_names_and_types_by_node,
+                    node.get_publisher_names_and_types_by_node,
+                    node.get_service_names_and_types_by_node,
+                    node.get_client_names_and_types_by_node,
+                )
+            )
+
+        subscribers, publishers, servers, clients = graph.settle(lists, minimum_s=0.0)
+        print(full_name)
+        import rclpy.action
+
+        actions = (
+            rclpy.action.get_action_server_names_and_types_by_node(node, name, namespace),
+            rclpy.action.get_action_client_names_and_types_by_node(node, name, namespace),
+        )
+        sections = (
+            ("Subscribers", subscribers),
+            ("Publishers", publishers),
+            ("Service Servers", servers),
+            ("Service Clients", clients),
+            ("Action Servers", actions[0]),
+            ("Action Clients", actions[1]),
+        )
+        for title, entries in sections:
+            print(f"  {title}:")
+            for entry_name, types in entries:
+                if args.include_hidden or not is_hidden(entry_name):
+                    print(f"    {entry_name}: {', '.join(types)}")
+        return 0
 
 
-def import_message(type_name: str):
-    """``pkg/msg/Type`` (or ``pkg/Type``) to the Python message class."""
+# ------------------------------------------------------------------------------------------
+# messages as ros2cli shows and fills them (rosidl_runtime_py's conventions)
+
+
+def import_interface(type_name: str, kind: str = "msg"):
+    """``pkg/msg/Type`` (or ``pkg/Type``) to the Python class; ``kind`` is msg or srv."""
     parts = type_name.split("/")
     if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3:
-        raise CommandError(f"The passed message type '{type_name}' is invalid")
+        parts = [parts[0], kind, parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise CommandError(f"The passed {'message' if kind == 'msg' else 'service'} type is invalid")
     try:
         module = importlib.import_module(f"{parts[0]}.{parts[1]}")
         return getattr(module, parts[2])
-    except (ImportError, AttributeError) as err:
-        raise CommandError(f"The message type '{type_name}' is invalid") from err
+    except (ImportError, AttributeError, ValueError) as err:
+        raise CommandError(f"The passed {'message' if kind == 'msg' else 'service'} type is invalid") from err
 
 
-def message_to_yaml(message, indent: int = 0) -> str:
-    """Render a message as ros2 topic echo does (nested YAML, one field per line)."""
-    lines = []
-    pad = "  " * indent
-    for field in message.get_fields_and_field_types():
-        value = getattr(message, field)
-        if hasattr(value, "get_fields_and_field_types"):
-            lines.append(f"{pad}{field}:")
-            lines.append(message_to_yaml(value, indent + 1))
-        elif isinstance(value, (list, tuple)) or type(value).__name__ in ("array", "ndarray"):
-            items = list(value)
-            if items and hasattr(items[0], "get_fields_and_field_types"):
-                lines.append(f"{pad}{field}:")
-                for item in items:
-                    body = message_to_yaml(item, indent + 2).lstrip()
-                    lines.append(f"{pad}- {body}")
-            else:
-                lines.append(f"{pad}{field}: {[_scalar(item) for item in items]!r}".replace("'", ""))
-        else:
-            lines.append(f"{pad}{field}: {_scalar(value)}")
-    return "\n".join(lines)
+def import_message(type_name: str):
+    return import_interface(type_name, "msg")
 
 
-def _scalar(value) -> str:
+def _abbreviated(value, field_type) -> str:
+    from rosidl_parser import definition
+
+    item = field_type.value_type
+    if isinstance(item, definition.BasicType):
+        item_name = item.typename
+    elif isinstance(item, definition.AbstractWString):
+        item_name = "wstring"
+    elif isinstance(item, definition.AbstractString):
+        item_name = "string"
+    elif isinstance(item, definition.NamespacedType):
+        item_name = "/".join(item.namespaced_name())
+    else:
+        item_name = "unknown"
+    if isinstance(field_type, definition.Array):
+        return f"<array type: {item_name}[{field_type.size}]>"
+    if isinstance(field_type, definition.BoundedSequence):
+        return f"<sequence type: {item_name}[{field_type.maximum_size}], length: {len(value)}>"
+    return f"<sequence type: {item_name}, length: {len(value)}>"
+
+
+def message_to_ordered(
+    message, truncate_length: int | None = None, no_arr: bool = False, no_str: bool = False
+):
+    """A message as nested OrderedDicts of plain values (field order kept)."""
+    from collections import OrderedDict
+
+    out = OrderedDict()
+    for (name, _), field_type in zip(
+        message.get_fields_and_field_types().items(), message.SLOT_TYPES, strict=True
+    ):
+        out[name] = _plain(getattr(message, name), field_type, truncate_length, no_arr, no_str)
+    return out
+
+
+def _plain(value, field_type, truncate_length, no_arr, no_str):
+    import array
+
+    import numpy
+
     if isinstance(value, bytes):
-        return "\\x" + value.hex() if len(value) == 1 else repr(value)
-    if isinstance(value, float):
-        return (
-            repr(value)
-            if math.isfinite(value)
-            else (".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf"))
-        )
+        text = "".join(chr(c) for c in value[:truncate_length] if True)
+        return text + "..." if truncate_length is not None and len(value) > truncate_length else text
     if isinstance(value, str):
-        return f"'{value}'" if value == "" or value.strip() != value else value
-    return str(value)
+        if no_str:
+            return f"<string length: <{len(value)}>>"
+        if truncate_length is not None and len(value) > truncate_length:
+            return value[:truncate_length] + "..."
+        return value
+    if isinstance(value, (list, tuple, array.array, numpy.ndarray)):
+        if no_arr and field_type is not None:
+            return _abbreviated(value, field_type)
+        kind = tuple if isinstance(value, tuple) else list
+        items = list(value)
+        cut = truncate_length is not None and len(items) > truncate_length
+        if cut:
+            items = items[:truncate_length]
+        items = [_plain(item, None, truncate_length, no_arr, no_str) for item in items]
+        return kind([*items, "..."] if cut else items)
+    if isinstance(value, numpy.number):
+        return value.item()
+    if isinstance(value, (bool, int, float)):
+        return value
+    return message_to_ordered(value, truncate_length, no_arr, no_str)
 
 
-def topic_type(graph: GraphNode, topic: str, wait: float = 5.0) -> str:
+def _yaml_dumper():
+    import collections
+
+    import yaml
+
+    class Dumper(yaml.Dumper):
+        pass
+
+    def ordered(dumper, data):
+        return yaml.nodes.MappingNode(
+            "tag:yaml.org,2002:map",
+            [(dumper.represent_data(k), dumper.represent_data(v)) for k, v in data.items()],
+        )
+
+    Dumper.add_representer(collections.OrderedDict, ordered)
+    return Dumper
+
+
+def message_to_yaml(
+    message, truncate_length: int | None = None, no_arr=False, no_str=False, flow_style=False
+):
+    """A message as YAML, as ``ros2 topic echo`` prints it (block style, field order)."""
+    import yaml
+
+    return yaml.dump(
+        message_to_ordered(message, truncate_length, no_arr, no_str),
+        Dumper=_yaml_dumper(),
+        allow_unicode=True,
+        width=sys.maxsize,
+        default_flow_style=flow_style,
+    )
+
+
+def message_to_csv(message, truncate_length: int | None = None, no_arr=False, no_str=False) -> str:
+    """A message as ``ros2 topic echo --csv`` prints it: the values, comma-separated."""
+    import array
+
+    import numpy
+
+    def text(value, field_type=None) -> str:
+        if isinstance(value, (list, tuple, array.array, numpy.ndarray)):
+            if no_arr and field_type is not None:
+                return _abbreviated(value, field_type)
+            parts = []
+            for index, item in enumerate(value):
+                if truncate_length is not None and index >= truncate_length:
+                    parts.append("...")
+                    break
+                parts.append(text(item))
+            return ",".join(parts)
+        if isinstance(value, (bool, bytes, float, int, str, numpy.number)):
+            if no_str and isinstance(value, str):
+                value = f"<string length: <{len(value)}>>"
+            elif (
+                isinstance(value, (bytes, str))
+                and truncate_length is not None
+                and len(value) > truncate_length
+            ):
+                value = value[:truncate_length] + (b"..." if isinstance(value, bytes) else "...")
+            return str(value)
+        return message_to_csv(value, truncate_length, no_arr, no_str)
+
+    return ",".join(
+        text(getattr(message, name), field_type)
+        for name, field_type in zip(message.get_fields_and_field_types(), message.SLOT_TYPES, strict=True)
+    )
+
+
+def set_message_fields(message, values, node=None) -> list:
+    """Fill ``message`` from a mapping (as ``ros2 topic pub`` and ``ros2 service call`` do).
+
+    Nested messages take mappings, sequences of messages take lists of mappings; a primitive
+    is converted to the field's type. A ``builtin_interfaces/Time`` given as ``now`` and a
+    ``std_msgs/Header`` given as ``auto`` are stamped at each publication: the returned list
+    holds their setters (each takes a ``builtin_interfaces/msg/Time``).
+    """
+    from rosidl_parser import definition
+
+    if values is None:
+        return []
+    if not isinstance(values, dict):
+        raise CommandError(f"The passed value needs to be a dictionary in YAML format, got {values!r}")
+    fields = dict(zip(message.get_fields_and_field_types(), message.SLOT_TYPES, strict=True))
+    setters: list = []
+    for name, value in values.items():
+        if name not in fields:
+            raise CommandError(
+                f"Failed to populate field: {type(message).__name__} has no field {name!r} "
+                f"(fields: {', '.join(fields)})"
+            )
+        field_type = fields[name]
+        current = getattr(message, name)
+        if isinstance(field_type, definition.NamespacedType):
+            qualified = "/".join(field_type.namespaced_name())
+            if qualified == "builtin_interfaces/msg/Time" and value == "now":
+                setters.append(lambda stamp, m=message, n=name: setattr(m, n, stamp))
+                continue
+            if qualified == "std_msgs/msg/Header" and value == "auto":
+                setters.append(lambda stamp, h=current: setattr(h, "stamp", stamp))
+                continue
+            setters += set_message_fields(current, value, node)
+            continue
+        if isinstance(field_type, definition.AbstractNestedType) and isinstance(
+            field_type.value_type, definition.NamespacedType
+        ):
+            if not isinstance(value, list):
+                raise CommandError(f"Failed to populate field: {name} takes a list, got {value!r}")
+            module = importlib.import_module(".".join(field_type.value_type.namespaces))
+            item_class = getattr(module, field_type.value_type.name)
+            items = []
+            for item_values in value:
+                item = item_class()
+                setters += set_message_fields(item, item_values, node)
+                items.append(item)
+            value = items
+        elif isinstance(current, (bool, int, float, str)) and not isinstance(value, type(current)):
+            try:
+                value = type(current)(value)
+            except (TypeError, ValueError) as err:
+                raise CommandError(f"Failed to populate field: {name}: {err}") from err
+        try:
+            setattr(message, name, value)
+        except (AssertionError, TypeError, ValueError) as err:
+            raise CommandError(f"Failed to populate field: {name} = {value!r}: {err}") from err
+    return setters
+
+
+def load_values(text: str):
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise CommandError(f"The passed value is not valid YAML: {err}") from err
+
+
+def topic_types(graph: GraphNode, topic: str, wait: float) -> list[str]:
+    """The types of ``topic``, waiting up to ``wait`` s for it to be discovered."""
     deadline = time.monotonic() + wait
     while True:
         types = dict(graph.node.get_topic_names_and_types())
         if topic in types:
-            return types[topic][0]
+            return list(types[topic])
         if time.monotonic() > deadline:
-            raise CommandError(f"Could not determine the type for the passed topic '{topic}'")
-        graph.spin_for(0.1)
+            return []
+        graph.spin_for(0.05)
 
 
-def subscription_qos(graph: GraphNode, topic: str):
+def subscription_qos(graph: GraphNode, topic: str, depth: int = 10):
     """A QoS compatible with every publisher of ``topic`` (as ros2 topic echo chooses)."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -336,45 +608,124 @@ def subscription_qos(graph: GraphNode, topic: str):
         i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
     )
     return QoSProfile(
-        depth=10,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
     )
 
 
 def cmd_topic(args: argparse.Namespace) -> int:
-    with GraphNode(args.spin_time if args.topic_verb == "list" else 0.3) as graph:
-        if args.topic_verb == "list":
-            graph.spin_until(lambda: graph.endpoints_known()[0], 5.0)
-            topics = graph.settle(lambda: sorted(graph.node.get_topic_names_and_types()))
+    with GraphNode() as graph:
+        verb = args.topic_verb
+        if verb == "list":
+            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
+            topics = sorted(
+                (name, types)
+                for name, types in graph.node.get_topic_names_and_types()
+                if args.include_hidden_topics or not is_hidden(name)
+            )
             if args.count_topics:
                 print(len(topics))
-            for name, types in topics if not args.count_topics else []:
+                return 0
+            for name, types in topics:
                 print(f"{name} [{', '.join(types)}]" if args.show_types else name)
             return 0
-        type_name = args.message_type or topic_type(graph, args.topic_name)
+        if verb == "type":
+            types = topic_types(graph, args.topic_name, args.timeout)
+            for type_name in types:
+                print(type_name)
+            return 0 if types else 1
+        if verb == "info":
+            return _topic_info(graph, args)
+        if verb == "pub":
+            return _pub(graph, args)
+        type_name = args.message_type
+        if type_name is None:
+            types = topic_types(graph, args.topic_name, args.timeout)
+            if not types:
+                raise CommandError("Could not determine the type for the passed topic")
+            type_name = types[0]
         message_class = import_message(type_name)
-        if args.topic_verb == "echo":
+        if verb == "echo":
             return _echo(graph, args, message_class)
         return _hz(graph, args, message_class)
 
 
+def _topic_info(graph: GraphNode, args: argparse.Namespace) -> int:
+    topic = args.topic_name
+    if not topic_types(graph, topic, args.timeout):
+        raise CommandError(f"Unknown topic '{topic}'")
+    node = graph.node
+    counts = graph.settle(
+        lambda: (
+            tuple(dict(node.get_topic_names_and_types()).get(topic, ())),
+            node.count_publishers(topic),
+            node.count_subscribers(topic),
+        ),
+        minimum_s=DISCOVERY_MIN_S if args.spin_time is None else args.spin_time,
+    )
+    types, publishers, subscribers = counts
+    end = "\n\n" if args.verbose else "\n"
+    print(f"Type: {types[0] if len(types) == 1 else list(types)}", end=end)
+    print(f"Publisher count: {publishers}", end=end)
+    if args.verbose:
+        for info in node.get_publishers_info_by_topic(topic):
+            print(info, end=end)
+    print(f"Subscription count: {subscribers}", end=end)
+    if args.verbose:
+        for info in node.get_subscriptions_info_by_topic(topic):
+            print(info, end=end)
+    return 0
+
+
 def _echo(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
-    received = []
+    field = [part for part in (args.field or "").split(".") if part]
+    if args.field is not None and not field:
+        raise CommandError(f"Invalid field value '{args.field}'")
+    truncate = None if args.full_length else args.truncate_length
+    keep = None
+    if args.filter_expr:
+        try:
+            code = compile(args.filter_expr, "<filter>", "eval")
+        except SyntaxError as err:
+            raise CommandError(f"Invalid filter expression {args.filter_expr!r}: {err}") from err
+
+        def keep(m):
+            return eval(code, {}, {"m": m})  # ros2cli's --filter: a Python expression of m
+
+    done = []
 
     def on_message(message):
-        received.append(message)
-        print(message_to_yaml(message))
-        print("---", flush=True)
+        part = message
+        for name in field:
+            try:
+                part = getattr(part, name)
+            except AttributeError as err:
+                raise CommandError(f"Invalid field '{'.'.join(field)}': {err}") from err
+        if keep is not None and not keep(part):
+            return
+        if not hasattr(part, "get_fields_and_field_types"):
+            import yaml
+
+            print(yaml.dump(_plain(part, None, truncate, args.no_arr, args.no_str)), end="---\n", flush=True)
+        elif args.csv:
+            print(message_to_csv(part, truncate, args.no_arr, args.no_str), flush=True)
+        else:
+            print(
+                message_to_yaml(part, truncate, args.no_arr, args.no_str, args.flow_style),
+                end="---\n",
+                flush=True,
+            )
+        done.append(True)
 
     graph.node.create_subscription(
         message_class, args.topic_name, on_message, subscription_qos(graph, args.topic_name)
     )
-    try:
-        while not (args.once and received):
-            graph.executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+    deadline = None if args.timeout_s is None else time.monotonic() + args.timeout_s
+    while not (args.once and done):
+        if deadline is not None and time.monotonic() > deadline:
+            break
+        graph.executor.spin_once(timeout_sec=0.1)
     return 0
 
 
@@ -388,181 +739,388 @@ def _hz(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
     )
     deadline = time.monotonic() + args.duration if args.duration else math.inf
     next_report = time.monotonic() + 1.0
-    try:
-        while time.monotonic() < deadline:
-            graph.executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() >= next_report:
-                next_report += 1.0
-                window = arrivals[-(args.window + 1) :]
-                if len(window) < 2:
-                    print("no new messages", flush=True)
-                    continue
-                gaps = [b - a for a, b in itertools.pairwise(window)]
-                mean = sum(gaps) / len(gaps)
-                std = math.sqrt(sum((g - mean) ** 2 for g in gaps) / len(gaps))
-                print(
-                    f"average rate: {1.0 / mean:.3f}\n"
-                    f"\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s std dev: {std:.5f}s "
-                    f"window: {len(window)}",
-                    flush=True,
-                )
-    except KeyboardInterrupt:
-        pass
+    while time.monotonic() < deadline:
+        graph.executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() >= next_report:
+            next_report += 1.0
+            window = arrivals[-(args.window + 1) :]
+            if len(window) < 2:
+                print("no new messages", flush=True)
+                continue
+            gaps = [b - a for a, b in itertools.pairwise(window)]
+            mean = sum(gaps) / len(gaps)
+            std = math.sqrt(sum((g - mean) ** 2 for g in gaps) / len(gaps))
+            print(
+                f"average rate: {1.0 / mean:.3f}\n"
+                f"\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s std dev: {std:.5f}s "
+                f"window: {len(window)}",
+                flush=True,
+            )
+    return 0
+
+
+def _pub(graph: GraphNode, args: argparse.Namespace) -> int:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    message_class = import_message(args.message_type)
+    values = load_values(args.values)
+    if not isinstance(values, dict):
+        raise CommandError("The passed value needs to be a dictionary in YAML format")
+    qos = QoSProfile(
+        depth=args.qos_depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if args.qos_reliability == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if args.qos_durability == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
+    publisher = graph.node.create_publisher(message_class, args.topic_name, qos)
+    times = 1 if args.once else args.times
+    wanted = args.wait_matching_subscriptions
+    if wanted is None:
+        wanted = int(times != 0)
+    if wanted:
+        print(f"Waiting for at least {wanted} matching subscription(s)...", flush=True)
+        if not graph.spin_until(
+            lambda: publisher.get_subscription_count() >= wanted, args.max_wait_time_secs
+        ):
+            raise CommandError(
+                f"Timed out waiting for subscribers: Expected {wanted} subcribers but only got "
+                f"{publisher.get_subscription_count()} subscribers"
+            )
+    message = message_class()
+    stampers = set_message_fields(message, values)
+    print("publisher: beginning loop", flush=True)
+    count = 0
+    period = 1.0 / args.rate
+    next_due = time.monotonic()
+    while times == 0 or count < times:
+        now = graph.node.get_clock().now().to_msg()
+        for stamp in stampers:
+            stamp(now)
+        count += 1
+        if args.print and count % args.print == 0:
+            print(f"publishing #{count}: {message!r}\n", flush=True)
+        publisher.publish(message)
+        if times and count >= times:
+            break
+        next_due += period
+        graph.spin_for(max(0.0, next_due - time.monotonic()))
+    graph.spin_for(args.keep_alive)
     return 0
 
 
 # ------------------------------------------------------------------------------------------
-# parameters over the standard services
+# services
 
 
-def parse_parameter_value(text: str):
-    """ros2 param set's rule: the string is read as YAML (bool, int, double, list), else kept."""
-    import yaml
-    from rcl_interfaces.msg import ParameterType, ParameterValue
-
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        value = text
-    result = ParameterValue()
-    if isinstance(value, bool):
-        result.type, result.bool_value = ParameterType.PARAMETER_BOOL, value
-    elif isinstance(value, int):
-        result.type, result.integer_value = ParameterType.PARAMETER_INTEGER, value
-    elif isinstance(value, float):
-        result.type, result.double_value = ParameterType.PARAMETER_DOUBLE, value
-    elif isinstance(value, list) and value and all(isinstance(v, bool) for v in value):
-        result.type, result.bool_array_value = ParameterType.PARAMETER_BOOL_ARRAY, value
-    elif (
-        isinstance(value, list)
-        and value
-        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-    ):
-        result.type, result.integer_array_value = ParameterType.PARAMETER_INTEGER_ARRAY, value
-    elif (
-        isinstance(value, list)
-        and value
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-    ):
-        result.type, result.double_array_value = (
-            ParameterType.PARAMETER_DOUBLE_ARRAY,
-            [float(v) for v in value],
-        )
-    elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
-        result.type, result.string_array_value = ParameterType.PARAMETER_STRING_ARRAY, value
-    else:
-        result.type, result.string_value = ParameterType.PARAMETER_STRING, text
-    return result
-
-
-def parameter_python_value(value):
-    """A ParameterValue message as a plain Python value (None when not set)."""
-    from rcl_interfaces.msg import ParameterType as T
-
-    field = {
-        T.PARAMETER_BOOL: "bool_value",
-        T.PARAMETER_INTEGER: "integer_value",
-        T.PARAMETER_DOUBLE: "double_value",
-        T.PARAMETER_STRING: "string_value",
-        T.PARAMETER_BYTE_ARRAY: "byte_array_value",
-        T.PARAMETER_BOOL_ARRAY: "bool_array_value",
-        T.PARAMETER_INTEGER_ARRAY: "integer_array_value",
-        T.PARAMETER_DOUBLE_ARRAY: "double_array_value",
-        T.PARAMETER_STRING_ARRAY: "string_array_value",
-    }.get(value.type)
-    if field is None:
-        return None
-    item = getattr(value, field)
-    return list(item) if field.endswith("array_value") else item
+def cmd_service(args: argparse.Namespace) -> int:
+    with GraphNode() as graph:
+        node = graph.node
+        if args.service_verb == "list":
+            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
+            services = sorted(
+                (name, types)
+                for name, types in node.get_service_names_and_types()
+                if (args.include_hidden_services or not is_hidden(name))
+                and not name.startswith(f"/{node.get_name()}/")
+            )
+            if args.count_services:
+                print(len(services))
+                return 0
+            for name, types in services:
+                print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+            return 0
+        if args.service_verb == "type":
+            deadline = time.monotonic() + args.timeout
+            while True:
+                types = dict(node.get_service_names_and_types()).get(args.service_name)
+                if types or time.monotonic() > deadline:
+                    break
+                graph.spin_for(0.05)
+            for type_name in types or []:
+                print(type_name)
+            return 0 if types else 1
+        service_class = import_interface(args.service_type, "srv")
+        if not (hasattr(service_class, "Request") and hasattr(service_class, "Response")):
+            raise CommandError("The passed type is not a service")
+        request = service_class.Request()
+        set_message_fields(request, load_values(args.values))
+        if args.rate is not None and not args.rate > 0:
+            raise CommandError("rate must be greater than zero")
+        client = node.create_client(service_class, args.service_name)
+        if not client.service_is_ready():
+            print("waiting for service to become available...", flush=True)
+            while not client.wait_for_service(timeout_sec=1.0):
+                pass
+        while True:
+            print(f"requester: making request: {request!r}\n", flush=True)
+            started = time.monotonic()
+            future = client.call_async(request)
+            graph.spin_until(future.done, None)
+            if future.result() is None:
+                raise CommandError(f"Exception while calling service: {future.exception()!r}")
+            print(f"response:\n{future.result()!r}\n", flush=True)
+            if args.rate is None:
+                return 0
+            graph.spin_for(max(0.0, started + 1.0 / args.rate - time.monotonic()))
 
 
+# ------------------------------------------------------------------------------------------
+# parameters over the standard services (rclpy's AsyncParameterClient and parameter helpers)
+
+_TYPE_NAMES = {
+    0: "not set",
+    1: "boolean",
+    2: "integer",
+    3: "double",
+    4: "string",
+    5: "byte array",
+    6: "boolean array",
+    7: "integer array",
+    8: "double array",
+    9: "string array",
+}
 _VALUE_LABELS = {
-    1: "Boolean value is",
-    2: "Integer value is",
-    3: "Double value is",
-    4: "String value is",
-    5: "Byte values are",
-    6: "Boolean values are",
-    7: "Integer values are",
-    8: "Double values are",
-    9: "String values are",
+    1: "Boolean value is:",
+    2: "Integer value is:",
+    3: "Double value is:",
+    4: "String value is:",
+    5: "Byte values are:",
+    6: "Boolean values are:",
+    7: "Integer values are:",
+    8: "Double values are:",
+    9: "String values are:",
 }
 
 
-def _service(graph: GraphNode, node_name: str, suffix: str, service_type, timeout: float):
-    client = graph.node.create_client(service_type, f"{node_name}/{suffix}")
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise CommandError("Node not found")
+def parameter_python_value(value):
+    """A ParameterValue message as a plain Python value (rclpy's conversion; lists for arrays)."""
+    import array
+
+    from rclpy.parameter import parameter_value_to_python
+
+    if value.type == 0:
+        return None
+    plain = parameter_value_to_python(value)
+    if isinstance(plain, array.array) or type(plain).__name__ == "ndarray":
+        return plain.tolist()
+    if isinstance(plain, (list, tuple)):
+        return [item.item() if hasattr(item, "item") else item for item in plain]
+    return plain
+
+
+def _parameter_client(graph: GraphNode, node_name: str, timeout: float):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    wait_for_node(graph, node_name, timeout, include_hidden=True)
+    client = AsyncParameterClient(graph.node, node_name)
+    if not client.wait_for_services(timeout_sec=timeout):
+        raise CommandError(f"Wait for service timed out waiting for parameter services for node {node_name}")
     return client
 
 
-def _call(graph: GraphNode, client, request, timeout: float):
-    future = client.call_async(request)
+def _result(graph: GraphNode, future, what: str, timeout: float):
     if not graph.spin_until(future.done, timeout):
-        raise CommandError(f"Service {client.srv_name} did not answer within {timeout} s")
+        raise CommandError(f"{what} did not answer within {timeout} s")
+    if future.result() is None:
+        raise CommandError(f"Exception while calling {what}: {future.exception()}")
     return future.result()
 
 
 def cmd_param(args: argparse.Namespace) -> int:
-    from rcl_interfaces.msg import Parameter
-    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-
-    node_name = args.node_name if args.node_name.startswith("/") else "/" + args.node_name
-    with GraphNode(0.0) as graph:
-        timeout = args.timeout
-        if args.param_verb in ("list", "dump"):
-            client = _service(graph, node_name, "list_parameters", ListParameters, timeout)
-            names = sorted(_call(graph, client, ListParameters.Request(), timeout).result.names)
-            if args.param_verb == "list":
-                for name in names:
-                    print(f"  {name}")
-                return 0
-            getter = _service(graph, node_name, "get_parameters", GetParameters, timeout)
-            values = _call(graph, getter, GetParameters.Request(names=names), timeout).values
+    node_name = absolute_name(args.node_name)
+    timeout = float(args.timeout)
+    with GraphNode() as graph:
+        client = _parameter_client(graph, node_name, timeout)
+        verb = args.param_verb
+        if verb == "list":
+            names = sorted(_result(graph, client.list_parameters(), "list_parameters", timeout).result.names)
+            if args.filter:
+                pattern = re.compile(args.filter)
+                names = [name for name in names if pattern.match(name)]
+            types = {}
+            if args.param_type and names:
+                described = _result(graph, client.describe_parameters(names), "describe_parameters", timeout)
+                types = {d.name: _TYPE_NAMES.get(d.type, str(d.type)) for d in described.descriptors}
+            for name in names:
+                print(f"  {name} (type: {types[name]})" if args.param_type else f"  {name}")
+            return 0
+        if verb == "dump":
             import yaml
 
-            document = {
-                node_name: {
-                    "ros__parameters": _nest(
-                        {n: parameter_python_value(v) for n, v in zip(names, values, strict=True)}
-                    )
-                }
-            }
-            print(yaml.safe_dump(document, sort_keys=True, default_flow_style=False), end="")
+            names = sorted(_result(graph, client.list_parameters(), "list_parameters", timeout).result.names)
+            values = _result(graph, client.get_parameters(names), "get_parameters", timeout).values
+            document = {node_name: {"ros__parameters": {}}}
+            for name, value in zip(names, values, strict=True):
+                _insert(document[node_name]["ros__parameters"], name, parameter_python_value(value))
+            print(yaml.dump(document, default_flow_style=False))
             return 0
-        if args.param_verb == "get":
-            client = _service(graph, node_name, "get_parameters", GetParameters, timeout)
-            values = _call(graph, client, GetParameters.Request(names=[args.parameter_name]), timeout).values
-            if not values or values[0].type == 0:
+        if verb == "get":
+            values = _result(
+                graph, client.get_parameters([args.parameter_name]), "get_parameters", timeout
+            ).values
+            if not values:
+                raise CommandError("Parameter not set")
+            value = values[0]
+            if value.type == 0:
                 print("Parameter not set.")
                 return 1
-            print(f"{_VALUE_LABELS[values[0].type]}: {parameter_python_value(values[0])}")
+            plain = parameter_python_value(value)
+            print(plain if args.hide_type else f"{_VALUE_LABELS[value.type]} {plain}")
             return 0
-        client = _service(graph, node_name, "set_parameters", SetParameters, timeout)
-        request = SetParameters.Request(
-            parameters=[Parameter(name=args.parameter_name, value=parse_parameter_value(args.value))]
-        )
-        result = _call(graph, client, request, timeout).results[0]
-        if result.successful:
-            print("Set parameter successful")
+        if verb == "describe":
+            names = args.parameter_names or sorted(
+                _result(graph, client.list_parameters(), "list_parameters", timeout).result.names
+            )
+            described = _result(graph, client.describe_parameters(names), "describe_parameters", timeout)
+            for descriptor in described.descriptors:
+                _print_descriptor(descriptor)
             return 0
-        message = "Setting parameter failed"
-        if result.reason:
-            message += f": {result.reason}"
-        print(message, file=sys.stderr)
-        return 1
+        if verb == "set":
+            from rcl_interfaces.msg import Parameter as ParameterMsg
+            from rclpy.parameter import get_parameter_value
+
+            parameter = ParameterMsg(name=args.parameter_name, value=get_parameter_value(args.value))
+            future = client.set_parameters([parameter])
+            result = _result(graph, future, "set_parameters", timeout).results[0]
+            if result.successful:
+                print("Set parameter successful" + (f": {result.reason}" if result.reason else ""))
+                return 0
+            print(
+                "Setting parameter failed" + (f": {result.reason}" if result.reason else ""), file=sys.stderr
+            )
+            return 1
+        # load
+        from rclpy.parameter import parameter_dict_from_yaml_file
+
+        use_wildcard = not args.no_use_wildcard
+        try:
+            parameters = list(parameter_dict_from_yaml_file(args.parameter_file, use_wildcard).values())
+        except (OSError, RuntimeError, ValueError, TypeError) as err:
+            raise CommandError(f"Cannot load parameter file {args.parameter_file}: {err}") from err
+        future = client.load_parameter_file(args.parameter_file, use_wildcard)
+        results = _result(graph, future, "set_parameters", timeout).results
+        failed = 0
+        for parameter, result in zip(parameters, results, strict=False):
+            text = f"Set parameter {parameter.name} " + ("successful" if result.successful else "failed")
+            if result.reason:
+                text += f": {result.reason}"
+            print(text, file=sys.stdout if result.successful else sys.stderr)
+            failed += not result.successful
+        return 1 if failed else 0
 
 
-def _nest(flat: dict) -> dict:
+def _insert(tree: dict, dotted: str, value) -> None:
     """Dotted parameter names to nested mappings, as ros2 param dump writes them."""
-    nested: dict = {}
-    for name, value in flat.items():
-        here = nested
-        *parents, leaf = name.split(".")
-        for parent in parents:
-            here = here.setdefault(parent, {})
-        here[leaf] = value
-    return nested
+    *parents, leaf = dotted.split(".")
+    for parent in parents:
+        tree = tree.setdefault(parent, {})
+    tree[leaf] = value
+
+
+def _print_descriptor(descriptor) -> None:
+    print("Parameter name:", descriptor.name)
+    print("  Type:", _TYPE_NAMES.get(descriptor.type, str(descriptor.type)))
+    if descriptor.description:
+        print("  Description:", descriptor.description)
+    print("  Constraints:")
+    if descriptor.read_only:
+        print("    Read only: true")
+    ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
+    if ranges:
+        print("    Min value:", ranges[0].from_value)
+        print("    Max value:", ranges[0].to_value)
+        if ranges[0].step:
+            print("    Step:", ranges[0].step)
+    if descriptor.additional_constraints:
+        print("    Additional constraints:", descriptor.additional_constraints)
+
+
+# ------------------------------------------------------------------------------------------
+# interfaces
+
+
+def interface_path(type_name: str) -> str:
+    """The installed ``.msg``/``.srv``/``.action`` file of ``pkg/kind/Type``."""
+    parts = type_name.split("/")
+    if len(parts) != 3 or not all(parts):
+        raise CommandError(f"Invalid name '{type_name}'. Expected three parts separated by '/'")
+    package, kind, name = parts
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        share = get_package_share_directory(package)
+    except PackageNotFoundError as err:
+        raise CommandError(f"Unknown package '{package}'") from err
+    path = os.path.join(share, kind, f"{name}.{kind}")
+    if not os.path.isfile(path):
+        raise CommandError(f"Could not find the interface '{path}'")
+    return path
+
+
+def _show_interface(type_name: str, comments: bool, nested_comments: bool, indent: int) -> None:
+    from rosidl_adapter.parser import (
+        ACTION_REQUEST_RESPONSE_SEPARATOR,
+        SERVICE_REQUEST_RESPONSE_SEPARATOR,
+        parse_message_string,
+    )
+
+    package, _, name = type_name.split("/")
+    with open(interface_path(type_name), encoding="utf-8") as handle:
+        lines = [line.rstrip() for line in handle]
+    for text in lines:
+        nested = None
+        if text not in (SERVICE_REQUEST_RESPONSE_SEPARATOR, ACTION_REQUEST_RESPONSE_SEPARATOR):
+            spec = parse_message_string(pkg_name=package, msg_name=name, message_string=text)
+            is_comment = bool(spec.annotations.get("comment")) and not spec.fields and not spec.constants
+            entry = (spec.fields or spec.constants or [None])[0]
+            trailing = entry.annotations.get("comment") if entry is not None else None
+            if spec.fields and "/" in str(spec.fields[0].type):
+                nested_type = str(spec.fields[0].type)
+                nested_type = nested_type.split("[", 1)[0] if spec.fields[0].type.is_array else nested_type
+                nested = nested_type.replace("/", "/msg/")
+            if not comments:
+                if not text or is_comment:
+                    continue
+                if trailing:
+                    text = text[: text.find(trailing[0]) - 1].strip()
+        print("\t" * indent + text if text else "")
+        if nested:
+            _show_interface(nested, nested_comments, nested_comments, indent + 1)
+
+
+def cmd_interface(args: argparse.Namespace) -> int:
+    if args.interface_verb == "show":
+        type_name = args.type
+        if type_name == "-":
+            type_name = sys.stdin.readline().strip()
+        _show_interface(type_name, not args.no_comments, args.all_comments, 0)
+        return 0
+    from ament_index_python.packages import get_resources
+
+    kinds = {"msg": "Messages", "srv": "Services", "action": "Actions"}
+    found: dict[str, list[str]] = {kind: [] for kind in kinds}
+    from ament_index_python.packages import get_resource
+
+    for package in sorted(get_resources("rosidl_interfaces")):
+        content, _ = get_resource("rosidl_interfaces", package)
+        for line in content.splitlines():
+            kind, _, file_name = line.partition("/")
+            stem, dot, extension = file_name.rpartition(".")
+            if kind in kinds and dot and extension == kind:
+                found[kind].append(f"{package}/{kind}/{stem}")
+    wanted = [
+        kind
+        for kind, flag in (("msg", args.only_msgs), ("srv", args.only_srvs), ("action", args.only_actions))
+        if flag
+    ]
+    for kind in wanted or list(kinds):
+        print(f"{kinds[kind]}:")
+        for name in sorted(found[kind]):
+            print(f"    {name}")
+    return 0
 
 
 # ------------------------------------------------------------------------------------------
@@ -592,6 +1150,40 @@ def cmd_security(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------------------
 # command line
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from err
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive number")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from err
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text} is negative")
+    return value
+
+
+def _spin_time_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--spin-time",
+        type=float,
+        default=None,
+        help=f"Spin time in seconds to wait for discovery (default: at least {DISCOVERY_MIN_S} s, "
+        f"until nothing changed for {DISCOVERY_QUIET_S} s)",
+    )
+
+
+def _timeout_argument(parser: argparse.ArgumentParser, default: float, text: str) -> None:
+    parser.add_argument("--timeout", metavar="N", type=_positive_float, default=default, help=text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -625,10 +1217,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     node = verbs.add_parser("node", help=VERBS["node"]).add_subparsers(dest="node_verb", required=True)
     node_list = node.add_parser("list", help="Output a list of available nodes")
+    node_list.add_argument("-a", "--all", action="store_true", help="Display all nodes even hidden ones")
     node_list.add_argument(
-        "-c", "--count-nodes", action="store_true", help="Only display the number of nodes"
+        "-c", "--count-nodes", action="store_true", help="Only display the number of nodes discovered"
     )
-    node_list.add_argument("--spin-time", type=float, default=1.0, help="Discovery time in s (default 1.0)")
+    _spin_time_argument(node_list)
+    node_info = node.add_parser("info", help="Output information about a node")
+    node_info.add_argument("node_name", help="Node name to request information")
+    node_info.add_argument(
+        "--include-hidden", action="store_true", help="Display hidden topics, services, and actions as well"
+    )
+    _timeout_argument(node_info, 5.0, "Wait for N seconds until the node is discovered (default %(default)s)")
 
     topic = verbs.add_parser("topic", help=VERBS["topic"]).add_subparsers(dest="topic_verb", required=True)
     topic_list = topic.add_parser("list", help="Output a list of available topics")
@@ -636,38 +1235,243 @@ def build_parser() -> argparse.ArgumentParser:
         "-t", "--show-types", action="store_true", help="Additionally show the topic type"
     )
     topic_list.add_argument(
-        "-c", "--count-topics", action="store_true", help="Only display the number of topics"
+        "-c", "--count-topics", action="store_true", help="Only display the number of topics discovered"
     )
-    topic_list.add_argument("--spin-time", type=float, default=1.0, help="Discovery time in s (default 1.0)")
+    topic_list.add_argument(
+        "--include-hidden-topics", action="store_true", help="Consider hidden topics as well"
+    )
+    _spin_time_argument(topic_list)
+    topic_type = topic.add_parser("type", help="Print a topic's type")
+    topic_type.add_argument("topic_name", help="Name of the ROS topic to get type (e.g. '/chatter')")
+    _timeout_argument(
+        topic_type, 5.0, "Wait up to N seconds for the topic to be discovered (default %(default)s)"
+    )
+    topic_info = topic.add_parser("info", help="Print information about a topic")
+    topic_info.add_argument("topic_name", help="Name of the ROS topic to get info (e.g. '/chatter')")
+    topic_info.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="Prints detailed information like the node name, node namespace, topic type, topic type "
+        "hash, GUID, and QoS Profile of the publishers and subscribers to this topic",
+    )
+    _spin_time_argument(topic_info)
+    _timeout_argument(
+        topic_info, 5.0, "Wait up to N seconds for the topic to be discovered (default %(default)s)"
+    )
     echo = topic.add_parser("echo", help="Output messages from a topic")
-    echo.add_argument("topic_name")
+    echo.add_argument("topic_name", help="Name of the ROS topic to listen to (e.g. '/chatter')")
+    echo.add_argument("message_type", nargs="?", help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
+    echo.add_argument("--csv", action="store_true", help="Output all recursive fields separated by commas")
+    echo.add_argument("--field", type=str, default=None, help="Echo a selected field of a message")
     echo.add_argument(
-        "message_type", nargs="?", help="Type of the ROS message (e.g. geometry_msgs/msg/Vector3Stamped)"
+        "--full-length", "-f", action="store_true", help="Output all elements for arrays, bytes, and string"
     )
-    echo.add_argument("--once", action="store_true", help="Print the first message received and then exit")
+    echo.add_argument(
+        "--truncate-length",
+        "-l",
+        type=_non_negative_int,
+        default=128,
+        help="The length to truncate arrays, bytes, and string to (default: %(default)s)",
+    )
+    echo.add_argument("--no-arr", action="store_true", help="Don't print array fields of messages")
+    echo.add_argument("--no-str", action="store_true", help="Don't print string fields of messages")
+    echo.add_argument(
+        "--flow-style",
+        action="store_true",
+        help="Print collections in the block style (not available with csv format)",
+    )
+    echo.add_argument(
+        "--filter", dest="filter_expr", help="Python expression to filter messages that are printed"
+    )
+    echo.add_argument("--once", action="store_true", help="Print the first message received and then exit.")
+    echo.add_argument(
+        "--timeout",
+        dest="timeout_s",
+        metavar="N",
+        type=_positive_float,
+        default=None,
+        help="Set a timeout in seconds for waiting",
+    )
+    echo.set_defaults(timeout=5.0)
     hz = topic.add_parser("hz", help="Print the average publishing rate to screen")
-    hz.add_argument("topic_name")
+    hz.add_argument("topic_name", help="Name of the ROS topic to listen to (e.g. '/chatter')")
     hz.add_argument("message_type", nargs="?", help=argparse.SUPPRESS)
-    hz.add_argument("-w", "--window", type=int, default=10000, help="Window size, in # of messages")
-    hz.add_argument("--duration", type=float, default=0.0, help="Stop after this many seconds (extension)")
+    hz.add_argument(
+        "-w", "--window", type=int, default=10000, help="window size, in # of messages, for calculating rate"
+    )
+    hz.add_argument("--duration", type=float, default=0.0, help="(testbed) stop after this many seconds")
+    hz.set_defaults(timeout=5.0)
+    pub = topic.add_parser("pub", help="Publish a message to a topic")
+    pub.add_argument("topic_name", help="Name of the ROS topic to publish to (e.g. '/chatter')")
+    pub.add_argument("message_type", help="Type of the ROS message (e.g. 'std_msgs/String')")
+    pub.add_argument(
+        "values",
+        nargs="?",
+        default="{}",
+        help="Values to fill the message with in YAML format (e.g. 'data: Hello World'), "
+        "otherwise the message will be published with default values",
+    )
+    pub.add_argument(
+        "-r",
+        "--rate",
+        metavar="N",
+        type=_positive_float,
+        default=1.0,
+        help="Publishing rate in Hz (default: 1)",
+    )
+    pub.add_argument(
+        "-p",
+        "--print",
+        metavar="N",
+        type=int,
+        default=1,
+        help="Only print every N-th published message (default: 1)",
+    )
+    times = pub.add_mutually_exclusive_group()
+    times.add_argument("-1", "--once", action="store_true", help="Publish one message and exit")
+    times.add_argument(
+        "-t", "--times", type=_non_negative_int, default=0, help="Publish this number of times and then exit"
+    )
+    pub.add_argument(
+        "-w",
+        "--wait-matching-subscriptions",
+        type=_non_negative_int,
+        default=None,
+        help="Wait until finding the specified number of matching subscriptions. Defaults to 1 when "
+        'using "-1"/"--once"/"--times", otherwise defaults to 0.',
+    )
+    pub.add_argument(
+        "--max-wait-time-secs",
+        type=_positive_float,
+        default=None,
+        help="This sets the maximum wait time in seconds if --wait-matching-subscriptions is "
+        "set. By default, this flag is not set meaning the subscriber will wait "
+        "endlessly.",
+    )
+    pub.add_argument(
+        "--keep-alive",
+        metavar="N",
+        type=_positive_float,
+        default=0.1,
+        help="Keep publishing node alive for N seconds after the last msg (default: 0.1)",
+    )
+    pub.add_argument(
+        "--qos-depth",
+        metavar="N",
+        type=_non_negative_int,
+        default=10,
+        help="Queue size setting to publish with",
+    )
+    pub.add_argument(
+        "--qos-reliability",
+        choices=("reliable", "best_effort"),
+        default="reliable",
+        help="Quality of service reliability setting to publish with",
+    )
+    pub.add_argument(
+        "--qos-durability",
+        choices=("volatile", "transient_local"),
+        default="volatile",
+        help="Quality of service durability setting to publish with",
+    )
+
+    service = verbs.add_parser("service", help=VERBS["service"]).add_subparsers(
+        dest="service_verb", required=True
+    )
+    service_list = service.add_parser("list", help="Output a list of available services")
+    service_list.add_argument(
+        "-t", "--show-types", action="store_true", help="Additionally show the service type"
+    )
+    service_list.add_argument(
+        "-c", "--count-services", action="store_true", help="Only display the number of services discovered"
+    )
+    service_list.add_argument(
+        "--include-hidden-services", action="store_true", help="Consider hidden services as well"
+    )
+    _spin_time_argument(service_list)
+    service_type = service.add_parser("type", help="Output a service's type")
+    service_type.add_argument(
+        "service_name", help="Name of the ROS service to get type (e.g. '/talker/list_parameters')"
+    )
+    _timeout_argument(
+        service_type, 5.0, "Wait up to N seconds for the service to be discovered (default %(default)s)"
+    )
+    call = service.add_parser("call", help="Call a service")
+    call.add_argument("service_name", help="Name of the ROS service to call to (e.g. '/add_two_ints')")
+    call.add_argument("service_type", help="Type of the ROS service (e.g. 'std_srvs/srv/Empty')")
+    call.add_argument(
+        "values",
+        nargs="?",
+        default="{}",
+        help="Values to fill the service request with in YAML format (e.g. '{a: 1, b: 2}'), "
+        "otherwise the service request will be published with default values",
+    )
+    call.add_argument(
+        "-r", "--rate", metavar="N", type=float, help="Repeat the call at a specific rate in Hz"
+    )
 
     param = verbs.add_parser("param", help=VERBS["param"]).add_subparsers(dest="param_verb", required=True)
-    for name, text in (
-        ("list", "Output a list of available parameters"),
-        ("dump", "Show all of the parameters of a node in a YAML file format"),
-    ):
-        sub = param.add_parser(name, help=text)
-        sub.add_argument("node_name")
-        sub.add_argument("--timeout", type=float, default=5.0, help="Wait for the node in s (default 5)")
-    get = param.add_parser("get", help="Get parameter")
-    get.add_argument("node_name")
-    get.add_argument("parameter_name")
-    get.add_argument("--timeout", type=float, default=5.0)
-    set_ = param.add_parser("set", help="Set parameter")
-    set_.add_argument("node_name")
-    set_.add_argument("parameter_name")
-    set_.add_argument("value", help="Value of the parameter (read as YAML, as ros2 param set does)")
-    set_.add_argument("--timeout", type=float, default=5.0)
+    param_list = param.add_parser("list", help="Output a list of available parameters")
+    param_list.add_argument("node_name", help="Name of the ROS node")
+    param_list.add_argument("--filter", help="Filter parameters with regular expression")
+    param_list.add_argument(
+        "--param-type", action="store_true", help="Print parameter types with parameter names"
+    )
+    param_get = param.add_parser("get", help="Get parameter")
+    param_get.add_argument("node_name", help="Name of the ROS node")
+    param_get.add_argument("parameter_name", help="Name of the parameter")
+    param_get.add_argument("--hide-type", action="store_true", help="Hide the type information")
+    param_set = param.add_parser("set", help="Set parameter")
+    param_set.add_argument("node_name", help="Name of the ROS node")
+    param_set.add_argument("parameter_name", help="Name of the parameter")
+    param_set.add_argument("value", help="Value of the parameter")
+    param_dump = param.add_parser("dump", help="Show all of the parameters of a node in a YAML file format")
+    param_dump.add_argument("node_name", help="Name of the ROS node")
+    param_load = param.add_parser("load", help="Load parameter file for a node")
+    param_load.add_argument("node_name", help="Name of the ROS node")
+    param_load.add_argument("parameter_file", help="Parameter file")
+    param_load.add_argument(
+        "--no-use-wildcard",
+        action="store_true",
+        help="Do not load parameters in the '/**' namespace into the node",
+    )
+    param_describe = param.add_parser(
+        "describe", help="Show descriptive information about declared parameters"
+    )
+    param_describe.add_argument("node_name", help="Name of the ROS node")
+    param_describe.add_argument("parameter_names", nargs="*", help="Names of the parameters")
+    for sub in (param_list, param_get, param_set, param_dump, param_load, param_describe):
+        _timeout_argument(
+            sub, 5.0, "Wait for N seconds until node becomes available (default %(default)s sec)"
+        )
+
+    interface = verbs.add_parser("interface", help=VERBS["interface"]).add_subparsers(
+        dest="interface_verb", required=True
+    )
+    interface_list = interface.add_parser("list", help="List all interface types available")
+    interface_list.add_argument(
+        "-m", "--only-msgs", action="store_true", help="Print out only the message types"
+    )
+    interface_list.add_argument(
+        "-s", "--only-srvs", action="store_true", help="Print out only the service types"
+    )
+    interface_list.add_argument(
+        "-a", "--only-actions", action="store_true", help="Print out only the action types"
+    )
+    show = interface.add_parser("show", help="Output the interface definition")
+    comments = show.add_mutually_exclusive_group()
+    comments.add_argument(
+        "--all-comments",
+        action="store_true",
+        help="Show all comments, including for nested interface definitions",
+    )
+    comments.add_argument("--no-comments", action="store_true", help="Show no comments or whitespace")
+    show.add_argument(
+        "type",
+        help="Show an interface definition (e.g. 'example_interfaces/msg/String'). Passing '-' "
+        "reads the argument from stdin.",
+    )
 
     bag = verbs.add_parser("bag", help=VERBS["bag"]).add_subparsers(dest="bag_verb", required=True)
     bag_cli = _bag_cli()
@@ -685,7 +1489,9 @@ HANDLERS = {
     "pkg": cmd_pkg,
     "node": cmd_node,
     "topic": cmd_topic,
+    "service": cmd_service,
     "param": cmd_param,
+    "interface": cmd_interface,
     "bag": cmd_bag,
 }
 
