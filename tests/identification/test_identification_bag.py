@@ -200,3 +200,62 @@ def test_foreign_profile_is_refused(tmp_path):
         writer.finish()
     with pytest.raises(ForeignBagError, match="profile"):
         list(bag.BagReader(path).messages())
+
+
+def test_a_split_bag_is_written_file_after_file_and_read_back_whole(tmp_path):
+    path = tmp_path / "split"
+    stamps = range(1, 601)
+    with bag.BagWriter(path, max_file_duration_ns=1_000_000_000) as writer:
+        writer.add_topic("/acld/tip_displacement", VECTOR, [bag.qos_profile(depth=10)])
+        for k in stamps:  # 200 Hz for 3 s: a file per second of log time from its first message
+            writer.write("/acld/tip_displacement", _vector(k), k * 5_000_000, k * 5_000_000)
+    files = sorted(p.name for p in path.glob("*.mcap"))
+    assert files == ["split_0.mcap", "split_1.mcap", "split_2.mcap"]
+    metadata = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["relative_file_paths"] == files
+    assert [f["message_count"] for f in metadata["files"]] == [200, 200, 200]
+    messages, info = bag.read_messages(path)
+    assert [m.log_time_ns for m in messages] == [k * 5_000_000 for k in stamps]
+    assert info.finalized and info.storage_files == tuple(path / name for name in files)
+    summary = bag.read_info(path)
+    assert summary.message_count == 600 and summary.topic("/acld/tip_displacement").message_count == 600
+    assert (summary.start_ns, summary.end_ns) == (5_000_000, 3_000_000_000)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        assert sum(1 for _ in reader.messages()) == 600
+
+
+def test_a_split_by_size_starts_a_new_file_past_the_size(tmp_path):
+    path = tmp_path / "bysize"
+    with bag.BagWriter(path, chunk_size_bytes=4096, max_file_size_bytes=20_000) as writer:
+        writer.add_topic("/acld/tip_displacement", VECTOR, [bag.qos_profile(depth=10)])
+        for k in range(1, 2001):
+            writer.write("/acld/tip_displacement", _vector(k), k * 5_000_000, k * 5_000_000)
+    files = sorted(path.glob("*.mcap"))
+    assert len(files) > 1
+    # A file is closed at the first message past the size: no file grows far beyond it.
+    assert all(f.stat().st_size < 20_000 + 3 * 4096 + 8192 for f in files)
+    assert bag.read_info(path).message_count == 2000
+
+
+def test_info_comes_from_the_summary_and_gives_the_exact_start(tmp_path):
+    path = tmp_path / "exact"
+    first_ns = 1_700_000_000_123_456_789
+    with bag.BagWriter(path) as writer:
+        writer.add_topic("/acld/tip_displacement", VECTOR, [bag.qos_profile(depth=10)])
+        for k in range(300):
+            writer.write("/acld/tip_displacement", _vector(k), first_ns + k * 5_000_001, first_ns)
+    storage = path / "exact_0.mcap"
+    # Damage the data section: a reader that scanned the messages would stop there; the
+    # summary (at the end of the file) is intact and is all that read_info needs.
+    data = bytearray(storage.read_bytes())
+    middle = len(data) // 3
+    data[middle : middle + 64] = bytes(64)
+    storage.write_bytes(bytes(data))
+    info = bag.read_info(path)
+    assert info.finalized and info.message_count == 300
+    assert info.start_ns == first_ns and info.end_ns == first_ns + 299 * 5_000_001
+    text = bag.format_info(info)
+    assert "(1700000000.123456789)" in text
+    assert "Duration:          1.495000299s" in text
