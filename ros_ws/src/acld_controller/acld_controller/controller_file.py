@@ -24,10 +24,15 @@ import numpy as np
 import yaml
 
 from acld_controller.errors import ControllerFileError
-from acld_core.contract import LAWS
+from acld_core.contract import CONTROLLER_FORMAT, LAWS
 from acld_core.formats import plain_yaml_value, read_format_document
+from acld_core.safe_files import expect_mapping, expect_matrix
 
-CONTROLLER_FORMAT = "acld-controller/1"
+#: Largest controller order a controller file may hold (the built-in H-infinity designs have a
+#: few states; a law of this order still runs well within one 5 ms sample period).
+MAX_CONTROLLER_ORDER = 200
+#: Size limit of a controller file, bytes (an order-200 law in full precision is about 1 MB).
+MAX_CONTROLLER_FILE_BYTES = 2 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -135,21 +140,35 @@ def write_controller(path: str | Path, controller: ControllerFile) -> Path:
 
 
 def read_controller(path: str | Path) -> ControllerFile:
-    """Read a controller file; raise ControllerFileError naming the file and the problem."""
+    """Read a controller file; raise ControllerFileError naming the file, the key and the problem.
+
+    The file is read through :mod:`acld_core.safe_files` (a regular file of at most
+    :data:`MAX_CONTROLLER_FILE_BYTES`, plain YAML without aliases), and the matrices' shapes
+    are checked against :data:`MAX_CONTROLLER_ORDER` on the nested lists, before any array
+    is made or any eigenvalue computed.
+    """
     path = Path(path)
-    document = read_format_document(path, "controller file", CONTROLLER_FORMAT, ControllerFileError)
+    document = read_format_document(
+        path, "controller file", CONTROLLER_FORMAT, ControllerFileError, max_bytes=MAX_CONTROLLER_FILE_BYTES
+    )
+    where = f"controller file {path}"
     missing = [key for key in ("law", "dt", "A", "B", "C", "D") if key not in document]
     if missing:
-        raise ControllerFileError(f"controller file {path} lacks keys {missing}")
-    try:
-        return ControllerFile(
-            law=document["law"],
-            A=document["A"],
-            B=document["B"],
-            C=document["C"],
-            D=document["D"],
-            dt=document["dt"],
-            meta=dict(document.get("meta") or {}),
+        raise ControllerFileError(f"{where} lacks keys {missing}")
+    law = document["law"]
+    if not isinstance(law, str):
+        raise ControllerFileError(
+            f"{where}: law must be a string, one of {list(LAWS)}, got {type(law).__name__}"
         )
+    # Size limits only, on the nested lists; ControllerFile checks the exact shapes.
+    n = MAX_CONTROLLER_ORDER
+    A, B, C, D = (
+        expect_matrix(document[key], f"{where}: {key}", max_rows=n, max_cols=n, error=ControllerFileError)
+        for key in "ABCD"
+    )
+    meta = document.get("meta")
+    meta = {} if meta is None else dict(expect_mapping(meta, f"{where}: meta", error=ControllerFileError))
+    try:
+        return ControllerFile(law=law, A=A, B=B, C=C, D=D, dt=document["dt"], meta=meta)
     except ControllerFileError as err:
-        raise ControllerFileError(f"controller file {path}: {err}") from err
+        raise ControllerFileError(f"{where}: {err}") from err

@@ -20,6 +20,18 @@ import yaml
 from acld_core.contract import MANIFEST, MANIFEST_FORMAT, PLANT_FORMAT
 from acld_core.errors import FormatError, PlantFileError
 from acld_core.linsys import PlantModel
+from acld_core.safe_files import (
+    MAX_FILE_BYTES,
+    expect_mapping,
+    expect_matrix,
+    expect_strings,
+    read_plain_yaml,
+)
+
+#: Largest state dimension of a plant file (the 20-element beam model has 800 states).
+MAX_PLANT_ORDER = 1000
+#: Largest number of inputs or outputs of a plant file.
+MAX_PLANT_CHANNELS = 16
 
 
 def write_plant(path: str | Path, model: PlantModel) -> Path:
@@ -42,19 +54,20 @@ def write_plant(path: str | Path, model: PlantModel) -> Path:
     return path
 
 
-def read_format_document(path: Path, what: str, expected_format: str, error: type[Exception]) -> dict:
+def read_format_document(
+    path: Path,
+    what: str,
+    expected_format: str,
+    error: type[Exception],
+    max_bytes: int = MAX_FILE_BYTES,
+) -> dict:
     """The YAML mapping in ``path`` whose ``format`` key is ``expected_format``.
 
-    Shared by the testbed's file formats; every problem raises ``error`` naming ``what`` (for
-    example "plant file"), the path and the cause.
+    Shared by the testbed's file formats and read through :mod:`acld_core.safe_files`
+    (regular files only, at most ``max_bytes`` bytes, plain YAML without aliases); every
+    problem raises ``error`` naming ``what`` (for example "plant file"), the path and the cause.
     """
-    try:
-        with path.open(encoding="utf-8") as stream:
-            document = yaml.safe_load(stream)
-    except OSError as err:
-        raise error(f"cannot read {what} {path}: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise error(f"{what} {path} is not valid YAML: {err}") from err
+    document = read_plain_yaml(path, what, max_bytes=max_bytes, error=error)
     if not isinstance(document, dict):
         raise error(f"{what} {path} must hold a mapping, got {type(document).__name__}")
     if document.get("format") != expected_format:
@@ -69,17 +82,26 @@ def read_plant(path: str | Path) -> PlantModel:
     missing = [key for key in ("dt", "inputs", "outputs", "A", "B", "C", "D") if key not in document]
     if missing:
         raise PlantFileError(f"plant file {path} lacks keys {missing}")
-    try:
-        return PlantModel(
-            A=document["A"],
-            B=document["B"],
-            C=document["C"],
-            D=document["D"],
-            dt=float(document["dt"]),
-            inputs=tuple(document["inputs"]),
-            outputs=tuple(document["outputs"]),
-            meta=dict(document.get("meta") or {}),
+    where = f"plant file {path}"
+    # Shapes and sizes are checked on the nested lists, before any array is made.
+    n, io = MAX_PLANT_ORDER, MAX_PLANT_CHANNELS
+    A, B, C, D = (
+        np.asarray(
+            expect_matrix(
+                document[key], f"{where}: {key}", max_rows=rows, max_cols=cols, error=PlantFileError
+            )
         )
+        for key, rows, cols in (("A", n, n), ("B", n, io), ("C", io, n), ("D", io, io))
+    )
+    dt = document["dt"]
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+        raise PlantFileError(f"{where}: dt must be a number (s), got {type(dt).__name__}")
+    inputs = tuple(expect_strings(document["inputs"], f"{where}: inputs", error=PlantFileError))
+    outputs = tuple(expect_strings(document["outputs"], f"{where}: outputs", error=PlantFileError))
+    meta = document.get("meta")
+    meta = {} if meta is None else dict(expect_mapping(meta, f"{where}: meta", error=PlantFileError))
+    try:
+        return PlantModel(A=A, B=B, C=C, D=D, dt=float(dt), inputs=inputs, outputs=outputs, meta=meta)
     except (TypeError, ValueError) as err:
         raise PlantFileError(f"plant file {path}: {err}") from err
 

@@ -28,13 +28,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from acld_core.safe_files import load_plain_yaml, read_text
 from acld_plant.errors import StackError, ViscoelasticError
 from acld_plant.viscoelastic import MATERIALS, FractionalZener
 
 STACK_FORMAT = "acld-stack/1"
 BUILTIN_STACKS = ("paper", "stiff")
+#: Size limit of a stack file, bytes (the shipped files are about 3 kB).
+MAX_STACK_FILE_BYTES = 256 * 1024
 
 
 @dataclass(frozen=True)
@@ -177,10 +178,7 @@ def load_stack(name_or_path: str | Path | Stack) -> Stack:
         raise StackError(
             f"stack {str(name_or_path)!r} is neither a built-in stack {BUILTIN_STACKS} nor a file"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise StackError(f"cannot read stack file {path}: {err.strerror}") from err
+    text = read_text(path, "stack file", max_bytes=MAX_STACK_FILE_BYTES, error=StackError)
     return stack_from_document(_parse(text, f"stack file {path}"), str(path))
 
 
@@ -248,10 +246,7 @@ def stack_from_document(document: Any, origin: str = "<document>") -> Stack:
 
 
 def _parse(text: str, where: str) -> Any:
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise StackError(f"{where} is not valid YAML: {err}") from err
+    return load_plain_yaml(text, where, error=StackError)
 
 
 def _require(document: dict, key: str, where: str) -> Any:
