@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -238,7 +239,16 @@ def run(args: argparse.Namespace) -> dict:
     return output
 
 
+#: BLAS threads of the command unless the environment says otherwise: its matrices are at most
+#: about 1000 x 1000, and on two shared cores a two-thread OpenBLAS was measured 100 times slower
+#: than one thread on a 720 x 720 Cholesky factorization (1.09 s against 8 ms).
+BLAS_THREADS = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
+    if "numpy" not in sys.modules:  # must precede numpy's import to take effect
+        for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(name, BLAS_THREADS)
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
         output = run(args)
