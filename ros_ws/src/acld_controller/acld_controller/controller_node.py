@@ -11,15 +11,25 @@ Sample-driven: each ``/acld/tip_displacement`` sample y_k produces u_k on
 detected from the stamps (see :mod:`acld_controller.law`).
 
 Parameters are validated in the on-set callback (nothing changes when one is refused, and the
-reason says why) and acted on in the post-set callback, between two samples.
+reason says why) and acted on in the post-set callback, between two samples. A
+``controller_file`` is read and checked in a child process (forked, so it shares nothing with
+the sample path, not even the interpreter lock) that is killed after
+:data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps answering samples, and a file
+that is not a regular file, too large, not plain YAML, of an absurd order or too slow to
+check is refused with the reason, leaving the running laws as they were.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import pickle
+import select
+import signal
 import time
 from pathlib import Path
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
@@ -36,6 +46,7 @@ from acld_core.linsys import tustin, zoh
 from acld_plant.ros_common import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
+    SubscriptionWaiter,
     accept,
     finite_in_range,
     float_descriptor,
@@ -59,6 +70,9 @@ IMPULSE_LIMIT_M = 0.01
 IMPULSE_RANGES = {"input_impulse_m": (-IMPULSE_LIMIT_M, IMPULSE_LIMIT_M), "input_impulse_at_s": (-1.0, 1e6)}
 #: Wall time without a tip sample after which /diagnostics reports the input as stale, s.
 STALE_INPUT_S = 1.0
+#: Longest wall time a controller_file set may take to be read and checked, s; a slower one
+#: is refused (the built-in designs' files take milliseconds).
+CONTROLLER_FILE_TIME_LIMIT_S = 5.0
 
 
 class ControllerNode(Node):
@@ -193,6 +207,9 @@ class ControllerNode(Node):
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
         self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
+        # A controller_file is checked off the sample path; samples are answered meanwhile.
+        self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
+        self.refused_files = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -208,8 +225,6 @@ class ControllerNode(Node):
 
     def _loop_problem(self, matrices, what: str) -> str | None:
         """None when the law is stable and stabilizes the design plant, else the reason."""
-        import numpy as np
-
         A = np.asarray(matrices[0])
         if A.size and float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
             return f"{what} is itself unstable (a pole on or outside the unit circle)"
@@ -221,14 +236,66 @@ class ControllerNode(Node):
         """The validated controller file, or the reason it is refused."""
         try:
             loaded = read_controller(Path(path))
+            if abs(loaded.dt - self.dt) > 1e-9:
+                return f"controller_file refused: dt = {loaded.dt} s, the node runs at {self.dt} s"
+            problem = self._loop_problem(loaded.matrices, f"controller_file {path}")
         except AcldControllerError as err:
             return f"controller_file refused: {err}"
-        if abs(loaded.dt - self.dt) > 1e-9:
-            return f"controller_file refused: dt = {loaded.dt} s, the node runs at {self.dt} s"
-        problem = self._loop_problem(loaded.matrices, f"controller_file {path}")
+        except Exception as err:  # a hostile file must never take the node down
+            return f"controller_file refused: {path}: {type(err).__name__}: {' '.join(str(err).split())}"
         if problem:
             return f"controller_file refused: {problem}"
         return loaded
+
+    def _load_file_in_time(self, path: str) -> ControllerFile | str:
+        """:meth:`_load_file` in a forked child, answering samples while it runs; the reason of
+        the refusal when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child
+        is then killed)."""
+        read_end, write_end = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: no ROS here, only the file and the loop check
+            status = 1
+            try:
+                signal.signal(signal.SIGINT, signal.SIG_DFL)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                os.close(read_end)
+                payload = pickle.dumps(self._load_file(path))
+                view = memoryview(payload)
+                while view:
+                    view = view[os.write(write_end, view) :]
+                status = 0
+            finally:
+                os._exit(status)
+        os.close(write_end)
+        chunks: list[bytes] = []
+        deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
+        try:
+            while True:
+                if select.select([read_end], [], [], 0)[0]:
+                    chunk = os.read(read_end, 1 << 16)
+                    if not chunk:
+                        break
+                    chunks.append(chunk)
+                    continue
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return (
+                        f"controller_file refused: reading and checking {path} took longer than "
+                        f"{CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+                    )
+                self._sample_waiter.wait(min(remaining, 0.001))
+        finally:
+            os.close(read_end)
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            os.waitpid(pid, 0)
+        try:
+            result = pickle.loads(b"".join(chunks))
+        except (pickle.UnpicklingError, EOFError, ValueError) as err:
+            return f"controller_file refused: checking {path} failed ({type(err).__name__})"
+        return result if isinstance(result, (ControllerFile, str)) else "controller_file refused"
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, parameters) -> SetParametersResult:
@@ -246,8 +313,10 @@ class ControllerNode(Node):
                 if not isinstance(value, str):
                     return refuse("controller_file must be a string path")
                 if value:
-                    loaded = self._load_file(value)
+                    loaded = self._load_file_in_time(value)
                     if isinstance(loaded, str):
+                        self.refused_files += 1
+                        self.get_logger().warning(loaded)
                         return refuse(loaded)
                     pending["controller_file"] = loaded
                 else:
@@ -371,8 +440,13 @@ class ControllerNode(Node):
             "pd_source": self.sources["pd"],
             "startup_design_s": self.startup_s,
             "input_impulses": self.impulse.applied,
+            "refused_controller_files": self.refused_files,
         }
         return level, message, values
+
+    def close(self) -> None:
+        """Release the wait set of the controller-file checks."""
+        self._sample_waiter.close()
 
 
 def main_hinf(args: list[str] | None = None) -> int:

@@ -1,0 +1,164 @@
+"""Hostile files (issue 16): the controller, plant and stack readers, and the controller node.
+
+The probes of the issue, each now a clear one-line refusal: a binary (``/bin/ls``), a wrong
+type under a key (``meta: "x"``), a FIFO nobody writes to, an aliased 1500 x 1500 matrix in a
+33 kB file, the same matrix written out, and orders beyond the limit. Through the controller
+node's ``controller_file`` parameter each is refused with the reason, the running laws stay as
+they were, and every tip sample sent meanwhile is answered.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import ParameterType
+from robustness_graph import DT_NS, TIP, VOLTAGE, Params, diagnostics_collector, latest, start, vector
+
+from acld_controller.controller_file import (
+    MAX_CONTROLLER_FILE_BYTES,
+    MAX_CONTROLLER_ORDER,
+    ControllerFileError,
+    read_controller,
+    write_controller,
+)
+from acld_plant.errors import StackError
+from acld_plant.ros_common import SIGNAL_QOS
+from acld_plant.stack import load_stack
+
+HEADER = "format: acld-controller/1\nlaw: hinf\ndt: 0.005\n"
+
+
+def zeros_law(order: int, dt: float = 0.005, entry: str = "0") -> str:
+    row = "[" + ", ".join([entry] * order) + "]"
+    return (
+        f"format: acld-controller/1\nlaw: hinf\ndt: {dt}\n"
+        f"A: [{', '.join([row] * order)}]\n"
+        f"B: [{', '.join(['[0]'] * order)}]\nC: [{row}]\nD: [[0]]\n"
+    )
+
+
+def aliased_1500(path: Path) -> Path:
+    """The issue's probe: a 1500 x 1500 matrix built from one aliased row, about 33 kB."""
+    row = "[" + ", ".join(["0.1234567890123"] * 1500) + "]"
+    text = HEADER + f"row: &r {row}\nA: [{', '.join(['*r'] * 1500)}]\nB: [[1]]\nC: [[1]]\nD: [[0]]\n"
+    path.write_text(text)
+    assert 20_000 < path.stat().st_size < 40_000
+    return path
+
+
+def probes(tmp_path: Path) -> list[tuple[str, Path, str]]:
+    """(probe, path, what the refusal must say) for each hostile controller file."""
+    binary = tmp_path / "ls"
+    shutil.copyfile("/bin/ls", binary)
+    meta = tmp_path / "meta.yaml"
+    meta.write_text(HEADER + "A: [[0.5]]\nB: [[1]]\nC: [[1]]\nD: [[0]]\nmeta: x\n")
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    written = tmp_path / "written-1500.yaml"
+    written.write_text(zeros_law(1500))
+    order = tmp_path / "order.yaml"
+    order.write_text(zeros_law(MAX_CONTROLLER_ORDER + 1))
+    return [
+        ("binary", binary, "is not UTF-8 text"),
+        ("meta-string", meta, f"controller file {meta}: meta must be a mapping, got str"),
+        ("fifo", fifo, "is a FIFO, not a regular file"),
+        ("aliased-1500", aliased_1500(tmp_path / "alias.yaml"), "YAML anchors (&r) are refused"),
+        ("written-1500", written, f"more than the limit of {MAX_CONTROLLER_FILE_BYTES}"),
+        ("order-201", order, f"A has {MAX_CONTROLLER_ORDER + 1} rows, more than the limit"),
+        ("directory", tmp_path, "is a directory, not a regular file"),
+        ("missing", tmp_path / "none.yaml", "No such file"),
+    ]
+
+
+def test_each_hostile_controller_file_is_one_line_naming_the_cause(tmp_path):
+    for probe, path, message in probes(tmp_path):
+        with pytest.raises(ControllerFileError) as err:
+            read_controller(path)
+        text = str(err.value)
+        assert message in text and "\n" not in text, (probe, text)
+
+
+def test_an_order_at_the_limit_is_still_read(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(zeros_law(MAX_CONTROLLER_ORDER, entry="1.2345678901234567e-300"))
+    assert path.stat().st_size < MAX_CONTROLLER_FILE_BYTES
+    assert read_controller(path).order == MAX_CONTROLLER_ORDER
+
+
+def test_hostile_stack_files_are_one_line(tmp_path):
+    fifo = tmp_path / "stack.yaml"
+    os.mkfifo(fifo)
+    alias = tmp_path / "alias.yaml"
+    alias.write_text("format: acld-stack/1\nname: &n x\nother: *n\n")
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    for path, message in [(fifo, "is a FIFO"), (alias, "anchors"), (binary, "not UTF-8")]:
+        with pytest.raises(StackError) as err:
+            load_stack(str(path))
+        assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_controller_refuses_hostile_files_and_keeps_answering_every_sample(launch, ros, tmp_path):
+    from acld_controller.design import built_in_plant, cached_design
+
+    controller = start(launch, "hinf")
+    answered: dict[int, float] = {}
+
+    def on_voltage(msg: Vector3Stamped) -> None:
+        answered[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg.vector.x
+
+    ros.node.create_subscription(Vector3Stamped, VOLTAGE, on_voltage, 1000)
+    tip = ros.node.create_publisher(Vector3Stamped, TIP, SIGNAL_QOS)
+    sent: list[int] = []
+
+    def send() -> None:  # 200 Hz samples on the sample grid, a small deterministic signal
+        stamp = (len(sent) + 1) * DT_NS
+        tip.publish(vector(stamp, z=1e-4 * ((len(sent) % 40) - 20) / 20))
+        sent.append(stamp)
+
+    timer = ros.node.create_timer(DT_NS * 1e-9, send)
+    assert ros.spin_until(lambda: len(answered) >= 20, 120.0), launch.logs()
+    params = Params(ros, "acld_controller")
+    outcomes = []
+    for probe, path, message in probes(tmp_path):
+        before = len(answered)
+        outcome = params.set("controller_file", ParameterType.PARAMETER_STRING, str(path))
+        outcomes.append((probe, outcome.successful, outcome.reason))
+        assert not outcome.successful and message in outcome.reason, (probe, outcome.reason)
+        assert controller.alive(), launch.logs()
+        assert ros.spin_until(lambda: len(answered) > before + 5, 10.0), (probe, launch.logs())  # noqa: B023
+    assert params.get(["controller_file"])["controller_file"][1] == ""
+
+    # A good file is still taken, and the empty path restores the built-in designs.
+    good = write_controller(tmp_path / "good.yaml", cached_design(built_in_plant(), "hinf", None, 0.005)[0])
+    outcome = params.set("controller_file", ParameterType.PARAMETER_STRING, str(good))
+    assert outcome.successful, outcome.reason
+    assert params.set("controller_file", ParameterType.PARAMETER_STRING, "").successful
+
+    # Nothing lost silently: once the probe stops sending, every sample sent since the first
+    # answer (the controller had matched the probe's publisher) is answered or, if the
+    # transport dropped it (a reader descheduled for longer than its queue), counted missed.
+    timer.cancel()
+    first, last = min(answered), sent[-1]
+    expected = [s for s in sent if s >= first]
+    assert ros.spin_until(lambda: last in answered, 10.0), launch.logs()
+    diagnostics = diagnostics_collector(ros)
+
+    def settled():
+        status = latest(diagnostics, "acld_controller")
+        return status if status and int(status[2]["samples_handled"]) == len(answered) else None
+
+    status = ros.spin_until(settled, 10.0)
+    assert status is not None, latest(diagnostics, "acld_controller")
+    unanswered = len(set(expected) - set(answered))
+    missing = sorted(set(expected) - set(answered))
+    assert int(status[2]["missed_samples"]) == unanswered, (unanswered, status, missing[:5])
+    assert unanswered < len(expected) // 10, (unanswered, len(expected))
+    assert int(status[2]["refused_controller_files"]) == len(outcomes)
+    assert controller.alive()
