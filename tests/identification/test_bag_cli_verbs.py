@@ -258,3 +258,46 @@ def test_record_regex_and_exclude_and_a_clean_stop_on_sigint(launch, tmp_path):
     assert info.finalized and len(info.storage_files) >= 2
     assert [t.name for t in info.topics] == [TIP]
     assert info.topic(TIP).message_count > 100
+
+
+SIM_TALKER = """
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from rosgraph_msgs.msg import Clock
+rclpy.init()
+node = rclpy.create_node("acld_sim_talker")
+clock = node.create_publisher(Clock, "/clock", 10)
+tip = node.create_publisher(Vector3Stamped, "/acld/tip_displacement", 100)
+count = 0
+def tick():
+    global count
+    count += 1
+    now = Clock()
+    now.clock.sec, now.clock.nanosec = 1000 + count // 200, (count % 200) * 5_000_000
+    clock.publish(now)
+    tip.publish(Vector3Stamped())
+node.create_timer(0.005, tick)
+print("up", flush=True)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+@pytest.mark.ros
+def test_record_use_sim_time_stamps_with_the_clock_topic(launch, tmp_path):
+    script = tmp_path / "sim_talker.py"
+    script.write_text(SIM_TALKER)
+    talker = launch(["python3", str(script)], name="talker")
+    assert wait_for(lambda: "up" in talker.output(), 20.0), talker.output()
+    path = tmp_path / "sim"
+    command = [ROS2, "bag", "record", "--use-sim-time", "--topics", TIP, "-o", str(path)]
+    recorder = launch(command, name="record")
+    assert wait_for(lambda: any(path.glob("*.mcap")) and (path / "sim_0.mcap").stat().st_size > 4096, 60.0)
+    recorder.signal(signal.SIGINT)
+    assert recorder.wait(10.0) == 0, recorder.output()
+    messages, info = bag.read_messages(path)
+    assert info.topic(TIP).message_count == len(messages) > 0
+    # Log times are the talker's /clock (from 1000 s), not the wall clock (about 1.8e9 s).
+    assert all(1000e9 <= m.log_time_ns < 100_000e9 for m in messages), messages[0].log_time_ns

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rclpy.duration import Duration
@@ -166,9 +166,7 @@ class PlayerNode(Node):
                 raise ValueError(reason)
         if self._lockstep and clock_hz > 0:
             raise ValueError("lockstep publishes /clock from the recorded stamps; clock_hz must be 0 with it")
-        self.options = options = PlayOptions(
-            **{**options.__dict__, "rate": self._rate, "clock_hz": clock_hz, "lockstep": self._lockstep}
-        )
+        self.options = options = replace(options, rate=self._rate, clock_hz=clock_hz, lockstep=self._lockstep)
         self._reanchor = False
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
