@@ -9,7 +9,7 @@ Case classes (``acld_identification.synthetic``, seeded; the truth travels with 
 - ``twin``: the beam model (``beam_model``, 20 C) of both stacks (paper, stiff) and both
   treatments (ACLD, AC-PCLD) by exact ZOH at 200 Hz, white force 0.004 N and white voltage 40 V
   (the demo's identification excitation), laser noise 20 um, 180 s; truth = the model's first
-  two modes.
+  two modes. The twin sweep repeats this for 20, 60, 180 and 300 s sessions (this project only).
 
 This project runs as the ``era`` command does (``method="auto"``: OKID-ERA and subspace, the
 better held-out fit wins; order from the stabilization diagram; intervals by the jackknife). The
@@ -42,6 +42,8 @@ CLASSES = {
 }
 TWINS = (("paper", "acld"), ("paper", "acpcld"), ("stiff", "acld"), ("stiff", "acpcld"))
 TWIN_SECONDS = 180.0
+#: Session lengths (s) of the twin sweep: how long an identification session must be.
+SWEEP_SECONDS = (20.0, 60.0, 180.0, 300.0)
 
 
 def _poles(A, dt):
@@ -253,6 +255,27 @@ def run(ctx) -> dict:
                 "detail": f"worst {100 * twin['f']:.3f} % frequency, {100 * twin['z']:.2f} % damping",
             }
         )
+    sweep_rows = []
+    for stack, treatment in TWINS if not ctx.quick else ():
+        cells = {"stack, treatment": f"{stack}, {treatment}"}
+        for seconds_of_data in SWEEP_SECONDS:
+            ctx.log(f"twin sweep: {stack} {treatment} {seconds_of_data:g} s")
+            u, y, dt, truth, _, inputs = _twin(stack, treatment, seconds_of_data, ctx.seed + 2)
+            errors, _, _, _, chosen = _ours(u, y, dt, truth, inputs)
+            worst_f, worst_z = max(e[0] for e in errors), max(e[1] for e in errors)
+            met = "meets" if worst_f < 0.005 and worst_z < 0.05 else "misses"
+            cells[f"{seconds_of_data:g} s"] = (
+                f"{met}: {100 * worst_f:.3f} % / {100 * worst_z:.2f} % ({chosen})"
+            )
+            raw.append(
+                {
+                    "class": "twin sweep",
+                    "case": f"{stack} {treatment} {seconds_of_data:g} s",
+                    "method": chosen,
+                    "errors": errors,
+                }
+            )
+        sweep_rows.append(cells)
     if not ctx.quick:  # one hour of the twin (ACLD, paper stack), this project only
         ctx.log("twin: one hour")
         u, y, dt, truth, _, inputs = _twin("paper", "acld", 3600.0, ctx.seed + 1)
@@ -285,6 +308,15 @@ def run(ctx) -> dict:
     )
     return {
         "rows": rows,
+        "tables": [
+            {
+                "title": "Twin session length (white 0.004 N + 40 V, laser noise 20 um): worst frequency / "
+                "damping error of modes 1-2 against the model, target 0.5 % / 5 %",
+                "rows": sweep_rows,
+            }
+        ]
+        if sweep_rows
+        else [],
         "targets": targets,
         "notes": [
             __doc__.strip(),

@@ -104,7 +104,7 @@ def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():
     chains = stabilization.stable_modes(result.diagram, PAIR_CASE.dt)
     # Give every mode of the chosen realization a failing EMAC: the stable ones stay unflagged.
     failing = [dataclasses.replace(m, emac=0.0, flags=("EMAC 0.00 < 0.3",)) for m in result.realization.modes]
-    modes, stable_orders = stabilization.classify(failing, chains, result.realization.order)
+    modes, stable_orders = stabilization.classify(failing, chains, result.order_selection["order"])
     kept = [m for m in modes if not m.spurious]
     assert len(kept) >= 3
     for truth in PAIR_CASE.modes:

@@ -552,14 +552,16 @@ class Identification:
 METHODS = ("okid-era", "subspace", "auto")
 
 
-def _stabilized(realization: EraResult, diagram, order_given: bool):
+def _stabilized(realization: EraResult, diagram, order_given: bool, order: int | None = None):
     """Grade by the stabilization diagram (unless the order was given): modes, stable orders."""
     from acld_identification import stabilization as stab
 
     if order_given or not diagram:
         return realization, [() for _ in realization.modes], []
     chains = stab.stable_modes(diagram, realization.dt)
-    modes, stable_orders = stab.classify(realization.modes, chains, realization.order)
+    modes, stable_orders = stab.classify(
+        realization.modes, chains, realization.order if order is None else order
+    )
     return replace(realization, modes=modes), stable_orders, chains
 
 
@@ -599,6 +601,7 @@ def _okid_era(fit_part, dt, order, options, progress):
 
     return {
         "okid": ok,
+        "order": int(realization.order),
         "realization": realization,
         "stable_orders": stable_orders,
         "diagram": diagram,
@@ -641,9 +644,9 @@ def _subspace(fit_part, dt, order, options):
     lam = np.linalg.eigvals(model.A)
     real_poles = np.sort(lam[np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))].real)
     realization = EraResult(
-        model.A, model.B, model.C, model.D, dt, int(order), sv, modes, real_poles, horizon, horizon
+        model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
     )
-    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram)
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order))
 
     def replicate(k):
         Uk, svk = sub.observability(fac, fac.G - fac.blocks[k])
@@ -652,6 +655,7 @@ def _subspace(fit_part, dt, order, options):
 
     return {
         "okid": None,
+        "order": int(order),
         "realization": realization,
         "stable_orders": stable_orders,
         "diagram": diagram,
@@ -854,7 +858,7 @@ def identify(
             )
     selection = {
         "rule": "stabilization" if candidate["diagram"] else "given" if order is not None else "rank",
-        "order": int(realization.order),
+        "order": candidate["order"],
         "orders": [int(o) for o, _ in candidate["diagram"]],
         "stable_modes": [
             {"frequency_hz": c.frequency_hz, "damping_ratio": c.damping_ratio, "orders": list(c.orders)}

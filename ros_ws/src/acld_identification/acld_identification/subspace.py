@@ -329,14 +329,30 @@ def realize(fac: SubspaceFactor, pairs, order: int, U=None, sv=None) -> Subspace
     if U is None or sv is None:
         U, sv = observability(fac)
     A, C = system_matrices(U, sv, order, fac.outputs)
+    A, C, gamma = stable_part(A, C, U[:, :order] * np.sqrt(sv[:order]))
     scaled = [(u / fac.u_scale[:, None], y / fac.y_scale[:, None]) for u, y in pairs]
     B, D = input_matrices(A, C, scaled)
     # Undo the scaling: u = Su us, y = Sy ys.
     B = B / fac.u_scale[None, :]
     C = fac.y_scale[:, None] * C
     D = fac.y_scale[:, None] * D / fac.u_scale[None, :]
-    gamma = U[:, :order] * np.sqrt(sv[:order])
-    return SubspaceModel(A, B, C, D, order, sv, fac.horizon, gamma)
+    return SubspaceModel(A, B, C, D, A.shape[0], sv, fac.horizon, gamma)
+
+
+def stable_part(A: np.ndarray, C: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The invariant subspace of the poles inside the unit circle (ordered real Schur form).
+
+    A pole at or outside the unit circle is no structural mode, and left in it would dominate
+    the least-squares fit of B and D (its regressor grows as |lambda|^k over the record). The
+    kept part is A_11 of the Schur form sorted inside-first, C Z_1 and gamma Z_1.
+    """
+    T, Z, inside = scipy.linalg.schur(A, output="real", sort="iuc")
+    if inside == A.shape[0]:
+        return A, C, gamma
+    if inside == 0:
+        raise IdentificationError("every pole of the subspace model is on or outside the unit circle")
+    Z1 = Z[:, :inside]
+    return T[:inside, :inside], C @ Z1, gamma @ Z1
 
 
 def subspace(u, y, order: int, horizon: int | None = None) -> SubspaceModel:
@@ -429,7 +445,10 @@ def stabilization(fac: SubspaceFactor, pairs, dt: float, orders, shape_samples: 
         if order < 1 or order > U.shape[1] - fac.outputs or sv[order - 1] <= sv[0] * 1e-12:
             continue
         A, C = system_matrices(U, sv, int(order), fac.outputs)
+        try:
+            A, C, gamma = stable_part(A, C, U[:, :order] * np.sqrt(sv[:order]))
+        except IdentificationError:
+            continue
         B, _ = input_matrices(A, C, short)
-        gamma = U[:, :order] * np.sqrt(sv[:order])
         out.append((int(order), grade(A, B, C, gamma, dt)))
     return out
