@@ -175,6 +175,37 @@ def test_too_little_data_for_the_subspace_horizon_says_how_much_is_needed():
         subspace.factor(rng.normal(size=(2, 300)), rng.normal(size=(1, 300)), horizon=40)
 
 
+def test_too_little_data_for_okid_says_how_much_is_needed():
+    from acld_identification import okid
+
+    rng = np.random.default_rng(3)
+    # Observer order 10 with 2 inputs and 1 output: 2 + 10 x 3 = 32 unknowns, 64 rows, 74 samples.
+    with pytest.raises(IdentificationError, match="at least 74 samples are needed, 50 given"):
+        okid.okid(rng.normal(size=(2, 50)), rng.normal(size=(1, 50)), 10, observer_order=10)
+
+
+def test_open_loop_twin_session_gives_modes_1_and_2_within_the_targets():
+    import scipy.signal
+
+    from acld_plant.beam import beam_model
+
+    # The demo's identification excitation (white 0.004 N and 40 V), laser noise 20 um, 300 s:
+    # the length the session-length sweep of the benchmark finds sufficient on the paper stack.
+    model = beam_model("acld", 20.0)
+    dt = 0.005
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((model.A, model.B, model.C, model.D), dt)
+    rng = np.random.default_rng(8)
+    n, warm = 60_000, 4000
+    u = np.vstack([rng.normal(size=n + warm) * 0.004, rng.normal(size=n + warm) * 40.0])
+    y = era.simulate(Ad, Bd, Cd, Dd, u)[:, warm:] + 20e-6 * rng.normal(size=(1, n))
+    case = synthetic.Case("twin", 0, (), seconds=n * dt)
+    result = era.identify(_signals(case, u[:, warm:], y), method="auto")
+    for truth in model.modes()[:2]:
+        mode = _nearest(result.model.modes, truth.frequency_hz)
+        assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz
+        assert abs(mode.damping_ratio - truth.damping_ratio) < 0.05 * truth.damping_ratio
+
+
 def test_hankel_gram_equals_the_product_of_the_stacked_hankel_matrix():
     from acld_identification import subspace
 

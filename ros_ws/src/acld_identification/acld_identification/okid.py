@@ -180,8 +180,9 @@ def okid(
             if suggested < max_observer_order:
                 return okid(pairs_u(pairs), pairs_y(pairs), n_markov, None, suggested, progress)
         raise IdentificationError(
-            f"{rows} regression rows for {columns} unknowns (observer order {p_max}); "
-            "record more samples or lower the observer order"
+            f"{rows} regression rows for {columns} unknowns (observer order {p_max}): at least "
+            f"{2 * columns + p_max} samples are needed, {sum(seg_u.shape[1] for seg_u, _ in pairs)} "
+            "given; record more samples or lower the observer order"
         )
 
     # Scale channels to unit RMS for conditioning; undone on the Markov parameters.
