@@ -154,7 +154,7 @@ def test_any_participant_on_the_domain_commands_the_actuator_and_sets_parameters
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
-    from acld_core.contract import VOLTAGE_TOPIC
+    from acld_core.contract import TIP_TOPIC, VOLTAGE_TOPIC
     from acld_plant.ros_common import SIGNAL_QOS
 
     beam = launch(["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=realtime"], name="beam")
@@ -171,14 +171,19 @@ def test_any_participant_on_the_domain_commands_the_actuator_and_sets_parameters
     answer = ros.call(client, SetParameters.Request(parameters=[limit]))
     assert answer.results[0].successful, answer.results[0].reason
 
-    # ... and drives the actuator: its voltage is what the beam applies.
+    # ... and drives the actuator: the beam applies only answers to its own samples, from one
+    # publisher, but a stranger that reads the laser topic and copies its stamps is one.
     rogue = ros.node.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, SIGNAL_QOS)
-    command = Vector3Stamped()
-    command.vector.x = 42.0
-    applied.clear()
-    for _ in range(200):  # 1 s at 200 Hz
-        command.header.stamp = ros.node.get_clock().now().to_msg()
+
+    def answer(sample) -> None:
+        command = Vector3Stamped()
+        command.header.stamp = sample.header.stamp
+        command.vector.x = 42.0
         rogue.publish(command)
-        ros.spin_for(0.005)
-    assert any(message.vector.x == 42.0 for message in applied), [m.vector.x for m in applied[-10:]]
+
+    ros.node.create_subscription(Vector3Stamped, TIP_TOPIC, answer, SIGNAL_QOS)
+    applied.clear()
+    assert ros.spin_until(lambda: any(message.vector.x == 42.0 for message in applied), 30.0), [
+        m.vector.x for m in applied[-10:]
+    ]
     assert beam.alive()

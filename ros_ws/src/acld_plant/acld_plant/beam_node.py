@@ -31,6 +31,17 @@ Clock modes:
     ``lockstep_wait_subscribers`` also holds it until the laser topic has that many matched
     subscriptions (controller, recorder, identifier), so that a recorder matched late does not
     miss the first samples.
+
+Voltage sources (:class:`acld_plant.simulator.VoltageGate`): a voltage is applied only if its
+stamp is one of the beam's own recent samples (lockstep: the step awaited; realtime: the
+samples published within the watchdog window); others are refused and counted
+(``forged_inputs``, ``expired_inputs``, ``duplicate_inputs``, all of them in
+``stale_inputs``). The publishers of ``/acld/control_voltage`` are counted ten times a second;
+more than one is an ERROR in ``/diagnostics`` (``voltage_publishers``, ``voltage_sources``),
+and with ``voltage_source_policy`` ``refuse-multiple`` (the default) the beam refuses every
+voltage and holds 0 V until one remains (``refused_multiple_sources``); ``first`` applies the
+first answer to each sample, ``any`` the last. Clamped voltages and speaker forces make the
+level WARN for the diagnostics period in which they happened.
 """
 
 from __future__ import annotations
@@ -75,7 +86,14 @@ from acld_plant.ros_common import (
     stamp_to_ns,
     string_descriptor,
 )
-from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, BeamSimulator
+from acld_plant.simulator import (
+    ACCEPTED,
+    DEFAULT_SENSOR_NOISE_M,
+    MULTIPLE_SOURCES,
+    VOLTAGE_SOURCE_POLICIES,
+    BeamSimulator,
+    VoltageGate,
+)
 
 #: Extension topic: the inputs the plant actually received (x: V, z: N), stamped t_k.
 
@@ -95,6 +113,8 @@ RUNTIME_PARAMETERS = (
 )
 
 _VOLTAGE, _SPEAKER = 0, 1
+#: How often the publishers of the voltage topic are counted, s.
+_SOURCE_CHECK_PERIOD_S = 0.1
 
 
 #: Lockstep: how often the loop hands one turn to the executor (parameter requests, the
@@ -156,6 +176,17 @@ class BeamNode(Node):
             seed=int(values["seed"]),
             start_time_s=1.0 / rate if self._lockstep else 0.0,
         )
+        # Realtime samples are stamped t0 + k dt on the wall clock (origin set below when t0 is
+        # known); lockstep samples k dt. Realtime answers count within the watchdog window.
+        self._gate = VoltageGate(
+            self._dt_ns,
+            0,
+            1 if self._lockstep else self.sim.watchdog_samples,
+            str(values["voltage_source_policy"]),
+        )
+        self._voltage_sources: list[str] = []
+        self._clamped_at_last_diag = (0, 0)
+        self._forged_at_last_diag = 0
 
         writer_qos = signal_publisher_qos(self._lockstep)
         self._tip_pub = self.create_publisher(Vector3Stamped, TIP_TOPIC, writer_qos)
@@ -194,11 +225,14 @@ class BeamNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         DiagnosticsPublisher(self, self._collect_diagnostics)
+        self._check_sources()
+        self.create_timer(_SOURCE_CHECK_PERIOD_S, self._check_sources)
         if not self._lockstep:
             # Sample k is stamped t0 + k dt on the wall clock, the instant the simulated beam is
             # in that state (a DAQ's sample clock); lateness of its publication is measured apart.
             self._t0_wall_ns = self.get_clock().now().nanoseconds
             self._t0_mono_ns = time.monotonic_ns()
+            self._gate.origin_ns = self._t0_wall_ns
             self._measure_and_publish(self._t0_wall_ns)
         self.get_logger().info(
             f"beam ready: {self._describe_model(model)}, {values['clock']} at {rate:g} Hz, "
@@ -312,6 +346,16 @@ class BeamNode(Node):
                     read_only=True,
                 ),
             ),
+            "voltage_source_policy": (
+                "refuse-multiple",
+                string_descriptor(
+                    "what to do with more than one publisher on /acld/control_voltage: "
+                    "refuse-multiple (hold 0 V until one remains), first (apply the first answer "
+                    "to each sample), any (apply every answer); always reported at ERROR",
+                    VOLTAGE_SOURCE_POLICIES,
+                    read_only=True,
+                ),
+            ),
             "lockstep_wait_subscribers": (
                 0,
                 int_descriptor(
@@ -360,6 +404,11 @@ class BeamNode(Node):
                 return f"treatment must be one of {', '.join(TREATMENTS)}, got {values['treatment']!r}"
             if values["clock"] not in CLOCK_MODES:
                 return f"clock must be one of {', '.join(CLOCK_MODES)}, got {values['clock']!r}"
+            if values["voltage_source_policy"] not in VOLTAGE_SOURCE_POLICIES:
+                return (
+                    f"voltage_source_policy must be one of {', '.join(VOLTAGE_SOURCE_POLICIES)}, "
+                    f"got {values['voltage_source_policy']!r}"
+                )
             ratio = values["internal_rate_hz"] / values["sample_rate_hz"]
             if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
                 return (
@@ -397,6 +446,8 @@ class BeamNode(Node):
                 self.sim.set_voltage_limit(value)
             elif name == "watchdog_timeout_s":
                 self.sim.set_watchdog_timeout(value)
+                if not self._lockstep:
+                    self._gate.set_window(self.sim.watchdog_samples)
             elif name == "temperature_c":
                 self._request_temperature(float(value))
 
@@ -451,12 +502,20 @@ class BeamNode(Node):
 
     def _on_input(self, msg: Vector3Stamped, which: int, value: float) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        if self._lockstep:
+        if which == _VOLTAGE:
+            verdict = self._gate.judge(stamp_ns)
+            if self._lockstep and stamp_ns == self._await_ns and verdict in (ACCEPTED, MULTIPLE_SOURCES):
+                self._got[_VOLTAGE] = True  # the step is answered, applied or not
+            if verdict != ACCEPTED:
+                if verdict != MULTIPLE_SOURCES:
+                    self._stale += 1
+                return
+        elif self._lockstep:
             if stamp_ns != self._await_ns or self._got[which]:
                 self._stale += 1
                 return
             self._got[which] = True
-        elif which == _VOLTAGE and stamp_ns > 0:
+        if not self._lockstep and which == _VOLTAGE and stamp_ns > 0:
             latency = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-6
             if len(self._latencies_ms) < 2000:
                 self._latencies_ms.append(latency)
@@ -472,6 +531,7 @@ class BeamNode(Node):
         msg.header.stamp = stamp
         msg.vector.z = self.sim.measure()
         self._tip_pub.publish(msg)
+        self._gate.published(stamp_ns)
         self._last_stamp_ns = stamp_ns
         self._published += 1
 
@@ -541,6 +601,28 @@ class BeamNode(Node):
             if now >= next_turn:
                 next_turn = now + _SERVICE_PERIOD_S
                 executor.spin_once(timeout_sec=0.0)
+
+    def _check_sources(self) -> None:
+        """Count the publishers of the voltage topic; hold 0 V when the policy says so."""
+        try:
+            infos = self.get_publishers_info_by_topic(VOLTAGE_TOPIC)
+        except _rclpy.RCLError:
+            return  # shutting down
+        was_holding = self._gate.holding
+        self._gate.set_publishers(len(infos))
+        self._voltage_sources = sorted(
+            f"{info.node_namespace.rstrip('/')}/{info.node_name} "
+            f"({''.join(f'{b:02x}' for b in info.endpoint_gid[-8:])})"
+            for info in infos
+        )
+        if self._gate.holding and not was_holding:
+            self.sim.hold_zero_voltage()
+            self.get_logger().error(
+                f"{len(infos)} publishers on {VOLTAGE_TOPIC} ({', '.join(self._voltage_sources)}): "
+                "refusing every voltage and holding 0 V until one remains"
+            )
+        elif was_holding and not self._gate.holding:
+            self.get_logger().info(f"one publisher on {VOLTAGE_TOPIC} again: voltages applied again")
 
     def _refresh_graph(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -624,12 +706,22 @@ class BeamNode(Node):
         stats = self.sim.stats()
         missed_now = self._missed - self._missed_at_last_diag
         self._missed_at_last_diag = self._missed
+        gate = self._gate.stats()
         values = {
             "clock": self._p["clock"],
             "rate_hz": self._rate_hz,
             "samples": self._published,
             "missed_samples": self._missed,
             "stale_inputs": self._stale,
+            "accepted_inputs": gate.accepted,
+            "forged_inputs": gate.forged,
+            "expired_inputs": gate.expired,
+            "duplicate_inputs": gate.duplicate,
+            "refused_multiple_sources": gate.multiple_sources,
+            "voltage_source_policy": self._gate.policy,
+            "voltage_publishers": gate.publishers,
+            "voltage_sources": ", ".join(self._voltage_sources),
+            "speaker_force_limit_n": self.sim.speaker_force_limit_n,
             "refused_inputs": stats.refused_voltage,
             "refused_speaker": stats.refused_speaker,
             "clamped_inputs": stats.clamped_voltage,
@@ -660,12 +752,43 @@ class BeamNode(Node):
             values["publish_lateness_p99_ms"] = ordered[min(len(ordered) - 1, (99 * len(ordered)) // 100)]
             values["publish_lateness_max_ms"] = ordered[-1]
             self._lateness_ms.clear()
+        clamped = (stats.clamped_voltage, stats.clamped_speaker)
+        clamped_now = [now - then for now, then in zip(clamped, self._clamped_at_last_diag, strict=True)]
+        self._clamped_at_last_diag = clamped
+        forged_now = gate.forged - self._forged_at_last_diag
+        self._forged_at_last_diag = gate.forged
         if self._build_error:
             return DiagnosticStatus.ERROR, self._build_error, values
+        if self._gate.multiple_sources:
+            action = {
+                "refuse-multiple": "every voltage refused, actuator held at 0 V",
+                "first": "the first answer to each sample applied",
+                "any": "every answer applied",
+            }[self._gate.policy]
+            return (
+                DiagnosticStatus.ERROR,
+                f"{gate.publishers} publishers on {VOLTAGE_TOPIC} "
+                f"({', '.join(self._voltage_sources)}): {action}",
+                values,
+            )
+        warnings = []
         if stats.watchdog_active:
-            return DiagnosticStatus.WARN, "watchdog: no valid voltage command, actuator at 0 V", values
+            warnings.append("watchdog: no valid voltage command, actuator at 0 V")
         if missed_now:
-            return DiagnosticStatus.WARN, f"{missed_now} missed samples in the last period", values
+            warnings.append(f"{missed_now} missed samples in the last period")
+        if any(clamped_now):
+            warnings.append(
+                f"saturation in the last period: {clamped_now[0]} voltages clamped to "
+                f"+-{self.sim.voltage_limit_v:g} V, {clamped_now[1]} speaker forces clamped to "
+                f"+-{self.sim.speaker_force_limit_n:g} N"
+            )
+        if forged_now:
+            warnings.append(
+                f"{forged_now} voltages refused in the last period: stamps that are none of this "
+                "beam's samples"
+            )
+        if warnings:
+            return DiagnosticStatus.WARN, "; ".join(warnings), values
         return DiagnosticStatus.OK, "running", values
 
     def close(self) -> None:

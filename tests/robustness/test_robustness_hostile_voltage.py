@@ -1,0 +1,252 @@
+"""Hostile neighbours on the actuator (issue 16): forged stamps, floods, a second publisher.
+
+The beam applies a voltage only if its stamp is one of its own recent samples
+(:class:`acld_plant.simulator.VoltageGate`, tested here in-process), refuses and counts the
+others, reports more than one publisher of the voltage topic at ERROR and, with
+``voltage_source_policy`` ``refuse-multiple``, holds 0 V until one remains. Clamping shows in
+the diagnostics level. All traffic stays on loopback, bounded in count and time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from geometry_msgs.msg import Vector3Stamped
+from robustness_graph import (
+    APPLIED,
+    DT_NS,
+    SPEAKER,
+    TIP,
+    VOLTAGE,
+    Timed,
+    diagnostics_collector,
+    latest,
+    start,
+    statuses,
+    vector,
+    wait_status,
+)
+
+from acld_plant.errors import SimulatorError
+from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
+from acld_plant.simulator import (
+    ACCEPTED,
+    DUPLICATE,
+    EXPIRED,
+    FORGED,
+    MULTIPLE_SOURCES,
+    VoltageGate,
+)
+
+ORIGIN = 1_797_000_000_000_000_000  # a realtime beam's t0 on the wall clock, ns
+
+
+def gate_after(samples: int, window: int, policy: str = "refuse-multiple") -> VoltageGate:
+    gate = VoltageGate(DT_NS, ORIGIN, window, policy)
+    for k in range(samples):
+        gate.published(ORIGIN + k * DT_NS)
+    gate.set_publishers(1)
+    return gate
+
+
+# ------------------------------------------------------------------------------ in-process
+
+
+def test_only_answers_to_the_beams_recent_samples_are_accepted():
+    gate = gate_after(samples=100, window=20)
+    newest = ORIGIN + 99 * DT_NS
+    assert gate.judge(newest - 19 * DT_NS) == ACCEPTED  # the oldest sample still in the window
+    assert gate.judge(newest - 20 * DT_NS) == EXPIRED  # one of ours, just out of the window
+    assert gate.judge(newest - 25 * DT_NS) == EXPIRED
+    assert gate.judge(newest - 19 * DT_NS) == DUPLICATE  # a second answer to the same sample
+    assert gate.judge(newest - 30 * DT_NS + 1) == FORGED  # off the sample grid
+    assert gate.judge(newest) == ACCEPTED
+    assert gate.judge(newest - DT_NS) == EXPIRED  # older than the voltage last applied
+    for forged in (0, 86_400 * 10**9, newest + DT_NS, ORIGIN - DT_NS, newest + 1, -DT_NS):
+        assert gate.judge(forged) == FORGED, forged  # 1970, ahead, before the first sample
+    stats = gate.stats()
+    assert (stats.accepted, stats.expired, stats.duplicate, stats.forged) == (2, 3, 1, 7)
+    assert stats.refused_stamps == 11
+
+
+def test_a_flood_of_wall_clock_stamps_gets_nothing_through():
+    gate = gate_after(samples=200, window=20)
+    wall = ORIGIN + 199 * DT_NS + 1_234_567  # a foreign publisher stamping its own clock
+    verdicts = [gate.judge(wall + k * 100_000) for k in range(50_000)]  # 10 kHz for 5 s
+    assert ACCEPTED not in verdicts
+    assert gate.stats().forged == 50_000
+
+
+def test_refuse_multiple_holds_every_voltage_until_one_publisher_remains():
+    gate = gate_after(samples=10, window=5)
+    gate.set_publishers(2)
+    assert gate.holding and gate.multiple_sources
+    assert gate.judge(ORIGIN + 9 * DT_NS) == MULTIPLE_SOURCES
+    assert gate.judge(ORIGIN + 3) == FORGED  # the stamp is judged first
+    gate.set_publishers(1)
+    assert not gate.holding
+    assert gate.judge(ORIGIN + 9 * DT_NS) == ACCEPTED
+    assert gate.stats().multiple_sources == 1
+
+
+@pytest.mark.parametrize(("policy", "second"), [("first", DUPLICATE), ("any", ACCEPTED)])
+def test_first_and_any_report_but_do_not_hold(policy, second):
+    gate = gate_after(samples=10, window=5, policy=policy)
+    gate.set_publishers(2)
+    assert gate.multiple_sources and not gate.holding
+    assert gate.judge(ORIGIN + 9 * DT_NS) == ACCEPTED
+    assert gate.judge(ORIGIN + 9 * DT_NS) == second
+
+
+def test_lockstep_window_is_the_step_awaited():
+    gate = VoltageGate(DT_NS, 0, 1)
+    gate.set_publishers(1)
+    gate.published(DT_NS)
+    gate.published(2 * DT_NS)
+    assert gate.judge(DT_NS) == EXPIRED
+    assert gate.judge(2 * DT_NS) == ACCEPTED
+    assert gate.judge(2 * DT_NS) == DUPLICATE
+
+
+def test_gate_arguments_are_checked():
+    for kwargs, message in [
+        ({"sample_period_ns": 0}, "sample_period_ns"),
+        ({"window_samples": 0}, "window_samples"),
+        ({"policy": "last"}, "policy"),
+    ]:
+        arguments = {"sample_period_ns": DT_NS, "origin_ns": 0, "window_samples": 1, **kwargs}
+        with pytest.raises(SimulatorError, match=message):
+            VoltageGate(**arguments)
+    gate = VoltageGate(DT_NS, 0, 1)
+    gate.published(DT_NS)
+    with pytest.raises(SimulatorError, match="must increase"):
+        gate.published(DT_NS)
+
+
+# ------------------------------------------------------------------------------ nodes
+
+
+def beam_values(ros, diagnostics, predicate, timeout_s: float = 15.0):
+    """The beam's newest status once it satisfies ``predicate`` (None after ``timeout_s``)."""
+    return wait_status(ros, diagnostics, "acld_beam", predicate, timeout_s)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_realtime_beam_refuses_a_flood_of_forged_stamps_and_counts_it(launch, ros):
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    beam = start(launch, "beam", voltage_limit_v=200.0)
+    assert ros.spin_until(lambda: len(applied) >= 20, 60.0), launch.logs()
+    rogue = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+    assert ros.spin_until(lambda: rogue.get_subscription_count() > 0, 10.0)
+    flood_from = time.monotonic()
+    sent = 0
+    for k in range(3000):  # 150 V stamped with the rogue's clock, and stamps of 1970
+        stamp = ros.node.get_clock().now().nanoseconds if k % 2 else 1_000_000 * k
+        rogue.publish(vector(stamp, x=150.0))
+        sent += 1
+        if k % 50 == 0:
+            ros.executor.spin_once(timeout_sec=0)
+    flood_done = time.monotonic()
+    assert ros.spin_until(lambda: len(applied.since(flood_done)) >= 40, 10.0), launch.logs()
+    status = beam_values(ros, diagnostics, lambda s: int(s[2]["forged_inputs"]) > 0)
+    assert status is not None, latest(diagnostics, "acld_beam")
+    values = status[2]
+    # Reliable keep-last 10 at the beam: some of the flood may be overwritten unread, but none
+    # that was read is applied, and each one read is counted.
+    assert int(values["accepted_inputs"]) == 0 and 0 < int(values["forged_inputs"]) <= sent
+    assert int(values["stale_inputs"]) == int(values["forged_inputs"])
+    assert all(m.vector.x == 0.0 for m in applied.since(flood_from)), "a forged voltage was applied"
+    warned = [s for s in statuses(diagnostics, "acld_beam") if "none of this beam's samples" in s[1]]
+    assert warned and all(s[0] == 1 for s in warned), statuses(diagnostics, "acld_beam")[-3:]
+    assert beam.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_a_second_voltage_publisher_is_an_error_and_the_beam_holds_zero_until_one_remains(launch, ros):
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    controller = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+
+    def answer(msg) -> None:  # a controller answering every sample with 7 V, stamped like it
+        controller.publish(vector(stamp_to_ns(msg.header.stamp), x=7.0))
+
+    ros.node.create_subscription(Vector3Stamped, TIP, answer, SIGNAL_QOS)
+    beam = start(launch, "beam", watchdog_timeout_s=5.0)
+    assert ros.spin_until(lambda: any(m.vector.x == 7.0 for _, m in applied.items), 60.0), launch.logs()
+
+    # A stranger appears on the topic (it publishes nothing yet): ERROR, 0 V held.
+    stranger = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+    status = beam_values(ros, diagnostics, lambda s: s[2]["voltage_publishers"] == "2")
+    assert status is not None, latest(diagnostics, "acld_beam")
+    assert status[0] == 2 and "2 publishers on /acld/control_voltage" in status[1], status[:2]
+    assert "actuator held at 0 V" in status[1]
+    held_from = time.monotonic()
+    assert ros.spin_until(lambda: len(applied.since(held_from)) >= 40, 10.0)
+    assert all(m.vector.x == 0.0 for m in applied.since(held_from)), "the beam applied a voltage"
+    refused = beam_values(ros, diagnostics, lambda s: int(s[2]["refused_multiple_sources"]) > 0)
+    assert refused is not None
+
+    # The stranger leaves: the controller's voltage is applied again.
+    ros.node.destroy_publisher(stranger)
+    assert beam_values(ros, diagnostics, lambda s: s[2]["voltage_publishers"] == "1") is not None
+    released = time.monotonic()
+    assert ros.spin_until(lambda: any(m.vector.x == 7.0 for m in applied.since(released)), 10.0)
+    status = beam_values(ros, diagnostics, lambda s: s[0] == 0)
+    assert status is not None, latest(diagnostics, "acld_beam")
+    assert beam.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_policy_first_reports_the_second_publisher_and_applies_only_first_answers(launch, ros):
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    first = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+    second = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+
+    def answer(msg) -> None:  # two answers to every sample; only the first may be applied
+        stamp = stamp_to_ns(msg.header.stamp)
+        first.publish(vector(stamp, x=5.0))
+        second.publish(vector(stamp, x=-5.0))
+
+    ros.node.create_subscription(Vector3Stamped, TIP, answer, SIGNAL_QOS)
+    beam = start(launch, "beam", voltage_source_policy="first", watchdog_timeout_s=5.0)
+    status = beam_values(ros, diagnostics, lambda s: int(s[2]["duplicate_inputs"]) >= 20, 60.0)
+    assert status is not None, launch.logs()
+    assert status[0] == 2 and "the first answer to each sample applied" in status[1]
+    assert status[2]["voltage_publishers"] == "2"
+    since = time.monotonic()
+    assert ros.spin_until(lambda: len(applied.since(since)) >= 40, 10.0)
+    assert {m.vector.x for m in applied.since(since)} <= {5.0}, "a second answer was applied"
+    assert beam.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_a_huge_speaker_force_is_clamped_and_the_level_says_so(launch, ros):
+    diagnostics = diagnostics_collector(ros)
+    tips = Timed(ros, Vector3Stamped, TIP)
+    beam = start(launch, "beam")
+    assert ros.spin_until(lambda: len(tips) >= 20, 60.0), launch.logs()
+    speaker = ros.node.create_publisher(Vector3Stamped, SPEAKER, SIGNAL_QOS)
+    assert ros.spin_until(lambda: speaker.get_subscription_count() > 0, 10.0)
+    for k in range(20):
+        speaker.publish(vector(ros.node.get_clock().now().nanoseconds, z=1e6 * (-1) ** k))
+        ros.spin_for(0.01)
+    status = beam_values(ros, diagnostics, lambda s: int(s[2]["clamped_speaker"]) > 0)
+    assert status is not None, latest(diagnostics, "acld_beam")
+    limit = float(status[2]["speaker_force_limit_n"])
+    warned = [s for s in statuses(diagnostics, "acld_beam") if "speaker forces clamped" in s[1]]
+    assert warned and all(s[0] == 1 for s in warned), statuses(diagnostics, "acld_beam")[-3:]
+    assert f"+-{limit:g} N" in warned[-1][1]
+    assert (
+        math.isfinite(float(status[2]["speaker_force_n"]))
+        and abs(float(status[2]["speaker_force_n"])) <= limit
+    )
+    speaker.publish(vector(ros.node.get_clock().now().nanoseconds, z=0.0))
+    assert beam.alive()
