@@ -124,8 +124,12 @@ def test_topic_echo_once_prints_yaml_that_parses(graph_nodes):
     assert status["level"] == "\x01" and status["name"] == "acld: beam" and status["message"] == ""
     assert status["values"] == [{"key": "rate_hz", "value": "199.9"}, {"key": "mode", "value": "on: off"}]
     assert list(documents[0]) == ["header", "status"]  # field order, not sorted
-    csv = ros2("topic", "echo", "/diagnostics", "--once", "--csv", "--field", "status").stdout
-    assert csv.startswith("- level:") or "acld: beam" in csv
+    csv = ros2("topic", "echo", "/diagnostics", "--once", "--csv").stdout.splitlines()
+    assert csv[0].endswith(",,b'\\x01',acld: beam,,yes,rate_hz,199.9,mode,on: off"), csv
+    header = ros2("topic", "echo", "/diagnostics", "--once", "--field", "header").stdout
+    assert list(next(yaml.safe_load_all(header))) == ["stamp", "frame_id"]
+    name = ros2("topic", "echo", "/diagnostics", "--once", "--field", "header.frame_id").stdout
+    assert name == "\n---\n"  # a field that is not a message is printed as it is
 
 
 @pytest.mark.ros

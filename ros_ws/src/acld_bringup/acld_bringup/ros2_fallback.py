@@ -704,10 +704,8 @@ def _echo(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
                 raise CommandError(f"Invalid field '{'.'.join(field)}': {err}") from err
         if keep is not None and not keep(part):
             return
-        if not hasattr(part, "get_fields_and_field_types"):
-            import yaml
-
-            print(yaml.dump(_plain(part, None, truncate, args.no_arr, args.no_str)), end="---\n", flush=True)
+        if not hasattr(part, "get_fields_and_field_types"):  # a --field that is not a message
+            print(part, end="\n---\n", flush=True)
         elif args.csv:
             print(message_to_csv(part, truncate, args.no_arr, args.no_str), flush=True)
         else:
