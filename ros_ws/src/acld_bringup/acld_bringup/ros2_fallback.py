@@ -964,7 +964,7 @@ def cmd_param(args: argparse.Namespace) -> int:
             value = values[0]
             if value.type == 0:
                 print("Parameter not set.")
-                return 1
+                return 0
             plain = parameter_python_value(value)
             print(plain if args.hide_type else f"{_VALUE_LABELS[value.type]} {plain}")
             return 0
