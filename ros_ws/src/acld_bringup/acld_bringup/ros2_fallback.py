@@ -2,8 +2,9 @@
 
 Wherever the real ros2cli is importable this module hands over to it untouched. Otherwise it
 implements, on rclpy and the ament index, the same command lines for the verbs the testbed
-needs: ``run``, ``pkg``, ``node``, ``topic``, ``param`` and ``bag`` (the last one through
-``acld_identification.bag_cli``). Output formats follow ros2cli's so scripts work with both.
+needs: ``run``, ``pkg``, ``node``, ``topic``, ``service``, ``param``, ``interface`` and ``bag``
+(the last one through ``acld_identification.bag_cli``). Options, defaults and output formats
+follow ros2cli's (Jazzy) so scripts work with both; docs/ros2-cli.md lists them.
 """
 
 from __future__ import annotations
