@@ -220,14 +220,27 @@ def test_hankel_gram_equals_the_product_of_the_stacked_hankel_matrix():
 def test_era_command_json_has_the_method_intervals_and_contract_keys(tmp_path):
     u, y = synthetic.simulate_case(PAIR_CASE)
     bag = synthetic.write_bag(tmp_path / "pair", PAIR_CASE, u, y, writer="rosbags")
+    plots = tmp_path / "figures"
     done = subprocess.run(
-        ["ros2", "run", "acld_identification", "era", str(bag), "--json", "--out", str(tmp_path / "p.yaml")],
+        [
+            "ros2",
+            "run",
+            "acld_identification",
+            "era",
+            str(bag),
+            "--json",
+            "--out",
+            str(tmp_path / "p.yaml"),
+            "--plots",
+            str(plots),
+        ],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert done.returncode == 0, done.stderr
     output = json.loads(done.stdout)
+    assert (plots / "stabilization.png").stat().st_size > 10_000
     assert output["method"] in ("okid-era", "subspace")
     assert output["order_selection"]["rule"] == "stabilization"
     for key in ("order", "singular_values", "fit_percent"):
@@ -264,3 +277,38 @@ def test_era_command_refuses_a_closed_loop_bag_with_a_nonzero_exit(tmp_path):
     assert done.returncode == 2
     assert "closed-loop data" in done.stderr
     assert not out.exists()
+
+
+def test_model_plant_lists_model_modes_against_identified_ones(tmp_path):
+    u, y = synthetic.simulate_case(PAIR_CASE)
+    bag = synthetic.write_bag(tmp_path / "pair", PAIR_CASE, u, y)
+    command = [
+        "ros2",
+        "run",
+        "acld_identification",
+        "era",
+        str(bag),
+        "--method",
+        "subspace",
+        "--no-intervals",
+    ]
+    first = subprocess.run(
+        [*command, "--out", str(tmp_path / "p.yaml")], capture_output=True, text=True, timeout=300
+    )
+    assert first.returncode == 0, first.stderr
+    # The identified plant as the model: every one of its modes is listed, errors at round-off
+    # of the plant file's continuous-to-discrete round trip.
+    again = subprocess.run(
+        [*command, "--json", "--model-plant", str(tmp_path / "p.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert again.returncode == 0, again.stderr
+    output = json.loads(again.stdout)
+    listed = output["model_modes"]
+    # Without intervals no mode is checked against the data blocks: the list may hold more than
+    # the three true modes, but exactly the plant's.
+    assert len(listed) == len(output["modes"]) >= 3
+    for entry in listed:
+        assert abs(entry["frequency_error"]) < 1e-6 and abs(entry["damping_error"]) < 1e-4

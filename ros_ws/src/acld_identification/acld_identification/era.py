@@ -640,7 +640,8 @@ def _subspace(fit_part, dt, order, options):
     scaled_C = model.C / fac.y_scale[:, None]
     scaled_B = model.B * fac.u_scale[None, :]
     modes = sub.grade(model.A, scaled_B, scaled_C, model.observability, dt)
-    # Residues (shapes) in data units for the plant; grading is scale free.
+    # Graded in the factor's scaled units (unit-RMS channels), as the diagram's modes are, so
+    # that MPC and the shapes weigh every input alike; the realization itself is in data units.
     lam = np.linalg.eigvals(model.A)
     real_poles = np.sort(lam[np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))].real)
     realization = EraResult(

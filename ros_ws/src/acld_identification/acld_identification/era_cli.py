@@ -37,11 +37,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-order", type=int, default=40, help="highest order of the stabilization diagram (40)"
     )
     parser.add_argument(
-        "--no-intervals", action="store_true", help="skip the 95 %% intervals (10 fewer identifications)"
+        "--no-intervals",
+        action="store_true",
+        help="skip the 95 %% intervals and the check that the data blocks reproduce each mode "
+        "(10 fewer identifications)",
     )
     parser.add_argument("bag", help="bag directory (rosbag2 layout, MCAP storage)")
     parser.add_argument(
-        "--order", type=int, default=None, help="model order (default: from the singular values)"
+        "--order", type=int, default=None, help="model order (default: from the stabilization diagram)"
     )
     parser.add_argument("--out", type=Path, default=None, help="plant file to write (acld-statespace/1)")
     parser.add_argument("--plots", type=Path, default=None, help="directory for the figures")
