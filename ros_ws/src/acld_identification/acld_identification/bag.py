@@ -624,11 +624,6 @@ def _storage_files(path: Path) -> list[Path]:
     return candidates
 
 
-def _storage_file(path: Path) -> Path:
-    """The first MCAP file of a bag (see :func:`_storage_files`)."""
-    return _storage_files(path)[0]
-
-
 def _bag_metadata(path: Path, rosbag2_record: Mapping[str, str] | None) -> dict[str, Any]:
     """rosbag2_bagfile_information from metadata.yaml, else from the MCAP ``rosbag2`` record."""
     metadata = path / METADATA_FILE if path.is_dir() else None
