@@ -7,6 +7,7 @@ Layout (as rosbag2 writes it)::
 
     NAME/metadata.yaml        rosbag2_bagfile_information, version 9
     NAME/NAME_0.mcap          profile ros2, zstd chunks
+    NAME/NAME_1.mcap ...      when the recording is split by size or duration
 
 The MCAP file holds one schema per type (encoding ``ros2msg``, data = the ``.msg`` text with
 every dependency appended after a line of 80 ``=`` and ``MSG: pkg/msg/Type``), channels with
