@@ -10,6 +10,7 @@ from scipy.signal import cont2discrete, lfilter
 
 from acld_bringup import metrics as mx
 from acld_bringup.errors import MetricsError
+from acld_core.errors import SignalError
 
 DT = 0.005
 
@@ -69,7 +70,7 @@ def test_rms_peak_saturation_and_windows():
     assert part.time_s.size == 20 and part.time_s[0] == pytest.approx(s.time_s[20])
     assert s.first(0.5).time_s.size == 100
     assert s.voltage_found == 200 and s.speaker_found == 200
-    with pytest.raises(MetricsError, match="start_s < stop_s"):
+    with pytest.raises(SignalError, match="start_s < stop_s"):
         s.window(0.2, 0.1)
 
 

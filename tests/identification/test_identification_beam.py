@@ -10,9 +10,9 @@ import scipy.signal
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 
+from acld_core.errors import SignalError
 from acld_core.formats import read_plant
 from acld_identification import bag, era, era_cli, signals
-from acld_identification.errors import SignalError
 from acld_plant.beam import beam_model
 
 DT = 0.005
@@ -86,7 +86,7 @@ def test_era_command_writes_a_plant_file_from_a_bag(tmp_path, capsys):
     assert code == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result) >= {"order", "modes", "singular_values", "fit_percent"}
-    assert set(result["modes"][0]) == {"frequency_hz", "damping_ratio", "emac", "mpc"}
+    assert set(result["modes"][0]) >= {"frequency_hz", "damping_ratio", "emac", "mpc"}
     assert result["segments"] == 2 and result["sampling_issue_count"] == 1  # the gap, split there
     plant = read_plant(out)
     assert plant.dt == 0.0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from acld_plant.errors import SignalError
+from acld_plant.errors import SpeakerSignalError
 from acld_plant.signals import GaussianSequence, SignalGenerator, SignalSpec
 
 FS = 200.0
@@ -129,5 +129,5 @@ def test_values_are_clipped_to_the_force_limit_and_reported():
     ],
 )
 def test_bad_specs_are_refused_with_the_setting_named(kwargs, match):
-    with pytest.raises(SignalError, match=match):
+    with pytest.raises(SpeakerSignalError, match=match):
         SignalSpec(**kwargs)

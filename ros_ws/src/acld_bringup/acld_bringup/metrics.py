@@ -37,7 +37,9 @@ import yaml
 from scipy.signal import welch
 
 from acld_bringup.errors import MetricsError
-from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_core.contract import CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
+from acld_core.errors import SignalError
+from acld_core.signals import AlignedSignals, Series, align_series
 
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
 MIN_IDENTIFICATION_SAMPLES = 1000
@@ -47,7 +49,6 @@ FIRST_MODE_BAND_HZ = (3.0, 15.0)
 SECOND_MODE_BAND_HZ = (25.0, 90.0)
 BROADBAND_SIGNALS = ("white", "chirp", "impulse")
 #: Stamps below this (s) are sim time (lockstep), above it wall-clock time (realtime).
-SIM_TIME_LIMIT_S = 1e6
 
 
 def session_name_for(
@@ -62,136 +63,45 @@ def session_name_for(
 # Signals of one session
 
 
-@dataclass(frozen=True)
-class SessionSignals:
-    """One session's signals aligned on the tip samples.
-
-    Attributes
-    ----------
-    time_s : ndarray, shape (n,)
-        Sample instants (s, the stamps of the tip samples).
-    tip_m : ndarray, shape (n,)
-        Tip displacement, m.
-    voltage_v : ndarray, shape (n,)
-        Control voltage answering each sample, V (0 where none was recorded).
-    speaker_n : ndarray, shape (n,)
-        Speaker force at each sample, N (0 where none was recorded).
-    voltage_seen, speaker_seen : ndarray of bool, shape (n,)
-        Which samples had a recorded voltage / force with the sample's stamp.
-    """
-
-    time_s: np.ndarray
-    tip_m: np.ndarray
-    voltage_v: np.ndarray
-    speaker_n: np.ndarray
-    voltage_seen: np.ndarray
-    speaker_seen: np.ndarray
-
-    @property
-    def voltage_found(self) -> int:
-        return int(np.count_nonzero(self.voltage_seen))
-
-    @property
-    def speaker_found(self) -> int:
-        return int(np.count_nonzero(self.speaker_seen))
-
-    @property
-    def origin_s(self) -> float:
-        """Session time zero, s: the first step t_1 = dt for sim-time stamps (lockstep; a bag
-        whose recorder missed the first samples keeps its windows in place), else the first
-        sample (wall-clock stamps, realtime)."""
-        return self.dt if self.time_s[0] < SIM_TIME_LIMIT_S else float(self.time_s[0])
-
-    def window(self, start_s: float, stop_s: float) -> SessionSignals:
-        """The samples with ``start_s <= t - origin_s < stop_s`` (session time)."""
-        if not (math.isfinite(start_s) and math.isfinite(stop_s) and 0 <= start_s < stop_s):
-            raise MetricsError(f"window must satisfy 0 <= start_s < stop_s, got [{start_s}, {stop_s})")
-        rel = self.time_s - self.origin_s
-        keep = (rel >= start_s - 1e-9) & (rel < stop_s - 1e-9)
-        return SessionSignals(
-            time_s=self.time_s[keep],
-            tip_m=self.tip_m[keep],
-            voltage_v=self.voltage_v[keep],
-            speaker_n=self.speaker_n[keep],
-            voltage_seen=self.voltage_seen[keep],
-            speaker_seen=self.speaker_seen[keep],
-        )
-
-    def first(self, duration_s: float) -> SessionSignals:
-        """The samples of the first ``duration_s`` seconds of the session (its nominal length;
-        the bag goes on a little while the graph is being stopped)."""
-        if not (math.isfinite(duration_s) and duration_s > 0):
-            raise MetricsError(f"duration_s must be a positive time in s, got {duration_s!r}")
-        keep = self.time_s - self.origin_s < duration_s - 1e-9
-        return SessionSignals(
-            time_s=self.time_s[keep],
-            tip_m=self.tip_m[keep],
-            voltage_v=self.voltage_v[keep],
-            speaker_n=self.speaker_n[keep],
-            voltage_seen=self.voltage_seen[keep],
-            speaker_seen=self.speaker_seen[keep],
-        )
-
-    @property
-    def dt(self) -> float:
-        """Median sample period, s."""
-        return float(np.median(np.diff(self.time_s))) if self.time_s.size > 1 else float("nan")
-
-
 def align_signals(
     tip: Sequence[tuple[int, float]],
     voltage: Sequence[tuple[int, float]],
     speaker: Sequence[tuple[int, float]],
-) -> SessionSignals:
-    """Align (stamp ns, value) lists on the tip stamps; duplicates keep the last value."""
+) -> AlignedSignals:
+    """Align (stamp ns, value) lists on the tip stamps (:func:`acld_core.signals.align_series`)."""
     if len(tip) < 2:
         raise MetricsError(f"a session needs at least 2 tip samples, got {len(tip)}")
-    tip_by_stamp = dict(tip)
-    stamps = np.array(sorted(tip_by_stamp), dtype=np.int64)
-    index = {int(s): i for i, s in enumerate(stamps)}
 
-    def place(values: Sequence[tuple[int, float]]) -> tuple[np.ndarray, np.ndarray]:
-        out = np.zeros(stamps.size)
-        found = np.zeros(stamps.size, dtype=bool)
-        for stamp, value in values:
-            i = index.get(int(stamp))
-            if i is not None:
-                out[i] = value
-                found[i] = True
-        return out, found
+    def series(pairs: Sequence[tuple[int, float]]) -> Series:
+        return np.array([p[0] for p in pairs], dtype=np.int64), np.array([p[1] for p in pairs], dtype=float)
 
-    v, nv = place(voltage)
-    f, nf = place(speaker)
-    return SessionSignals(
-        time_s=stamps * 1e-9,
-        tip_m=np.array([tip_by_stamp[int(s)] for s in stamps]),
-        voltage_v=v,
-        speaker_n=f,
-        voltage_seen=nv,
-        speaker_seen=nf,
+    return align_series(
+        {
+            TIP_DISPLACEMENT.name: series(tip),
+            CONTROL_VOLTAGE.name: series(voltage),
+            SPEAKER_FORCE.name: series(speaker),
+        }
     )
 
 
-def load_session(bag: str | os.PathLike) -> SessionSignals:
+def load_session(bag: str | os.PathLike) -> AlignedSignals:
     """Read a session's bag (a truncated bag: its readable prefix) into aligned signals."""
     from acld_identification.bag import BagReader
-    from acld_identification.errors import BagError, SignalError
-    from acld_identification.signals import decode_vector3_stamped
+    from acld_identification.errors import BagError
+    from acld_identification.signals import series_from_messages
 
     try:
         reader = BagReader(bag, allow_truncated=True)
-        tip, voltage, speaker = [], [], []
-        for message in reader.messages([TIP_TOPIC, VOLTAGE_TOPIC, SPEAKER_TOPIC]):
-            stamp, x, _, z = decode_vector3_stamped(message.data)  # raises SignalError
-            if message.topic == TIP_TOPIC:
-                tip.append((stamp, z))
-            elif message.topic == VOLTAGE_TOPIC:
-                voltage.append((stamp, x))
-            else:
-                speaker.append((stamp, z))
+        names = (TIP_DISPLACEMENT.name, CONTROL_VOLTAGE.name, SPEAKER_FORCE.name)
+        topics = [SIGNALS[name].topic for name in names]
+        recorded = series_from_messages(reader.messages(topics), names)
+        if recorded[TIP_DISPLACEMENT.name][0].size < 2:
+            raise MetricsError(
+                f"session bag {bag}: {recorded[TIP_DISPLACEMENT.name][0].size} tip samples, at least 2 needed"
+            )
+        return align_series(recorded, source=f"bag {bag}")
     except (BagError, SignalError) as err:
         raise MetricsError(f"cannot read session bag {bag}: {err}") from err
-    return align_signals(tip, voltage, speaker)
 
 
 def read_session_params(bag: str | os.PathLike) -> dict[str, Any]:
@@ -374,7 +284,7 @@ class SessionMetrics:
 
 def session_metrics(
     name: str,
-    signals: SessionSignals,
+    signals: AlignedSignals,
     params: Mapping[str, Mapping[str, Any]],
     kind: str = "closed_loop",
     first_mode_hz: float | None = None,
@@ -388,7 +298,7 @@ def session_metrics(
     ----------
     name : str
         Session name (the bag's directory name).
-    signals : SessionSignals
+    signals : AlignedSignals
     params : dict
         ``{node: {param: value}}`` of the session (:func:`read_session_params`).
     kind : str
@@ -460,7 +370,7 @@ def session_metrics(
 
 
 def swap_segments(
-    signals: SessionSignals, initial_law: str, swaps: Sequence[tuple[float, str]]
+    signals: AlignedSignals, initial_law: str, swaps: Sequence[tuple[float, str]]
 ) -> list[dict]:
     """Tip and voltage RMS of each stretch between live swaps (the first second after a swap
     is left out so each stretch shows its law's steady state)."""

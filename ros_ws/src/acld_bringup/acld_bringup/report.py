@@ -32,6 +32,7 @@ from acld_bringup import metrics as mx
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_core.errors import FormatError
 from acld_core.formats import read_manifest
+from acld_core.signals import AlignedSignals
 
 LAW_LABELS = {"off": "open loop", "pd": "PD", "hinf": "H-infinity", "none": "no controller", "swap": "swap"}
 LAW_STYLES = {"off": ("0.45", "-"), "pd": ("tab:orange", "--"), "hinf": ("tab:blue", "-")}
@@ -58,15 +59,15 @@ def compute_metrics(results: Path, manifest: Mapping[str, Any]):
     """Metrics of every recorded session (open-loop sessions first, as references).
 
     Returns the metrics, a list of problems (sessions whose bag could not be used) and the
-    loaded ``{name: (SessionSignals, params)}`` (each cut to the session's nominal length).
+    loaded ``{name: (AlignedSignals, params)}`` (each cut to the session's nominal length).
     """
     entries = [s for s in manifest.get("sessions", []) if s.get("status") == 0]
     problems = [
         f"{s['name']}: session failed (status {s.get('status')})" for s in manifest.get("sessions", [])
         if s.get("status") != 0
     ]  # fmt: skip
-    loaded: dict[str, tuple[mx.SessionSignals, dict]] = {}
-    bags: dict[str, tuple[mx.SessionSignals, dict]] = {}
+    loaded: dict[str, tuple[AlignedSignals, dict]] = {}
+    bags: dict[str, tuple[AlignedSignals, dict]] = {}
     for entry in entries:
         bag = results / entry["bag"]
         try:
@@ -201,7 +202,7 @@ def figure_closed_loop(
     treatment: str,
     temperature_c: float,
     stack: str,
-    sessions: Mapping[str, mx.SessionSignals],
+    sessions: Mapping[str, AlignedSignals],
     by_name: Mapping[str, mx.SessionMetrics],
 ) -> Path | None:
     """Figures 14 to 17: tip response, time (sine at the first mode) and spectrum (white)."""
@@ -262,7 +263,7 @@ def figure_closed_loop(
 
 
 def figure_effort(
-    path: Path, sessions: Mapping[str, mx.SessionSignals], names: Mapping[str, str]
+    path: Path, sessions: Mapping[str, AlignedSignals], names: Mapping[str, str]
 ) -> Path | None:
     """Figure 18: control voltage of the H-infinity loops of ACLD and AC/PCLD after the same
     impulse into the controller's input."""
@@ -298,9 +299,7 @@ def figure_effort(
     return _save(fig, path)
 
 
-def figure_swap(
-    path: Path, signals: mx.SessionSignals, m: mx.SessionMetrics, swaps: Sequence[Sequence]
-) -> Path:
+def figure_swap(path: Path, signals: AlignedSignals, m: mx.SessionMetrics, swaps: Sequence[Sequence]) -> Path:
     """The live-swap session: tip and voltage with the law of each stretch."""
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)

@@ -24,3 +24,7 @@ class FormatError(AcldCoreError, ValueError):
 
 class PlantFileError(FormatError):
     """A plant file (format acld-statespace/1) is missing, unreadable or inconsistent."""
+
+
+class SignalError(AcldCoreError, ValueError):
+    """Recorded signals cannot be decoded or aligned (too few samples, bad shapes, no input)."""

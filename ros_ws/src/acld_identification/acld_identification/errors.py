@@ -48,9 +48,5 @@ class SchemaError(BagError):
     """A message definition cannot be found or parsed in the ament index."""
 
 
-class SignalError(AcldIdentificationError, ValueError):
-    """Recorded signals are missing, constant, too short or badly sampled."""
-
-
 class IdentificationError(AcldIdentificationError, ValueError):
     """OKID or ERA arguments are inconsistent, or the data cannot support the requested model."""

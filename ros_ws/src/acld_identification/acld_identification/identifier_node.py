@@ -12,8 +12,10 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from acld_core.contract import PLANT_INPUTS, SIGNALS
+from acld_core.signals import decode_vector3_stamped
 from acld_identification.errors import AcldIdentificationError
-from acld_identification.signals import DEFAULT_INPUTS, SIGNALS, align, decode_vector3_stamped
+from acld_identification.signals import align
 from acld_plant.ros_common import (
     accept,
     guard_parameter_sets,
@@ -32,7 +34,7 @@ class IdentifierNode(Node):
         )
         self.declare_parameter("order", 0, int_descriptor("ERA model order; 0 chooses from the data", 0, 200))
         self.declare_parameter(
-            "inputs", ",".join(DEFAULT_INPUTS), string_descriptor("comma-separated inputs to identify")
+            "inputs", ",".join(PLANT_INPUTS), string_descriptor("comma-separated inputs to identify")
         )
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
@@ -41,9 +43,9 @@ class IdentifierNode(Node):
         self._values: dict[str, list[float]] = {name: [] for name in SIGNALS}
         from geometry_msgs.msg import Vector3Stamped
 
-        for name, (topic, _axis) in SIGNALS.items():
+        for name, spec in SIGNALS.items():
             self.create_subscription(
-                Vector3Stamped, topic, lambda data, n=name: self._on_sample(n, data), qos, raw=True
+                Vector3Stamped, spec.topic, lambda data, n=name: self._on_sample(n, data), qos, raw=True
             )
         self.create_service(Trigger, "~/identify", self._identify)
 
@@ -53,18 +55,18 @@ class IdentifierNode(Node):
                 return refuse("output must name the plant file to write, got an empty string")
             if parameter.name == "inputs":
                 names = [n.strip() for n in str(parameter.value).split(",") if n.strip()]
-                unknown = [n for n in names if n not in DEFAULT_INPUTS]
+                unknown = [n for n in names if n not in PLANT_INPUTS]
                 if not names or unknown:
                     return refuse(
-                        f"inputs must be a comma-separated subset of {list(DEFAULT_INPUTS)}, "
+                        f"inputs must be a comma-separated subset of {list(PLANT_INPUTS)}, "
                         f"got {parameter.value!r}"
                     )
         return accept()
 
     def _on_sample(self, name: str, data: bytes) -> None:
-        stamp, x, y, z = decode_vector3_stamped(data)
-        self._stamps[name].append(stamp)
-        self._values[name].append({"x": x, "y": y, "z": z}[SIGNALS[name][1]])
+        decoded = decode_vector3_stamped(data)
+        self._stamps[name].append(decoded[0])
+        self._values[name].append(decoded[1 + SIGNALS[name].axis_index])
 
     def _identify(self, request, response):
         from acld_core.formats import write_plant

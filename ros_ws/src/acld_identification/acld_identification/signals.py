@@ -1,99 +1,36 @@
-"""From recorded messages to aligned input/output arrays for identification.
+"""From recorded messages to identification data: aligned, split at gaps, detrended.
 
-Data convention: arrays of shape (channels, samples); inputs ``speaker_force`` (N, from
-``/acld/speaker`` .vector.z) and ``control_voltage`` (V, ``/acld/control_voltage`` .vector.x);
-output ``tip_displacement`` (m, ``/acld/tip_displacement`` .vector.z). Times come from
-``header.stamp`` (not the receive time).
+Data convention: arrays of shape (channels, samples); inputs ``speaker_force`` (N) and
+``control_voltage`` (V), output ``tip_displacement`` (m), as the contract names them
+(:mod:`acld_core.contract`). The alignment on the output's stamps (grid, duplicates, jitter and
+gaps, matching by stamp or zero-order hold) is :func:`acld_core.signals.align_series`; on top of
+it, in this order (each step reported in :class:`Signals.issues`):
 
-Handling, in this order (each step reported in :class:`Signals.issues`):
-
-1. The sample grid is the output's stamps. A repeated or backward stamp is dropped.
-2. Intervals are compared with the median interval dt. An interval within
-   ``jitter_tolerance * dt`` of dt is regular; a longer deviation below 1.5 dt is reported as
-   jitter and the sample is used as if it were on the grid; an interval of 1.5 dt or more is a
-   gap: the record is split there into segments, and identification never forms an equation
+1. A sample that an input matched by stamp lacks is dropped (the record is split there), and
+   so are the output samples before the first sample of a held input.
+2. The record is split into segments at every gap; identification never forms an equation
    across a gap (OKID rows come from one segment each).
-3. Each input is taken at each output stamp. When at least 90 % of the output stamps have an
-   input sample with the same stamp (lockstep; the controller's voltage, stamped with the sample
-   it answers), inputs are matched by stamp and a sample whose input is missing is dropped
-   (reported, and the record split there). Otherwise by zero-order hold: the latest input
-   sample stamped at or before that instant (the realtime speaker runs on its own timer).
-   Output samples before the first sample of every input are dropped.
-4. Each segment's channels are detrended (a straight line removed), so offsets and drifts do
+3. Each segment's channels are detrended (a straight line removed), so offsets and drifts do
    not enter the Markov parameters.
-5. Refused with :class:`SignalError`: an input or output with no messages, an input that is
-   constant (no excitation), fewer than ``min_samples`` usable samples, or a record in which
-   more than half the intervals are irregular.
+4. Refused with :class:`~acld_core.errors.SignalError`: an input or output with no messages,
+   an input that is constant (no excitation), fewer than ``min_samples`` usable samples, or a
+   record in which more than half the intervals are irregular.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
-import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import detrend as _detrend
 
+from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SIGNAL_TYPE, SIGNALS
+from acld_core.errors import SignalError
+from acld_core.signals import SamplingIssue, Series, align_series, decode_vector3_stamped
 from acld_identification.bag import BagMessage, BagReader
-from acld_identification.errors import SignalError
-
-#: Signal name -> (topic, axis of Vector3Stamped).
-SIGNALS = {
-    "tip_displacement": ("/acld/tip_displacement", "z"),
-    "control_voltage": ("/acld/control_voltage", "x"),
-    "speaker_force": ("/acld/speaker", "z"),
-}
-DEFAULT_INPUTS = ("speaker_force", "control_voltage")
-#: The message type of every signal topic (the contract).
-SIGNAL_TYPE = "geometry_msgs/msg/Vector3Stamped"
-DEFAULT_OUTPUTS = ("tip_displacement",)
-_AXES = {"x": 0, "y": 1, "z": 2}
-#: When this fraction of output stamps have an input sample with the very same stamp, inputs
-#: are matched by stamp (a missing one drops the sample) instead of held.
-EXACT_MATCH_FRACTION = 0.9
-
-
-def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
-    """Stamp (ns) and x, y, z of a CDR-serialized geometry_msgs/msg/Vector3Stamped."""
-    if len(data) < 16:
-        raise SignalError(f"{len(data)} bytes cannot hold a Vector3Stamped")
-    endian = "<" if data[1] == 1 else ">"
-    sec, nanosec, length = struct.unpack_from(endian + "iII", data, 4)
-    offset = 16 + length
-    offset = 4 + ((offset - 4 + 7) // 8) * 8  # CDR aligns float64 to 8 from the payload start
-    if offset + 24 > len(data):
-        raise SignalError(f"Vector3Stamped of {len(data)} bytes is truncated (frame_id length {length})")
-    x, y, z = struct.unpack_from(endian + "ddd", data, offset)
-    return sec * 1_000_000_000 + nanosec, x, y, z
-
-
-@dataclass(frozen=True)
-class SamplingIssue:
-    """One irregularity of the output's stamps.
-
-    Attributes
-    ----------
-    kind : str
-        'gap' (record split), 'jitter' (used as if on the grid) or 'duplicate' (dropped).
-    index : int
-        Index of the output sample after the irregular interval.
-    time_s : float
-        Its stamp relative to the first output stamp (s).
-    interval_s : float
-        The interval that ended there (s).
-    """
-
-    kind: str
-    index: int
-    time_s: float
-    interval_s: float
-
-    def __str__(self) -> str:
-        where = f"{self.kind} at sample {self.index} (t = {self.time_s:.4f} s)"
-        return f"{where}: interval {self.interval_s * 1e3:.3f} ms"
 
 
 @dataclass(frozen=True)
@@ -154,10 +91,18 @@ class Signals:
         return make(first_u, first_y, first_i), make(rest_u, rest_y, rest_i)
 
 
-def _series(
-    messages: Iterable[BagMessage], topics: dict[str, str]
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per signal name: (stamps ns int64, values float64) in arrival order."""
+def series_from_messages(messages: Iterable[BagMessage], names: Sequence[str]) -> dict[str, Series]:
+    """Per signal name (of the contract): (stamps ns int64, values float64) in arrival order.
+
+    Raises
+    ------
+    SignalError
+        A signal topic holds another message type, or a message cannot be decoded.
+    """
+    for name in names:
+        if name not in SIGNALS:
+            raise SignalError(f"unknown signal {name!r}; known: {sorted(SIGNALS)}")
+    topics = {name: SIGNALS[name].topic for name in names}
     by_topic = {topic: name for name, topic in topics.items()}
     stamps: dict[str, list[int]] = {name: [] for name in topics}
     values: dict[str, list[float]] = {name: [] for name in topics}
@@ -172,22 +117,22 @@ def _series(
                 f"topic {message.topic} holds {message.type} messages; the {name} signal must be "
                 f"{SIGNAL_TYPE}"
             )
-        stamp, x, y, z = decode_vector3_stamped(message.data)
-        stamps[name].append(stamp)
-        values[name].append((x, y, z)[_AXES[SIGNALS[name][1]]])
+        decoded = decode_vector3_stamped(message.data)
+        stamps[name].append(decoded[0])
+        values[name].append(decoded[1 + SIGNALS[name].axis_index])
     return {name: (np.asarray(stamps[name], dtype=np.int64), np.asarray(values[name])) for name in topics}
 
 
 def align(
-    series: dict[str, tuple[np.ndarray, np.ndarray]],
-    inputs: Sequence[str] = DEFAULT_INPUTS,
-    outputs: Sequence[str] = DEFAULT_OUTPUTS,
+    series: dict[str, Series],
+    inputs: Sequence[str] = PLANT_INPUTS,
+    outputs: Sequence[str] = PLANT_OUTPUTS,
     jitter_tolerance: float = 0.2,
     min_samples: int = 400,
     detrend: bool = True,
     source: str = "the data",
 ) -> Signals:
-    """Align stamped series (see the module docstring for every rule).
+    """Align stamped series for identification (see the module docstring for every rule).
 
     Parameters
     ----------
@@ -204,87 +149,34 @@ def align(
     source : str
         Named in error messages (e.g. the bag path).
     """
-    if not 0 < jitter_tolerance < 0.5:
-        raise SignalError(f"jitter_tolerance must be in (0, 0.5) of dt, got {jitter_tolerance!r}")
     for name in (*inputs, *outputs):
-        if name not in series or series[name][0].size == 0:
-            topic = SIGNALS.get(name, (name,))[0]
+        if name not in series or np.asarray(series[name][0]).size == 0:
+            topic = SIGNALS[name].topic if name in SIGNALS else name
             raise SignalError(
                 f"{name}: no samples on {topic} in {source}; every input must be excited and the "
                 "output recorded (choose the inputs to identify with --inputs)"
             )
     grid_name = outputs[0]
-    stamps, _ = series[grid_name]
-    order = np.argsort(stamps, kind="stable")
-    if np.any(order != np.arange(order.size)):
-        stamps = stamps[order]
-    keep = np.ones(stamps.size, dtype=bool)
-    keep[1:] = np.diff(stamps) > 0
-    issues: list[SamplingIssue] = []
-    t_first = int(stamps[0])
-    for index in np.flatnonzero(~keep):
-        issues.append(SamplingIssue("duplicate", int(index), (stamps[index] - t_first) / 1e9, 0.0))
-    grid = stamps[keep]
-    if grid.size < 2:
+    others = list(dict.fromkeys(name for name in (*inputs, *outputs) if name != grid_name))
+    try:
+        aligned = align_series(series, grid_name, others, jitter_tolerance=jitter_tolerance, source=source)
+    except SignalError as err:
+        raise SignalError(f"{err}; at least {min_samples} needed") from err
+    issues = list(aligned.issues)
+    irregular = sum(1 for issue in issues if issue.kind in ("gap", "jitter"))
+    intervals = aligned.samples - 1
+    dt_ns = aligned.dt * 1e9
+    if irregular > intervals / 2:
         raise SignalError(
-            f"{grid_name}: {grid.size} distinct stamps in {source}; at least {min_samples} needed"
+            f"{grid_name} in {source} is not uniformly sampled: {irregular} of {intervals} intervals "
+            f"deviate from dt = {dt_ns / 1e6:.3f} ms by more than {jitter_tolerance:.0%}"
         )
-    intervals = np.diff(grid)
-    dt_ns = float(np.median(intervals))
-    deviation = np.abs(intervals - dt_ns)
-    gap = intervals >= 1.5 * dt_ns
-    jitter = (~gap) & (deviation > jitter_tolerance * dt_ns)
-    for index in np.flatnonzero(gap | jitter):
-        issues.append(
-            SamplingIssue(
-                "gap" if gap[index] else "jitter",
-                int(index + 1),
-                (grid[index + 1] - t_first) / 1e9,
-                intervals[index] / 1e9,
-            )
-        )
-    if np.count_nonzero(gap | jitter) > intervals.size / 2:
-        raise SignalError(
-            f"{grid_name} in {source} is not uniformly sampled: {np.count_nonzero(gap | jitter)} of "
-            f"{intervals.size} intervals deviate from dt = {dt_ns / 1e6:.3f} ms by more than "
-            f"{jitter_tolerance:.0%}"
-        )
-
-    def held(name: str) -> tuple[np.ndarray, np.ndarray]:
-        st, va = series[name]
-        order = np.argsort(st, kind="stable")
-        st, va = st[order], va[order]
-        if name == grid_name:
-            return va[keep] if va.size == keep.size else va, np.ones(grid.size, dtype=bool)
-        index = np.searchsorted(st, grid, side="right") - 1
-        valid = index >= 0
-        index = np.clip(index, 0, None)
-        exact = valid & (st[index] == grid)
-        if exact.mean() >= EXACT_MATCH_FRACTION:
-            # Stamps are shared (lockstep, or inputs stamped with the sample they answer): a
-            # sample whose input never arrived is dropped, not filled with a stale value.
-            for where in np.flatnonzero(valid & ~exact):
-                issues.append(
-                    SamplingIssue(f"missing {name}", int(where), (grid[where] - t_first) / 1e9, 0.0)
-                )
-            valid = exact
-        return va[index], valid
-
-    columns_u, valid = [], np.ones(grid.size, dtype=bool)
-    for name in inputs:
-        values, ok = held(name)
-        columns_u.append(values)
-        valid &= ok
-    columns_y = []
-    for name in outputs:
-        values, ok = held(name)
-        columns_y.append(values)
-        valid &= ok
-    u_all = np.vstack(columns_u)
-    y_all = np.vstack(columns_y)
+    valid = np.all(aligned.present, axis=0)
+    u_all = np.vstack([aligned[name] for name in inputs])
+    y_all = np.vstack([aligned[name] for name in outputs])
     # Segments: runs of valid samples between gaps (an invalid sample is a gap of its own).
-    breaks = np.zeros(grid.size + 1, dtype=bool)
-    breaks[np.flatnonzero(gap) + 1] = True
+    breaks = np.zeros(aligned.samples + 1, dtype=bool)
+    breaks[[issue.index for issue in issues if issue.kind == "gap"]] = True
     edges = np.flatnonzero(np.diff(np.concatenate([[False], valid, [False]]).astype(int)))
     runs = list(zip(edges[::2], edges[1::2], strict=True))  # [start, stop) of valid runs
     pieces = []
@@ -301,7 +193,7 @@ def align(
             seg_y = _detrend(seg_y, axis=1, type="linear")
         u_segments.append(seg_u)
         y_segments.append(seg_y)
-        starts.append(a)
+        starts.append(int(a))
     total = sum(seg.shape[1] for seg in y_segments)
     if total < min_samples:
         raise SignalError(
@@ -320,12 +212,12 @@ def align(
         if max(float(np.std(seg[k])) for seg in y_segments) == 0:
             raise SignalError(f"output {name} is constant in {source}")
     return Signals(
-        dt=dt_ns / 1e9,
+        dt=aligned.dt,
         inputs=tuple(inputs),
         outputs=tuple(outputs),
         u=u_segments,
         y=y_segments,
-        t0_ns=t_first,
+        t0_ns=int(aligned.time_ns[0]),
         start_index=starts,
         issues=issues,
     )
@@ -333,23 +225,19 @@ def align(
 
 def signals_from_messages(
     messages: Iterable[BagMessage],
-    inputs: Sequence[str] = DEFAULT_INPUTS,
-    outputs: Sequence[str] = DEFAULT_OUTPUTS,
+    inputs: Sequence[str] = PLANT_INPUTS,
+    outputs: Sequence[str] = PLANT_OUTPUTS,
     **options,
 ) -> Signals:
     """Decode the signal topics of ``messages`` and :func:`align` them."""
-    names = tuple(dict.fromkeys((*inputs, *outputs)))
-    for name in names:
-        if name not in SIGNALS:
-            raise SignalError(f"unknown signal {name!r}; known: {sorted(SIGNALS)}")
-    series = _series(messages, {name: SIGNALS[name][0] for name in names})
+    series = series_from_messages(messages, tuple(dict.fromkeys((*inputs, *outputs))))
     return align(series, inputs, outputs, **options)
 
 
 def signals_from_bag(
     path: str | os.PathLike,
-    inputs: Sequence[str] = DEFAULT_INPUTS,
-    outputs: Sequence[str] = DEFAULT_OUTPUTS,
+    inputs: Sequence[str] = PLANT_INPUTS,
+    outputs: Sequence[str] = PLANT_OUTPUTS,
     allow_truncated: bool = False,
     progress: Callable[[int], None] | None = None,
     **options,
@@ -359,7 +247,7 @@ def signals_from_bag(
     ``progress`` is called with 1 per message read (for a progress bar).
     """
     reader = BagReader(path, allow_truncated=allow_truncated)
-    topics = [SIGNALS[name][0] for name in (*inputs, *outputs) if name in SIGNALS]
+    topics = [SIGNALS[name].topic for name in (*inputs, *outputs) if name in SIGNALS]
 
     def counted():
         for message in reader.messages(topics):
@@ -367,11 +255,7 @@ def signals_from_bag(
                 progress(1)
             yield message
 
-    series_names = tuple(dict.fromkeys((*inputs, *outputs)))
-    for name in series_names:
-        if name not in SIGNALS:
-            raise SignalError(f"unknown signal {name!r}; known: {sorted(SIGNALS)}")
-    series = _series(counted(), {name: SIGNALS[name][0] for name in series_names})
+    series = series_from_messages(counted(), tuple(dict.fromkeys((*inputs, *outputs))))
     return align(series, inputs, outputs, source=f"bag {path}", **options), reader.info
 
 

@@ -22,7 +22,7 @@ class SimulatorError(AcldPlantError, ValueError):
     """Arguments for the discrete-time beam simulator are out of range or inconsistent."""
 
 
-class SignalError(AcldPlantError, ValueError):
+class SpeakerSignalError(AcldPlantError, ValueError):
     """A speaker signal specification is unknown or out of range."""
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from scipy.signal import firwin
 
 from acld_core.contract import SPEAKER_SIGNALS
-from acld_plant.errors import SignalError
+from acld_plant.errors import SpeakerSignalError
 
 CHIRP_METHODS = ("linear", "logarithmic")
 #: Noise stream tag of the speaker's white noise (the laser uses another one).
@@ -51,9 +51,9 @@ class GaussianSequence:
     def __init__(self, seed: int, stream: int = 0, block_size: int = 4096) -> None:
         for name, value in (("seed", seed), ("stream", stream)):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 0:
-                raise SignalError(f"{name} must be a non-negative integer, got {value!r}")
+                raise SpeakerSignalError(f"{name} must be a non-negative integer, got {value!r}")
         if block_size < 1:
-            raise SignalError(f"block_size must be >= 1, got {block_size!r}")
+            raise SpeakerSignalError(f"block_size must be >= 1, got {block_size!r}")
         self.seed = int(seed)
         self.stream = int(stream)
         self.block_size = int(block_size)
@@ -90,7 +90,7 @@ class GaussianSequence:
 
 @dataclass(frozen=True)
 class SignalSpec:
-    """Settings of one speaker signal; validated on construction (raises SignalError).
+    """Settings of one speaker signal; validated on construction (raises SpeakerSignalError).
 
     Attributes
     ----------
@@ -136,9 +136,9 @@ class SignalSpec:
 
     def __post_init__(self) -> None:
         if self.kind not in SPEAKER_SIGNALS:
-            raise SignalError(f"signal must be one of {', '.join(SPEAKER_SIGNALS)}, got {self.kind!r}")
+            raise SpeakerSignalError(f"signal must be one of {', '.join(SPEAKER_SIGNALS)}, got {self.kind!r}")
         if self.chirp_method not in CHIRP_METHODS:
-            raise SignalError(
+            raise SpeakerSignalError(
                 f"chirp_method must be one of {', '.join(CHIRP_METHODS)}, got {self.chirp_method!r}"
             )
         for item in fields(self):
@@ -146,9 +146,9 @@ class SignalSpec:
                 continue
             value = getattr(self, item.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise SignalError(f"{item.name} must be a finite number, got {value!r}")
+                raise SpeakerSignalError(f"{item.name} must be a finite number, got {value!r}")
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
-            raise SignalError(f"seed must be a non-negative integer, got {self.seed!r}")
+            raise SpeakerSignalError(f"seed must be a non-negative integer, got {self.seed!r}")
         fs = self.sample_rate_hz
         nyquist = fs / 2
         checks = [
@@ -177,9 +177,9 @@ class SignalSpec:
         ]
         for name, ok, expected in checks:
             if not ok:
-                raise SignalError(f"{name} = {getattr(self, name)!r} must be {expected}")
+                raise SpeakerSignalError(f"{name} = {getattr(self, name)!r} must be {expected}")
         if self.chirp_method == "logarithmic" and self.chirp_start_hz == self.chirp_end_hz:
-            raise SignalError("a logarithmic chirp needs chirp_start_hz != chirp_end_hz")
+            raise SpeakerSignalError("a logarithmic chirp needs chirp_start_hz != chirp_end_hz")
 
 
 def white_noise_taps(spec: SignalSpec) -> np.ndarray:
@@ -215,7 +215,7 @@ class SignalGenerator:
 
     def __init__(self, spec: SignalSpec) -> None:
         if not isinstance(spec, SignalSpec):
-            raise SignalError(f"spec must be a SignalSpec, got {type(spec).__name__}")
+            raise SpeakerSignalError(f"spec must be a SignalSpec, got {type(spec).__name__}")
         self.spec = spec
         self._period_samples = max(1, round(spec.impulse_period_s * spec.sample_rate_hz))
         if spec.kind == "white":

@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
-from acld_plant.errors import SignalError
+from acld_plant.errors import SpeakerSignalError
 from acld_plant.ros_common import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
@@ -103,7 +103,7 @@ def _descriptors() -> dict:
 
 
 def spec_from(values: dict) -> SignalSpec:
-    """A SignalSpec from node parameter values (raises SignalError when they are inconsistent)."""
+    """A SignalSpec from node parameter values (raises SpeakerSignalError when they are inconsistent)."""
     fields = {("kind" if name == "signal" else name): values[name] for name in SPEC_PARAMETERS}
     for name in fields:
         if name not in ("kind", "chirp_method", "seed") and isinstance(fields[name], int):
@@ -126,7 +126,7 @@ class SpeakerNode(Node):
         self._values = {name: self.get_parameter(name).value for name in (*SPEC_PARAMETERS, "sample_rate_hz")}
         try:
             self._generator = SignalGenerator(spec_from(self._values))
-        except SignalError as err:
+        except SpeakerSignalError as err:
             raise ValueError(f"acld_speaker: {err}") from err
         self._rate = float(self._values["sample_rate_hz"])
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -167,7 +167,7 @@ class SpeakerNode(Node):
                 values[parameter.name] = parameter.value
         try:
             spec_from(values)
-        except SignalError as err:
+        except SpeakerSignalError as err:
             return refuse(str(err))
         return accept()
 
