@@ -312,3 +312,34 @@ def test_model_plant_lists_model_modes_against_identified_ones(tmp_path):
     assert len(listed) == len(output["modes"]) >= 3
     for entry in listed:
         assert abs(entry["frequency_error"]) < 1e-6 and abs(entry["damping_error"]) < 1e-4
+
+
+def test_jackknife_of_leave_one_out_means_is_the_standard_error_of_the_mean():
+    # For the mean, the delete-one jackknife variance equals s^2 / K exactly (Efron and Stein).
+    from scipy.stats import t as student_t
+
+    x = np.random.default_rng(5).normal(10.0, 0.3, size=10)
+    leave_one_out = np.array([(x.sum() - xi) / (x.size - 1) for xi in x])
+    replicates = np.stack([leave_one_out, np.full(10, 0.02)], axis=1)[:, None, :]
+    bounds = uncertainty.jackknife_intervals(np.array([[x.mean(), 0.02]]), replicates)
+    half = student_t.ppf(0.975, 9) * x.std(ddof=1) / np.sqrt(10)
+    assert bounds[0, 0] == pytest.approx([x.mean() - half, x.mean() + half], rel=1e-12)
+    assert bounds[0, 1] == pytest.approx([0.02, 0.02], rel=1e-12)  # no spread, no width
+
+
+def test_a_wandering_pole_is_not_a_stable_mode_and_a_steady_one_is():
+    def mode(f, z):
+        return era.grade_mode(
+            np.exp((-z + 1j * np.sqrt(1 - z * z)) * 2 * np.pi * f * 0.005), 0.005, 1.0, 1.0, [[1.0]]
+        )
+
+    diagram = []
+    for k, order in enumerate(range(2, 22, 2)):
+        steady = mode(10.0 * (1 + 0.001 * (-1) ** k), 0.02)  # 0.2 % jitter: continues
+        wandering = mode(30.0 * (1 + 0.03 * k), 0.05)  # 3 % per order: never continues
+        diagram.append((order, [steady, wandering]))
+    chains = stabilization.stable_modes(diagram, 0.005)
+    assert len(chains) == 1
+    assert chains[0].frequency_hz == pytest.approx(10.0, rel=0.002)
+    assert chains[0].orders == tuple(range(2, 22, 2))
+    assert stabilization.select_order(diagram, chains) == 2
