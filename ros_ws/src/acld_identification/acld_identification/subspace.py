@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.signal import lfilter
+from scipy.signal import correlate, lfilter
 
 from acld_identification.errors import IdentificationError
 from acld_identification.okid import _segments
@@ -88,19 +88,23 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
     """Z Z^T of the Hankel columns t = t0..t1-1 of the signals ``w`` (channels, samples).
 
     Entry ((a, l1), (b, l2)) is sum_t w_a(t + l1) w_b(t + l2), lags -s..s-1. Per channel pair
-    the first lag row and column are direct dot products; every other entry follows along its
-    diagonal by adding the product entering at t1 and removing the one leaving at t0. O(N s)
+    the first lag row is one cross-correlation (FFT for long records; the first column is the
+    first row of the swapped pair); every other entry follows along its diagonal by adding the
+    product entering at t1 and removing the one leaving at t0. O(N log N) per channel pair
     instead of O(N s^2); no Hankel matrix is formed.
     """
     c = w.shape[0]
     lags = 2 * s
     q = c - m
     core = np.empty((c, c, lags, lags))  # core[a, b, i, j]: lags i - s and j - s
+    # rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1
+    rows = np.empty((c, c, lags))
     for a in range(c):
-        wa0 = w[a, t0 - s : t1 - s]
         for b in range(c):
-            first_row = np.array([wa0 @ w[b, t0 - s + j : t1 - s + j] for j in range(lags)])
-            first_col = np.array([w[a, t0 - s + i : t1 - s + i] @ w[b, t0 - s : t1 - s] for i in range(lags)])
+            rows[a, b] = correlate(w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid")
+    for a in range(c):
+        for b in range(c):
+            first_row, first_col = rows[a, b], rows[b, a]
             enter = np.outer(w[a, t1 - s : t1 + s - 1], w[b, t1 - s : t1 + s - 1])
             leave = np.outer(w[a, t0 - s : t0 + s - 1], w[b, t0 - s : t0 + s - 1])
             step = enter - leave
