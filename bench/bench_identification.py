@@ -15,9 +15,10 @@ This project runs as the ``era`` command does (``method="auto"``: OKID-ERA and s
 better held-out fit wins; order from the stabilization diagram; intervals by the jackknife). The
 peers are given the true order (2 x modes; 4 on the twin): python-control ``markov(y, u, 250)``
 + ``eigensys_realization``, mdof ``sysid(method="okid-era")`` and ``sysid(method="srim")``,
-nfoursid ``NFourSID(num_block_rows=max(20, order))``; mdof's OKID-ERA takes minutes per case
-and runs on the first case of each class only. Errors are relative, over the modes with
-SNR >= 1 (a mode missed counts as the error of the nearest pole found, 100 % if none).
+nfoursid ``NFourSID(num_block_rows=max(20, order))``; mdof's OKID-ERA with ``m=100`` Markov
+parameters (its default of 300 took 3 to 10 minutes per case on this machine). Errors are
+relative, over the modes with SNR >= 1 (a mode missed counts as the error of the nearest pole
+found, 100 % if none).
 Coverage: the fraction of true frequencies and damping ratios inside this project's 95 %
 intervals (NaN intervals count as misses). Ratios are this project's worst error (and time)
 over the best peer's on the same class.
@@ -133,7 +134,8 @@ def _peer(name, u, y, dt, order):
         import mdof
 
         method = "srim" if "SRIM" in name else "okid-era"
-        A = mdof.sysid(u, y, dt=dt, method=method, order=order)[0]
+        extra = {"m": MDOF_OKID_MARKOV} if method == "okid-era" else {}
+        A = mdof.sysid(u, y, dt=dt, method=method, order=order, **extra)[0]
     else:
         import pandas
         from nfoursid.nfoursid import NFourSID
@@ -147,13 +149,15 @@ def _peer(name, u, y, dt, order):
     return _poles(A, dt), time.perf_counter() - start
 
 
+#: Markov parameters of mdof's OKID (its default, 300, took 3 to 10 minutes per case here).
+MDOF_OKID_MARKOV = 100
 PEERS = ("python-control markov + ERA", "mdof OKID-ERA", "mdof SRIM", "nfoursid N4SID")
 
 
 def run(ctx) -> dict:
     import warnings
 
-    per_class = 1 if ctx.quick else 3
+    per_class = 1 if ctx.quick else 2
     cases = [
         (name, spec, ctx.seed * 1000 + 10 * k + i)
         for i, (name, spec) in enumerate(CLASSES.items())
@@ -185,17 +189,12 @@ def run(ctx) -> dict:
         )
         for stack, treatment in twins
     ]
-    first_label: dict[str, str] = {}
-    for cls, label, _ in work:
-        first_label.setdefault(cls, label)
     for cls, label, make in work:
         ctx.log(f"{cls}: {label}")
         u, y, dt, truth, order, inputs = make()
         errors, seconds, covered, total, chosen = _ours(u, y, dt, truth, inputs)
         record(cls, label, "this project (auto order)", errors, seconds, (covered, total))
         for peer in PEERS:
-            if peer == "mdof OKID-ERA" and label != first_label.get(cls):
-                continue  # minutes per case: the first case of each class only
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
