@@ -17,8 +17,8 @@ peers are given the true order (2 x modes; 4 on the twin): python-control ``mark
 + ``eigensys_realization``, mdof ``sysid(method="okid-era")`` and ``sysid(method="srim")``,
 nfoursid ``NFourSID(num_block_rows=max(20, order))``; mdof's OKID-ERA with ``m=100`` Markov
 parameters (its default of 300 took 3 to 10 minutes per case on this machine). Errors are
-relative, over the modes with SNR >= 1 (a mode missed counts as the error of the nearest pole
-found, 100 % if none).
+relative, over the modes with SNR >= 1 (every mode in the low-SNR class; a mode missed counts
+as the error of the nearest pole found, 100 % if none).
 Coverage: the fraction of true frequencies and damping ratios inside this project's 95 %
 intervals (NaN intervals count as misses). Ratios are this project's worst error (and time)
 over the best peer's on the same class.
