@@ -41,14 +41,21 @@ def activated(variables: dict[str, str | None], name: str) -> str:
 
 
 def test_activate_keeps_discovery_on_this_host_unless_the_user_chose_otherwise():
-    assert activated({"ROS_AUTOMATIC_DISCOVERY_RANGE": None}, "ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    assert activated({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, "ROS_AUTOMATIC_DISCOVERY_RANGE") == "SUBNET"
+    # This host only, by the testbed's Fast DDS profile (test_robustness_hostile_network.py).
+    unset = {"ROS_AUTOMATIC_DISCOVERY_RANGE": None, "FASTRTPS_DEFAULT_PROFILES_FILE": None}
+    assert activated(unset, "ROS_AUTOMATIC_DISCOVERY_RANGE") == "SYSTEM_DEFAULT"
+    assert activated(unset, "FASTRTPS_DEFAULT_PROFILES_FILE").endswith("config/fastdds_localhost.xml")
+    subnet = {**unset, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    assert activated(subnet, "ROS_AUTOMATIC_DISCOVERY_RANGE") == "SUBNET"
     # It opens nothing by itself: no static peers appear.
     assert activated({"ROS_STATIC_PEERS": None}, "ROS_STATIC_PEERS") == "<unset>"
 
 
 def start_pair(launch, net, env_a: dict[str, str], env_b: dict[str, str]):
-    # FASTDDS_BUILTIN_TRANSPORTS=UDPv4 in both: the namespaces share this host's /dev/shm.
+    # FASTDDS_BUILTIN_TRANSPORTS=UDPv4 in both: the namespaces share this host's /dev/shm. No
+    # profile: the one ./activate installs would keep every socket on loopback.
+    env_a = {"FASTRTPS_DEFAULT_PROFILES_FILE": "", **env_a}
+    env_b = {"FASTRTPS_DEFAULT_PROFILES_FILE": "", **env_b}
     listener = launch(
         net.b.command([sys.executable, PEER, "listener", "--lifetime", "60"]),
         name="listener",
