@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
+from acld_core.contract import CLOCK_TOPIC, SPEAKER_SIGNALS, SPEAKER_TOPIC
 from acld_plant.errors import SpeakerSignalError
 from acld_plant.ros_common import (
     SIGNAL_QOS,
@@ -41,7 +41,7 @@ from acld_plant.ros_common import (
     stamp_to_ns,
     string_descriptor,
 )
-from acld_plant.signals import CHIRP_METHODS, SIGNAL_KINDS, SignalGenerator, SignalSpec
+from acld_plant.signals import CHIRP_METHODS, SignalGenerator, SignalSpec
 
 #: Node parameters that map one to one onto SignalSpec fields (``signal`` maps onto ``kind``).
 SPEC_PARAMETERS = (
@@ -68,7 +68,7 @@ def _descriptors() -> dict:
     return {
         "signal": (
             "off",
-            string_descriptor("speaker signal: off, sine, white, chirp or impulse", SIGNAL_KINDS),
+            string_descriptor("speaker signal: off, sine, white, chirp or impulse", SPEAKER_SIGNALS),
         ),
         "amplitude_n": (
             0.01,
