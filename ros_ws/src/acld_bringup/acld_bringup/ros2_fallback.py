@@ -684,16 +684,7 @@ def _echo(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
     if args.field is not None and not field:
         raise CommandError(f"Invalid field value '{args.field}'")
     truncate = None if args.full_length else args.truncate_length
-    keep = None
-    if args.filter_expr:
-        try:
-            code = compile(args.filter_expr, "<filter>", "eval")
-        except SyntaxError as err:
-            raise CommandError(f"Invalid filter expression {args.filter_expr!r}: {err}") from err
-
-        def keep(m):
-            return eval(code, {}, {"m": m})  # ros2cli's --filter: a Python expression of m
-
+    keep = _filter(args.filter_expr)
     done = []
 
     def on_message(message):
@@ -728,13 +719,27 @@ def _echo(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
     return 0
 
 
+def _filter(expression: str | None):
+    """ros2cli's --filter: a Python expression of the message ``m``; None when not given."""
+    if not expression:
+        return None
+    try:
+        code = compile(expression, "<filter>", "eval")
+    except SyntaxError as err:
+        raise CommandError(f"Invalid filter expression {expression!r}: {err}") from err
+    return lambda m: eval(code, {}, {"m": m})
+
+
 def _hz(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
     arrivals: list[float] = []
+    keep = _filter(args.filter_expr)
+
+    def on_message(message) -> None:
+        if keep is None or keep(message):
+            arrivals.append(time.monotonic())
+
     graph.node.create_subscription(
-        message_class,
-        args.topic_name,
-        lambda _m: arrivals.append(time.monotonic()),
-        subscription_qos(graph, args.topic_name),
+        message_class, args.topic_name, on_message, subscription_qos(graph, args.topic_name)
     )
     deadline = time.monotonic() + args.duration if args.duration else math.inf
     next_report = time.monotonic() + 1.0
@@ -1295,12 +1300,18 @@ def build_parser() -> argparse.ArgumentParser:
     echo.set_defaults(timeout=5.0)
     hz = topic.add_parser("hz", help="Print the average publishing rate to screen")
     hz.add_argument("topic_name", help="Name of the ROS topic to listen to (e.g. '/chatter')")
-    hz.add_argument("message_type", nargs="?", help=argparse.SUPPRESS)
+    hz.add_argument(
+        "--filter",
+        dest="filter_expr",
+        default=None,
+        metavar="EXPR",
+        help="only measure messages matching the specified Python expression",
+    )
     hz.add_argument(
         "-w", "--window", type=int, default=10000, help="window size, in # of messages, for calculating rate"
     )
     hz.add_argument("--duration", type=float, default=0.0, help="(testbed) stop after this many seconds")
-    hz.set_defaults(timeout=5.0)
+    hz.set_defaults(timeout=5.0, message_type=None)
     pub = topic.add_parser("pub", help="Publish a message to a topic")
     pub.add_argument("topic_name", help="Name of the ROS topic to publish to (e.g. '/chatter')")
     pub.add_argument("message_type", help="Type of the ROS message (e.g. 'std_msgs/String')")
