@@ -132,3 +132,13 @@ def test_no_import_cycles_not_even_through_imports_inside_functions():
                     seen.add(successor)
                     stack.append((successor, [*path, successor]))
     assert not cycles, "import cycles:\n" + "\n".join(sorted(set(cycles)))
+
+
+SHELL = [(package, name) for package, name in modules() if is_ros_shell(name)]
+
+
+@pytest.mark.parametrize(("package", "name"), SHELL, ids=[f"{p}.{n}" for p, n in SHELL])
+def test_every_shell_module_imports(package, name):
+    """Nodes and command lines import (a name that moved or was renamed fails here, not at start)."""
+    result = import_without([], f"{package}.{name}")
+    assert result.returncode == 0, result.stderr[-2000:]
