@@ -28,7 +28,8 @@ Nodes that need more than their defaults to be constructed:
   are computed by the PD rule and shown to four significant digits.
 
 The nodes join a ROS domain of their own (the lock files of the test suite keep it apart from
-concurrent test sessions) with discovery on this host only.
+concurrent test sessions) and stay on this host (the loopback-only profile of ``./activate``,
+else rmw's ``LOCALHOST`` discovery range).
 """
 
 from __future__ import annotations
@@ -401,7 +402,11 @@ def collect(specs: tuple[NodeSpec, ...] = NODES) -> list[NodeDoc]:
         source = str(SRC / package)
         if source not in sys.path:
             sys.path.insert(0, source)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # Keep the nodes on this host: ./activate's loopback-only profile (SYSTEM_DEFAULT with a
+    # profile file) is kept as it is, anything else becomes rmw's LOCALHOST range.
+    profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE")
+    if not (profile and os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "SYSTEM_DEFAULT"):
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
 
     docs = []
