@@ -162,3 +162,23 @@ def test_controller_refuses_hostile_files_and_keeps_answering_every_sample(launc
     assert unanswered < len(expected) // 10, (unanswered, len(expected))
     assert int(status[2]["refused_controller_files"]) == len(outcomes)
     assert controller.alive()
+
+
+def test_the_speaker_force_limit_is_the_rigs_and_is_checked(tmp_path):
+    from importlib import resources
+
+    from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
+
+    assert load_stack("paper").rig.speaker_force_limit_n == DEFAULT_SPEAKER_FORCE_LIMIT_N
+    text = resources.files("acld_plant").joinpath("data", "paper.yaml").read_text(encoding="utf-8")
+    assert "\nrig:\n" in text
+    path = tmp_path / "rig.yaml"
+
+    def with_limit(value: str) -> str:
+        path.write_text(text.replace("\nrig:\n", f"\nrig:\n  speaker_force_limit_n: {value}\n"))
+        return str(path)
+
+    assert load_stack(with_limit("2.5")).rig.speaker_force_limit_n == 2.5
+    for bad, message in [("-1", "must be > 0"), ("x", "must be a number")]:
+        with pytest.raises(StackError, match=f"rig: speaker_force_limit_n {message}"):
+            load_stack(with_limit(bad))

@@ -39,6 +39,7 @@ from acld_plant.simulator import (
     MULTIPLE_SOURCES,
     VoltageGate,
 )
+from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
 
 ORIGIN = 1_797_000_000_000_000_000  # a realtime beam's t0 on the wall clock, ns
 
@@ -241,6 +242,7 @@ def test_a_huge_speaker_force_is_clamped_and_the_level_says_so(launch, ros):
     status = beam_values(ros, diagnostics, lambda s: int(s[2]["clamped_speaker"]) > 0)
     assert status is not None, latest(diagnostics, "acld_beam")
     limit = float(status[2]["speaker_force_limit_n"])
+    assert limit == DEFAULT_SPEAKER_FORCE_LIMIT_N  # the paper stack's rig states no rating
     warned = [s for s in statuses(diagnostics, "acld_beam") if "speaker forces clamped" in s[1]]
     assert warned and all(s[0] == 1 for s in warned), statuses(diagnostics, "acld_beam")[-3:]
     assert f"+-{limit:g} N" in warned[-1][1]

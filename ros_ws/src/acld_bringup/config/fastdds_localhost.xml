@@ -11,7 +11,8 @@
   - one transport, UDPv4, restricted to the loopback interface: every socket binds 127.0.0.1;
   - no shared-memory transport: no Fast DDS segment in /dev/shm for other users to read;
   - discovery by unicast to 127.0.0.1 only (up to 32 participants, as rmw_fastrtps allows in
-    LOCALHOST mode); a unicast metatraffic locator, so that no multicast locator is created.
+    LOCALHOST mode); a unicast metatraffic locator, so that no multicast locator is created;
+  - a participant lease of 5 s (announced every second): a killed node leaves the graph soon.
 
   To open the graph to other hosts, set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET before sourcing
   ./activate, or unset FASTRTPS_DEFAULT_PROFILES_FILE in a shell where it was installed.
@@ -31,6 +32,17 @@
     <participant profile_name="acld_localhost" is_default_profile="true">
       <rtps>
         <builtin>
+          <discovery_config>
+            <!-- A participant that died without a goodbye (SIGKILL, power loss) leaves the
+                 graph after 5 s instead of Fast DDS's default 20 s: the beam counts the
+                 publishers of its voltage topic, and holds 0 V while it sees more than one. -->
+            <leaseDuration>
+              <sec>5</sec>
+            </leaseDuration>
+            <leaseAnnouncement>
+              <sec>1</sec>
+            </leaseAnnouncement>
+          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator>
               <udpv4>

@@ -94,6 +94,7 @@ from acld_plant.simulator import (
     BeamSimulator,
     VoltageGate,
 )
+from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
 
 #: Extension topic: the inputs the plant actually received (x: V, z: N), stamped t_k.
 
@@ -175,6 +176,7 @@ class BeamNode(Node):
             watchdog_timeout_s=float(values["watchdog_timeout_s"]),
             seed=int(values["seed"]),
             start_time_s=1.0 / rate if self._lockstep else 0.0,
+            speaker_force_limit_n=self._speaker_force_limit(),
         )
         # Realtime samples are stamped t0 + k dt on the wall clock (origin set below when t0 is
         # known); lockstep samples k dt. Realtime answers count within the watchdog window.
@@ -456,6 +458,12 @@ class BeamNode(Node):
         if self._p["plant_file"]:
             return f"plant file {self._p['plant_file']}"
         return f"{self._p['treatment']} / {self._p['stack']} at {self._temperature_c:g} C"
+
+    def _speaker_force_limit(self) -> float:
+        """The rig's speaker force limit, N: from the stack (a plant file names none)."""
+        if self._p["plant_file"]:
+            return DEFAULT_SPEAKER_FORCE_LIMIT_N
+        return load_stack(self._p["stack"]).rig.speaker_force_limit_n
 
     def _model_at(self, temperature_c: float) -> PlantModel:
         if temperature_c in self._models:

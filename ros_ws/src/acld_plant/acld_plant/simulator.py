@@ -51,12 +51,10 @@ from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
 from acld_core.linsys import PlantModel
 from acld_plant.errors import SimulatorError
 from acld_plant.signals import GaussianSequence
+from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
 
 #: Default standard deviation of the laser's noise, m: the paper's sensor accuracy (20 um).
 DEFAULT_SENSOR_NOISE_M = 20e-6
-#: Largest speaker force the beam accepts, N; larger finite forces are clamped and counted.
-#: Twenty times the speaker node's own default limit (0.5 N), far above any real speaker.
-DEFAULT_SPEAKER_FORCE_LIMIT_N = 10.0
 #: Noise stream tag of the laser, so that the sensor noise differs from a speaker signal
 #: seeded with the same number.
 SENSOR_NOISE_STREAM = 1
@@ -375,6 +373,8 @@ class BeamSimulator:
         Seed of the laser noise (non-negative).
     start_time_s : float
         Time of sample 0, s (the ``beam`` node uses ``dt`` in lockstep so that t=0 is avoided).
+    speaker_force_limit_n : float
+        Clamp of the speaker force, N (default the rig's, see :class:`acld_plant.stack.Rig`).
 
     Raises
     ------

@@ -34,6 +34,8 @@ from acld_plant.viscoelastic import MATERIALS, FractionalZener
 
 STACK_FORMAT = "acld-stack/1"
 BUILTIN_STACKS = ("paper", "stiff")
+#: Speaker force limit of a rig whose stack file does not state one, N (see :class:`Rig`).
+DEFAULT_SPEAKER_FORCE_LIMIT_N = 10.0
 #: Size limit of a stack file, bytes (the shipped files are about 3 kB).
 MAX_STACK_FILE_BYTES = 256 * 1024
 
@@ -97,11 +99,19 @@ class Rig:
         Its damping ratio (calibrates the aluminium's structural damping).
     speaker_position_m : float
         Distance from the clamp at which the speaker force acts, m.
+    speaker_force_limit_n : float
+        Largest force the rig's speaker can apply at the beam, N (key ``speaker_force_limit_n``,
+        optional). The simulated beam clamps larger forces to it and counts them. The shipped
+        stacks give no speaker rating, so the default :data:`DEFAULT_SPEAKER_FORCE_LIMIT_N` is
+        a bound, not a measurement: twenty times the speaker node's own default limit (0.5 N),
+        far above the forces that excite the paper's beam (millinewtons), low enough that no
+        finite force can overflow the simulated state. A rig file states its own speaker's.
     """
 
     bare_first_mode_hz: float
     bare_damping_ratio: float
     speaker_position_m: float
+    speaker_force_limit_n: float = DEFAULT_SPEAKER_FORCE_LIMIT_N
 
 
 @dataclass(frozen=True)
@@ -224,11 +234,23 @@ def stack_from_document(document: Any, origin: str = "<document>") -> Stack:
     rig_where = f"{where}: rig"
     if not isinstance(rig_doc, dict):
         raise StackError(f"{rig_where} must be a mapping, got {rig_doc!r}")
-    _check_keys(rig_doc, rig_where, {"bare_first_mode_hz", "bare_damping_ratio", "speaker_position_m"})
+    _check_keys(
+        rig_doc,
+        rig_where,
+        {"bare_first_mode_hz", "bare_damping_ratio", "speaker_position_m", "speaker_force_limit_n"},
+    )
     rig = Rig(
         bare_first_mode_hz=_number(rig_doc, "bare_first_mode_hz", rig_where, positive=True),
         bare_damping_ratio=_number(rig_doc, "bare_damping_ratio", rig_where, minimum=0.0, maximum=0.5),
         speaker_position_m=_number(rig_doc, "speaker_position_m", rig_where, minimum=0.0, maximum=length),
+        speaker_force_limit_n=_number(
+            rig_doc,
+            "speaker_force_limit_n",
+            rig_where,
+            positive=True,
+            maximum=1e4,
+            default=DEFAULT_SPEAKER_FORCE_LIMIT_N,
+        ),
     )
     return Stack(
         name=name,
