@@ -252,3 +252,37 @@ def test_a_huge_speaker_force_is_clamped_and_the_level_says_so(launch, ros):
     )
     speaker.publish(vector(ros.node.get_clock().now().nanoseconds, z=0.0))
     assert beam.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_forged_tip_readings_are_reported_and_their_answers_refused_by_the_beam(launch, ros):
+    """0.9 m readings stamped with a stranger's clock: the controller reports the second
+    publisher of the laser topic at ERROR; its answers to those readings carry stamps that are
+    none of the beam's samples, so the beam refuses and counts them; the actuator stays within
+    its limit. (The readings do reach the law: the report is the defence there.)"""
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    volts = Timed(ros, Vector3Stamped, VOLTAGE)
+    beam = start(launch, "beam", voltage_limit_v=150.0)
+    controller = start(launch, "hinf")
+    assert ros.spin_until(lambda: len(volts) >= 100, 120.0), launch.logs()
+    forger = ros.node.create_publisher(Vector3Stamped, TIP, SIGNAL_QOS)
+    assert ros.spin_until(lambda: forger.get_subscription_count() >= 1, 10.0)
+    for _ in range(200):  # 1 s at 200 Hz
+        forger.publish(vector(ros.node.get_clock().now().nanoseconds, z=0.9))
+        ros.spin_for(0.005)
+
+    def reported(status) -> bool:
+        return status[0] == 2 and f"2 publishers on {TIP}" in status[1] and status[2]["tip_publishers"] == "2"
+
+    status = wait_status(ros, diagnostics, "acld_controller", reported, 15.0)
+    assert status is not None, latest(diagnostics, "acld_controller")
+    refused = beam_values(ros, diagnostics, lambda s: int(s[2]["forged_inputs"]) > 0)
+    assert refused is not None, latest(diagnostics, "acld_beam")
+    values = [m.vector.x for _, m in applied.items]
+    assert all(math.isfinite(v) and abs(v) <= 150.0 for v in values)
+    ros.node.destroy_publisher(forger)
+    status = wait_status(ros, diagnostics, "acld_controller", lambda s: s[2]["tip_publishers"] == "1", 15.0)
+    assert status is not None, latest(diagnostics, "acld_controller")
+    assert beam.alive() and controller.alive()

@@ -418,6 +418,12 @@ class ControllerNode(Node):
             # the beam's watchdog holds its actuator at 0 V. Say so instead of looking healthy.
             level = DiagnosticStatus.WARN
             message += f", stale input: no tip sample for {input_age_s:.1f} s"
+        sources = self._tip_sources()
+        if len(sources) > 1:
+            # Readings from a second publisher reach the law like the laser's own: say so. The
+            # beam refuses the answers to samples that are none of its own (voltage gate).
+            level = DiagnosticStatus.ERROR
+            message += f", {len(sources)} publishers on {TIP_TOPIC} ({', '.join(sources)})"
         values = {
             "input_age_s": input_age_s,
             "input_stale": input_age_s > STALE_INPUT_S,
@@ -441,8 +447,18 @@ class ControllerNode(Node):
             "startup_design_s": self.startup_s,
             "input_impulses": self.impulse.applied,
             "refused_controller_files": self.refused_files,
+            "tip_publishers": len(sources),
+            "tip_sources": ", ".join(sources),
         }
         return level, message, values
+
+    def _tip_sources(self) -> list[str]:
+        """The publishers of the tip topic, as ``namespace/node (gid tail)``."""
+        return sorted(
+            f"{info.node_namespace.rstrip('/')}/{info.node_name} "
+            f"({''.join(f'{b:02x}' for b in info.endpoint_gid[-8:])})"
+            for info in self.get_publishers_info_by_topic(TIP_TOPIC)
+        )
 
     def close(self) -> None:
         """Release the wait set of the controller-file checks."""
