@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 import socket
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -50,12 +50,21 @@ def test_a_fifo_is_refused_at_once_without_a_writer(tmp_path):
     os.mkfifo(fifo)
     (tmp_path / "link.yaml").symlink_to(fifo)
     for path in (fifo, tmp_path / "link.yaml"):
-        start = time.monotonic()
-        with pytest.raises(OwnError) as err:
-            read_text(path, "controller file", error=OwnError)
-        assert "is a FIFO, not a regular file" in one_line(err)
-        # A blocking open would never return; the refusal is immediate (generous bound).
-        assert time.monotonic() - start < 5.0
+        # A blocking open would never return: run it aside and wait a bounded time for it.
+        outcome: list[BaseException] = []
+
+        def read(path: Path = path, outcome: list[BaseException] = outcome) -> None:
+            try:
+                read_text(path, "controller file", error=OwnError)
+            except OwnError as err:
+                outcome.append(err)
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        reader.join(timeout=30.0)
+        assert not reader.is_alive(), "the read blocked on the FIFO"
+        assert len(outcome) == 1 and "is a FIFO, not a regular file" in str(outcome[0])
+        assert "\n" not in str(outcome[0])
 
 
 @pytest.mark.parametrize(
@@ -113,11 +122,10 @@ def test_an_alias_bomb_is_refused_in_one_pass_over_its_text():
     lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 12)]
     bomb = "\n".join(lines) + "\n"
     assert len(bomb) < 2500  # 9**12 strings once expanded
-    start = time.monotonic()
     with pytest.raises(FormatError) as err:
         load_plain_yaml(bomb, "bag metadata")
-    assert "anchors (&a0) are refused" in one_line(err)
-    assert time.monotonic() - start < 5.0
+    # Refused from the parser's events at the first anchor: nothing was built or expanded.
+    assert "line 1: YAML anchors (&a0) are refused" in one_line(err)
     with pytest.raises(FormatError, match=r"aliases \(\*x\) are refused"):
         load_plain_yaml("a: *x\n", "bag metadata")
 
@@ -178,11 +186,10 @@ def test_schema_helpers_name_the_key():
 
 
 def test_a_huge_matrix_is_refused_by_its_row_count_before_its_entries_are_read():
-    rows = [[0] * 2] * (MAX_PLANT_ORDER + 1)  # shared rows: counting them costs nothing
-    start = time.monotonic()
-    with pytest.raises(FormatError, match="more than the limit"):
+    rows = [[0] * 2] * (MAX_PLANT_ORDER + 1)
+    rows[-1] = ["not a number"]  # never looked at: the row count alone refuses the matrix
+    with pytest.raises(FormatError, match=f"A has {MAX_PLANT_ORDER + 1} rows, more than the limit"):
         expect_matrix(rows, "A", max_rows=MAX_PLANT_ORDER, max_cols=MAX_PLANT_ORDER)
-    assert time.monotonic() - start < 1.0
 
 
 def test_paths_stay_inside_their_directory(tmp_path):

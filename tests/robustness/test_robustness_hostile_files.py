@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -182,3 +183,33 @@ def test_the_speaker_force_limit_is_the_rigs_and_is_checked(tmp_path):
     for bad, message in [("-1", "must be > 0"), ("x", "must be a number")]:
         with pytest.raises(StackError, match=f"rig: speaker_force_limit_n {message}"):
             load_stack(with_limit(bad))
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_a_check_beyond_the_time_limit_is_killed_and_refused(monkeypatch, tmp_path):
+    """The backstop behind the size and order limits: a check that hangs (here the child
+    sleeps) is killed at the time limit and the file refused; the next check runs normally."""
+    import rclpy
+
+    from acld_controller import controller_node
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    monkeypatch.setattr(controller_node, "CONTROLLER_FILE_TIME_LIMIT_S", 0.5)
+    node = controller_node.ControllerNode.__new__(controller_node.ControllerNode)
+    try:
+        rclpy.node.Node.__init__(node, "acld_controller_time_limit", context=context)
+        node.dt = 0.005
+        node.subscription = node.create_subscription(Vector3Stamped, TIP, lambda _msg: None, SIGNAL_QOS)
+        node._sample_waiter = controller_node.SubscriptionWaiter(node, [node.subscription])
+        monkeypatch.setattr(node, "_load_file", lambda path: time.sleep(60.0), raising=False)
+        slow = str(tmp_path / "slow.yaml")
+        reason = node._load_file_in_time(slow)
+        assert reason == f"controller_file refused: reading and checking {slow} took longer than 0.5 s"
+        monkeypatch.setattr(node, "_load_file", lambda path: f"refused: {path} checked", raising=False)
+        assert node._load_file_in_time("x") == "refused: x checked"
+    finally:
+        node.close()
+        node.destroy_node()
+        context.try_shutdown()
