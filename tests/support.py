@@ -6,7 +6,7 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +26,8 @@ def wait_for(predicate: Callable[[], Any], timeout_s: float, interval_s: float =
 class Process:
     """A child process in its own process group, its output captured to a log file."""
 
-    def __init__(self, args: list[str], log_path: Path, env: dict[str, str] | None = None):
+    def __init__(self, args: list[str], log_path: Path, env: Mapping[str, str | None] | None = None):
+        """``env`` is added to this process's environment; a value of None removes the variable."""
         self.args = list(args)
         self.log_path = log_path
         log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -36,7 +37,7 @@ class Process:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
-            env={**os.environ, **(env or {})},
+            env={k: v for k, v in {**os.environ, **(env or {})}.items() if v is not None},
             start_new_session=True,
         )
 
@@ -89,7 +90,7 @@ class Launcher:
         self.processes: list[Process] = []
 
     def __call__(
-        self, args: list[str], name: str | None = None, env: dict[str, str] | None = None
+        self, args: list[str], name: str | None = None, env: Mapping[str, str | None] | None = None
     ) -> Process:
         name = name or Path(args[0]).name
         process = Process(args, self.log_dir / f"{len(self.processes):02d}-{name}.log", env)

@@ -80,16 +80,18 @@ class Namespace:
             raise NetnsError(f"{args} in {self.name} failed ({result.returncode}): {result.stderr.strip()}")
         return result
 
-    def ros_env(self, extra: Mapping[str, str] | None = None) -> dict[str, str]:
+    def ros_env(self, extra: Mapping[str, str] | None = None) -> dict[str, str | None]:
         """Environment for a ROS process of this side that must discover the other side.
 
         Discovery is opened to the subnet, the peer is named as a static peer (unicast
         discovery does not depend on multicast), and Fast DDS is restricted to UDPv4, so every
         byte crosses the veth as it would between two machines (Fast DDS moves data through
         shared memory between participants it takes to be on one host, and both namespaces
-        share this host's ``/dev/shm``).
+        share this host's ``/dev/shm``). The loopback-only profile that ``./activate`` installs
+        is removed (None), or no byte would leave the namespace's loopback.
         """
-        env = {
+        env: dict[str, str | None] = {
+            "FASTRTPS_DEFAULT_PROFILES_FILE": None,
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
             "ROS_STATIC_PEERS": self.peer_address,
             "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",

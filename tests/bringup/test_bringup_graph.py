@@ -8,6 +8,7 @@ import textwrap
 import time
 
 import pytest
+from support import wait_for
 
 from acld_bringup import graph
 from acld_bringup.errors import GraphError
@@ -153,6 +154,7 @@ FAKE = textwrap.dedent(
             f.write(f"{role} {time.monotonic():.6f}\\n")
         sys.exit(0)
     signal.signal(signal.SIGINT, stop)
+    print("ready", flush=True)
     start = time.monotonic()
     while True:
         time.sleep(0.01)
@@ -226,7 +228,8 @@ def test_lockstep_stops_the_beam_first_and_gives_the_recorder_time_before_the_re
         lockstep_drain_s=0.6,
     )
     supervisor.start()
-    time.sleep(0.5)  # the fake children install their SIGINT handler
+    # Stop once every fake child has installed its SIGINT handler (it says so).
+    assert wait_for(lambda: all("ready" in c.tail() for c in supervisor.children.values()), timeout_s=30.0)
     outcome = supervisor.stop()
     assert calls == ["off"]  # the controller is switched to off (0 V) before anything stops
     assert outcome.stop_sequence == ["beam", "controller", "speaker", "recorder"]
@@ -250,9 +253,7 @@ def test_a_child_that_ignores_sigint_is_terminated(tmp_path):
         {"beam": [sys.executable, str(stubborn)]}, tmp_path / "logs", grace_s=0.3, on_event=lambda _: None
     )
     supervisor.start()
-    deadline = time.monotonic() + 30
-    while "ignoring" not in supervisor.children["beam"].tail() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait_for(lambda: "ignoring" in supervisor.children["beam"].tail(), timeout_s=30.0)
     outcome = supervisor.stop()
     assert outcome.exit_codes["beam"] == -15  # SIGTERM after the SIGINT grace
 

@@ -22,7 +22,6 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "ros_ws" / "src" / "acld_plant"))
 
 TOPIC = "/acld/netns_probe"
-APPLIED_TOPIC = "/acld/applied_voltage"  # the beam's extension topic: inputs actually applied
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from acld_core.contract import APPLIED_VOLTAGE_TOPIC
     from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
 
     rclpy.init()
@@ -56,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
                 message.header.stamp = node.get_clock().now().to_msg()
                 message.vector.x = float(sequence)
                 publisher.publish(message)
+                print(f"sent {sequence}", flush=True)
                 next_time += period
                 while time.monotonic() < next_time:
                     executor.spin_once(timeout_sec=max(0.0, next_time - time.monotonic()))
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                         values = {kv.key: kv.value for kv in status.values}
                         print(f"watchdog {values.get('watchdog_active')}", flush=True)
 
-            node.create_subscription(Vector3Stamped, APPLIED_TOPIC, on_applied, SIGNAL_QOS)
+            node.create_subscription(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, on_applied, SIGNAL_QOS)
             node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
             print("ready", flush=True)
             while time.monotonic() < end:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -29,6 +28,12 @@ MIN_FRAME_BYTES = 14 + 20 + 8 + 20 + 44
 
 def received(process) -> list[int]:
     return [int(line.split()[1]) for line in process.output().splitlines() if line.startswith("recv ")]
+
+
+def sent(process) -> int:
+    """The talker's last published sequence number (0 before the first)."""
+    lines = [line for line in process.output().splitlines() if line.startswith("sent ")]
+    return int(lines[-1].split()[1]) if lines else 0
 
 
 def rx_bytes(namespace) -> int:
@@ -89,7 +94,7 @@ def test_dds_traffic_stops_when_the_link_goes_down_and_resumes_when_it_comes_bac
         name="listener",
         env=net.b.ros_env(),
     )
-    launch(
+    talker = launch(
         net.a.command([sys.executable, PEER, "talker", "--rate", str(TALKER_RATE_HZ), "--lifetime", "150"]),
         name="talker",
         env=net.a.ros_env(),
@@ -101,14 +106,15 @@ def test_dds_traffic_stops_when_the_link_goes_down_and_resumes_when_it_comes_bac
     assert rx_bytes(net.b) >= len(before) * MIN_FRAME_BYTES
 
     net.link_down()
-    # Samples already in the listener's socket buffer may still be printed; let them drain.
-    time.sleep(1.0)
+    down_at = sent(talker)
+    # Samples already in the listener's socket buffer may still be printed: let 50 more be
+    # published (1 s at the talker's rate) before counting.
+    assert wait_for(lambda: sent(talker) >= down_at + 50, timeout_s=60.0), launch.logs()
     during_start = len(received(listener))
-    time.sleep(3.0)  # 150 samples published into the downed link
+    rx_while_down = rx_bytes(net.b)
+    assert wait_for(lambda: sent(talker) >= down_at + 200, timeout_s=60.0), launch.logs()
     during_end = len(received(listener))
     assert during_end == during_start, "samples crossed a link that was down"
-    rx_while_down = rx_bytes(net.b)
-    time.sleep(0.5)
     assert rx_bytes(net.b) == rx_while_down
 
     net.link_up()
@@ -185,10 +191,14 @@ def test_beam_goes_safe_when_the_link_to_the_controller_fails_and_control_resume
     # The beam's own host still runs: it reports the watchdog and applies exactly 0 V.
     tripped_at = wait_for(tripped, timeout_s=15.0)
     assert tripped_at, launch.logs()
-    time.sleep(3.0)
+
+    def applied_since_trip() -> int:
+        return sum(1 for kind, _ in watched(watcher)[tripped_at:] if kind == "applied")
+
+    # Skip a few samples: one published just before the trip may be printed after its report.
+    assert wait_for(lambda: applied_since_trip() >= 110, timeout_s=60.0), "the beam stopped publishing"
     lines = watched(watcher)
     up_at = len(lines)
-    # Skip a few samples: one published just before the trip may be printed after its report.
     safe = [float(v) for kind, v in lines[tripped_at:up_at] if kind == "applied"][10:]
     assert len(safe) >= 100, "the beam stopped publishing while the link was down"
     assert all(v == 0.0 for v in safe), f"non-zero voltage applied while the controller was cut off: {safe}"
