@@ -286,3 +286,60 @@ def test_forged_tip_readings_are_reported_and_their_answers_refused_by_the_beam(
     status = wait_status(ros, diagnostics, "acld_controller", lambda s: s[2]["tip_publishers"] == "1", 15.0)
     assert status is not None, latest(diagnostics, "acld_controller")
     assert beam.alive() and controller.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_controller_saturation_makes_its_level_warn(launch, ros):
+    diagnostics = diagnostics_collector(ros)
+    volts = Timed(ros, Vector3Stamped, VOLTAGE)
+    controller = start(launch, "hinf", voltage_limit_v=0.001)
+    tip = ros.node.create_publisher(Vector3Stamped, TIP, SIGNAL_QOS)
+    sent = []
+
+    def send() -> None:  # 1 mm readings: far beyond what 1 mV can answer
+        sent.append((len(sent) + 1) * DT_NS)
+        tip.publish(vector(sent[-1], z=1e-3 * (-1) ** len(sent)))
+
+    ros.node.create_timer(DT_NS * 1e-9, send)
+    assert ros.spin_until(lambda: len(volts) >= 20, 120.0), launch.logs()
+    status = wait_status(ros, diagnostics, "acld_controller", lambda s: "saturated" in s[1], 15.0)
+    assert status is not None, latest(diagnostics, "acld_controller")
+    assert status[0] == 1 and "commands saturated at +-0.001 V in the last period" in status[1], status[:2]
+    assert all(abs(m.vector.x) <= 0.001 for _, m in volts.items)
+    assert controller.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(240)
+def test_lockstep_beam_holds_zero_with_two_publishers_and_keeps_stepping(launch, ros):
+    """In lockstep a refused answer still answers the step: the beam holds 0 V and steps on
+    without waiting out its lockstep timeout."""
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    controller = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+
+    def answer(msg) -> None:
+        controller.publish(vector(stamp_to_ns(msg.header.stamp), x=3.0))
+
+    ros.node.create_subscription(Vector3Stamped, TIP, answer, SIGNAL_QOS)
+    beam = start(
+        launch, "beam", clock="lockstep", lockstep_wait_for="control_voltage", lockstep_timeout_s=5.0
+    )
+    assert ros.spin_until(lambda: sum(m.vector.x == 3.0 for _, m in applied.items) >= 50, 90.0), launch.logs()
+    stranger = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+    status = beam_values(ros, diagnostics, lambda s: s[2]["voltage_publishers"] == "2", 20.0)
+    assert status is not None, latest(diagnostics, "acld_beam")
+    held_from = time.monotonic()
+    since_ns = round(float(status[2]["sim_time_s"]) * 1e9)  # the hold began before this status
+    # 400 steps in the hold: with the lockstep timeout waited out each would take 5 s.
+    assert ros.spin_until(lambda: len(applied.since(held_from)) >= 400, 60.0), launch.logs()
+    held = [m.vector.x for _, m in applied.items if stamp_to_ns(m.header.stamp) > since_ns]
+    assert len(held) >= 300 and set(held) == {0.0}, sorted(set(held))
+    status = beam_values(ros, diagnostics, lambda s: int(s[2]["refused_multiple_sources"]) >= 300, 20.0)
+    assert status is not None and status[0] == 2, latest(diagnostics, "acld_beam")
+    assert int(status[2]["missed_samples"]) == 0, status[2]
+    ros.node.destroy_publisher(stranger)
+    released = time.monotonic()
+    assert ros.spin_until(lambda: any(m.vector.x == 3.0 for m in applied.since(released)), 30.0)
+    assert beam.alive()

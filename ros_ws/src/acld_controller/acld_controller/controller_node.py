@@ -210,6 +210,7 @@ class ControllerNode(Node):
         # A controller_file is checked off the sample path; samples are answered meanwhile.
         self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
         self.refused_files = 0
+        self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -418,6 +419,11 @@ class ControllerNode(Node):
             # the beam's watchdog holds its actuator at 0 V. Say so instead of looking healthy.
             level = DiagnosticStatus.WARN
             message += f", stale input: no tip sample for {input_age_s:.1f} s"
+        saturated_now = c.saturations - self._saturations_at_last_diag
+        self._saturations_at_last_diag = c.saturations
+        if saturated_now:
+            level = max(level, DiagnosticStatus.WARN)
+            message += f", {saturated_now} commands saturated at +-{c.voltage_limit_v:g} V in the last period"
         sources = self._tip_sources()
         if len(sources) > 1:
             # Readings from a second publisher reach the law like the laser's own: say so. The
