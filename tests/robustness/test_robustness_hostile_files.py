@@ -213,3 +213,25 @@ def test_a_check_beyond_the_time_limit_is_killed_and_refused(monkeypatch, tmp_pa
         node.close()
         node.destroy_node()
         context.try_shutdown()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_nodes_started_on_hostile_files_exit_with_one_line(launch, tmp_path):
+    """A FIFO as the beam's plant_file or stack, an alias bomb as the controller's
+    controller_file: each node refuses to start with exit code 2 and one line, at once."""
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    bomb = aliased_1500(tmp_path / "alias.yaml")
+    cases = [
+        (["acld_plant", "beam", "-p", f"plant_file:={fifo}"], "plant file", "is a FIFO"),
+        (["acld_plant", "beam", "-p", f"stack:={fifo}"], "stack file", "is a FIFO"),
+        (["acld_controller", "hinf", "-p", f"controller_file:={bomb}"], "controller file", "anchors"),
+    ]
+    for (package, executable, *params), what, cause in cases:
+        process = launch(["ros2", "run", package, executable, "--ros-args", *params], name=executable)
+        assert process.wait(90.0) == 2, launch.logs()
+        text = process.output()
+        errors = [line for line in text.splitlines() if line.startswith("error: ")]
+        assert len(errors) == 1 and what in errors[0] and cause in errors[0], text
+        assert "Traceback" not in text, text
