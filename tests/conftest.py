@@ -10,7 +10,6 @@ when the test fails.
 from __future__ import annotations
 
 import os
-import random
 import sys
 from pathlib import Path
 
@@ -24,43 +23,17 @@ for _package in PACKAGES:
         sys.path.insert(0, _source)
 
 
-def _claim_domain() -> int:
-    """A random ROS domain no other test session on this host holds, kept for this session.
-
-    Each session holds an exclusive lock on a per-domain file for its lifetime, so two
-    concurrent sessions never share a graph. Domains 1..101 and 215..232 are the ones whose
-    DDS ports stay clear of Linux's ephemeral range.
-    """
-    import fcntl
-    import tempfile
-
-    candidates = [*range(1, 102), *range(215, 233)]
-    if os.environ.get("ACLD_TEST_ROS_DOMAIN_ID"):
-        candidates = [int(os.environ["ACLD_TEST_ROS_DOMAIN_ID"])]
-    random.SystemRandom().shuffle(candidates)
-    for domain in candidates:
-        path = Path(tempfile.gettempdir()) / f"acld-test-ros-domain-{domain}.lock"
-        handle = path.open("a")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        _DOMAIN_LOCKS.append(handle)  # released when this process exits
-        return domain
-    raise RuntimeError("every ROS domain is held by another test session on this host")
-
-
-_DOMAIN_LOCKS: list = []
+from acld_core.domains import claim_domain, domains_from_environment  # noqa: E402
 
 # Isolation must be in place before any rclpy.init() in this process or its children.
-os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
+# The claim is held (by this module) for the whole session.
+_DOMAIN = claim_domain(domains_from_environment())
+os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN.domain)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from hypothesis import settings  # noqa: E402
 from hypothesis.database import DirectoryBasedExampleDatabase  # noqa: E402
-
 from support import Launcher, RosProbe  # noqa: E402
 
 # Property tests draw the same examples on every run (seeded by --hypothesis-seed in

@@ -111,3 +111,34 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
         assert m["voltage_rms_v"] > 0 and m["saturation_count"] is not None
     assert ol["voltage_rms_v"] == 0.0  # open loop: the controller node is off
     assert (results / "report.md").exists() and (results / "figures" / "fig14-acld-20C-paper.png").exists()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(tmp_path):
+    """Lockstep is deterministic and each task claims its own ROS domain: the engine only
+    changes where and when the sessions run, never what they record."""
+
+    def run(jobs: int) -> dict:
+        results = tmp_path / f"jobs{jobs}"
+        command = [
+            "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
+            "--temperatures", "20", "--stacks", "paper", "--signals", "white", "--laws", "off,pd",
+            "--no-identification", "--no-effort", "--no-swap", "--scale", "0.3", "--no-progress",
+            "--jobs", str(jobs),
+        ]  # fmt: skip
+        done = subprocess.run(command, capture_output=True, text=True, timeout=900, check=False)
+        assert done.returncode == 0, done.stderr[-3000:]
+        manifest = yaml.safe_load((results / "manifest.yaml").read_text())
+        assert manifest["jobs"] == jobs and len(manifest["runs"]) == 2
+        return {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
+
+    serial, parallel = run(1), run(2)
+    assert serial.keys() == parallel.keys() == {"paper-acld-20C-off-white", "paper-acld-20C-pd-white"}
+    assert (
+        serial["paper-acld-20C-pd-white"]["voltage_rms_v"] > 0
+        and serial["paper-acld-20C-pd-white"]["samples"] > 500
+    )
+    for name, metrics in serial.items():
+        for key in ("samples", "first_mode_hz", "first_mode_damping", "voltage_rms_v", "tone_amplitude_m"):
+            assert parallel[name].get(key) == metrics.get(key), (name, key)

@@ -31,14 +31,11 @@ import argparse
 import json
 import math
 import os
-import random
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,9 +44,12 @@ import numpy as np
 import yaml
 
 from acld_bringup import report
+from acld_bringup.engine import Engine
+from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, LAWS, MANIFEST, MANIFEST_FORMAT, STACKS
+from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 
 TEMPERATURES_C = (20.0, 50.0)
@@ -363,24 +363,21 @@ def last_json(text: str) -> dict[str, Any]:
     return {}
 
 
-class Experiment:
-    """Runs a :class:`Plan` into a results directory."""
+@dataclass(frozen=True)
+class StepContext:
+    """What every step needs, sent with it to the worker that runs it.
 
-    def __init__(self, plan: Plan, results: Path, jobs: int = 2, progress: bool = True):
-        self.plan = plan
-        self.results = Path(results)
-        self.jobs = max(1, int(jobs))
-        self.progress = progress
-        self.records: list[StepRecord] = []
-        self.sessions: list[Session] = []
-        self._lock = threading.Lock()
-        base = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-        offset = random.SystemRandom().randint(0, 150)
-        self._domains = [str((base + offset + 1 + i) % 200 + 1) for i in range(self.jobs)]
-        self._free = list(self._domains)
-        self._cond = threading.Condition()
+    Attributes
+    ----------
+    results : Path
+        The results directory (on storage every worker sees at this path).
+    voltage_limit_v : float
+        The actuator limit of every session, V.
+    """
 
-    # -- paths
+    results: Path
+    voltage_limit_v: float
+
     @property
     def bags(self) -> Path:
         return self.results / "bags"
@@ -396,158 +393,167 @@ class Experiment:
     def design_file(self, key: str) -> Path:
         return self.designs / f"{key}.yaml"
 
-    # -- domains for concurrent sessions
-    def _take_domain(self) -> str:
-        with self._cond:
-            while not self._free:
-                self._cond.wait()
-            return self._free.pop(0)
 
-    def _give_domain(self, domain: str) -> None:
-        with self._cond:
-            self._free.append(domain)
-            self._cond.notify()
-
-    def _record(self, record: StepRecord) -> None:
-        with self._lock:
-            self.records.append(record)
-
-    # -- steps
-    def design(self, stack: str, treatment: str, law: str) -> StepRecord:
-        key = design_key(stack, treatment, law)
-        out = self.design_file(key)
-        command = [
-            "ros2", "run", "acld_controller", "design",
-            "--treatment", treatment, "--temperature", f"{DESIGN_TEMPERATURE_C:g}", "--stack", stack,
-            "--law", law, "--out", str(out), "--json",
-        ]  # fmt: skip
-        files = {"controller": str(out)}
-        if law == "hinf" and treatment == "acld":  # the paper's Figures 10 to 13 are ACLD's
-            plots = self.designs / f"{key}-plots"
-            command += ["--plots", str(plots)]
-            files["plots"] = str(plots)
-        status, text, wall = run_command(command, self.logs / f"design-{key}.log")
-        record = StepRecord(key, "design", wall, status, files, last_json(text))
-        if status == 0:
-            try:
-                record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
-            except Exception as err:  # the node then designs at start-up: slower, not wrong
-                record.message = f"design cache not seeded: {err}"
-        self._record(record)
-        return record
-
-    def redesign(self, stack: str, treatment: str, plant: Path) -> StepRecord:
-        key = identified_key(stack, treatment)
-        out = self.design_file(key)
-        command = [
-            "ros2", "run", "acld_controller", "design", "--plant", str(plant), "--law", "hinf",
-            "--out", str(out), "--json",
-        ]  # fmt: skip
-        status, text, wall = run_command(command, self.logs / f"design-{key}.log")
-        files = {"controller": str(out), "plant": str(plant)}
-        record = StepRecord(key, "redesign", wall, status, files, last_json(text))
-        self._record(record)
-        return record
-
-    def era(self, session: Session) -> StepRecord:
-        bag = self.bags / session.name
-        key = f"{session.stack}-{session.treatment}"
-        out = self.results / "identified" / f"{key}.yaml"
-        plots = self.results / "identified" / f"{key}-plots"
-        command = [
-            "ros2", "run", "acld_identification", "era", str(bag), "--out", str(out),
-            "--plots", str(plots), "--json",
-        ]  # fmt: skip
-        status, text, wall = run_command(command, self.logs / f"era-{key}.log")
-        files = {"plant": str(out), "bag": str(bag), "plots": str(plots)}
-        record = StepRecord(f"era-{key}", "era", wall, status, files, last_json(text))
-        record.result.update(stack=session.stack, treatment=session.treatment)
-        self._record(record)
-        return record
-
-    def run_session(self, session: Session) -> StepRecord:
-        bag = self.bags / session.name
-        overrides = {node: dict(params) for node, params in session.overrides.items()}
-        overrides.setdefault("acld_beam", {})["voltage_limit_v"] = self.plan.voltage_limit_v
-        if session.law is not None:
-            controller = overrides.setdefault("acld_controller", {})
-            controller["design_temperature_c"] = DESIGN_TEMPERATURE_C
-            controller["voltage_limit_v"] = self.plan.voltage_limit_v
-        template = default_params_file()
-        base = read_params_file(template) if template else {}
-        for node, params in overrides.items():
-            base.setdefault(node, {}).setdefault("ros__parameters", {}).update(params)
-        base_file = self.logs / "params" / f"{session.name}.base.yaml"
-        base_file.parent.mkdir(parents=True, exist_ok=True)
-        base_file.write_text(yaml.safe_dump(base, sort_keys=False))
-        command = [
-            "ros2", "run", "acld_bringup", "graph",
-            "--treatment", session.treatment, "--temperature", f"{session.temperature_c:g}",
-            "--stack", session.stack, "--signal", session.signal, "--duration", f"{session.duration_s:g}",
-            "--clock", "lockstep", "--bag", str(bag), "--params-file", str(base_file),
-            "--controller", session.law if session.law is not None else "none",
-        ]  # fmt: skip
-        if session.design:
-            command += ["--controller-file", str(self.design_file(session.design).resolve())]
-        if session.excitation_v > 0:
-            command += ["--excitation", f"{session.excitation_v:g}"]
-        for at, law in session.swaps:
-            command += ["--swap", f"{at:g}:{law}"]
-        for at, node, name, value in session.changes:
-            command += ["--set", f"{at:g}:{node}:{name}:{value}"]
-        domain = self._take_domain()
+def design_step(ctx: StepContext, stack: str, treatment: str, law: str) -> StepRecord:
+    """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``)."""
+    key = design_key(stack, treatment, law)
+    out = ctx.design_file(key)
+    command = [
+        "ros2", "run", "acld_controller", "design",
+        "--treatment", treatment, "--temperature", f"{DESIGN_TEMPERATURE_C:g}", "--stack", stack,
+        "--law", law, "--out", str(out), "--json",
+    ]  # fmt: skip
+    files = {"controller": str(out)}
+    if law == "hinf" and treatment == "acld":  # the paper's Figures 10 to 13 are ACLD's
+        plots = ctx.designs / f"{key}-plots"
+        command += ["--plots", str(plots)]
+        files["plots"] = str(plots)
+    status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
+    record = StepRecord(key, "design", wall, status, files, last_json(text))
+    if status == 0:
         try:
-            env = {**os.environ, "ROS_DOMAIN_ID": domain, "PYTHONUNBUFFERED": "1"}
-            gaps = []
-            for attempt in range(3):
-                status, _, wall = run_command(command, self.logs / f"graph-{session.name}.log", env=env)
-                # The recorder must have every step (the beam waits for its match, the writers
-                # keep 10 s of samples and the graph gives it time before the writers go, but
-                # a busy machine can still starve it); otherwise the session is run again.
-                gap = recording_gap(bag, session.duration_s) if status == 0 else None
-                complete = status == 0 and gap is None
-                if gap is not None:
-                    gaps.append(f"attempt {attempt + 1}: {gap}")
-                if status != 0 or complete or attempt == 2:
-                    break
-                shutil.rmtree(bag, ignore_errors=True)
-                for extra in (bag.with_name(bag.name + ".params.yaml"), bag.with_name(bag.name + ".logs")):
-                    if extra.is_dir():
-                        shutil.rmtree(extra, ignore_errors=True)
-                    elif extra.exists():
-                        extra.unlink()
-        finally:
-            self._give_domain(domain)
-        record = StepRecord(
-            session.name,
-            session.kind,
-            wall,
-            status,
-            {"bag": str(bag)},
-            {"attempts": attempt + 1, "gaps": gaps},
-        )
-        if status != 0:
-            record.message = (self.logs / f"graph-{session.name}.log").read_text(errors="replace")[-1500:]
-        elif not complete:
-            record.message = "the recorder missed samples in all 3 attempts: " + "; ".join(gaps)
-        self._record(record)
-        return record
+            record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
+        except Exception as err:  # the node then designs at start-up: slower, not wrong
+            record.message = f"design cache not seeded: {err}"
+    return record
 
-    def run_many(self, work: Sequence[Callable[[], StepRecord]], label: str, bar) -> list[StepRecord]:
-        """Run ``work`` on ``jobs`` threads; records in submission order, progress as they end."""
-        with ThreadPoolExecutor(max_workers=self.jobs) as pool:
-            futures = [pool.submit(job) for job in work]
-            for future in as_completed(futures):
-                record = future.result()
-                if bar is not None:
-                    bar.set_postfix_str(f"{label}: {record.name} ({record.wall_s:.1f} s)", refresh=False)
-                    bar.update(1)
-                if record.status != 0:
-                    bar_write = bar.write if bar is not None else print
-                    bar_write(f"[experiment] {record.kind} {record.name} failed (status {record.status})")
-                    if record.message:
-                        bar_write(record.message)
-            return [future.result() for future in futures]
+
+def redesign_step(ctx: StepContext, stack: str, treatment: str, plant: Path) -> StepRecord:
+    """Design H-infinity from an identified plant file."""
+    key = identified_key(stack, treatment)
+    out = ctx.design_file(key)
+    command = [
+        "ros2", "run", "acld_controller", "design", "--plant", str(plant), "--law", "hinf",
+        "--out", str(out), "--json",
+    ]  # fmt: skip
+    status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
+    files = {"controller": str(out), "plant": str(plant)}
+    return StepRecord(key, "redesign", wall, status, files, last_json(text))
+
+
+def era_step(ctx: StepContext, session: Session) -> StepRecord:
+    """Identify the plant from an identification session's bag (``ros2 run ... era``)."""
+    bag = ctx.bags / session.name
+    key = f"{session.stack}-{session.treatment}"
+    out = ctx.results / "identified" / f"{key}.yaml"
+    plots = ctx.results / "identified" / f"{key}-plots"
+    command = [
+        "ros2", "run", "acld_identification", "era", str(bag), "--out", str(out),
+        "--plots", str(plots), "--json",
+    ]  # fmt: skip
+    status, text, wall = run_command(command, ctx.logs / f"era-{key}.log")
+    files = {"plant": str(out), "bag": str(bag), "plots": str(plots)}
+    record = StepRecord(f"era-{key}", "era", wall, status, files, last_json(text))
+    record.result.update(stack=session.stack, treatment=session.treatment)
+    return record
+
+
+def session_step(ctx: StepContext, session: Session) -> StepRecord:
+    """Run one session through the graph (lockstep) on a ROS domain claimed for it."""
+    bag = ctx.bags / session.name
+    overrides = {node: dict(params) for node, params in session.overrides.items()}
+    overrides.setdefault("acld_beam", {})["voltage_limit_v"] = ctx.voltage_limit_v
+    if session.law is not None:
+        controller = overrides.setdefault("acld_controller", {})
+        controller["design_temperature_c"] = DESIGN_TEMPERATURE_C
+        controller["voltage_limit_v"] = ctx.voltage_limit_v
+    template = default_params_file()
+    base = read_params_file(template) if template else {}
+    for node, params in overrides.items():
+        base.setdefault(node, {}).setdefault("ros__parameters", {}).update(params)
+    base_file = ctx.logs / "params" / f"{session.name}.base.yaml"
+    base_file.parent.mkdir(parents=True, exist_ok=True)
+    base_file.write_text(yaml.safe_dump(base, sort_keys=False))
+    command = [
+        "ros2", "run", "acld_bringup", "graph",
+        "--treatment", session.treatment, "--temperature", f"{session.temperature_c:g}",
+        "--stack", session.stack, "--signal", session.signal, "--duration", f"{session.duration_s:g}",
+        "--clock", "lockstep", "--bag", str(bag), "--params-file", str(base_file),
+        "--controller", session.law if session.law is not None else "none",
+    ]  # fmt: skip
+    if session.design:
+        command += ["--controller-file", str(ctx.design_file(session.design).resolve())]
+    if session.excitation_v > 0:
+        command += ["--excitation", f"{session.excitation_v:g}"]
+    for at, law in session.swaps:
+        command += ["--swap", f"{at:g}:{law}"]
+    for at, node, name, value in session.changes:
+        command += ["--set", f"{at:g}:{node}:{name}:{value}"]
+    log = ctx.logs / f"graph-{session.name}.log"
+    with claimed_domain() as domain:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
+        gaps = []
+        for attempt in range(3):
+            status, _, wall = run_command(command, log, env=env)
+            # The recorder must have every step (the beam waits for its match, the writers
+            # keep 10 s of samples and the graph gives it time before the writers go, but
+            # a busy machine can still starve it); otherwise the session is run again.
+            gap = recording_gap(bag, session.duration_s) if status == 0 else None
+            complete = status == 0 and gap is None
+            if gap is not None:
+                gaps.append(f"attempt {attempt + 1}: {gap}")
+            if status != 0 or complete or attempt == 2:
+                break
+            shutil.rmtree(bag, ignore_errors=True)
+            for extra in (bag.with_name(bag.name + ".params.yaml"), bag.with_name(bag.name + ".logs")):
+                if extra.is_dir():
+                    shutil.rmtree(extra, ignore_errors=True)
+                elif extra.exists():
+                    extra.unlink()
+    record = StepRecord(
+        session.name, session.kind, wall, status, {"bag": str(bag)}, {"attempts": attempt + 1, "gaps": gaps}
+    )
+    if status != 0:
+        record.message = log.read_text(errors="replace")[-1500:]
+    elif not complete:
+        record.message = "the recorder missed samples in all 3 attempts: " + "; ".join(gaps)
+    return record
+
+
+class Experiment:
+    """Runs a :class:`Plan` into a results directory, its steps as tasks of an :class:`Engine`.
+
+    ``jobs`` workers on a local cluster, or the workers of the Dask cluster at ``scheduler``.
+    """
+
+    def __init__(
+        self,
+        plan: Plan,
+        results: Path,
+        jobs: int = 2,
+        progress: bool = True,
+        scheduler: str | None = None,
+    ):
+        self.plan = plan
+        self.results = Path(results)
+        self.jobs = max(1, int(jobs))
+        self.scheduler = scheduler
+        self.progress = progress
+        self.records: list[StepRecord] = []
+        self.sessions: list[Session] = []
+        self.context = StepContext(self.results.resolve(), plan.voltage_limit_v)
+        self._engine: Engine | None = None
+
+    def run_many(
+        self, step: Callable[..., StepRecord], calls: Sequence[tuple[Any, ...]], label: str, bar
+    ) -> list[StepRecord]:
+        """``step(context, *call)`` for every call on the engine; records in call order."""
+        if self._engine is None:
+            raise ExperimentError("the experiment's engine is not running (call run())")
+
+        def done(record: StepRecord) -> None:
+            if bar is not None:
+                bar.set_postfix_str(f"{label}: {record.name} ({record.wall_s:.1f} s)", refresh=False)
+                bar.update(1)
+            if record.status != 0:
+                bar_write = bar.write if bar is not None else print
+                bar_write(f"[experiment] {record.kind} {record.name} failed (status {record.status})")
+                if record.message:
+                    bar_write(record.message)
+
+        records = self._engine.map(step, [(self.context, *call) for call in calls], done)
+        self.records.extend(records)
+        return records
 
     def run(self, first_mode_hz: Callable[[str, str, float], float]) -> dict[str, Any]:
         from tqdm import tqdm
@@ -563,34 +569,31 @@ class Experiment:
         total = len(designs) + len(self.sessions) + 2 * len(ident)
         bar = tqdm(total=total, desc="experiment", unit="step", disable=not self.progress, dynamic_ncols=True)
         try:
-            self.run_many([lambda d=d: self.design(*d) for d in designs], "design", bar)
-            ident_records = self.run_many(
-                [lambda s=s: self.run_session(s) for s in ident], "identification", bar
-            )
-            era_records = self.run_many(
-                [
-                    lambda s=s: self.era(s)
-                    for s, r in zip(ident, ident_records, strict=False)
-                    if r.status == 0
-                ],
-                "era",
-                bar,
-            )
-            redesign_records = self.run_many(
-                [
-                    lambda r=r: self.redesign(
-                        r.result["stack"], r.result["treatment"], Path(r.files["plant"])
-                    )
-                    for r in era_records
-                    if r.status == 0
-                ],
-                "redesign",
-                bar,
-            )
-            ready = {r.name for r in redesign_records if r.status == 0}
-            runnable = [s for s in closed + special] + [s for s in redesign if s.design in ready]
-            self.run_many([lambda s=s: self.run_session(s) for s in runnable], "session", bar)
+            with Engine(self.jobs, self.scheduler) as engine:
+                self._engine = engine
+                self.run_many(design_step, designs, "design", bar)
+                ident_records = self.run_many(session_step, [(s,) for s in ident], "identification", bar)
+                era_records = self.run_many(
+                    era_step,
+                    [(s,) for s, r in zip(ident, ident_records, strict=False) if r.status == 0],
+                    "era",
+                    bar,
+                )
+                redesign_records = self.run_many(
+                    redesign_step,
+                    [
+                        (r.result["stack"], r.result["treatment"], Path(r.files["plant"]))
+                        for r in era_records
+                        if r.status == 0
+                    ],
+                    "redesign",
+                    bar,
+                )
+                ready = {r.name for r in redesign_records if r.status == 0}
+                runnable = [*closed, *special] + [s for s in redesign if s.design in ready]
+                self.run_many(session_step, [(s,) for s in runnable], "session", bar)
         finally:
+            self._engine = None
             bar.close()
         manifest = self.manifest(time.monotonic() - start)
         write_manifest(self.results, manifest)
@@ -724,7 +727,19 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the paper's experiment through the node graph (lockstep) and write the report.",
     )
     parser.add_argument("--results", default="results", help="results directory (default results)")
-    parser.add_argument("--jobs", type=int, default=2, help="sessions run at the same time (default 2)")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="workers of the local Dask cluster: sessions at a time (default 2)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the steps on this existing Dask cluster instead (workers with the workspace installed "
+        "and --results on storage they share)",
+    )
     parser.add_argument("--treatments", default=",".join(ACTIVE_TREATMENTS))
     parser.add_argument(
         "--temperatures", default=",".join(f"{t:g}" for t in TEMPERATURES_C), help="C, comma-separated"
@@ -769,7 +784,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         swap=not args.no_swap,
         durations=Durations().scaled(args.scale),
     )
-    experiment = Experiment(plan, Path(args.results), jobs=args.jobs, progress=not args.no_progress)
+    experiment = Experiment(
+        plan, Path(args.results), jobs=args.jobs, progress=not args.no_progress, scheduler=args.scheduler
+    )
     modes: dict[tuple[str, str, float], float] = {}
 
     def first_mode(stack: str, treatment: str, temperature: float) -> float:
