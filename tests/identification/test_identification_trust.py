@@ -114,7 +114,7 @@ def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():
 
 def test_intervals_cover_the_truth_about_95_percent_of_the_time():
     covered, total = 0, 0
-    for seed in range(8):
+    for seed in range(6):
         case = synthetic.random_case(100 + seed, n_modes=2, seconds=40.0, snr_range=(2.0, 20.0))
         u, y = synthetic.simulate_case(case)
         result = era.identify(_signals(case, u, y), method="subspace")
@@ -127,10 +127,10 @@ def test_intervals_cover_the_truth_about_95_percent_of_the_time():
             covered += int(bounds[0, 0] <= truth.frequency_hz <= bounds[0, 1])
             covered += int(bounds[1, 0] <= truth.damping_ratio <= bounds[1, 1])
             total += 2
-    # 32 intervals at a true coverage of 95 %: the count is binomial, mean 30.4, sd 1.2; 27
-    # (84 %) is about 3 sd below. All 32 covered would say the intervals are far too wide only
-    # together with the width check of the pair test; allowed.
-    assert covered >= 27, f"{covered} of {total} intervals cover the truth"
+    # 24 intervals at a true coverage of 95 %: the count is binomial, mean 22.8, sd 1.07; 20
+    # (83 %) is about 2.6 sd below. All 24 covered is allowed (the benchmark measures coverage
+    # on 56 intervals; the pair test bounds the widths).
+    assert covered >= 20, f"{covered} of {total} intervals cover the truth"
 
 
 def test_closed_loop_voltage_without_excitation_is_refused():

@@ -121,15 +121,16 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
 
 def horizon_for(max_order: int, outputs: int, dt: float | None = None, low_hz: float | None = None) -> int:
     """Block rows: horizon x outputs >= max_order + 2, and (given dt and the lowest frequency of
-    interest) at least 0.6 of that frequency's period, at most 150.
+    interest) at least 1.25 periods of that frequency, at most 250.
 
     A horizon much shorter than the period leaves a slow mode's poles indistinguishable in the
     shift invariance: on 40 s of a 1 Hz / 2.7 Hz system sampled at 200 Hz a horizon of 30 loses
-    both, 120 finds both within 0.1 % in frequency.
+    both, 120 finds both within 0.1 % in frequency; on the benchmark's slow close pair (1.70 and
+    1.82 Hz) the first mode's damping error went from 8.2 % at 120 to 5.6 % at 250.
     """
     need = max(4, math.ceil((max_order + 2) / outputs))
     if dt is not None and low_hz is not None and low_hz > 0:
-        need = max(need, min(150, math.ceil(0.6 / (low_hz * dt))))
+        need = max(need, min(250, math.ceil(1.25 / (low_hz * dt))))
     return need
 
 
