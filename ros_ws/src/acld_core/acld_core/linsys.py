@@ -108,7 +108,24 @@ class PlantModel:
 def normalize_abcd(
     A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Check and shape state-space matrices as float arrays; raise with the offending shapes."""
+    """Check and shape state-space matrices as float arrays: the one normalizer.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(A, B, C, D)`` as 2-D float arrays.
+
+    Raises
+    ------
+    LinearSystemError
+        A shape does not match (the message gives the actual and the expected shape), or an
+        entry is NaN or infinite.
+    """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.atleast_2d(np.asarray(B, dtype=float))
     C = np.atleast_2d(np.asarray(C, dtype=float))
@@ -129,7 +146,21 @@ def normalize_abcd(
 
 
 def continuous_poles(A: np.ndarray, dt: float = 0.0) -> np.ndarray:
-    """Poles of A in the s-plane (rad/s); discrete poles are mapped by s = ln(z) / dt."""
+    """Poles of A in the s-plane (rad/s).
+
+    Parameters
+    ----------
+    A : ndarray
+        State matrix, shape (n, n).
+    dt : float
+        0 for continuous time; else the sample period in s, and the poles are mapped by
+        s = ln(z) / dt (principal branch).
+
+    Returns
+    -------
+    ndarray
+        Complex poles, shape (n,), rad/s.
+    """
     poles = np.linalg.eigvals(np.asarray(A, dtype=float))
     if dt > 0:
         with np.errstate(divide="ignore"):
@@ -182,7 +213,21 @@ def fast_response(
 
     One eigendecomposition, then O(n) work per frequency (the Hessenberg path costs a dense
     solve per frequency). Falls back to the Hessenberg path when the eigenvectors are
-    ill-conditioned (cond > 1e10, a nearly defective A). Shape (outputs, inputs, frequencies).
+    ill-conditioned (cond > 1e10, a nearly defective A).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    frequency_hz : array_like
+        Frequencies, Hz, shape (F,).
+    dt : float
+        0 for continuous time, else the sample period in s.
+
+    Returns
+    -------
+    ndarray
+        Complex response, shape (p, m, F).
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
@@ -225,6 +270,21 @@ def tustin(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float, pr
 
     Uses the balanced form ``Ad = (I - A/c)^-1 (I + A/c)``, ``Bd = sqrt(2/c) (I - A/c)^-1 B``,
     ``Cd = sqrt(2/c) C (I - A/c)^-1``, ``Dd = D + C (I - A/c)^-1 B / c``; shapes are kept.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+        Continuous time.
+    dt : float
+        Sample period, s.
+    prewarp_hz : float
+        Frequency where the map is exact, Hz, in (0, 1 / (2 dt)).
+
+    Raises
+    ------
+    LinearSystemError
+        A bad period or prewarp frequency, or a pole of A at s = c where the map is singular.
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     alpha = 1.0 / prewarp_constant(dt, prewarp_hz)
@@ -243,7 +303,22 @@ def tustin(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float, pr
 def inverse_tustin(
     Ad: ArrayLike, Bd: ArrayLike, Cd: ArrayLike, Dd: ArrayLike, dt: float, prewarp_hz: float
 ) -> Matrices:
-    """Discrete ``(Ad, Bd, Cd, Dd)`` to the w-plane, the exact inverse of :func:`tustin`."""
+    """Discrete ``(Ad, Bd, Cd, Dd)`` to the w-plane, the exact inverse of :func:`tustin`.
+
+    Parameters
+    ----------
+    Ad, Bd, Cd, Dd : array_like
+        Discrete state-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    dt : float
+        Sample period, s.
+    prewarp_hz : float
+        Frequency where the map is exact, Hz.
+
+    Raises
+    ------
+    LinearSystemError
+        Ad has an eigenvalue at z = -1 (the Nyquist frequency), which has no w-plane image.
+    """
     Ad, Bd, Cd, Dd = normalize_abcd(Ad, Bd, Cd, Dd)
     c = prewarp_constant(dt, prewarp_hz)
     n = Ad.shape[0]
@@ -263,6 +338,18 @@ def zoh(plant: PlantModel, dt: float = SAMPLE_PERIOD_S) -> PlantModel:
 
     A discrete plant is returned unchanged when its ``dt`` equals ``dt``; another period is an
     error (resampling an identified model is not this package's business).
+
+    Parameters
+    ----------
+    plant : PlantModel
+        Continuous, or discrete with period ``dt``.
+    dt : float
+        Sample period, s.
+
+    Returns
+    -------
+    PlantModel
+        Discrete, period ``dt``, ``meta["discretization"] = "zoh"``.
     """
     if not (math.isfinite(dt) and dt > 0):
         raise LinearSystemError(f"dt must be a positive sample period in s, got {dt!r}")
@@ -308,6 +395,20 @@ def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray |
     it (the open-loop continuous poles), each pole takes the branch that brings it nearest to a
     reference pole with the same sampled image, so a plant mode above the Nyquist frequency
     keeps its true frequency and damping in the closed-loop list.
+
+    Parameters
+    ----------
+    poles_z : array_like
+        Discrete poles, shape (n,).
+    dt : float
+        Sample period, s.
+    reference_s : array_like, optional
+        Continuous reference poles, rad/s, shape (r,).
+
+    Returns
+    -------
+    ndarray
+        Continuous poles, rad/s, shape (n,).
     """
     poles_z = np.asarray(poles_z, dtype=complex)
     with np.errstate(divide="ignore"):
@@ -359,6 +460,16 @@ def match_poles(reference_s: np.ndarray, candidates_s: np.ndarray) -> list[int]:
 
     The distance is ``|s_c - s_r| / |s_r|``; returns, per reference pole, the candidate's index
     (or -1 when candidates ran out).
+
+    Parameters
+    ----------
+    reference_s, candidates_s : array_like
+        Complex poles, shapes (r,) and (c,).
+
+    Returns
+    -------
+    list of int
+        Length r.
     """
     reference_s = np.asarray(reference_s, dtype=complex)
     candidates_s = np.asarray(candidates_s, dtype=complex)
@@ -388,6 +499,19 @@ def modal_truncation(
     own. Cheap (one Schur decomposition) and well conditioned, this is how a finite-element
     model with poles up to MHz is brought to the band that matters at 200 Hz sampling before
     the sampled design plant is formed.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+        Continuous time.
+    max_frequency_hz : float
+        Poles faster than this (Hz) are residualized.
+
+    Raises
+    ------
+    LinearSystemError
+        A bad frequency, or unstable poles above it (they cannot be residualized).
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     if not (math.isfinite(max_frequency_hz) and max_frequency_hz > 0):
@@ -427,6 +551,13 @@ def sweep_norm(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, points: i
     The grid is log-spaced from 1e-3 to 1e5 rad/s with the frequencies of the lightly damped
     poles added, where peaks sit. It bounds the H-infinity norm from below; the search uses it
     as a cheap screen and the final design is checked with AB13DD (:func:`hinf_norm`).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    points : int
+        Log-spaced grid points.
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     poles = np.linalg.eigvals(A)
@@ -474,8 +605,24 @@ def balanced_truncation(
     ``balanced=True`` (JOB='B') returns balanced coordinates, the best scaled realization to
     hand to the synthesis. Both give the same transfer function. Unstable poles are kept
     (AB09MD separates them first). ``order`` None keeps the states whose Hankel singular
-    value exceeds ``rel_tol`` times the largest. Returns the reduced matrices and the Hankel
-    singular values of the stable part.
+    value exceeds ``rel_tol`` times the largest.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+        Continuous time.
+    order : int or None
+        States to keep; None chooses by ``rel_tol``.
+    rel_tol : float
+        Relative Hankel singular value below which states are dropped (``order`` None).
+    balanced : bool
+        Return balanced coordinates (JOB='B') instead of the balancing-free form.
+
+    Returns
+    -------
+    (A, B, C, D), hsv
+        The reduced matrices and the Hankel singular values of the stable part, descending.
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     n = A.shape[0]
