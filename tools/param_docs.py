@@ -27,8 +27,8 @@ Nodes that need more than their defaults to be constructed:
   scratch directory so that the user's cache is left alone. Its ``kp`` and ``kd`` defaults
   are computed by the PD rule and shown to four significant digits.
 
-The nodes join a ROS domain of their own (the lock files of the test suite keep it apart from
-concurrent test sessions) and stay on this host (the loopback-only profile of ``./activate``,
+The nodes join a ROS domain of their own (``acld_core.domains``, the claims every graph of the
+testbed takes) and stay on this host (the loopback-only profile of ``./activate``,
 else rmw's ``LOCALHOST`` discovery range).
 """
 
@@ -38,12 +38,11 @@ import argparse
 import contextlib
 import difflib
 import os
-import random
 import sys
 import tempfile
 import textwrap
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -362,29 +361,6 @@ def describe(spec: NodeSpec, node: Any) -> NodeDoc:
     return NodeDoc(node.get_name(), spec, tuple(parameters), tuple(endpoints))
 
 
-@contextlib.contextmanager
-def _free_domain() -> Iterator[int]:
-    """A ROS domain no test session on this host holds, locked while the nodes exist."""
-    import fcntl
-
-    candidates = [*range(1, 102), *range(215, 233)]
-    random.SystemRandom().shuffle(candidates)
-    for domain in candidates:
-        path = Path(tempfile.gettempdir()) / f"acld-test-ros-domain-{domain}.lock"
-        handle = path.open("a")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        try:
-            yield domain
-        finally:
-            handle.close()
-        return
-    raise RuntimeError("every ROS domain is held by a test session on this host")
-
-
 def collect(specs: tuple[NodeSpec, ...] = NODES) -> list[NodeDoc]:
     """Construct every node in this process and read it.
 
@@ -409,8 +385,10 @@ def collect(specs: tuple[NodeSpec, ...] = NODES) -> list[NodeDoc]:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
 
+    from acld_core.domains import claimed_domain
+
     docs = []
-    with tempfile.TemporaryDirectory(prefix="param_docs-") as scratch, _free_domain() as domain:
+    with tempfile.TemporaryDirectory(prefix="param_docs-") as scratch, claimed_domain() as domain:
         os.environ["ACLD_CACHE_DIR"] = str(Path(scratch) / "design_cache")
         rclpy.init(args=["param_docs", "--ros-args", "--log-level", "warn"], domain_id=domain)
         try:

@@ -48,7 +48,15 @@ from acld_bringup.engine import Engine
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, LAWS, MANIFEST, MANIFEST_FORMAT, STACKS
+from acld_core.contract import (
+    ACTIVE_TREATMENTS,
+    CONTROLLER_OFF,
+    LAWS,
+    MANIFEST,
+    MANIFEST_FORMAT,
+    SPEAKER_FORCE,
+    STACKS,
+)
 from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 
@@ -715,7 +723,7 @@ def model_first_mode_hz(stack: str, treatment: str, temperature_c: float) -> flo
 
     model = beam_model(treatment, temperature_c, stack)
     coarse = np.linspace(3.0, 20.0, 171)
-    column = model.inputs.index("speaker_force")
+    column = model.inputs.index(SPEAKER_FORCE.name)
     k = int(np.argmax(np.abs(model.frequency_response(coarse)[0, column])))
     fine = np.linspace(coarse[max(k - 1, 0)], coarse[min(k + 1, coarse.size - 1)], 81)
     return float(fine[int(np.argmax(np.abs(model.frequency_response(fine)[0, column])))])

@@ -49,7 +49,7 @@ from typing import Any
 import yaml
 
 from acld_bringup.errors import GraphError
-from acld_core.contract import CLOCK_MODES, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
+from acld_core.contract import CLOCK_MODES, CONTROL_VOLTAGE, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
 
 #: Roles of the graph's children, in start order.
 START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "beam")
@@ -209,7 +209,7 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         # Hold the first step until the inputs of this session have their publishers.
         inputs = ["speaker"]
         if options.law is not None or options.excitation_v > 0:
-            inputs.insert(0, "control_voltage")
+            inputs.insert(0, CONTROL_VOLTAGE.name)
         beam["lockstep_wait_for"] = ",".join(inputs)
         # ... and until everything that takes the laser samples is matched, so that the recorder
         # has sample 1 even when its discovery of the beam came late.

@@ -37,7 +37,7 @@ import yaml
 from scipy.signal import welch
 
 from acld_bringup.errors import MetricsError
-from acld_core.contract import CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
 from acld_core.errors import SignalError
 from acld_core.signals import AlignedSignals, Series, align_series
 
@@ -475,7 +475,7 @@ def evaluate_claims(
     # 1. Damping more than doubled at 20 C (both controllers, ACLD; AC/PCLD shown too).
     values: dict[str, Any] = {}
     parts, verdicts = [], []
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         ol = _find(on, kind="closed_loop", treatment=treatment, temperature_c=20.0, law="off", signal="white")
         for law in ("pd", "hinf"):
             cl = _find(

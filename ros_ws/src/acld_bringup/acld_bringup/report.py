@@ -30,6 +30,7 @@ import numpy as np
 
 from acld_bringup import metrics as mx
 from acld_bringup.errors import ExperimentError, MetricsError
+from acld_core.contract import ACTIVE_TREATMENTS, SPEAKER_FORCE
 from acld_core.errors import FormatError
 from acld_core.formats import read_manifest
 from acld_core.signals import AlignedSignals
@@ -185,7 +186,7 @@ def figure_identified_tf(figures: Path, identified: Mapping[str, Path], stack: s
     from acld_plant.beam import beam_model
 
     out = {}
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         if treatment not in identified:
             continue
         plant = read_plant(identified[treatment])
@@ -423,12 +424,12 @@ def first_mode_gap_db(identified: Mapping[str, Path]) -> dict[str, float | None]
     if not {"acld", "acpcld"} <= set(identified):
         return {}
     peaks: dict[str, dict[str, float]] = {}
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         plant = read_plant(identified[treatment])
         frequency = np.linspace(*mx.FIRST_MODE_BAND_HZ, 600)
         response = np.abs(plant.frequency_response(frequency)[0])
         peaks[treatment] = {
-            name.split("_")[0 if name == "speaker_force" else 1]: float(20 * np.log10(response[k].max()))
+            name.split("_")[0 if name == SPEAKER_FORCE.name else 1]: float(20 * np.log10(response[k].max()))
             for k, name in enumerate(plant.inputs)
         }
     gap: dict[str, float | None] = {}

@@ -25,6 +25,7 @@ from acld_controller.design import LAWS, built_in_plant, design_controller, read
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions
+from acld_core.contract import TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
 from acld_plant.errors import AcldPlantError
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument(
         "--plant", type=Path, help="plant file (acld-statespace/1), continuous or dt = 0.005 s"
     )
-    source.add_argument("--treatment", choices=("acld", "acpcld", "pcld", "bare"), help="built-in beam model")
+    source.add_argument("--treatment", choices=TREATMENTS, help="built-in beam model")
     parser.add_argument("--temperature", type=float, default=20.0, help="core temperature, C (default 20)")
     parser.add_argument("--stack", default="paper", help="layer stack: paper, stiff or a stack file")
     parser.add_argument("--law", choices=LAWS, default="hinf", help="control law (default hinf)")

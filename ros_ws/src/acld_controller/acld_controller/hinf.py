@@ -66,7 +66,7 @@ import numpy as np
 from acld_controller.errors import DesignError, SynthesisError
 from acld_controller.loop import channel, check_plant, close_loop
 from acld_core import slicot
-from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE
 from acld_core.linsys import (
     Matrices,
     PlantModel,
@@ -634,8 +634,8 @@ class HinfDesign:
 def authority_disturbance(plant: PlantModel, weights: HinfWeights, target_hz: float) -> float:
     """``authority_fraction * w2_voltage_v |G2(j w_t)| / |G1(j w_t)|``, N (see HinfWeights)."""
     response = plant.frequency_response(np.array([target_hz]))[0, :, 0]
-    g1 = abs(response[channel(plant, "speaker_force")])
-    g2 = abs(response[channel(plant, "control_voltage")])
+    g1 = abs(response[channel(plant, SPEAKER_FORCE.name)])
+    g2 = abs(response[channel(plant, CONTROL_VOLTAGE.name)])
     if not (g1 > 0 and g2 > 0):
         raise DesignError(f"plant has no response at the target {target_hz:.4g} Hz from speaker or actuator")
     return float(weights.authority_fraction * weights.w2_voltage_v * g2 / g1)
@@ -644,7 +644,7 @@ def authority_disturbance(plant: PlantModel, weights: HinfWeights, target_hz: fl
 def normalized_plant(Gw: Matrices, plant: PlantModel, weights: HinfWeights) -> Matrices:
     """Reorder to [speaker, voltage] and scale: inputs (disturbance units, V) -> noise units."""
     A, B, C, D = Gw
-    order = [channel(plant, "speaker_force"), channel(plant, "control_voltage")]
+    order = [channel(plant, SPEAKER_FORCE.name), channel(plant, CONTROL_VOLTAGE.name)]
     scale_in = np.array([weights.disturbance_n, 1.0])
     Bn = B[:, order] * scale_in
     Dn = D[:, order] * scale_in / weights.noise_m

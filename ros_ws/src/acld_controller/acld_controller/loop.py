@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from acld_controller.errors import DesignError
+from acld_core.contract import CONTROL_VOLTAGE, SPEAKER_FORCE
 from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd
 
 
@@ -46,8 +47,8 @@ def check_plant(plant: PlantModel) -> None:
     """Check that ``plant`` has the beam's signals (speaker_force, control_voltage -> one output)."""
     if not isinstance(plant, PlantModel):
         raise DesignError(f"plant must be a PlantModel, got {type(plant).__name__}")
-    channel(plant, "speaker_force")
-    channel(plant, "control_voltage")
+    channel(plant, SPEAKER_FORCE.name)
+    channel(plant, CONTROL_VOLTAGE.name)
     if len(plant.outputs) != 1:
         raise DesignError(f"plant must have one output (tip_displacement), got {list(plant.outputs)}")
 
@@ -103,8 +104,8 @@ def close_loop(plant: PlantModel, K: Matrices, dt: float | None = None) -> Loop:
     Ak, Bk, Ck, Dk = normalize_abcd(*K)
     if Bk.shape[1] != 1 or Ck.shape[0] != 1:
         raise DesignError(f"K must be single-input single-output, got B {Bk.shape}, C {Ck.shape}")
-    i_d = channel(plant, "speaker_force")
-    i_v = channel(plant, "control_voltage")
+    i_d = channel(plant, SPEAKER_FORCE.name)
+    i_v = channel(plant, CONTROL_VOLTAGE.name)
     A, C = plant.A, plant.C
     B1, B2 = plant.B[:, [i_d]], plant.B[:, [i_v]]
     D1, D2 = plant.D[:, [i_d]], plant.D[:, [i_v]]

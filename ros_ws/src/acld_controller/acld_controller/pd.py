@@ -36,7 +36,7 @@ import numpy as np
 from acld_controller.errors import DesignError
 from acld_controller.hinf import target_mode_hz, wplane_plant
 from acld_controller.loop import channel, check_plant, close_loop
-from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
 from acld_core.linsys import (
     Matrices,
     PlantModel,
@@ -202,7 +202,7 @@ def design_pd(plant: PlantModel, options: PdOptions | None = None, dt: float = S
     options = options or PdOptions()
     target_hz = options.target_hz or target_mode_hz(plant)
     A, B, C, _D = wplane_plant(plant, dt, target_hz)
-    iv = channel(plant, "control_voltage")
+    iv = channel(plant, CONTROL_VOLTAGE.name)
     modal = modal_residues(A, B[:, [iv]], C)
     w_target = 2 * math.pi * target_hz
     i1 = int(np.argmin(np.abs(np.abs(modal.poles) - w_target)))
@@ -296,7 +296,7 @@ def spillover(
     """
     check_plant(plant)
     A, B, C, _D = wplane_plant(plant, dt, prewarp_hz)
-    iv = channel(plant, "control_voltage")
+    iv = channel(plant, CONTROL_VOLTAGE.name)
     modal = modal_residues(A, B[:, [iv]], C)
     open_s = (
         np.linalg.eigvals(plant.A)

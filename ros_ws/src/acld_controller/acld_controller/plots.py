@@ -17,7 +17,7 @@ from acld_controller.hinf import HinfDesign, weight_responses
 from acld_controller.loop import channel, close_loop
 from acld_controller.pd import PdDesign
 from acld_controller.robustness import assess, frequency_grid, law_response
-from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.contract import SAMPLE_PERIOD_S, SPEAKER_FORCE
 from acld_core.linsys import Matrices, PlantModel, frequency_response, zoh
 
 
@@ -70,7 +70,7 @@ def figure_damping(plant: PlantModel, laws: dict[str, Matrices], dt: float = SAM
     """Figure 12: speaker-to-tip response, open loop and closed loop, frequency and time domain."""
     f = _grid(dt)
     sampled = zoh(plant, dt)
-    i_d = channel(plant, "speaker_force")
+    i_d = channel(plant, SPEAKER_FORCE.name)
     open_response = frequency_response(sampled.A, sampled.B[:, [i_d]], sampled.C, sampled.D[:, [i_d]], f, dt)[
         0, 0
     ]
@@ -98,7 +98,7 @@ def figure_damping(plant: PlantModel, laws: dict[str, Matrices], dt: float = SAM
 def _impulse(sampled: PlantModel, K: Matrices | None, steps: int) -> np.ndarray:
     """Tip response to a speaker impulse of 1 N s (one sample of 1/dt N), m."""
     if K is None:
-        A, B, C, D = sampled.A, sampled.B[:, [channel(sampled, "speaker_force")]], sampled.C, None
+        A, B, C, D = sampled.A, sampled.B[:, [channel(sampled, SPEAKER_FORCE.name)]], sampled.C, None
     else:
         loop = close_loop(sampled, K)
         A, B, C, D = loop.A, loop.B[:, [0]], loop.C[[0]], None

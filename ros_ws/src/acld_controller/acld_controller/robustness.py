@@ -27,7 +27,7 @@ import numpy as np
 
 from acld_controller.errors import DesignError
 from acld_controller.loop import channel, close_loop
-from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, LAWS, SAMPLE_PERIOD_S, STACKS
 from acld_core.linsys import Matrices, PlantModel, fast_response, zoh
 
 #: Temperatures of the robustness matrix, C.
@@ -48,7 +48,7 @@ def frequency_grid(plant: PlantModel, dt: float = SAMPLE_PERIOD_S, points: int =
 def voltage_response(plant: PlantModel, frequency_hz: np.ndarray, dt: float = SAMPLE_PERIOD_S) -> np.ndarray:
     """Sampled (ZOH) response voltage -> tip at ``frequency_hz``, m/V, shape (frequencies,)."""
     sampled = zoh(plant, dt)
-    iv = channel(plant, "control_voltage")
+    iv = channel(plant, CONTROL_VOLTAGE.name)
     response = fast_response(sampled.A, sampled.B[:, [iv]], sampled.C, sampled.D[:, [iv]], frequency_hz, dt)
     return response[0, 0]
 
@@ -144,9 +144,9 @@ def assess(
 
 
 def robustness_matrix(
-    treatments=("acld", "acpcld"),
-    stacks=("paper", "stiff"),
-    laws=("hinf", "pd"),
+    treatments=ACTIVE_TREATMENTS,
+    stacks=STACKS,
+    laws=LAWS,
     temperatures_c=TEMPERATURES_C,
     design_temperature_c: float = 20.0,
     dt: float = SAMPLE_PERIOD_S,

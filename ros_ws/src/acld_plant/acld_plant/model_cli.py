@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE
 from acld_core.errors import AcldCoreError
 from acld_core.formats import write_plant
 from acld_core.linsys import PlantModel
@@ -84,10 +85,10 @@ def summarize(model: PlantModel, stack: str | Path = "paper") -> dict[str, Any]:
         "speaker_position_m": meta["speaker_position_m"],
         "core_model": meta.get("core_model", {}).get("kind"),
     }
-    speaker_db, _ = first_mode_gain_db(model, "speaker_force")
+    speaker_db, _ = first_mode_gain_db(model, SPEAKER_FORCE.name)
     summary["speaker_gain_db"] = speaker_db
     if model.B[:, 1].any():
-        summary["voltage_gain_db"] = first_mode_gain_db(model, "control_voltage")[0]
+        summary["voltage_gain_db"] = first_mode_gain_db(model, CONTROL_VOLTAGE.name)[0]
     if meta["treatment"] != "bare":
         f1 = vibration_modes(model)[0].frequency_hz
         summary["shear_lag_length_m"] = shear_lag_length(stack, meta["temperature_c"], f1)
@@ -114,9 +115,9 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.sensitivity or args.authority_plot:
         temps = tuple(args.temperature) if len(args.temperature) > 1 else (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
-        treatments = tuple(t for t in args.treatment if t in ("acld", "acpcld")) or ("acld", "acpcld")
+        treatments = tuple(t for t in args.treatment if t in ACTIVE_TREATMENTS) or ACTIVE_TREATMENTS
         if len(args.treatment) == 1 and args.treatment[0] == "acld":
-            treatments = ("acld", "acpcld")
+            treatments = ACTIVE_TREATMENTS
         rows = temperature_sensitivity(args.stack, temps, args.elements, treatments)
         if args.authority_plot:
             from acld_plant.plots import authority_figure

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from acld_core.contract import CONTROL_VOLTAGE, SPEAKER_FORCE
 from acld_core.linsys import PlantModel
 from acld_plant.viscoelastic import (
     FractionalZener,
@@ -111,7 +112,7 @@ def bode_figure(
     path = Path(path)
     freq = np.logspace(np.log10(frequency_range_hz[0]), np.log10(frequency_range_hz[1]), 400)
     fig, axes = plt.subplots(2, 2, sharex=True, figsize=(11.0, 7.0))
-    units = {"speaker_force": "m/N", "control_voltage": "m/V"}
+    units = {SPEAKER_FORCE.name: "m/N", CONTROL_VOLTAGE.name: "m/V"}
     for model, label in zip(models, labels, strict=True):
         response = model.frequency_response(freq)
         for column, name in enumerate(model.inputs[:2]):
