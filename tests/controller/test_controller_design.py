@@ -159,3 +159,32 @@ def test_loop_modes_report_the_mode_the_tip_shows(acld):
         [m["frequency_hz"] for m in hinf.summary["open_loop_modes"]]
     )
     assert all(c is not None for c in closed_modes)
+
+
+@pytest.mark.ros
+def test_a_pd_designed_to_the_hinf_first_mode_damping_reaches_it_through_the_command(acld, tmp_path):
+    """The comparison at equal damping: ``design --law pd --damping-target`` (as typed)."""
+    import subprocess
+
+    _, hinf, _ = acld
+    zeta = hinf.summary["closed_loop_modes"][0]["damping_ratio"]
+    out = tmp_path / "pd-equal.yaml"
+    command = [
+        "ros2", "run", "acld_controller", "design", "--treatment", "acld", "--temperature", "20",
+        "--law", "pd", "--damping-target", repr(zeta), "--out", str(out), "--json",
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout[done.stdout.index("{") :])
+    assert summary["damping_target"] == pytest.approx(zeta, rel=1e-6)
+    assert summary["closed_loop_modes"][0]["damping_ratio"] == pytest.approx(zeta, rel=0.02)
+    assert read_controller(out).law == "pd"
+    refused = subprocess.run(
+        [*command[:9], "hinf", "--damping-target", "0.05", "--out", str(tmp_path / "x.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert refused.returncode == 2 and "use it with --law pd" in refused.stderr
+    assert not (tmp_path / "x.yaml").exists()

@@ -18,14 +18,15 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from acld_controller.controller_file import write_controller
-from acld_controller.design import LAWS, built_in_plant, design_controller, read_design_file
+from acld_controller.design import built_in_plant, design_controller, read_design_file
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions
-from acld_core.contract import TREATMENTS
+from acld_core.contract import LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
 from acld_plant.errors import AcldPlantError
@@ -44,6 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stack", default="paper", help="layer stack: paper, stiff or a stack file")
     parser.add_argument("--law", choices=LAWS, default="hinf", help="control law (default hinf)")
     parser.add_argument("--design-file", type=Path, help="YAML with 'hinf:' weights and/or 'pd:' options")
+    parser.add_argument(
+        "--damping-target",
+        type=float,
+        metavar="ZETA",
+        help="PD only: first-mode damping ratio the PD rule must reach, in (0, 1) (overrides the "
+        "design file's pd.damping_target; e.g. the H-infinity design's, for a comparison at equal damping)",
+    )
     parser.add_argument(
         "--out", type=Path, required=True, help="controller file to write (acld-controller/1)"
     )
@@ -76,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         weights, options = (
             read_design_file(args.design_file) if args.design_file else (HinfWeights(), PdOptions())
         )
+        if args.damping_target is not None:
+            if args.law != "pd":
+                raise DesignError("--damping-target is an option of the PD rule: use it with --law pd")
+            options = replace(options, damping_target=args.damping_target)  # validated by PdOptions
         design = design_controller(plant, args.law, hinf_weights=weights, pd_options=options)
     except (SynthesisError, SlicotError) as err:
         print(f"design: {err}", file=sys.stderr)
