@@ -25,6 +25,7 @@ setup(
             "graph = acld_bringup.graph:main",
             "experiment = acld_bringup.experiment:main",
             "report = acld_bringup.report:main",
+            "foxglove = acld_bringup.foxglove_bridge:main",
         ],
     },
 )
