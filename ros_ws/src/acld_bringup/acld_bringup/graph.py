@@ -1,7 +1,8 @@
 """``ros2 run acld_bringup graph``: start, supervise and stop the testbed's node graph.
 
 One session is one graph: the beam, the speaker, the controller and the recorder (optionally
-a voltage excitation source for identification and the identifier), each a separate process
+a voltage excitation source for identification, the identifier, and the Foxglove live view
+with ``--foxglove [PORT]``), each a separate process
 started with ``ros2 run PKG EXE --ros-args --params-file FILE``. The one parameter file is
 standard ROS 2 YAML with a section per node name; :func:`session_parameters` makes it from
 the options (on top of an optional base file), and it is written beside the bag.
@@ -52,13 +53,14 @@ from acld_bringup.errors import GraphError
 from acld_core.contract import CLOCK_MODES, CONTROL_VOLTAGE, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
 
 #: Roles of the graph's children, in start order.
-START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "beam")
+START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "foxglove", "beam")
 #: Lockstep: time between stopping the beam and stopping the rest, s (see Supervisor).
 LOCKSTEP_DRAIN_S = 1.0
 #: Roles whose node subscribes to the laser topic /acld/tip_displacement.
 TIP_SUBSCRIBERS = ("recorder", "identifier", "controller")
 #: Stop order: the actuator's source first, the recorder last.
-STOP_ORDER = ("controller", "excitation", "speaker", "beam", "identifier", "recorder")
+#: The live view goes first: it can set parameters, the controller's among them.
+STOP_ORDER = ("foxglove", "controller", "excitation", "speaker", "beam", "identifier", "recorder")
 
 #: role -> (package, executable, node name)
 EXECUTABLES: dict[str, tuple[str, str, str]] = {
@@ -68,6 +70,7 @@ EXECUTABLES: dict[str, tuple[str, str, str]] = {
     "recorder": ("acld_identification", "record", "acld_recorder"),
     "identifier": ("acld_identification", "identifier", "acld_identification"),
     "excitation": ("acld_bringup", "graph", "acld_excitation"),
+    "foxglove": ("acld_bringup", "foxglove", "acld_foxglove"),
 }
 
 
@@ -116,6 +119,9 @@ class SessionOptions:
     changes : tuple of (float, str, str, value)
         Other live parameter changes ``(time_s, node, parameter, value)``, e.g. the speaker's
         signal switched from white to sine mid-session.
+    foxglove_port : int, optional
+        Also run the Foxglove live view (``acld_bringup foxglove``) on ws://127.0.0.1:PORT
+        (0: any free port); None runs none.
     """
 
     bag: Path
@@ -132,6 +138,7 @@ class SessionOptions:
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     swaps: tuple[tuple[float, str], ...] = ()
     changes: tuple[tuple[float, str, str, Any], ...] = ()
+    foxglove_port: int | None = None
 
     def __post_init__(self) -> None:
         if self.treatment not in TREATMENTS:
@@ -162,6 +169,10 @@ class SessionOptions:
                 )
             if not (isinstance(node, str) and node and isinstance(name, str) and name):
                 raise GraphError(f"a change names a node and a parameter, got {node!r} and {name!r}")
+        if self.foxglove_port is not None and not (
+            isinstance(self.foxglove_port, int) and 0 <= self.foxglove_port <= 65535
+        ):
+            raise GraphError(f"foxglove_port must be a TCP port in [0, 65535], got {self.foxglove_port!r}")
         if self.swaps and self.law is None:
             raise GraphError("swaps need a controller (law must not be None)")
 
@@ -175,6 +186,8 @@ class SessionOptions:
             wanted.add("excitation")
         if self.identifier:
             wanted.add("identifier")
+        if self.foxglove_port is not None:
+            wanted.add("foxglove")
         return tuple(role for role in START_ORDER if role in wanted)
 
 
@@ -231,9 +244,11 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         section("excitation")["amplitude_v"] = float(options.excitation_v)
     if options.identifier:
         section("identifier")
+    if options.foxglove_port is not None:
+        section("foxglove")["port"] = int(options.foxglove_port)
     for role in options.roles:
         params = section(role)
-        if role != "beam":
+        if role not in ("beam", "foxglove"):  # the live view keeps wall timers
             params["use_sim_time"] = lockstep
     for node, params in options.overrides.items():
         entry = document.setdefault(node, {}).setdefault("ros__parameters", {})
@@ -862,6 +877,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--identifier", action="store_true", help="also start the identifier node")
     parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        type=int,
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="also start the Foxglove live view on ws://127.0.0.1:PORT (default port 8765)",
+    )
+    parser.add_argument(
         "--swap",
         action="append",
         default=[],
@@ -928,6 +952,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             identifier=args.identifier,
             swaps=tuple(parse_swap(text) for text in args.swap),
             changes=tuple(parse_change(text) for text in args.set),
+            foxglove_port=args.foxglove,
         )
         print(f"[graph] session {bag}: {', '.join(options.roles)}", file=sys.stderr, flush=True)
         outcome = run_session(options, base, install_signal_handlers=True)
