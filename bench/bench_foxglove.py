@@ -1,0 +1,225 @@
+"""Control-loop latency with the Foxglove live view connected, against the same loop without it.
+
+One realtime graph (beam at 200 Hz, speaker white, H-infinity controller) and two measuring
+windows of the same length in the same run, each taken by the latency probe of the ``latency``
+benchmark (``loop_probe.py latency``: tip sample stamp to arrival of the answering voltage):
+
+1. without: the graph alone;
+2. with: ``ros2 run acld_bringup foxglove`` started and a WebSocket client on it, subscribed to
+   every channel (the four signals, /diagnostics and the spectrum) and reading all it is sent,
+   as Foxglove would.
+
+The figures of window 2 are reported as ratios to those of window 1. The client runs in this
+process, on the same two cores as the graph, as a viewer on the lab's own machine does.
+
+Options: ``foxglove.warmup_s`` (default 5). Default duration 60 s per window.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+import threading
+import time
+from typing import Any
+
+from graph_nodes import CpuMeter, NodeSet, installed_module, require, wait_for_marker
+from harness import BENCH_DIR, BenchContext, BenchError, BenchSkipError, Child, load_json_line, ratio
+
+TITLE = "Foxglove live view: loop latency with a connected client"
+ORDER = 15
+DEFAULT_DURATION_S = 60.0
+#: The claim of the issue: the loop's latency is unchanged; "unchanged" is taken as p99 within this.
+TARGET_P99_RATIO = 1.2
+PORT_LINE = re.compile(r"ws://127\.0\.0\.1:(\d+)")
+
+
+def probe(
+    ctx: BenchContext, nodes: NodeSet, duration_s: float, warmup_s: float, name: str
+) -> tuple[dict, dict]:
+    """One window of ``loop_probe.py latency``: its figures and each node's CPU over it."""
+    child = Child(
+        [
+            sys.executable,
+            str(BENCH_DIR / "loop_probe.py"),
+            "latency",
+            "--duration",
+            str(duration_s),
+            "--warmup",
+            str(warmup_s),
+            "--start-timeout",
+            "180",
+        ],
+        ctx.env,
+        ctx.work_dir / f"probe-{name}.log",
+    )
+    try:
+        wait_for_marker(child, nodes, timeout_s=180.0 + warmup_s + 30.0)
+        meter = CpuMeter(nodes)
+        meter.begin()
+        data = load_json_line(child.communicate(timeout_s=duration_s + 60.0))
+        cpu = meter.end()
+    finally:
+        child.stop()
+    if "error" in data:
+        raise BenchError(f"probe ({name}): {data['error']}")
+    return data, cpu
+
+
+class Viewer:
+    """A Foxglove WebSocket client subscribed to every channel, counting what it receives."""
+
+    def __init__(self, port: int):
+        from websockets.sync.client import connect
+
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10)
+        self.messages = 0
+        self.bytes = 0
+        self.channels: dict[int, str] = {}
+        self._stop = threading.Event()
+        deadline = time.monotonic() + 10.0
+        while len(self.channels) < 6 and time.monotonic() < deadline:
+            message = json.loads(self.ws.recv(timeout=max(0.1, deadline - time.monotonic())))
+            if message.get("op") == "advertise":
+                self.channels.update({c["id"]: c["topic"] for c in message["channels"]})
+        if not self.channels:
+            raise BenchError("the bridge advertised no channel in 10 s")
+        subscriptions = [{"id": i, "channelId": channel} for i, channel in enumerate(self.channels, 1)]
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                message = self.ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            except Exception:  # closed
+                return
+            if isinstance(message, bytes):
+                self.messages += 1
+                self.bytes += len(message)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.ws.close()
+
+
+def run(ctx: BenchContext) -> dict[str, Any]:
+    warmup = float(ctx.options.get("foxglove.warmup_s", "5"))
+    duration = ctx.duration(DEFAULT_DURATION_S, quick_s=5.0)
+    names = ["beam", "speaker", "controller"]
+    require(names, ctx.env)
+    if installed_module("acld_bringup", "foxglove_bridge", ctx.env) is None:
+        raise BenchSkipError("acld_bringup foxglove is not installed (run make build)")
+    try:
+        import websockets  # noqa: F401
+    except ImportError as err:
+        raise BenchSkipError(
+            "the websockets client library is not installed (pip install -r requirements.txt)"
+        ) from err
+    with NodeSet(ctx) as nodes:
+        nodes.start("beam", ["-p", "clock:=realtime"])
+        nodes.start("speaker", ["-p", "signal:=white", "-p", f"seed:={ctx.seed}"])
+        nodes.start("controller", ["-p", "controller:=hinf"])
+        ctx.log(f"foxglove: window 1 of 2, without the live view ({duration:g} s)")
+        without, cpu_without = probe(ctx, nodes, duration, warmup, "without")
+        bridge = Child(
+            ["ros2", "run", "acld_bringup", "foxglove", "--ros-args", "-p", "port:=0"],
+            ctx.env,
+            ctx.work_dir / "foxglove.log",
+        )
+        nodes.children["foxglove"] = bridge  # metered with the others, stopped with them
+        deadline = time.monotonic() + 60.0
+        while not (found := PORT_LINE.search(bridge.log_tail(20000))):
+            if not bridge.alive() or time.monotonic() > deadline:
+                raise BenchError(f"the bridge did not start:\n{bridge.log_tail()}")
+            time.sleep(0.1)
+        viewer = Viewer(int(found.group(1)))
+        try:
+            ctx.log(f"foxglove: window 2 of 2, a client on the live view ({duration:g} s)")
+            received_before = viewer.messages
+            with_client, cpu_with = probe(ctx, nodes, duration, warmup, "with")
+            received = viewer.messages - received_before
+            channels = sorted(viewer.channels.values())
+        finally:
+            viewer.close()
+    return report(ctx, without, with_client, cpu_without, cpu_with, received, channels, duration)
+
+
+def report(ctx, without, with_client, cpu_without, cpu_with, received, channels, duration) -> dict[str, Any]:
+    ms = 1e3
+    rows = []
+    for key, label in (("p50", "p50"), ("p99", "p99"), ("p999", "p99.9"), ("max", "max")):
+        a = without.get(f"loop_{key}_s", float("nan"))
+        b = with_client.get(f"loop_{key}_s", float("nan"))
+        rows.append(
+            {
+                "sample to voltage": label,
+                "without live view": f"{a * ms:.3f} ms",
+                "client connected": f"{b * ms:.3f} ms",
+                "ratio": f"{ratio(b, a):.2f}",
+            }
+        )
+    rows.append(
+        {
+            "sample to voltage": "answered / missed",
+            "without live view": f"{without['answered']} / {without['missed']}",
+            "client connected": f"{with_client['answered']} / {with_client['missed']}",
+            "ratio": "",
+        }
+    )
+    cpu_rows = [
+        {
+            "node": name,
+            "without live view": f"{cpu_without.get(name, float('nan')):.1f}",
+            "client connected": f"{cpu_with.get(name, float('nan')):.1f}",
+        }
+        for name in ("beam", "speaker", "controller", "foxglove")
+    ]
+    p99_ratio = ratio(with_client.get("loop_p99_s", float("nan")), without.get("loop_p99_s", float("nan")))
+    targets = [
+        {
+            "target": f"loop p99 with a client within {TARGET_P99_RATIO} x the p99 without the live view",
+            "met": p99_ratio <= TARGET_P99_RATIO,
+            "detail": f"ratio {p99_ratio:.2f}",
+        },
+        {
+            "target": "no sample missed with a client connected",
+            "met": with_client["missed"] == 0,
+            "detail": f"{with_client['missed']} missed",
+        },
+    ]
+    return {
+        "rows": rows,
+        "tables": [
+            {
+                "title": "The client's stream (window 2)",
+                "rows": [
+                    {"quantity": "channels subscribed", "value": ", ".join(channels)},
+                    {"quantity": "messages received", "value": str(received)},
+                    {"quantity": "messages per second", "value": f"{received / duration:.0f}"},
+                ],
+            },
+            {"title": "CPU, % of one core (same windows)", "rows": cpu_rows},
+        ],
+        "targets": targets,
+        "notes": [
+            f"One realtime graph (beam 200 Hz, speaker white, H-infinity controller); two {duration:g} s "
+            "windows in the same run, measured by loop_probe.py latency: first the graph alone, then with "
+            "ros2 run acld_bringup foxglove and a WebSocket client in the benchmark process subscribed to "
+            "every channel. Ratios are window 2 over window 1."
+        ],
+        "data": {
+            "without": without,
+            "with_client": with_client,
+            "cpu_without": cpu_without,
+            "cpu_with": cpu_with,
+            "client_messages": received,
+            "channels": channels,
+            "duration_s": duration,
+        },
+    }
