@@ -23,6 +23,10 @@ Nodes that need more than their defaults to be constructed:
 - the excitation node of ``graph excite`` is a class local to
   ``acld_bringup.graph.excitation_main``: its factory is captured by handing that function a
   ``run_node`` that returns the factory instead of running it;
+- the Foxglove live view (``acld_foxglove``) starts its WebSocket server at construction: its
+  read-only ``port`` is set to 0 (any free port) through a parameter file, so that a live view
+  already running on the default port is left alone, and ``port`` is shown with the module's
+  default, ``DEFAULT_PORT``;
 - the controller designs (or loads) its laws at construction, with its design cache in the
   scratch directory so that the user's cache is left alone. Its ``kp`` and ``kd`` defaults
   are computed by the PD rule and shown to four significant digits.
@@ -96,9 +100,13 @@ class NodeSpec:
         Builds the node in the current rclpy context; gets a scratch directory.
     note : str
         One sentence printed under the heading (how this construction differs from the default).
-    shown_defaults : dict of str to str
-        Parameters whose default is shown as this Markdown text instead of the value read
-        back (values that depend on the time or on the scratch directory).
+    shown_defaults : dict of str to str or callable
+        Parameters whose default is shown as this Markdown text (or the text a callable
+        returns) instead of the value read back (values that depend on the time, on the
+        scratch directory or on an override below).
+    overrides : dict of str to object
+        Parameter values the node is built with (through a parameter file section of its own
+        name), where a default would disturb this host.
     rounded : frozenset of str
         Double parameters whose default is computed at start, shown to four significant digits.
     """
@@ -107,8 +115,10 @@ class NodeSpec:
     executables: str
     factory: Factory
     note: str = ""
-    shown_defaults: dict[str, str] = field(default_factory=dict)
+    shown_defaults: dict[str, str | Callable[[], str]] = field(default_factory=dict)
     rounded: frozenset[str] = frozenset()
+    node_name: str = ""
+    overrides: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -215,6 +225,18 @@ def _excitation(_scratch: Path) -> Any:
     return captured[0]()
 
 
+def _foxglove(_scratch: Path) -> Any:
+    from acld_bringup.foxglove_bridge import _make_node_class
+
+    return _make_node_class()()
+
+
+def _foxglove_default_port() -> str:
+    from acld_bringup.foxglove_bridge import DEFAULT_PORT
+
+    return f"`{DEFAULT_PORT}`"
+
+
 NODES: tuple[NodeSpec, ...] = (
     NodeSpec("acld_plant", "`ros2 run acld_plant beam`", _beam),
     NodeSpec("acld_plant", "`ros2 run acld_plant speaker`", _speaker),
@@ -244,8 +266,18 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec("acld_identification", "`ros2 run acld_identification identifier`", _identifier),
     NodeSpec(
         "acld_bringup",
-        "`ros2 run acld_bringup graph excite`, started by `graph --excitation V`",
+        "`ros2 run acld_bringup graph excite` (`graph --excitation V` starts it)",
         _excitation,
+    ),
+    NodeSpec(
+        "acld_bringup",
+        "`ros2 run acld_bringup foxglove` (`graph --foxglove [PORT]` starts it)",
+        _foxglove,
+        note="Constructed with `port` 0 (any free port), so that a running live view is left "
+        "alone; shown with its default.",
+        shown_defaults={"port": _foxglove_default_port},
+        node_name="acld_foxglove",
+        overrides={"port": 0},
     ),
 )
 
@@ -300,7 +332,7 @@ def _qos(profile: Any) -> str:
         return ""
     history = profile.history.name.lower().replace("_", "-")
     depth = f" {profile.depth}" if history == "keep-last" else ""
-    text = f"{profile.reliability.name.lower()}, {history}{depth}"
+    text = f"{profile.reliability.name.lower().replace('_', '-')}, {history}{depth}"
     if profile.durability.name != "VOLATILE":
         text += f", {profile.durability.name.lower().replace('_', '-')}"
     return text
@@ -326,7 +358,8 @@ def describe(spec: NodeSpec, node: Any) -> NodeDoc:
     parameters = []
     for name, descriptor in zip(names, descriptors, strict=True):
         value = node.get_parameter(name).value
-        default = spec.shown_defaults.get(name) or _format_value(value, name in spec.rounded)
+        shown = spec.shown_defaults.get(name)
+        default = (shown() if callable(shown) else shown) or _format_value(value, name in spec.rounded)
         parameters.append(
             Parameter(
                 name=name,
@@ -390,7 +423,18 @@ def collect(specs: tuple[NodeSpec, ...] = NODES) -> list[NodeDoc]:
     docs = []
     with tempfile.TemporaryDirectory(prefix="param_docs-") as scratch, claimed_domain() as domain:
         os.environ["ACLD_CACHE_DIR"] = str(Path(scratch) / "design_cache")
-        rclpy.init(args=["param_docs", "--ros-args", "--log-level", "warn"], domain_id=domain)
+        args = ["param_docs", "--ros-args", "--log-level", "warn"]
+        sections = [
+            f"{spec.node_name}:\n  ros__parameters:\n"
+            + "".join(f"    {name}: {value!r}\n" for name, value in spec.overrides.items())
+            for spec in specs
+            if spec.overrides
+        ]
+        if sections:
+            overrides = Path(scratch) / "overrides.yaml"
+            overrides.write_text("".join(sections), encoding="utf-8")
+            args += ["--params-file", str(overrides)]
+        rclpy.init(args=args, domain_id=domain)
         try:
             for index, spec in enumerate(specs):
                 workdir = Path(scratch) / str(index)
