@@ -203,7 +203,7 @@ def _parameter(message, name):
 
 
 @pytest.mark.ros
-def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_gets_a_refusal(launch):
+def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_gets_a_refusal(launch, ros):
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
@@ -227,6 +227,13 @@ def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_get
         decode = DecoderFactory().decoder_for(
             "cdr", Schema(id=1, name=tip["schemaName"], encoding="ros2msg", data=tip["schema"].encode())
         )
+
+        def tip_readers():
+            return {info.node_name for info in ros.node.get_subscriptions_info_by_topic(TIP_TOPIC)}
+
+        # No viewer on the tip channel: the bridge is no reader of the tip topic.
+        assert wait_for(lambda: "acld_controller" in tip_readers(), 60), tip_readers()
+        assert fb.NODE_NAME not in tip_readers()
         client.send(op="subscribe", subscriptions=[{"id": 1, "channelId": tip["id"]}])
         samples = []
 

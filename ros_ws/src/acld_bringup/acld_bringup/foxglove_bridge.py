@@ -24,9 +24,10 @@ the clients as an error status (``/acld_controller.controller = 'lqr' refused: .
 parameter keeps its value. Changes made elsewhere (``ros2 param set``, ``graph --swap``) reach
 the clients through ``/parameter_events``.
 
-Off the sample path: the bridge only subscribes. Its signal subscriptions are best effort, so
-the beam's and controller's reliable writers never wait for, or resend to, the bridge; a
-client that falls behind loses live-view samples, never loop samples.
+Off the sample path: the bridge only subscribes, and only to the topics a client is watching
+(none while no client is connected). Its signal subscriptions are best effort, so the beam's
+and controller's reliable writers never wait for, or resend to, the bridge; a client that
+falls behind loses live-view samples, never loop samples.
 
 :class:`LiveView` holds what does not depend on ROS or on the WebSocket protocol (the topics,
 the allow-list and its checks, the translation of a node's answer, the spectrum); the node is
@@ -70,6 +71,8 @@ SPECTRUM_TOPIC = "/acld/tip_spectrum"
 SPECTRUM_SAMPLES = 1024
 #: Fewest samples a spectrum is computed from.
 SPECTRUM_MIN_SAMPLES = 64
+#: How often the bridge follows its clients' subscriptions, s.
+FOLLOW_PERIOD_S = 0.2
 #: How long a set or get waits for the node's parameter service to answer, s.
 PARAMETER_TIMEOUT_S = 3.0
 
@@ -441,16 +444,9 @@ def _make_node_class():
             except Exception as err:  # the SDK raises its own error type for a busy port
                 raise RuntimeError(f"cannot start the Foxglove server on {HOST}:{port}: {err}") from err
             self._status = StatusLevel
-            for streamed in STREAMED:
-                channel = self.channels[streamed.topic]
-                tip = streamed.topic == TIP_TOPIC
-                self.create_subscription(
-                    _message_class(streamed.type_name),
-                    streamed.topic,
-                    (lambda data, ch=channel, tip=tip: self._forward(ch, data, tip)),
-                    live_qos if streamed.best_effort else SIGNAL_QOS,
-                    raw=True,
-                )
+            self.ros_subscriptions: dict[str, Any] = {}
+            self.qos = {s.topic: live_qos if s.best_effort else SIGNAL_QOS for s in STREAMED}
+            self.create_timer(FOLLOW_PERIOD_S, self._follow_clients)
             self.create_subscription(
                 ParameterEvent, "/parameter_events", self._on_parameter_event, qos_profile_parameter_events
             )
@@ -459,6 +455,29 @@ def _make_node_class():
             self.get_logger().info(f"Foxglove live view on ws://{HOST}:{self.server.port}")
 
         # -- streaming -------------------------------------------------------------------------
+
+        def _follow_clients(self) -> None:
+            """Subscribe to a ROS topic while a client subscribes to its channel (the tip also
+            while one subscribes to the spectrum), and leave it when none does: with no viewer
+            the bridge is not a reader of the loop's topics at all. Runs on the executor's
+            thread, as every creation of an rclpy entity here."""
+            for streamed in STREAMED:
+                topic = streamed.topic
+                wanted = self.channels[topic].has_sinks() or (
+                    topic == TIP_TOPIC and self.spectrum_channel.has_sinks()
+                )
+                subscription = self.ros_subscriptions.get(topic)
+                if wanted and subscription is None:
+                    channel, tip = self.channels[topic], topic == TIP_TOPIC
+                    self.ros_subscriptions[topic] = self.create_subscription(
+                        _message_class(streamed.type_name),
+                        topic,
+                        (lambda data, ch=channel, tip=tip: self._forward(ch, data, tip)),
+                        self.qos[topic],
+                        raw=True,
+                    )
+                elif not wanted and subscription is not None:
+                    self.destroy_subscription(self.ros_subscriptions.pop(topic))
 
         def _forward(self, channel, data: bytes, tip: bool) -> None:
             channel.log(data)
