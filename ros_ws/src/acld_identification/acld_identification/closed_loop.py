@@ -27,6 +27,9 @@ ALPHA = 1e-6
 MIN_EXPLAINED = 0.05
 #: Above this explained fraction the voltage is all feedback: no excitation of its own.
 NO_EXCITATION = 0.99
+#: The test uses at most this many samples from the start of the record (5 minutes at 200 Hz):
+#: plenty for an F test, and an hour-long record costs no more.
+MAX_SAMPLES = 60_000
 
 
 @dataclass(frozen=True)
@@ -79,8 +82,13 @@ def detect(signals, lags: int = LAGS, alpha: float = ALPHA) -> LoopTest:
     iv = signals.inputs.index("control_voltage")
     others = [i for i in range(len(signals.inputs)) if i != iv]
     rows0, rows1, targets = [], [], []
+    budget = MAX_SAMPLES
     for seg_u, seg_y in zip(signals.u, signals.y, strict=True):
+        if budget <= 4 * lags:
+            break
+        seg_u, seg_y = seg_u[:, :budget], seg_y[:, :budget]
         n = seg_y.shape[1]
+        budget -= n
         if n <= 4 * lags:
             continue
         v = seg_u[iv]

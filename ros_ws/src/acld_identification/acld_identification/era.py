@@ -821,7 +821,11 @@ def identify(
         try:
             replicates = candidate["replicates"]()
             full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
-            matched = np.array([uncertainty.match(model.modes, rep, signals.dt) for rep in replicates])
+            orders_of = [len(stable_of.get(complex(m.eigenvalue), ())) for m in model.modes]
+            priority = sorted(range(len(model.modes)), key=lambda i: -orders_of[i])
+            matched = np.array(
+                [uncertainty.match(model.modes, rep, signals.dt, priority) for rep in replicates]
+            )
             ci = uncertainty.jackknife_intervals(full, matched)
         except IdentificationError:
             pass  # too little data per replicate: intervals stay NaN

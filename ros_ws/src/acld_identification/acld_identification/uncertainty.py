@@ -54,7 +54,7 @@ def poles(A: np.ndarray, dt: float) -> list[Pole]:
     return [Pole(float(abs(p) / (2 * math.pi)), float(-p.real / abs(p))) for p in s_poles]
 
 
-def match(modes, replicate, dt: float) -> np.ndarray:
+def match(modes, replicate, dt: float, priority=None) -> np.ndarray:
     """(frequency Hz, damping) of the replicate pole nearest each mode; NaN where none.
 
     Among the replicate's admissible poles within ``MATCH_TOLERANCE`` in frequency, the one
@@ -68,6 +68,10 @@ def match(modes, replicate, dt: float) -> np.ndarray:
         Poles of one replicate.
     dt : float
         Sample period (s).
+    priority : sequence of int, optional
+        Order in which the modes pick their pole (default: as given); the identification lets
+        the modes stable over the most orders pick first, so that a spurious neighbour cannot
+        take a physical mode's pole.
 
     Returns
     -------
@@ -76,7 +80,8 @@ def match(modes, replicate, dt: float) -> np.ndarray:
     out = np.full((len(modes), 2), np.nan)
     candidates = [p for p in replicate if admissible(p, dt)]
     used: set[int] = set()
-    for i, mode in enumerate(modes):
+    for i in range(len(modes)) if priority is None else priority:
+        mode = modes[i]
         best, best_distance = None, np.inf
         for j, other in enumerate(candidates):
             df = abs(other.frequency_hz - mode.frequency_hz) / mode.frequency_hz
