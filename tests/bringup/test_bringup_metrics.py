@@ -130,3 +130,30 @@ def test_windows_stay_in_session_time_when_the_recording_starts_late():
     assert s.first(1.0).time_s.size == 100
     wall = mx.align_signals([(1_700_000_000_000_000_000 + k * 5_000_000, 0.0) for k in range(10)], [], [])
     assert wall.origin_s == pytest.approx(wall.time_s[0])  # realtime: wall stamps, first sample
+
+
+def test_band_powers_never_fall_back_to_a_paper_value():
+    """Without a known mode (none given, too short to identify) there is no band power, and
+    the session says why; with the twin's modes given, the bands are centred on them."""
+    rng = np.random.default_rng(3)
+    n = 600  # 3 s: fewer samples than an identification needs
+    tip, speaker = 1e-5 * rng.standard_normal(n), rng.standard_normal(n)
+    signals = _signals(tip, speaker=speaker)
+    params = {"acld_beam": {"treatment": "acld"}, "acld_speaker": {"signal": "white"}}
+    bare = mx.session_metrics("s", signals, params)
+    assert bare.first_band_power_m2 is None and bare.second_band_power_m2 is None
+    reasons = [segment.get("band_error") for segment in bare.segments]
+    assert "no second-mode frequency known for this session" in reasons
+    centred = mx.session_metrics("s", signals, params, first_mode_hz=6.6, second_mode_hz=46.8)
+    assert centred.second_band_power_m2 == pytest.approx(mx.band_power(tip, DT, (0.85 * 46.8, 1.15 * 46.8)))
+
+
+def test_the_band_centres_are_the_twins_own_modes():
+    from acld_bringup.report import twin_mode_frequencies
+    from acld_plant.beam import beam_model, vibration_modes
+
+    f1, f2 = twin_mode_frequencies("paper", "acld", 20.0)
+    modes = vibration_modes(beam_model(treatment="acld", temperature_c=20.0, stack="paper"))
+    assert (f1, f2) == (modes[0].frequency_hz, modes[1].frequency_hz)
+    assert 5.0 < f1 < 9.0 and 30.0 < f2 < 70.0  # the treated beam's first two bending modes
+    assert twin_mode_frequencies("no-such-stack", "acld", 20.0) == (None, None)

@@ -304,7 +304,8 @@ def session_metrics(
     kind : str
         ``identification``, ``closed_loop``, ``effort`` or ``swap``.
     first_mode_hz, second_mode_hz : float, optional
-        Centre of the band powers (Hz); default: the modes identified here, else 7 and 47 Hz.
+        Centre of the band powers (Hz), e.g. the twin's modes; default: the modes identified
+        here; without either the band power is None (never a paper value).
     swaps : sequence of (time_s, law)
         Live swaps of the session; the record is cut into segments law by law.
     signal : str, optional
@@ -358,12 +359,25 @@ def session_metrics(
         if second is not None:
             metrics.second_mode_hz, metrics.second_mode_damping = second.frequency_hz, second.damping_ratio
     if signal == "sine":
-        metrics.drive_frequency_hz = float(speaker.get("frequency_hz", 7.0))
-        metrics.tone_amplitude_m = tone_amplitude(signals.time_s, signals.tip_m, metrics.drive_frequency_hz)
-    f1 = first_mode_hz or metrics.first_mode_hz or metrics.drive_frequency_hz or 7.0
-    f2 = second_mode_hz or metrics.second_mode_hz or 47.0
-    metrics.first_band_power_m2 = band_power(signals.tip_m, dt, (0.8 * f1, 1.2 * f1))
-    metrics.second_band_power_m2 = band_power(signals.tip_m, dt, (0.85 * f2, 1.15 * f2))
+        if "frequency_hz" in speaker:
+            metrics.drive_frequency_hz = float(speaker["frequency_hz"])
+            metrics.tone_amplitude_m = tone_amplitude(
+                signals.time_s, signals.tip_m, metrics.drive_frequency_hz
+            )
+        else:
+            metrics.segments.append({"tone_error": "the session's parameters hold no speaker frequency_hz"})
+    # Band centres: the given modes (the twin's), else the ones identified here; never a
+    # value from the paper. Without a centre the band power is not computed, and says why.
+    f1 = first_mode_hz or metrics.first_mode_hz or metrics.drive_frequency_hz
+    f2 = second_mode_hz or metrics.second_mode_hz
+    if f1:
+        metrics.first_band_power_m2 = band_power(signals.tip_m, dt, (0.8 * f1, 1.2 * f1))
+    else:
+        metrics.segments.append({"band_error": "no first-mode frequency known for this session"})
+    if f2:
+        metrics.second_band_power_m2 = band_power(signals.tip_m, dt, (0.85 * f2, 1.15 * f2))
+    else:
+        metrics.segments.append({"band_error": "no second-mode frequency known for this session"})
     if swaps:
         metrics.segments.extend(swap_segments(signals, law, swaps))
     return metrics

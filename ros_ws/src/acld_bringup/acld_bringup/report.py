@@ -16,6 +16,7 @@ identified by ERA, Figures 14 to 18 from the session bags.
 from __future__ import annotations
 
 import argparse
+import functools
 import html
 import json
 import math
@@ -31,7 +32,7 @@ import numpy as np
 from acld_bringup import metrics as mx
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_core.contract import ACTIVE_TREATMENTS, SPEAKER_FORCE
-from acld_core.errors import FormatError
+from acld_core.errors import FormatError, SignalError
 from acld_core.formats import read_manifest
 from acld_core.signals import AlignedSignals
 
@@ -54,6 +55,24 @@ def _pyplot():
 
 # --------------------------------------------------------------------------------------------
 # Metrics of every session
+
+
+@functools.lru_cache(maxsize=64)
+def twin_mode_frequencies(
+    stack: str, treatment: str, temperature_c: float
+) -> tuple[float | None, float | None]:
+    """The twin's own first two vibration modes (Hz) at a session's stack, treatment and
+    temperature: the centres of every session's band powers (None where the model has no such
+    mode, e.g. an unknown stack)."""
+    from acld_plant.beam import beam_model, vibration_modes
+
+    try:
+        modes = vibration_modes(beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack))
+    except (ValueError, OSError):
+        return None, None
+    frequencies = [mode.frequency_hz for mode in modes[:2]]
+    frequencies += [None] * (2 - len(frequencies))
+    return frequencies[0], frequencies[1]
 
 
 def compute_metrics(results: Path, manifest: Mapping[str, Any]):
@@ -80,10 +99,9 @@ def compute_metrics(results: Path, manifest: Mapping[str, Any]):
             elif entry.get("duration_s"):
                 signals = signals.first(float(entry["duration_s"]))
             loaded[entry["name"]] = (signals, params)
-        except MetricsError as err:
+        except (MetricsError, SignalError) as err:
             problems.append(f"{entry['name']}: {err}")
     out: list[mx.SessionMetrics] = []
-    centres: dict[tuple[str, str, float], tuple[float | None, float | None]] = {}
     ordered = sorted(
         (e for e in entries if e["name"] in loaded),
         key=lambda e: (
@@ -91,12 +109,11 @@ def compute_metrics(results: Path, manifest: Mapping[str, Any]):
             e["name"],
         ),
     )
-    # Open-loop white sessions first: their identified modes centre everyone's bands.
+    # Open-loop white sessions first: they are the references of the others.
     ordered.sort(key=lambda e: 0 if e.get("law") == "off" and e.get("signal") == "white" else 1)
     for entry in ordered:
         signals, params = loaded[entry["name"]]
-        key = (entry["stack"], entry["treatment"], float(entry["temperature_c"]))
-        f1, f2 = centres.get(key, (None, None))
+        f1, f2 = twin_mode_frequencies(entry["stack"], entry["treatment"], float(entry["temperature_c"]))
         m = mx.session_metrics(
             entry["name"],
             signals,
@@ -107,8 +124,6 @@ def compute_metrics(results: Path, manifest: Mapping[str, Any]):
             swaps=[tuple(s) for s in entry.get("swaps", [])],
             signal=entry.get("signal"),
         )
-        if entry["kind"] == "closed_loop" and m.law == "off" and key not in centres:
-            centres[key] = (m.first_mode_hz or m.drive_frequency_hz, m.second_mode_hz)
         out.append(m)
     mx.attach_references(out)
     out.sort(key=lambda m: m.name)
