@@ -61,6 +61,16 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     return sec * 1_000_000_000 + nanosec, x, y, z
 
 
+def encode_vector3_stamped(stamp_ns: int, x: float, y: float, z: float, frame_id: str = "") -> bytes:
+    """CDR (little endian) of a ``geometry_msgs/msg/Vector3Stamped``: the inverse of
+    :func:`decode_vector3_stamped`, for data made without a ROS graph (tests, synthetic bags)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    text = frame_id.encode("utf-8") + b"\0"
+    head = b"\x00\x01\x00\x00" + struct.pack("<iII", sec, nanosec, len(text)) + text
+    head += b"\0" * ((-(len(head) - 4)) % 8)  # float64 aligned to 8 from the payload start
+    return head + struct.pack("<ddd", x, y, z)
+
+
 @dataclass(frozen=True)
 class SamplingIssue:
     """One irregularity of the grid's stamps, or a grid sample a matched signal lacks.
