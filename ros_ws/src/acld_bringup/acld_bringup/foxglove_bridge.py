@@ -41,6 +41,7 @@ import math
 import struct
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -73,6 +74,10 @@ SPECTRUM_SAMPLES = 1024
 SPECTRUM_MIN_SAMPLES = 64
 #: How often the bridge follows its clients' subscriptions, s.
 FOLLOW_PERIOD_S = 0.2
+#: While streaming: the executor gets EXECUTOR_TURNS turns (parameter calls, events, timers)
+#: every TURN_PERIOD_S, s.
+TURN_PERIOD_S = 0.05
+EXECUTOR_TURNS = 5
 #: How long a set or get waits for the node's parameter service to answer, s.
 PARAMETER_TIMEOUT_S = 3.0
 
@@ -389,6 +394,7 @@ def _make_node_class():
     from foxglove import Channel, Schema
     from foxglove.websocket import Capability, Parameter, StatusLevel
     from rcl_interfaces.msg import ParameterEvent
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter as RosParameter
     from rclpy.parameter import parameter_value_to_python
@@ -396,7 +402,7 @@ def _make_node_class():
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
     from acld_identification.bag import message_definition
-    from acld_plant.ros_common import SIGNAL_QOS, DiagnosticsPublisher, int_descriptor
+    from acld_plant.ros_common import SIGNAL_QOS, DiagnosticsPublisher, SubscriptionWaiter, int_descriptor
 
     # Best effort: a reliable writer of the loop never waits for, nor resends to, the bridge.
     live_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -566,6 +572,42 @@ def _make_node_class():
             result = future.result().results[0]
             current = None if result.successful else self.get_values([entry.name]).get(entry.name)
             return self.view.outcome(entry.name, value, result.successful, result.reason, current)
+
+        def spin_forever(self) -> None:
+            """Spin, waiting on the streamed subscriptions alone while there are any.
+
+            A turn of the executor rebuilds a wait set of every entity of the node (its
+            parameter services, the clients of three nodes' parameter services, timers), which
+            costs more than forwarding the message; the streamed messages are therefore taken
+            by a :class:`SubscriptionWaiter` on those subscriptions only, and the executor has a
+            few turns every :data:`TURN_PERIOD_S` for the parameter calls, events and timers.
+            """
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(self)
+            waiter, waited = None, ()
+            next_turn = 0.0
+            try:
+                while self.context.ok():
+                    current = tuple(self.ros_subscriptions.values())
+                    if current != waited:
+                        if waiter is not None:
+                            waiter.close()
+                        waiter = SubscriptionWaiter(self, list(current)) if current else None
+                        waited = current
+                    if waiter is None:
+                        executor.spin_once(timeout_sec=TURN_PERIOD_S)
+                        continue
+                    waiter.wait(TURN_PERIOD_S)
+                    now = time.monotonic()
+                    if now >= next_turn:
+                        next_turn = now + TURN_PERIOD_S
+                        for _ in range(EXECUTOR_TURNS):
+                            executor.spin_once(timeout_sec=0.0)
+            finally:
+                executor.remove_node(self)
+                executor.shutdown(timeout_sec=0)
+                if waiter is not None:
+                    waiter.close()
 
         def close(self) -> None:
             self.server.stop()
