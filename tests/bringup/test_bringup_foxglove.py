@@ -302,3 +302,36 @@ def test_a_busy_port_is_refused_in_one_line(launch):
     lines = [line for line in process.output().splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and f"cannot start the Foxglove server on 127.0.0.1:{port}" in lines[0]
     assert "Traceback" not in process.output()
+
+
+@pytest.mark.ros
+def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch, tmp_path):
+    import signal
+
+    command = [
+        "ros2", "run", "acld_bringup", "graph", "--clock", "realtime", "--controller", "pd",
+        "--signal", "white", "--duration", "600", "--bag", str(tmp_path / "session"), "--foxglove", "0",
+    ]  # fmt: skip
+    session = launch(command, name="graph")
+    log = tmp_path / "session.logs" / "foxglove.log"
+
+    def port():
+        found = PORT_LINE.search(log.read_text(errors="replace")) if log.exists() else None
+        return found and int(found.group(1))
+
+    assert wait_for(lambda: port() or not session.alive(), 90) and session.alive(), session.output()
+    client = Client(port())
+    try:
+        assert client.receive_until(lambda _: TIP_TOPIC in client.channels, 10), client.messages
+        channel = client.channels[TIP_TOPIC]["id"]
+        client.send(op="subscribe", subscriptions=[{"id": 5, "channelId": channel}])
+        sample = client.receive_until(lambda m: isinstance(m, bytes) and m[0] == 1, 60)
+        assert sample and struct.unpack_from("<I", sample, 1) == (5,)
+        assert math.isfinite(fb.decode_vector3_stamped(sample[13:])[3])
+    finally:
+        client.close()
+    session.signal(signal.SIGINT)
+    assert session.wait(60) == 0, session.output()
+    out = session.output()
+    assert "stopped foxglove (exit code 0)" in out
+    assert out.index("stopped foxglove") < out.index("stopped controller") < out.index("stopped recorder")
