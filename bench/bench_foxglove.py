@@ -1,18 +1,20 @@
 """Control-loop latency with the Foxglove live view connected, against the same loop without it.
 
-One realtime graph (beam at 200 Hz, speaker white, H-infinity controller) and two measuring
-windows of the same length in the same run, each taken by the latency probe of the ``latency``
-benchmark (``loop_probe.py latency``: tip sample stamp to arrival of the answering voltage):
+One realtime graph (beam at 200 Hz, speaker white, H-infinity controller) with
+``ros2 run acld_bringup foxglove`` running, and measuring windows of the same length in the
+same run, each taken by the latency probe of the ``latency`` benchmark (``loop_probe.py
+latency``: tip sample stamp to arrival of the answering voltage), alternating
 
-1. without: ``ros2 run acld_bringup foxglove`` running, no client connected (the bridge then
-   reads none of the loop's topics);
-2. with: a WebSocket client connected to it, subscribed to every channel (the four signals,
-   /diagnostics and the spectrum) and reading all it is sent, as Foxglove would.
+* no client connected (the bridge then reads none of the loop's topics), and
+* a WebSocket client connected, subscribed to every channel (the four signals, /diagnostics
+  and the spectrum) and reading all it is sent, as Foxglove would,
 
-The figures of window 2 are reported as ratios to those of window 1. The client runs in this
-process, on the same two cores as the graph, as a viewer on the lab's own machine does.
+for :data:`ROUNDS` rounds. Each client window is reported as a ratio to the no-client window of
+its round. The client runs in this process, on the same two cores as the graph, as a viewer on
+the lab's own machine does.
 
-Options: ``foxglove.warmup_s`` (default 5). Default duration 60 s per window.
+Options: ``foxglove.warmup_s`` (default 5). Default duration 60 s per kind of window (split
+over the rounds).
 """
 
 from __future__ import annotations
@@ -32,6 +34,10 @@ ORDER = 15
 DEFAULT_DURATION_S = 60.0
 #: The claim of the issue: the loop's latency is unchanged; "unchanged" is taken as p99 within this.
 TARGET_P99_RATIO = 1.2
+#: Rounds of (no client, client) windows, alternated so that a drift of the machine's load
+#: does not fall on one side only.
+ROUNDS = 2
+NO_CLIENT, CLIENT = "no client", "client connected"
 PORT_LINE = re.compile(r"ws://127\.0\.0\.1:(\d+)")
 
 
@@ -136,90 +142,107 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             if not bridge.alive() or time.monotonic() > deadline:
                 raise BenchError(f"the bridge did not start:\n{bridge.log_tail()}")
             time.sleep(0.1)
-        ctx.log(f"foxglove: window 1 of 2, the live view with no client ({duration:g} s)")
-        without, cpu_without = probe(ctx, nodes, duration, warmup, "without")
-        viewer = Viewer(int(found.group(1)))
-        try:
-            ctx.log(f"foxglove: window 2 of 2, a client on the live view ({duration:g} s)")
-            received_before = viewer.messages
-            with_client, cpu_with = probe(ctx, nodes, duration, warmup, "with")
-            received = viewer.messages - received_before
-            channels = sorted(viewer.channels.values())
-        finally:
-            viewer.close()
-    return report(ctx, without, with_client, cpu_without, cpu_with, received, channels, duration)
+        port = int(found.group(1))
+        half = duration / ROUNDS
+        windows: dict[str, list[dict]] = {NO_CLIENT: [], CLIENT: []}
+        cpu: dict[str, list[dict]] = {NO_CLIENT: [], CLIENT: []}
+        received, channels = 0, []
+        for round_ in range(1, ROUNDS + 1):
+            ctx.log(f"foxglove: round {round_} of {ROUNDS}, the live view with no client ({half:g} s)")
+            data, used = probe(ctx, nodes, half, warmup, f"no-client-{round_}")
+            windows[NO_CLIENT].append(data)
+            cpu[NO_CLIENT].append(used)
+            viewer = Viewer(port)
+            try:
+                ctx.log(f"foxglove: round {round_} of {ROUNDS}, a client on every channel ({half:g} s)")
+                before = viewer.messages
+                data, used = probe(ctx, nodes, half, warmup, f"client-{round_}")
+                received += viewer.messages - before
+                channels = sorted(viewer.channels.values())
+            finally:
+                viewer.close()
+            windows[CLIENT].append(data)
+            cpu[CLIENT].append(used)
+    return report(windows, cpu, received, channels, duration)
 
 
-def report(ctx, without, with_client, cpu_without, cpu_with, received, channels, duration) -> dict[str, Any]:
+def report(windows, cpu, received, channels, duration) -> dict[str, Any]:
     ms = 1e3
     rows = []
+    p99_ratios = []
     for key, label in (("p50", "p50"), ("p99", "p99"), ("p999", "p99.9"), ("max", "max")):
-        a = without.get(f"loop_{key}_s", float("nan"))
-        b = with_client.get(f"loop_{key}_s", float("nan"))
+        a = [w.get(f"loop_{key}_s", float("nan")) for w in windows[NO_CLIENT]]
+        b = [w.get(f"loop_{key}_s", float("nan")) for w in windows[CLIENT]]
+        ratios = [ratio(y, x) for x, y in zip(a, b, strict=True)]
+        if key == "p99":
+            p99_ratios = ratios
         rows.append(
             {
                 "sample to voltage": label,
-                "no client": f"{a * ms:.3f} ms",
-                "client connected": f"{b * ms:.3f} ms",
-                "ratio": f"{ratio(b, a):.2f}",
+                NO_CLIENT: " / ".join(f"{x * ms:.3f}" for x in a) + " ms",
+                CLIENT: " / ".join(f"{y * ms:.3f}" for y in b) + " ms",
+                "ratio": " / ".join(f"{r:.2f}" for r in ratios),
             }
         )
+    answered = {k: sum(w["answered"] for w in v) for k, v in windows.items()}
+    missed = {k: sum(w["missed"] for w in v) for k, v in windows.items()}
+    samples = sum(w["samples"] for w in windows[CLIENT])
     rows.append(
         {
-            "sample to voltage": "answered / missed",
-            "no client": f"{without['answered']} / {without['missed']}",
-            "client connected": f"{with_client['answered']} / {with_client['missed']}",
+            "sample to voltage": "answered / missed (all rounds)",
+            NO_CLIENT: f"{answered[NO_CLIENT]} / {missed[NO_CLIENT]}",
+            CLIENT: f"{answered[CLIENT]} / {missed[CLIENT]}",
             "ratio": "",
         }
     )
+
+    def mean_cpu(kind: str, name: str) -> float:
+        values = [c.get(name, float("nan")) for c in cpu[kind]]
+        return sum(values) / len(values)
+
     cpu_rows = [
-        {
-            "node": name,
-            "no client": f"{cpu_without.get(name, float('nan')):.1f}",
-            "client connected": f"{cpu_with.get(name, float('nan')):.1f}",
-        }
+        {"node": name, NO_CLIENT: f"{mean_cpu(NO_CLIENT, name):.1f}", CLIENT: f"{mean_cpu(CLIENT, name):.1f}"}
         for name in ("beam", "speaker", "controller", "foxglove")
     ]
-    p99_ratio = ratio(with_client.get("loop_p99_s", float("nan")), without.get("loop_p99_s", float("nan")))
     targets = [
         {
-            "target": f"loop p99 with a client within {TARGET_P99_RATIO} x the p99 with none",
-            "met": p99_ratio <= TARGET_P99_RATIO,
-            "detail": f"ratio {p99_ratio:.2f}",
+            "target": f"loop p99 with a client within {TARGET_P99_RATIO} x the p99 with none, every round",
+            "met": all(r <= TARGET_P99_RATIO for r in p99_ratios),
+            "detail": "ratios " + " / ".join(f"{r:.2f}" for r in p99_ratios),
         },
         {
             "target": "no more samples missed with a client than without (within 0.1 % of the samples)",
-            "met": with_client["missed"] <= without["missed"] + 0.001 * with_client["samples"],
-            "detail": f"{with_client['missed']} missed with, {without['missed']} without",
+            "met": missed[CLIENT] <= missed[NO_CLIENT] + 0.001 * samples,
+            "detail": f"{missed[CLIENT]} missed with, {missed[NO_CLIENT]} without",
         },
     ]
     return {
         "rows": rows,
         "tables": [
             {
-                "title": "The client's stream (window 2)",
+                "title": "The client's stream (the client windows)",
                 "rows": [
                     {"quantity": "channels subscribed", "value": ", ".join(channels)},
                     {"quantity": "messages received", "value": str(received)},
                     {"quantity": "messages per second", "value": f"{received / duration:.0f}"},
                 ],
             },
-            {"title": "CPU, % of one core (same windows)", "rows": cpu_rows},
+            {"title": "CPU, % of one core (mean of the rounds)", "rows": cpu_rows},
         ],
         "targets": targets,
         "notes": [
             f"One realtime graph (beam 200 Hz, speaker white, H-infinity controller) with ros2 run "
-            f"acld_bringup foxglove; two {duration:g} s windows in the same run, measured by loop_probe.py "
-            "latency: first with no client connected, then with a WebSocket client in the benchmark "
-            "process subscribed to every channel. Ratios are window 2 over window 1."
+            f"acld_bringup foxglove; {ROUNDS} rounds in the same run, each a {duration / ROUNDS:g} s window "
+            "with no client connected and then one with a WebSocket client in the benchmark process "
+            "subscribed to every channel, measured by loop_probe.py latency. Figures per round "
+            "(round 1 / round 2); ratios are the client window over the no-client window of its round."
         ],
         "data": {
-            "without": without,
-            "with_client": with_client,
-            "cpu_without": cpu_without,
-            "cpu_with": cpu_with,
+            "windows": windows,
+            "cpu": cpu,
             "client_messages": received,
             "channels": channels,
             "duration_s": duration,
+            "rounds": ROUNDS,
         },
     }
