@@ -146,7 +146,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
         half = duration / ROUNDS
         windows: dict[str, list[dict]] = {NO_CLIENT: [], CLIENT: []}
         cpu: dict[str, list[dict]] = {NO_CLIENT: [], CLIENT: []}
-        received, channels = 0, []
+        received, channels, viewer_cpu = 0, [], []
         for round_ in range(1, ROUNDS + 1):
             ctx.log(f"foxglove: round {round_} of {ROUNDS}, the live view with no client ({half:g} s)")
             data, used = probe(ctx, nodes, half, warmup, f"no-client-{round_}")
@@ -155,14 +155,18 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             viewer = Viewer(port)
             try:
                 ctx.log(f"foxglove: round {round_} of {ROUNDS}, a client on every channel ({half:g} s)")
-                before = viewer.messages
+                before, cpu_before, wall_before = viewer.messages, time.process_time(), time.monotonic()
                 data, used = probe(ctx, nodes, half, warmup, f"client-{round_}")
                 received += viewer.messages - before
+                wall = time.monotonic() - wall_before
+                viewer_cpu.append(100.0 * (time.process_time() - cpu_before) / wall)
                 channels = sorted(viewer.channels.values())
             finally:
                 viewer.close()
             windows[CLIENT].append(data)
             cpu[CLIENT].append(used)
+    for used, share in zip(cpu[CLIENT], viewer_cpu, strict=True):
+        used["viewer"] = share
     return report(windows, cpu, received, channels, duration)
 
 
@@ -202,7 +206,7 @@ def report(windows, cpu, received, channels, duration) -> dict[str, Any]:
 
     cpu_rows = [
         {"node": name, NO_CLIENT: f"{mean_cpu(NO_CLIENT, name):.1f}", CLIENT: f"{mean_cpu(CLIENT, name):.1f}"}
-        for name in ("beam", "speaker", "controller", "foxglove")
+        for name in ("beam", "speaker", "controller", "foxglove", "viewer")
     ]
     targets = [
         {
@@ -235,7 +239,8 @@ def report(windows, cpu, received, channels, duration) -> dict[str, Any]:
             f"acld_bringup foxglove; {ROUNDS} rounds in the same run, each a {duration / ROUNDS:g} s window "
             "with no client connected and then one with a WebSocket client in the benchmark process "
             "subscribed to every channel, measured by loop_probe.py latency. Figures per round "
-            "(round 1 / round 2); ratios are the client window over the no-client window of its round."
+            "(round 1 / round 2); ratios are the client window over the no-client window of its round. "
+            "CPU of the viewer: the benchmark's own process, where the client reads."
         ],
         "data": {
             "windows": windows,

@@ -27,7 +27,8 @@ the clients through ``/parameter_events``.
 Off the sample path: the bridge only subscribes, and only to the topics a client is watching
 (none while no client is connected). Its signal subscriptions are best effort, so the beam's
 and controller's reliable writers never wait for, or resend to, the bridge; a client that
-falls behind loses live-view samples, never loop samples.
+falls behind loses live-view samples, never loop samples. The bridge runs at a lower scheduling
+priority (niceness +10), so that on a busy machine the loop's nodes go first.
 
 :class:`LiveView` holds what does not depend on ROS or on the WebSocket protocol (the topics,
 the allow-list and its checks, the translation of a node's answer, the spectrum); the node is
@@ -38,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import struct
 import sys
 import threading
@@ -72,6 +74,8 @@ SPECTRUM_TOPIC = "/acld/tip_spectrum"
 SPECTRUM_SAMPLES = 1024
 #: Fewest samples a spectrum is computed from.
 SPECTRUM_MIN_SAMPLES = 64
+#: Added to the bridge's niceness at start (the loop's nodes keep the default priority).
+NICENESS = 10
 #: How often the bridge follows its clients' subscriptions, s.
 FOLLOW_PERIOD_S = 0.2
 #: While streaming: the executor gets EXECUTOR_TURNS turns (parameter calls, events, timers)
@@ -417,6 +421,8 @@ def _make_node_class():
 
         def __init__(self) -> None:
             super().__init__(NODE_NAME)
+            # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
+            os.nice(NICENESS)
             port = self.declare_parameter(
                 "port",
                 DEFAULT_PORT,
