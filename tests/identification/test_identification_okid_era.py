@@ -151,7 +151,7 @@ def test_noisy_two_mode_data_meet_the_targets_and_beat_python_control():
     peer, _ = control.eigensys_realization(markov, 4, dt=DT)
     peer_s = time.perf_counter() - start
     wn, zeta, _ = control.damp(peer, doprint=False)
-    from acld_plant.statespace import Mode
+    from acld_core.linsys import Mode
 
     theirs = _errors([Mode(w / (2 * math.pi), z) for w, z in zip(wn, zeta, strict=True)])
     assert sum(f + d for f, d in ours) < sum(f + d for f, d in theirs)
