@@ -13,6 +13,7 @@ from rclpy.serialization import serialize_message
 from acld_core.errors import SignalError
 from acld_core.formats import read_plant
 from acld_identification import bag, era, era_cli, signals
+from acld_identification.identify import identify
 from acld_plant.beam import beam_model
 
 DT = 0.005
@@ -71,7 +72,7 @@ def test_beam_first_two_modes_within_targets():
     data = signals.align(
         {"tip_displacement": (stamps, y), "speaker_force": (stamps, u[0]), "control_voltage": (stamps, u[1])}
     )
-    result = era.identify(data)
+    result = identify(data)
     for frequency_error, damping_error in _relative_errors(result.model.modes, model.modes()):
         assert frequency_error < 0.01
         assert damping_error < 0.10

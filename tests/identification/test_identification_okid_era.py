@@ -14,6 +14,7 @@ from acld_identification import era as era_module
 from acld_identification import okid as okid_module
 from acld_identification import signals
 from acld_identification.errors import IdentificationError
+from acld_identification.identify import identify
 
 DT = 0.005
 
@@ -138,7 +139,7 @@ def _errors(modes):
 def test_noisy_two_mode_data_meet_the_targets_and_beat_python_control():
     data, u, y = _beam_like_data(11)
     start = time.perf_counter()
-    result = era_module.identify(data)
+    result = identify(data)
     ours_s = time.perf_counter() - start
     ours = _errors(result.model.modes)
     for frequency_error, damping_error in ours:
@@ -160,7 +161,7 @@ def test_noisy_two_mode_data_meet_the_targets_and_beat_python_control():
 
 def test_spurious_modes_are_flagged_and_removable():
     data, _, _ = _beam_like_data(12)
-    over = era_module.identify(data, order=16, keep_spurious=True)
+    over = identify(data, order=16, keep_spurious=True)
     assert len(over.realization.modes) > 2
     flagged = [mode for mode in over.realization.modes if mode.spurious]
     assert flagged, "an order-16 model of a two-mode system must show spurious modes"

@@ -12,6 +12,7 @@ import pytest
 
 from acld_identification import era, signals, stabilization, synthetic, uncertainty
 from acld_identification.errors import IdentificationError
+from acld_identification.identify import identify
 
 #: Three modes: a close pair (5 % apart) and a lightly damped high mode whose envelope falls
 #: to 1/e within about 20 samples of 5 ms (85 Hz, 1.9 %: 1 / (zeta w) = 0.1 s ... 20 samples).
@@ -63,7 +64,7 @@ def test_per_mode_snr_is_the_mode_rms_over_the_noise_rms():
 
 def test_subspace_finds_the_close_pair_and_the_fast_decaying_high_mode():
     u, y = synthetic.simulate_case(PAIR_CASE)
-    result = era.identify(_signals(PAIR_CASE, u, y), method="subspace")
+    result = identify(_signals(PAIR_CASE, u, y), method="subspace")
     assert result.order_selection["rule"] == "stabilization"
     assert len(result.model.modes) == 3
     for truth, mode, bounds, orders in zip(
@@ -86,7 +87,7 @@ def test_okid_era_finds_every_mode_of_clean_data_and_keeps_only_stable_ones():
         PAIR_CASE, modes=tuple(dataclasses.replace(m, snr=20 * m.snr) for m in PAIR_CASE.modes)
     )
     u, y = synthetic.simulate_case(case)
-    result = era.identify(_signals(case, u, y), method="okid-era", intervals=False)
+    result = identify(_signals(case, u, y), method="okid-era", intervals=False)
     for truth in case.modes:
         mode = _nearest(result.model.modes, truth.frequency_hz)
         assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz
@@ -100,7 +101,7 @@ def test_okid_era_finds_every_mode_of_clean_data_and_keeps_only_stable_ones():
 def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():
     u, y = synthetic.simulate_case(PAIR_CASE)
     data = _signals(PAIR_CASE, u, y)
-    result = era.identify(data, method="subspace", intervals=False)
+    result = identify(data, method="subspace", intervals=False)
     chains = stabilization.stable_modes(result.diagram, PAIR_CASE.dt)
     # Give every mode of the chosen realization a failing EMAC: the stable ones stay unflagged.
     failing = [dataclasses.replace(m, emac=0.0, flags=("EMAC 0.00 < 0.3",)) for m in result.realization.modes]
@@ -117,7 +118,7 @@ def test_intervals_cover_the_truth_about_95_percent_of_the_time():
     for seed in range(6):
         case = synthetic.random_case(100 + seed, n_modes=2, seconds=40.0, snr_range=(2.0, 20.0))
         u, y = synthetic.simulate_case(case)
-        result = era.identify(_signals(case, u, y), method="subspace")
+        result = identify(_signals(case, u, y), method="subspace")
         for truth in case.modes:
             index = int(np.argmin([abs(m.frequency_hz - truth.frequency_hz) for m in result.model.modes]))
             mode, bounds = result.model.modes[index], result.intervals[index]
@@ -146,7 +147,7 @@ def test_closed_loop_voltage_without_excitation_is_refused():
     data = _signals(case, u, y)
     for method in ("okid-era", "subspace", "auto"):
         with pytest.raises(IdentificationError, match="closed-loop data"):
-            era.identify(data, method=method)
+            identify(data, method=method)
 
 
 def test_closed_loop_with_a_test_signal_refuses_only_the_subspace_method():
@@ -161,8 +162,8 @@ def test_closed_loop_with_a_test_signal_refuses_only_the_subspace_method():
     u, y = synthetic.simulate_case(case)
     data = _signals(case, u, y)
     with pytest.raises(IdentificationError, match="biased in closed loop"):
-        era.identify(data, method="subspace")
-    result = era.identify(data, method="auto", intervals=False)
+        identify(data, method="subspace")
+    result = identify(data, method="auto", intervals=False)
     assert result.method == "okid-era" and result.closed_loop.closed
     assert np.all(np.abs(np.linalg.eigvals(result.model.A)) < 1)
 
@@ -199,7 +200,7 @@ def test_open_loop_twin_session_gives_modes_1_and_2_within_the_targets():
     u = np.vstack([rng.normal(size=n + warm) * 0.004, rng.normal(size=n + warm) * 40.0])
     y = era.simulate(Ad, Bd, Cd, Dd, u)[:, warm:] + 20e-6 * rng.normal(size=(1, n))
     case = synthetic.Case("twin", 0, (), seconds=n * dt)
-    result = era.identify(_signals(case, u[:, warm:], y), method="auto")
+    result = identify(_signals(case, u[:, warm:], y), method="auto")
     for truth in model.modes()[:2]:
         mode = _nearest(result.model.modes, truth.frequency_hz)
         assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz

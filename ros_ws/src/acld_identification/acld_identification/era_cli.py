@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from acld_identification.errors import AcldIdentificationError
+from acld_identification.identify import identify
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,7 +150,7 @@ def run(args: argparse.Namespace) -> dict:
         )
     read_s = time.perf_counter() - started
     parameters = signals.session_parameters(args.bag)
-    result = era.identify(
+    result = identify(
         data,
         order=args.order,
         validation_fraction=args.validation,

@@ -3,7 +3,7 @@
 The node hands every CDR-serialized ``Vector3Stamped`` it receives on a signal topic to
 :meth:`LiveIdentifier.add`; on ``~/identify`` it calls :meth:`LiveIdentifier.identify`, which
 aligns what was received (:func:`acld_identification.signals.align`), identifies the plant
-(:func:`acld_identification.era.identify`), writes the plant file and returns the answer. No
+(:func:`acld_identification.identify.identify`), writes the plant file and returns the answer. No
 rclpy here: the class is tested in-process.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from acld_core.contract import PLANT_INPUTS, SIGNALS
 from acld_core.formats import write_plant
 from acld_core.signals import decode_vector3_stamped
-from acld_identification import era
+from acld_identification.identify import identify
 from acld_identification.signals import align
 
 
@@ -83,7 +83,7 @@ class LiveIdentifier:
             for name in SIGNALS
         }
         data = align(series, inputs=tuple(inputs), source="the samples received so far")
-        result = era.identify(data, order=order, meta={"source": "era (identifier node)"})
+        result = identify(data, order=order, meta={"source": "era (identifier node)"})
         path = write_plant(Path(output), result.plant)
         return {
             "plant_file": str(path),

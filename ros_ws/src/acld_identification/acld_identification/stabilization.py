@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from acld_identification.era import MPC_MIN
 from acld_identification.errors import IdentificationError
 
 FREQUENCY_TOL = 0.01
@@ -147,8 +148,6 @@ def stable_modes(
         open_chains = continued
     closed.extend(open_chains)
     closed = _merge(sorted(closed, key=lambda c: c[0][0]), frequency_tol, damping_tol)
-    from acld_identification.era import MPC_MIN
-
     out = []
     for chain in closed:
         if len(chain) < min_orders:

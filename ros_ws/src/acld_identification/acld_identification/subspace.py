@@ -40,6 +40,7 @@ import numpy as np
 import scipy.linalg
 from scipy.signal import correlate, lfilter
 
+from acld_identification import era
 from acld_identification.errors import IdentificationError
 from acld_identification.okid import _segments
 
@@ -408,8 +409,6 @@ def grade(A: np.ndarray, B: np.ndarray, C: np.ndarray, gamma: np.ndarray, dt: fl
     there is no controllability matrix, so ``emac_input`` is 1. MPC and shape come from the
     residues C_i B_i.
     """
-    from acld_identification import era
-
     q = C.shape[0]
     rows = gamma.shape[0] // q
     lam, V = np.linalg.eig(A)

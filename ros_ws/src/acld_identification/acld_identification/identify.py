@@ -1,0 +1,427 @@
+"""Identification of the plant from aligned data: the method, the order, the modes, the intervals.
+
+:func:`identify` runs OKID -> ERA (:mod:`acld_identification.okid`, :mod:`acld_identification.era`)
+or the subspace method (:mod:`acld_identification.subspace`), or both (``auto``: the better fit
+on held-out data wins); chooses the order from the stabilization diagram
+(:mod:`acld_identification.stabilization`); gives each mode its 95 % intervals
+(:mod:`acld_identification.uncertainty`); and refuses closed-loop data it cannot identify
+(:mod:`acld_identification.closed_loop`). No rclpy here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from acld_core.linsys import PlantModel
+from acld_identification import closed_loop as loop
+from acld_identification import era, uncertainty
+from acld_identification import stabilization as stab
+from acld_identification import subspace as sub
+from acld_identification.errors import IdentificationError
+from acld_identification.okid import okid
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The whole identification's outcome (OKID -> ERA, or subspace), validated.
+
+    Attributes
+    ----------
+    okid : OkidResult or None
+        Markov parameters and observer diagnostics (OKID-ERA only).
+    realization : era.EraResult
+        The realization at the chosen order, every mode graded (spurious ones included).
+    model : era.EraResult
+        The realization with spurious modes and negative real poles removed (discrete).
+    plant : PlantModel
+        ``model`` in continuous time (dt = 0), inputs/outputs named.
+    fit_percent : ndarray, shape (outputs,)
+        Simulation fit of ``model`` on the held-out data (percent).
+    method : str
+        ``okid-era`` or ``subspace`` (the one ``auto`` picked).
+    order_selection : dict
+        How the order was chosen: ``rule`` ("given" or "stabilization"), the orders of the
+        diagram, the stable modes found, and for ``auto`` each method's validation fit.
+    stable_orders : list of tuple of int
+        Per mode of ``model``: the orders at which it is stable (empty when not assessed).
+    intervals : ndarray, shape (modes, 2, 2)
+        Per mode of ``model``: 95 % intervals [frequency (Hz), damping] x [low, high]
+        (NaN when not computed); see :mod:`acld_identification.uncertainty`.
+    diagram : list of (int, list of era.EraMode)
+        The stabilization diagram (empty when the order was given).
+    closed_loop : object
+        The closed-loop test of the data (:class:`acld_identification.closed_loop.LoopTest`).
+    """
+
+    okid: object
+    realization: era.EraResult
+    model: era.EraResult
+    plant: object
+    fit_percent: np.ndarray
+    method: str = "okid-era"
+    order_selection: dict = field(default_factory=dict)
+    stable_orders: list = field(default_factory=list)
+    intervals: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    diagram: list = field(default_factory=list)
+    closed_loop: object = None
+
+
+METHODS = ("okid-era", "subspace", "auto")
+
+
+def _stabilized(realization: era.EraResult, diagram, order_given: bool, order: int | None = None):
+    """Grade by the stabilization diagram (unless the order was given): modes, stable orders."""
+
+    if order_given or not diagram:
+        return realization, [() for _ in realization.modes], []
+    chains = stab.stable_modes(diagram, realization.dt)
+    modes, stable_orders = stab.classify(
+        realization.modes, chains, realization.order if order is None else order
+    )
+    return replace(realization, modes=modes), stable_orders, chains
+
+
+def _okid_era(fit_part, dt, order, options, progress):
+    """OKID -> ERA at the given order or the stabilization diagram's; returns a candidate."""
+
+    rows, cols = options["rows"], options["cols"]
+    n_markov = rows + cols + 2 if options["n_markov"] is None else options["n_markov"]
+    ok = okid(
+        fit_part.u,
+        fit_part.y,
+        n_markov,
+        observer_order=options["observer_order"],
+        max_observer_order=options["max_observer_order"],
+        progress=progress,
+    )
+    orders = list(range(2, options["max_order"] + 1, 2))
+    diagram = []
+    if order is None and not ok.exact:
+        diagram = era.stabilization(ok.markov, dt, orders, rows, cols)
+        chains = stab.stable_modes(diagram, dt)
+        if chains:
+            order = stab.select_order(diagram, chains)
+        else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
+            diagram = []
+    realization = era.era(
+        ok.markov, dt, order=order, rows=rows, cols=cols, max_order=options["max_order"], exact=ok.exact
+    )
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram)
+
+    def replicate(us, ys):
+        again = okid(us, ys, n_markov, observer_order=ok.observer_order)
+        return era.era(again.markov, dt, order=realization.order, rows=rows, cols=cols).modes
+
+    return {
+        "okid": ok,
+        "order": int(realization.order),
+        "realization": realization,
+        "stable_orders": stable_orders,
+        "diagram": diagram,
+        "chains": chains,
+        "replicates": lambda: [replicate(us, ys) for us, ys in uncertainty.blocks_of(fit_part)],
+        "detail": {"observer_order": ok.observer_order, "hankel_block_rows": rows, "hankel_block_cols": cols},
+    }
+
+
+def _subspace(fit_part, dt, order, options):
+    """PO-MOESP at the given order or the stabilization diagram's; returns a candidate."""
+
+    q = len(fit_part.outputs)
+    pairs = list(zip(fit_part.u, fit_part.y, strict=True))
+    top = options["max_order"] if order is None else max(options["max_order"], order)
+    horizon = options.get("horizon") or sub.horizon_for(top, q, dt, options["low_hz"])
+    m = len(fit_part.inputs)
+    if not options.get("horizon"):  # short records: at least 3 Hankel columns per row
+        samples = sum(seg.shape[1] for seg in fit_part.y)
+        horizon = max(sub.horizon_for(top, q), min(horizon, samples // (6 * (m + q) + 2)))
+    fac = sub.factor(fit_part.u, fit_part.y, horizon, blocks=uncertainty.BLOCKS)
+    diagram = []
+    U, sv = sub.observability(fac)
+    if order is None:
+        diagram = sub.stabilization(fac, pairs, dt, range(2, options["max_order"] + 1, 2))
+        chains = stab.stable_modes(diagram, dt)
+        if chains:
+            order = stab.select_order(diagram, chains)
+        else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
+            diagram = []
+            order = era.choose_order(sv, max_order=min(options["max_order"], U.shape[1] - q))
+    model = sub.realize(fac, pairs, int(order), U, sv)
+    scaled_C = model.C / fac.y_scale[:, None]
+    scaled_B = model.B * fac.u_scale[None, :]
+    modes = sub.grade(model.A, scaled_B, scaled_C, model.observability, dt)
+    # Graded in the factor's scaled units (unit-RMS channels), as the diagram's modes are, so
+    # that MPC and the shapes weigh every input alike; the realization itself is in data units.
+    lam = np.linalg.eigvals(model.A)
+    real_poles = np.sort(lam[np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))].real)
+    realization = era.EraResult(
+        model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
+    )
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order))
+
+    def replicate(k):
+        Uk, svk = sub.observability(fac, fac.G - fac.blocks[k])
+        A, C = sub.system_matrices(Uk, svk, int(order), q)
+        return uncertainty.poles(A, dt)
+
+    return {
+        "okid": None,
+        "order": int(order),
+        "realization": realization,
+        "stable_orders": stable_orders,
+        "diagram": diagram,
+        "chains": chains,
+        "replicates": lambda: [replicate(k) for k in range(len(fac.blocks))],
+        "detail": {"horizon": horizon},
+    }
+
+
+def _validate(model: era.EraResult, check_part, outputs: int) -> np.ndarray:
+    fits, weights = [], []
+    for seg_u, seg_y in zip(check_part.u, check_part.y, strict=True):
+        if seg_y.shape[1] > 10 * model.order:
+            fits.append(era.fit_percent(model.A, model.B, model.C, model.D, seg_u, seg_y))
+            weights.append(seg_y.shape[1])
+    if not fits:
+        return np.full(outputs, np.nan)
+    return np.average(np.array(fits), axis=0, weights=weights)
+
+
+def identify(
+    signals,
+    order: int | None = None,
+    validation_fraction: float = 0.2,
+    observer_order: int | None = None,
+    max_observer_order: int = 40,
+    n_markov: int | None = None,
+    rows: int | None = None,
+    cols: int | None = None,
+    max_order: int = 40,
+    keep_spurious: bool = False,
+    continuous: bool = True,
+    meta: dict | None = None,
+    progress=None,
+    method: str = "okid-era",
+    intervals: bool = True,
+    low_hz: float = 1.0,
+    horizon: int | None = None,
+) -> Identification:
+    """Identify the plant from :class:`acld_identification.signals.Signals`, validated on held-out data.
+
+    The first ``1 - validation_fraction`` of the samples identify the model, the rest measure
+    its fit. Without ``order``, the order comes from the stabilization diagram (orders 2, 4,
+    ..., ``max_order``; :mod:`acld_identification.stabilization`) and the modes that are not
+    stable across orders are removed. The plant is continuous (dt = 0, exact inverse of the
+    zero-order hold) unless ``continuous`` is False (then dt = the sample period).
+
+    Parameters
+    ----------
+    signals : Signals
+        Aligned, detrended data (inputs in N and V, output in m).
+    order : int, optional
+        Model order (states); by default from the stabilization diagram.
+    validation_fraction : float
+        Fraction of the samples held out for the fit, in [0, 0.9).
+    observer_order, max_observer_order, n_markov, rows, cols :
+        OKID / ERA options (see :func:`acld_identification.okid.okid` and :func:`era`).
+    max_order : int
+        Highest order of the stabilization diagram.
+    keep_spurious : bool
+        Keep the modes flagged spurious (and unstable poles) in the model.
+    continuous : bool
+        Continuous-time plant (else discrete, dt = sample period).
+    meta : dict, optional
+        Extra provenance for the plant file.
+    progress : callable, optional
+        OKID progress callback.
+    method : {"okid-era", "subspace", "auto"}
+        ``auto`` identifies with both and keeps the one with the better fit on the held-out
+        data.
+    intervals : bool
+        Compute the 95 % intervals (delete-one-block jackknife, 10 more identifications).
+    low_hz : float
+        Lowest frequency of interest (Hz); sets the subspace horizon.
+    horizon : int, optional
+        Subspace past/future block rows (default from ``max_order`` and ``low_hz``).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        Bad options, too little data for the order, closed-loop data for the subspace method,
+        or a result that is no plant (unstable, or no mode left).
+    """
+
+    if not 0 <= validation_fraction < 0.9:
+        raise IdentificationError(f"validation_fraction must be in [0, 0.9), got {validation_fraction!r}")
+    if method not in METHODS:
+        raise IdentificationError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if order is not None and (not isinstance(order, (int, np.integer)) or order < 1):
+        raise IdentificationError(f"order must be a positive integer or None, got {order!r}")
+    if validation_fraction > 0:
+        fit_part, check_part = signals.split(validation_fraction)
+    else:
+        fit_part, check_part = signals, signals
+    if rows is None:
+        rows = 100 if cols is None else cols
+    if cols is None:
+        cols = rows
+    loop_test = loop.detect(fit_part)
+    if loop_test.closed and loop_test.explained > loop.NO_EXCITATION:
+        raise IdentificationError(
+            f"closed-loop data ({loop_test.describe()}): the voltage carries no excitation of its "
+            "own, so the plant from the voltage cannot be told from the controller; record the "
+            "session with the controller off, or add a test signal to the voltage"
+        )
+    if loop_test.closed and method == "subspace":
+        raise IdentificationError(
+            f"closed-loop data ({loop_test.describe()}): the subspace method is biased in closed "
+            "loop; use --method okid-era, or record the session with the controller off"
+        )
+    options = {
+        "rows": rows,
+        "cols": cols,
+        "n_markov": n_markov,
+        "observer_order": observer_order,
+        "max_observer_order": max_observer_order,
+        "max_order": max_order,
+        "low_hz": low_hz,
+        "horizon": horizon,
+    }
+    wanted = ["okid-era", "subspace"] if method == "auto" else [method]
+    if loop_test.closed and method == "auto":
+        wanted = ["okid-era"]
+    candidates = {}
+    errors = {}
+    for name in wanted:
+        try:
+            if name == "okid-era":
+                candidate = _okid_era(fit_part, signals.dt, order, options, progress)
+            else:
+                candidate = _subspace(fit_part, signals.dt, order, options)
+            candidate["model"] = era.remove_modes(candidate["realization"], drop_spurious=not keep_spurious)
+            candidate["fit"] = _validate(candidate["model"], check_part, len(signals.outputs))
+            candidates[name] = candidate
+        except IdentificationError as err:
+            if method != "auto":
+                raise
+            errors[name] = str(err)
+    if not candidates:
+        raise IdentificationError(
+            "no method identified a model: " + "; ".join(f"{k}: {v}" for k, v in errors.items())
+        )
+    chosen = max(
+        candidates, key=lambda name: float(np.nan_to_num(np.mean(candidates[name]["fit"]), nan=-1e9))
+    )
+    candidate = candidates[chosen]
+    realization, model, fit = candidate["realization"], candidate["model"], candidate["fit"]
+    # Stable orders of the kept modes, and their intervals.
+    stable_of = {
+        complex(mode.eigenvalue): orders
+        for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
+    }
+    ci = np.full((len(model.modes), 2, 2), np.nan)
+    if intervals and model.modes:
+        try:
+            replicates = candidate["replicates"]()
+            full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
+            orders_of = [len(stable_of.get(complex(m.eigenvalue), ())) for m in model.modes]
+            priority = sorted(range(len(model.modes)), key=lambda i: -orders_of[i])
+            matched = np.array(
+                [uncertainty.match(model.modes, rep, signals.dt, priority) for rep in replicates]
+            )
+            ci = uncertainty.jackknife_intervals(full, matched)
+        except IdentificationError:
+            pass  # too little data per replicate: intervals stay NaN
+        if candidate["diagram"] and not keep_spurious:
+            # A mode the data blocks do not reproduce is fitted noise, however stable across orders.
+            keep = [
+                uncertainty.reproduced(mode, bounds) for mode, bounds in zip(model.modes, ci, strict=True)
+            ]
+            if not all(keep):
+                dropped = {complex(m.eigenvalue) for m, k in zip(model.modes, keep, strict=True) if not k}
+                realization = replace(
+                    realization,
+                    modes=[
+                        replace(m, flags=(*m.flags, uncertainty.NOT_REPRODUCED))
+                        if complex(m.eigenvalue) in dropped
+                        else m
+                        for m in realization.modes
+                    ],
+                )
+                model = era.remove_modes(realization)
+                ci = ci[np.array(keep)]
+                fit = _validate(model, check_part, len(signals.outputs))
+    stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
+    poles = np.linalg.eigvals(model.A)
+    if not keep_spurious:
+        if not model.modes:
+            raise IdentificationError(
+                f"no mode survived ({chosen}, order {realization.order}): the data do not identify "
+                "a plant (too little excitation, or closed-loop data)"
+            )
+        if np.any(np.abs(poles) >= 1.0):
+            raise IdentificationError(
+                f"the identified model is unstable (largest |pole| {np.max(np.abs(poles)):.4f}, {chosen}): "
+                "refusing to write it"
+            )
+    selection = {
+        "rule": "stabilization" if candidate["diagram"] else "given" if order is not None else "rank",
+        "order": candidate["order"],
+        "orders": [int(o) for o, _ in candidate["diagram"]],
+        "stable_modes": [
+            {"frequency_hz": c.frequency_hz, "damping_ratio": c.damping_ratio, "orders": list(c.orders)}
+            for c in candidate["chains"]
+        ],
+        "methods": {
+            name: {"fit_percent": [float(f) for f in c["fit"]], **c["detail"]}
+            for name, c in candidates.items()
+        },
+        "method_errors": errors,
+        "closed_loop": loop_test.as_dict(),
+    }
+    if continuous:
+        A, B, C, D = era.to_continuous(model.A, model.B, model.C, model.D, signals.dt)
+        dt = 0.0
+    else:
+        A, B, C, D, dt = model.A, model.B, model.C, model.D, signals.dt
+    plant = PlantModel(
+        A,
+        B,
+        C,
+        D,
+        dt=dt,
+        inputs=tuple(signals.inputs),
+        outputs=tuple(signals.outputs),
+        meta={
+            "source": "era" if chosen == "okid-era" else "subspace",
+            "method": chosen,
+            "sample_period_s": signals.dt,
+            **candidate["detail"],
+            "era_order": realization.order,
+            "model_order": model.order,
+            "fit_percent": [float(f) for f in fit],
+            "removed_modes": [
+                mode.as_dict() for mode in realization.modes if mode.spurious and not keep_spurious
+            ],
+            **(meta or {}),
+        },
+    )
+    return Identification(
+        candidate["okid"],
+        realization,
+        model,
+        plant,
+        fit,
+        method=chosen,
+        order_selection=selection,
+        stable_orders=stable_orders,
+        intervals=ci,
+        diagram=candidate["diagram"],
+        closed_loop=loop_test,
+    )
