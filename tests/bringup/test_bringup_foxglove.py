@@ -20,6 +20,7 @@ from support import wait_for
 from acld_bringup import foxglove_bridge as fb
 from acld_bringup import graph
 from acld_core.contract import DIAGNOSTICS_TOPIC, SIGNAL_TYPE, TIP_TOPIC
+from acld_core.signals import decode_vector3_stamped
 
 LAYOUT = Path(fb.__file__).resolve().parents[1] / "config" / "foxglove-layout.json"
 
@@ -67,11 +68,11 @@ def test_the_cdr_decoder_reads_what_rclpy_serializes(frame_id):
     msg.header.frame_id = frame_id
     msg.vector.x, msg.vector.y, msg.vector.z = 1.5, -2.25, 3.0e-5
     data = serialize_message(msg)
-    assert fb.decode_vector3_stamped(data) == (1_797_000_000_123_456_789, 1.5, -2.25, 3.0e-5)
+    assert decode_vector3_stamped(data) == (1_797_000_000_123_456_789, 1.5, -2.25, 3.0e-5)
     with pytest.raises(ValueError, match="truncated"):
-        fb.decode_vector3_stamped(data[:-4])
+        decode_vector3_stamped(data[:-4])
     with pytest.raises(ValueError, match="encapsulation"):
-        fb.decode_vector3_stamped(b"\x00\x0a\x00\x00" + data[4:])
+        decode_vector3_stamped(b"\x00\x0a\x00\x00" + data[4:])
 
 
 def test_the_spectrum_shows_a_sine_at_its_frequency_and_amplitude():
@@ -327,7 +328,7 @@ def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch,
         client.send(op="subscribe", subscriptions=[{"id": 5, "channelId": channel}])
         sample = client.receive_until(lambda m: isinstance(m, bytes) and m[0] == 1, 60)
         assert sample and struct.unpack_from("<I", sample, 1) == (5,)
-        assert math.isfinite(fb.decode_vector3_stamped(sample[13:])[3])
+        assert math.isfinite(decode_vector3_stamped(sample[13:])[3])
     finally:
         client.close()
     session.signal(signal.SIGINT)

@@ -40,7 +40,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import struct
 import sys
 import threading
 import time
@@ -61,6 +60,7 @@ from acld_core.contract import (
     TIP_TOPIC,
     VOLTAGE_TOPIC,
 )
+from acld_core.signals import decode_vector3_stamped
 
 #: Node name of the bridge.
 NODE_NAME = "acld_foxglove"
@@ -268,30 +268,6 @@ SPECTRUM_SCHEMA: dict[str, Any] = {
         "last_stamp_ns": {"type": "integer", "description": "stamp of the newest sample, ns"},
     },
 }
-
-
-def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
-    """``(stamp_ns, x, y, z)`` of a CDR-serialized ``geometry_msgs/msg/Vector3Stamped``.
-
-    Plain CDR (XCDR1, as Fast DDS writes ROS 2 messages) aligns doubles to 8 bytes, plain
-    XCDR2 to 4; both byte orders. Raises ValueError on anything else or on a short buffer.
-    """
-    if len(data) < 4:
-        raise ValueError("CDR message shorter than its 4-byte encapsulation header")
-    kind = data[1]
-    if data[0] != 0 or kind not in (0, 1, 6, 7):
-        raise ValueError(f"unsupported CDR encapsulation {data[:2].hex()}")
-    order = "<" if kind in (1, 7) else ">"
-    align = 8 if kind in (0, 1) else 4
-    body = data[4:]
-    try:
-        sec, nanosec, length = struct.unpack_from(order + "iII", body, 0)
-        offset = 12 + length
-        offset += -offset % align
-        x, y, z = struct.unpack_from(order + "ddd", body, offset)
-    except struct.error as err:
-        raise ValueError(f"truncated Vector3Stamped: {err}") from err
-    return sec * 1_000_000_000 + nanosec, x, y, z
 
 
 def layout() -> Any:

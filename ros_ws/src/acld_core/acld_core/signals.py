@@ -44,20 +44,27 @@ Series = tuple[np.ndarray, np.ndarray]
 def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     """Stamp (ns) and x, y, z of a CDR-serialized ``geometry_msgs/msg/Vector3Stamped``.
 
+    Plain CDR (XCDR1, as Fast DDS writes ROS 2 messages) aligns doubles to 8 bytes from the
+    payload start, plain XCDR2 to 4; both byte orders.
+
     Raises
     ------
     SignalError
-        ``data`` is too short for the message its header announces.
+        Another encapsulation, or ``data`` too short for the message its header announces.
     """
     if len(data) < 16:
         raise SignalError(f"{len(data)} bytes cannot hold a Vector3Stamped")
-    endian = "<" if data[1] == 1 else ">"
+    kind = data[1]
+    if data[0] != 0 or kind not in (0, 1, 6, 7):
+        raise SignalError(f"unsupported CDR encapsulation {data[:2].hex()}")
+    endian = "<" if kind in (1, 7) else ">"
+    align = 8 if kind in (0, 1) else 4
     sec, nanosec, length = struct.unpack_from(endian + "iII", data, 4)
-    offset = 16 + length
-    offset = 4 + ((offset - 4 + 7) // 8) * 8  # CDR aligns float64 to 8 from the payload start
-    if offset + 24 > len(data):
+    offset = 12 + length
+    offset += -offset % align
+    if 4 + offset + 24 > len(data):
         raise SignalError(f"Vector3Stamped of {len(data)} bytes is truncated (frame_id length {length})")
-    x, y, z = struct.unpack_from(endian + "ddd", data, offset)
+    x, y, z = struct.unpack_from(endian + "ddd", data, 4 + offset)
     return sec * 1_000_000_000 + nanosec, x, y, z
 
 
