@@ -35,6 +35,7 @@ from typing import Any
 
 import yaml
 
+from acld_core.safe_files import expect_mapping, expect_strings, load_plain_yaml, path_inside, read_plain_yaml
 from acld_identification.errors import (
     BagError,
     BagExistsError,
@@ -46,6 +47,8 @@ from acld_identification.errors import (
 )
 
 METADATA_FILE = "metadata.yaml"
+#: Size limit of a bag's metadata.yaml, bytes (a day of recording split hourly needs a few kB).
+METADATA_MAX_BYTES = 4 * 1024 * 1024
 METADATA_VERSION = 9
 SEPARATOR = "=" * 80
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -591,26 +594,58 @@ def _file_order(path: Path) -> tuple[int, str]:
     return (int(tail) if head and tail.isdigit() else -1, path.name)
 
 
+def read_bag_metadata(path: Path) -> dict[str, Any]:
+    """``rosbag2_bagfile_information`` of the bag directory ``path``, its fields checked.
+
+    metadata.yaml is read through :mod:`acld_core.safe_files` (a regular file of at most
+    :data:`METADATA_MAX_BYTES`, plain YAML without aliases); ``storage_identifier`` must be a
+    string, ``relative_file_paths`` a list of strings, ``custom_data`` a mapping and
+    ``ros_distro`` a string, where given.
+
+    Raises
+    ------
+    ForeignBagError
+        One line naming the file and the field.
+    """
+    metadata = path / METADATA_FILE
+    document = read_plain_yaml(metadata, "bag metadata", max_bytes=METADATA_MAX_BYTES, error=ForeignBagError)
+    where = f"bag metadata {metadata}"
+    document = expect_mapping(document, where, error=ForeignBagError)
+    info = expect_mapping(
+        document.get("rosbag2_bagfile_information"),
+        f"{where}: rosbag2_bagfile_information",
+        error=ForeignBagError,
+    )
+    for key in ("storage_identifier", "ros_distro"):
+        if info.get(key) is not None and not isinstance(info[key], str):
+            raise ForeignBagError(f"{where}: {key} must be a string, got {type(info[key]).__name__}")
+    if info.get("relative_file_paths") is not None:
+        expect_strings(info["relative_file_paths"], f"{where}: relative_file_paths", error=ForeignBagError)
+    if info.get("custom_data") is not None:
+        expect_mapping(info["custom_data"], f"{where}: custom_data", error=ForeignBagError)
+    return info
+
+
 def _storage_files(path: Path) -> list[Path]:
-    """The MCAP files of a bag directory (or the file itself); raise for missing/foreign paths."""
+    """The MCAP files of a bag directory (or the file itself); raise for missing/foreign paths.
+
+    The files listed in metadata.yaml must lie inside the bag directory."""
     if not path.exists():
         raise BagNotFoundError(f"no bag at {path}")
     if path.is_file():
         return [path]
     metadata = path / METADATA_FILE
     if metadata.is_file():
-        try:
-            document = yaml.safe_load(metadata.read_text(encoding="utf-8")) or {}
-            info = document["rosbag2_bagfile_information"]
-            storage = info.get("storage_identifier", "")
-            relative = list(info.get("relative_file_paths") or [])
-        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as err:
-            raise ForeignBagError(f"{metadata} is not a rosbag2 metadata file: {err}") from err
+        info = read_bag_metadata(path)
+        storage = info.get("storage_identifier") or ""
+        relative = list(info.get("relative_file_paths") or [])
         if storage != "mcap":
             raise ForeignBagError(f"bag {path} uses storage {storage!r}; only 'mcap' is supported")
         if not relative:
             raise ForeignBagError(f"bag {path}: metadata.yaml lists no storage file")
-        files = [path / name for name in relative]
+        files = [
+            path_inside(name, path, f"bag {path}: storage file", error=ForeignBagError) for name in relative
+        ]
         for candidate in files:
             if not candidate.is_file():
                 raise TruncatedBagError(
@@ -629,16 +664,17 @@ def _bag_metadata(path: Path, rosbag2_record: Mapping[str, str] | None) -> dict[
     """rosbag2_bagfile_information from metadata.yaml, else from the MCAP ``rosbag2`` record."""
     metadata = path / METADATA_FILE if path.is_dir() else None
     if metadata is not None and metadata.is_file():
-        try:
-            document = yaml.safe_load(metadata.read_text(encoding="utf-8")) or {}
-            return dict(document["rosbag2_bagfile_information"])
-        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, ValueError):
-            return {}
+        return dict(read_bag_metadata(path))
     if rosbag2_record and "serialized_metadata" in rosbag2_record:
         try:
-            found = dict(yaml.safe_load(rosbag2_record["serialized_metadata"]) or {})
-        except (yaml.YAMLError, TypeError, ValueError):
-            found = {}
+            loaded = load_plain_yaml(
+                str(rosbag2_record["serialized_metadata"]),
+                f"bag {path}: rosbag2 record",
+                error=ForeignBagError,
+            )
+            found = dict(loaded) if isinstance(loaded, dict) else {}
+        except ForeignBagError:
+            found = {}  # a copy of metadata.yaml inside the MCAP file: unusable, ignored
         found.setdefault("ros_distro", rosbag2_record.get("ros_distro", ""))
         return found
     return {}
@@ -659,9 +695,12 @@ def _ros_distro(path: Path, rosbag2_record: Mapping[str, str] | None) -> str:
 def _qos_from_channel(channel: Any) -> tuple[dict[str, Any], ...]:
     text = channel.metadata.get("offered_qos_profiles", "")
     try:
-        return tuple(yaml.safe_load(text) or ()) if text else ()
-    except yaml.YAMLError:
+        profiles = load_plain_yaml(str(text), "offered_qos_profiles", error=ForeignBagError) if text else ()
+    except ForeignBagError:
+        return ()  # QoS of a topic are informative only: unreadable ones are left out
+    if not isinstance(profiles, list):
         return ()
+    return tuple(profile for profile in profiles if isinstance(profile, dict))
 
 
 def _check_magic(bag_path: Path, storage: Path) -> None:

@@ -395,6 +395,14 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="(testbed) print the progress line even when the output is not a terminal",
     )
+    parser.add_argument(
+        "--max-gap",
+        type=not_negative_float,
+        default=None,
+        metavar="S",
+        help="(testbed) report and skip a gap longer than S seconds between two recorded messages "
+        "instead of waiting through it (default 10; 0: wait through every gap)",
+    )
 
 
 def play(args: argparse.Namespace) -> int:
@@ -417,6 +425,7 @@ def play(args: argparse.Namespace) -> int:
         wait_for_all_acked_ms=args.wait_for_all_acked,
         allow_truncated=args.allow_truncated,
         progress=args.progress_bar or sys.stdout.isatty(),
+        **({} if args.max_gap is None else {"max_gap_s": args.max_gap}),
     )
     ros_args = ["ros2-bag-play"]
     if args.remap:

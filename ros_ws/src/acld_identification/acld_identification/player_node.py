@@ -5,7 +5,9 @@ fixed rate from the playback time (rosbag2's ``--clock HZ``), or in lockstep: as
 graph allows, messages published back to back and acknowledged by the subscribers (reliable
 QoS) in blocks of ACK_EVERY, /clock published from the recorded stamps before each message. A
 missing, foreign, empty or truncated bag is refused at start with what could be read
-(``allow_truncated`` plays the readable prefix of a cut recording).
+(``allow_truncated`` plays the readable prefix of a cut recording). A topic whose message type
+is not installed here is skipped with a warning (the others are played); a gap between two
+recorded messages longer than ``max_gap_s`` is reported and skipped instead of waited through.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ DISCOVERY_SETTLE_S = 0.5
 ACK_EVERY = 500
 #: Period of the progress line, s.
 PROGRESS_PERIOD_S = 0.2
+#: Default longest gap between two recorded messages that is waited through, s.
+DEFAULT_MAX_GAP_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,9 @@ class PlayOptions:
         Play the readable prefix of a bag that was not finalized.
     progress : bool
         Print rosbag2's progress line (``Bag Time ... Duration ...``) on stdout.
+    max_gap_s : float
+        A gap between two recorded messages longer than this (bag time, s) is reported and
+        skipped; 0: every gap is waited through. Not used in lockstep (nothing is waited for).
     """
 
     rate: float = 1.0
@@ -92,6 +99,7 @@ class PlayOptions:
     wait_for_all_acked_ms: int = -1
     allow_truncated: bool = False
     progress: bool = False
+    max_gap_s: float = DEFAULT_MAX_GAP_S
 
     def plays(self, topic: str) -> bool:
         """True when ``topic`` is to be played."""
@@ -182,13 +190,25 @@ class PlayerNode(Node):
             )
         self.info = info
         self._path = path
-        self._pubs = {
-            topic.name: self.create_publisher(
-                message_class(topic.type), topic.name, _qos(topic.offered_qos_profiles)
+        self._pubs = {}
+        #: Topics not played because their message type is not installed here.
+        self.skipped_topics: list[str] = []
+        for topic in info.topics:
+            if topic.message_count == 0 or not options.plays(topic.name):
+                continue
+            try:
+                message_type = message_class(topic.type)
+            except (ImportError, AttributeError, ValueError, bag.BagError):
+                self.skipped_topics.append(topic.name)
+                print(
+                    f"play: warning: skipping {topic.name} ({topic.message_count} messages): its type "
+                    f"{topic.type or '(none)'} is not installed here",
+                    file=sys.stderr,
+                )
+                continue
+            self._pubs[topic.name] = self.create_publisher(
+                message_type, topic.name, _qos(topic.offered_qos_profiles)
             )
-            for topic in info.topics
-            if topic.message_count > 0 and options.plays(topic.name)
-        }
         if not self._pubs:
             raise bag.EmptyBagError(f"bag {path} has no messages on the topics selected for playing")
         self._clock_publisher = None
@@ -197,6 +217,7 @@ class PlayerNode(Node):
 
             self._clock_publisher = self.create_publisher(Clock, "/clock", 10)
         self.published = 0
+        self.skipped_gaps = 0
         self._next_clock = 0.0
         self._next_progress = 0.0
         self._status = "R"
@@ -312,6 +333,7 @@ class PlayerNode(Node):
             return anchor_bag + int((time.monotonic_ns() - anchor_wall) * self._rate)
 
         reader = bag.BagReader(self._path, allow_truncated=options.allow_truncated)
+        previous_ns: int | None = None
         for message in reader.messages(self._pubs):
             if message.log_time_ns < first_ns:
                 continue
@@ -333,6 +355,16 @@ class PlayerNode(Node):
                 if self._reanchor:
                     # A live change of ``rate`` applies from here on, with no jump in time.
                     anchor_bag, anchor_wall, self._reanchor = bag_now(), time.monotonic_ns(), False
+                gap_ns = 0 if previous_ns is None else message.log_time_ns - previous_ns
+                if options.max_gap_s > 0 and gap_ns > options.max_gap_s * 1e9:
+                    print(
+                        f"play: skipping a gap of {gap_ns / 1e9:.3f} s in the recording before bag time "
+                        f"{message.log_time_ns / 1e9:.6f} s (max gap {options.max_gap_s:g} s)",
+                        file=sys.stderr,
+                    )
+                    self.skipped_gaps += 1
+                    anchor_bag, anchor_wall = message.log_time_ns, time.monotonic_ns()
+                previous_ns = message.log_time_ns
                 wait_s = (message.log_time_ns - bag_now()) / self._rate / 1e9
                 if wait_s > 0:
                     self._sleep(wait_s, bag_now)
