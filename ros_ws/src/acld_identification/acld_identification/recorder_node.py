@@ -10,6 +10,10 @@ at most the last second.
 SIGINT and SIGTERM finalize the bag (:func:`run_recorder`): the signal only sets a flag that
 the spin loop checks, so the finalization runs in the main thread with the ROS context still
 up, and no exception lands in the middle of a write.
+
+A write that fails (disk full, quota, I/O error) stops the recording: nothing more is written,
+the bag is finalized as far as the disk allows (else it stays readable up to its last complete
+chunk, as after a SIGKILL), and the recorder exits with code 1 and one line saying so.
 """
 
 from __future__ import annotations
@@ -213,6 +217,8 @@ class RecorderNode(Node):
         self._stamped: dict[str, bool] = {}
         self._subs = {}
         self._received = 0
+        #: Why recording stopped early (a write failed), or None.
+        self.failure: str | None = None
         for topic, type_name in CONTRACT_TOPICS.items():
             if not selection.wants(topic):
                 continue
@@ -238,18 +244,22 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         received = self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
-        if self._writer.closed or received <= 0:  # sim time: nothing is written before /clock
-            return
-        if topic not in self._writer.counts:
-            infos = self.get_publishers_info_by_topic(topic)
-            self._writer.add_topic(topic, self._types[topic], offered_profiles(infos))
+        if self.failure is not None or self._writer.closed or received <= 0:
+            return  # stopped, or sim time: nothing is written before /clock
         stamp = received
         if self._stamped[topic]:
             try:
                 stamp = bag.leading_stamp_ns(data)
             except bag.BagError:
                 stamp = received
-        self._writer.write(topic, data, received, stamp)
+        try:
+            if topic not in self._writer.counts:
+                infos = self.get_publishers_info_by_topic(topic)
+                self._writer.add_topic(topic, self._types[topic], offered_profiles(infos))
+            self._writer.write(topic, data, received, stamp)
+        except OSError as err:
+            self._fail(err)
+            return
         self._received += 1
         if topic == "/parameter_events":
             self._note_parameter_event(data)
@@ -303,10 +313,22 @@ class RecorderNode(Node):
             except (ImportError, AttributeError, bag.BagError) as err:
                 self.get_logger().warning(f"cannot record {topic} ({types[0]}): {err}")
 
+    def _fail(self, err: OSError) -> None:
+        """Stop recording after a failed write; the reason is kept in :attr:`failure`."""
+        if self.failure is None:
+            self.failure = (
+                f"recording to {self._writer.path} stopped after {self._received} messages: "
+                f"{err.strerror or err}"
+            )
+
     def _tick(self) -> None:
-        if self._writer.closed:
+        if self._writer.closed or self.failure is not None:
             return
-        self._writer.flush_due()
+        try:
+            self._writer.flush_due()
+        except OSError as err:
+            self._fail(err)
+            return
         self._discover()
         self._ask_beam()
 
@@ -348,15 +370,39 @@ class RecorderNode(Node):
             except ValueError:  # not the main thread
                 pass
         try:
-            self._drain()
-            info = self._writer.close()
+            if self.failure is None:
+                self._drain()
+            try:
+                info = self._writer.close()
+            except Exception as err:  # the disk is still full: what is on disk stays readable
+                self._report_unfinalized(err)
+                return
         finally:
             for signum, handler in previous.items():
                 if handler is not None:  # None: installed outside Python, leave it ignored
                     signal.signal(signum, handler)
+        if self.failure is not None:
+            print(f"error: {self.failure}; bag finalized ({bag.describe_prefix(info)})", file=sys.stderr)
+            return
         print(
             f"recorded {info.message_count} messages to {info.path} ({bag.describe_prefix(info)})",
             file=sys.stderr,
+        )
+
+    def _report_unfinalized(self, err: Exception) -> None:
+        """One line: why the bag could not be finalized and what of it is readable."""
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else f"{type(err).__name__}: {err}"
+        detail = ""
+        if self.failure is None:
+            self.failure = f"finalizing {self._writer.path} failed: {reason}"
+        else:
+            detail = f"; finalizing failed too: {reason}"
+        try:
+            readable = bag.describe_prefix(bag.read_info(self._writer.path))
+        except bag.BagError as read_err:
+            readable = f"nothing readable: {read_err}"
+        print(
+            f"error: {self.failure}{detail}; the bag is not finalized, readable: {readable}", file=sys.stderr
         )
 
 
@@ -397,7 +443,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
         wake = node.create_guard_condition(lambda: None)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and rclpy.ok() and node.failure is None:
             executor.spin_once(timeout_sec=0.5)
     finally:
         for signum in previous:
@@ -410,7 +456,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    return 0
+    return 1 if node is not None and node.failure is not None else 0
 
 
 def main(args: list[str] | None = None) -> int:
