@@ -252,14 +252,20 @@ def test_watchdog_puts_the_actuator_at_zero_volts_and_recovers(launch, ros):
 
 def test_nan_and_out_of_limit_voltages_are_refused_and_clamped_and_counted(launch, ros):
     applied = ros.collect(Vector3Stamped, APPLIED, SIGNAL_QOS)
+    tips = ros.collect(Vector3Stamped, TIP, SIGNAL_QOS)
     diagnostics = ros.collect(DiagnosticArray, "/diagnostics")
     publisher = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
     beam(launch, voltage_limit_v=50.0, watchdog_timeout_s=10.0)
     assert ros.spin_until(lambda: len(applied) > 10 and publisher.get_subscription_count() > 0, 30.0)
     sequence = [10.0, math.nan, math.inf, -math.inf, math.nan, 80.0, -1e6, math.nan]
+    answered = 0
     for value in sequence:
+        # Each command answers the beam's newest sample, one no earlier command answered
+        # (the beam applies only answers to its own recent samples, in order).
+        assert ros.spin_until(lambda last=answered: stamp_to_ns(tips[-1].header.stamp) > last, 5.0)
+        answered = stamp_to_ns(tips[-1].header.stamp)
         msg = Vector3Stamped()
-        msg.header.stamp = ros.node.get_clock().now().to_msg()
+        msg.header.stamp = ns_to_stamp(answered)
         msg.vector.x = value
         publisher.publish(msg)
         ros.spin_for(0.02)

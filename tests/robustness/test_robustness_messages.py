@@ -187,18 +187,33 @@ def test_beam_refuses_clamps_and_counts_bad_inputs_and_survives_a_burst(launch, 
     before = wait_status(ros, diagnostics, "acld_beam", lambda s: "refused_inputs" in s[2], 10.0)
     assert before is not None, launch.logs()
 
+    # The beam applies only answers to its own recent samples (the contract: a voltage carries
+    # the stamp of the sample it answers), one per sample, in order: each probe answers the
+    # newest sample, a sample no earlier probe answered.
+    answered = [0]
+
+    def answer(x: float) -> Vector3Stamped:
+        assert ros.spin_until(
+            lambda: tips.items and stamp_to_ns(tips.items[-1][1].header.stamp) > answered[0], 5.0
+        )
+        answered[0] = stamp_to_ns(tips.items[-1][1].header.stamp)
+        return vector(answered[0], x=x)
+
+    def publish_answers(publisher, values) -> None:
+        for value in values:
+            publisher.publish(answer(value))
+            ros.spin_for(0.01)
+
     t = now_ns(ros)
-    voltage.publish(vector(t, x=42.0))
-    bad_volts = [vector(t + k, x=v) for k, v in enumerate(NON_FINITE)]
-    huge_volts = [vector(t + 10 + k, x=v) for k, v in enumerate(HUGE)]
+    publish_answers(voltage, [42.0, *NON_FINITE, *HUGE])
     odd_stamps = [
         vector(0, x=10.0),
         vector(t - 10**12, x=11.0),
         vector(FAR_AHEAD_NS, x=12.0),
-        vector(t, x=13.0),
+        vector(t + 1, x=13.0),  # off the beam's sample grid
     ]
     bad_forces = [vector(t + k, z=v) for k, v in enumerate(NON_FINITE)]
-    publish_spaced(ros, voltage, bad_volts + huge_volts + odd_stamps)
+    publish_spaced(ros, voltage, odd_stamps)
     publish_spaced(ros, speaker, bad_forces)
     publish_spaced(ros, voltage, GARBAGE)
     publish_spaced(ros, speaker, GARBAGE)
@@ -207,30 +222,33 @@ def test_beam_refuses_clamps_and_counts_bad_inputs_and_survives_a_burst(launch, 
     def counted():
         status = latest(diagnostics, "acld_beam")
         return (
-            counter(status, "refused_inputs") - counter(before, "refused_inputs") >= len(bad_volts)
+            counter(status, "refused_inputs") - counter(before, "refused_inputs") >= len(NON_FINITE)
             and counter(status, "refused_speaker") - counter(before, "refused_speaker") >= len(bad_forces)
+            and counter(status, "forged_inputs") - counter(before, "forged_inputs") >= len(odd_stamps)
             and status
         )
 
     after = ros.spin_until(counted, 10.0)
     assert after, f"bad inputs not counted: before {before}, after {latest(diagnostics, 'acld_beam')}"
-    assert counter(after, "refused_inputs") - counter(before, "refused_inputs") == len(bad_volts)
+    assert counter(after, "refused_inputs") - counter(before, "refused_inputs") == len(NON_FINITE)
     assert counter(after, "refused_speaker") - counter(before, "refused_speaker") == len(bad_forces)
-    assert counter(after, "clamped_inputs") - counter(before, "clamped_inputs") == len(huge_volts)
-    # Odd stamps are valid commands in realtime (the beam applies the latest): the last one holds.
-    ros.spin_until(lambda: len(applied.since(sent_at)) >= 5, 5.0)
-    assert [m.vector.x for m in applied.since(sent_at)[2:5]] == [13.0] * 3
+    assert counter(after, "clamped_inputs") - counter(before, "clamped_inputs") == len(HUGE)
+    assert counter(after, "forged_inputs") - counter(before, "forged_inputs") == len(odd_stamps)
+    # Forged stamps change nothing: the last valid answer (-1.7e308 V, clamped) still holds.
+    assert ros.spin_until(lambda: len(applied.since(sent_at)) >= 5, 5.0)
+    assert [m.vector.x for m in applied.since(sent_at)[2:5]] == [-100.0] * 3
     volts = [m.vector.x for _, m in applied.items]
     assert all(math.isfinite(v) and abs(v) <= 100.0 for v in volts), sorted(volts)[:3] + sorted(volts)[-3:]
     assert 100.0 in volts and -100.0 in volts, "the huge commands were clamped to the limit"
 
-    # A burst of 10,000 commands, every fourth not finite: the beam keeps sampling.
+    # A burst of 10,000 commands, every fourth not finite, none answering a sample of the
+    # beam's: the beam keeps sampling and refuses them as forged.
     burst = ros.node.create_publisher(Vector3Stamped, VOLTAGE, BURST_QOS)
     ros.spin_until(lambda: burst.get_subscription_count(), 10.0)
     values = [math.nan if k % 4 == 0 else (-1) ** k * 1e6 for k in range(BURST)]
     t = now_ns(ros)
     for k, value in enumerate(values):
-        burst.publish(vector(t + k, x=value))
+        burst.publish(vector(t + 1 + 2 * k, x=value))  # odd nanoseconds: never on the 5 ms grid
         if k % 500 == 0:
             ros.executor.spin_once(timeout_sec=0)
     burst_done = time.monotonic()
@@ -240,14 +258,15 @@ def test_beam_refuses_clamps_and_counts_bad_inputs_and_survives_a_burst(launch, 
         ros,
         diagnostics,
         "acld_beam",
-        lambda s: counter(s, "refused_inputs") > counter(after, "refused_inputs"),
+        lambda s: counter(s, "forged_inputs") > counter(after, "forged_inputs"),
         10,
     )
-    refused = counter(final, "refused_inputs") - counter(after, "refused_inputs")
-    clamped = counter(final, "clamped_inputs") - counter(after, "clamped_inputs")
+    forged = counter(final, "forged_inputs") - counter(after, "forged_inputs")
     # Reliable, keep-last 10 at the beam: some of the burst may be overwritten before it is
-    # read, but every one that was read is counted, in the proportion sent.
-    assert 1 <= refused <= BURST // 4 and 1 <= clamped <= BURST - BURST // 4, final
+    # read, but every one that was read is refused as forged, none refused or clamped as a value.
+    assert 1 <= forged <= BURST, final
+    assert counter(final, "refused_inputs") == counter(after, "refused_inputs")
+    assert counter(final, "clamped_inputs") == counter(after, "clamped_inputs")
     volts = [m.vector.x for _, m in applied.items]
     assert all(math.isfinite(v) and abs(v) <= 100.0 for v in volts)
     tip_values = [m.vector.z for _, m in tips.items]
