@@ -346,7 +346,10 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     state = replay.state
     replay.set_plant(beam_model("acld", 50.0, "stiff"))
     expected += list(replay.run(np.zeros(200), commands[switch - 1 : switch + 199]))
-    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-15)
+    # Equal to rounding: two processes need not sum a 200-state model's products in the same
+    # order (bit-equality failed on a loaded machine by 1e-12 m on a 1e-3 m response), while a
+    # switch one sample off changes the response by about 1e-3 of its size.
+    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
     # No jump: the first reading of the new plant continues the old one's trend, while the plant
     # that stayed at 20 C would have gone on differently.
     stay = BeamSimulator(beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0)

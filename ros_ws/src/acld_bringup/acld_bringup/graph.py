@@ -51,6 +51,7 @@ import yaml
 
 from acld_bringup.errors import GraphError
 from acld_core.contract import CLOCK_MODES, CONTROL_VOLTAGE, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
+from acld_core.safe_files import read_plain_yaml
 
 #: Roles of the graph's children, in start order.
 START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "foxglove", "beam")
@@ -259,12 +260,7 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
 def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
     """Parse a ROS 2 parameter file; raise GraphError naming the problem."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise GraphError(f"cannot read parameter file {path}: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise GraphError(f"parameter file {path} is not valid YAML: {err}") from err
+    document = read_plain_yaml(path, "parameter file", error=GraphError)
     if document is None:
         return {}
     if not isinstance(document, dict):

@@ -33,12 +33,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.signal import welch
 
 from acld_bringup.errors import MetricsError
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
 from acld_core.errors import SignalError
+from acld_core.safe_files import read_plain_yaml
 from acld_core.signals import AlignedSignals, Series, align_series
 
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
@@ -113,11 +113,13 @@ def read_session_params(bag: str | os.PathLike) -> dict[str, Any]:
     """
     bag = Path(bag)
     path = bag.with_name(bag.name + ".params.yaml")
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except OSError as err:
-        raise MetricsError(f"no parameter file for session {bag}: {path}: {err.strerror}") from err
-    params = {node: dict(entry.get("ros__parameters") or {}) for node, entry in document.items()}
+    document = read_plain_yaml(path, f"parameter file of session {bag}", error=MetricsError) or {}
+    if not isinstance(document, dict):
+        raise MetricsError(f"parameter file {path} must hold a mapping of node names")
+    params = {
+        str(node): dict((entry or {}).get("ros__parameters") or {}) if isinstance(entry, dict) else {}
+        for node, entry in document.items()
+    }
     try:
         from acld_identification.signals import session_parameters
 

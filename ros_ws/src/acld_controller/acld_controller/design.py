@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from acld_controller.controller_file import ControllerFile, read_controller, write_controller
 from acld_controller.errors import ControllerFileError, DesignError
@@ -25,6 +24,7 @@ from acld_controller.loop import close_loop
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
 from acld_core.contract import LAWS, SAMPLE_PERIOD_S
 from acld_core.linsys import Matrices, Mode, PlantModel, zoh
+from acld_core.safe_files import read_plain_yaml
 
 #: Bumped whenever a change of the design code changes its results (invalidates caches).
 DESIGN_VERSION = 2
@@ -200,12 +200,8 @@ def _plain_meta(meta: dict[str, Any]) -> dict[str, Any]:
 def read_design_file(path: str | Path) -> tuple[HinfWeights, PdOptions]:
     """Read a design file: YAML with optional mappings ``hinf`` (weights) and ``pd`` (options)."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except OSError as err:
-        raise DesignError(f"cannot read design file {path}: {err.strerror}") from err
-    except yaml.YAMLError as err:
-        raise DesignError(f"design file {path} is not valid YAML: {err}") from err
+    # Regular files only, size-limited, plain YAML (no aliases): one line naming the cause.
+    document = read_plain_yaml(path, "design file", error=DesignError) or {}
     if not isinstance(document, dict) or set(document) - {"hinf", "pd"}:
         raise DesignError(f"design file {path} must be a mapping with keys 'hinf' and/or 'pd'")
     try:
