@@ -10,6 +10,7 @@ reason, in bounded time; a well-formed bag next to it is still read.
 from __future__ import annotations
 
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -189,3 +190,37 @@ def test_play_reports_and_skips_a_gap_beyond_the_limit(launch, ros, tmp_path):
     text = player.output()
     assert "play: skipping a gap of 3599.005 s in the recording" in text, text
     assert "(max gap 2 s)" in text and "played 400 messages" in text
+
+
+@pytest.mark.ros
+def test_era_never_writes_its_plant_into_a_bag_nor_over_a_file_without_force(tmp_path):
+    """``era BAG --out BAG/BAG_0.mcap`` once replaced a recording with a plant file."""
+    from acld_identification import synthetic
+
+    case = synthetic.Case(
+        "one-mode", seed=7, modes=(synthetic.TruthMode(9.0, 0.02, 10.0),), seconds=20.0, input_rms=(0.1, 0.0)
+    )
+    u, y = synthetic.simulate_case(case)
+    bag = synthetic.write_bag(tmp_path / "rec", case, u, y)
+    recording = next(bag.glob("*.mcap"))
+    before = recording.read_bytes()
+
+    def era(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            ["ros2", "run", "acld_identification", "era", str(bag), "--inputs", "speaker_force", *args],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    inside = era("--out", str(recording))
+    assert inside.returncode == 2 and "inside the bag" in inside.stderr, inside.stderr
+    assert recording.read_bytes() == before
+    existing = tmp_path / "plant.yaml"
+    existing.write_text("keep me\n")
+    over = era("--out", str(existing))
+    assert over.returncode == 2 and "--force" in over.stderr, over.stderr
+    assert existing.read_text() == "keep me\n"
+    forced = era("--out", str(existing), "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert existing.read_text().startswith("format: acld-statespace/1")

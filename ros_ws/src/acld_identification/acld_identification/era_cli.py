@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--order", type=int, default=None, help="model order (default: from the stabilization diagram)"
     )
     parser.add_argument("--out", type=Path, default=None, help="plant file to write (acld-statespace/1)")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--plots", type=Path, default=None, help="directory for the figures")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument(
@@ -136,6 +137,18 @@ def _against_model(identified, model_modes, nyquist_hz: float) -> list[dict]:
     return out
 
 
+def check_output(out: Path, bag: Path, force: bool) -> None:
+    """Refuse, before any work, a plant file inside the bag (it would replace or join the
+    recording) or over an existing file without ``force``; raise OSError with the reason."""
+    bag_dir = Path(bag).resolve()
+    bag_dir = bag_dir if bag_dir.is_dir() else bag_dir.parent
+    target = Path(out).resolve()
+    if target == bag_dir or bag_dir in target.parents:
+        raise OSError(f"--out {out} is inside the bag {bag}: a plant file never goes into a recording")
+    if target.exists() and not force:
+        raise OSError(f"--out {out} exists; give --force to replace it")
+
+
 def run(args: argparse.Namespace) -> dict:
     """Identify from ``args.bag``; returns the JSON-ready result (and writes files as asked)."""
     from tqdm import tqdm
@@ -143,6 +156,8 @@ def run(args: argparse.Namespace) -> dict:
     from acld_identification import era, signals
 
     inputs = tuple(name.strip() for name in args.inputs.split(",") if name.strip())
+    if args.out is not None:
+        check_output(args.out, args.bag, args.force)
     started = time.perf_counter()
     with tqdm(desc="reading bag", unit="msg", disable=None, file=sys.stderr, leave=False) as bar:
         data, info = signals.signals_from_bag(

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import struct
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.signal import cont2discrete, lfilter
 
+from acld_core.signals import encode_vector3_stamped
 from acld_identification.errors import IdentificationError
 
 TRUTH_KEY = "acld_identification.truth"
@@ -239,15 +239,6 @@ def _forced(A: np.ndarray, B: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.nd
     return np.real((C @ V) @ z)
 
 
-def vector3_stamped_cdr(stamp_ns: int, x: float, y: float, z: float, frame_id: str = "") -> bytes:
-    """CDR (little endian) bytes of a geometry_msgs/msg/Vector3Stamped."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    name = frame_id.encode("utf-8") + b"\x00"
-    head = b"\x00\x01\x00\x00" + struct.pack("<iII", sec, nanosec, len(name)) + name
-    pad = (-(len(head) - 4)) % 8
-    return head + b"\x00" * pad + struct.pack("<3d", x, y, z)
-
-
 def write_bag(
     path: str | os.PathLike, case: Case, u: np.ndarray, y: np.ndarray, writer: str = "acld"
 ) -> Path:
@@ -287,7 +278,7 @@ def write_bag(
                 for name, values in channels:
                     vec = [0.0, 0.0, 0.0]
                     vec[TOPICS[name][1]] = float(values[k])
-                    out.write(TOPICS[name][0], vector3_stamped_cdr(stamp, *vec), stamp, stamp)
+                    out.write(TOPICS[name][0], encode_vector3_stamped(stamp, *vec), stamp, stamp)
         return path
     if writer == "rosbags":
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -304,7 +295,7 @@ def write_bag(
                 for name, values in channels:
                     vec = [0.0, 0.0, 0.0]
                     vec[TOPICS[name][1]] = float(values[k])
-                    out.write(connections[name], stamp, vector3_stamped_cdr(stamp, *vec))
+                    out.write(connections[name], stamp, encode_vector3_stamped(stamp, *vec))
         return path
     raise IdentificationError(f"writer must be 'acld' or 'rosbags', got {writer!r}")
 
