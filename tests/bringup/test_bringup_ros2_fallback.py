@@ -20,7 +20,7 @@ ROS2 = shutil.which("ros2")
 
 pytestmark = pytest.mark.skipif(ROS2 is None, reason="run through `make test` (source ./activate first)")
 
-#: Every executable the contract (DESIGN.md) names, by package.
+#: Every executable the contract (docs/contract.md) names, by package.
 CONTRACT_EXECUTABLES = {
     "acld_plant": {"beam", "speaker", "model"},
     "acld_controller": {"hinf", "pd", "design"},
