@@ -65,7 +65,7 @@ def test_hinf_designed_at_20c_is_stable_from_10_to_60c(designs, treatment, stack
 @pytest.mark.slow
 def test_at_50c_on_acpcld_hinf_keeps_at_least_the_open_loop_damping(designs):
     """The paper's Figure 17 (H-infinity half). The PD half (worse than open loop) is reported
-    in the README with what the model shows; it is not asserted."""
+    in docs/control.md with what the model shows; it is not asserted."""
     beam = built_in_plant("acpcld", 50.0, "paper")
     open_modes, closed = loop_modes(beam, designs["paper", "acpcld", "hinf"])
     assert closed[0].damping_ratio >= open_modes[0].damping_ratio

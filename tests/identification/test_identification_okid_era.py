@@ -156,7 +156,7 @@ def test_noisy_two_mode_data_meet_the_targets_and_beat_python_control():
 
     theirs = _errors([Mode(w / (2 * math.pi), z) for w, z in zip(wn, zeta, strict=True)])
     assert sum(f + d for f, d in ours) < sum(f + d for f, d in theirs)
-    assert ours_s > 0 and peer_s > 0  # both measured; figures are in the README benchmark
+    assert ours_s > 0 and peer_s > 0  # both measured; figures are in bench/results.md
 
 
 def test_spurious_modes_are_flagged_and_removable():

@@ -156,7 +156,7 @@ def test_security_command_exit_codes_follow_the_support(capsys):
 @pytest.mark.ros
 @pytest.mark.timeout(180)
 def test_any_participant_on_the_domain_commands_the_actuator_and_sets_parameters(launch, ros):
-    """What the README warns about: without DDS-Security, membership of the domain is enough."""
+    """What docs/robustness.md warns about: without DDS-Security, membership of the domain is enough."""
     from geometry_msgs.msg import Vector3Stamped
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
