@@ -97,6 +97,14 @@ def test_beam_watchdog_zeroes_the_actuator_when_the_controller_is_killed_and_a_n
     assert int(status[2]["watchdog_trips"]) >= 1
     assert status[0] >= 1, "a tripped watchdog is at least a warning"
 
+    # A killed publisher stays in the beam's graph until its DDS lease ends (5 s with the
+    # project's profile); while it and the new controller are both there, the beam's
+    # refuse-multiple policy holds 0 V. A user restarts after the beam counts no source.
+    gone = ros.spin_until(
+        lambda: (s := latest(diagnostics, "acld_beam")) and s[2]["voltage_publishers"] == "0", 60.0
+    )
+    assert gone, latest(diagnostics, "acld_beam")
+
     # A new controller: the beam follows it again, sample for sample.
     restarted = time.monotonic()
     start(launch, "hinf", name="controller2")
