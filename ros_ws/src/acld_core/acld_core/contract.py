@@ -82,6 +82,13 @@ SPEAKER_SIGNALS: Final = ("off", "sine", "white", "chirp", "impulse")
 #: The controller's sample period (s): the paper's 200 Hz loop.
 SAMPLE_PERIOD_S: Final = 0.005
 SAMPLE_RATE_HZ: Final = 1.0 / SAMPLE_PERIOD_S
+#: The beam's internal integration step (s): its ZOH runs at 1 kHz between samples.
+INTERNAL_STEP_S: Final = 0.001
+#: Default actuation delay (s): the time from a sample's instant to the moment the voltage that
+#: answers it acts on the beam. The realtime graph's median sample-to-voltage latency
+#: (``bench/bench_latency.py``, about 2 ms) rounded to the internal step. Both the beam and the
+#: controller designs use it, so the design plant is the plant the controller meets.
+ACTUATION_DELAY_S: Final = 0.002
 
 #: File formats (the ``format`` key of each YAML document).
 PLANT_FORMAT: Final = "acld-statespace/1"
