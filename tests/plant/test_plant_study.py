@@ -117,10 +117,34 @@ def test_the_pd_test_gives_the_control_documents_numbers_and_never_fails_on_this
     # docs/control.md: 50 C, acpcld, paper: open loop 0.0162, PD tuned at 20 C 0.0525.
     assert base["pd_open_zeta1_50"] == pytest.approx(0.0162, abs=1e-4)
     assert base["pd_zeta1_50"] == pytest.approx(0.0525, abs=2e-4)
-    assert base["pd_zeta1_20"] == pytest.approx(3 * base["acpcld_zeta1_20"], rel=1e-9)
+    assert base["pd_zeta1_20_target"] == pytest.approx(3 * base["acpcld_zeta1_20"], rel=1e-9)
+    assert base["pd_zeta1_20"] == pytest.approx(base["pd_zeta1_20_target"], rel=0.02)
+    assert base["pd_target_hz"] == pytest.approx(base["acpcld_f1_20_hz"], rel=1e-3)
     for row in core_thickness_rows:
-        assert row["pd_stable_50"] and row["pd_ratio_50"] > 1.0
+        assert row["pd_valid"] and row["pd_stable_20"] and row["pd_stable_50"]
+        assert row["pd_ratio_50"] > 1.0 and row["pd_unstable_mode_hz_50"] is None
         assert not row["pd_worse_than_open_loop"]
+
+
+def test_a_soft_thick_core_under_pzt_makes_the_20_c_pd_unstable_at_50_c_through_a_higher_mode():
+    row = study.evaluate(study.variant("stiff", {"h2": 4e-3, "g": 0.3}))
+    # The rule works at 20 C (three times the open-loop damping on the first mode, stable) ...
+    assert row["pd_valid"] and row["pd_stable_20"]
+    assert row["pd_zeta1_20"] == pytest.approx(3 * row["acpcld_zeta1_20"], rel=0.02)
+    # ... the core softens, the second mode falls from about 190 Hz to 91 Hz, near the 100 Hz
+    # Nyquist frequency where the derivative's lead is gone, and the loop goes unstable there.
+    assert row["acpcld_f2_20_hz"] > 150.0 and 80.0 < row["acpcld_f2_50_hz"] < 100.0
+    assert not row["pd_stable_50"] and row["pd_worse_than_open_loop"]
+    assert row["pd_unstable_mode_hz_50"] == pytest.approx(row["acpcld_f2_50_hz"], rel=1e-9)
+    assert row["pd_ratio_50"] > 1.0  # the first mode itself is still more damped than open loop
+
+
+def test_where_the_pd_rule_fails_at_20_c_the_50_c_test_is_not_decided():
+    row = study.evaluate(study.variant("stiff", {"h2": 2e-3, "g": 0.03}))
+    # Open-loop first-mode damping about 0.2: three times it is out of the rule's reach.
+    assert row["acpcld_zeta1_20"] > 0.15
+    assert not row["pd_valid"] and row["pd_invalid_reason"] == "the rule's own 20 C loop is unstable"
+    assert not row["pd_worse_than_open_loop"]
 
 
 def test_a_stiffer_constraining_layer_raises_f1_and_narrows_the_gap():

@@ -310,10 +310,7 @@ def study_table(document: dict[str, Any]) -> str:
             lines.append(f"| {row['sweep']} | {row['name']} | refused: {row['error']} |" + " |" * 7)
             continue
         verdicts = [text for key, text in _VERDICT_TEXT.items() if row.get(key)]
-        if "pd_ratio_50" not in row:
-            pd_text = "-"
-        else:
-            pd_text = "unstable" if not row["pd_stable_50"] else f"{row['pd_ratio_50']:.2f}"
+        pd_text = _pd_text(row)
         lines.append(
             f"| {row['sweep']} | {row['name']} | {row['acld_f1_20_hz']:.3f} | {row['acld_zeta1_20']:.4f} | "
             f"{row['gap_20_db']:.1f} | {row['acpcld_f1_change_pct']:+.2f} | "
@@ -321,6 +318,17 @@ def study_table(document: dict[str, Any]) -> str:
             f"{pd_text} | {row['shear_lag_20_m'] * 1e3:.1f} | {', '.join(verdicts) or '-'} |"
         )
     return "\n".join(lines)
+
+
+def _pd_text(row: dict[str, Any]) -> str:
+    """The PD column: the 50 C damping over open loop, ``unstable``, or why there is no test."""
+    if "pd_valid" not in row:
+        return "-"
+    if not row["pd_valid"]:
+        return "rule fails at 20 C"
+    if not row["pd_stable_50"]:
+        return f"unstable (mode at {row['pd_unstable_mode_hz_50']:.0f} Hz)"
+    return f"{row['pd_ratio_50']:.2f}"
 
 
 def _study_summary_text(document: dict[str, Any]) -> str:
@@ -345,6 +353,8 @@ def _study_summary_text(document: dict[str, Any]) -> str:
                 f"at {weakest['name']}"
             )
             worse = item["pd_worse_than_open_loop"]
+            failed = item["pd_rule_failed"]
+            lines.append(f"  PD rule fails at 20 C (no test): {', '.join(failed) if failed else 'nowhere'}")
             lines.append(f"  PD worse than open loop at 50 C: {', '.join(worse) if worse else 'nowhere'}")
     lines.append(
         f"{len(document['rows'])} points, {document['n_elements']} elements, {document['core_model']} core: "
@@ -384,6 +394,14 @@ def _ticks(key: str, values: list[float], base: dict[str, Any] | None) -> list[s
     return [_axis_label(key, v) + ("*" if v == own else "") for v in values]
 
 
+def _panel_value(row: dict[str, Any], key: str) -> float:
+    if row.get("error") or row.get(key) is None:
+        return math.nan
+    if key == "pd_ratio_50" and not (row["pd_valid"] and row["pd_stable_50"]):
+        return math.nan
+    return float(row[key])
+
+
 def study_figure(path: Path, document: dict[str, Any]) -> bool:
     """Draw one row of panels per sweep (a map for two varied parameters, curves for one).
 
@@ -412,10 +430,7 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
         grids = [sweep["values"][key] for key in varied]
         for c, (key, title, cmap, verdict) in enumerate(panels):
             ax = axes[r, c]
-            values = np.array(
-                [np.nan if row.get("error") or row.get(key) is None else row[key] for row in rows],
-                dtype=float,
-            )
+            values = np.array([_panel_value(row, key) for row in rows], dtype=float)
             met = np.array([bool(verdict and row.get(verdict)) for row in rows])
             if len(varied) == 1:
                 x = np.array(grids[0])
@@ -438,6 +453,8 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
                     for j in range(shape[1]):
                         k = i * shape[1] + j
                         text = "refused" if rows[k].get("error") else f"{values[k]:.3g}"
+                        if key == "pd_ratio_50" and not rows[k].get("error"):
+                            text = _pd_text(rows[k]).replace(" (", "\n(").replace(" at 20 C", "")
                         red, green, blue, _ = image.cmap(image.norm(values[k]))
                         light = not np.isfinite(values[k]) or 0.299 * red + 0.587 * green + 0.114 * blue > 0.5
                         ax.text(

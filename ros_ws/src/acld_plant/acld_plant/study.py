@@ -39,7 +39,8 @@ designed on the AC/PCLD beam at 20 C and closed, sampled at 200 Hz, around the A
 * ``gap_about_20db``: ACLD minus AC/PCLD first-mode gain from the voltage at 20 C within
   :data:`GAP_BAND_DB` (the band the experiment report applies to the same claim);
 * ``pd_worse_than_open_loop``: at 50 C the 20 C PD loop is unstable or its first-mode damping
-  is below the open-loop damping (the paper's Figure 17 finding on AC/PCLD).
+  is below the open-loop damping (the paper's Figure 17 finding on AC/PCLD). It is only
+  decided where the rule worked at 20 C (``pd_valid``; see :func:`_pd_test`).
 
 No rclpy and no matplotlib here; the figure and the progress bar are in ``model_cli``.
 """
@@ -52,7 +53,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
+from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model, first_mode_gain_db, shear_lag_length, vibration_modes
 from acld_plant.errors import ModelError
 from acld_plant.stack import STACK_FORMAT, Layer, Stack, load_stack, stack_from_document
@@ -344,8 +348,41 @@ def variant(base: str | Path | Stack, values: Mapping[str, float]) -> Stack:
 # --------------------------------------------------------------------------------------------
 
 
+#: The PD rule "worked" at 20 C when its loop realizes the asked-for first-mode damping within
+#: this relative tolerance (the rule's own tolerance is 2 %).
+PD_RULE_TOLERANCE = 0.05
+
+
+def _unstable_mode_hz(poles: np.ndarray, open_loop: PlantModel, dt: float) -> float | None:
+    """The open-loop vibration mode (Hz) nearest, in the z-plane, to the largest unstable pole.
+
+    None when every pole of the sampled loop is inside the unit circle. The sampled pole of a
+    mode above the Nyquist frequency is its alias, so the nearest mode is how the instability
+    is named (the loop pole itself may have moved far from it).
+    """
+    worst = complex(poles[np.argmax(np.abs(poles))])
+    if abs(worst) < 1.0:
+        return None
+    modes = vibration_modes(open_loop)
+    sampled = [
+        np.exp(
+            complex(-m.damping_ratio, math.sqrt(1.0 - m.damping_ratio**2)) * 2 * math.pi * m.frequency_hz * dt
+        )
+        for m in modes
+    ]
+    nearest = int(np.argmin([min(abs(worst - z), abs(worst - z.conjugate())) for z in sampled]))
+    return modes[nearest].frequency_hz
+
+
 def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
-    """The paper's PD test on AC/PCLD: designed at 20 C, closed around the beam at 50 C."""
+    """The paper's PD test on AC/PCLD: designed at 20 C, closed around the beam at 50 C.
+
+    The test only counts (``pd_valid``) when the rule worked at 20 C: it targeted the first
+    mode, its 20 C loop is stable and realizes the damping asked for within
+    :data:`PD_RULE_TOLERANCE`. Where the open-loop damping is already high (three times it
+    is out of reach) or the first mode is damped beyond ``target_mode_hz``'s 0.3 (the rule
+    then targets mode 2), a 50 C failure would say nothing about temperature.
+    """
     # acld_controller builds on this package; it is imported here, where the test needs it,
     # so that the model itself does not depend on the controller package.
     from acld_controller.design import loop_modes
@@ -353,25 +390,61 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
     from acld_controller.pd import design_pd
     from acld_core.linsys import zoh
 
+    dt = SAMPLE_PERIOD_S
     design_plant = beam_model("acpcld", LOW_TEMPERATURE_C, stack, n_elements, core_model=core_model)
     beam = beam_model("acpcld", HIGH_TEMPERATURE_C, stack, n_elements, core_model=core_model)
-    design = design_pd(design_plant, dt=SAMPLE_PERIOD_S)
-    stable = close_loop(zoh(beam, SAMPLE_PERIOD_S), design.controller).stable
-    open_modes, closed_modes = loop_modes(beam, design.controller, SAMPLE_PERIOD_S)
-    open_zeta = open_modes[0].damping_ratio
-    closed = closed_modes[0]
-    closed_zeta = None if closed is None else closed.damping_ratio
-    worse = (not stable) or closed_zeta is None or closed_zeta < open_zeta
-    return {
-        "pd_kp_v_per_m": design.kp,
-        "pd_kd_v_s_per_m": design.kd,
-        "pd_zeta1_20": design.damping_target,
-        "pd_zeta1_50": closed_zeta,
-        "pd_open_zeta1_50": open_zeta,
-        "pd_ratio_50": None if closed_zeta is None else closed_zeta / open_zeta,
-        "pd_stable_50": bool(stable),
-        "pd_worse_than_open_loop": bool(worse),
-    }
+    f1 = vibration_modes(design_plant)[0].frequency_hz
+    result: dict[str, Any] = {"pd_valid": False, "pd_invalid_reason": None, "pd_worse_than_open_loop": False}
+    try:
+        with np.errstate(all="ignore"):
+            design = design_pd(design_plant, dt=dt)
+    except ValueError as err:  # DesignError: the actuator cannot reach the mode
+        result["pd_invalid_reason"] = f"PD rule refused: {err}"
+        return result
+    K = design.controller
+    loop_20 = close_loop(zoh(design_plant, dt), K)
+    _, closed_20 = loop_modes(design_plant, K, dt)
+    realized_20 = None if closed_20[0] is None else closed_20[0].damping_ratio
+    loop_50 = close_loop(zoh(beam, dt), K)
+    open_50, closed_50 = loop_modes(beam, K, dt)
+    open_zeta = open_50[0].damping_ratio
+    closed_zeta = None if closed_50[0] is None else closed_50[0].damping_ratio
+    result.update(
+        {
+            "pd_target_hz": design.target_hz,
+            "pd_kp_v_per_m": design.kp,
+            "pd_kd_v_s_per_m": design.kd,
+            "pd_zeta1_20_target": design.damping_target,
+            "pd_zeta1_20": realized_20,
+            "pd_stable_20": bool(loop_20.stable),
+            "pd_zeta1_50": closed_zeta,
+            "pd_open_zeta1_50": open_zeta,
+            "pd_ratio_50": None if closed_zeta is None else closed_zeta / open_zeta,
+            "pd_stable_50": bool(loop_50.stable),
+            "pd_unstable_mode_hz_50": _unstable_mode_hz(loop_50.poles, beam, dt),
+        }
+    )
+    if abs(design.target_hz - f1) > 0.01 * f1:
+        result["pd_invalid_reason"] = (
+            f"the rule targets {design.target_hz:.4g} Hz, not the first mode at {f1:.4g} Hz "
+            "(first-mode damping above 0.3)"
+        )
+    elif not loop_20.stable:
+        result["pd_invalid_reason"] = "the rule's own 20 C loop is unstable"
+    elif (
+        realized_20 is None
+        or abs(realized_20 - design.damping_target) > PD_RULE_TOLERANCE * design.damping_target
+    ):
+        result["pd_invalid_reason"] = (
+            f"the rule asked for first-mode damping {design.damping_target:.3g} at 20 C and got "
+            f"{'none' if realized_20 is None else format(realized_20, '.3g')}"
+        )
+    else:
+        result["pd_valid"] = True
+        result["pd_worse_than_open_loop"] = bool(
+            (not loop_50.stable) or closed_zeta is None or closed_zeta < open_zeta
+        )
+    return result
 
 
 def evaluate(
@@ -533,11 +606,13 @@ def _summarize(name: str, rows: list[dict[str, Any]], pd: bool) -> dict[str, Any
         "acpcld_zeta1_ratio": largest_shift["acpcld_zeta1_ratio"],
     }
     if pd:
-        rated = [r for r in good if r["pd_ratio_50"] is not None]
+        valid = [r for r in good if r["pd_valid"]]
+        result["pd_rule_failed"] = [r["name"] for r in good if not r["pd_valid"]]
+        rated = [r for r in valid if r["pd_stable_50"] and r["pd_ratio_50"] is not None]
         if rated:
             weakest = min(rated, key=lambda r: r["pd_ratio_50"])
             result["weakest_pd_at_50"] = {"name": weakest["name"], "pd_ratio_50": weakest["pd_ratio_50"]}
-        result["pd_worse_than_open_loop"] = [r["name"] for r in good if r["pd_worse_than_open_loop"]]
+        result["pd_worse_than_open_loop"] = [r["name"] for r in valid if r["pd_worse_than_open_loop"]]
     return result
 
 
