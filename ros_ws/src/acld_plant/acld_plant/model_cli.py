@@ -331,6 +331,15 @@ def _pd_text(row: dict[str, Any]) -> str:
     return f"{row['pd_ratio_50']:.2f}"
 
 
+def _pd_cell_text(row: dict[str, Any]) -> str:
+    """The PD panel's cell: the ratio, ``unstable`` and the mode, or ``no test``."""
+    if not row["pd_valid"]:
+        return "no test"
+    if not row["pd_stable_50"]:
+        return f"unstable\n{row['pd_unstable_mode_hz_50']:.0f} Hz"
+    return f"{row['pd_ratio_50']:.3g}"
+
+
 def _study_summary_text(document: dict[str, Any]) -> str:
     lines = []
     low, high = document["criteria"]["gap_band_db"]
@@ -454,7 +463,7 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
                         k = i * shape[1] + j
                         text = "refused" if rows[k].get("error") else f"{values[k]:.3g}"
                         if key == "pd_ratio_50" and not rows[k].get("error"):
-                            text = _pd_text(rows[k]).replace(" (", "\n(").replace(" at 20 C", "")
+                            text = _pd_cell_text(rows[k])
                         red, green, blue, _ = image.cmap(image.norm(values[k]))
                         light = not np.isfinite(values[k]) or 0.299 * red + 0.587 * green + 0.114 * blue > 0.5
                         ax.text(
@@ -477,7 +486,8 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
             ax.set_title(f"{sweep['name']}\n{title}", fontsize=8)
     fig.suptitle(
         "What would it take: red = the paper's finding (gap within "
-        f"{GAP_BAND_DB[0]:g} to {GAP_BAND_DB[1]:g} dB; PD worse than open loop); * = the base stack",
+        f"{GAP_BAND_DB[0]:g} to {GAP_BAND_DB[1]:g} dB; PD worse than open loop); * = the base stack; "
+        "no test = the PD rule fails at 20 C",
         fontsize=9,
     )
     fig.tight_layout()
