@@ -43,6 +43,7 @@ import numpy as np
 from scipy.linalg import logm
 from scipy.signal import lfilter
 
+from acld_identification import modal
 from acld_identification.errors import IdentificationError
 
 EMAC_MIN = 0.3
@@ -477,9 +478,23 @@ def fit_percent(A, B, C, D, u: np.ndarray, y: np.ndarray) -> np.ndarray:
         raise IdentificationError(f"u has {u.shape[1]} samples and y {y.shape[1]}; expected equal")
     forced = simulate(A, B, C, D, u)
     error = y - forced
-    free = free_response(A, C, y.shape[1])  # (q, N, n)
-    x0, *_ = np.linalg.lstsq(free.reshape(-1, free.shape[2]), error.ravel(), rcond=None)
-    model = forced + np.einsum("qkj,j->qk", free, x0)
+    # Free response C A^k x0 = P(k) maps[q] x0 (P: the poles' powers), by normal equations
+    # accumulated in blocks of samples (no (samples x states) matrix for a long record).
+    lam, index, V, Vinv = modal.unique_poles(A)
+    maps = modal.state_maps(C, lam, index, V, Vinv)  # (q, n, n)
+    n, N = maps.shape[2], y.shape[1]
+    G, h = np.zeros((n, n)), np.zeros(n)
+    for k0 in range(0, N, modal.BLOCK):
+        P = modal.powers(lam, min(N, k0 + modal.BLOCK) - k0, k0)
+        PtP = P.T @ P
+        for qq in range(maps.shape[0]):
+            G += maps[qq].T @ PtP @ maps[qq]
+            h += maps[qq].T @ (P.T @ error[qq, k0 : k0 + P.shape[0]])
+    x0 = np.linalg.lstsq(G, h, rcond=None)[0]
+    model = forced.copy()
+    for k0 in range(0, N, modal.BLOCK):
+        P = modal.powers(lam, min(N, k0 + modal.BLOCK) - k0, k0)
+        model[:, k0 : k0 + P.shape[0]] += np.einsum("kr,qrj,j->qk", P, maps, x0)
     scale = np.linalg.norm(y - y.mean(axis=1, keepdims=True), axis=1)
     return 100.0 * (1.0 - np.linalg.norm(y - model, axis=1) / scale)
 

@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.signal import correlate, lfilter
+from scipy.signal import correlate
 
-from acld_identification import era
+from acld_identification import era, modal
 from acld_identification.errors import IdentificationError
 from acld_identification.okid import _segments
 
@@ -97,12 +97,16 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
     c = w.shape[0]
     lags = 2 * s
     q = c - m
+    # Direct sums cost (t1 - t0) 2 s per pair, the FFT about 3 (t1 - t0) log2(t1 - t0).
+    method = "fft" if t1 - t0 > 4096 and 2 * s > 6 * math.log2(t1 - t0) else "direct"
     core = np.empty((c, c, lags, lags))  # core[a, b, i, j]: lags i - s and j - s
     # rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1
     rows = np.empty((c, c, lags))
     for a in range(c):
         for b in range(c):
-            rows[a, b] = correlate(w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid")
+            rows[a, b] = correlate(
+                w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method=method
+            )
     for a in range(c):
         for b in range(c):
             first_row, first_col = rows[a, b], rows[b, a]
@@ -233,22 +237,17 @@ def system_matrices(U: np.ndarray, sv: np.ndarray, order: int, outputs: int) -> 
     return A, C
 
 
-def _filtered(lam: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """z_i,b(k) = sum_{j<k} lam_i^(k-1-j) u_b(j): shape (n, m, samples), complex."""
-    n, (m, N) = lam.size, u.shape
-    z = np.empty((n, m, N), dtype=complex)
-    for i, eigenvalue in enumerate(lam):
-        z[i] = lfilter([0.0, 1.0], [1.0, -eigenvalue], u, axis=1)
-    return z
-
-
 def input_matrices(
     A: np.ndarray, C: np.ndarray, pairs, estimate_x0: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """B and D by least squares of the simulated output on the data (A, C fixed).
 
     y(k) = C A^k x0 + sum_{j<k} C A^(k-1-j) B u(j) + D u(k) is linear in B, D and x0 (one x0 per
-    segment). Solved through the normal equations accumulated segment by segment.
+    segment). In the eigenbasis of A every regressor is a fixed combination of the columns of
+    the modal basis W (:mod:`acld_identification.modal`: each input filtered by each pole, the
+    inputs, the poles' powers), so the normal equations are M^T (W^T W) M summed over outputs
+    and segments, with W^T W accumulated in blocks of samples: O(N c^2) flops for c = n m + m + n
+    columns, and memory independent of the record's length.
 
     Parameters
     ----------
@@ -266,37 +265,30 @@ def input_matrices(
     """
     n, q = A.shape[0], C.shape[0]
     m = pairs[0][0].shape[0]
-    lam, V = np.linalg.eig(A)
-    Vinv = np.linalg.inv(V)
-    CV = C @ V  # (q, n)
+    lam, index, V, Vinv = modal.unique_poles(A)
+    spec = modal.layout(lam, m, estimate_x0)
     shared = n * m + q * m
     extra = n if estimate_x0 else 0
+    # maps[qq]: W columns -> (B, D, x0) coefficients of output qq.
+    per_state = modal.state_maps(C, lam, index, V, Vinv)  # (q, n, n): pole columns -> state a
+    maps = np.zeros((q, spec["columns"], shared + extra))
+    for qq in range(q):
+        for b in range(m):
+            z0 = spec["z"][b, 0]
+            maps[qq, z0 : z0 + n, b : n * m : m] = per_state[qq]
+            maps[qq, spec["u"] + b, n * m + qq * m + b] = 1.0
+        if extra:
+            x0 = spec["x0"][0]
+            maps[qq, x0 : x0 + n, shared:] = per_state[qq]
     size = shared + extra * len(pairs)
     G = np.zeros((size, size))
     h = np.zeros(size)
-    for index, (u, y) in enumerate(pairs):
-        N = u.shape[1]
-        z = _filtered(lam, u)  # (n, m, N)
-        columns = np.empty((q, N, shared + extra))
-        # Regressor of B[a, b]: Re(sum_i CV[:, i] Vinv[i, a] z[i, b]).
+    for segment, (u, y) in enumerate(pairs):
+        Gw, hw, _ = modal.gram(lam, u, y, transients=bool(extra))
+        idx = np.r_[np.arange(shared), shared + extra * segment + np.arange(extra)].astype(int)
         for qq in range(q):
-            M = (CV[qq][:, None] * Vinv).T  # (a, i)
-            for b in range(m):
-                columns[qq, :, b : n * m : m] = (M @ z[:, b, :]).real.T
-        for qq in range(q):
-            for b in range(m):
-                block = np.zeros((q, N))
-                block[qq] = u[b]
-                columns[:, :, n * m + qq * m + b] = block
-        if extra:
-            powers = lam[None, :] ** np.arange(N)[:, None]  # (N, n)
-            for qq in range(q):
-                columns[qq, :, shared:] = ((powers * CV[qq][None, :]) @ Vinv).real
-        X = columns.reshape(q * N, -1)
-        target = y.reshape(-1)
-        idx = np.r_[np.arange(shared), shared + extra * index + np.arange(extra)].astype(int)
-        G[np.ix_(idx, idx)] += X.T @ X
-        h[idx] += X.T @ target
+            G[np.ix_(idx, idx)] += maps[qq].T @ Gw @ maps[qq]
+            h[idx] += maps[qq].T @ hw[:, qq]
     theta = np.linalg.lstsq(G, h, rcond=None)[0]
     B = theta[: n * m].reshape(n, m)
     D = theta[n * m : shared].reshape(q, m)
