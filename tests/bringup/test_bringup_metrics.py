@@ -10,6 +10,7 @@ from scipy.signal import cont2discrete, lfilter
 
 from acld_bringup import metrics as mx
 from acld_bringup.errors import MetricsError
+from acld_bringup.evidence import Interval
 from acld_core.errors import SignalError
 
 DT = 0.005
@@ -32,15 +33,16 @@ def test_tone_amplitude_recovers_a_sinusoid_under_noise():
     rng = np.random.default_rng(0)
     y = 1.3e-3 * np.sin(2 * math.pi * 6.64 * t + 0.4) + 2e-5 * rng.standard_normal(t.size) + 1e-4
     # Least squares over 600 samples: the amplitude error is about sigma * sqrt(2 / 600).
-    assert mx.tone_amplitude(t, y, 6.64) == pytest.approx(1.3e-3, abs=4 * 2e-5 * math.sqrt(2 / 600))
+    tone = mx.tone_amplitude(t, y, 6.64)
+    assert tone.value == pytest.approx(1.3e-3, abs=4 * 2e-5 * math.sqrt(2 / 600))
 
 
 def test_band_power_of_white_noise_is_its_share_of_the_variance():
     rng = np.random.default_rng(1)
     y = rng.standard_normal(200_000)
     # White noise of unit variance spreads evenly over 0..100 Hz: 10 Hz of band holds 0.1.
-    assert mx.band_power(y, DT, (20.0, 30.0)) == pytest.approx(0.1, rel=0.05)
-    with pytest.raises(MetricsError, match="no spectral line"):
+    assert mx.band_power(y, DT, (20.0, 30.0)).value == pytest.approx(0.1, rel=0.05)
+    with pytest.raises(MetricsError, match="too few"):
         mx.band_power(y[:64], DT, (20.0, 20.01))
 
 
@@ -48,14 +50,17 @@ def test_identified_mode_of_a_damped_oscillator_driven_by_white_noise():
     w = 2 * math.pi * 7.0
     num, den, _ = cont2discrete(([0.3 * w * w], [1.0, 2 * 0.03 * w, w * w]), DT)
     rng = np.random.default_rng(2)
-    u = 0.004 * rng.standard_normal(2000)
+    u = 0.004 * rng.standard_normal(4000)
     y = lfilter(np.ravel(num), np.ravel(den), u) + 2e-6 * rng.standard_normal(u.size)
-    mode = mx.pick_mode(mx.identify_modes(u, y, DT), mx.FIRST_MODE_BAND_HZ)
+    mode = mx.match_mode(mx.identify_modes(u, y, DT), 7.0)
     assert mode is not None
     assert mode.frequency_hz == pytest.approx(7.0, rel=0.01)
     assert mode.damping_ratio == pytest.approx(0.03, rel=0.2)
+    # The jackknife interval holds the truth and the estimate.
+    assert mode.damping_ci is not None and mode.damping_ci.low < 0.03 < mode.damping_ci.high
+    assert mx.match_mode(mx.identify_modes(u, y, DT), 20.0) is None  # nothing near 20 Hz
     with pytest.raises(MetricsError, match="identically zero"):
-        mx.identify_modes(np.zeros(2000), y, DT)
+        mx.identify_modes(np.zeros(2000), y[:2000], DT)
 
 
 def test_rms_peak_saturation_and_windows():
@@ -74,49 +79,31 @@ def test_rms_peak_saturation_and_windows():
         s.window(0.2, 0.1)
 
 
-def _metrics(name, law, signal, tone=None, p1=None, p2=None, zeta=None, kind="closed_loop", v_rms=1.0):
+def _metrics(name, law, signal, tone=None, p1=None, p2=None, kind="closed_loop"):
     m = mx.SessionMetrics(name, kind, "acld", 20.0, "paper", law, signal, 10.0, 2000)
-    m.tone_amplitude_m, m.first_band_power_m2, m.second_band_power_m2 = tone, p1, p2
-    m.first_mode_damping, m.voltage_rms_v, m.voltage_peak_v = zeta, v_rms, 2 * v_rms
+    narrow = 0.01  # +-1 % intervals
+    m.tone_amplitude_m = Interval.from_log(tone, narrow) if tone else None
+    m.first_band_power_m2 = Interval.from_log(p1, narrow) if p1 else None
+    m.second_band_power_m2 = Interval.from_log(p2, narrow) if p2 else None
     return m
 
 
 def test_attenuation_and_mode2_change_are_against_the_matching_open_loop():
-    ol_sine = _metrics("a", "off", "sine", tone=1e-3, p1=1.0, p2=1.0)
-    cl_sine = _metrics("b", "hinf", "sine", tone=1e-4, p1=1.0, p2=1.0)
+    ol_sine = _metrics("a", "off", "sine", tone=1e-3)
+    cl_sine = _metrics("b", "hinf", "sine", tone=1e-4)
     ol_white = _metrics("c", "off", "white", p1=4e-9, p2=1e-10)
     cl_white = _metrics("d", "pd", "white", p1=1e-9, p2=2e-10)
     swap = _metrics("e", "off", "white", p1=1e-9, p2=2e-10, kind="swap")
-    mx.attach_references([ol_sine, cl_sine, ol_white, cl_white, swap])
-    assert cl_sine.attenuation_db == pytest.approx(20.0)  # amplitude / 10
-    assert cl_white.attenuation_db == pytest.approx(10 * math.log10(4))
-    assert cl_white.mode2_change_db == pytest.approx(10 * math.log10(2))  # louder: spillover
+    lonely = _metrics("f", "hinf", "white", p1=1e-9, p2=2e-10)
+    lonely.temperature_c = 50.0  # no open loop at 50 C
+    mx.attach_references([ol_sine, cl_sine, ol_white, cl_white, swap, lonely])
+    assert cl_sine.attenuation_db.value == pytest.approx(20.0)  # amplitude / 10
+    # Two +-1 % amplitudes: +-sqrt(2) % in the ratio, 20 log10(e) x 0.01 sqrt(2) dB.
+    assert cl_sine.attenuation_db.half_width == pytest.approx(20 / math.log(10) * 0.01 * math.sqrt(2))
+    assert cl_white.attenuation_db.value == pytest.approx(10 * math.log10(4))
+    assert cl_white.mode2_change_db.value == pytest.approx(10 * math.log10(2))  # louder: spillover
     assert ol_sine.attenuation_db is None and swap.attenuation_db is None
-
-
-def test_claims_follow_the_numbers():
-    sessions = [
-        _metrics("ol", "off", "white", zeta=0.02, p1=1.0, p2=1.0),
-        _metrics("pd", "pd", "white", zeta=0.05, p1=0.5, p2=2.0),
-        _metrics("hi", "hinf", "white", zeta=0.03, p1=0.5, p2=1.0),
-        _metrics("effort-a", "hinf", "impulse", kind="effort", v_rms=1.0),
-    ]
-    effort_b = _metrics("effort-b", "hinf", "impulse", kind="effort", v_rms=2.0)
-    effort_b.treatment = "acpcld"
-    sessions.append(effort_b)
-    mx.attach_references(sessions)
-    claims = {
-        c.claim.split()[0]: c
-        for c in mx.evaluate_claims(sessions, "paper", {"acld": (13, 2)}, {"voltage": 19.0})
-    }
-    assert claims["Damping"].agrees is False  # H-infinity: x1.5 only
-    assert claims["PD"].agrees is True and claims["PD"].values["pd_mode2_change_db"] == pytest.approx(
-        3.0103, abs=1e-3
-    )
-    assert claims["ACLD"].agrees is True and claims["ACLD"].values["rms_ratio"] == pytest.approx(0.5)
-    assert claims["About"].agrees is True
-    assert claims["H-infinity"].agrees is True
-    assert claims["AC/PCLD"].agrees is None  # no 50 C sessions
+    assert lonely.attenuation_db is None and "no open-loop session" in lonely.notes["attenuation_db"]
 
 
 def test_windows_stay_in_session_time_when_the_recording_starts_late():
@@ -132,20 +119,39 @@ def test_windows_stay_in_session_time_when_the_recording_starts_late():
     assert wall.origin_s == pytest.approx(wall.time_s[0])  # realtime: wall stamps, first sample
 
 
-def test_band_powers_never_fall_back_to_a_paper_value():
-    """Without a known mode (none given, too short to identify) there is no band power, and
-    the session says why; with the twin's modes given, the bands are centred on them."""
+def test_nothing_falls_back_to_a_default_or_a_paper_value():
+    """The beam's treatment, temperature and stack come from the session's parameters or the
+    session is refused; too short a window gives no modes and says why; the bands are centred
+    on the twin's modes."""
     rng = np.random.default_rng(3)
     n = 600  # 3 s: fewer samples than an identification needs
     tip, speaker = 1e-5 * rng.standard_normal(n), rng.standard_normal(n)
     signals = _signals(tip, speaker=speaker)
-    params = {"acld_beam": {"treatment": "acld"}, "acld_speaker": {"signal": "white"}}
-    bare = mx.session_metrics("s", signals, params)
-    assert bare.first_band_power_m2 is None and bare.second_band_power_m2 is None
-    reasons = [segment.get("band_error") for segment in bare.segments]
-    assert "no second-mode frequency known for this session" in reasons
-    centred = mx.session_metrics("s", signals, params, first_mode_hz=6.6, second_mode_hz=46.8)
-    assert centred.second_band_power_m2 == pytest.approx(mx.band_power(tip, DT, (0.85 * 46.8, 1.15 * 46.8)))
+    params = {
+        "acld_beam": {"treatment": "acld", "temperature_c": 20.0, "stack": "paper", "sensor_noise_m": 1e-6},
+        "acld_speaker": {"signal": "white"},
+    }
+    short = mx.session_metrics("s", signals, params, (6.6, 46.8))
+    assert short.first_mode_damping is None and short.second_mode_damping is None
+    assert "fewer than the 1000" in short.notes["first_mode"]
+    assert short.second_band_power_m2.value == pytest.approx(
+        mx.band_power(tip, DT, (0.85 * 46.8, 1.15 * 46.8)).value
+    )
+    assert short.band_centres_hz == [6.6, 46.8]
+    for missing in ("treatment", "temperature_c", "stack"):
+        beam = {k: v for k, v in params["acld_beam"].items() if k != missing}
+        with pytest.raises(MetricsError, match=f"acld_beam.{missing}"):
+            mx.session_metrics("s", signals, {**params, "acld_beam": beam}, (6.6, 46.8))
+    assert short.saturation_count is None and "voltage_limit_v" in short.notes["saturation_count"]
+
+
+def test_the_code_holds_no_fallback_frequency():
+    """No paper value (47 Hz, 6.76 Hz) or fixed search band is left in the metrics."""
+    import inspect
+
+    source = inspect.getsource(mx)
+    for forbidden in ("47.0", "6.76", "FIRST_MODE_BAND_HZ", "SECOND_MODE_BAND_HZ", "pick_mode"):
+        assert forbidden not in source, forbidden
 
 
 def test_the_band_centres_are_the_twins_own_modes():

@@ -2,22 +2,31 @@
 
 A session's bag holds ``/acld/tip_displacement`` (z, m), ``/acld/control_voltage`` (x, V) and
 ``/acld/speaker`` (z, N), all stamped with the sample instant. :func:`load_session` aligns
-them on the tip samples' stamps (arrays of shape (samples,)); the metrics are
+them on the tip samples' stamps (arrays of shape (samples,)). Every metric a claim is judged on
+carries its 95 % interval (:class:`acld_bringup.evidence.Interval`) or its signal-to-noise ratio;
+where a metric cannot be computed, ``notes`` says why (no value is ever filled in from elsewhere):
 
 ========================  ============================================================  ======
 metric                    how                                                           unit
 ========================  ============================================================  ======
-first-mode frequency,     OKID (speaker force -> tip) then ERA on the recorded data     Hz, 1
-damping ratio             (acld_identification); broadband sessions only (white,
-                          chirp, impulse): a steady sine does not identify damping
+modes 1 and 2:            OKID (speaker force -> tip) then ERA, order from the          Hz, 1
+frequency, damping        stabilization diagram, 95 % intervals by the delete-one-block
+                          jackknife (:func:`acld_identification.identify.identify`);
+                          each mode is the identified one nearest the twin's mode for
+                          that stack, treatment and temperature (within 15 %);
+                          broadband sessions only (white, chirp, impulse)
 tone amplitude            least-squares sinusoid at the drive frequency over the        m
-                          second half of a sine session
-first-mode band power     tip PSD (Welch) integrated over 0.8..1.2 x the reference      m^2
-                          first-mode frequency
+                          second half of a sine session; interval from the residual
+band powers               tip PSD (Welch, >= 16 averages) over 0.8..1.2 (mode 1) and    m^2
+                          0.85..1.15 (mode 2) x the twin's mode frequency; interval
+                          from non-overlapping segments; SNR against the laser noise
+                          the session was run with
 attenuation               against the open-loop session of the same treatment,          dB
                           temperature, stack and signal: 20 log10 of the tone
                           amplitude ratio (sine) or 10 log10 of the band power ratio
                           (broadband); positive = quieter than open loop
+mode-2 change             10 log10 of the mode-2 band power ratio to open loop;         dB
+                          positive = louder (spillover)
 RMS / peak tip, voltage   over the whole session                                        m, V
 saturation count          voltage samples at or beyond 0.999 x ``voltage_limit_v``     1
 ========================  ============================================================  ======
@@ -33,22 +42,30 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.signal import welch
 
 from acld_bringup.errors import MetricsError
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
+from acld_bringup.evidence import (
+    Interval,
+    amplitude_db,
+    band_power,
+    noise_band_power,
+    power_db,
+    spectrum,
+    tone_amplitude,
+)
+from acld_core.contract import CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
 from acld_core.errors import SignalError
 from acld_core.safe_files import read_plain_yaml
 from acld_core.signals import AlignedSignals, Series, align_series
 
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
 MIN_IDENTIFICATION_SAMPLES = 1000
-#: Band searched for the first mode, Hz (the treated beam's first mode is near 7 Hz).
-FIRST_MODE_BAND_HZ = (3.0, 15.0)
-#: Band searched for the second mode, Hz (about 47 Hz in the paper).
-SECOND_MODE_BAND_HZ = (25.0, 90.0)
+#: An identified mode is the twin's mode when its frequency is within this fraction of it.
+MODE_MATCH_TOLERANCE = 0.15
+#: Band powers: fractions of the twin's mode frequency (mode 1, mode 2).
+FIRST_BAND = (0.8, 1.2)
+SECOND_BAND = (0.85, 1.15)
 BROADBAND_SIGNALS = ("white", "chirp", "impulse")
-#: Stamps below this (s) are sim time (lockstep), above it wall-clock time (realtime).
 
 
 def session_name_for(
@@ -135,93 +152,74 @@ def read_session_params(bag: str | os.PathLike) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class IdentifiedMode:
-    """A mode identified from recorded data: frequency (Hz), damping ratio, EMAC and MPC (0..1)."""
+    """A mode identified from recorded data, with 95 % intervals (None when not computed).
+
+    Attributes
+    ----------
+    frequency_hz, damping_ratio : float
+    frequency_ci, damping_ci : Interval or None
+        Delete-one-block jackknife intervals (:mod:`acld_identification.uncertainty`).
+    """
 
     frequency_hz: float
     damping_ratio: float
-    emac: float = float("nan")
-    mpc: float = float("nan")
+    frequency_ci: Interval | None = None
+    damping_ci: Interval | None = None
 
 
-def identify_modes(
-    u: np.ndarray, y: np.ndarray, dt: float, n_markov: int = 240, order: int | None = None
-) -> list[IdentifiedMode]:
-    """Modes from input ``u`` (samples,) to output ``y`` (samples,) by OKID then ERA.
+def identify_modes(u: np.ndarray, y: np.ndarray, dt: float) -> list[IdentifiedMode]:
+    """Modes from input ``u`` (samples,) to output ``y`` (samples,): OKID then ERA, the order from
+    the stabilization diagram, 95 % intervals (:func:`acld_identification.identify.identify`).
 
-    Only modes ERA grades as consistent (not spurious) are returned, ascending in frequency.
+    Only modes the identification keeps (stable across orders, not spurious) are returned,
+    ascending in frequency.
     """
-    from acld_identification.era import era, remove_modes
-    from acld_identification.okid import okid
+    from acld_identification.errors import IdentificationError
+    from acld_identification.identify import identify
+    from acld_identification.signals import Signals
 
     u = np.asarray(u, dtype=float).ravel()
     y = np.asarray(y, dtype=float).ravel()
-    if u.shape != y.shape or u.size < 4 * n_markov:
+    if u.shape != y.shape or u.size < MIN_IDENTIFICATION_SAMPLES:
         raise MetricsError(
-            f"u and y must have the same shape and at least {4 * n_markov} samples, "
+            f"u and y must have the same shape and at least {MIN_IDENTIFICATION_SAMPLES} samples, "
             f"got {u.shape} and {y.shape}"
         )
     if not np.any(u):
         raise MetricsError("the input is identically zero: nothing to identify")
-    # Scale to unit RMS for conditioning; frequencies and damping do not depend on scale.
-    su, sy = float(np.std(u)) or 1.0, float(np.std(y)) or 1.0
-    result = okid((u - u.mean())[None, :] / su, (y - y.mean())[None, :] / sy, n_markov=n_markov)
-    realization = remove_modes(era(result.markov, dt, order=order, max_order=30))
-    return [
-        IdentifiedMode(m.frequency_hz, m.damping_ratio, m.emac, m.mpc)
-        for m in realization.modes
-        if not m.spurious
-    ]
+    signals = Signals(
+        dt,
+        (SPEAKER_FORCE.name,),
+        (TIP_DISPLACEMENT.name,),
+        [(u - u.mean())[None, :]],
+        [(y - y.mean())[None, :]],
+        0,
+        [0],
+        [],
+    )
+    try:
+        result = identify(signals, validation_fraction=0.2, max_order=24)
+    except IdentificationError as err:
+        raise MetricsError(f"identification failed: {err}") from err
+    out = []
+    for mode, ci in zip(result.model.modes, result.intervals, strict=True):
+        if mode.spurious:
+            continue
+        out.append(
+            IdentifiedMode(
+                float(mode.frequency_hz),
+                float(mode.damping_ratio),
+                Interval.from_bounds(mode.frequency_hz, ci[0][0], ci[0][1]),
+                Interval.from_bounds(mode.damping_ratio, ci[1][0], ci[1][1]),
+            )
+        )
+    return sorted(out, key=lambda m: m.frequency_hz)
 
 
-def pick_mode(modes: Sequence[IdentifiedMode], band_hz: tuple[float, float]) -> IdentifiedMode | None:
-    """The identified mode in ``band_hz`` with the best EMAC x MPC (None if there is none)."""
-    inside = [m for m in modes if band_hz[0] <= m.frequency_hz <= band_hz[1]]
-    if not inside:
-        return None
-
-    def quality(mode: IdentifiedMode) -> float:
-        value = mode.emac * mode.mpc
-        return value if math.isfinite(value) else 0.0
-
-    return max(inside, key=quality)
-
-
-def tone_amplitude(
-    time_s: np.ndarray, y: np.ndarray, frequency_hz: float, settle_fraction: float = 0.5
-) -> float:
-    """Amplitude (units of ``y``) of the sinusoid at ``frequency_hz`` over the last part of ``y``.
-
-    Least squares on ``[cos, sin, 1]`` over the samples after ``settle_fraction`` of the record
-    (the transient of a lightly damped mode has decayed by then in a long enough session).
-    """
-    if not (math.isfinite(frequency_hz) and frequency_hz > 0):
-        raise MetricsError(f"frequency_hz must be a positive frequency in Hz, got {frequency_hz!r}")
-    time_s = np.asarray(time_s, dtype=float)
-    y = np.asarray(y, dtype=float)
-    start = int(settle_fraction * y.size)
-    t, v = time_s[start:], y[start:]
-    if v.size < 8:
-        raise MetricsError(f"too few samples ({v.size}) after settling for a tone fit")
-    w = 2 * math.pi * frequency_hz
-    basis = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
-    coef, *_ = np.linalg.lstsq(basis, v, rcond=None)
-    return float(math.hypot(coef[0], coef[1]))
-
-
-def spectrum(y: np.ndarray, dt: float, segment_s: float = 5.12) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided PSD of ``y`` (Welch, Hann): frequencies (Hz) and PSD (units^2 / Hz)."""
-    y = np.asarray(y, dtype=float)
-    nperseg = int(min(y.size, max(16, round(segment_s / dt))))
-    return welch(y - y.mean(), fs=1.0 / dt, nperseg=nperseg)
-
-
-def band_power(y: np.ndarray, dt: float, band_hz: tuple[float, float]) -> float:
-    """Mean-square of ``y`` in ``band_hz`` (units^2), from its Welch PSD."""
-    f, p = spectrum(y, dt)
-    inside = (f >= band_hz[0]) & (f <= band_hz[1])
-    if not np.any(inside):
-        raise MetricsError(f"no spectral line in band {band_hz} Hz (resolution {f[1] - f[0]:.3g} Hz)")
-    return float(np.sum(p[inside]) * (f[1] - f[0]))
+def match_mode(modes: Sequence[IdentifiedMode], target_hz: float) -> IdentifiedMode | None:
+    """The identified mode nearest ``target_hz`` within ``MODE_MATCH_TOLERANCE`` (None if none)."""
+    near = [m for m in modes if abs(m.frequency_hz / target_hz - 1.0) <= MODE_MATCH_TOLERANCE]
+    return min(near, key=lambda m: abs(m.frequency_hz - target_hz)) if near else None
 
 
 def rms(x: np.ndarray) -> float:
@@ -249,8 +247,11 @@ def saturation_count(voltage_v: np.ndarray, limit_v: float | None) -> int | None
 class SessionMetrics:
     """Everything the report shows about one session (SI units).
 
-    ``attenuation_db``, ``mode2_change_db`` are filled by :func:`attach_references` against
-    the matching open-loop session; ``segments`` describes live-swap sessions law by law.
+    Interval-valued fields hold an :class:`Interval` (``{value, low, high, log}`` in JSON) or
+    None; ``notes`` says for each missing one why. ``attenuation_db`` and ``mode2_change_db``
+    are filled by :func:`attach_references` against the matching open-loop session;
+    ``twin_*`` are the twin's own modes of the session's loop (the truth the identified ones
+    are shown next to); ``segments`` describes live-swap sessions law by law.
     """
 
     name: str
@@ -262,104 +263,153 @@ class SessionMetrics:
     signal: str
     duration_s: float
     samples: int
-    first_mode_hz: float | None = None
-    first_mode_damping: float | None = None
-    second_mode_hz: float | None = None
-    second_mode_damping: float | None = None
+    first_mode_hz: Interval | None = None
+    first_mode_damping: Interval | None = None
+    second_mode_hz: Interval | None = None
+    second_mode_damping: Interval | None = None
+    twin_first_mode_hz: float | None = None
+    twin_first_mode_damping: float | None = None
+    twin_second_mode_hz: float | None = None
+    twin_second_mode_damping: float | None = None
+    band_centres_hz: list[float] = field(default_factory=list)
     drive_frequency_hz: float | None = None
-    tone_amplitude_m: float | None = None
-    first_band_power_m2: float | None = None
-    second_band_power_m2: float | None = None
-    attenuation_db: float | None = None
-    mode2_change_db: float | None = None
+    tone_amplitude_m: Interval | None = None
+    first_band_power_m2: Interval | None = None
+    second_band_power_m2: Interval | None = None
+    first_band_snr: float | None = None
+    second_band_snr: float | None = None
+    spectrum_averages: int | None = None
+    attenuation_db: Interval | None = None
+    mode2_change_db: Interval | None = None
     tip_rms_m: float = float("nan")
     tip_peak_m: float = float("nan")
     voltage_rms_v: float = float("nan")
     voltage_peak_v: float = float("nan")
     saturation_count: int | None = None
     voltage_coverage: float = 0.0
+    notes: dict[str, str] = field(default_factory=dict)
     segments: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def value(self, name: str) -> float | None:
+        """The point value of a field (an interval's value), None when missing."""
+        item = getattr(self, name)
+        return item.value if isinstance(item, Interval) else item
+
+
+def _required(section: Mapping[str, Any], node: str, key: str) -> Any:
+    if key not in section:
+        raise MetricsError(f"the session's parameters hold no {node}.{key}")
+    return section[key]
 
 
 def session_metrics(
     name: str,
     signals: AlignedSignals,
     params: Mapping[str, Mapping[str, Any]],
+    twin_modes_hz: tuple[float, float],
     kind: str = "closed_loop",
-    first_mode_hz: float | None = None,
-    second_mode_hz: float | None = None,
     swaps: Sequence[tuple[float, str]] = (),
     signal: str | None = None,
+    law: str | None = None,
+    twin_loop: Sequence[tuple[float, float] | None] = (),
 ) -> SessionMetrics:
     """Metrics of one session from its signals and its parameter file.
 
     Parameters
     ----------
     name : str
-        Session name (the bag's directory name).
+        Session name.
     signals : AlignedSignals
     params : dict
-        ``{node: {param: value}}`` of the session (:func:`read_session_params`).
+        ``{node: {param: value}}`` of the session (:func:`read_session_params`); the beam's
+        ``treatment``, ``temperature_c`` and ``stack`` must be there.
+    twin_modes_hz : (float, float)
+        The twin's first two vibration modes (Hz) at the session's stack, treatment and
+        temperature: the centres of the band powers and of the mode matching.
     kind : str
-        ``identification``, ``closed_loop``, ``effort`` or ``swap``.
-    first_mode_hz, second_mode_hz : float, optional
-        Centre of the band powers (Hz), e.g. the twin's modes; default: the modes identified
-        here; without either the band power is None (never a paper value).
+        ``identification``, ``closed_loop``, ``effort``, ``swap`` or ``redesign``.
     swaps : sequence of (time_s, law)
         Live swaps of the session; the record is cut into segments law by law.
     signal : str, optional
         The speaker signal of this part of the run (default: the parameter file's).
+    law : str, optional
+        The session's law label (e.g. ``pd_eq``; default: the controller node's ``controller``).
+    twin_loop : sequence of (frequency Hz, damping) or None
+        The twin's modes 1 and 2 with the session's controller (the truth shown beside the
+        identified ones); empty when not known.
     """
     beam = dict(params.get("acld_beam", {}))
     speaker = dict(params.get("acld_speaker", {}))
     controller = params.get("acld_controller")
-    law = str(controller.get("controller", "off")) if controller is not None else "none"
-    signal = str(signal if signal is not None else speaker.get("signal", "off"))
+    if law is None:
+        law = (
+            str(_required(controller, "acld_controller", "controller")) if controller is not None else "none"
+        )
+    if signal is None:
+        signal = str(_required(speaker, "acld_speaker", "signal"))
     dt = signals.dt
     metrics = SessionMetrics(
         name=name,
         kind=kind,
-        treatment=str(beam.get("treatment", "acld")),
-        temperature_c=float(beam.get("temperature_c", 20.0)),
-        stack=str(beam.get("stack", "paper")),
+        treatment=str(_required(beam, "acld_beam", "treatment")),
+        temperature_c=float(_required(beam, "acld_beam", "temperature_c")),
+        stack=str(_required(beam, "acld_beam", "stack")),
         law=law,
         signal=signal,
         duration_s=float(signals.time_s[-1] - signals.time_s[0] + dt),
         samples=int(signals.time_s.size),
     )
     recorded = dict(params.get("recorded", {}))
-    limit = recorded.get(
-        "voltage_limit_v", beam.get("voltage_limit_v", (controller or {}).get("voltage_limit_v"))
-    )
+    limit = recorded.get("voltage_limit_v", beam.get("voltage_limit_v"))
+    noise = recorded.get("sensor_noise_m", beam.get("sensor_noise_m"))
     metrics.tip_rms_m = rms(signals.tip_m)
     metrics.tip_peak_m = peak(signals.tip_m)
     metrics.voltage_rms_v = rms(signals.voltage_v)
     metrics.voltage_peak_v = peak(signals.voltage_v)
     metrics.saturation_count = saturation_count(signals.voltage_v, None if limit is None else float(limit))
+    if metrics.saturation_count is None:
+        metrics.notes["saturation_count"] = "the session's parameters hold no voltage_limit_v"
     metrics.voltage_coverage = signals.voltage_found / signals.time_s.size
+    for index, truth in enumerate(twin_loop[:2]):
+        if truth is not None:
+            prefix = "twin_first_mode" if index == 0 else "twin_second_mode"
+            setattr(metrics, f"{prefix}_hz", float(truth[0]))
+            setattr(metrics, f"{prefix}_damping", float(truth[1]))
+    f1, f2 = twin_modes_hz
+    metrics.band_centres_hz = [float(f1), float(f2)]
     if signal in BROADBAND_SIGNALS and np.any(signals.speaker_n):
-        modes = []
+        modes: list[IdentifiedMode] = []
         if signals.time_s.size < MIN_IDENTIFICATION_SAMPLES:
-            metrics.segments.append(
-                {
-                    "identification_error": f"{signals.time_s.size} samples in the window, "
-                    f"fewer than the {MIN_IDENTIFICATION_SAMPLES} an identification needs"
-                }
+            problem = (
+                f"{signals.time_s.size} samples in the window, fewer than the "
+                f"{MIN_IDENTIFICATION_SAMPLES} an identification needs"
             )
         else:
+            problem = ""
             try:
                 modes = identify_modes(signals.speaker_n, signals.tip_m, dt)
-            except Exception as err:  # identification failing is a finding, not a crash
-                metrics.segments.append({"identification_error": str(err)})
-        first = pick_mode(modes, FIRST_MODE_BAND_HZ)
-        second = pick_mode(modes, SECOND_MODE_BAND_HZ)
-        if first is not None:
-            metrics.first_mode_hz, metrics.first_mode_damping = first.frequency_hz, first.damping_ratio
-        if second is not None:
-            metrics.second_mode_hz, metrics.second_mode_damping = second.frequency_hz, second.damping_ratio
+            except MetricsError as err:  # identification failing is a finding, not a crash
+                problem = str(err)
+        for prefix, index in (("first_mode", 0), ("second_mode", 1)):
+            target = metrics.twin_first_mode_hz if index == 0 else metrics.twin_second_mode_hz
+            target = target or twin_modes_hz[index]
+            found = match_mode(modes, target) if not problem else None
+            if found is None:
+                metrics.notes[prefix] = problem or (
+                    f"no identified mode within {MODE_MATCH_TOLERANCE:.0%} of the twin's {target:.2f} Hz "
+                    f"(identified: {', '.join(f'{m.frequency_hz:.1f}' for m in modes) or 'none'} Hz)"
+                )
+                continue
+            setattr(metrics, f"{prefix}_hz", found.frequency_ci or None)
+            setattr(metrics, f"{prefix}_damping", found.damping_ci or None)
+            if found.damping_ci is None:
+                metrics.notes[prefix] = (
+                    f"identified at {found.frequency_hz:.2f} Hz, zeta {found.damping_ratio:.4f}, but its "
+                    "interval was not computed (the mode was not found in enough data blocks)"
+                )
     if signal == "sine":
         if "frequency_hz" in speaker:
             metrics.drive_frequency_hz = float(speaker["frequency_hz"])
@@ -367,19 +417,21 @@ def session_metrics(
                 signals.time_s, signals.tip_m, metrics.drive_frequency_hz
             )
         else:
-            metrics.segments.append({"tone_error": "the session's parameters hold no speaker frequency_hz"})
-    # Band centres: the given modes (the twin's), else the ones identified here; never a
-    # value from the paper. Without a centre the band power is not computed, and says why.
-    f1 = first_mode_hz or metrics.first_mode_hz or metrics.drive_frequency_hz
-    f2 = second_mode_hz or metrics.second_mode_hz
-    if f1:
-        metrics.first_band_power_m2 = band_power(signals.tip_m, dt, (0.8 * f1, 1.2 * f1))
-    else:
-        metrics.segments.append({"band_error": "no first-mode frequency known for this session"})
-    if f2:
-        metrics.second_band_power_m2 = band_power(signals.tip_m, dt, (0.85 * f2, 1.15 * f2))
-    else:
-        metrics.segments.append({"band_error": "no second-mode frequency known for this session"})
+            metrics.notes["tone_amplitude_m"] = "the session's parameters hold no speaker frequency_hz"
+    elif signal in BROADBAND_SIGNALS:
+        try:
+            metrics.spectrum_averages = spectrum(signals.tip_m, dt)[2]
+            for prefix, centre, (lo, hi) in (("first", f1, FIRST_BAND), ("second", f2, SECOND_BAND)):
+                band = (lo * centre, hi * centre)
+                power = band_power(signals.tip_m, dt, band)
+                setattr(metrics, f"{prefix}_band_power_m2", power)
+                if noise is not None and float(noise) > 0:
+                    floor = noise_band_power(float(noise), dt, band)
+                    setattr(metrics, f"{prefix}_band_snr", max(power.value - floor, 0.0) / floor)
+                else:
+                    metrics.notes[f"{prefix}_band_snr"] = "no laser noise in this session"
+        except MetricsError as err:
+            metrics.notes["band_power"] = str(err)
     if swaps:
         metrics.segments.extend(swap_segments(signals, law, swaps))
     return metrics
@@ -415,8 +467,9 @@ def attach_references(sessions: Sequence[SessionMetrics]) -> None:
 
     The reference is the closed-loop-matrix session with the same treatment, temperature,
     stack and signal and law ``off``; closed-loop and redesign sessions get the numbers, the
-    reference itself keeps None. Attenuation is positive when quieter than open loop; the mode-2 change
-    is 10 log10(P2 / P2_open_loop), positive when the second mode got louder (spillover).
+    reference itself keeps None. Attenuation is positive when quieter than open loop; the mode-2
+    change is 10 log10(P2 / P2_open_loop), positive when the second mode got louder (spillover).
+    Each carries the interval of the ratio of two independent estimates.
     """
     references = {
         (s.treatment, s.temperature_c, s.stack, s.signal): s
@@ -424,196 +477,22 @@ def attach_references(sessions: Sequence[SessionMetrics]) -> None:
         if s.kind == "closed_loop" and s.law in ("off", "none")
     }
     for s in sessions:
-        ref = references.get((s.treatment, s.temperature_c, s.stack, s.signal))
-        if ref is None or ref is s or s.kind not in ("closed_loop", "redesign"):
+        if s.kind not in ("closed_loop", "redesign") or s.law in ("off", "none"):
             continue
-        if s.signal == "sine" and s.tone_amplitude_m and ref.tone_amplitude_m:
-            s.attenuation_db = 20 * math.log10(ref.tone_amplitude_m / s.tone_amplitude_m)
-        elif s.first_band_power_m2 and ref.first_band_power_m2:
-            s.attenuation_db = 10 * math.log10(ref.first_band_power_m2 / s.first_band_power_m2)
-        if s.second_band_power_m2 and ref.second_band_power_m2:
-            s.mode2_change_db = 10 * math.log10(s.second_band_power_m2 / ref.second_band_power_m2)
-
-
-# --------------------------------------------------------------------------------------------
-# The paper's claims against what was measured
-
-
-@dataclass(frozen=True)
-class Claim:
-    """One claim of the paper and what this project measured for it on one stack.
-
-    ``agrees`` is None when the sessions the claim needs were not run or gave no number.
-    """
-
-    claim: str
-    stack: str
-    measured: str
-    agrees: bool | None
-    values: dict[str, Any] = field(default_factory=dict)
-
-
-def _find(sessions: Sequence[SessionMetrics], **match: Any) -> SessionMetrics | None:
-    for s in sessions:
-        if all(getattr(s, key) == value for key, value in match.items()):
-            return s
-    return None
-
-
-def _fmt(value: float | None, spec: str = ".3g", unit: str = "") -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    return f"{value:{spec}}{unit}"
-
-
-def evaluate_claims(
-    sessions: Sequence[SessionMetrics],
-    stack: str,
-    design_orders: Mapping[str, tuple[int | None, int | None]] | None = None,
-    first_mode_gap_db: Mapping[str, float | None] | None = None,
-) -> list[Claim]:
-    """The paper's six claims evaluated on the sessions of one ``stack``.
-
-    Parameters
-    ----------
-    sessions : sequence of SessionMetrics
-        With references attached (:func:`attach_references`).
-    stack : str
-    design_orders : dict, optional
-        ``{treatment: (full order, reduced order)}`` of the H-infinity designs.
-    first_mode_gap_db : dict, optional
-        ``{"voltage": dB, "speaker": dB}``: ACLD minus AC/PCLD peak gain at the first mode of
-        the open-loop transfer functions identified from the data (tip per input).
-    """
-    on = [s for s in sessions if s.stack == stack]
-    claims: list[Claim] = []
-
-    # 1. Damping more than doubled at 20 C (both controllers, ACLD; AC/PCLD shown too).
-    values: dict[str, Any] = {}
-    parts, verdicts = [], []
-    for treatment in ACTIVE_TREATMENTS:
-        ol = _find(on, kind="closed_loop", treatment=treatment, temperature_c=20.0, law="off", signal="white")
-        for law in ("pd", "hinf"):
-            cl = _find(
-                on, kind="closed_loop", treatment=treatment, temperature_c=20.0, law=law, signal="white"
+        ref = references.get((s.treatment, s.temperature_c, s.stack, s.signal))
+        if ref is None:
+            s.notes["attenuation_db"] = (
+                "no open-loop session with the same treatment, temperature, stack and signal"
             )
-            ratio = None
-            if ol and cl and ol.first_mode_damping and cl.first_mode_damping:
-                ratio = cl.first_mode_damping / ol.first_mode_damping
-            values[f"{treatment}_{law}_damping_ratio_gain"] = ratio
-            if ol and cl:
-                parts.append(
-                    f"{treatment} {law}: zeta {_fmt(ol.first_mode_damping, '.4f')} -> "
-                    f"{_fmt(cl.first_mode_damping, '.4f')} (x{_fmt(ratio, '.2f')})"
-                )
-            if treatment == "acld" and ratio is not None:
-                verdicts.append(ratio > 2.0)
-    claims.append(
-        Claim(
-            "Damping of the first mode more than doubled at 20 C by both controllers (ACLD)",
-            stack,
-            "; ".join(parts) or "sessions missing",
-            all(verdicts) if len(verdicts) == 2 else None,
-            values,
-        )
-    )
-
-    # 2. PD spillover into mode 2 (ACLD, 20 C, white): mode-2 band louder than open loop.
-    pd = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="pd", signal="white")
-    hinf = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="hinf", signal="white")
-    change_pd = pd.mode2_change_db if pd else None
-    change_hinf = hinf.mode2_change_db if hinf else None
-    claims.append(
-        Claim(
-            "PD amplifies the second mode (spillover), H-infinity does not",
-            stack,
-            f"second-mode band vs open loop (ACLD, 20 C, white): PD {_fmt(change_pd, '+.1f', ' dB')}, "
-            f"H-infinity {_fmt(change_hinf, '+.1f', ' dB')}",
-            None if change_pd is None else bool(change_pd > 0.0),
-            {"pd_mode2_change_db": change_pd, "hinf_mode2_change_db": change_hinf},
-        )
-    )
-
-    # 3. AC/PCLD at 50 C: PD worse than open loop, H-infinity still attenuates.
-    values = {}
-    parts = []
-    verdict = None
-    for signal in ("sine", "white"):
-        pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="pd", signal=signal)
-        hinf = _find(
-            on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal=signal
-        )
-        a_pd = pd.attenuation_db if pd else None
-        a_hinf = hinf.attenuation_db if hinf else None
-        values[f"{signal}_pd_attenuation_db"] = a_pd
-        values[f"{signal}_hinf_attenuation_db"] = a_hinf
-        parts.append(f"{signal}: PD {_fmt(a_pd, '+.1f', ' dB')}, H-infinity {_fmt(a_hinf, '+.1f', ' dB')}")
-        if signal == "sine" and a_pd is not None and a_hinf is not None:
-            verdict = bool(a_pd < 0.0 and a_hinf > 0.0)
-    claims.append(
-        Claim(
-            "AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating",
-            stack,
-            "first-mode attenuation vs open loop (positive = quieter), " + "; ".join(parts),
-            verdict,
-            values,
-        )
-    )
-
-    # 4. ACLD needs about half the control effort of AC/PCLD (impulse, H-infinity).
-    acld = _find(on, kind="effort", treatment="acld")
-    acpcld = _find(on, kind="effort", treatment="acpcld")
-    ratio_rms = ratio_peak = None
-    if acld and acpcld and acpcld.voltage_rms_v > 0 and acpcld.voltage_peak_v > 0:
-        ratio_rms = acld.voltage_rms_v / acpcld.voltage_rms_v
-        ratio_peak = acld.voltage_peak_v / acpcld.voltage_peak_v
-    claims.append(
-        Claim(
-            "ACLD needs about half the control effort of AC/PCLD",
-            stack,
-            "same impulse into the H-infinity controller's input: voltage RMS ratio ACLD/AC-PCLD "
-            f"{_fmt(ratio_rms, '.2f')}, "
-            f"peak ratio {_fmt(ratio_peak, '.2f')}"
-            + (f"; ACLD needs less: {'yes' if ratio_rms < 1 else 'no'}" if ratio_rms is not None else "")
-            + (
-                f" (RMS {acld.voltage_rms_v:.3g} V vs {acpcld.voltage_rms_v:.3g} V)"
-                if acld and acpcld
-                else ""
-            ),
-            None if ratio_rms is None else bool(0.3 <= ratio_rms <= 0.7),
-            {"rms_ratio": ratio_rms, "peak_ratio": ratio_peak},
-        )
-    )
-
-    # 5. About 20 dB between ACLD and AC/PCLD at the first mode.
-    gap = dict(first_mode_gap_db or {})
-    voltage_gap = gap.get("voltage")
-    speaker_gap = gap.get("speaker")
-    claims.append(
-        Claim(
-            "About 20 dB between ACLD and AC/PCLD at the first mode (identified open loop)",
-            stack,
-            "ACLD minus AC/PCLD peak gain at the first mode: "
-            f"tip/voltage {_fmt(voltage_gap, '+.1f', ' dB')}, "
-            f"tip/speaker force {_fmt(speaker_gap, '+.1f', ' dB')}",
-            None if voltage_gap is None else bool(14.0 <= abs(voltage_gap) <= 26.0),
-            {"voltage_gap_db": voltage_gap, "speaker_gap_db": speaker_gap},
-        )
-    )
-
-    # 6. H-infinity controller of order 13, reduced to 2.
-    orders = dict(design_orders or {})
-    parts = [f"{t}: full {orders[t][0]}, reduced {orders[t][1]}" for t in sorted(orders)]
-    verdict = None
-    if orders:
-        verdict = all(full == 13 and reduced == 2 for full, reduced in orders.values())
-    claims.append(
-        Claim(
-            "H-infinity controller of order 13, reduced to order 2 (Schur balanced reduction)",
-            stack,
-            "; ".join(parts) or "designs missing",
-            verdict,
-            {t: list(o) for t, o in orders.items()},
-        )
-    )
-    return claims
+            continue
+        if s.signal == "sine":
+            if s.tone_amplitude_m is not None and ref.tone_amplitude_m is not None:
+                s.attenuation_db = amplitude_db(ref.tone_amplitude_m, s.tone_amplitude_m)
+            else:
+                s.notes["attenuation_db"] = "a tone amplitude is missing (this session's or open loop's)"
+        elif s.first_band_power_m2 is not None and ref.first_band_power_m2 is not None:
+            s.attenuation_db = power_db(ref.first_band_power_m2, s.first_band_power_m2)
+            if s.second_band_power_m2 is not None and ref.second_band_power_m2 is not None:
+                s.mode2_change_db = power_db(s.second_band_power_m2, ref.second_band_power_m2)
+        else:
+            s.notes["attenuation_db"] = "a band power is missing (this session's or open loop's)"

@@ -1,0 +1,93 @@
+"""Intervals and gates: each estimate's interval covers the truth it was built with, and a verdict
+is decided only when the interval lies on one side of the gate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from acld_bringup import evidence as ev
+from acld_bringup.errors import MetricsError
+
+DT = 0.005
+
+
+def test_band_power_interval_covers_the_variance_share_of_white_noise():
+    # Unit white noise spreads evenly over 0..100 Hz: 10 Hz of band holds 0.1 of the variance.
+    covered = 0
+    for seed in range(20):
+        y = np.random.default_rng(seed).standard_normal(20_000)
+        power = ev.band_power(y, DT, (20.0, 30.0))
+        assert power.low < power.value < power.high
+        covered += power.low <= 0.1 <= power.high
+    assert covered >= 17  # a 95 % interval: about 19 of 20
+    y = np.random.default_rng(0).standard_normal(200_000)
+    assert ev.band_power(y, DT, (20.0, 30.0)).value == pytest.approx(0.1, rel=0.03)
+
+
+def test_spectra_have_at_least_16_averages_or_refuse():
+    f, p, averages = ev.spectrum(np.random.default_rng(1).standard_normal(4000), DT)
+    assert averages >= ev.MIN_AVERAGES and f[-1] == pytest.approx(100.0)
+    _, _, long_averages = ev.spectrum(np.random.default_rng(1).standard_normal(40_000), DT)
+    assert long_averages >= ev.MIN_AVERAGES  # segments capped at 5.12 s: more averages
+    with pytest.raises(MetricsError, match="too few"):
+        ev.spectrum(np.zeros(100), DT)
+
+
+def test_tone_amplitude_interval_from_the_fit_residual():
+    t = np.arange(1, 1201) * DT
+    covered = 0
+    for seed in range(20):
+        noise = 2e-5 * np.random.default_rng(seed).standard_normal(t.size)
+        tone = ev.tone_amplitude(t, 1.3e-3 * np.sin(2 * math.pi * 6.64 * t + 0.4) + noise, 6.64)
+        # 600 samples after settling: standard error sigma sqrt(2 / 600) = 1.15e-6 m.
+        assert tone.high - tone.low == pytest.approx(2 * 1.96 * 2e-5 * math.sqrt(2 / 600), rel=0.1)
+        covered += tone.low <= 1.3e-3 <= tone.high
+    assert covered >= 17
+
+
+def test_ratios_and_decibels_add_half_widths_in_quadrature():
+    a = ev.Interval.from_log(4.0, 0.3)
+    b = ev.Interval.from_log(1.0, 0.4)
+    r = ev.ratio(a, b)
+    assert r.value == 4.0 and r.half_width == pytest.approx(0.5)
+    db = ev.power_db(a, b)
+    assert db.value == pytest.approx(10 * math.log10(4)) and db.half_width == pytest.approx(
+        0.5 * 10 / math.log(10)
+    )
+    assert ev.amplitude_db(a, b).value == pytest.approx(20 * math.log10(4))
+    d = ev.difference(ev.Interval.from_linear(3.0, 0.3), ev.Interval.from_linear(1.0, 0.4))
+    assert (d.value, d.half_width) == (2.0, pytest.approx(0.5))
+
+
+def test_a_verdict_is_decided_only_when_the_interval_is_on_one_side():
+    above = ev.threshold_verdict(ev.Interval.from_log(3.0, 0.1), 2.0, True, "gain", "none")
+    below = ev.threshold_verdict(ev.Interval.from_log(1.5, 0.1), 2.0, True, "gain", "none")
+    straddling = ev.threshold_verdict(ev.Interval.from_log(2.1, 0.3), 2.0, True, "gain", "none")
+    missing = ev.threshold_verdict(None, 2.0, True, "gain", "the session was not run")
+    assert above.text() == "agrees" and below.text() == "does not agree"
+    assert straddling.agrees is None and straddling.text().startswith("inconclusive: the interval of gain")
+    assert missing.text() == "inconclusive: the session was not run"
+    assert "wholly > 2" in above.gate
+    inside = ev.within_verdict(ev.Interval.from_log(0.5, 0.1), 0.3, 0.7, "ratio", "none")
+    outside = ev.within_verdict(ev.Interval.from_log(0.9, 0.1), 0.3, 0.7, "ratio", "none")
+    edge = ev.within_verdict(ev.Interval.from_log(0.7, 0.1), 0.3, 0.7, "ratio", "none")
+    assert (inside.agrees, outside.agrees, edge.agrees) == (True, False, None)
+    parts = [above, straddling]
+    assert ev.all_of(parts, "g").agrees is None and ev.all_of([above, below], "g").agrees is False
+
+
+def test_intervals_refuse_what_is_no_interval():
+    with pytest.raises(MetricsError, match="does not hold"):
+        ev.Interval(1.0, 2.0, 3.0)
+    with pytest.raises(MetricsError, match="finite"):
+        ev.Interval(float("nan"), 0.0, 1.0)
+    assert ev.Interval.from_bounds(0.02, float("nan"), 0.03) is None
+    assert ev.Interval.from_bounds(0.02, 0.01, 0.03).relative_half_width == pytest.approx(0.5)
+
+
+def test_laser_noise_power_in_a_band():
+    # 20 um per sample, white over 0..100 Hz: 10 Hz of band holds a tenth of (20 um)^2.
+    assert ev.noise_band_power(2e-5, DT, (40.0, 50.0)) == pytest.approx(4e-11)
