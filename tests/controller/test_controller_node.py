@@ -1,4 +1,8 @@
-"""The controller node: sample-driven answers, the live swap hinf -> pd -> off -> hinf, refusals.
+"""The controller node as a process: answers through DDS, the live swap hinf -> pd -> off -> hinf
+through the parameter service, refusals coming back with their reason, lockstep with the beam.
+
+What the node computes is the controller bank's, tested in-process (test_controller_bank.py);
+these tests keep what needs processes.
 
 The designs are put in a cache directory first (the node finds them there and starts in well
 under a second). The recorded voltages are replayed offline through the same runtime core
@@ -115,12 +119,11 @@ def test_swap_through_the_parameter_service_with_probe_samples(launch, ros, desi
         ys.append((k, y))
         sent.append(k)
         if k == 60:
-            # Refusals: nothing changes and a reason comes back.
+            # Refusals travel back through the service with their reason and change nothing
+            # (the table and the bank's checks are tested in-process, test_controller_bank.py).
             for parameter, fragment in (
                 (string_param("controller", "lqr"), "controller must be one of"),
                 (string_param("controller_file", "/nonexistent/controller.yaml"), "controller_file refused"),
-                (double_param("kd", 1e9), ""),
-                (double_param("voltage_limit_v", -5.0), ""),
             ):
                 (result,) = set_params(ros, setter, parameter)
                 assert not result.successful and result.reason, parameter.name

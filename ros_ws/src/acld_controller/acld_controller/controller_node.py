@@ -1,9 +1,11 @@
 """Node ``acld_controller``: H-infinity or PD control of the beam at 200 Hz, swappable live.
 
 ``ros2 run acld_controller hinf`` and ``ros2 run acld_controller pd`` start the node with that
-law. At start-up both laws are designed from the built-in beam model (``treatment``,
-``stack``, ``design_temperature_c``; designs are cached on disk, see
-:func:`acld_controller.design.cached_design`) or one of them is loaded from
+law. The node only wires: its parameters come from the table of :mod:`acld_controller.params`,
+and everything it does with them and with the samples is the controller bank's
+(:class:`acld_controller.bank.ControllerBank`): at start-up both laws are designed from the
+built-in beam model (``treatment``, ``stack``, ``design_temperature_c``; designs are cached on
+disk, see :func:`acld_controller.design.cached_design`) or one of them is loaded from
 ``controller_file``, so a swap never waits for a design.
 
 Sample-driven: each ``/acld/tip_displacement`` sample y_k produces u_k on
@@ -11,44 +13,39 @@ Sample-driven: each ``/acld/tip_displacement`` sample y_k produces u_k on
 detected from the stamps (see :mod:`acld_controller.law`).
 
 Parameters are validated in the on-set callback (nothing changes when one is refused, and the
-reason says why) and acted on in the post-set callback, between two samples. A
-``controller_file`` is read and checked in a child process (forked, so it shares nothing with
-the sample path, not even the interpreter lock) that is killed after
-:data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps answering samples, and a file
-that is not a regular file, too large, not plain YAML, of an absurd order or too slow to
-check is refused with the reason, leaving the running laws as they were.
+reason says why); an accepted set is posted to the bank in the post-set callback and applied at
+the next sample boundary (the bank's ordering: a swap never falls inside a sample). The
+expensive checks (a PD's closed loop, a ``controller_file``) run off the sample path: in a
+child process (forked, so it shares nothing with the sample path, not even the interpreter
+lock) that is killed after :data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps
+answering samples, and a file that is not a regular file, too large, not plain YAML, of an
+absurd order or too slow to check is refused with the reason, leaving the running laws as
+they were.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import pickle
 import select
 import signal
 import time
-from pathlib import Path
+from collections.abc import Callable
+from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from acld_controller.controller_file import ControllerFile, read_controller
-from acld_controller.design import built_in_plant, cached_design
-from acld_controller.errors import AcldControllerError
-from acld_controller.law import Controller, InputImpulse
-from acld_controller.loop import close_loop
-from acld_controller.pd import PdOptions, pd_wplane
-from acld_core.contract import CONTROLLERS, SAMPLE_PERIOD_S, TIP_TOPIC, TREATMENTS, VOLTAGE_TOPIC
-from acld_core.linsys import tustin, zoh
+from acld_controller.bank import Change, ControllerBank
+from acld_controller.params import ParameterSpec, ParameterTable, controller_parameters
+from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_plant.ros_common import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
     SubscriptionWaiter,
     accept,
-    finite_in_range,
     float_descriptor,
     guard_parameter_sets,
     refuse,
@@ -58,21 +55,20 @@ from acld_plant.ros_common import (
     string_descriptor,
 )
 
-#: Bounds of the live gains (V/m and V s/m) and of the voltage limit (V).
-GAIN_LIMIT = 1e7
-VOLTAGE_LIMIT_MAX_V = 1000.0
-#: Largest plausible laser reading, m: the beam is 0.3 m long; a larger value is refused
-#: (counted in rejected_samples) instead of driving the laws' states towards overflow.
-TIP_READING_LIMIT_M = 1.0
-#: Largest test impulse on the controller's input, m (ten times the laser's useful range).
-IMPULSE_LIMIT_M = 0.01
-#: Ranges of the test-impulse parameters (descriptor and validation): m, and s (-1: none).
-IMPULSE_RANGES = {"input_impulse_m": (-IMPULSE_LIMIT_M, IMPULSE_LIMIT_M), "input_impulse_at_s": (-1.0, 1e6)}
 #: Wall time without a tip sample after which /diagnostics reports the input as stale, s.
 STALE_INPUT_S = 1.0
-#: Longest wall time a controller_file set may take to be read and checked, s; a slower one
-#: is refused (the built-in designs' files take milliseconds).
+#: Longest wall time a check off the sample path (a controller_file read and checked, a PD's
+#: closed loop) may take, s; a slower one is refused (the built-in designs' files take
+#: milliseconds).
 CONTROLLER_FILE_TIME_LIMIT_S = 5.0
+
+
+def _declare(node: Node, spec: ParameterSpec) -> None:
+    if spec.is_float:
+        descriptor = float_descriptor(spec.description, spec.low, spec.high, read_only=spec.read_only)
+    else:
+        descriptor = string_descriptor(spec.description, spec.choices or None, read_only=spec.read_only)
+    node.declare_parameter(spec.name, spec.default, descriptor)
 
 
 class ControllerNode(Node):
@@ -81,186 +77,68 @@ class ControllerNode(Node):
     def __init__(self, initial_law: str = "hinf"):
         super().__init__("acld_controller")
         self.dt = SAMPLE_PERIOD_S
-        self.declare_parameter(
-            "controller",
-            initial_law,
-            string_descriptor("active control law; the live swap (bumpless)", CONTROLLERS),
+        *first, _, _ = controller_parameters(initial_law, 0.0, 0.0)
+        for spec in first:
+            _declare(self, spec)
+        value = {spec.name: self.get_parameter(spec.name).value for spec in first}
+        self.bank = ControllerBank.for_beam(
+            str(value["treatment"]),
+            str(value["stack"]),
+            float(value["design_temperature_c"]),
+            str(value["controller"]),
+            float(value["voltage_limit_v"]),
+            self.dt,
+            (float(value["input_impulse_m"]), float(value["input_impulse_at_s"])),
         )
-        self.declare_parameter(
-            "controller_file",
-            "",
-            string_descriptor(
-                "controller file (acld-controller/1) replacing the built-in design of its law; "
-                "empty restores the built-in designs"
-            ),
+        specs = controller_parameters(initial_law, *self.bank.pd_gains)
+        for spec in specs[-2:]:
+            _declare(self, spec)
+        self.table = ParameterTable(specs, {spec.name: self.get_parameter(spec.name).value for spec in specs})
+        self.bank.start_with(
+            float(self.table.values["kp"]),  # type: ignore[arg-type]
+            float(self.table.values["kd"]),  # type: ignore[arg-type]
+            str(self.table.values["controller_file"]),
         )
-        self.declare_parameter(
-            "treatment",
-            "acld",
-            string_descriptor("beam treatment of the design model", TREATMENTS, read_only=True),
-        )
-        self.declare_parameter(
-            "stack",
-            "paper",
-            string_descriptor("layer stack of the design model: paper, stiff or a file", read_only=True),
-        )
-        self.declare_parameter(
-            "design_temperature_c",
-            20.0,
-            float_descriptor("core temperature of the design model, C", -20.0, 100.0, read_only=True),
-        )
-        self.declare_parameter(
-            "voltage_limit_v",
-            200.0,
-            float_descriptor(
-                "saturation of the commanded voltage, V (anti-windup)", 0.001, VOLTAGE_LIMIT_MAX_V
-            ),
-        )
-        self.declare_parameter(
-            "input_impulse_m",
-            0.0,
-            float_descriptor(
-                "test impulse added once to the controller's input (laser reading), m; 0: none "
-                "(the paper's Figure 18 impulse into the controller)",
-                *IMPULSE_RANGES["input_impulse_m"],
-            ),
-        )
-        self.declare_parameter(
-            "input_impulse_at_s",
-            -1.0,
-            float_descriptor(
-                "session time of the test impulse, s: it is added to the first sample at or after "
-                "it (session time: since the first sample answered, plus one period; sim time in "
-                "lockstep); negative: none; setting it or input_impulse_m re-arms it",
-                *IMPULSE_RANGES["input_impulse_at_s"],
-            ),
-        )
-        self.impulse = InputImpulse()
-        self.impulse.arm(
-            float(self.get_parameter("input_impulse_m").value),
-            float(self.get_parameter("input_impulse_at_s").value),
-        )
-        self._first_stamp_ns: int | None = None
-        law = self.get_parameter("controller").value
-        if law not in CONTROLLERS:
-            raise ValueError(f"parameter controller must be one of {list(CONTROLLERS)}, got {law!r}")
-        treatment = self.get_parameter("treatment").value
-        stack = self.get_parameter("stack").value
-        temperature = float(self.get_parameter("design_temperature_c").value)
-
-        start = time.perf_counter()
-        try:
-            self.plant = built_in_plant(treatment, temperature, stack)
-            self.sampled_plant = zoh(self.plant, self.dt)
-            hinf, hinf_cached = cached_design(self.plant, "hinf", None, self.dt)
-            pd, pd_cached = cached_design(self.plant, "pd", None, self.dt)
-        except (AcldControllerError, ValueError) as err:
-            raise ValueError(
-                f"cannot design the controllers for {treatment}/{stack} at {temperature} C: {err}"
-            ) from err
-        self.builtin = {"hinf": hinf, "pd": pd}
-        self.sources = {
-            "hinf": "cache" if hinf_cached else "designed",
-            "pd": "cache" if pd_cached else "designed",
-        }
-        self.startup_s = time.perf_counter() - start
-        pd_design = pd.meta.get("design", {})
-        self.tau = float(pd_design.get("tau_s", 1.0 / (PdOptions().filter_ratio * 2 * math.pi * 7.0)))
-        self.pd_prewarp_hz = float(pd_design.get("target_hz", 7.0))
-        self.declare_parameter(
-            "kp",
-            float(pd_design.get("kp", 0.0)),
-            float_descriptor("PD proportional gain, V/m (default: the design rule)", -GAIN_LIMIT, GAIN_LIMIT),
-        )
-        self.declare_parameter(
-            "kd",
-            float(pd_design.get("kd", 0.0)),
-            float_descriptor(
-                "PD derivative gain, V s/m (filtered; default: the design rule)", -GAIN_LIMIT, GAIN_LIMIT
-            ),
-        )
-        laws = {"hinf": hinf.matrices, "pd": pd.matrices}
-        kp, kd = float(self.get_parameter("kp").value), float(self.get_parameter("kd").value)
-        if (kp, kd) != (pd_design.get("kp"), pd_design.get("kd")):
-            laws["pd"] = self._pd_matrices(kp, kd)
-            problem = self._loop_problem(laws["pd"], f"PD with kp = {kp:g} V/m, kd = {kd:g} V s/m")
-            if problem:
-                raise ValueError(problem)
-            self.sources["pd"] = "parameters"
-        path = self.get_parameter("controller_file").value
-        if path:
-            loaded = self._load_file(path)
-            if isinstance(loaded, str):
-                raise ValueError(loaded)
-            laws[loaded.law] = loaded.matrices
-            self.sources[loaded.law] = f"file {path}"
-        self.controller = Controller(
-            laws, law, float(self.get_parameter("voltage_limit_v").value), dt=self.dt
-        )
-        self._pending: dict[str, object] = {}
-        self.rejected_samples = 0
+        self._accepted: tuple[dict[str, object], Change] | None = None
         self.last_sample_wall_s: float | None = None
         self.compute_total_s = 0.0
         self.compute_max_s = 0.0
         self.compute_last_s = 0.0
+        self.checks_off_path = 0
         # In lockstep (sim time) the deeper writer queue keeps a slow recorder from losing samples.
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
         self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
-        # A controller_file is checked off the sample path; samples are answered meanwhile.
+        # The checks run off the sample path; samples are answered meanwhile.
         self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
-        self.refused_files = 0
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
+        b = self.bank
         self.get_logger().info(
-            f"acld_controller: law {law}, designs for {treatment}/{stack} at {temperature:g} C "
-            f"(hinf {self.sources['hinf']}, pd {self.sources['pd']}) ready in {self.startup_s:.2f} s"
+            f"acld_controller: law {b.controller.active}, designs for {value['treatment']}/{value['stack']} "
+            f"at {float(value['design_temperature_c']):g} C (hinf {b.sources['hinf']}, pd {b.sources['pd']}) "
+            f"ready in {b.startup_s:.2f} s"
         )
 
-    # ------------------------------------------------------------------ helpers
-    def _pd_matrices(self, kp: float, kd: float):
-        return tustin(*pd_wplane(kp, kd, self.tau), self.dt, self.pd_prewarp_hz)
-
-    def _loop_problem(self, matrices, what: str) -> str | None:
-        """None when the law is stable and stabilizes the design plant, else the reason."""
-        A = np.asarray(matrices[0])
-        if A.size and float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
-            return f"{what} is itself unstable (a pole on or outside the unit circle)"
-        if not close_loop(self.sampled_plant, matrices).stable:
-            return f"{what} does not stabilize the design model of the beam"
-        return None
-
-    def _load_file(self, path: str) -> ControllerFile | str:
-        """The validated controller file, or the reason it is refused."""
-        try:
-            loaded = read_controller(Path(path))
-            if abs(loaded.dt - self.dt) > 1e-9:
-                return f"controller_file refused: dt = {loaded.dt} s, the node runs at {self.dt} s"
-            problem = self._loop_problem(loaded.matrices, f"controller_file {path}")
-        except AcldControllerError as err:
-            return f"controller_file refused: {err}"
-        except Exception as err:  # a hostile file must never take the node down
-            return f"controller_file refused: {path}: {type(err).__name__}: {' '.join(str(err).split())}"
-        if problem:
-            return f"controller_file refused: {problem}"
-        return loaded
-
-    def _load_file_in_time(self, path: str) -> ControllerFile | str:
-        """:meth:`_load_file` in a forked child, answering samples while it runs; the reason of
-        the refusal when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child
-        is then killed)."""
+    # ------------------------------------------------------------------ off the sample path
+    def _off_path(self, function: Callable[..., Any], *args: Any) -> Any:
+        """``function(*args)`` in a forked child, answering samples while it runs; the reason
+        of a refusal when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child is
+        then killed) or returns nothing readable."""
+        self.checks_off_path += 1
+        what = f"{args[0]}" if args and isinstance(args[0], str) else "the check"
         read_end, write_end = os.pipe()
         pid = os.fork()
-        if pid == 0:  # the child: no ROS here, only the file and the loop check
+        if pid == 0:  # the child: no ROS here, only the check
             status = 1
             try:
                 signal.signal(signal.SIGINT, signal.SIG_DFL)
                 signal.signal(signal.SIGTERM, signal.SIG_DFL)
                 os.close(read_end)
-                payload = pickle.dumps(self._load_file(path))
+                payload = pickle.dumps(function(*args))
                 view = memoryview(payload)
                 while view:
                     view = view[os.write(write_end, view) :]
@@ -280,10 +158,10 @@ class ControllerNode(Node):
                     continue
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    return (
-                        f"controller_file refused: reading and checking {path} took longer than "
-                        f"{CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+                    prefix = (
+                        "controller_file refused: reading and checking" if what != "the check" else "checking"
                     )
+                    return f"{prefix} {what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
                 self._sample_waiter.wait(min(remaining, 0.001))
         finally:
             os.close(read_end)
@@ -293,104 +171,43 @@ class ControllerNode(Node):
                 pass
             os.waitpid(pid, 0)
         try:
-            result = pickle.loads(b"".join(chunks))
+            return pickle.loads(b"".join(chunks))
         except (pickle.UnpicklingError, EOFError, ValueError) as err:
-            return f"controller_file refused: checking {path} failed ({type(err).__name__})"
-        return result if isinstance(result, (ControllerFile, str)) else "controller_file refused"
+            prefix = "controller_file refused: checking" if what != "the check" else "checking"
+            return f"{prefix} {what} failed ({type(err).__name__})"
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, parameters) -> SetParametersResult:
-        pending: dict[str, object] = {}
-        kp = float(self.get_parameter("kp").value)
-        kd = float(self.get_parameter("kd").value)
-        gains_changed = False
-        for parameter in parameters:
-            name, value = parameter.name, parameter.value
-            if name == "controller":
-                if value not in CONTROLLERS:
-                    return refuse(f"controller must be one of {', '.join(CONTROLLERS)}, got {value!r}")
-                pending["controller"] = value
-            elif name == "controller_file":
-                if not isinstance(value, str):
-                    return refuse("controller_file must be a string path")
-                if value:
-                    loaded = self._load_file_in_time(value)
-                    if isinstance(loaded, str):
-                        self.refused_files += 1
-                        self.get_logger().warning(loaded)
-                        return refuse(loaded)
-                    pending["controller_file"] = loaded
-                else:
-                    pending["controller_file"] = None
-            elif name == "voltage_limit_v":
-                reason = finite_in_range(name, value, 0.001, VOLTAGE_LIMIT_MAX_V)
-                if reason:
-                    return refuse(reason)
-                pending["voltage_limit_v"] = float(value)
-            elif name in IMPULSE_RANGES:
-                reason = finite_in_range(name, value, *IMPULSE_RANGES[name])
-                if reason:
-                    return refuse(reason)
-                impulse = pending.setdefault(
-                    "impulse", {key: float(self.get_parameter(key).value) for key in IMPULSE_RANGES}
-                )
-                impulse[name] = float(value)
-            elif name in ("kp", "kd"):
-                reason = finite_in_range(name, value, -GAIN_LIMIT, GAIN_LIMIT)
-                if reason:
-                    return refuse(reason)
-                if name == "kp":
-                    kp = float(value)
-                else:
-                    kd = float(value)
-                gains_changed = True
-        if gains_changed:
-            matrices = self._pd_matrices(kp, kd)
-            problem = self._loop_problem(matrices, f"PD with kp = {kp:g} V/m, kd = {kd:g} V s/m")
-            if problem:
-                return refuse(problem)
-            pending["pd"] = matrices
-        self._pending = pending
-        return accept()
+        updates = {parameter.name: parameter.value for parameter in parameters}
+        reason = self.table.refusal(updates)
+        if reason is None:
+            change = self.bank.change_for(updates, self.table.values, file_runner=self._off_path)
+            if isinstance(change, str):
+                reason = change
+            else:
+                self._accepted = (updates, change)
+                return accept()
+        if reason.startswith("controller_file refused"):
+            self.get_logger().warning(reason)
+        return refuse(reason)
 
     def _apply(self, parameters) -> None:
-        pending, self._pending = self._pending, {}
-        if "voltage_limit_v" in pending:
-            self.controller.set_voltage_limit(pending["voltage_limit_v"])
-        if "impulse" in pending:
-            self.impulse.arm(pending["impulse"]["input_impulse_m"], pending["impulse"]["input_impulse_at_s"])
-        if "controller_file" in pending:
-            loaded = pending["controller_file"]
-            if loaded is None:
-                for name, controller in self.builtin.items():
-                    self.controller.set_law(name, controller.matrices)
-                    self.sources[name] = "cache"
-            else:
-                self.controller.set_law(loaded.law, loaded.matrices)
-                self.sources[loaded.law] = "file"
-        if "pd" in pending:
-            self.controller.set_law("pd", pending["pd"])
-            self.sources["pd"] = "parameters"
-        if "controller" in pending and pending["controller"] != self.controller.active:
-            mismatch = self.controller.switch(pending["controller"])
-            self.get_logger().info(
-                f"switched to {pending['controller']} (mismatch {mismatch:.4g} V, bumpless)"
-            )
+        accepted, self._accepted = self._accepted, None
+        if accepted is None:
+            return
+        updates, change = accepted
+        self.table.commit(updates)
+        self.bank.post(change)
+        if change.active is not None:
+            self.get_logger().info(f"switch to {change.active} at the next sample (bumpless)")
 
     # ------------------------------------------------------------------ samples
     def _on_sample(self, msg: Vector3Stamped) -> None:
         start = time.perf_counter()
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        index = round(stamp_ns / (self.dt * 1e9))
-        y = float(msg.vector.z)
-        if not (math.isfinite(y) and abs(y) <= TIP_READING_LIMIT_M):
-            self.rejected_samples += 1
-            return
-        self.last_sample_wall_s = time.monotonic()
-        if self._first_stamp_ns is None:
-            self._first_stamp_ns = stamp_ns
-        y += self.impulse.take((stamp_ns - self._first_stamp_ns) * 1e-9 + self.dt)
-        result = self.controller.step(y, index)
+        rejected = self.bank.rejected_samples
+        result = self.bank.answer(float(msg.vector.z), stamp_to_ns(msg.header.stamp))
+        if self.bank.rejected_samples == rejected:
+            self.last_sample_wall_s = time.monotonic()
         if result is None:
             return
         out = Vector3Stamped()
@@ -404,7 +221,8 @@ class ControllerNode(Node):
         self.compute_max_s = max(self.compute_max_s, elapsed)
 
     def _diagnostics(self):
-        c = self.controller
+        b = self.bank
+        c = b.controller
         mean_us = 1e6 * self.compute_total_s / c.samples if c.samples else 0.0
         level = DiagnosticStatus.OK
         message = f"law {c.active}"
@@ -437,7 +255,7 @@ class ControllerNode(Node):
             "samples_handled": c.samples,
             "missed_samples": c.missed,
             "out_of_order_samples": c.out_of_order,
-            "rejected_samples": self.rejected_samples,
+            "rejected_samples": b.rejected_samples,
             "state_resets": c.resets,
             "compute_time_mean_us": mean_us,
             "compute_time_max_us": 1e6 * self.compute_max_s,
@@ -448,11 +266,14 @@ class ControllerNode(Node):
             "last_switch_mismatch_v": c.last_switch_mismatch_v,
             "bumpless_decay": c.decay,
             "last_voltage_v": c.last_voltage,
-            "hinf_source": self.sources["hinf"],
-            "pd_source": self.sources["pd"],
-            "startup_design_s": self.startup_s,
-            "input_impulses": self.impulse.applied,
-            "refused_controller_files": self.refused_files,
+            "hinf_source": b.sources["hinf"],
+            "pd_source": b.sources["pd"],
+            "startup_design_s": b.startup_s,
+            "input_impulses": b.impulse.applied,
+            "refused_controller_files": b.refused_files,
+            "changes_applied": b.applied.changes,
+            "changes_pending": b.pending,
+            "checks_off_path": self.checks_off_path,
             "tip_publishers": len(sources),
             "tip_sources": ", ".join(sources),
         }

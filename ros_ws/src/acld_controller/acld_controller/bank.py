@@ -1,0 +1,357 @@
+"""The controller bank: the laws the node can run, their checks, and their swaps at a sample boundary.
+
+No rclpy here: the node hands each laser sample to :meth:`ControllerBank.answer` and publishes
+what it returns, and hands each accepted parameter set to :meth:`ControllerBank.post`.
+
+What the bank holds: the built-in designs of both laws (``hinf``, ``pd``) for the design model
+(treatment, stack, temperature), the runtime controller that runs them in hot standby
+(:class:`acld_controller.law.Controller`: saturation, anti-windup, bumpless transfer), where
+each law came from (``sources``), the test impulse and the counters of refused readings.
+
+Checks. A law may only be installed when it is itself stable and stabilizes the sampled design
+plant (:meth:`ControllerBank.loop_problem`). :meth:`ControllerBank.change_for` turns a set of
+parameter updates into a checked :class:`Change` or the reason it is refused; its expensive
+parts (a PD's closed loop, reading and checking a controller file) go through a ``runner``
+supplied by the caller, so the node can run them off the sample path. A :class:`Change` holds
+only values (matrices, names, numbers), never a reference to running state, so it can be made
+in any thread or process and applied later.
+
+Ordering. The running laws change in one place only: at the start of :meth:`answer`, before
+sample k is read into any law, every change posted since sample k-1 is applied, whole and in
+the order posted. :meth:`post` only queues (a deque append, atomic under the interpreter
+lock; it takes no lock and touches no law). So whenever a parameter set is handled (before
+sample k, between reading sample k and answering it, from another thread, or from inside the
+answer itself), the swap falls on a sample boundary: the answer to each sample is computed by
+one law configuration, and the bumpless bound of :mod:`acld_controller.law` holds whatever the
+executor does. Answers themselves are serialized by a lock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from acld_controller.controller_file import ControllerFile, read_controller
+from acld_controller.design import built_in_plant, cached_design
+from acld_controller.errors import AcldControllerError
+from acld_controller.law import Controller, InputImpulse, StepResult
+from acld_controller.loop import close_loop
+from acld_controller.pd import PdOptions, pd_wplane
+from acld_core.contract import CONTROLLERS, SAMPLE_PERIOD_S
+from acld_core.linsys import Matrices, PlantModel, tustin, zoh
+
+#: Largest plausible laser reading, m: the beam is 0.3 m long; a larger value is refused
+#: (counted in ``rejected_samples``) instead of driving the laws' states towards overflow.
+TIP_READING_LIMIT_M = 1.0
+
+T = TypeVar("T")
+#: How the bank runs an expensive check: ``runner(function, *args)`` returns
+#: ``function(*args)`` (the node runs it off the sample path; in-process, directly).
+Runner = Callable[..., Any]
+
+
+def run_here(function: Callable[..., T], *args: Any) -> T:
+    """The default :data:`Runner`: call ``function(*args)`` in this thread."""
+    return function(*args)
+
+
+@dataclass(frozen=True)
+class Change:
+    """A checked change of the bank, applied whole at the next sample boundary.
+
+    Attributes
+    ----------
+    laws : tuple of (str, (A, B, C, D), str)
+        Laws to install, in order: name (``hinf`` or ``pd``), discrete matrices, source.
+    active : str or None
+        The law to make active (``hinf``, ``pd`` or ``off``); None: unchanged.
+    voltage_limit_v : float or None
+        New saturation limit, V; None: unchanged.
+    impulse : (float, float) or None
+        Re-armed test impulse (amplitude m, session time s); None: unchanged.
+    """
+
+    laws: tuple[tuple[str, Matrices, str], ...] = ()
+    active: str | None = None
+    voltage_limit_v: float | None = None
+    impulse: tuple[float, float] | None = None
+
+
+@dataclass
+class Applied:
+    """What the last applied change did (for the node's log and diagnostics)."""
+
+    changes: int = 0
+    last_mismatch_v: float = 0.0
+    log: list[str] = field(default_factory=list)
+
+
+class ControllerBank:
+    """The laws of the node, their checks and the answer to each sample.
+
+    Parameters
+    ----------
+    plant : PlantModel
+        The design model (continuous, or discrete at ``dt``): the laws are checked against
+        its zero-order-hold sampling.
+    builtin : mapping of str to ControllerFile
+        The built-in design of each law (``hinf``, ``pd``).
+    active : str
+        Initial law (``hinf``, ``pd`` or ``off``).
+    voltage_limit_v : float
+        Saturation limit, V.
+    dt : float
+        Sample period, s.
+    sources : mapping of str to str, optional
+        Where each built-in design came from (``cache``, ``designed``).
+    impulse : (float, float)
+        Test impulse (amplitude m, session time s; negative time: none).
+    """
+
+    def __init__(
+        self,
+        plant: PlantModel,
+        builtin: Mapping[str, ControllerFile],
+        active: str,
+        voltage_limit_v: float,
+        dt: float = SAMPLE_PERIOD_S,
+        sources: Mapping[str, str] | None = None,
+        impulse: tuple[float, float] = (0.0, -1.0),
+    ):
+        if active not in CONTROLLERS:
+            raise ValueError(f"parameter controller must be one of {list(CONTROLLERS)}, got {active!r}")
+        self.dt = float(dt)
+        self.plant = plant
+        self.sampled_plant = zoh(plant, self.dt)
+        self.builtin = dict(builtin)
+        self.builtin_sources = {name: (sources or {}).get(name, "cache") for name in self.builtin}
+        self.sources = dict(self.builtin_sources)
+        pd_design = self.builtin["pd"].meta.get("design", {}) if "pd" in self.builtin else {}
+        #: The PD design rule's gains (V/m, V s/m), derivative filter (s) and prewarp (Hz).
+        self.pd_gains = (float(pd_design.get("kp", 0.0)), float(pd_design.get("kd", 0.0)))
+        self.tau_s = float(pd_design.get("tau_s", 1.0 / (PdOptions().filter_ratio * 2 * math.pi * 7.0)))
+        self.pd_prewarp_hz = float(pd_design.get("target_hz", 7.0))
+        self.controller = Controller(
+            {name: design.matrices for name, design in self.builtin.items()},
+            active,
+            voltage_limit_v,
+            dt=self.dt,
+        )
+        self.impulse = InputImpulse()
+        self.impulse.arm(*impulse)
+        self.rejected_samples = 0
+        self.refused_changes = 0
+        self.refused_files = 0
+        self.applied = Applied()
+        self._first_stamp_ns: int | None = None
+        self._posted: deque[Change] = deque()
+        self._lock = threading.Lock()
+        self.startup_s = 0.0
+
+    @classmethod
+    def for_beam(
+        cls,
+        treatment: str,
+        stack: str,
+        temperature_c: float,
+        active: str,
+        voltage_limit_v: float,
+        dt: float = SAMPLE_PERIOD_S,
+        impulse: tuple[float, float] = (0.0, -1.0),
+        cache_dir: str | Path | None = None,
+    ) -> ControllerBank:
+        """The bank of the built-in beam model: both laws designed (or found in the design
+        cache, see :func:`acld_controller.design.cached_design`). ValueError with the reason
+        when the design fails."""
+        if active not in CONTROLLERS:
+            raise ValueError(f"parameter controller must be one of {list(CONTROLLERS)}, got {active!r}")
+        start = time.perf_counter()
+        try:
+            plant = built_in_plant(treatment, temperature_c, stack)
+            hinf, hinf_cached = cached_design(plant, "hinf", None, dt, cache_dir)
+            pd, pd_cached = cached_design(plant, "pd", None, dt, cache_dir)
+        except (AcldControllerError, ValueError) as err:
+            raise ValueError(
+                f"cannot design the controllers for {treatment}/{stack} at {temperature_c} C: {err}"
+            ) from err
+        sources = {"hinf": "cache" if hinf_cached else "designed", "pd": "cache" if pd_cached else "designed"}
+        bank = cls(plant, {"hinf": hinf, "pd": pd}, active, voltage_limit_v, dt, sources, impulse)
+        bank.startup_s = time.perf_counter() - start
+        return bank
+
+    # ------------------------------------------------------------------ checks (no running state)
+    def pd_matrices(self, kp: float, kd: float) -> Matrices:
+        """The discrete PD law for gains ``kp`` (V/m) and ``kd`` (V s/m), the design's filter."""
+        return tustin(*pd_wplane(kp, kd, self.tau_s), self.dt, self.pd_prewarp_hz)
+
+    def loop_problem(self, matrices: Matrices, what: str) -> str | None:
+        """None when the law is stable and stabilizes the sampled design plant, else the reason."""
+        A = np.asarray(matrices[0])
+        if A.size and float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
+            return f"{what} is itself unstable (a pole on or outside the unit circle)"
+        if not close_loop(self.sampled_plant, matrices).stable:
+            return f"{what} does not stabilize the design model of the beam"
+        return None
+
+    def check_gains(self, kp: float, kd: float) -> Matrices | str:
+        """The discrete PD law for ``kp`` (V/m), ``kd`` (V s/m), or the reason it is refused."""
+        matrices = self.pd_matrices(kp, kd)
+        problem = self.loop_problem(matrices, f"PD with kp = {kp:g} V/m, kd = {kd:g} V s/m")
+        return problem if problem else matrices
+
+    def check_file(self, path: str) -> ControllerFile | str:
+        """The validated controller file at ``path``, or the reason it is refused (one line)."""
+        try:
+            loaded = read_controller(Path(path))
+            if abs(loaded.dt - self.dt) > 1e-9:
+                return f"controller_file refused: dt = {loaded.dt} s, the node runs at {self.dt} s"
+            problem = self.loop_problem(loaded.matrices, f"controller_file {path}")
+        except AcldControllerError as err:
+            return f"controller_file refused: {err}"
+        except Exception as err:  # a hostile file must never take the node down
+            return f"controller_file refused: {path}: {type(err).__name__}: {' '.join(str(err).split())}"
+        if problem:
+            return f"controller_file refused: {problem}"
+        return loaded
+
+    def change_for(
+        self,
+        updates: Mapping[str, object],
+        current: Mapping[str, object],
+        runner: Runner = run_here,
+        file_runner: Runner | None = None,
+    ) -> Change | str:
+        """The checked change for parameter ``updates``, or the reason to refuse all of them.
+
+        Parameters
+        ----------
+        updates : mapping
+            The parameters being set (name to value), already range-checked
+            (:meth:`acld_controller.params.ParameterTable.refusal`).
+        current : mapping
+            The values before the set (``kp``, ``kd``, ``input_impulse_m``, ``input_impulse_at_s``).
+        runner, file_runner : callable
+            How to run :meth:`check_gains` and :meth:`check_file` (``runner(function, *args)``;
+            ``file_runner`` defaults to ``runner``). Their results must be plain values.
+
+        Returns
+        -------
+        Change or str
+            The change to :meth:`post`, or the one-line reason.
+        """
+        laws: list[tuple[str, Matrices, str]] = []
+        if "controller_file" in updates:
+            path = str(updates["controller_file"])
+            if path:
+                loaded = (file_runner or runner)(self.check_file, path)
+                if not isinstance(loaded, ControllerFile):
+                    self.refused_changes += 1
+                    self.refused_files += 1
+                    return loaded if isinstance(loaded, str) else "controller_file refused"
+                laws.append((loaded.law, loaded.matrices, "file"))
+            else:
+                laws += [
+                    (name, design.matrices, self.builtin_sources[name])
+                    for name, design in self.builtin.items()
+                ]
+        if "kp" in updates or "kd" in updates:
+            kp = float(updates.get("kp", current["kp"]))  # type: ignore[arg-type]
+            kd = float(updates.get("kd", current["kd"]))  # type: ignore[arg-type]
+            matrices = runner(self.check_gains, kp, kd)
+            if isinstance(matrices, str):
+                self.refused_changes += 1
+                return matrices
+            laws.append(("pd", matrices, "parameters"))
+        impulse = None
+        if "input_impulse_m" in updates or "input_impulse_at_s" in updates:
+            impulse = (
+                float(updates.get("input_impulse_m", current["input_impulse_m"])),  # type: ignore[arg-type]
+                float(updates.get("input_impulse_at_s", current["input_impulse_at_s"])),  # type: ignore[arg-type]
+            )
+        limit = updates.get("voltage_limit_v")
+        active = updates.get("controller")
+        return Change(
+            laws=tuple(laws),
+            active=str(active) if active is not None else None,
+            voltage_limit_v=float(limit) if limit is not None else None,  # type: ignore[arg-type]
+            impulse=impulse,
+        )
+
+    def start_with(self, kp: float, kd: float, controller_file: str) -> None:
+        """Install the start-up parameters: PD gains other than the design rule's and a
+        controller file (ValueError with the reason when refused). Before the first sample."""
+        updates: dict[str, object] = {}
+        if (float(kp), float(kd)) != self.pd_gains:
+            updates.update(kp=float(kp), kd=float(kd))
+        if controller_file:
+            updates["controller_file"] = controller_file
+        if not updates:
+            return
+        change = self.change_for(updates, {"kp": kp, "kd": kd})
+        if isinstance(change, str):
+            raise ValueError(change)
+        for name, matrices, source in change.laws:
+            self.controller.set_law(name, matrices)
+            self.sources[name] = f"file {controller_file}" if source == "file" else source
+
+    # ------------------------------------------------------------------ changes
+    def post(self, change: Change) -> None:
+        """Queue ``change`` for the next sample boundary (thread-safe; never blocks)."""
+        self._posted.append(change)
+
+    @property
+    def pending(self) -> int:
+        """Changes posted and not applied yet."""
+        return len(self._posted)
+
+    def _apply_posted(self) -> None:
+        while self._posted:
+            change = self._posted.popleft()
+            controller = self.controller
+            if change.voltage_limit_v is not None:
+                controller.set_voltage_limit(change.voltage_limit_v)
+            if change.impulse is not None:
+                self.impulse.arm(*change.impulse)
+            for name, matrices, source in change.laws:
+                switches = controller.switches
+                controller.set_law(name, matrices)
+                self.sources[name] = source
+                if controller.switches != switches:
+                    self.applied.last_mismatch_v = controller.last_switch_mismatch_v
+            if change.active is not None and change.active != controller.active:
+                self.applied.last_mismatch_v = controller.switch(change.active)
+                self.applied.log.append(
+                    f"switched to {change.active} (mismatch {self.applied.last_mismatch_v:.4g} V, bumpless)"
+                )
+            self.applied.changes += 1
+
+    # ------------------------------------------------------------------ samples
+    def sample_index(self, stamp_ns: int) -> int:
+        """The sample number of a stamp (ns) on the sample grid."""
+        return round(stamp_ns / (self.dt * 1e9))
+
+    def answer(self, y: float, stamp_ns: int) -> StepResult | None:
+        """The answer to the laser sample ``y`` (m) stamped ``stamp_ns`` (ns), or None.
+
+        Every change posted before this call is applied first (the sample boundary). None for a
+        reading that is not finite or beyond :data:`TIP_READING_LIMIT_M` (counted in
+        ``rejected_samples``) and for a sample not newer than the last one (counted by the
+        controller as out of order).
+        """
+        with self._lock:
+            self._apply_posted()
+            if not (math.isfinite(y) and abs(y) <= TIP_READING_LIMIT_M):
+                self.rejected_samples += 1
+                return None
+            if self._first_stamp_ns is None:
+                self._first_stamp_ns = stamp_ns
+            y += self.impulse.take((stamp_ns - self._first_stamp_ns) * 1e-9 + self.dt)
+            return self.controller.step(y, self.sample_index(stamp_ns))

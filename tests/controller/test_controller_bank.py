@@ -1,0 +1,237 @@
+"""The controller bank and the parameter table, in-process: the answer to each sample, swaps at
+a sample boundary with the bumpless bound, PD gains and controller files, refusals with reasons.
+
+The bank holds the node's default designs (acld, paper stack, 20 C) from the session's design
+cache. Its answers are compared with the runtime core (:class:`acld_controller.law.Controller`)
+driven by hand, so every voltage is checked to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from acld_controller.bank import TIP_READING_LIMIT_M, Change, ControllerBank
+from acld_controller.controller_file import ControllerFile, write_controller
+from acld_controller.law import Controller
+from acld_controller.params import ParameterTable, controller_parameters
+from acld_core.contract import CONTROLLER_OFF
+
+DT = 0.005
+DT_NS = 5_000_000
+
+
+@pytest.fixture(scope="module")
+def template(design_cache):
+    return ControllerBank.for_beam("acld", "paper", 20.0, "hinf", 200.0, DT, cache_dir=design_cache)
+
+
+def fresh(template: ControllerBank) -> ControllerBank:
+    """A new bank with the template's designs, nothing answered yet."""
+    return ControllerBank(template.plant, template.builtin, "hinf", 200.0, DT, template.builtin_sources)
+
+
+@pytest.fixture
+def bank(template):
+    return fresh(template)
+
+
+def tip(k: int) -> float:
+    """A tip reading, m: the first mode plus some of the second, a few tenths of a millimetre."""
+    t = k * DT
+    return 2e-4 * math.sin(2 * math.pi * 6.6 * t) + 5e-5 * math.sin(2 * math.pi * 30 * t)
+
+
+def shadow(bank: ControllerBank, law: str) -> Controller:
+    """A controller running ``law`` alone from the start (its own output, v_in)."""
+    return Controller({n: d.matrices for n, d in bank.builtin.items()}, law, 200.0, dt=DT)
+
+
+def alone(bank: ControllerBank, law: str, ks) -> list[float]:
+    """The voltages of ``law`` running alone from the start over samples ``ks``."""
+    replica = shadow(bank, law)
+    return [replica.step(tip(k), k).voltage_v for k in ks]
+
+
+def run(bank: ControllerBank, ks, posts=None) -> list[float]:
+    """The bank's answers to samples ``ks``; ``posts[k]`` is posted just before sample k."""
+    out = []
+    for k in ks:
+        if posts and k in posts:
+            bank.post(posts[k])
+        result = bank.answer(tip(k), k * DT_NS)
+        out.append(result.voltage_v)
+    return out
+
+
+def step_and_bound(bank, volts, law_in, k_switch, mismatch):
+    """The voltage step at the switch before sample ``k_switch`` and its documented bound."""
+    ins = alone(bank, law_in, range(1, k_switch + 1)) if law_in != "off" else None
+    incoming_step = 0.0 if ins is None else ins[-1] - ins[-2]
+    return abs(volts[k_switch - 1] - volts[k_switch - 2]), bank.controller.bumpless_bound(incoming_step, mismatch)
+
+
+def test_answers_are_the_runtime_law_sample_for_sample(bank):
+    replica = shadow(bank, "hinf")
+    got = run(bank, range(1, 201))
+    expected = [replica.step(tip(k), k).voltage_v for k in range(1, 201)]
+    assert got == expected
+    assert max(abs(v) for v in got) > 1.0  # the law does something at these readings
+
+
+def test_a_swap_posted_between_samples_takes_effect_at_the_next_one_and_is_bumpless(bank):
+    volts = run(bank, range(1, 301), posts={120: Change(active="pd")})
+    replica = shadow(bank, "hinf")
+    expected = [replica.step(tip(k), k).voltage_v for k in range(1, 120)]
+    mismatch = replica.switch("pd")
+    expected += [replica.step(tip(k), k).voltage_v for k in range(120, 301)]
+    assert volts == expected  # hinf answers 1..119, pd (plus the decaying offset) from 120 on
+    assert abs(mismatch) > 0.5  # the laws disagree: the bound is exercised
+    assert bank.applied.last_mismatch_v == mismatch
+    step, bound = step_and_bound(bank, volts, "pd", 120, mismatch)
+    assert step <= bound + 1e-12
+    # The offset decays geometrically: a^(i+1) after i samples of pd.
+    pd_alone = alone(bank, "pd", range(1, 301))
+    a = bank.controller.decay
+    for i, k in enumerate(range(120, 301)):
+        assert volts[k - 1] == pytest.approx(pd_alone[k - 1] + a ** (i + 1) * mismatch, rel=1e-9, abs=1e-9)
+
+
+def test_the_schedule_hinf_pd_off_hinf_keeps_the_bumpless_bound_at_every_switch(bank):
+    posts = {100: Change(active="pd"), 200: Change(active=CONTROLLER_OFF), 300: Change(active="hinf")}
+    mismatches = {}
+    volts = []
+    for k in range(1, 401):
+        if k in posts:
+            bank.post(posts[k])
+        volts.append(bank.answer(tip(k), k * DT_NS).voltage_v)
+        if k in posts:
+            mismatches[k] = bank.applied.last_mismatch_v
+    assert bank.controller.switches == 3
+    for k, law in ((100, "pd"), (200, CONTROLLER_OFF), (300, "hinf")):
+        step, bound = step_and_bound(bank, volts, law, k, mismatches[k])
+        assert step <= bound + 1e-12, (k, step, bound)
+    assert abs(volts[298]) < 1e-3 * max(abs(v) for v in volts[:99])  # off: the offset decayed
+
+
+def test_new_pd_gains_replace_the_running_pd_bumplessly(bank):
+    kp, kd = bank.pd_gains
+    change = bank.change_for({"kp": 0.5 * kp}, {"kp": kp, "kd": kd})
+    assert isinstance(change, Change)
+    (name, matrices, source), = change.laws
+    assert (name, source) == ("pd", "parameters")
+    bank.post(Change(active="pd"))
+    volts = run(bank, range(1, 151))
+    before = bank.controller.last_voltage
+    bank.post(change)
+    volts += run(bank, range(151, 301))
+    assert bank.sources["pd"] == "parameters"
+    # The new PD starts from rest; the last voltage is carried over as the decaying offset.
+    replica = Controller({"pd": matrices}, "pd", 200.0, dt=DT)
+    a = bank.controller.decay
+    for i, k in enumerate(range(151, 301)):
+        expected = replica.step(tip(k), k).voltage_v + a ** (i + 1) * before
+        assert volts[k - 1] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    step = abs(volts[150] - volts[149])
+    assert step <= bank.controller.bumpless_bound(replica_step(matrices, 151), before) + 1e-12
+
+
+def replica_step(matrices, k):
+    """A law started from rest at sample k: its own first step v_in[k] - v_in[k-1] (v_in[k-1] = 0)."""
+    return Controller({"pd": matrices}, "pd", 200.0, dt=DT).step(tip(k), k).voltage_v
+
+
+def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
+    table = ParameterTable(controller_parameters("hinf", *bank.pd_gains))
+    for updates, fragment in (
+        ({"controller": "lqr"}, "controller must be one of hinf, pd, off, got 'lqr'"),
+        ({"kd": 1e9}, "kd = 1000000000.0 is outside [-10000000.0, 10000000.0]"),
+        ({"voltage_limit_v": -5.0}, "voltage_limit_v = -5.0 is outside [0.001, 1000.0]"),
+        ({"voltage_limit_v": math.nan}, "voltage_limit_v must be finite"),
+        ({"input_impulse_m": 1.0}, "input_impulse_m = 1.0 is outside [-0.01, 0.01]"),
+        ({"kp": "fast"}, "kp must be a number, got str"),
+        ({"treatment": "pcld"}, "treatment is read-only"),
+    ):
+        assert fragment in table.refusal(updates), updates
+    assert table.refusal({"controller": "pd", "kp": 1.0, "use_sim_time": True}) is None
+    kp, kd = bank.pd_gains
+    current = table.values
+    # A PD that destabilizes the beam (the gains' sign reversed pumps the first mode).
+    reason = bank.change_for({"kp": -kp, "kd": -kd}, current)
+    assert reason == f"PD with kp = {-kp:g} V/m, kd = {-kd:g} V s/m does not stabilize the design model of the beam"
+    assert bank.change_for({"controller_file": str(tmp_path / "none.yaml")}, current).startswith(
+        "controller_file refused: "
+    )
+    hinf = bank.builtin["hinf"]
+    slow = ControllerFile(law="hinf", A=hinf.A, B=hinf.B, C=hinf.C, D=hinf.D, dt=0.01)
+    write_controller(tmp_path / "slow.yaml", slow)
+    assert bank.change_for({"controller_file": str(tmp_path / "slow.yaml")}, current) == (
+        "controller_file refused: dt = 0.01 s, the node runs at 0.005 s"
+    )
+    unstable = ControllerFile(law="pd", A=[[1.2]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=DT)
+    write_controller(tmp_path / "unstable.yaml", unstable)
+    reason = bank.change_for({"controller_file": str(tmp_path / "unstable.yaml")}, current)
+    assert "is itself unstable" in reason
+    assert bank.refused_files == 3 and bank.refused_changes == 4
+    # Nothing was posted, nothing changed: the answers are still the built-in hinf's.
+    assert bank.pending == 0
+    replica = shadow(bank, "hinf")
+    assert run(bank, range(1, 51)) == [replica.step(tip(k), k).voltage_v for k in range(1, 51)]
+
+
+def test_a_controller_file_replaces_its_law_and_empty_restores_the_built_in_designs(bank, tmp_path):
+    pd = bank.builtin["pd"]
+    scaled = ControllerFile(law="pd", A=pd.A, B=pd.B, C=0.5 * pd.C, D=0.5 * pd.D, dt=DT)
+    path = tmp_path / "pd-half.yaml"
+    write_controller(path, scaled)
+    current = {"kp": 0.0, "kd": 0.0}
+    change = bank.change_for({"controller_file": str(path), "controller": "pd"}, current)
+    bank.post(change)
+    half = run(bank, range(1, 101))
+    assert bank.sources["pd"] == "file"
+    full = alone(bank, "pd", range(1, 101))
+    # From rest at sample 1 with no voltage before it: the offset is zero, half the built-in PD.
+    np.testing.assert_allclose(half, 0.5 * np.array(full), rtol=1e-9, atol=1e-12)
+    bank.post(bank.change_for({"controller_file": ""}, current))
+    run(bank, range(101, 102))
+    assert bank.sources == bank.builtin_sources
+
+
+def test_start_up_parameters_are_checked_like_live_ones(template):
+    kp, kd = template.pd_gains
+    bank = fresh(template)
+    bank.start_with(kp, kd, "")
+    assert bank.sources["pd"] == template.sources["pd"]
+    bank.start_with(0.8 * kp, kd, "")
+    assert bank.sources["pd"] == "parameters"
+    with pytest.raises(ValueError, match="does not stabilize the design model"):
+        fresh(template).start_with(-kp, -kd, "")
+    with pytest.raises(ValueError, match="controller_file refused"):
+        fresh(template).start_with(kp, kd, "/nonexistent/controller.yaml")
+    with pytest.raises(ValueError, match="controller must be one of"):
+        ControllerBank(template.plant, template.builtin, "lqr", 200.0)
+
+
+def test_readings_out_of_range_and_old_samples_get_no_answer(bank):
+    assert bank.answer(math.nan, DT_NS) is None
+    assert bank.answer(2 * TIP_READING_LIMIT_M, DT_NS) is None
+    assert bank.rejected_samples == 2
+    assert bank.answer(1e-4, 5 * DT_NS) is not None
+    assert bank.answer(1e-4, 4 * DT_NS) is None  # older than the last: out of order
+    assert bank.controller.out_of_order == 1 and bank.controller.samples == 1
+
+
+def test_the_test_impulse_is_the_laws_impulse_response_and_re_arms(bank):
+    amplitude = 1e-4
+    bank.post(Change(impulse=(amplitude, 0.1)))
+    quiet = [bank.answer(0.0, k * DT_NS).voltage_v for k in range(1, 41)]
+    bank.post(Change(impulse=(amplitude, 0.4)))
+    quiet += [bank.answer(0.0, k * DT_NS).voltage_v for k in range(41, 121)]
+    replica = shadow(bank, "hinf")
+    # Session time of sample k is k dt (the first sample is at dt): impulses at samples 20 and 80.
+    expected = [replica.step(amplitude if k in (20, 80) else 0.0, k).voltage_v for k in range(1, 121)]
+    assert quiet[:19] == [0.0] * 19
+    np.testing.assert_allclose(quiet, expected, rtol=1e-12, atol=1e-15)
+    assert bank.impulse.applied == 2
