@@ -70,7 +70,8 @@ def step_and_bound(bank, volts, law_in, k_switch, mismatch):
     """The voltage step at the switch before sample ``k_switch`` and its documented bound."""
     ins = alone(bank, law_in, range(1, k_switch + 1)) if law_in != "off" else None
     incoming_step = 0.0 if ins is None else ins[-1] - ins[-2]
-    return abs(volts[k_switch - 1] - volts[k_switch - 2]), bank.controller.bumpless_bound(incoming_step, mismatch)
+    step = abs(volts[k_switch - 1] - volts[k_switch - 2])
+    return step, bank.controller.bumpless_bound(incoming_step, mismatch)
 
 
 def test_answers_are_the_runtime_law_sample_for_sample(bank):
@@ -120,7 +121,7 @@ def test_new_pd_gains_replace_the_running_pd_bumplessly(bank):
     kp, kd = bank.pd_gains
     change = bank.change_for({"kp": 0.5 * kp}, {"kp": kp, "kd": kd})
     assert isinstance(change, Change)
-    (name, matrices, source), = change.laws
+    ((name, matrices, source),) = change.laws
     assert (name, source) == ("pd", "parameters")
     bank.post(Change(active="pd"))
     volts = run(bank, range(1, 151))
@@ -160,7 +161,9 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     current = table.values
     # A PD that destabilizes the beam (the gains' sign reversed pumps the first mode).
     reason = bank.change_for({"kp": -kp, "kd": -kd}, current)
-    assert reason == f"PD with kp = {-kp:g} V/m, kd = {-kd:g} V s/m does not stabilize the design model of the beam"
+    assert reason == (
+        f"PD with kp = {-kp:g} V/m, kd = {-kd:g} V s/m does not stabilize the design model of the beam"
+    )
     assert bank.change_for({"controller_file": str(tmp_path / "none.yaml")}, current).startswith(
         "controller_file refused: "
     )
