@@ -327,8 +327,14 @@ def _pd_text(row: dict[str, Any]) -> str:
     if not row["pd_valid"]:
         return "rule fails at 20 C"
     if not row["pd_stable_50"]:
-        return f"unstable (mode at {row['pd_unstable_mode_hz_50']:.0f} Hz)"
+        return f"unstable ({_instability_text(row)})"
     return f"{row['pd_ratio_50']:.2f}"
+
+
+def _instability_text(row: dict[str, Any]) -> str:
+    mode = row["pd_unstable_mode_hz_50"]
+    pole = f"{row['pd_unstable_pole_hz_50']:.0f} Hz"
+    return pole if mode is None else f"mode {mode:.0f} Hz"
 
 
 def _pd_cell_text(row: dict[str, Any]) -> str:
@@ -336,7 +342,7 @@ def _pd_cell_text(row: dict[str, Any]) -> str:
     if not row["pd_valid"]:
         return "no test"
     if not row["pd_stable_50"]:
-        return f"unstable\n{row['pd_unstable_mode_hz_50']:.0f} Hz"
+        return f"unstable\n{_instability_text(row)}"
     return f"{row['pd_ratio_50']:.3g}"
 
 

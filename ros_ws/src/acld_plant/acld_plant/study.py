@@ -353,17 +353,24 @@ def variant(base: str | Path | Stack, values: Mapping[str, float]) -> Stack:
 PD_RULE_TOLERANCE = 0.05
 
 
-def _unstable_mode_hz(poles: np.ndarray, open_loop: PlantModel, dt: float) -> float | None:
-    """The open-loop vibration mode (Hz) nearest, in the z-plane, to the largest unstable pole.
+def _instability(poles: np.ndarray, open_loop: PlantModel, dt: float) -> tuple[float | None, float | None]:
+    """Where a sampled loop is unstable: (pole frequency, nearest open-loop mode), Hz.
 
-    None when every pole of the sampled loop is inside the unit circle. The sampled pole of a
-    mode above the Nyquist frequency is its alias, so the nearest mode is how the instability
-    is named (the loop pole itself may have moved far from it).
+    The pole frequency is that of the largest pole outside the unit circle on the principal
+    branch (0 to the Nyquist frequency); the mode is the structural mode of ``open_loop``
+    (``acld_controller.design.structural_modes``: below 500 Hz, damping below 0.5) whose
+    sampled pole is nearest to it in the z-plane (a mode above the Nyquist frequency is
+    seen through its alias). (None, None) for a stable loop.
     """
+    from acld_controller.design import structural_modes
+
     worst = complex(poles[np.argmax(np.abs(poles))])
     if abs(worst) < 1.0:
-        return None
-    modes = vibration_modes(open_loop)
+        return None, None
+    pole_hz = abs(math.atan2(worst.imag, worst.real)) / (2 * math.pi * dt)
+    modes = structural_modes(open_loop)
+    if not modes:
+        return pole_hz, None
     sampled = [
         np.exp(
             complex(-m.damping_ratio, math.sqrt(1.0 - m.damping_ratio**2)) * 2 * math.pi * m.frequency_hz * dt
@@ -371,7 +378,7 @@ def _unstable_mode_hz(poles: np.ndarray, open_loop: PlantModel, dt: float) -> fl
         for m in modes
     ]
     nearest = int(np.argmin([min(abs(worst - z), abs(worst - z.conjugate())) for z in sampled]))
-    return modes[nearest].frequency_hz
+    return pole_hz, modes[nearest].frequency_hz
 
 
 def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
@@ -421,9 +428,9 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
             "pd_open_zeta1_50": open_zeta,
             "pd_ratio_50": None if closed_zeta is None else closed_zeta / open_zeta,
             "pd_stable_50": bool(loop_50.stable),
-            "pd_unstable_mode_hz_50": _unstable_mode_hz(loop_50.poles, beam, dt),
         }
     )
+    result["pd_unstable_pole_hz_50"], result["pd_unstable_mode_hz_50"] = _instability(loop_50.poles, beam, dt)
     if abs(design.target_hz - f1) > 0.01 * f1:
         result["pd_invalid_reason"] = (
             f"the rule targets {design.target_hz:.4g} Hz, not the first mode at {f1:.4g} Hz "
