@@ -120,3 +120,29 @@ def test_a_child_that_cannot_start_is_reported_with_its_exit_code(launch, tmp_pa
     assert code == 3, out
     assert "beam exited on its own with code" in out
     assert "stopped recorder" in out
+
+
+def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros):
+    """Realtime graph with a PD: the speaker and the controller run on run_node's executor
+    (the events executor where this rclpy has it) and say so on /diagnostics; every status
+    names an executor."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from acld_plant.ros_common import EXECUTOR_KINDS, executor_kind
+
+    graph = launch(
+        ["ros2", "run", "acld_bringup", "graph", "--controller", "pd", "--clock", "realtime",
+         "--signal", "white", "--duration", "600", "--bag", str(tmp_path / "session")],
+        name="graph-pd",
+    )  # fmt: skip
+    seen: dict[str, str] = {}
+
+    def on_diagnostics(message) -> None:
+        for status in message.status:
+            seen[status.name] = next((v.value for v in status.values if v.key == "executor"), "")
+
+    ros.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    nodes = ("acld_beam", "acld_speaker", "acld_controller")
+    assert ros.spin_until(lambda: all(n in seen for n in nodes), 90), (seen, graph.output())
+    assert all(seen[n] in EXECUTOR_KINDS for n in nodes), seen
+    assert seen["acld_speaker"] == executor_kind() and seen["acld_controller"] == executor_kind(), seen

@@ -374,7 +374,6 @@ def _make_node_class():
     from foxglove import Channel, Schema
     from foxglove.websocket import Capability, Parameter, StatusLevel
     from rcl_interfaces.msg import ParameterEvent
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter as RosParameter
     from rclpy.parameter import parameter_value_to_python
@@ -382,7 +381,16 @@ def _make_node_class():
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
     from acld_identification.bag import message_definition
-    from acld_plant.ros_common import SIGNAL_QOS, DiagnosticsPublisher, SubscriptionWaiter, int_descriptor
+    from acld_plant.ros_common import (
+        EVENTS_EXECUTOR,
+        SIGNAL_QOS,
+        DiagnosticsPublisher,
+        SubscriptionWaiter,
+        close_executor,
+        int_descriptor,
+        make_executor,
+        spin_until_shutdown,
+    )
 
     # Best effort: a reliable writer of the loop never waits for, nor resends to, the bridge.
     live_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -556,16 +564,24 @@ def _make_node_class():
             return self.view.outcome(entry.name, value, result.successful, result.reason, current)
 
         def spin_forever(self) -> None:
-            """Spin, waiting on the streamed subscriptions alone while there are any.
+            """Spin on the executor of :func:`acld_plant.ros_common.make_executor`.
 
-            A turn of the executor rebuilds a wait set of every entity of the node (its
-            parameter services, the clients of three nodes' parameter services, timers), which
-            costs more than forwarding the message; the streamed messages are therefore taken
-            by a :class:`SubscriptionWaiter` on those subscriptions only, and the executor has a
-            few turns every :data:`TURN_PERIOD_S` for the parameter calls, events and timers.
+            The events executor dispatches each message from its own event: a plain spin.
+            On the single-threaded executor a turn rebuilds a wait set of every entity of the
+            node (its parameter services, the clients of three nodes' parameter services,
+            timers), which costs more than forwarding the message; the streamed messages are
+            therefore taken by a :class:`SubscriptionWaiter` on those subscriptions only, and
+            the executor has a few turns every :data:`TURN_PERIOD_S` for the parameter calls,
+            events and timers.
             """
-            executor = SingleThreadedExecutor(context=self.context)
+            executor, kind = make_executor(self.context)
             executor.add_node(self)
+            if kind == EVENTS_EXECUTOR:
+                try:
+                    spin_until_shutdown(executor, self.context)
+                finally:
+                    close_executor(executor, self)
+                return
             waiter, waited = None, ()
             next_turn = 0.0
             try:
@@ -586,8 +602,7 @@ def _make_node_class():
                         for _ in range(EXECUTOR_TURNS):
                             executor.spin_once(timeout_sec=0.0)
             finally:
-                executor.remove_node(self)
-                executor.shutdown(timeout_sec=0)
+                close_executor(executor, self)
                 if waiter is not None:
                     waiter.close()
 

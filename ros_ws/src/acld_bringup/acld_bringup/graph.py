@@ -575,10 +575,10 @@ class GraphMonitor:
     def __init__(self, lockstep: bool):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
 
         from acld_core.contract import CLOCK_TOPIC
+        from acld_plant.ros_common import close_executor, make_executor
 
         self._rclpy = rclpy
         self.context = Context()
@@ -586,7 +586,8 @@ class GraphMonitor:
         self.node = rclpy.create_node(
             f"acld_graph_{os.getpid()}", context=self.context, start_parameter_services=False
         )
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self._close_executor = close_executor
+        self.executor, self.executor_name = make_executor(self.context)
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0
         self.clock_messages = 0
@@ -654,7 +655,7 @@ class GraphMonitor:
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=2.0)
-        self.executor.shutdown()
+        self._close_executor(self.executor, self.node)
         self.node.destroy_node()
         self.context.try_shutdown()
 

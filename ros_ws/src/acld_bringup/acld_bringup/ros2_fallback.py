@@ -198,12 +198,14 @@ class GraphNode:
 
     def __init__(self):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+
+        from acld_plant.ros_common import close_executor, make_executor
 
         self._rclpy = rclpy
+        self._close_executor = close_executor
         rclpy.init(args=[])
         self.node = rclpy.create_node(f"_ros2cli_fallback_{os.getpid()}", start_parameter_services=False)
-        self.executor = SingleThreadedExecutor()
+        self.executor, _ = make_executor(self.node.context)
         self.executor.add_node(self.node)
         self._started = time.monotonic()
 
@@ -253,7 +255,7 @@ class GraphNode:
         return True
 
     def close(self) -> None:
-        self.executor.shutdown()
+        self._close_executor(self.executor, self.node)
         self.node.destroy_node()
         self._rclpy.try_shutdown()
 

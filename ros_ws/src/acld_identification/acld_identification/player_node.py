@@ -27,9 +27,11 @@ from acld_identification.errors import TruncatedBagError
 from acld_identification.recorder_node import message_class
 from acld_plant.ros_common import (
     accept,
+    close_executor,
     finite_in_range,
     float_descriptor,
     guard_parameter_sets,
+    make_executor,
     ns_to_stamp,
     refuse,
     run_node,
@@ -241,12 +243,10 @@ class PlayerNode(Node):
     def _wait_for_discovery(self) -> None:
         """Until every subscriber the graph lists is matched and the counts are stable for
         DISCOVERY_SETTLE_S (at most DISCOVERY_TIMEOUT_S)."""
-        import rclpy
-
         start = time.monotonic()
         last, stable_since = None, start
         while time.monotonic() - start < DISCOVERY_TIMEOUT_S:
-            rclpy.spin_once(self, timeout_sec=0.05)
+            self._spin_once(0.05)
             counts = tuple(
                 (publisher.get_subscription_count(), self.count_subscribers(topic))
                 for topic, publisher in self._pubs.items()
@@ -259,15 +259,18 @@ class PlayerNode(Node):
 
     def _sleep(self, seconds: float, bag_now=None) -> None:
         """Spin for ``seconds`` (parameter services, /clock, progress line)."""
-        import rclpy
-
         deadline = time.monotonic() + seconds
         while True:
             self._tick(bag_now)
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            rclpy.spin_once(self, timeout_sec=min(left, 0.02 if self._clock_publisher else 0.05))
+            self._spin_once(min(left, 0.02 if self._clock_publisher else 0.05))
+
+    def _spin_once(self, timeout_s: float) -> None:
+        """One turn of the player's executor (ros_common.make_executor's), at most
+        ``timeout_s`` (s); the events executor returns early after a callback."""
+        self._executor.spin_once(timeout_sec=timeout_s)
 
     def _tick(self, bag_now) -> None:
         """/clock at clock_hz and the progress line, from the playback time ``bag_now()`` (ns)."""
@@ -298,6 +301,14 @@ class PlayerNode(Node):
 
     def spin_forever(self) -> None:
         """Play the bag (called by run_node), then return; with ``loop``, until stopped."""
+        self._executor, _ = make_executor(self.context)
+        self._executor.add_node(self)
+        try:
+            self._play()
+        finally:
+            close_executor(self._executor, self)
+
+    def _play(self) -> None:
         self._wait_for_discovery()
         options = self.options
         first_ns = self.info.start_ns + int(options.start_offset_s * 1e9)

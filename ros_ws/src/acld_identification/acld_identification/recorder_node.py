@@ -29,7 +29,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from acld_core.contract import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_identification import bag
-from acld_plant.ros_common import guard_parameter_sets, string_descriptor
+from acld_plant.ros_common import (
+    close_executor,
+    executor_kind,
+    guard_parameter_sets,
+    make_executor,
+    string_descriptor,
+)
 
 CONTRACT_TOPICS = {
     TIP_TOPIC: "geometry_msgs/msg/Vector3Stamped",
@@ -55,6 +61,8 @@ BEAM_PARAMETERS = (
 QUEUE_DEPTH = 10000
 #: Longest time the finalization spends writing what was queued at the stop, s.
 DRAIN_LIMIT_S = 5.0
+#: Longest turn of the executor, s: a stop signal is seen at most this late.
+STOP_POLL_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -412,46 +420,44 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
     rclpy's own signal handling is off: it shuts the context down from its signal thread
     while the main thread may still be writing or finalizing, which made the drain and
     ``destroy_node`` fail now and then (an RCLError traceback after the bag was finalized).
-    Here the handlers only set a flag and wake the executor; the loop sees it within one
-    turn, and the bag is drained, finalized and the node destroyed with the context still up.
-    A second signal during the finalization is ignored (it would leave a half-written summary).
+    Here the handlers only set a flag; the loop sees it when the executor's turn returns (at
+    most STOP_POLL_S later: a Python signal handler runs between two turns), and the bag is
+    drained, finalized and the node destroyed with the context still up. A second signal
+    during the finalization is ignored (it would leave a half-written summary). The executor
+    is :func:`acld_plant.ros_common.make_executor`'s.
     """
     import threading
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    wake = None
 
     def on_signal(_signum, _frame) -> None:
         stop.set()
-        if wake is not None:
-            wake.trigger()
 
     previous = {signum: signal.signal(signum, on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
     node = None
     executor = None
     try:
         try:
+            executor_kind()
             node = factory()
         except (ValueError, OSError, RuntimeError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-        wake = node.create_guard_condition(lambda: None)
-        executor = SingleThreadedExecutor()
+        executor, _ = make_executor(node.context)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok() and node.failure is None:
-            executor.spin_once(timeout_sec=0.5)
+            executor.spin_once(timeout_sec=STOP_POLL_S)
     finally:
         for signum in previous:
             signal.signal(signum, signal.SIG_IGN)
         if node is not None:
             node.close()
             if executor is not None:
-                executor.shutdown(timeout_sec=1.0)
+                close_executor(executor, node)
             node.destroy_node()
         rclpy.try_shutdown()
         for signum, handler in previous.items():
