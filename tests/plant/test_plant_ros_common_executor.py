@@ -150,3 +150,16 @@ def test_sim_time_timer_follows_clock(context, kind):
         ros_common.close_executor(executor, node)
         node.destroy_node()
         clock_node.destroy_node()
+
+
+def test_publisher_labels_name_the_node_and_the_gid_tail():
+    from types import SimpleNamespace
+
+    infos = [
+        SimpleNamespace(node_namespace="/", node_name="acld_pd", endpoint_gid=list(range(16))),
+        SimpleNamespace(node_namespace="/lab/", node_name="acld_hinf", endpoint_gid=[0xAB] * 16),
+    ]
+    assert ros_common.publisher_labels(infos) == [
+        "/acld_pd (08090a0b0c0d0e0f)",
+        "/lab/acld_hinf (abababababababab)",
+    ]

@@ -257,6 +257,24 @@ def finite_in_range(name: str, value: float, low: float, high: float) -> str | N
     return None
 
 
+def publisher_label(info) -> str:
+    """One publisher endpoint as ``namespace/node (gid tail)``: its node's full name and the
+    last 8 bytes of its endpoint GID in hex (two publishers of one node differ by the tail).
+
+    Parameters
+    ----------
+    info : rclpy.topic_endpoint_info.TopicEndpointInfo
+        As returned by ``Node.get_publishers_info_by_topic``.
+    """
+    gid_tail = "".join(f"{b:02x}" for b in info.endpoint_gid[-8:])
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name} ({gid_tail})"
+
+
+def publisher_labels(infos: Iterable) -> list[str]:
+    """:func:`publisher_label` of each endpoint of ``infos``, sorted (the diagnostics' order)."""
+    return sorted(publisher_label(info) for info in infos)
+
+
 class DiagnosticsPublisher:
     """Publishes one DiagnosticStatus per node on /diagnostics at a fixed wall rate.
 
