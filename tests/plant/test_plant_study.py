@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import sys
 from importlib import resources
 
 import pytest
@@ -265,3 +266,13 @@ def test_the_command_refuses_an_out_path_that_is_a_file(capsys, tmp_path):
     assert exit_info.value.code == 2
     assert "is a file" in capsys.readouterr().err
     assert path.read_text(encoding="utf-8") == "x"
+
+
+def test_without_the_controller_package_the_pd_test_is_refused_once_and_no_pd_still_runs(capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "acld_controller.pd", None)  # import fails as if not installed
+    code, out, err = run(capsys, "--study", "--sweep", "g=1")
+    assert code == 2 and out == ""
+    assert "the PD test needs the acld_controller package" in err and "--no-pd" in err
+    assert err.count("\n") == 1
+    code, out, _ = run(capsys, "--study", "--sweep", "g=1", "--no-pd")
+    assert code == 0 and "| paper | 6.624 |" in out

@@ -342,7 +342,8 @@ def _pd_cell_text(row: dict[str, Any]) -> str:
     if not row["pd_valid"]:
         return "no test"
     if not row["pd_stable_50"]:
-        return f"unstable\n{_instability_text(row)}"
+        mode = row["pd_unstable_mode_hz_50"] or row["pd_unstable_pole_hz_50"]
+        return f"unstable\n{mode:.0f} Hz"
     return f"{row['pd_ratio_50']:.3g}"
 
 

@@ -563,6 +563,13 @@ def run_study(
         each verdict).
     """
     sweeps = default_sweeps() if sweeps is None else list(sweeps)
+    if pd:
+        try:
+            import acld_controller.pd  # noqa: F401
+        except ImportError as err:
+            raise StudyError(
+                f"the PD test needs the acld_controller package ({err}); --no-pd leaves the test out"
+            ) from err
     rows: list[dict[str, Any]] = []
     described = []
     summary = []
