@@ -1,4 +1,12 @@
-"""The beam and speaker nodes on loopback: rate, lockstep determinism, guards, parameters.
+"""The beam and speaker nodes on loopback: what needs processes, end to end.
+
+The rules of the beam (which stamps are published, which inputs act, stale and missed inputs,
+the watchdog, the guards, the parameter checks) are tested in-process in
+``test_plant_beam_stepper.py``, ``test_plant_beam_parameters.py`` and
+``test_plant_simulator.py``. These tests check the wiring: the realtime rate on the wall clock,
+two lockstep runs of separate processes giving the same numbers, the lockstep start held for
+discovery, parameters through the ROS services, a temperature change in a running node, the
+speaker on ``/clock`` and on its timer, and start errors as one line.
 
 Each test starts the installed nodes (``make build`` first) with ``ros2 run`` and talks to them
 from the ``ros`` probe. Where a controller is needed, the probe answers each tip sample itself
@@ -218,72 +226,6 @@ def test_lockstep_beam_holds_its_first_step_until_every_laser_subscriber_is_matc
     responder.close()
 
 
-def test_watchdog_puts_the_actuator_at_zero_volts_and_recovers(launch, ros):
-    quiet_from, resume_at = 60, 120  # the probe answers samples 1..59 and from 120 on
-    responder = Responder(ros, lambda k, y: None if quiet_from <= k < resume_at else 40.0)
-    applied = ros.collect(Vector3Stamped, APPLIED, SIGNAL_QOS)
-    diagnostics = ros.collect(DiagnosticArray, "/diagnostics")
-    beam(
-        launch,
-        clock="lockstep",
-        lockstep_wait_for="control_voltage",
-        lockstep_timeout_s=0.05,
-        watchdog_timeout_s=0.1,
-        voltage_limit_v=100.0,
-    )
-    assert ros.spin_until(lambda: len(applied) >= 200, 60.0), logs(launch)
-    volts = {stamp_to_ns(a.header.stamp) // DT_NS: a.vector.x for a in applied}
-    last_command = quiet_from - 1
-    limit = round(0.1 * FS)  # 20 samples without a valid command
-    assert [volts[k] for k in range(1, last_command + limit)] == [40.0] * (last_command + limit - 1)
-    assert [volts[k] for k in range(last_command + limit, resume_at)] == [0.0] * (
-        resume_at - last_command - limit
-    )
-    assert [volts[k] for k in range(resume_at, 200)] == [40.0] * (200 - resume_at)
-    values = ros.spin_until(lambda: int(latest_beam_values(diagnostics).get("samples", 0)) > 150, 5.0)
-    values = latest_beam_values(diagnostics)
-    assert values["watchdog_trips"] == "1"
-    # The 60 unanswered samples are missed; an answer later than the timeout on a loaded machine
-    # is one more miss, and that answer then arrives stale.
-    extra = int(values["missed_samples"]) - (resume_at - quiet_from)
-    assert 0 <= extra <= int(values["stale_inputs"]) + 1
-    assert len(responder.samples) >= 200
-
-
-def test_nan_and_out_of_limit_voltages_are_refused_and_clamped_and_counted(launch, ros):
-    applied = ros.collect(Vector3Stamped, APPLIED, SIGNAL_QOS)
-    tips = ros.collect(Vector3Stamped, TIP, SIGNAL_QOS)
-    diagnostics = ros.collect(DiagnosticArray, "/diagnostics")
-    publisher = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
-    beam(launch, voltage_limit_v=50.0, watchdog_timeout_s=10.0)
-    assert ros.spin_until(lambda: len(applied) > 10 and publisher.get_subscription_count() > 0, 30.0)
-    sequence = [10.0, math.nan, math.inf, -math.inf, math.nan, 80.0, -1e6, math.nan]
-    answered = 0
-    for value in sequence:
-        # Each command answers the beam's newest sample, one no earlier command answered
-        # (the beam applies only answers to its own recent samples, in order).
-        assert ros.spin_until(lambda last=answered: stamp_to_ns(tips[-1].header.stamp) > last, 5.0)
-        answered = stamp_to_ns(tips[-1].header.stamp)
-        msg = Vector3Stamped()
-        msg.header.stamp = ns_to_stamp(answered)
-        msg.vector.x = value
-        publisher.publish(msg)
-        ros.spin_for(0.02)
-    applied.clear()
-    ros.spin_for(0.05)
-
-    def counted():
-        values = latest_beam_values(diagnostics)
-        return values if values.get("refused_inputs") == "5" else None
-
-    values = ros.spin_until(counted, 5.0)
-    assert values, latest_beam_values(diagnostics)
-    assert values["clamped_inputs"] == "2"
-    # The last valid command was -1e6 V, clamped to -50 V, and the NaN after it changed nothing.
-    assert all(a.vector.x == -50.0 for a in applied), {a.vector.x for a in applied}
-    assert all(math.isfinite(a.vector.x) for a in applied)
-
-
 def test_out_of_range_temperature_is_refused_with_a_reason(launch, ros):
     beam(launch)
     result = set_parameter(ros, "acld_beam", "temperature_c", 75.0)
@@ -415,7 +357,6 @@ def test_realtime_speaker_publishes_on_its_wall_timer(launch, ros):
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"temperature_c": "80.0"}, "temperature_c"),
         ({"temperature_c": "30"}, "decimal point"),
         ({"internal_rate_hz": "1100.0"}, "integer multiple"),
         ({"stack": "no-such-stack"}, "no-such-stack"),

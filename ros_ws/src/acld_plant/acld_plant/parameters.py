@@ -1,0 +1,87 @@
+"""A node parameter described once: type, default, range or choices, description, run-time use.
+
+No ROS in here. A :class:`ParameterSpec` is what a node declares (the shell turns it into a
+``ParameterDescriptor``, :func:`acld_plant.node_parameters.declare`) and what its plain checks
+use, so the range a descriptor enforces and the range its description quotes are the same two
+numbers, :attr:`ParameterSpec.low` and :attr:`ParameterSpec.high`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+#: Parameter types, as ROS names them in a descriptor.
+DOUBLE: Final = "double"
+INTEGER: Final = "integer"
+STRING: Final = "string"
+
+
+def _number(value: float) -> str:
+    """A range bound as written: integers in full (``2147483647``, ``1000000``), others ``%g``."""
+    if isinstance(value, int) or (float(value).is_integer() and abs(value) < 1e15):
+        return str(int(value))
+    return f"{value:g}"
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter of a node.
+
+    Attributes
+    ----------
+    name : str
+        Parameter name.
+    default : float, int or str
+        Default value (its Python type is the parameter's type).
+    kind : str
+        ``"double"``, ``"integer"`` or ``"string"``.
+    text : str
+        Description with the unit; ``{range}`` in it is replaced by the range, ``"low to high"``.
+    low, high : float or int, optional
+        Inclusive range of a number.
+    choices : tuple of str, optional
+        Allowed values of a string.
+    runtime : bool
+        True when the parameter may change while the node runs; all others are read-only.
+    """
+
+    name: str
+    default: float | int | str
+    kind: str
+    text: str
+    low: float | int | None = None
+    high: float | int | None = None
+    choices: tuple[str, ...] | None = None
+    runtime: bool = False
+
+    @property
+    def range_text(self) -> str:
+        """The range as written in the description (``"10 to 60"``), ``""`` for none."""
+        if self.low is None or self.high is None:
+            return ""
+        return f"{_number(self.low)} to {_number(self.high)}"
+
+    @property
+    def description(self) -> str:
+        """The description with the range filled in."""
+        return self.text.replace("{range}", self.range_text)
+
+    def check(self, value: object) -> str | None:
+        """None when ``value`` is of this parameter's type, in its range or choices; else why not."""
+        if self.kind == STRING:
+            if not isinstance(value, str):
+                return f"{self.name} must be a string, got {type(value).__name__}"
+            if self.choices is not None and value not in self.choices:
+                return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{self.name} must be a number, got {type(value).__name__}"
+        if self.kind == INTEGER and not isinstance(value, int):
+            return f"{self.name} must be an integer, got {value!r}"
+        if not math.isfinite(value):
+            return f"{self.name} must be finite, got {value}"
+        if self.low is not None and self.high is not None and not self.low <= value <= self.high:
+            return f"{self.name} = {value} is outside [{_number(self.low)}, {_number(self.high)}]"
+        return None
