@@ -238,3 +238,33 @@ def test_the_test_impulse_is_the_laws_impulse_response_and_re_arms(bank):
     assert quiet[:19] == [0.0] * 19
     np.testing.assert_allclose(quiet, expected, rtol=1e-12, atol=1e-15)
     assert bank.impulse.applied == 2
+
+
+def test_gains_checked_off_the_sample_path_swap_in_at_a_boundary_and_stay_bumpless(bank):
+    """The node runs the check while it keeps answering samples (here: the runner answers
+    samples 101 to 110 before the check's result comes back); the answers meanwhile are the
+    running PD's, and the new PD comes in at the first sample after the post, bumplessly."""
+    kp, kd = bank.pd_gains
+    bank.post(Change(active="pd"))
+    volts = run(bank, range(1, 101))
+    answered_meanwhile = []
+
+    def runner(function, *args):
+        answered_meanwhile.extend(run(bank, range(101, 111)))
+        return function(*args)
+
+    change = bank.change_for({"kd": 0.6 * kd}, {"kp": kp, "kd": kd}, runner=runner)
+    assert isinstance(change, Change) and bank.pending == 0
+    volts += answered_meanwhile
+    assert volts == alone(bank, "pd", range(1, 111))  # the running PD throughout the check
+    before = bank.controller.last_voltage
+    bank.post(change)
+    volts += run(bank, range(111, 201))
+    ((_, matrices, _),) = change.laws
+    replica = Controller({"pd": matrices}, "pd", 200.0, dt=DT)
+    a = bank.controller.decay
+    for i, k in enumerate(range(111, 201)):
+        expected = replica.step(tip(k), k).voltage_v + a ** (i + 1) * before
+        assert volts[k - 1] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    step = abs(volts[110] - volts[109])
+    assert step <= bank.controller.bumpless_bound(replica_step(matrices, 111), before) + 1e-12

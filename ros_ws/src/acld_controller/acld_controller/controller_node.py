@@ -31,6 +31,7 @@ import select
 import signal
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -104,13 +105,13 @@ class ControllerNode(Node):
         self.compute_total_s = 0.0
         self.compute_max_s = 0.0
         self.compute_last_s = 0.0
-        self.checks_off_path = 0
         # In lockstep (sim time) the deeper writer queue keeps a slow recorder from losing samples.
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
         self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
         # The checks run off the sample path; samples are answered meanwhile.
         self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
@@ -124,12 +125,34 @@ class ControllerNode(Node):
         )
 
     # ------------------------------------------------------------------ off the sample path
-    def _off_path(self, function: Callable[..., Any], *args: Any) -> Any:
-        """``function(*args)`` in a forked child, answering samples while it runs; the reason
-        of a refusal when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child is
-        then killed) or returns nothing readable."""
-        self.checks_off_path += 1
-        what = f"{args[0]}" if args and isinstance(args[0], str) else "the check"
+    def _check_off_path(self, function: Callable[..., Any], *args: Any) -> Any:
+        """The bank's runner: its check ``function(*args)`` off the sample path (:meth:`_off_path`)."""
+        if function == self.bank.check_file:
+            return self._load_file_in_time(*args)
+        # A check of numbers only (a PD's closed loop): in the worker thread, whose linear
+        # algebra runs outside the interpreter lock, while this thread answers samples.
+        future = self._worker.submit(function, *args)
+        deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
+        while not future.done():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                what = f"checking {getattr(function, '__name__', 'a change')}{args}"
+                return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+            self._sample_waiter.wait(min(remaining, 0.001))
+        return future.result()
+
+    def _load_file(self, path: str) -> Any:
+        """The validated controller file at ``path``, or the reason it is refused."""
+        return self.bank.check_file(path)
+
+    def _load_file_in_time(self, path: str) -> Any:
+        """:meth:`_load_file` off the sample path, within :data:`CONTROLLER_FILE_TIME_LIMIT_S`."""
+        return self._off_path(f"controller_file refused: reading and checking {path}", self._load_file, path)
+
+    def _off_path(self, what: str, function: Callable[..., Any], *args: Any) -> Any:
+        """``function(*args)`` in a forked child, answering samples while it runs; the reason of a
+        refusal (``what`` and why) when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S`
+        (the child is then killed) or returns nothing readable."""
         read_end, write_end = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: no ROS here, only the check
@@ -158,10 +181,7 @@ class ControllerNode(Node):
                     continue
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    prefix = (
-                        "controller_file refused: reading and checking" if what != "the check" else "checking"
-                    )
-                    return f"{prefix} {what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+                    return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
                 self._sample_waiter.wait(min(remaining, 0.001))
         finally:
             os.close(read_end)
@@ -173,15 +193,14 @@ class ControllerNode(Node):
         try:
             return pickle.loads(b"".join(chunks))
         except (pickle.UnpicklingError, EOFError, ValueError) as err:
-            prefix = "controller_file refused: checking" if what != "the check" else "checking"
-            return f"{prefix} {what} failed ({type(err).__name__})"
+            return f"{what} failed ({type(err).__name__})"
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, parameters) -> SetParametersResult:
         updates = {parameter.name: parameter.value for parameter in parameters}
         reason = self.table.refusal(updates)
         if reason is None:
-            change = self.bank.change_for(updates, self.table.values, file_runner=self._off_path)
+            change = self.bank.change_for(updates, self.table.values, runner=self._check_off_path)
             if isinstance(change, str):
                 reason = change
             else:
@@ -273,7 +292,6 @@ class ControllerNode(Node):
             "refused_controller_files": b.refused_files,
             "changes_applied": b.applied.changes,
             "changes_pending": b.pending,
-            "checks_off_path": self.checks_off_path,
             "tip_publishers": len(sources),
             "tip_sources": ", ".join(sources),
         }
@@ -288,8 +306,11 @@ class ControllerNode(Node):
         )
 
     def close(self) -> None:
-        """Release the wait set of the controller-file checks."""
+        """Release the wait set and the worker thread of the checks."""
         self._sample_waiter.close()
+        worker = getattr(self, "_worker", None)
+        if worker is not None:
+            worker.shutdown(wait=False, cancel_futures=True)
 
 
 def main_hinf(args: list[str] | None = None) -> int:
