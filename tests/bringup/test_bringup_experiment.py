@@ -13,31 +13,58 @@ from acld_bringup import experiment
 
 def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions():
     plan = experiment.Plan()
-    closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8)
-    assert len(closed) == 2 * 2 * 2 * 3  # graph runs: stacks x treatments x temperatures x laws
+    support = {"beam": True, "design": True}
+    closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8, support)
+    # graph runs: stacks x treatments x (temperatures x {off, pd_eq, hinf} + the own-best PD at 20 C)
+    assert len(closed) == 2 * 2 * (2 * 3 + 1)
+    assert {s.law for s in closed if s.temperature_c == 50.0} == {"off", "pd_eq", "hinf"}
     views = [view for run in closed for view in run.views()]
     assert len(views) == len(closed) * 2 and len({name for name, *_ in views}) == len(views)  # x signals
     names = {name for name, *_ in views}
-    assert "stiff-acpcld-50C-pd-sine" in names and "paper-acld-20C-off-white" in names
+    assert "stiff-acpcld-50C-pd_eq-sine" in names and "paper-acld-20C-off-white" in names
     run = next(s for s in closed if s.name == "paper-acld-50C-hinf")
-    # White noise first, then the speaker is switched to the sine at the first mode.
-    assert run.overrides["acld_speaker"]["signal"] == "white"
-    assert run.overrides["acld_speaker"]["frequency_hz"] == 6.8
-    assert run.changes == ((plan.durations.white_s, "acld_speaker", "signal", "sine"),)
+    # White noise first (up to 0.45 x the sample rate), then the sine at the first mode.
+    speaker = run.overrides["acld_speaker"]
+    assert speaker["signal"] == "white" and speaker["white_high_hz"] == pytest.approx(0.45 * 200.0)
+    assert speaker["frequency_hz"] == 6.8 and speaker["amplitude_n"] == plan.speaker_amplitude_n
+    white = plan.durations.white_hot_s  # 50 C: the damping is judged at 20 C only
+    assert run.changes == (
+        (white, "acld_speaker", "amplitude_n", plan.sine_amplitude_n),
+        (white, "acld_speaker", "signal", "sine"),
+    )
     assert [(signal, start, stop) for _, signal, start, stop in run.views()] == [
-        ("white", 0.0, plan.durations.white_s),
-        ("sine", plan.durations.white_s, plan.durations.white_s + plan.durations.sine_s),
+        ("white", 0.0, white),
+        ("sine", white, white + plan.durations.sine_s),
     ]
-    assert run.duration_s == plan.durations.white_s + plan.durations.sine_s
-    # Every law is designed at 20 C, also for the 50 C sessions (the robustness test).
+    cold = next(s for s in closed if s.name == "paper-acld-20C-hinf")
+    assert cold.views()[0][3] == plan.durations.white_s
+    # Every law is designed at 20 C, also for the 50 C sessions (the robustness test); the
+    # equal-damping PD has a design of its own and runs as the node's PD law.
     assert run.design == "paper-acld-hinf"
+    eq = next(s for s in closed if s.name == "paper-acld-50C-pd_eq")
+    assert eq.design == "paper-acld-pd_eq" and experiment.NODE_LAW[eq.law] == "pd"
+    # The actuation delay goes to the beam where it has the parameter.
+    assert all(s.overrides["acld_beam"]["actuation_delay_s"] == plan.actuation_delay_s for s in closed)
+    bare = experiment.closed_loop_sessions(plan, lambda *a: 6.8, {"beam": False, "design": False})
+    assert all("actuation_delay_s" not in s.overrides["acld_beam"] for s in bare)
     assert all(s.overrides["acld_speaker"]["seed"] == plan.seed for s in closed)  # same disturbance
     ident = experiment.identification_sessions(plan)
     assert [s.law for s in ident] == [None] * 4 and all(s.excitation_v > 0 for s in ident)
     effort = experiment.effort_sessions(plan)
-    assert {s.treatment for s in effort} == {"acld", "acpcld"} and all(s.law == "hinf" for s in effort)
-    # The paper's test: the same impulse into each H-infinity controller, inside the session, on a
-    # quiet beam (no speaker signal, no laser noise).
+    # Both stacks, both treatments: the PD pair at equal damping; H-infinity at its own best as
+    # in the paper's Figure 18 on the paper stack.
+    assert {(s.stack, s.treatment, s.law) for s in effort} == {
+        (stack, treatment, law)
+        for stack in ("paper", "stiff")
+        for treatment in ("acld", "acpcld")
+        for law in ("hinf", "pd_effort")
+        if law == "pd_effort" or stack == "paper"
+    }
+    assert {s.design for s in effort if s.law == "pd_effort"} == {
+        "paper-acld-pd_eq", "paper-acpcld-pd_effort", "stiff-acld-pd_eq", "stiff-acpcld-pd_effort"
+    }  # fmt: skip
+    # The paper's test: the same impulse into each controller, inside the session, on a quiet
+    # beam (no speaker signal, no laser noise).
     assert all(s.signal == "off" and s.overrides["acld_beam"]["sensor_noise_m"] == 0.0 for s in effort)
     impulses = {
         (c["input_impulse_m"], c["input_impulse_at_s"])
@@ -47,8 +74,25 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
     (swap,) = experiment.swap_sessions(plan)
     assert swap.law == "off" and [law for _, law in swap.swaps] == ["pd", "hinf"]
     assert 0 < swap.swaps[0][0] < swap.swaps[1][0] < swap.duration_s
+    redesign = experiment.identified_sessions(plan)
+    assert [(s.stack, s.treatment) for s in redesign] == [("paper", "acld"), ("stiff", "acld")]
     designs = experiment.required_designs(closed + effort + [swap])
-    assert len(designs) == 2 * 2 * 2 and ("stiff", "acpcld", "pd") in designs
+    # Own-best laws first (the targeted PDs need the H-infinity damping), then the targeted PDs.
+    assert len(designs) == 2 * 2 * 3 + 2 and ("stiff", "acpcld", "pd_effort") in designs
+    first_targeted = min(i for i, d in enumerate(designs) if d[2] in ("pd_eq", "pd_effort"))
+    assert all(d[2] in ("hinf", "pd") for d in designs[:first_targeted])
+    assert experiment.damping_source("stiff", "acpcld", "pd_effort") == "stiff-acld-hinf"
+    assert experiment.damping_source("stiff", "acpcld", "pd_eq") == "stiff-acpcld-hinf"
+
+
+def test_the_delay_reaches_the_designs_only_through_an_option_the_designer_has():
+    context = experiment.StepContext(
+        results=None, voltage_limit_v=200.0, actuation_delay_s=0.002, design_delay=True
+    )
+    assert context.delay_options() == ["--actuation-delay-s", "0.002"]
+    assert experiment.StepContext(None, 200.0, 0.002, False).delay_options() == []
+    support = experiment.delay_support()
+    assert set(support) == {"beam", "design"} and all(isinstance(v, bool) for v in support.values())
 
 
 def test_model_first_mode_is_the_speaker_response_peak_near_7_hz():
@@ -71,8 +115,8 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
     results = tmp_path / "results"
     command = [
         "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
-        "--temperatures", "20", "--stacks", "paper", "--signals", "white", "--no-identification",
-        "--no-effort", "--no-swap", "--scale", "0.8", "--no-progress",
+        "--temperatures", "20", "--stacks", "paper", "--signals", "white", "--laws", "off,pd,hinf",
+        "--no-identification", "--no-effort", "--no-swap", "--scale", "0.4", "--no-progress",
     ]  # fmt: skip
     run = subprocess.run(command, capture_output=True, text=True, timeout=900, check=False)
     assert run.returncode == 0, run.stderr[-3000:]
@@ -91,23 +135,21 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
     ol = stored["paper-acld-20C-off-white"]
     for m in stored.values():
         # Every window was recorded whole, from the session's first step (8 s at 200 Hz).
-        assert m["samples"] == pytest.approx(0.8 * 10 * 200, abs=2), m
+        assert m["samples"] == pytest.approx(0.4 * 20 * 200, abs=2), m
         assert m["voltage_coverage"] > 0.99 and not m["segments"], m
     # Open loop: the identified first mode is the model's (frequency within 3 %, damping within
     # a factor 1.6: OKID/ERA on 8 s of white-noise response with the laser's 20 um noise).
-    assert ol["first_mode_hz"] == pytest.approx(model_ol["frequency_hz"], rel=0.03)
-    assert model_ol["damping_ratio"] / 1.6 < ol["first_mode_damping"] < 1.6 * model_ol["damping_ratio"]
+    assert ol["first_mode_hz"]["value"] == pytest.approx(model_ol["frequency_hz"], rel=0.03)
+    zeta_ol = ol["first_mode_damping"]["value"]
+    assert model_ol["damping_ratio"] / 1.6 < zeta_ol < 1.6 * model_ol["damping_ratio"]
     for law in ("pd", "hinf"):
         m = stored[f"paper-acld-20C-{law}-white"]
+        zeta = m["first_mode_damping"]["value"]
         # Each loop damps the first mode (more than doubles it, as the paper reports) and lands
         # where the design put it, within the same identification scatter.
-        assert m["first_mode_damping"] > 2 * ol["first_mode_damping"], m
-        assert (
-            predicted[law]["damping_ratio"] / 1.6
-            < m["first_mode_damping"]
-            < 1.6 * predicted[law]["damping_ratio"]
-        )
-        assert m["attenuation_db"] > 1.0, law  # quieter than open loop at the first mode
+        assert zeta > 2 * zeta_ol, m
+        assert predicted[law]["damping_ratio"] / 1.6 < zeta < 1.6 * predicted[law]["damping_ratio"]
+        assert m["attenuation_db"]["value"] > 1.0, law  # quieter than open loop at the first mode
         assert m["voltage_rms_v"] > 0 and m["saturation_count"] is not None
     assert ol["voltage_rms_v"] == 0.0  # open loop: the controller node is off
     assert (results / "report.md").exists() and (results / "figures" / "fig14-acld-20C-paper.png").exists()

@@ -4,20 +4,23 @@ Every session runs through the real node graph (``ros2 run acld_bringup graph``,
 a session of a few seconds of sim time takes a few seconds of wall time), two at a time on
 separate ROS domains, and is recorded to a bag under ``RESULTS/bags/``. The steps:
 
-1. designs: ``ros2 run acld_controller design`` once per stack, treatment and law (H-infinity
-   and PD, from the 20 C model), so every controller node starts from its controller file;
-2. identification (paper stack, 20 C, ACLD and AC/PCLD): white force on the speaker and a
-   white voltage on the actuator (the graph's excitation source instead of the controller),
-   then ``ros2 run acld_identification era`` on each bag and an H-infinity redesign from each
-   identified model (``design --plant``), which is then run in closed loop;
+1. designs: ``ros2 run acld_controller design`` once per stack, treatment and law, from the
+   20 C model: H-infinity and the PD rule each at its own best, then a PD designed to the
+   H-infinity design's first-mode damping (``pd_eq``, the equal-damping pair the claims are
+   judged on) and, for the control effort at equal damping, an AC/PCLD PD designed to the
+   ACLD H-infinity design's damping; every design includes the actuation delay when the
+   designer supports it;
+2. identification (20 C, each stack and treatment): white force on the speaker and a white
+   voltage on the actuator (the graph's excitation source instead of the controller), then
+   ``ros2 run acld_identification era`` on each bag and an H-infinity redesign from each
+   identified ACLD model (``design --plant``, the paper's route), run in closed loop;
 3. closed loop, on the ``paper`` and the ``stiff`` stack: {ACLD, AC/PCLD} x {20 C, 50 C} x
-   {open loop, PD, H-infinity designed at 20 C} x {sine at the first mode, white};
+   {open loop, PD at the H-infinity damping, H-infinity designed at 20 C} x {white, sine at
+   the first mode}, and the PD at its own best at 20 C;
 4. control effort (Figure 18): as in the paper, the same one-sample impulse goes into the
-   H-infinity controller's input (``input_impulse_m`` of the controller node, in metres of
-   laser reading: the paper's 1 mV with the laser's sensitivity unknown; the loops are linear
-   and do not saturate, so the amplitude cancels in the ratio) of the closed loop of each
-   treatment at 20 C, beam quiet (no speaker, no laser noise); the recorded voltages are
-   compared;
+   controller's input (``input_impulse_m`` of the controller node, in metres of laser reading)
+   of the H-infinity loop of each treatment, and of the PD loops at equal damping, at 20 C on
+   a quiet beam (no speaker, no laser noise), on both stacks; the voltages are compared;
 5. a live swap: ACLD at 20 C under white noise, open loop -> PD -> H-infinity through the
    controller's parameter service while the session runs;
 6. the report (``results/report.md``), computed from the bags.
@@ -35,7 +38,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,8 +53,8 @@ from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
+    ACTUATION_DELAY_S,
     CONTROLLER_OFF,
-    LAWS,
     MANIFEST,
     MANIFEST_FORMAT,
     SPEAKER_FORCE,
@@ -61,19 +64,33 @@ from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 
 TEMPERATURES_C = (20.0, 50.0)
-#: Session order of the controllers: open loop first, then the laws as the paper shows them.
-SESSION_LAWS = (CONTROLLER_OFF, *reversed(LAWS))
+#: Law label of the PD designed to the H-infinity design's first-mode damping (the graph runs
+#: it as the controller node's ``pd`` law from its own controller file).
+PD_EQUAL = "pd_eq"
+#: Law label of the AC/PCLD PD designed to the ACLD H-infinity design's damping (effort).
+PD_EFFORT = "pd_effort"
+#: Session order of the controllers: open loop, the PD at equal damping, H-infinity, and the
+#: PD at its own best.
+SESSION_LAWS = (CONTROLLER_OFF, PD_EQUAL, "hinf", "pd")
 SIGNALS = ("sine", "white")
 DESIGN_TEMPERATURE_C = 20.0
+#: The graph's controller law of each session law label.
+NODE_LAW = {CONTROLLER_OFF: CONTROLLER_OFF, "pd": "pd", "hinf": "hinf", PD_EQUAL: "pd", PD_EFFORT: "pd"}
 
 
 @dataclass(frozen=True)
 class Durations:
-    """Session lengths in sim seconds."""
+    """Session lengths in sim seconds.
 
-    sine_s: float = 6.0
-    white_s: float = 10.0
-    identification_s: float = 20.0
+    ``white_s`` is the white-noise window at the design temperature (20 C), where the first
+    two modes' damping is judged; ``white_hot_s`` the one at the other temperatures, where the
+    claims rest on the sine and the spectra only.
+    """
+
+    sine_s: float = 5.0
+    white_s: float = 20.0
+    white_hot_s: float = 8.0
+    identification_s: float = 24.0
     effort_s: float = 3.0
     swap_s: float = 15.0
 
@@ -83,7 +100,11 @@ class Durations:
 
 @dataclass(frozen=True)
 class Session:
-    """One graph session of the experiment (see ``graph.SessionOptions`` for the fields)."""
+    """One graph session of the experiment (see ``graph.SessionOptions`` for the fields).
+
+    ``law`` is the session's law label (``off``, ``pd``, ``pd_eq``, ``hinf``, ...); the graph
+    runs :data:`NODE_LAW` of it.
+    """
 
     name: str
     kind: str
@@ -119,11 +140,25 @@ class Plan:
     effort: bool = True
     swap: bool = True
     durations: Durations = field(default_factory=Durations)
-    speaker_amplitude_n: float = 0.004
+    #: Standard deviation of the speaker's white force, N (the sine's peak is ``sine_amplitude_n``).
+    speaker_amplitude_n: float = 0.01
+    sine_amplitude_n: float = 0.004
+    #: Upper -6 dB edge of the speaker's white band: 0.45 x the 200 Hz sample rate, Hz.
+    white_high_hz: float = 0.45 * 200.0
     excitation_v: float = 40.0
-    #: Figure 18: impulse into the H-infinity controller's input, m of laser reading.
+    #: Figure 18: impulse into the controller's input, m of laser reading.
     effort_impulse_m: float = 1e-4
     voltage_limit_v: float = 200.0
+    #: Time from a sample's instant to the moment its voltage acts, s: given to the beam
+    #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``) where they
+    #: support it (see :func:`delay_support`).
+    actuation_delay_s: float = ACTUATION_DELAY_S
+    #: The PD at its own best runs at these temperatures only (the claims use the pair at
+    #: equal damping; the own-best PD is shown beside it at the design temperature).
+    own_best_temperatures_c: tuple[float, ...] = (DESIGN_TEMPERATURE_C,)
+    #: Stacks whose effort sessions include the H-infinity loops at their own best (the paper's
+    #: Figure 18); the PD pair at equal damping runs on every stack.
+    effort_own_best_stacks: tuple[str, ...] = ("paper",)
     seed: int = 1
 
 
@@ -131,18 +166,58 @@ class Plan:
 EFFORT_IMPULSE_AT_S = 0.5
 
 
+def delay_support() -> dict[str, bool]:
+    """Whether the beam has the ``actuation_delay_s`` parameter and the designer the
+    ``--actuation-delay-s`` option (``{"beam": bool, "design": bool}``)."""
+    support = {"beam": False, "design": False}
+    try:
+        from acld_plant.beam_parameters import BEAM_PARAMETERS
+
+        support["beam"] = any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)
+    except ImportError:
+        pass
+    from acld_controller.design_cli import build_parser as design_parser
+
+    support["design"] = any("--actuation-delay-s" in a.option_strings for a in design_parser()._actions)
+    return support
+
+
 def design_key(stack: str, treatment: str, law: str) -> str:
     return f"{stack}-{treatment}-{law}"
 
 
-def closed_loop_sessions(plan: Plan, first_mode_hz: Callable[[str, str, float], float]) -> list[Session]:
+def white_length(plan: Plan, temperature_c: float) -> float:
+    return plan.durations.white_s if temperature_c == DESIGN_TEMPERATURE_C else plan.durations.white_hot_s
+
+
+def _beam(plan: Plan, support: Mapping[str, bool] | None = None, **extra: Any) -> dict[str, Any]:
+    beam: dict[str, Any] = {"seed": plan.seed, **extra}
+    if support is not None and support.get("beam"):
+        beam["actuation_delay_s"] = plan.actuation_delay_s
+    return beam
+
+
+def _speaker(plan: Plan, seed: int, signal: str = "white") -> dict[str, Any]:
+    return {
+        "amplitude_n": plan.speaker_amplitude_n,
+        "white_high_hz": plan.white_high_hz,
+        "seed": seed,
+        "signal": signal,
+    }
+
+
+def closed_loop_sessions(
+    plan: Plan,
+    first_mode_hz: Callable[[str, str, float], float],
+    support: Mapping[str, bool] | None = None,
+) -> list[Session]:
     """The closed-loop matrix; ``first_mode_hz(stack, treatment, temperature)`` sets the sine.
 
     One graph run per stack, treatment, temperature and law: the speaker plays white noise
-    first, then is switched to the sine at the first mode through its parameter service (one
-    start-up for both signals; white first, because its small response does not disturb the
-    sine's steady state, whose amplitude is fitted over the second half of its window). Each
-    signal's window is reported as a session of its own.
+    first, then is switched to the sine at the first mode (and its sine amplitude) through its
+    parameter service (one start-up for both signals; white first, because its response has
+    decayed long before the sine's steady state is fitted over the second half of its window).
+    Each signal's window is reported as a session of its own.
     """
     signals = [signal for signal in ("white", "sine") if signal in plan.signals]
     sessions = []
@@ -150,19 +225,24 @@ def closed_loop_sessions(plan: Plan, first_mode_hz: Callable[[str, str, float], 
         for treatment in plan.treatments:
             for temperature in plan.temperatures_c:
                 for law in plan.laws:
-                    speaker: dict[str, Any] = {
-                        "amplitude_n": plan.speaker_amplitude_n,
-                        "seed": plan.seed,
-                        "signal": signals[0],
-                    }
+                    if law == "pd" and temperature not in plan.own_best_temperatures_c:
+                        continue
+                    speaker = _speaker(plan, plan.seed, signals[0])
+                    if signals[0] == "sine":
+                        speaker["amplitude_n"] = plan.sine_amplitude_n
                     if "sine" in signals:
                         speaker["frequency_hz"] = round(first_mode_hz(stack, treatment, temperature), 3)
                     windows, changes, start = [], [], 0.0
                     for signal in signals:
-                        length = plan.durations.sine_s if signal == "sine" else plan.durations.white_s
+                        length = (
+                            plan.durations.sine_s if signal == "sine" else white_length(plan, temperature)
+                        )
                         name = session_name(stack, treatment, temperature, law, signal)
                         windows.append((name, signal, round(start, 6), round(start + length, 6)))
                         if start > 0:
+                            changes.append(
+                                (round(start, 6), "acld_speaker", "amplitude_n", plan.sine_amplitude_n)
+                            )
                             changes.append((round(start, 6), "acld_speaker", "signal", signal))
                         start += length
                     sessions.append(
@@ -175,8 +255,8 @@ def closed_loop_sessions(plan: Plan, first_mode_hz: Callable[[str, str, float], 
                             law=law,
                             signal=signals[0],
                             duration_s=round(start, 6),
-                            design=design_key(stack, treatment, law) if law != "off" else "",
-                            overrides={"acld_speaker": speaker, "acld_beam": {"seed": plan.seed}},
+                            design=design_key(stack, treatment, law) if law != CONTROLLER_OFF else "",
+                            overrides={"acld_speaker": speaker, "acld_beam": _beam(plan, support)},
                             changes=tuple(changes),
                             windows=tuple(windows),
                         )
@@ -184,7 +264,7 @@ def closed_loop_sessions(plan: Plan, first_mode_hz: Callable[[str, str, float], 
     return sessions
 
 
-def identification_sessions(plan: Plan) -> list[Session]:
+def identification_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
     """White force and white voltage at 20 C, each stack and treatment."""
     if not plan.identification:
         return []
@@ -200,9 +280,9 @@ def identification_sessions(plan: Plan) -> list[Session]:
             duration_s=plan.durations.identification_s,
             excitation_v=plan.excitation_v,
             overrides={
-                "acld_speaker": {"amplitude_n": plan.speaker_amplitude_n, "seed": plan.seed + 10},
+                "acld_speaker": _speaker(plan, plan.seed + 10),
                 "acld_excitation": {"seed": plan.seed + 20},
-                "acld_beam": {"seed": plan.seed},
+                "acld_beam": _beam(plan, support),
             },
         )
         for stack in plan.stacks
@@ -210,34 +290,45 @@ def identification_sessions(plan: Plan) -> list[Session]:
     ]
 
 
-def effort_sessions(plan: Plan) -> list[Session]:
-    """Figure 18: the same impulse into the H-infinity controller's input, each treatment."""
-    if not plan.effort or "paper" not in plan.stacks:
+def effort_laws(treatment: str, own_best: bool = True) -> tuple[tuple[str, str], ...]:
+    """(session law label, design law) of the effort sessions of a treatment: H-infinity at its
+    own best (when ``own_best``), and the PD at the ACLD H-infinity design's damping (for ACLD
+    its ``pd_eq``)."""
+    pair = ((PD_EFFORT, PD_EQUAL if treatment == "acld" else PD_EFFORT),)
+    return ((("hinf", "hinf"),) if own_best else ()) + pair
+
+
+def effort_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+    """Figure 18: the same impulse into the controller's input of each treatment's loop, on a
+    quiet beam, on every stack: H-infinity at its own best and the PD pair at equal damping."""
+    if not plan.effort or not set(ACTIVE_TREATMENTS) <= set(plan.treatments):
         return []
     return [
         Session(
-            name=session_name("paper", treatment, DESIGN_TEMPERATURE_C, "hinf", "impulse", "effort"),
+            name=session_name(stack, treatment, DESIGN_TEMPERATURE_C, label, "impulse", "effort"),
             kind="effort",
-            stack="paper",
+            stack=stack,
             treatment=treatment,
             temperature_c=DESIGN_TEMPERATURE_C,
-            law="hinf",
+            law=label,
             signal="off",
             duration_s=plan.durations.effort_s,
-            design=design_key("paper", treatment, "hinf"),
+            design=design_key(stack, treatment, law),
             overrides={
                 "acld_controller": {
                     "input_impulse_m": plan.effort_impulse_m,
                     "input_impulse_at_s": EFFORT_IMPULSE_AT_S,
                 },
-                "acld_beam": {"seed": plan.seed, "sensor_noise_m": 0.0},
+                "acld_beam": _beam(plan, support, sensor_noise_m=0.0),
             },
         )
-        for treatment in plan.treatments
+        for stack in plan.stacks
+        for treatment in ACTIVE_TREATMENTS
+        for label, law in effort_laws(treatment, stack in plan.effort_own_best_stacks)
     ]
 
 
-def swap_sessions(plan: Plan) -> list[Session]:
+def swap_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
     """Open loop -> PD -> H-infinity through the parameter service, ACLD at 20 C, white noise."""
     if not plan.swap or "paper" not in plan.stacks or "acld" not in plan.treatments:
         return []
@@ -254,36 +345,30 @@ def swap_sessions(plan: Plan) -> list[Session]:
             duration_s=plan.durations.swap_s,
             design=design_key("paper", "acld", "hinf"),
             swaps=((round(third, 3), "pd"), (round(2 * third, 3), "hinf")),
-            overrides={
-                "acld_speaker": {"amplitude_n": plan.speaker_amplitude_n, "seed": plan.seed},
-                "acld_beam": {"seed": plan.seed},
-            },
+            overrides={"acld_speaker": _speaker(plan, plan.seed), "acld_beam": _beam(plan, support)},
         )
     ]
 
 
-def identified_sessions(plan: Plan) -> list[Session]:
-    """The H-infinity controller redesigned from each identified model, in closed loop (20 C, white)."""
-    if not plan.identification:
+def identified_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+    """The H-infinity controller redesigned from each identified ACLD model (the paper's route),
+    in closed loop with the twin (20 C, white), on every stack."""
+    if not plan.identification or "acld" not in plan.treatments:
         return []
     return [
         Session(
-            name=session_name(stack, treatment, DESIGN_TEMPERATURE_C, "hinf", "white", "redesign"),
+            name=session_name(stack, "acld", DESIGN_TEMPERATURE_C, "hinf", "white", "redesign"),
             kind="redesign",
             stack=stack,
-            treatment=treatment,
+            treatment="acld",
             temperature_c=DESIGN_TEMPERATURE_C,
             law="hinf",
             signal="white",
             duration_s=plan.durations.white_s,
-            design=identified_key(stack, treatment),
-            overrides={
-                "acld_speaker": {"amplitude_n": plan.speaker_amplitude_n, "seed": plan.seed},
-                "acld_beam": {"seed": plan.seed},
-            },
+            design=identified_key(stack, "acld"),
+            overrides={"acld_speaker": _speaker(plan, plan.seed), "acld_beam": _beam(plan, support)},
         )
-        for stack in plan.stacks[:1]  # the redesigned loops are run on the first stack only
-        for treatment in plan.treatments
+        for stack in plan.stacks
     ]
 
 
@@ -292,19 +377,40 @@ def identified_key(stack: str, treatment: str) -> str:
 
 
 def required_designs(sessions: Sequence[Session]) -> list[tuple[str, str, str]]:
-    """(stack, treatment, law) of every model-based design the sessions need, in order.
+    """(stack, treatment, law) of every model-based design the sessions need, in order: the
+    laws at their own best first (H-infinity, PD), then the PDs designed to a damping target.
 
     Every session with a controller node (open loop included: the node runs with law ``off``)
-    needs both laws of its stack and treatment, as the node holds both for the live swap.
+    needs both laws at their own best (the node holds both for the live swap); the equal-damping
+    PD needs its treatment's H-infinity design, the effort PD the ACLD one of its stack.
     """
     keys: list[tuple[str, str, str]] = []
+
+    def add(key: tuple[str, str, str]) -> None:
+        if key not in keys:
+            keys.append(key)
+
     for s in sessions:
         if s.law is None:
             continue
         for law in ("hinf", "pd"):
-            if (s.stack, s.treatment, law) not in keys:
-                keys.append((s.stack, s.treatment, law))
-    return keys
+            add((s.stack, s.treatment, law))
+        if s.law == PD_EQUAL or (s.law == PD_EFFORT and s.treatment == "acld"):
+            add((s.stack, s.treatment, PD_EQUAL))
+        elif s.law == PD_EFFORT:
+            add((s.stack, "acld", "hinf"))
+            add((s.stack, s.treatment, PD_EFFORT))
+    return sorted(keys, key=lambda k: k[2] in (PD_EQUAL, PD_EFFORT))
+
+
+def damping_source(stack: str, treatment: str, law: str) -> str | None:
+    """The design whose 20 C first-mode damping a targeted PD is designed to (None for the laws
+    at their own best)."""
+    if law == PD_EQUAL:
+        return design_key(stack, treatment, "hinf")
+    if law == PD_EFFORT:
+        return design_key(stack, "acld", "hinf")
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -381,10 +487,20 @@ class StepContext:
         The results directory (on storage every worker sees at this path).
     voltage_limit_v : float
         The actuator limit of every session, V.
+    actuation_delay_s : float
+        The actuation delay every design includes, s, when ``design_delay``.
+    design_delay : bool
+        The designer has ``--actuation-delay-s``.
     """
 
     results: Path
     voltage_limit_v: float
+    actuation_delay_s: float = 0.0
+    design_delay: bool = False
+
+    def delay_options(self) -> list[str]:
+        """The designer's delay option, when it has one."""
+        return ["--actuation-delay-s", f"{self.actuation_delay_s:g}"] if self.design_delay else []
 
     @property
     def bags(self) -> Path:
@@ -402,15 +518,28 @@ class StepContext:
         return self.designs / f"{key}.yaml"
 
 
-def design_step(ctx: StepContext, stack: str, treatment: str, law: str) -> StepRecord:
-    """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``)."""
+def design_step(
+    ctx: StepContext, stack: str, treatment: str, law: str, damping_target: float | None = None
+) -> StepRecord:
+    """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``).
+
+    ``law`` is a design law label: ``hinf``, ``pd`` (each at its own best), or ``pd_eq`` /
+    ``pd_effort``: the PD rule with ``--damping-target damping_target``.
+    """
     key = design_key(stack, treatment, law)
     out = ctx.design_file(key)
     command = [
         "ros2", "run", "acld_controller", "design",
         "--treatment", treatment, "--temperature", f"{DESIGN_TEMPERATURE_C:g}", "--stack", stack,
-        "--law", law, "--out", str(out), "--json",
+        "--law", NODE_LAW[law], "--out", str(out), "--json",
     ]  # fmt: skip
+    if law in (PD_EQUAL, PD_EFFORT):
+        if damping_target is None:
+            return StepRecord(
+                key, "design", 0.0, 2, {}, {}, f"{law}: no damping target (its H-infinity design failed)"
+            )
+        command += ["--damping-target", f"{damping_target:.6g}"]
+    command += ctx.delay_options()
     files = {"controller": str(out)}
     if law == "hinf" and treatment == "acld":  # the paper's Figures 10 to 13 are ACLD's
         plots = ctx.designs / f"{key}-plots"
@@ -418,12 +547,27 @@ def design_step(ctx: StepContext, stack: str, treatment: str, law: str) -> StepR
         files["plots"] = str(plots)
     status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
     record = StepRecord(key, "design", wall, status, files, last_json(text))
-    if status == 0:
+    if damping_target is not None:
+        record.result["damping_target_requested"] = damping_target
+    if status != 0:
+        record.message = " ".join(ctx.logs.joinpath(f"design-{key}.log").read_text(errors="replace").split())[
+            -400:
+        ]
+    if status == 0 and law in ("hinf", "pd"):
         try:
             record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
         except Exception as err:  # the node then designs at start-up: slower, not wrong
             record.message = f"design cache not seeded: {err}"
     return record
+
+
+def design_damping(record: StepRecord) -> float | None:
+    """The first-mode damping ratio of a design's 20 C closed loop (its JSON), None if failed."""
+    if record.status != 0:
+        return None
+    modes = record.result.get("closed_loop_modes") or []
+    first = modes[0] if modes else None
+    return float(first["damping_ratio"]) if first else None
 
 
 def redesign_step(ctx: StepContext, stack: str, treatment: str, plant: Path) -> StepRecord:
@@ -432,7 +576,7 @@ def redesign_step(ctx: StepContext, stack: str, treatment: str, plant: Path) -> 
     out = ctx.design_file(key)
     command = [
         "ros2", "run", "acld_controller", "design", "--plant", str(plant), "--law", "hinf",
-        "--out", str(out), "--json",
+        "--out", str(out), "--json", *ctx.delay_options(),
     ]  # fmt: skip
     status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
     files = {"controller": str(out), "plant": str(plant)}
@@ -456,6 +600,32 @@ def era_step(ctx: StepContext, session: Session) -> StepRecord:
     return record
 
 
+def model_step(
+    ctx: StepContext, stack: str, treatment: str, files: dict[str, str], temperatures_c: tuple[float, ...]
+) -> StepRecord:
+    """The twin-model computations of one stack and treatment (:func:`protocol.model_evidence`):
+    each session loop's modes, eq 18 over 10-60 C and the stability-constrained PD."""
+    from acld_bringup.protocol import model_evidence
+
+    key = f"{stack}-{treatment}"
+    out = ctx.results / "model" / f"{key}.json"
+    start = time.monotonic()
+    try:
+        evidence = model_evidence(stack, treatment, files, temperatures_c)
+    except Exception as err:  # reported in the manifest; the report says the claim is missing
+        return StepRecord(
+            f"model-{key}", "model", time.monotonic() - start, 1, {}, {}, f"{type(err).__name__}: {err}"
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(evidence, indent=1), encoding="utf-8")
+    return StepRecord(f"model-{key}", "model", time.monotonic() - start, 0, {"evidence": str(out)})
+
+
+def any_step(ctx: StepContext, kind: str, *args: Any) -> StepRecord:
+    """Run the step named ``kind`` (``session`` or ``model``): one task function for a mixed map."""
+    return {"session": session_step, "model": model_step}[kind](ctx, *args)
+
+
 def session_step(ctx: StepContext, session: Session) -> StepRecord:
     """Run one session through the graph (lockstep) on a ROS domain claimed for it."""
     bag = ctx.bags / session.name
@@ -477,7 +647,7 @@ def session_step(ctx: StepContext, session: Session) -> StepRecord:
         "--treatment", session.treatment, "--temperature", f"{session.temperature_c:g}",
         "--stack", session.stack, "--signal", session.signal, "--duration", f"{session.duration_s:g}",
         "--clock", "lockstep", "--bag", str(bag), "--params-file", str(base_file),
-        "--controller", session.law if session.law is not None else "none",
+        "--controller", NODE_LAW.get(session.law, session.law) if session.law is not None else "none",
     ]  # fmt: skip
     if session.design:
         command += ["--controller-file", str(ctx.design_file(session.design).resolve())]
@@ -539,7 +709,10 @@ class Experiment:
         self.progress = progress
         self.records: list[StepRecord] = []
         self.sessions: list[Session] = []
-        self.context = StepContext(self.results.resolve(), plan.voltage_limit_v)
+        self.support = delay_support()
+        self.context = StepContext(
+            self.results.resolve(), plan.voltage_limit_v, plan.actuation_delay_s, self.support["design"]
+        )
         self._engine: Engine | None = None
 
     def run_many(
@@ -568,18 +741,33 @@ class Experiment:
 
         start = time.monotonic()
         clean_results(self.results)
-        closed = closed_loop_sessions(self.plan, first_mode_hz)
-        ident = identification_sessions(self.plan)
-        special = effort_sessions(self.plan) + swap_sessions(self.plan)
-        redesign = identified_sessions(self.plan)
+        closed = closed_loop_sessions(self.plan, first_mode_hz, self.support)
+        ident = identification_sessions(self.plan, self.support)
+        special = effort_sessions(self.plan, self.support) + swap_sessions(self.plan, self.support)
+        redesign = identified_sessions(self.plan, self.support)
         self.sessions = ident + closed + special + redesign
         designs = required_designs(closed + special)
-        total = len(designs) + len(self.sessions) + 2 * len(ident)
+        own_best = [d for d in designs if d[2] in ("hinf", "pd")]
+        targeted = [d for d in designs if d not in own_best]
+        total = (
+            len(designs)
+            + len(self.sessions)
+            + 2 * len(ident)
+            + len(self.plan.stacks) * len(self.plan.treatments)
+        )
         bar = tqdm(total=total, desc="experiment", unit="step", disable=not self.progress, dynamic_ncols=True)
         try:
             with Engine(self.jobs, self.scheduler) as engine:
                 self._engine = engine
-                self.run_many(design_step, designs, "design", bar)
+                first = self.run_many(design_step, own_best, "design", bar)
+                dampings = {r.name: design_damping(r) for r in first}
+                self.run_many(
+                    design_step,
+                    [(*d, dampings.get(damping_source(*d) or "")) for d in targeted],
+                    "design",
+                    bar,
+                )
+                designed = {r.name for r in self.records if r.kind == "design" and r.status == 0}
                 ident_records = self.run_many(session_step, [(s,) for s in ident], "identification", bar)
                 era_records = self.run_many(
                     era_step,
@@ -592,14 +780,40 @@ class Experiment:
                     [
                         (r.result["stack"], r.result["treatment"], Path(r.files["plant"]))
                         for r in era_records
-                        if r.status == 0
+                        if r.status == 0 and r.result["treatment"] == "acld"
                     ],
                     "redesign",
                     bar,
                 )
                 ready = {r.name for r in redesign_records if r.status == 0}
-                runnable = [*closed, *special] + [s for s in redesign if s.design in ready]
-                self.run_many(session_step, [(s,) for s in runnable], "session", bar)
+                runnable = [s for s in [*closed, *special] if not s.design or s.design in designed]
+                runnable += [s for s in redesign if s.design in ready]
+                for s in [*closed, *special, *redesign]:
+                    if s not in runnable:
+                        self.records.append(
+                            StepRecord(
+                                s.name, s.kind, 0.0, 3, {}, {}, f"not run: its design {s.design} failed"
+                            )
+                        )
+                        bar.update(1)
+                models = [
+                    (
+                        "model",
+                        stack,
+                        treatment,
+                        {
+                            law: str(self.context.design_file(design_key(stack, treatment, law)))
+                            for law in ("hinf", "pd", PD_EQUAL)
+                            if design_key(stack, treatment, law) in designed
+                        },
+                        tuple(self.plan.temperatures_c),
+                    )
+                    for stack in self.plan.stacks
+                    for treatment in self.plan.treatments
+                    if design_key(stack, treatment, "hinf") in designed
+                ]
+                # The model computations run beside the sessions (first, as they are the longest).
+                self.run_many(any_step, models + [("session", s) for s in runnable], "session", bar)
         finally:
             self._engine = None
             bar.close()
@@ -621,10 +835,19 @@ class Experiment:
                 "signals": list(self.plan.signals),
                 "durations_s": asdict(self.plan.durations),
                 "speaker_amplitude_n": self.plan.speaker_amplitude_n,
+                "sine_amplitude_n": self.plan.sine_amplitude_n,
+                "white_high_hz": self.plan.white_high_hz,
                 "excitation_v": self.plan.excitation_v,
+                "own_best_temperatures_c": list(self.plan.own_best_temperatures_c),
+                "actuation_delay_s": self.plan.actuation_delay_s,
+                "actuation_delay_in": {
+                    "beam": self.support["beam"],
+                    "designs": self.support["design"],
+                },
             },
             "designs": {r.name: asdict(r) for r in self.records if r.kind in ("design", "redesign")},
             "identified": {r.name: asdict(r) for r in self.records if r.kind == "era"},
+            "model": {r.name: asdict(r) for r in self.records if r.kind == "model"},
             "runs": [
                 {
                     "name": s.name,
@@ -647,6 +870,7 @@ class Experiment:
                     "treatment": s.treatment,
                     "temperature_c": s.temperature_c,
                     "law": s.law,
+                    "node_law": NODE_LAW.get(s.law, s.law) if s.law is not None else None,
                     "signal": signal,
                     "duration_s": round(stop - start, 6),
                     "window_s": [start, stop],
@@ -707,7 +931,7 @@ def seed_design_cache(stack: str, treatment: str, law: str, controller_file: Pat
 def clean_results(results: Path) -> None:
     """Remove what a previous experiment wrote (only the directories it creates)."""
     results.mkdir(parents=True, exist_ok=True)
-    for name in ("bags", "designs", "identified", "logs", "figures"):
+    for name in ("bags", "designs", "identified", "logs", "figures", "model"):
         path = results / name
         if path.is_dir():
             shutil.rmtree(path)
@@ -756,6 +980,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--laws", default=",".join(SESSION_LAWS))
     parser.add_argument("--signals", default=",".join(SIGNALS))
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
+    parser.add_argument(
+        "--actuation-delay-s",
+        type=float,
+        default=ACTUATION_DELAY_S,
+        help=f"time from a sample to its voltage acting, s, for the beam and every design (default "
+        f"{ACTUATION_DELAY_S:g}; 0: none)",
+    )
     parser.add_argument("--no-identification", action="store_true")
     parser.add_argument("--no-effort", action="store_true")
     parser.add_argument("--no-swap", action="store_true")
@@ -778,6 +1009,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError:
         print(f"error: --temperatures must be numbers in C, got {args.temperatures!r}", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.actuation_delay_s) and args.actuation_delay_s >= 0):
+        print(f"error: --actuation-delay-s must be >= 0 s, got {args.actuation_delay_s}", file=sys.stderr)
+        return 2
     if not (math.isfinite(args.scale) and args.scale > 0):
         print(f"error: --scale must be positive, got {args.scale}", file=sys.stderr)
         return 2
@@ -791,6 +1025,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         effort=not args.no_effort,
         swap=not args.no_swap,
         durations=Durations().scaled(args.scale),
+        actuation_delay_s=args.actuation_delay_s,
     )
     experiment = Experiment(
         plan, Path(args.results), jobs=args.jobs, progress=not args.no_progress, scheduler=args.scheduler

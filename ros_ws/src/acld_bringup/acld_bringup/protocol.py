@@ -1,0 +1,180 @@
+"""What the experiment computes on the twin's model rather than from bags (no rclpy here).
+
+For one stack and treatment, from the controller files the experiment designed at 20 C:
+
+* the twin's own modes of every session's loop (:func:`twin_loop_modes`): the truth the report
+  shows next to the modes identified from each bag;
+* Figure 13, eq 18 over 10-60 C (:func:`robustness_rows`): for each law the margin
+  ``min over frequency of (1 / |T|) / |Delta_m|`` of
+  :mod:`acld_controller.robustness` (> 1: stability guaranteed) and the eigenvalue test of the
+  sampled loop on the beam at each temperature;
+* the conclusion's stability-constrained PD (:func:`stability_constrained_pd`): the PD at the
+  H-infinity design's damping with both gains scaled down (bisection on the scale) until the
+  loop is stable on the beam at every temperature of 10-60 C; its 20 C first-mode damping.
+
+:func:`model_evidence` does all three and is what the experiment's ``model`` step writes to
+``RESULTS/model/STACK-TREATMENT.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C).
+ROBUSTNESS_TEMPERATURES_C = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+#: Points of the log frequency grid of eq 18 (refined around the modes).
+GRID_POINTS = 300
+#: Bisection steps on the PD gain scale.
+BISECTION_STEPS = 10
+
+
+def _plant(treatment: str, temperature_c: float, stack: str):
+    from acld_controller.design import built_in_plant
+
+    return built_in_plant(treatment, temperature_c, stack)
+
+
+def scaled_law(K: Sequence[np.ndarray], scale: float) -> tuple[np.ndarray, ...]:
+    """The law ``K = (A, B, C, D)`` with its output scaled by ``scale`` (all gains times scale)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in K)
+    return A, B, scale * C, scale * D
+
+
+def twin_loop_modes(
+    stack: str, treatment: str, temperature_c: float, K: Sequence[np.ndarray] | None
+) -> list[tuple[float, float] | None]:
+    """Modes 1 and 2 (frequency Hz, damping) of the twin's loop: the beam at ``temperature_c``
+    with the law ``K`` (None: open loop), sampled at 200 Hz; None where a mode has no
+    closed-loop counterpart."""
+    from acld_controller.design import loop_modes, structural_modes
+
+    beam = _plant(treatment, temperature_c, stack)
+    if K is None:
+        modes: list[Any] = structural_modes(beam)[:2]
+    else:
+        modes = loop_modes(beam, tuple(np.asarray(m, dtype=float) for m in K))[1][:2]
+    return [None if m is None else (float(m.frequency_hz), float(m.damping_ratio)) for m in modes]
+
+
+def robustness_rows(
+    stack: str,
+    treatment: str,
+    laws: Mapping[str, Sequence[np.ndarray]],
+    temperatures_c: Sequence[float] = ROBUSTNESS_TEMPERATURES_C,
+) -> dict[str, list[tuple[float, float, bool]]]:
+    """``{law: [(temperature C, eq 18 margin, stable), ...]}`` of each law designed at 20 C."""
+    from acld_controller.loop import close_loop
+    from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
+    from acld_core.contract import SAMPLE_PERIOD_S
+    from acld_core.linsys import zoh
+
+    design = _plant(treatment, 20.0, stack)
+    f = frequency_grid(design, SAMPLE_PERIOD_S, GRID_POINTS)
+    g0 = voltage_response(design, f)
+    responses = {
+        law: law_response(tuple(np.asarray(m, dtype=float) for m in K), f) for law, K in laws.items()
+    }
+    bounds = {law: eq18_bound(g0, kf)["multiplicative"] for law, kf in responses.items()}
+    rows: dict[str, list[tuple[float, float, bool]]] = {law: [] for law in laws}
+    for temperature in temperatures_c:
+        beam = _plant(treatment, temperature, stack)
+        uncertainty = np.abs(voltage_response(beam, f) / g0 - 1.0)
+        sampled = zoh(beam, SAMPLE_PERIOD_S)
+        for law, K in laws.items():
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(uncertainty > 0, bounds[law] / uncertainty, np.inf)
+            margin = float(np.min(ratio))
+            stable = bool(close_loop(sampled, tuple(np.asarray(m, dtype=float) for m in K)).stable)
+            rows[law].append((float(temperature), margin if math.isfinite(margin) else 1e300, stable))
+    return rows
+
+
+def stability_constrained_pd(
+    stack: str,
+    treatment: str,
+    K: Sequence[np.ndarray],
+    hinf_damping: float,
+    temperatures_c: Sequence[float] = ROBUSTNESS_TEMPERATURES_C,
+) -> dict[str, Any]:
+    """The PD ``K`` (designed to the H-infinity damping) scaled down until stable at every
+    temperature; ``{scale, bounded, damping_20c, open_loop_damping, hinf_damping, unstable_at}``.
+
+    ``bounded`` is False when ``K`` itself is stable at every temperature (the constraint does
+    not bind: the scale stays 1).
+    """
+    from acld_controller.design import loop_modes, structural_modes
+    from acld_controller.loop import close_loop
+    from acld_core.contract import SAMPLE_PERIOD_S
+    from acld_core.linsys import zoh
+
+    sampled = {t: zoh(_plant(treatment, t, stack), SAMPLE_PERIOD_S) for t in temperatures_c}
+
+    def unstable(scale: float) -> list[float]:
+        return [t for t, plant in sampled.items() if not close_loop(plant, scaled_law(K, scale)).stable]
+
+    first = unstable(1.0)
+    low, high = 0.0, 1.0
+    if first:
+        for _ in range(BISECTION_STEPS):
+            middle = 0.5 * (low + high)
+            if unstable(middle):
+                high = middle
+            else:
+                low = middle
+        scale = low
+    else:
+        scale = 1.0
+    beam = _plant(treatment, 20.0, stack)
+    open_loop = structural_modes(beam)[0].damping_ratio
+    closed = loop_modes(beam, scaled_law(K, scale))[1][0] if scale > 0 else None
+    return {
+        "scale": scale,
+        "bounded": bool(first),
+        "unstable_at": first,
+        "damping_20c": float(closed.damping_ratio) if closed is not None else float(open_loop),
+        "open_loop_damping": float(open_loop),
+        "hinf_damping": float(hinf_damping),
+    }
+
+
+def model_evidence(
+    stack: str,
+    treatment: str,
+    controller_files: Mapping[str, str | Path],
+    session_temperatures_c: Sequence[float],
+) -> dict[str, Any]:
+    """Everything above for one stack and treatment, as plain JSON.
+
+    Parameters
+    ----------
+    controller_files : dict
+        ``{law label: controller file}`` (``hinf``, ``pd``, ``pd_eq``, ...).
+    session_temperatures_c : sequence of float
+        Temperatures of the sessions whose twin loop modes are wanted, C.
+    """
+    from acld_controller.controller_file import read_controller
+
+    laws = {law: read_controller(path) for law, path in controller_files.items()}
+    matrices = {law: c.matrices for law, c in laws.items()}
+    out: dict[str, Any] = {"stack": stack, "treatment": treatment, "twin_loop_modes": {}}
+    for temperature in session_temperatures_c:
+        out["twin_loop_modes"][f"{temperature:g}"] = {
+            law: twin_loop_modes(stack, treatment, temperature, matrices.get(law))
+            for law in ("off", *matrices)
+        }
+    out["robustness"] = {
+        law: [list(row) for row in rows]
+        for law, rows in robustness_rows(
+            stack, treatment, {law: K for law, K in matrices.items() if law in ("hinf", "pd", "pd_eq")}
+        ).items()
+    }
+    if "pd_eq" in matrices and "hinf" in laws:
+        hinf_modes = laws["hinf"].meta.get("design", {}).get("closed_loop_modes") or [None]
+        hinf_damping = hinf_modes[0]["damping_ratio"] if hinf_modes[0] else float("nan")
+        out["constrained_pd"] = stability_constrained_pd(stack, treatment, matrices["pd_eq"], hinf_damping)
+    return out
