@@ -14,6 +14,7 @@ is reached through :mod:`acld_core.slicot` only.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -385,6 +386,113 @@ def _zoh(plant: PlantModel, dt: float) -> PlantModel:
         inputs=plant.inputs,
         outputs=plant.outputs,
         meta={**plant.meta, "discretization": "zoh"},
+    )
+
+
+def zoh_delayed(
+    plant: PlantModel,
+    dt: float = SAMPLE_PERIOD_S,
+    delay_s: float = 0.0,
+    delayed_inputs: Sequence[str] | None = None,
+) -> PlantModel:
+    """Zero-order-hold discretization when the held input acts ``delay_s`` after each sample
+    instant (the modified z-transform).
+
+    Input u_k, computed for sample instant t_k, acts on the plant from t_k + d to
+    t_{k+1} + d; over [t_k, t_k + d) the previous input u_{k-1} still acts. With
+    ``G(tau) = int_0^tau exp(A s) ds B`` and ``Phi(tau) = exp(A tau)``::
+
+        x[k+1] = Phi(T) x[k] + Phi(T - d) G(d) u[k-1] + G(T - d) u[k]
+        y[k]   = C x[k] + D u[k-1]                      (the input acting at t_k)
+
+    For 0 < d the state grows by the delayed inputs' previous values (``u[k-1]``, appended
+    after the plant's states, in the order of ``plant.inputs``); the result is exact for every
+    d in [0, T] (d = T is one whole sample of delay). d = 0 returns :func:`zoh` itself.
+
+    Parameters
+    ----------
+    plant : PlantModel
+        Continuous; a discrete plant (period ``dt``) only with d = 0 or d = T.
+    dt : float
+        Sample period T, s.
+    delay_s : float
+        Delay d from each sample instant to the moment its input acts, s, 0 <= d <= T.
+    delayed_inputs : sequence of str, optional
+        Names of the delayed inputs (default: all); the others act at the sample instants.
+
+    Returns
+    -------
+    PlantModel
+        Discrete, period ``dt``, ``n_states + len(delayed)`` states (``n_states`` for d = 0),
+        the same inputs and outputs, ``meta["discretization"] = "zoh"`` and
+        ``meta["input_delay_s"] = d``.
+
+    Raises
+    ------
+    LinearSystemError
+        A bad period or delay, an unknown input name, or a fractional delay of a discrete plant.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise LinearSystemError(f"dt must be a positive sample period in s, got {dt!r}")
+    if not (
+        isinstance(delay_s, (int, float)) and math.isfinite(delay_s) and 0.0 <= delay_s <= dt * (1 + 1e-12)
+    ):
+        raise LinearSystemError(f"delay_s must lie in [0, dt] = [0, {dt}] s, got {delay_s!r}")
+    names = list(plant.inputs) if delayed_inputs is None else list(delayed_inputs)
+    unknown = [name for name in names if name not in plant.inputs]
+    if unknown:
+        raise LinearSystemError(f"plant has inputs {list(plant.inputs)}, not {unknown}")
+    if delay_s == 0.0 or not names:
+        return zoh(plant, dt)
+    delay_s = min(float(delay_s), dt)
+    delayed = [plant.inputs.index(name) for name in plant.inputs if name in names]
+    prompt = [i for i in range(len(plant.inputs)) if i not in delayed]
+    if plant.is_continuous:
+        n, m = plant.B.shape
+        block = np.zeros((n + m, n + m))
+        block[:n, :n] = plant.A
+        block[:n, n:] = plant.B
+        late = scipy.linalg.expm(block * (dt - delay_s))  # Phi(T - d), G(T - d)
+        early = scipy.linalg.expm(block * delay_s)  # Phi(d), G(d)
+        phi_late, gamma_late = late[:n, :n], late[:n, n:]
+        phi_early, gamma_early = early[:n, :n], early[:n, n:]
+        Ad = phi_late @ phi_early
+        previous = phi_late @ gamma_early  # what u[k-1] adds over [t_k, t_k + d)
+        current = gamma_late  # what u[k] adds over [t_k + d, t_{k+1})
+        # A prompt input acts over the whole period: both shares are its own.
+        prompt_gain = previous[:, prompt] + current[:, prompt]
+    else:
+        if abs(plant.dt - dt) > 1e-9 * dt:
+            raise LinearSystemError(f"plant is discrete with dt = {plant.dt} s, expected {dt} s")
+        if delay_s < dt:
+            raise LinearSystemError(
+                f"a delay of {delay_s} s, a fraction of the period {dt} s, needs a continuous plant "
+                "(a discrete one only takes 0 or one whole period)"
+            )
+        n = plant.A.shape[0]
+        Ad = plant.A
+        previous, current = plant.B, np.zeros_like(plant.B)
+        prompt_gain = plant.B[:, prompt]
+    q = len(delayed)
+    A = np.zeros((n + q, n + q))
+    A[:n, :n] = Ad
+    A[:n, n:] = previous[:, delayed]
+    B = np.zeros((n + q, len(plant.inputs)))
+    B[:n, delayed] = current[:, delayed]
+    B[:n, prompt] = prompt_gain
+    B[n:, delayed] = np.eye(q)
+    C = np.hstack([plant.C, plant.D[:, delayed]])
+    D = np.array(plant.D, dtype=float)
+    D[:, delayed] = 0.0
+    return PlantModel(
+        A=A,
+        B=B,
+        C=C,
+        D=D,
+        dt=dt,
+        inputs=plant.inputs,
+        outputs=plant.outputs,
+        meta={**plant.meta, "discretization": "zoh", "input_delay_s": delay_s},
     )
 
 
