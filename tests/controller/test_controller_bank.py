@@ -268,3 +268,99 @@ def test_gains_checked_off_the_sample_path_swap_in_at_a_boundary_and_stay_bumple
         assert volts[k - 1] == pytest.approx(expected, rel=1e-9, abs=1e-9)
     step = abs(volts[110] - volts[109])
     assert step <= bank.controller.bumpless_bound(replica_step(matrices, 111), before) + 1e-12
+
+
+class _MidSample:
+    """Runs ``handler`` once, from inside the answer to sample ``k``: after the active law's
+    output for that sample was read into the voltage and before the laws were advanced (the
+    interleaving of a parameter set handled between reading sample k and answering it)."""
+
+    def __init__(self, law, k: int, handler):
+        self.law, self.k, self.handler, self.sample = law, k, handler, 0
+        self._update = law.update
+        law.update = self.update
+
+    def update(self, y, output, applied):
+        self.sample += 1
+        if self.sample == self.k:
+            self.handler()
+        self._update(y, output, applied)
+
+
+def _bound_at(volts, ins, mismatch, decay, k):
+    """|v[k] - v[k-1]| and its bound for a switch before sample ``k`` (1-based)."""
+    return abs(volts[k - 1] - volts[k - 2]), abs(ins[k - 1] - ins[k - 2]) + (1 - decay) * abs(mismatch)
+
+
+def test_a_swap_handled_inside_the_answer_to_a_sample_breaks_the_bound_unless_posted(template):
+    """The ordering cause, deterministically. A swap applied directly to the running laws while
+    sample k is being answered (here from inside the active law's update, as a parameter
+    callback run from another thread or a nested dispatch would) mixes two configurations in
+    one sample: the voltage is the old law's, the new law's anti-windup share and the switch
+    offset are computed against sample k-1, and the next step leaves the bumpless bound. The
+    bank's post() from the same point only queues the change: it lands whole before sample
+    k + 1 and the bound holds."""
+    k = 150
+    pd_in = alone(template, "pd", range(1, 301))
+
+    # Old ordering: the parameter handler switches the runtime controller in place.
+    direct = shadow(template, "hinf")
+    mismatch = {}
+    _MidSample(direct.laws["hinf"], k, lambda: mismatch.setdefault("v", direct.switch("pd")))
+    volts_direct = [direct.step(tip(j), j).voltage_v for j in range(1, 301)]
+    step, bound = _bound_at(volts_direct, pd_in, volts_direct[k - 1] - pd_in[k - 1], direct.decay, k + 1)
+    assert step > bound + 1.0, (step, bound)  # the bound is broken by volts, not by rounding
+
+    # The bank: the same handler posts the change; it is applied at the next sample boundary.
+    bank = fresh(template)
+    _MidSample(bank.controller.laws["hinf"], k, lambda: bank.post(Change(active="pd")))
+    volts = run(bank, range(1, 301))
+    assert bank.controller.switches == 1
+    replica = shadow(template, "hinf")
+    expected = [replica.step(tip(j), j).voltage_v for j in range(1, k + 1)]
+    replica_mismatch = replica.switch("pd")
+    expected += [replica.step(tip(j), j).voltage_v for j in range(k + 1, 301)]
+    assert volts == expected  # hinf answers 1..k whole, the switch falls before k + 1
+    assert bank.applied.last_mismatch_v == replica_mismatch
+    step, bound = _bound_at(volts, pd_in, replica_mismatch, bank.controller.decay, k + 1)
+    assert step <= bound + 1e-12
+    for j in range(k + 2, 301):  # and every later step adds no more than the decaying offset
+        assert (
+            abs(volts[j - 1] - volts[j - 2])
+            <= abs(pd_in[j - 1] - pd_in[j - 2]) + abs(replica_mismatch) + 1e-12
+        )
+
+
+def test_changes_posted_from_another_thread_during_answers_always_land_on_a_boundary(template):
+    """Whatever the executor does: a thread posts swaps at whatever moments the interpreter
+    gives it while this one answers samples. Every answer is one configuration's: the replay
+    with each switch placed before the sample where the bank applied it reproduces every
+    voltage exactly."""
+    import threading
+
+    bank = fresh(template)
+    schedule = ["pd", CONTROLLER_OFF, "hinf", "pd", "hinf"]
+
+    def poster():
+        for n, law in enumerate(schedule):
+            while bank.controller.switches < n or bank.pending:
+                pass  # spin until the previous swap was applied
+            bank.post(Change(active=law))
+
+    thread = threading.Thread(target=poster, daemon=True)
+    thread.start()
+    volts, switched_at = [], {}
+    j = 0
+    while bank.controller.switches < len(schedule) and j < 200_000:
+        j += 1
+        switches = bank.controller.switches
+        volts.append(bank.answer(tip(j), j * DT_NS).voltage_v)
+        if bank.controller.switches != switches:
+            switched_at[j] = bank.controller.active
+    thread.join(5.0)
+    assert list(switched_at.values()) == schedule
+    replica = shadow(template, "hinf")
+    for i, v in enumerate(volts, start=1):
+        if i in switched_at:
+            replica.switch(switched_at[i])
+        assert replica.step(tip(i), i).voltage_v == v, i
