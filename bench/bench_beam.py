@@ -55,6 +55,7 @@ def _probe(mode: str, duration_s: float, gain: float) -> dict[str, Any]:
     deadline_first = time.monotonic() + 60.0
     while not arrivals and time.monotonic() < deadline_first:
         rclpy.spin_once(node, timeout_sec=0.05)
+    print("MEASURING", flush=True)
     start = time.monotonic()
     first = len(arrivals)
     while time.monotonic() - start < duration_s:
@@ -103,11 +104,33 @@ def _step_cost(elements: int) -> dict[str, Any]:
         sim.command_voltage(0.0 if k % 2 else 1.0)
         sim.advance()
     elapsed = time.perf_counter() - start
-    return {"n_states": model.n_states, "step_s": elapsed / steps}
+    # The beam node's split: the sample path (end of the period, the reading) apart from what
+    # is done after the publication (the free response, the next noise).
+    path = after = 0.0
+    for k in range(steps):
+        sim.command_voltage(0.0 if k % 2 else 1.0)
+        t0 = time.perf_counter()
+        sim.end_period()
+        sim.measure()
+        t1 = time.perf_counter()
+        sim.begin_period()
+        after += time.perf_counter() - t1
+        path += t1 - t0
+    return {
+        "n_states": model.n_states,
+        "step_s": elapsed / steps,
+        "sample_path_s": path / steps,
+        "after_publication_s": after / steps,
+    }
 
 
 def _run_graph(ctx, name: str, beam_args: list[str], with_speaker: bool, mode: str, duration: float):
-    from harness import BenchError, Child, load_json_line
+    """One graph (probe, optional speaker, beam): the probe's figures and the beam's CPU (%).
+
+    The beam's CPU (user + system time of its process tree, as a percentage of one core) is
+    taken over the probe's measuring window, from its ``MEASURING`` line to its result.
+    """
+    from harness import BenchError, Child, load_json_line, process_tree_cpu_s
 
     children = []
     try:
@@ -141,16 +164,21 @@ def _run_graph(ctx, name: str, beam_args: list[str], with_speaker: bool, mode: s
                     ctx.work_dir / f"{name}-speaker.log",
                 )
             )
-        children.append(
-            Child(
-                ["ros2", "run", "acld_plant", "beam", "--ros-args", *beam_args],
-                ctx.env,
-                ctx.work_dir / f"{name}-beam.log",
-            )
+        beam = Child(
+            ["ros2", "run", "acld_plant", "beam", "--ros-args", *beam_args],
+            ctx.env,
+            ctx.work_dir / f"{name}-beam.log",
         )
+        children.append(beam)
+        marker = probe.read_line(timeout_s=90.0)
+        if marker is None or not marker.startswith("MEASURING"):
+            raise BenchError(f"{name}: the probe saw no tip sample; logs in {ctx.work_dir}")
+        cpu0, wall0 = process_tree_cpu_s(beam.pid) or 0.0, time.monotonic()
         result = load_json_line(probe.communicate(timeout_s=duration + 120.0))
+        cpu1, wall1 = process_tree_cpu_s(beam.pid) or 0.0, time.monotonic()
         if "error" in result:
             raise BenchError(f"{name}: {result['error']}; logs in {ctx.work_dir}")
+        result["beam_cpu_percent"] = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
         return result
     finally:
         for child in reversed(children):
@@ -189,6 +217,11 @@ def run(ctx) -> dict[str, Any]:
             "ratio to baseline": "",
         },
         {
+            "quantity": "of which on the sample path (end of period + reading) / after the publication",
+            "value": f"{cost['sample_path_s'] * 1e6:.1f} / {cost['after_publication_s'] * 1e6:.1f} us",
+            "ratio to baseline": "",
+        },
+        {
             "quantity": "lockstep steps/s, beam + P-law responder",
             "value": f"{solo['samples_per_s']:.0f}",
             "ratio to baseline": f"{ratio(solo['samples_per_s'], base):.2f} of the ping-pong round trips/s",
@@ -212,6 +245,11 @@ def run(ctx) -> dict[str, Any]:
             "quantity": "realtime arrival interval std / p99 deviation from 5 ms",
             "value": f"{realtime['arrival_interval_std_s'] * ms:.3f} / "
             f"{realtime['arrival_interval_p99_dev_s'] * ms:.3f} ms",
+            "ratio to baseline": "",
+        },
+        {
+            "quantity": "beam CPU, % of one core: lockstep (beam + responder) / realtime 200 Hz",
+            "value": f"{solo['beam_cpu_percent']:.1f} / {realtime['beam_cpu_percent']:.1f}",
             "ratio to baseline": "",
         },
         {

@@ -89,16 +89,17 @@ def test_lockstep_publishes_k_dt_waits_for_both_inputs_and_equals_the_core_run()
         assert stepper.answered
         stepper.end_step()
         assert stepper.awaited_stamp_ns == -1
-    assert out.clocks == [(k + 1) * DT_NS for k in range(60)]
+    stepper.begin_step()  # sample 61: after it, the report of period 60
+    assert out.clocks == [(k + 1) * DT_NS for k in range(61)]
     assert [stamp for stamp, _ in out.tips] == out.clocks
     # Applied inputs of each period, stamped with the sample that opened it.
     assert out.applied == [((k + 1) * DT_NS, volts[k], forces[k]) for k in range(60)]
-    # /clock, then the sample, then (after the inputs) the inputs applied: per step.
-    assert out.events[:6] == ["clock", "tip", "applied", "clock", "tip", "applied"]
+    # Publish, then integrate: /clock and sample k + 1 go out before the report of period k.
+    assert out.events[:7] == ["clock", "tip", "clock", "tip", "applied", "clock", "tip"]
     # The same numbers as the core with the same inputs: bit for bit.
     core = BeamSimulator(two_mode_plant(), sensor_noise_m=1e-6, seed=4, start_time_s=1 / FS)
-    assert [value for _, value in out.tips] == list(core.run(forces, volts))
-    assert (stepper.published, stepper.missed, stepper.stale) == (60, 0, 0)
+    assert [value for _, value in out.tips[:60]] == list(core.run(forces, volts))
+    assert (stepper.published, stepper.missed, stepper.stale) == (61, 0, 0)
 
 
 def test_lockstep_stale_and_late_inputs_change_nothing_and_a_step_without_answer_is_missed():
@@ -120,15 +121,16 @@ def test_lockstep_stale_and_late_inputs_change_nothing_and_a_step_without_answer
     assert not stepper.answered  # the voltage of step 2 never came
     stepper.end_step()
     assert stepper.missed == 1
+    stamp = stepper.begin_step()
     # The last good voltage stays held over the missed step; the new force acts.
     assert out.applied[-1] == (2 * DT_NS, 12.0, 0.02)
     # A second answer to an answered step is a duplicate (policy refuse-multiple).
-    stamp = stepper.begin_step()
     assert stepper.on_voltage(stamp, 1.0) == ACCEPTED
     assert stepper.on_voltage(stamp, 2.0) == DUPLICATE
     stepper.set_awaited(True, False)  # no speaker publisher: the voltage alone answers
     assert stepper.answered
     stepper.end_step()
+    stepper.begin_step()
     assert out.applied[-1] == (3 * DT_NS, 1.0, 0.02)
     assert (stepper.missed, stepper.stale) == (1, 6)
 
@@ -142,6 +144,7 @@ def test_lockstep_with_several_sources_answers_the_step_but_holds_zero_volts():
     assert stepper.on_voltage(stamp, 40.0) == MULTIPLE_SOURCES
     assert stepper.answered and stepper.stale == 0
     stepper.end_step()
+    stepper.begin_step()
     assert out.applied == [(DT_NS, 0.0, 0.0)] and stepper.missed == 0
 
 
@@ -153,6 +156,7 @@ def test_lockstep_free_run_without_publishers_steps_on():
         assert stepper.answered
         stepper.end_step()
     assert [stamp for stamp, _ in out.tips] == [DT_NS, 2 * DT_NS, 3 * DT_NS] and stepper.missed == 0
+    assert [stamp for stamp, _, _ in out.applied] == [DT_NS, 2 * DT_NS]
 
 
 class FakeClock:
@@ -186,6 +190,9 @@ def test_realtime_stamps_are_the_wall_sample_grid_and_a_late_tick_counts_the_mis
     assert [stamp for stamp, _ in out.tips] == [T0_WALL + k * DT_NS for k in (0, 1, 4)]
     assert [stamp for stamp, _, _ in out.applied] == [T0_WALL + k * DT_NS for k in range(4)]
     assert stepper.sim.sample_index == 4 and stepper.missed == 2 and stepper.published == 3
+    # Publish, then integrate: each sample goes out before the report of the period it closes
+    # (the periods missed are reported as they are integrated).
+    assert out.events == ["tip", "tip", "applied", "applied", "applied", "tip", "applied"]
     assert stepper.next_due_mono_ns() == T0_MONO + 5 * DT_NS
     lateness = stepper.publish_lateness.summary()
     assert lateness.count == 2 and lateness.max_ms == pytest.approx(0.6)
@@ -232,6 +239,7 @@ def test_lockstep_steps_without_answer_trip_the_watchdog_in_sample_time_and_an_a
         if not quiet_from <= k < resume_at:
             stepper.on_voltage(stamp, 40.0)
         stepper.end_step()
+    stepper.begin_step()
     volts = [v for _, v, _ in out.applied]
     last_command, limit = quiet_from - 1, round(0.1 * FS)
     assert volts[: last_command + limit - 1] == [40.0] * (last_command + limit - 1)

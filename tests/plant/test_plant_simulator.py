@@ -272,3 +272,30 @@ def test_an_absurd_but_finite_speaker_force_is_clamped_and_counted():
     for _ in range(20):
         sim.advance()
     assert np.all(np.isfinite(sim.state))
+
+
+def test_the_period_split_around_a_publication_is_bit_identical_to_one_advance():
+    # begin_period (free response, next noise) after a publication, end_period when the inputs
+    # are known: the same numbers as advance(), bit for bit, also across a plant change.
+    rng = np.random.default_rng(3)
+    volts, forces = rng.normal(0, 50, 300), rng.normal(0, 0.05, 300)
+    whole = BeamSimulator(modal_model(), sensor_noise_m=1e-5, seed=2)
+    split = BeamSimulator(modal_model(), sensor_noise_m=1e-5, seed=2)
+    expected, got = [], []
+    for k in range(300):
+        if k == 150:
+            for sim in (whole, split):
+                sim.set_plant(modal_model(damping=(0.04, 0.06)))
+        expected.append(whole.measure())
+        whole.command_voltage(volts[k])
+        whole.apply_speaker_force(forces[k])
+        whole.advance()
+        got.append(split.measure())
+        split.begin_period()
+        if k == 150:
+            split.set_plant(modal_model(damping=(0.04, 0.06)))  # a change after begin_period
+        split.command_voltage(volts[k])
+        split.apply_speaker_force(forces[k])
+        split.end_period()
+    assert got == expected
+    assert np.array_equal(split.state, whole.state)

@@ -341,8 +341,8 @@ class BeamNode(Node):
             if now_ns < due_ns:
                 self._inputs.wait((due_ns - now_ns) * 1e-9)
                 continue
-            self._apply_pending_model(block=False)
             stepper.tick(now_ns)
+            self._apply_pending_model(block=False)  # a new model integrates from the next period
             now = time.monotonic()
             if now >= next_turn:
                 next_turn = now + _SERVICE_PERIOD_S

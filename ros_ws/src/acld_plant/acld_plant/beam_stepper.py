@@ -8,8 +8,8 @@ here is tested in-process (``tests/plant/test_plant_beam_stepper.py``).
 
 Realtime (``lockstep=False``)
     Sample ``k`` is stamped ``t0_wall + k dt`` (a DAQ's sample clock) and is due at
-    ``t0_mono + k dt`` on the steady clock. :meth:`BeamStepper.tick` integrates every period
-    that has elapsed (inputs held), publishes the applied inputs of each and the newest sample;
+    ``t0_mono + k dt`` on the steady clock. :meth:`BeamStepper.tick` closes every period that
+    has elapsed (inputs held), publishes the newest sample, then the applied inputs of each;
     periods beyond one are counted as missed, so sim time keeps up with wall time.
 Lockstep (``lockstep=True``)
     Sample ``k`` is stamped ``k dt`` (``k = 1, 2, ...``). :meth:`BeamStepper.begin_step`
@@ -17,6 +17,12 @@ Lockstep (``lockstep=True``)
     (every awaited input delivered a message stamped ``t_k``) or its timeout, and
     :meth:`BeamStepper.end_step` integrates to ``t_{k+1}``. Inputs with another stamp are
     stale and change nothing; a step not answered in time is missed (the last inputs stay held).
+
+Publish, then integrate: in both modes a sample is published as soon as its state is known,
+and whatever does not need the next inputs (the free response ``Phi x_k`` of the coming
+period, the next sample's laser noise, the report of the inputs applied) is done after the
+publication (:meth:`~acld_plant.simulator.BeamSimulator.begin_period`), so the sample path
+is one small product, a dot product and the publication.
 
 Voltages pass the gate first (answers to the beam's own recent samples from one source); a
 voltage the gate refuses for its stamp is counted stale, one refused because several sources
@@ -137,6 +143,11 @@ class BeamStepper:
         # Realtime: the sample clock's origins.
         self._t0_wall_ns = 0
         self._t0_mono_ns = 0
+        # The inputs applied over the last period integrated, published after the next sample.
+        self._applied_pending = False
+        self._applied_stamp_ns = 0
+        self._applied_v = 0.0
+        self._applied_force_n = 0.0
 
     # ------------------------------------------------------------------ inputs
     def on_voltage(self, stamp_ns: int, value: float, now_mono_ns: int = 0) -> str:
@@ -172,13 +183,18 @@ class BeamStepper:
 
     # ------------------------------------------------------------------ lockstep
     def begin_step(self) -> int:
-        """Lockstep: publish ``/clock`` and the sample of the current step; its stamp (ns)."""
+        """Lockstep: publish ``/clock`` and the sample of the current step; its stamp (ns).
+
+        Then, off the sample path: the inputs applied over the previous period are published
+        and the plant's part of the next integration that needs no input is done.
+        """
         stamp_ns = (self.sim.sample_index + 1) * self.dt_ns
         self._await_ns = stamp_ns
         self._got[_VOLTAGE] = self._got[_SPEAKER] = False
         if self._publish_clock is not None:
             self._publish_clock(stamp_ns)
         self._publish_sample(stamp_ns)
+        self._after_sample()
         return stamp_ns
 
     def set_awaited(self, voltage: bool, speaker: bool) -> None:
@@ -198,11 +214,14 @@ class BeamStepper:
         return (got[0] or not awaited[0]) and (got[1] or not awaited[1])
 
     def end_step(self) -> None:
-        """Lockstep: close the step (missed if not answered) and integrate to the next sample."""
+        """Lockstep: close the step (missed if not answered) and integrate to the next sample.
+
+        What acted over the period is published after the next sample (:meth:`begin_step`).
+        """
         if not self.answered:
             self.missed += 1
         self._await_ns = -1
-        self._advance_and_report(self.last_stamp_ns)
+        self._end_period(self.last_stamp_ns)
 
     # ------------------------------------------------------------------ realtime
     def start_realtime(self, t0_wall_ns: int, t0_mono_ns: int) -> None:
@@ -211,25 +230,32 @@ class BeamStepper:
         self._t0_mono_ns = int(t0_mono_ns)
         self.gate.origin_ns = self._t0_wall_ns
         self._publish_sample(self._t0_wall_ns)
+        self._after_sample()
 
     def next_due_mono_ns(self) -> int:
         """Realtime: the steady-clock instant of the next sample, ns."""
         return self._t0_mono_ns + (self.sim.sample_index + 1) * self.dt_ns
 
     def tick(self, now_mono_ns: int) -> None:
-        """Realtime: integrate the periods elapsed by ``now_mono_ns`` and publish the newest sample.
+        """Realtime: close the period ending at the due sample, publish that sample, then the rest.
 
-        One period per tick; a whole period or more of lag is integrated too and counted as
-        missed. Call it at or after :meth:`next_due_mono_ns`.
+        The sample path is the end of the period (the inputs' share of the integration, the
+        free response being done already) and the publication; after it come the report of
+        the inputs applied, the lateness, and the input-free part of the next integration.
+        One period per tick; a whole period or more of lag is integrated too (inputs held) and
+        counted as missed. Call it at or after :meth:`next_due_mono_ns`.
         """
-        lag = (now_mono_ns - self._t0_mono_ns) // self.dt_ns - (self.sim.sample_index + 1)
-        steps = 1 + max(0, lag)
-        for _ in range(steps):
-            self._advance_and_report(self._t0_wall_ns + self.sim.sample_index * self.dt_ns)
-        self.missed += steps - 1
-        k = self.sim.sample_index
+        sim = self.sim
+        lag = (now_mono_ns - self._t0_mono_ns) // self.dt_ns - (sim.sample_index + 1)
+        for _ in range(max(0, lag)):  # periods not served in time: integrated and reported
+            self._end_period(self._t0_wall_ns + sim.sample_index * self.dt_ns)
+            self._report_applied()
+            self.missed += 1
+        self._end_period(self._t0_wall_ns + sim.sample_index * self.dt_ns)
+        k = sim.sample_index
         self._publish_sample(self._t0_wall_ns + k * self.dt_ns)
         self.publish_lateness.add((self._monotonic_ns() - self._t0_mono_ns - k * self.dt_ns) * 1e-6)
+        self._after_sample()
 
     # ------------------------------------------------------------------ common
     def _mono_of(self, stamp_ns: int) -> int:
@@ -241,6 +267,19 @@ class BeamStepper:
         self.last_stamp_ns = stamp_ns
         self.published += 1
 
-    def _advance_and_report(self, stamp_ns: int) -> None:
-        applied = self.sim.advance()
-        self._publish_applied(stamp_ns, applied, self.sim.speaker_force_n)
+    def _end_period(self, stamp_ns: int) -> None:
+        """Integrate the period opened by the sample stamped ``stamp_ns``; keep its report."""
+        self._applied_v = self.sim.end_period()
+        self._applied_stamp_ns = stamp_ns
+        self._applied_force_n = self.sim.speaker_force_n
+        self._applied_pending = True
+
+    def _report_applied(self) -> None:
+        if self._applied_pending:
+            self._applied_pending = False
+            self._publish_applied(self._applied_stamp_ns, self._applied_v, self._applied_force_n)
+
+    def _after_sample(self) -> None:
+        """What follows a publication: the report of the last period, the next free response."""
+        self._report_applied()
+        self.sim.begin_period()

@@ -437,6 +437,9 @@ class BeamSimulator:
         self._x = np.zeros(model.n_states)
         self._x_next = np.empty_like(self._x)
         self._gu = np.empty_like(self._x)
+        self._begun = False  # Phi x of the current sample not computed yet
+        self._noise_k = -1  # sample whose laser noise is in _noise_value
+        self._noise_value = 0.0
 
     # ----------------------------------------------------------------- model and matrices
     def _install(self, model: PlantModel) -> None:
@@ -517,6 +520,7 @@ class BeamSimulator:
         self._x = new_x
         self._x_next = np.empty_like(new_x)
         self._gu = np.empty_like(new_x)
+        self._begun = False
         self._plant_changes += 1
         self._plant_changed_at = self._k
 
@@ -615,6 +619,7 @@ class BeamSimulator:
         if value.shape != self._x.shape or not np.all(np.isfinite(value)):
             raise SimulatorError(f"state must be {self._x.shape[0]} finite numbers, got shape {value.shape}")
         self._x[:] = value
+        self._begun = False
 
     @property
     def applied_voltage_v(self) -> float:
@@ -642,22 +647,46 @@ class BeamSimulator:
         """Laser reading of the current sample: tip displacement plus sensor noise, m."""
         value = self.tip_displacement()
         if self.sensor_noise_m > 0:
-            value += self.sensor_noise_m * self._noise.at(self._k)
+            if self._noise_k != self._k:
+                self._noise_value = self._noise.at(self._k)
+                self._noise_k = self._k
+            value += self.sensor_noise_m * self._noise_value
         return value
 
-    def advance(self) -> float:
+    def begin_period(self) -> None:
+        """Do now what the period from ``t_k`` needs before its inputs are known.
+
+        The free response ``Phi x_k`` and the laser noise of sample ``k + 1`` are computed, so
+        that :meth:`end_period` costs one small product (``Gamma u``) and :meth:`measure` a dot
+        product. A node calls it right after publishing sample ``k``; :meth:`end_period` calls it
+        itself when it was not called.
+        """
+        np.dot(self._Phi, self._x, out=self._x_next)
+        self._begun = True
+        if self.sensor_noise_m > 0:
+            self._noise_value = self._noise.at(self._k + 1)
+            self._noise_k = self._k + 1
+
+    def end_period(self) -> float:
         """Integrate from ``t_k`` to ``t_{k+1}`` with the inputs held; return the voltage applied.
 
-        The watchdog is evaluated first, so the returned voltage (V) is what the plant saw.
+        The watchdog is evaluated first, so the returned voltage (V) is what the plant saw. The
+        result is bit for bit that of ``Phi x_k + Gamma u_k`` computed at once.
         """
         self._watchdog()
         self._last_applied_v = float(self._u[_VOLTAGE])
-        np.dot(self._Phi, self._x, out=self._x_next)
+        if not self._begun:
+            np.dot(self._Phi, self._x, out=self._x_next)
         np.dot(self._Gamma, self._u, out=self._gu)
         self._x_next += self._gu
         self._x, self._x_next = self._x_next, self._x
         self._k += 1
+        self._begun = False
         return self._last_applied_v
+
+    def advance(self) -> float:
+        """Integrate from ``t_k`` to ``t_{k+1}`` (:meth:`end_period`); return the voltage applied, V."""
+        return self.end_period()
 
     def stats(self) -> SimulatorStats:
         """Snapshot of the counters, the voltage last applied and the held speaker force.
