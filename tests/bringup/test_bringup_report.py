@@ -1,4 +1,6 @@
-"""The report generator on bags this test writes itself: every figure, tables holding the bags' numbers."""
+"""The report generator on bags this test writes itself, whose truth is known: every figure, tables
+holding the bags' numbers, and verdicts that follow the truth (a spillover that is there is
+reported, one that is not is not, too little data is inconclusive)."""
 
 from __future__ import annotations
 
@@ -17,10 +19,15 @@ from acld_core.formats import write_manifest
 from acld_identification import bag
 
 DT = 0.005
-F1, F2 = 7.0, 47.0
-#: First- and second-mode damping of the synthetic loops: PD and H-infinity damp mode 1, PD
-#: takes damping away from mode 2 (spillover).
-DAMPING = {"off": (0.02, 0.05), "pd": (0.06, 0.02), "hinf": (0.08, 0.05)}
+#: The synthetic beam's modes are the twin's (paper stack, ACLD, 20 C): the bands are centred there.
+F1, F2 = report.twin_mode_frequencies("paper", "acld", 20.0)
+#: First- and second-mode damping of the synthetic loops: every law damps mode 1 (PD at the
+#: H-infinity damping as much as H-infinity), the PD takes damping away from mode 2 (spillover).
+SPILLOVER = {"off": (0.02, 0.05), "pd_eq": (0.08, 0.012), "hinf": (0.08, 0.05), "pd": (0.06, 0.02)}
+#: The same loops without spillover: the PD leaves mode 2 as it is.
+NO_SPILLOVER = {**SPILLOVER, "pd_eq": (0.08, 0.05)}
+#: Laser noise of the synthetic bags, m per sample (the laser's 20 um).
+NOISE_M = 2e-5
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
 
 
@@ -31,13 +38,13 @@ def mode_filter(frequency_hz: float, damping: float, gain: float):
     return np.ravel(num), np.ravel(den)
 
 
-def synthetic_response(force: np.ndarray, law: str, rng) -> tuple[np.ndarray, np.ndarray]:
+def synthetic_response(force: np.ndarray, law: str, rng, damping=SPILLOVER) -> tuple[np.ndarray, np.ndarray]:
     """Tip (m) of a two-mode beam with the law's damping, and a voltage (V) proportional to its rate."""
-    z1, z2 = DAMPING[law]
+    z1, z2 = damping["hinf" if law == "pd_effort" else law]
     tip = lfilter(*mode_filter(F1, z1, 0.3), force) + lfilter(*mode_filter(F2, z2, 0.02), force)
-    tip = tip + 2e-6 * rng.standard_normal(tip.size)
+    tip = tip + NOISE_M * rng.standard_normal(tip.size)
     voltage = (
-        np.zeros_like(tip) if law == "off" else (5e3 if law == "pd" else 8e3) * np.gradient(tip, DT) * 0.01
+        np.zeros_like(tip) if law == "off" else (5e3 if "pd" in law else 8e3) * np.gradient(tip, DT) * 0.01
     )
     return tip, voltage
 
@@ -51,7 +58,9 @@ def _vector(stamp_ns: int, x: float = 0.0, z: float = 0.0) -> bytes:
     return serialize_message(msg)
 
 
-def write_session(results, name, kind, treatment, law, signal, duration_s, seed=1, swaps=()):
+def write_session(
+    results, name, kind, treatment, law, signal, duration_s, seed=1, swaps=(), damping=SPILLOVER
+):
     """A bag and a parameter file as the graph leaves them; returns the arrays written."""
     n = round(duration_s / DT)
     rng = np.random.default_rng(seed)
@@ -69,11 +78,11 @@ def write_session(results, name, kind, treatment, law, signal, duration_s, seed=
         edges = [(0.0, law), *swaps]
         for i, (start, segment_law) in enumerate(edges):
             stop = edges[i + 1][0] if i + 1 < len(edges) else math.inf
-            seg_tip, seg_v = synthetic_response(force, segment_law, rng)
+            seg_tip, seg_v = synthetic_response(force, segment_law, rng, damping)
             inside = (t > start) & (t <= stop)
             tip[inside], voltage[inside] = seg_tip[inside], seg_v[inside]
     else:
-        tip, voltage = synthetic_response(force, law, rng)
+        tip, voltage = synthetic_response(force, law, rng, damping)
     if treatment == "acpcld":
         voltage = 2.0 * voltage
     path = results / "bags" / name
@@ -89,10 +98,13 @@ def write_session(results, name, kind, treatment, law, signal, duration_s, seed=
         bag=path,
         treatment=treatment,
         temperature_c=20.0,
-        law=law,
+        law=experiment.NODE_LAW[law],
         signal=signal,
         duration_s=duration_s,
-        overrides={"acld_speaker": {"frequency_hz": F1}, "acld_beam": {"voltage_limit_v": 200.0}},
+        overrides={
+            "acld_speaker": {"frequency_hz": F1},
+            "acld_beam": {"voltage_limit_v": 200.0, "sensor_noise_m": NOISE_M},
+        },
     )
     graph.write_params_file(graph.params_path_for(path), graph.session_parameters(options))
     entry = {
@@ -103,41 +115,60 @@ def write_session(results, name, kind, treatment, law, signal, duration_s, seed=
     return entry, {"tip": tip, "voltage": voltage}
 
 
-@pytest.fixture(scope="module")
-def written(tmp_path_factory):
-    results = tmp_path_factory.mktemp("results")
+def write_results(results, damping=SPILLOVER, white_s=40.0, sine_s=8.0, special=True):
+    """Bags and a manifest of the closed-loop matrix at 20 C (ACLD, and AC/PCLD's sine), the
+    effort sessions and a swap; the report written from them; (path, arrays)."""
     sessions, arrays = [], {}
-    for signal, duration in (("sine", 8.0), ("white", 15.0)):
-        for law in ("off", "pd", "hinf"):
-            name = mx.session_name_for("paper", "acld", 20.0, law, signal)
-            entry, data = write_session(results, name, "closed_loop", "acld", law, signal, duration)
-            sessions.append(entry)
-            arrays[name] = data
     for treatment in ("acld", "acpcld"):
-        name = mx.session_name_for("paper", treatment, 20.0, "hinf", "impulse", "effort")
-        entry, data = write_session(results, name, "effort", treatment, "hinf", "impulse", 4.0)
+        for signal, duration in (("sine", sine_s), ("white", white_s)):
+            for law in ("off", "pd_eq", "hinf", "pd"):
+                if treatment == "acpcld" and signal == "white":
+                    continue
+                name = mx.session_name_for("paper", treatment, 20.0, law, signal)
+                entry, data = write_session(
+                    results, name, "closed_loop", treatment, law, signal, duration, damping=damping
+                )
+                sessions.append(entry)
+                arrays[name] = data
+    if special:
+        for treatment in ("acld", "acpcld"):
+            for law in ("hinf", "pd_effort"):
+                name = mx.session_name_for("paper", treatment, 20.0, law, "impulse", "effort")
+                entry, data = write_session(results, name, "effort", treatment, law, "impulse", 4.0)
+                sessions.append(entry)
+                arrays[name] = data
+        name = mx.session_name_for("paper", "acld", 20.0, "swap", "white", "swap")
+        entry, data = write_session(
+            results, name, "swap", "acld", "off", "white", 24.0, swaps=((8.0, "pd"), (16.0, "hinf"))
+        )
         sessions.append(entry)
         arrays[name] = data
-    name = mx.session_name_for("paper", "acld", 20.0, "swap", "white", "swap")
-    entry, data = write_session(
-        results, name, "swap", "acld", "off", "white", 24.0, swaps=((8.0, "pd"), (16.0, "hinf"))
-    )
-    sessions.append(entry)
-    arrays[name] = data
     manifest = {
         "format": experiment.MANIFEST_FORMAT,
         "wall_s": 12.5,
         "jobs": 2,
         "plan": {
-            "treatments": ["acld"], "temperatures_c": [20.0], "stacks": ["paper"],
-            "laws": ["off", "pd", "hinf"], "signals": ["sine", "white"], "durations_s": {},
+            "treatments": ["acld", "acpcld"], "temperatures_c": [20.0], "stacks": ["paper"],
+            "laws": ["off", "pd_eq", "hinf", "pd"], "signals": ["sine", "white"], "durations_s": {},
         },
         "designs": {},
         "identified": {},
         "sessions": sessions,
     }  # fmt: skip
     write_manifest(results, manifest)
-    path = report.write_report(results)
+    return report.write_report(results, jobs=1), arrays
+
+
+def verdicts(path) -> dict[str, str]:
+    """{claim: verdict} of the paper stack from a report."""
+    rows = [line for line in path.read_text().splitlines() if line.startswith("| ") and "| paper |" in line]
+    return {line.split("|")[1].strip(): line.split("|")[-2].strip() for line in rows}
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    results = tmp_path_factory.mktemp("results")
+    path, arrays = write_results(results)
     return results, path, arrays
 
 
@@ -179,35 +210,63 @@ def test_results_table_holds_the_numbers_of_the_bags(written):
 def test_identified_damping_and_attenuation_follow_the_loops_in_the_bags(written):
     results, _, _ = written
     stored = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
-    for law, (zeta1, _) in DAMPING.items():
+    for law, (zeta1, zeta2) in SPILLOVER.items():
         m = stored[mx.session_name_for("paper", "acld", 20.0, law, "white")]
-        assert m["first_mode_hz"] == pytest.approx(F1, rel=0.03)
-        assert m["first_mode_damping"] == pytest.approx(zeta1, rel=0.3)
+        assert m["first_mode_hz"]["value"] == pytest.approx(F1, rel=0.03)
+        # Both modes identified, each interval holding the truth the bag was built with (to 1 %:
+        # the identification's own bias on the sampled mode).
+        for key, truth in (("first_mode_damping", zeta1), ("second_mode_damping", zeta2)):
+            assert 0.99 * m[key]["low"] < truth < 1.01 * m[key]["high"], (law, key, m[key])
+        assert m["spectrum_averages"] >= 16
     for signal in ("sine", "white"):
-        for law in ("pd", "hinf"):
+        for law in ("pd_eq", "hinf"):
             m = stored[mx.session_name_for("paper", "acld", 20.0, law, signal)]
-            # Steady-state amplitude at resonance scales as 1/zeta: 20 log10(zeta_cl / zeta_ol).
-            expected = 20 * math.log10(DAMPING[law][0] / DAMPING["off"][0])
-            tolerance = 2.0 if signal == "sine" else 4.0
-            assert m["attenuation_db"] == pytest.approx(expected, abs=tolerance), (signal, law)
-    pd = stored[mx.session_name_for("paper", "acld", 20.0, "pd", "white")]
-    assert pd["mode2_change_db"] > 3.0  # mode 2 damping 0.05 -> 0.02: louder
+            # Steady-state amplitude at resonance scales as 1/zeta: 20 log10(zeta_cl / zeta_ol);
+            # the band power of a white-driven mode as 1/zeta: 10 log10.
+            expected = (20 if signal == "sine" else 10) * math.log10(SPILLOVER[law][0] / SPILLOVER["off"][0])
+            tolerance = 2.0 if signal == "sine" else 3.0
+            assert m["attenuation_db"]["value"] == pytest.approx(expected, abs=tolerance), (signal, law)
+    pd = stored[mx.session_name_for("paper", "acld", 20.0, "pd_eq", "white")]
+    assert pd["mode2_change_db"]["low"] > 3.0  # mode 2 damping 0.05 -> 0.012: louder, decided
 
 
 def test_claims_table_states_the_verdicts_of_these_bags(written):
     _, path, _ = written
-    text = path.read_text()
-    claims = [line for line in text.splitlines() if line.startswith("| ") and "| paper |" in line]
-    by_claim = {line.split("|")[1].strip(): line.split("|")[-2].strip() for line in claims}
+    by_claim = verdicts(path)
     assert (
         by_claim["Damping of the first mode more than doubled at 20 C by both controllers (ACLD)"] == "agrees"
     )
     assert by_claim["PD amplifies the second mode (spillover), H-infinity does not"] == "agrees"
-    # The synthetic AC/PCLD loop needs twice the voltage: ratio 0.5.
-    assert by_claim["ACLD needs about half the control effort of AC/PCLD"] == "agrees"
-    assert (
-        by_claim["AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating"]
-        == "not measured"
+    # The synthetic AC/PCLD loops need twice the voltage: ratio 0.5 (noise-free, exact).
+    assert by_claim[
+        "ACLD needs about half the control effort of AC/PCLD (same impulse into the controller)"
+    ] == ("agrees")
+    # Figure 15: the synthetic H-infinity and PD loops damp mode 1 alike: H-infinity does not beat it.
+    assert by_claim["Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD"] == (
+        "does not agree"
+    )
+    hot = by_claim["AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating"]
+    assert hot.startswith("inconclusive: ") and "session not run" in hot
+    # Every row prints its gate; no bare "n/a" or "not measured".
+    text = path.read_text()
+    assert "n/a" not in text and "not measured" not in text
+    for line in text.splitlines():
+        if line.startswith("| ") and "| paper |" in line:
+            assert len(line.split("|")[4].strip()) > 10, line  # the gate column
+
+
+def test_a_spillover_that_is_not_there_is_not_reported(tmp_path):
+    path, _ = write_results(tmp_path, NO_SPILLOVER, special=False)
+    assert verdicts(path)["PD amplifies the second mode (spillover), H-infinity does not"] == "does not agree"
+
+
+def test_too_little_data_is_inconclusive(tmp_path):
+    path, _ = write_results(tmp_path, SPILLOVER, white_s=4.0, sine_s=4.0, special=False)
+    by_claim = verdicts(path)
+    damping = by_claim["Damping of the first mode more than doubled at 20 C by both controllers (ACLD)"]
+    assert damping.startswith("inconclusive: ") and "fewer than the 1000" in damping
+    assert by_claim["PD amplifies the second mode (spillover), H-infinity does not"].startswith(
+        "inconclusive: "
     )
 
 

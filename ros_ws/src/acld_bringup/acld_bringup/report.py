@@ -29,15 +29,30 @@ from typing import Any
 
 import numpy as np
 
+from acld_bringup import evidence
 from acld_bringup import metrics as mx
+from acld_bringup.claims import Claim, Evidence, evaluate_claims
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_core.contract import ACTIVE_TREATMENTS, SPEAKER_FORCE
 from acld_core.errors import FormatError, SignalError
 from acld_core.formats import read_manifest
 from acld_core.signals import AlignedSignals
 
-LAW_LABELS = {"off": "open loop", "pd": "PD", "hinf": "H-infinity", "none": "no controller", "swap": "swap"}
-LAW_STYLES = {"off": ("0.45", "-"), "pd": ("tab:orange", "--"), "hinf": ("tab:blue", "-")}
+LAW_LABELS = {
+    "off": "open loop",
+    "pd": "PD (own best)",
+    "pd_eq": "PD (H-infinity's damping)",
+    "pd_effort": "PD (ACLD H-infinity's damping)",
+    "hinf": "H-infinity",
+    "none": "no controller",
+    "swap": "swap",
+}
+LAW_STYLES = {
+    "off": ("0.45", "-"),
+    "pd": ("tab:orange", ":"),
+    "pd_eq": ("tab:red", "--"),
+    "hinf": ("tab:blue", "-"),
+}
 TREATMENT_LABELS = {"acld": "ACLD", "acpcld": "AC/PCLD", "pcld": "PCLD", "bare": "bare"}
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
 CLOSED_LOOP_FIGURES = ((14, "acld", 20.0), (15, "acpcld", 20.0), (16, "acld", 50.0), (17, "acpcld", 50.0))
@@ -75,56 +90,114 @@ def twin_mode_frequencies(
     return frequencies[0], frequencies[1]
 
 
-def compute_metrics(results: Path, manifest: Mapping[str, Any]):
-    """Metrics of every recorded session (open-loop sessions first, as references).
+def _model_evidence(results: Path, manifest: Mapping[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
+    """``{(stack, treatment): model evidence JSON}`` the experiment's model steps wrote."""
+    out = {}
+    for record in (manifest.get("model") or {}).values():
+        if record.get("status") != 0:
+            continue
+        path = _resolve(results, record["files"]["evidence"])
+        try:
+            document = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            continue
+        out[(document["stack"], document["treatment"])] = document
+    return out
 
-    Returns the metrics, a list of problems (sessions whose bag could not be used) and the
-    loaded ``{name: (AlignedSignals, params)}`` (each cut to the session's nominal length).
+
+def _twin_loop(
+    entry: Mapping[str, Any], model: Mapping[tuple[str, str], Mapping[str, Any]], results: Path
+) -> list[tuple[float, float] | None]:
+    """The twin's modes 1 and 2 of the session's loop (from the model step, or computed here for
+    the redesigned controllers); empty when unknown."""
+    from acld_bringup.protocol import twin_loop_modes
+
+    law = entry.get("law")
+    document = model.get((entry["stack"], entry["treatment"]), {})
+    stored = (document.get("twin_loop_modes") or {}).get(f"{float(entry['temperature_c']):g}", {})
+    if entry.get("kind") == "closed_loop" and law in stored:
+        return [tuple(m) if m else None for m in stored[law]]
+    if entry.get("kind") == "redesign" and entry.get("design"):
+        from acld_controller.controller_file import read_controller
+
+        path = results / "designs" / f"{entry['design']}.yaml"
+        if path.exists():
+            K = read_controller(path).matrices
+            return twin_loop_modes(entry["stack"], entry["treatment"], float(entry["temperature_c"]), K)
+    return []
+
+
+def _bag_metrics(results: str, entries: list[dict], twin: dict[str, list]) -> tuple[list, list, dict]:
+    """Metrics of the sessions of one bag (a task of the report's process pool)."""
+    path = Path(results)
+    problems: list[str] = []
+    out: list[mx.SessionMetrics] = []
+    loaded: dict[str, AlignedSignals] = {}
+    bag = path / entries[0]["bag"]
+    try:
+        whole, params = mx.load_session(bag), mx.read_session_params(bag)
+    except (MetricsError, SignalError) as err:
+        return [], [f"{e['name']}: {err}" for e in entries], {}
+    for entry in entries:
+        try:
+            if entry.get("window_s"):
+                signals = whole.window(*(float(t) for t in entry["window_s"]))
+            else:
+                signals = whole.first(float(entry["duration_s"]))
+            f1, f2 = twin_mode_frequencies(entry["stack"], entry["treatment"], float(entry["temperature_c"]))
+            if f1 is None or f2 is None:
+                raise MetricsError(
+                    f"the twin has no first two modes for {entry['stack']}/{entry['treatment']}"
+                )
+            m = mx.session_metrics(
+                entry["name"],
+                signals,
+                params,
+                (f1, f2),
+                kind=entry["kind"],
+                swaps=[tuple(s) for s in entry.get("swaps", [])],
+                signal=entry.get("signal"),
+                law=entry.get("law") or "none",
+                twin_loop=twin.get(entry["name"], []),
+            )
+        except (MetricsError, SignalError) as err:
+            problems.append(f"{entry['name']}: {err}")
+            continue
+        out.append(m)
+        loaded[entry["name"]] = signals
+    return out, problems, loaded
+
+
+def compute_metrics(results: Path, manifest: Mapping[str, Any], jobs: int = 2):
+    """Metrics of every recorded session, the bags shared out over ``jobs`` processes.
+
+    Returns the metrics (references attached), a list of problems (sessions whose bag could not
+    be used) and the loaded ``{name: AlignedSignals}`` (each cut to its window).
     """
     entries = [s for s in manifest.get("sessions", []) if s.get("status") == 0]
     problems = [
         f"{s['name']}: session failed (status {s.get('status')})" for s in manifest.get("sessions", [])
         if s.get("status") != 0
     ]  # fmt: skip
-    loaded: dict[str, tuple[AlignedSignals, dict]] = {}
-    bags: dict[str, tuple[AlignedSignals, dict]] = {}
+    model = _model_evidence(results, manifest)
+    twin = {e["name"]: _twin_loop(e, model, results) for e in entries}
+    by_bag: dict[str, list[dict]] = {}
     for entry in entries:
-        bag = results / entry["bag"]
-        try:
-            if entry["bag"] not in bags:
-                bags[entry["bag"]] = (mx.load_session(bag), mx.read_session_params(bag))
-            signals, params = bags[entry["bag"]]
-            if entry.get("window_s"):
-                signals = signals.window(*(float(t) for t in entry["window_s"]))
-            elif entry.get("duration_s"):
-                signals = signals.first(float(entry["duration_s"]))
-            loaded[entry["name"]] = (signals, params)
-        except (MetricsError, SignalError) as err:
-            problems.append(f"{entry['name']}: {err}")
+        by_bag.setdefault(entry["bag"], []).append(dict(entry))
     out: list[mx.SessionMetrics] = []
-    ordered = sorted(
-        (e for e in entries if e["name"] in loaded),
-        key=lambda e: (
-            0 if e.get("law") in ("off", None) and e.get("kind") == "closed_loop" else 1,
-            e["name"],
-        ),
-    )
-    # Open-loop white sessions first: they are the references of the others.
-    ordered.sort(key=lambda e: 0 if e.get("law") == "off" and e.get("signal") == "white" else 1)
-    for entry in ordered:
-        signals, params = loaded[entry["name"]]
-        f1, f2 = twin_mode_frequencies(entry["stack"], entry["treatment"], float(entry["temperature_c"]))
-        m = mx.session_metrics(
-            entry["name"],
-            signals,
-            params,
-            kind=entry["kind"],
-            first_mode_hz=f1,
-            second_mode_hz=f2,
-            swaps=[tuple(s) for s in entry.get("swaps", [])],
-            signal=entry.get("signal"),
-        )
-        out.append(m)
+    loaded: dict[str, AlignedSignals] = {}
+    groups = list(by_bag.values())
+    if jobs > 1 and len(groups) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            parts = list(pool.map(_bag_metrics, [str(results)] * len(groups), groups, [twin] * len(groups)))
+    else:
+        parts = [_bag_metrics(str(results), group, twin) for group in groups]
+    for metrics, trouble, signals in parts:
+        out.extend(metrics)
+        problems.extend(trouble)
+        loaded.update(signals)
     mx.attach_references(out)
     out.sort(key=lambda m: m.name)
     return out, problems, loaded
@@ -193,23 +266,82 @@ def figure_model_tf(path: Path, stack: str) -> Path:
     return _save(fig, path)
 
 
-def figure_identified_tf(figures: Path, identified: Mapping[str, Path], stack: str) -> dict[str, Path]:
-    """Figure 9: open-loop transfer functions identified by ERA against the model (20 C), one
-    figure per treatment, drawn by the identification package's plot."""
+def figure_identified_tf(
+    figures: Path, identified: Mapping[str, Path], era: Mapping[str, Mapping[str, Any]], stack: str
+) -> dict[str, Path]:
+    """Figure 9: the open-loop transfer functions identified by ERA against the twin's model
+    (20 C), one figure per treatment: magnitude per input, each identified mode's 95 %
+    frequency interval shaded and its damping interval written beside the twin's value."""
     from acld_core.formats import read_plant
-    from acld_identification.plots import frequency_responses
     from acld_plant.beam import beam_model
 
+    plt = _pyplot()
     out = {}
     for treatment in ACTIVE_TREATMENTS:
         if treatment not in identified:
             continue
         plant = read_plant(identified[treatment])
         reference = beam_model(treatment, 20.0, stack)
+        f1, f2 = twin_mode_frequencies(stack, treatment, 20.0)
+        truth = _twin_open_modes(stack, treatment)
+        frequency = np.logspace(0, math.log10(95.0), 800)
+        response = plant.frequency_response(frequency)
+        ref = reference.frequency_response(frequency)
+        fig, axes = plt.subplots(1, len(plant.inputs), figsize=(6 * len(plant.inputs), 4.6), squeeze=False)
+        modes = (era.get(treatment) or {}).get("modes", [])
+        for j, name in enumerate(plant.inputs):
+            ax = axes[0, j]
+            unit = "m/N" if name == SPEAKER_FORCE.name else "m/V"
+            ax.loglog(frequency, np.abs(response[0, j]), color="tab:blue", label="identified (ERA)")
+            if name in reference.inputs:
+                k = reference.inputs.index(name)
+                ax.loglog(frequency, np.abs(ref[0, k]), "--", color="0.3", label="twin model")
+            for index, mode in enumerate(modes):
+                ci, zci = mode.get("frequency_hz_ci"), mode.get("damping_ratio_ci")
+                if ci:
+                    ax.axvspan(ci[0], ci[1], color="tab:orange", alpha=0.25, lw=0)
+                ax.axvline(mode["frequency_hz"], color="tab:orange", lw=0.8)
+                twin_text = ""
+                match = [t for t in truth if abs(t[0] / mode["frequency_hz"] - 1) <= mx.MODE_MATCH_TOLERANCE]
+                if match:
+                    twin_text = f"\ntwin {match[0][0]:.2f} Hz, {match[0][1]:.4f}"
+                zeta = f"zeta {mode['damping_ratio']:.4f}"
+                if zci:
+                    zeta += f" [{zci[0]:.4f}, {zci[1]:.4f}]"
+                ax.text(
+                    mode["frequency_hz"] * 1.04, 0.97 - 0.17 * (index % 4),
+                    f"{mode['frequency_hz']:.2f} Hz\n{zeta}{twin_text}",
+                    transform=ax.get_xaxis_transform(), fontsize=7, va="top",
+                )  # fmt: skip
+            for centre in (f1, f2):
+                if centre:
+                    ax.axvline(centre, color="0.5", lw=0.6, ls=":")
+            ax.set(xlabel="frequency (Hz)", ylabel=f"|G| ({unit})", title=f"tip displacement / {name}")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=8, loc="lower left")
+        fig.suptitle(
+            f"Figure 9 - identified open loop vs twin, {TREATMENT_LABELS[treatment]}, {stack} stack, 20 C "
+            "(shaded: 95 % frequency interval of each identified mode; dotted: twin modes 1 and 2)",
+            fontsize=9,
+        )
+        fig.tight_layout()
         path = figures / f"fig09-identified-tf-{treatment}-{stack}.png"
-        frequency_responses(path, plant, reference, f_max_hz=95.0)
-        out[treatment] = path
+        out[treatment] = _save(fig, path)
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _twin_open_modes(
+    stack: str, treatment: str, temperature_c: float = 20.0
+) -> tuple[tuple[float, float], ...]:
+    from acld_plant.beam import beam_model, vibration_modes
+
+    modes = vibration_modes(beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack))
+    return tuple((m.frequency_hz, m.damping_ratio) for m in modes[:3])
+
+
+#: Laws drawn in Figures 14 to 17, in order.
+FIGURE_LAWS = ("off", "pd", "pd_eq", "hinf")
 
 
 def figure_closed_loop(
@@ -221,35 +353,51 @@ def figure_closed_loop(
     sessions: Mapping[str, AlignedSignals],
     by_name: Mapping[str, mx.SessionMetrics],
 ) -> Path | None:
-    """Figures 14 to 17: tip response, time (sine at the first mode) and spectrum (white)."""
+    """Figures 14 to 17: tip response, time (sine at the first mode) and averaged spectrum
+    (white, Welch with >= 16 averages), with the twin's mode-1 and mode-2 bands marked."""
     plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [1, 1.4]})
     drawn = False
-    for law in ("off", "pd", "hinf"):
+    averages = set()
+    for law in FIGURE_LAWS:
         color, style = LAW_STYLES[law]
         sine = mx.session_name_for(stack, treatment, temperature_c, law, "sine")
         white = mx.session_name_for(stack, treatment, temperature_c, law, "white")
         if sine in sessions:
             s = sessions[sine]
             t = s.time_s
-            keep = t >= t[-1] - 3.0
+            keep = t >= t[-1] - 2.0
             label = LAW_LABELS[law]
-            if by_name[sine].attenuation_db is not None and law != "off":
-                label += f" ({by_name[sine].attenuation_db:+.1f} dB)"
-            ax1.plot(t[keep], 1e3 * s.tip_m[keep], style, color=color, label=label, lw=1.2)
+            if by_name[sine].attenuation_db is not None:
+                label += f" ({by_name[sine].attenuation_db.value:+.1f} dB)"
+            ax1.plot(t[keep] - t[keep][0], 1e3 * s.tip_m[keep], style, color=color, label=label, lw=1.1)
             drawn = True
         if white in sessions:
             s = sessions[white]
-            f, p = mx.spectrum(s.tip_m, s.dt)
+            f, p, n = evidence.spectrum(s.tip_m, s.dt)
+            averages.add(n)
             label = LAW_LABELS[law]
             m = by_name[white]
             if m.first_mode_damping is not None:
-                label += f" (zeta1 {m.first_mode_damping:.3f})"
-            ax2.semilogx(f[1:], 10 * np.log10(p[1:]), style, color=color, label=label, lw=1.2)
+                label += f" (zeta1 {m.first_mode_damping.value:.3f})"
+            ax2.semilogy(f[1:], p[1:], style, color=color, label=label, lw=1.1)
             drawn = True
     if not drawn:
         plt.close(fig)
         return None
+    f1, f2 = twin_mode_frequencies(stack, treatment, temperature_c)
+    for centre, (lo, hi), name in ((f1, mx.FIRST_BAND, "mode 1"), (f2, mx.SECOND_BAND, "mode 2")):
+        if centre:
+            ax2.axvspan(lo * centre, hi * centre, color="tab:green", alpha=0.12, lw=0)
+            ax2.text(
+                centre,
+                0.98,
+                f"{name}\n{centre:.1f} Hz",
+                transform=ax2.get_xaxis_transform(),
+                ha="center",
+                va="top",
+                fontsize=8,
+            )
     drive = next(
         (
             m.drive_frequency_hz
@@ -259,58 +407,110 @@ def figure_closed_loop(
         None,
     )  # fmt: skip
     ax1.set(
-        xlabel="time (s)",
+        xlabel="time in the last 2 s of the sine window (s)",
         ylabel="tip displacement (mm)",
         title=f"speaker sine at the first mode ({drive:.2f} Hz)" if drive else "speaker sine",
     )
     ax2.set(
-        xlabel="frequency (Hz)", ylabel="tip displacement PSD (dB re 1 m^2/Hz)", title="speaker white noise"
+        xlabel="frequency (Hz)",
+        ylabel="tip displacement PSD (m^2/Hz)",
+        xlim=(1.0, 100.0),
+        title="speaker white noise: Welch PSD, " + "/".join(str(n) for n in sorted(averages)) + " averages",
     )
     for ax in (ax1, ax2):
         ax.grid(True, which="both", alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
     fig.suptitle(
-        f"Figure {figure} - {TREATMENT_LABELS[treatment]} closed-loop response, H-infinity and PD "
-        f"({temperature_c:g} C, {stack} stack)"
+        f"Figure {figure} - {TREATMENT_LABELS[treatment]} closed loop, open loop vs PD (own best and at the "
+        f"H-infinity damping) vs H-infinity ({temperature_c:g} C, {stack} stack)"
     )
     fig.tight_layout()
     return _save(fig, path)
 
 
 def figure_effort(
-    path: Path, sessions: Mapping[str, AlignedSignals], names: Mapping[str, str]
+    path: Path, sessions: Mapping[str, AlignedSignals], rows: Sequence[mx.SessionMetrics]
 ) -> Path | None:
-    """Figure 18: control voltage of the H-infinity loops of ACLD and AC/PCLD after the same
-    impulse into the controller's input."""
+    """Figure 18: control voltage after the same impulse into the controller's input, ACLD vs
+    AC/PCLD, per stack: H-infinity at its own best and the PD loops at equal damping."""
     plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    effort = [m for m in rows if m.kind == "effort" and m.name in sessions]
+    stacks = sorted({m.stack for m in effort})
+    if not stacks:
+        return None
+    fig, axes = plt.subplots(2, len(stacks), figsize=(7 * len(stacks), 6), squeeze=False, sharex=True)
+    for j, stack in enumerate(stacks):
+        for i, law in enumerate(("hinf", "pd_effort")):
+            ax = axes[i, j]
+            for treatment, color in (("acld", "tab:blue"), ("acpcld", "tab:red")):
+                m = next(
+                    (m for m in effort if m.stack == stack and m.treatment == treatment and m.law == law),
+                    None,
+                )
+                if m is None:
+                    continue
+                s = sessions[m.name]
+                t = s.time_s - s.time_s[0]
+                keep = t < 2.0
+                ax.plot(
+                    t[keep],
+                    s.voltage_v[keep],
+                    color=color,
+                    lw=1,
+                    label=f"{TREATMENT_LABELS[treatment]} (RMS {m.voltage_rms_v:.3g} V)",
+                )
+            title = (
+                "H-infinity, own best" if law == "hinf" else "PD at equal damping (ACLD H-infinity's zeta1)"
+            )
+            ax.set(title=f"{stack} stack: {title}", ylabel="control voltage (V)")
+            ax.grid(True, alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=8)
+        axes[-1, j].set_xlabel("time after the session start (s); impulse at 0.5 s")
+    fig.suptitle("Figure 18 - control effort for the same impulse into the controller's input")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def figure_margins(path: Path, model: Mapping[tuple[str, str], Mapping[str, Any]], stack: str) -> Path | None:
+    """Figure 13 as a verdict: eq 18 margin of each law (designed at 20 C) on the beam at
+    10-60 C; above 1 the loop's stability is guaranteed, crosses mark an unstable loop."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
     drawn = False
-    for treatment, color in (("acld", "tab:blue"), ("acpcld", "tab:red")):
-        name = names.get(treatment)
-        if name not in sessions:
+    for (s, treatment), document in sorted(model.items()):
+        if s != stack:
             continue
-        s = sessions[name]
-        t = s.time_s - s.time_s[0]
-        ax1.plot(
-            t,
-            s.voltage_v,
-            color=color,
-            label=f"{TREATMENT_LABELS[treatment]} (RMS {mx.rms(s.voltage_v):.3g} V)",
-        )
-        ax2.plot(t, 1e6 * s.tip_m, color=color, label=TREATMENT_LABELS[treatment])
-        drawn = True
+        for law, rows in (document.get("robustness") or {}).items():
+            color, style = LAW_STYLES.get(law, ("k", "-"))
+            t = [r[0] for r in rows]
+            margin = [min(r[1], 1e6) for r in rows]
+            marker = "o" if treatment == "acld" else "s"
+            ax.semilogy(
+                t,
+                margin,
+                style,
+                color=color,
+                marker=marker,
+                label=f"{TREATMENT_LABELS[treatment]} {LAW_LABELS[law]}",
+            )
+            for temperature, value, stable in rows:
+                if not stable:
+                    ax.plot(temperature, min(value, 1e6), "x", color="k", ms=10)
+            drawn = True
     if not drawn:
         plt.close(fig)
         return None
-    ax1.set(
-        ylabel="control voltage (V)",
-        title="Figure 18 - H-infinity control effort (same impulse into the controller)",
+    ax.axhline(1.0, color="k", lw=1)
+    ax.set(
+        xlabel="beam temperature (C)",
+        ylabel="eq 18 margin: min over f of (1/|T|) / |Delta_m| (1)",
+        title=f"Figure 13 - robustness to the core's temperature, {stack} stack "
+        "(> 1: guaranteed stable; x: unstable)",
     )
-    ax2.set(xlabel="time (s)", ylabel="tip displacement (um)")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-        ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -363,6 +563,8 @@ def copy_design_plots(results: Path, figures: Path, key: str) -> dict[str, Path]
 
 
 def _cell(value: Any, spec: str = ".3g", scale: float = 1.0) -> str:
+    if isinstance(value, evidence.Interval):
+        return f"{value.value * scale:{spec}} [{value.low * scale:{spec}}, {value.high * scale:{spec}}]"
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if scale != 1.0:
@@ -370,54 +572,105 @@ def _cell(value: Any, spec: str = ".3g", scale: float = 1.0) -> str:
     return f"{value:{spec}}"
 
 
+def _vs_twin(identified: Any, twin: float | None, spec: str) -> str:
+    """``identified [interval] / twin`` for the results table."""
+    return f"{_cell(identified, spec)} / {_cell(twin, spec)}"
+
+
 def results_table(rows: Sequence[mx.SessionMetrics]) -> str:
-    """Markdown table of the sessions' metrics."""
+    """Markdown table of the sessions' metrics: identified modes (95 % intervals) next to the
+    twin's, band powers' SNR, attenuation and mode-2 change with intervals."""
     header = (
-        "| session | treatment | T (C) | stack | law | signal | f1 (Hz) | zeta1 | attenuation at mode 1 (dB) "
-        "| mode-2 change (dB) | tip RMS (mm) | tip peak (mm) | V RMS (V) | V peak (V) | saturated samples |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| session | law | f1 (Hz): identified / twin | zeta1: identified / twin "
+        "| f2 (Hz): identified / twin "
+        "| zeta2: identified / twin | attenuation at mode 1 (dB) | mode-2 change (dB) | band SNR mode 1 / 2 "
+        "| tip RMS (mm) | V RMS (V) | V peak (V) | saturated samples |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for m in rows:
+        snr = f"{_cell(m.first_band_snr, '.2g')} / {_cell(m.second_band_snr, '.2g')}"
         lines.append(
-            f"| {m.name} | {TREATMENT_LABELS.get(m.treatment, m.treatment)} | {m.temperature_c:g} "
-            f"| {m.stack} "
-            f"| {LAW_LABELS.get(m.law, m.law)} | {m.signal} | {_cell(m.first_mode_hz, '.2f')} "
-            f"| {_cell(m.first_mode_damping, '.4f')} | {_cell(m.attenuation_db, '+.1f')} "
-            f"| {_cell(m.mode2_change_db, '+.1f')} "
-            f"| {_cell(m.tip_rms_m, '.3f', 1e3)} | {_cell(m.tip_peak_m, '.3f', 1e3)} "
-            f"| {_cell(m.voltage_rms_v, '.3g')} "
+            f"| {m.name} | {LAW_LABELS.get(m.law, m.law)} "
+            f"| {_vs_twin(m.first_mode_hz, m.twin_first_mode_hz, '.2f')} "
+            f"| {_vs_twin(m.first_mode_damping, m.twin_first_mode_damping, '.4f')} "
+            f"| {_vs_twin(m.second_mode_hz, m.twin_second_mode_hz, '.1f')} "
+            f"| {_vs_twin(m.second_mode_damping, m.twin_second_mode_damping, '.4f')} "
+            f"| {_cell(m.attenuation_db, '+.1f')} | {_cell(m.mode2_change_db, '+.1f')} | {snr} "
+            f"| {_cell(m.tip_rms_m, '.3f', 1e3)} | {_cell(m.voltage_rms_v, '.3g')} "
             f"| {_cell(m.voltage_peak_v, '.3g')} | {_cell(m.saturation_count, 'd')} |"
         )
     return header + "\n".join(lines) + "\n"
 
 
-def claims_table(claims: Sequence[mx.Claim]) -> str:
-    verdict = {True: "agrees", False: "does not agree", None: "not measured"}
-    lines = ["| claim of the paper | stack | measured here | verdict |", "|---|---|---|---|"]
+def notes_list(rows: Sequence[mx.SessionMetrics]) -> list[str]:
+    """Why each missing metric is missing, one line per session that has any."""
+    return [
+        f"- {m.name}: " + "; ".join(f"{key}: {text}" for key, text in sorted(m.notes.items()))
+        for m in rows
+        if m.notes
+    ]
+
+
+#: The width the session lengths aim at: each damping interval within +-10 % of its value.
+DAMPING_TARGET = 0.10
+
+
+def interval_widths(rows: Sequence[mx.SessionMetrics]) -> list[str]:
+    """Per broadband session, each mode's damping interval as +-% of its value against the
+    +-10 % target (or why there is none)."""
+    lines = []
+    for m in rows:
+        if m.signal not in mx.BROADBAND_SIGNALS or m.kind in ("swap", "effort"):
+            continue
+        parts = []
+        for index, (name, note) in enumerate(
+            (("first_mode_damping", "first_mode"), ("second_mode_damping", "second_mode"))
+        ):
+            interval = getattr(m, name)
+            if interval is None:
+                parts.append(f"zeta{index + 1}: none ({m.notes.get(note, 'not identified')})")
+            else:
+                width = interval.relative_half_width
+                mark = "within" if width <= DAMPING_TARGET else "wider than"
+                parts.append(f"zeta{index + 1} +-{100 * width:.2g} % ({mark} +-{100 * DAMPING_TARGET:.0f} %)")
+        lines.append(f"- {m.name} ({m.duration_s:g} s): " + "; ".join(parts))
+    return lines
+
+
+def claims_table(claims: Sequence[Claim]) -> str:
+    lines = [
+        "| claim of the paper | stack | measured here (95 % intervals in brackets) | gate | verdict |",
+        "|---|---|---|---|---|",
+    ]
     for c in claims:
-        lines.append(f"| {c.claim} | {c.stack} | {c.measured} | {verdict[c.agrees]} |")
+        lines.append(f"| {c.claim} | {c.stack} | {c.measured} | {c.verdict.gate} | {c.verdict.text()} |")
     return "\n".join(lines) + "\n"
 
 
-def _design_orders(manifest: Mapping[str, Any], stack: str) -> dict[str, tuple[int | None, int | None]]:
-    orders = {}
+def _design_results(manifest: Mapping[str, Any]) -> tuple[dict[str, dict], dict[str, str]]:
+    """``({design key: design JSON} of the successful designs, {key: failure reason})``."""
+    done, failed = {}, {}
     for key, record in (manifest.get("designs") or {}).items():
-        parts = key.split("-")
-        if len(parts) == 3 and parts[0] == stack and parts[2] == "hinf" and record.get("status") == 0:
-            result = record.get("result") or {}
-            orders[parts[1]] = (result.get("full_order"), result.get("reduced_order"))
-    return orders
+        if record.get("status") == 0:
+            done[key] = record.get("result") or {}
+        else:
+            failed[key] = f"design failed (status {record.get('status')}): {record.get('message', '')[-200:]}"
+    return done, failed
 
 
-def _identified_plants(results: Path, manifest: Mapping[str, Any], stack: str) -> dict[str, Path]:
-    out = {}
+def _identified(
+    results: Path, manifest: Mapping[str, Any], stack: str
+) -> tuple[dict[str, Path], dict[str, dict]]:
+    """Identified plant files and ``era --json`` results of one stack, per treatment."""
+    plants, era = {}, {}
     for key, record in (manifest.get("identified") or {}).items():
         # era-<stack>-<treatment>
         parts = key.split("-")
         if record.get("status") == 0 and len(parts) == 3 and parts[1] == stack:
-            out[parts[2]] = _resolve(results, record["files"]["plant"])
-    return out
+            plants[parts[2]] = _resolve(results, record["files"]["plant"])
+            era[parts[2]] = record.get("result") or {}
+    return plants, era
 
 
 def _resolve(results: Path, recorded: str) -> Path:
@@ -432,40 +685,70 @@ def _resolve(results: Path, recorded: str) -> Path:
     return path
 
 
-def first_mode_gap_db(identified: Mapping[str, Path]) -> dict[str, float | None]:
-    """ACLD minus AC/PCLD peak gain (dB) near the first mode of the identified plants, per input."""
-    from acld_core.formats import read_plant
+def first_mode_gap_db(
+    identified: Mapping[str, Path], era: Mapping[str, Mapping[str, Any]], stack: str
+) -> dict[str, Any]:
+    """ACLD minus AC/PCLD peak gain (dB) at the first mode of the tip/voltage transfer
+    functions: identified (with an interval) and the twin's.
 
+    The peak of a lightly damped mode scales as 1 / zeta, so the identified gap's 95 % interval
+    is taken from the two first-mode damping intervals (log half-widths in quadrature, x 20 /
+    ln 10); gains' own scatter is smaller and left out.
+    """
+    from acld_core.contract import CONTROL_VOLTAGE
+    from acld_core.formats import read_plant
+    from acld_plant.beam import beam_model, first_mode_gain_db
+
+    out: dict[str, Any] = {
+        "twin": first_mode_gain_db(beam_model("acld", 20.0, stack))[0]
+        - first_mode_gain_db(beam_model("acpcld", 20.0, stack))[0]
+    }
     if not {"acld", "acpcld"} <= set(identified):
-        return {}
-    peaks: dict[str, dict[str, float]] = {}
+        out["why"] = "an identification (era) of ACLD or AC/PCLD failed or was not run"
+        return out
+    peaks, halves = {}, []
     for treatment in ACTIVE_TREATMENTS:
         plant = read_plant(identified[treatment])
-        frequency = np.linspace(*mx.FIRST_MODE_BAND_HZ, 600)
-        response = np.abs(plant.frequency_response(frequency)[0])
-        peaks[treatment] = {
-            name.split("_")[0 if name == SPEAKER_FORCE.name else 1]: float(20 * np.log10(response[k].max()))
-            for k, name in enumerate(plant.inputs)
-        }
-    gap: dict[str, float | None] = {}
-    for name in ("voltage", "speaker"):
-        if name in peaks["acld"] and name in peaks["acpcld"]:
-            gap[name] = peaks["acld"][name] - peaks["acpcld"][name]
-    return gap
+        f1 = twin_mode_frequencies(stack, treatment, 20.0)[0]
+        modes = [
+            m
+            for m in (era.get(treatment) or {}).get("modes", [])
+            if abs(m["frequency_hz"] / f1 - 1) <= mx.MODE_MATCH_TOLERANCE
+        ]
+        if not modes or not modes[0].get("damping_ratio_ci"):
+            out["why"] = f"{treatment}: no identified first mode with a damping interval near {f1:.2f} Hz"
+            return out
+        z = evidence.Interval.from_bounds(modes[0]["damping_ratio"], *modes[0]["damping_ratio_ci"])
+        if z is None:
+            out["why"] = f"{treatment}: the first mode's damping interval does not hold its value"
+            return out
+        halves.append(z.half_width)
+        frequency = np.linspace(0.8 * f1, 1.2 * f1, 400)
+        column = plant.inputs.index(CONTROL_VOLTAGE.name)
+        peaks[treatment] = float(20 * np.log10(np.abs(plant.frequency_response(frequency)[0, column]).max()))
+    value = peaks["acld"] - peaks["acpcld"]
+    out["identified"] = evidence.Interval.from_linear(
+        value, 2 * evidence.DB_PER_NEPER_POWER * math.hypot(*halves)
+    )
+    return out
 
 
-def write_report(results: str | os.PathLike, figures_only: bool = False) -> Path:
+def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
     """Compute everything from the bags under ``results`` and write the report; its path."""
 
     results = Path(results)
     manifest = read_manifest(results)
-    rows, problems, loaded = compute_metrics(results, manifest)
+    rows, problems, signals = compute_metrics(results, manifest, jobs)
     (results / "metrics.json").write_text(json.dumps([m.as_dict() for m in rows], indent=1), encoding="utf-8")
     by_name = {m.name: m for m in rows}
-    signals = {name: data for name, (data, _) in loaded.items() if name in by_name}
     figures = results / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     stacks = [s for s in manifest.get("plan", {}).get("stacks", []) if any(m.stack == s for m in rows)]
+    model = _model_evidence(results, manifest)
+    for name, record in (manifest.get("model") or {}).items():
+        if record.get("status") != 0:
+            problems.append(f"{name}: {record.get('message', 'failed')}")
+    designs, failures = _design_results(manifest)
     made: dict[str, Path] = {}
 
     def attempt(key: str, make) -> None:
@@ -478,20 +761,24 @@ def write_report(results: str | os.PathLike, figures_only: bool = False) -> Path
             made[key] = path
 
     attempt("fig06", lambda: figure_core_modulus(figures / "fig06-core-modulus.png"))
-    claims: list[mx.Claim] = []
+    claims: list[Claim] = []
     for stack in stacks:
         attempt(
             f"fig07-{stack}",
             lambda stack=stack: figure_model_tf(figures / f"fig07-model-tf-{stack}.png", stack),
         )
-        identified = _identified_plants(results, manifest, stack)
+        identified, era = _identified(results, manifest, stack)
         try:
-            for treatment, path in figure_identified_tf(figures, identified, stack).items():
+            for treatment, path in figure_identified_tf(figures, identified, era, stack).items():
                 made[f"fig09-{treatment}-{stack}"] = path
         except Exception as err:
             problems.append(f"figure 9 ({stack}): {type(err).__name__}: {err}")
         for number, path in copy_design_plots(results, figures, f"{stack}-acld-hinf").items():
-            made[f"fig{number}-{stack}"] = path
+            if number != "13":
+                made[f"fig{number}-{stack}"] = path
+        attempt(
+            f"fig13-{stack}", lambda st=stack: figure_margins(figures / f"fig13-margins-{st}.png", model, st)
+        )
         for number, treatment, temperature in CLOSED_LOOP_FIGURES:
             attempt(
                 f"fig{number}-{stack}",
@@ -499,14 +786,22 @@ def write_report(results: str | os.PathLike, figures_only: bool = False) -> Path
                     figures / f"fig{n}-{tr}-{te:.0f}C-{st}.png", n, tr, te, st, signals, by_name
                 ),
             )
-        gap: dict[str, float | None] = {}
+        proof = Evidence(designs=designs, failures=failures)
+        for treatment in ACTIVE_TREATMENTS:
+            document = model.get((stack, treatment))
+            if document is None:
+                continue
+            for law, rows_ in (document.get("robustness") or {}).items():
+                proof.robustness[(treatment, law)] = [tuple(r) for r in rows_]
+            if document.get("constrained_pd"):
+                proof.constrained_pd[treatment] = document["constrained_pd"]
         try:
-            gap = first_mode_gap_db(identified)
+            proof.first_mode_gap_db = first_mode_gap_db(identified, era, stack)
         except Exception as err:
-            problems.append(f"first-mode gap ({stack}): {err}")
-        claims += mx.evaluate_claims(rows, stack, _design_orders(manifest, stack), gap)
-    effort_names = {m.treatment: m.name for m in rows if m.kind == "effort"}
-    attempt("fig18", lambda: figure_effort(figures / "fig18-control-effort.png", signals, effort_names))
+            problems.append(f"first-mode gap ({stack}): {type(err).__name__}: {err}")
+            proof.first_mode_gap_db = {"why": f"not computed: {err}"}
+        claims += evaluate_claims(rows, stack, proof)
+    attempt("fig18", lambda: figure_effort(figures / "fig18-control-effort.png", signals, rows))
     for m in rows:
         if m.kind == "swap":
             entry = next(e for e in manifest["sessions"] if e["name"] == m.name)
@@ -526,11 +821,12 @@ def write_report(results: str | os.PathLike, figures_only: bool = False) -> Path
 FIGURE_TITLES = {
     "fig06": "Figure 6 - complex modulus of the viscoelastic core",
     "fig07": "Figure 7 - model transfer functions at 20 and 50 C",
-    "fig09": "Figure 9 - open-loop transfer functions identified by ERA against the model",
+    "fig09": "Figure 9 - open-loop transfer functions identified by ERA against the twin, "
+    "modes with 95 % intervals",
     "fig10": "Figure 10 - weighting functions of the H-infinity design (ACLD)",
     "fig11": "Figure 11 - H-infinity and PD controllers (ACLD)",
     "fig12": "Figure 12 - simulated damping with the two controllers (ACLD)",
-    "fig13": "Figure 13 - multiplicative uncertainty bound (ACLD)",
+    "fig13": "Figure 13 - eq 18 robustness margin of each law from 10 to 60 C",
     "fig14": "Figure 14 - ACLD closed loop, 20 C",
     "fig15": "Figure 15 - AC/PCLD closed loop, 20 C",
     "fig16": "Figure 16 - ACLD closed loop, 50 C",
@@ -556,12 +852,14 @@ def figure_caption(key: str) -> str:
 def render_markdown(
     manifest: Mapping[str, Any],
     rows: Sequence[mx.SessionMetrics],
-    claims: Sequence[mx.Claim],
+    claims: Sequence[Claim],
     figures: Mapping[str, Path],
     problems: Sequence[str],
     results: Path,
 ) -> str:
     plan = manifest.get("plan", {})
+    delay = plan.get("actuation_delay_s")
+    delay_in = plan.get("actuation_delay_in") or {}
     out = ["# ACLD testbed: the paper's experiment, reproduced through the node graph", ""]
     out.append(
         f"{len(manifest.get('sessions', []))} sessions from "
@@ -570,37 +868,69 @@ def render_markdown(
         "in lockstep "
         f"({manifest.get('jobs', 1)} at a time); experiment wall time "
         f"{manifest.get('wall_s', float('nan')):.1f} s. "
-        "Every number and curve below is computed from the bags (`metrics.json` holds them all)."
+        "Every number and curve below is computed from the bags (`metrics.json` holds them all), "
+        "except the model rows (eq 18, the stability-constrained PD, design orders and norms), "
+        "computed on the designs and the twin's model."
     )
     out.append("")
     out.append(
         f"Plan: treatments {', '.join(plan.get('treatments', []))}; temperatures "
         f"{', '.join(f'{t:g}' for t in plan.get('temperatures_c', []))} C; "
         f"stacks {', '.join(plan.get('stacks', []))}; "
-        f"laws {', '.join(plan.get('laws', []))}; speaker signals {', '.join(plan.get('signals', []))}; "
+        f"laws {', '.join(plan.get('laws', []))} (the PD at its own best at "
+        f"{', '.join(f'{t:g}' for t in plan.get('own_best_temperatures_c', []))} C only); "
+        f"speaker: white {plan.get('speaker_amplitude_n', float('nan')):g} N RMS up to "
+        f"{plan.get('white_high_hz', float('nan')):g} Hz, "
+        f"sine {plan.get('sine_amplitude_n', float('nan')):g} N; "
         f"session lengths (sim s) {plan.get('durations_s', {})}."
     )
+    if delay is not None:
+        wired = [name for name, on in delay_in.items() if on]
+        missing = [name for name, on in delay_in.items() if not on]
+        out += [
+            "",
+            f"Actuation delay {1e3 * float(delay):g} ms: "
+            + (f"applied in {' and '.join(wired)}" if wired else "applied nowhere")
+            + (f"; not supported yet by the {' and '.join(missing)} (there it is 0)" if missing else "")
+            + ".",
+        ]
     out += ["", "## Claims of the paper against this testbed", "", claims_table(claims)]
     out += [
-        "How each verdict is decided: damping from OKID/ERA on the white-noise sessions (ratio > 2 for both "
-        "controllers on ACLD); spillover when the PD loop's tip power in the second-mode band exceeds "
-        "open loop; the 50 C claim on the sine sessions at the first mode (PD below 0 dB, H-infinity "
-        "above); effort when the RMS voltage ratio is within 0.3 to 0.7; the 20 dB gap within 14 to 26 dB "
-        "on the identified tip/voltage "
-        "transfer functions; model orders exactly 13 and 2.",
+        "Each verdict is decided only when the 95 % interval of its metric lies wholly on one side of the "
+        "gate's threshold; otherwise it is inconclusive and says why. Loop claims are judged on the "
+        "equal-damping pair (H-infinity and the PD designed to the same 20 C first-mode damping); the "
+        "PD at its own best is shown beside it. Damping intervals: delete-one-block jackknife of the "
+        "OKID/ERA identification; band-power and tone intervals: segment scatter and fit residual; "
+        "ratios and differences combine the intervals in quadrature. Model rows are exact "
+        "computations on the designs and the twin.",
         "",
     ]
     out += ["## Results", "", results_table(rows)]
     out += [
-        "Attenuation: against the open-loop session with the same treatment, temperature, stack and signal "
-        "(same speaker seed), positive = quieter; sine sessions: tone amplitude at the drive frequency "
-        "over the "
-        "second half; white sessions: tip power within 0.8 to 1.2 times the open-loop first-mode frequency. "
-        "Mode-2 change: tip power within 0.85 to 1.15 times the second-mode frequency, relative to "
-        "open loop. "
-        "Saturated samples: commands at the voltage limit.",
+        "Identified values carry their 95 % interval; the twin's are its own modes with the session's "
+        "controller (sampled loop). Attenuation: against the open-loop session with the same treatment, "
+        "temperature, stack and signal (same speaker seed), positive = quieter; sine sessions: tone "
+        "amplitude at the drive frequency over the second half; white sessions: tip power within 0.8 to 1.2 "
+        "times the twin's first-mode frequency. Mode-2 change: tip power within 0.85 to 1.15 times the "
+        "twin's "
+        "second-mode frequency, relative to open loop. Band SNR: structural power over the laser noise's "
+        "power in the band. Saturated samples: commands at the voltage limit.",
         "",
     ]
+    widths = interval_widths(rows)
+    if widths:
+        out += [
+            "### Damping intervals against the session lengths",
+            "",
+            "The session lengths aim at damping intervals within +-10 % for both modes; what each "
+            "broadband session reached:",
+            "",
+            *widths,
+            "",
+        ]
+    notes = notes_list(rows)
+    if notes:
+        out += ["### Why a metric is missing", "", *notes, ""]
     swap = [m for m in rows if m.kind == "swap"]
     if swap:
         out += ["## Live controller swap", ""]
@@ -675,9 +1005,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Write RESULTS/report.md and its figures from the experiment's bags.",
     )
     parser.add_argument("--results", default="results", help="results directory (default results)")
+    parser.add_argument("--jobs", type=int, default=2, help="processes computing the metrics (default 2)")
     args = parser.parse_args(argv)
     try:
-        path = write_report(Path(args.results))
+        path = write_report(Path(args.results), max(1, args.jobs))
     except (ExperimentError, FormatError, MetricsError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

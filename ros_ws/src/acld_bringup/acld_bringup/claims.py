@@ -1,0 +1,507 @@
+"""The paper's claims judged on what this testbed measured (no rclpy here).
+
+Each claim is judged on one stack from the session metrics (:mod:`acld_bringup.metrics`, with
+their intervals) and from numbers computed on the designs and the twin's model
+(:class:`Evidence`). A verdict is "agrees" or "does not agree" only when the 95 % interval of the
+metric lies wholly on one side of the claim's threshold; otherwise "inconclusive" with the
+reason (:mod:`acld_bringup.evidence`). Claims about loops are judged on the equal-damping pair:
+the H-infinity design and the PD designed to the same 20 C first-mode damping (law ``pd_eq``);
+the PD at its own best is shown beside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from acld_bringup.evidence import (
+    MATERIAL_DB,
+    Interval,
+    Verdict,
+    all_of,
+    difference,
+    ratio,
+    threshold_verdict,
+    within_verdict,
+)
+from acld_bringup.metrics import SessionMetrics
+
+PD_EQUAL = "pd_eq"
+PD_EFFORT = "pd_effort"
+#: The paper's H-infinity controller order before reduction, and after.
+PAPER_FULL_ORDER = 13
+PAPER_REDUCED_ORDER = 2
+#: The reduced controller keeps the weighted specification when its weighted closed-loop norm
+#: is within this factor of the full controller's.
+REDUCTION_TOLERANCE = 1.1
+#: Below this signal-to-noise ratio (structural power / laser-noise power in the band) a band
+#: is laser noise and a change in it proves nothing.
+MIN_BAND_SNR = 1.0
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper and what this project measured for it on one stack."""
+
+    claim: str
+    stack: str
+    measured: str
+    verdict: Verdict
+    values: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def agrees(self) -> bool | None:
+        return self.verdict.agrees
+
+
+@dataclass
+class Evidence:
+    """What the claims of one stack need besides the session metrics.
+
+    Attributes
+    ----------
+    designs : dict
+        ``{design key: design JSON}`` of the successful designs (``stack-treatment-law`` and
+        ``identified-stack-treatment-hinf``).
+    robustness : dict
+        ``{(treatment, law): [(temperature C, eq 18 margin, stable), ...]}`` over 10-60 C.
+    constrained_pd : dict
+        ``{treatment: {...}}`` from :func:`acld_bringup.protocol.stability_constrained_pd`.
+    first_mode_gap_db : dict
+        ``{"identified": Interval or None, "twin": float, "note": str}``: ACLD minus AC/PCLD peak
+        gain at the first mode of the tip/voltage transfer functions.
+    failures : dict
+        ``{design key or session name: reason}`` of what failed.
+    """
+
+    designs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    robustness: dict[tuple[str, str], list[tuple[float, float, bool]]] = field(default_factory=dict)
+    constrained_pd: dict[str, dict[str, Any]] = field(default_factory=dict)
+    first_mode_gap_db: dict[str, Any] = field(default_factory=dict)
+    failures: dict[str, str] = field(default_factory=dict)
+
+
+def _find(sessions: Sequence[SessionMetrics], **match: Any) -> SessionMetrics | None:
+    for s in sessions:
+        if all(getattr(s, key) == value for key, value in match.items()):
+            return s
+    return None
+
+
+def _txt(item: Interval | float | None, spec: str = ".3g", unit: str = "") -> str:
+    if item is None:
+        return "missing"
+    if isinstance(item, Interval):
+        return item.text(spec, unit)
+    if isinstance(item, float) and not math.isfinite(item):
+        return "missing"
+    return f"{item:{spec}}{unit}"
+
+
+def _why(session: SessionMetrics | None, field_name: str, what: str) -> str:
+    if session is None:
+        return f"{what}: session not run"
+    note = session.notes.get(field_name) or session.notes.get(field_name.split("_")[0] + "_mode")
+    return f"{what}: {note}" if note else f"{what}: not computed"
+
+
+def damping_gain(
+    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str
+) -> tuple[Interval | None, str]:
+    """Closed-loop over open-loop first-mode damping with its interval, or the reason it is missing."""
+    if ol is None or ol.first_mode_damping is None:
+        return None, _why(ol, "first_mode", f"open loop ({label})")
+    if cl is None or cl.first_mode_damping is None:
+        return None, _why(cl, "first_mode", label)
+    return ratio(cl.first_mode_damping, ol.first_mode_damping), ""
+
+
+def _design_result(evidence: Evidence, key: str) -> dict[str, Any] | None:
+    return evidence.designs.get(key)
+
+
+def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> list[Claim]:
+    """The paper's claims evaluated on the sessions of one ``stack`` (references attached)."""
+    on = [s for s in sessions if s.stack == stack]
+    claims = [
+        _damping_doubled(on, stack),
+        _spillover(on, stack),
+        _hot_acpcld(on, stack),
+        _figure15(on, stack),
+        _effort(on, stack, evidence),
+        _gap(stack, evidence),
+        _orders(stack, evidence),
+        _reduction(stack, evidence),
+        _robustness(stack, evidence),
+        _constrained_pd(stack, evidence),
+        _design_route(on, stack, evidence),
+    ]
+    return claims
+
+
+def _damping_doubled(on: Sequence[SessionMetrics], stack: str) -> Claim:
+    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
+    parts, verdicts, values = [], [], {}
+    for law, label in ((PD_EQUAL, "PD (equal damping)"), ("hinf", "H-infinity")):
+        cl = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=law, signal="white")
+        gain, why = damping_gain(ol, cl, label)
+        values[f"{law}_damping_gain"] = gain.as_dict() if gain else None
+        verdicts.append(threshold_verdict(gain, 2.0, True, f"{label} zeta1 / open loop", why))
+        parts.append(
+            f"{label}: zeta1 {_txt(ol.first_mode_damping if ol else None, '.4f')} -> "
+            f"{_txt(cl.first_mode_damping if cl else None, '.4f')}, x{_txt(gain, '.2f')}"
+        )
+    own = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="pd", signal="white")
+    gain, _ = damping_gain(ol, own, "PD (own best)")
+    parts.append(f"beside it, PD at its own best: x{_txt(gain, '.2f')}")
+    return Claim(
+        "Damping of the first mode more than doubled at 20 C by both controllers (ACLD)",
+        stack,
+        "; ".join(parts),
+        all_of(verdicts, "95 % interval of each closed-loop / open-loop zeta1 ratio wholly > 2"),
+        values,
+    )
+
+
+def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
+    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
+    pd = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=PD_EQUAL, signal="white")
+    hinf = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="hinf", signal="white")
+    own = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="pd", signal="white")
+    centre = ol.band_centres_hz[1] if ol and ol.band_centres_hz else None
+    snr = ol.second_band_snr if ol else None
+    gate = (
+        f"mode-2 band (twin's f2 +-15 %) SNR over laser noise >= {MIN_BAND_SNR:g}; PD's change wholly > "
+        f"+{MATERIAL_DB:g} dB and H-infinity's wholly < +{MATERIAL_DB:g} dB"
+    )
+    measured = (
+        f"mode-2 band at {_txt(centre, '.1f', ' Hz')} (ACLD, 20 C, white), open-loop SNR {_txt(snr, '.2g')}: "
+        f"PD (equal damping) {_txt(pd.mode2_change_db if pd else None, '+.1f', ' dB')}, "
+        f"H-infinity {_txt(hinf.mode2_change_db if hinf else None, '+.1f', ' dB')}; "
+        f"PD at its own best {_txt(own.mode2_change_db if own else None, '+.1f', ' dB')}; "
+        f"zeta2 open loop {_txt(ol.second_mode_damping if ol else None, '.4f')}, "
+        f"PD (equal damping) {_txt(pd.second_mode_damping if pd else None, '.4f')}"
+    )
+    if snr is None or snr < MIN_BAND_SNR:
+        why = (
+            f"the open-loop mode-2 band is laser noise (SNR {snr:.2g} < {MIN_BAND_SNR:g})"
+            if snr is not None
+            else _why(ol, "second_band_snr", "open-loop mode-2 band SNR")
+        )
+        verdict = Verdict(None, gate, why)
+    else:
+        verdict = all_of(
+            [
+                threshold_verdict(
+                    pd.mode2_change_db if pd else None,
+                    MATERIAL_DB,
+                    True,
+                    "PD's mode-2 change (dB)",
+                    _why(pd, "attenuation_db", "PD mode-2 change"),
+                ),
+                threshold_verdict(
+                    hinf.mode2_change_db if hinf else None,
+                    MATERIAL_DB,
+                    False,
+                    "H-infinity's mode-2 change (dB)",
+                    _why(hinf, "attenuation_db", "H-infinity mode-2 change"),
+                ),
+            ],
+            gate,
+        )
+    return Claim(
+        "PD amplifies the second mode (spillover), H-infinity does not",
+        stack,
+        measured,
+        verdict,
+        {
+            "pd_eq_mode2_change_db": pd.mode2_change_db.as_dict() if pd and pd.mode2_change_db else None,
+            "hinf_mode2_change_db": hinf.mode2_change_db.as_dict() if hinf and hinf.mode2_change_db else None,
+            "open_loop_mode2_snr": snr,
+        },
+    )
+
+
+def _hot_acpcld(on: Sequence[SessionMetrics], stack: str) -> Claim:
+    pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="sine")
+    hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal="sine")
+    wpd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="white")
+    whinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal="white")
+    a_pd = pd.attenuation_db if pd else None
+    a_hinf = hinf.attenuation_db if hinf else None
+    verdict = all_of(
+        [
+            threshold_verdict(
+                a_pd, 0.0, False, "PD's attenuation (dB)", _why(pd, "attenuation_db", "PD sine")
+            ),
+            threshold_verdict(
+                a_hinf,
+                0.0,
+                True,
+                "H-infinity's attenuation (dB)",
+                _why(hinf, "attenuation_db", "H-infinity sine"),
+            ),
+        ],
+        "sine at the first mode: PD's attenuation wholly < 0 dB and H-infinity's wholly > 0 dB",
+    )
+    return Claim(
+        "AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating",
+        stack,
+        "first-mode attenuation vs open loop (positive = quieter), sine: PD (equal damping) "
+        f"{_txt(a_pd, '+.1f', ' dB')}, H-infinity {_txt(a_hinf, '+.1f', ' dB')}; white: PD "
+        f"{_txt(wpd.attenuation_db if wpd else None, '+.1f', ' dB')}, H-infinity "
+        f"{_txt(whinf.attenuation_db if whinf else None, '+.1f', ' dB')}",
+        verdict,
+        {
+            "sine_pd_eq_db": a_pd.as_dict() if a_pd else None,
+            "sine_hinf_db": a_hinf.as_dict() if a_hinf else None,
+        },
+    )
+
+
+def _figure15(on: Sequence[SessionMetrics], stack: str) -> Claim:
+    pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law=PD_EQUAL, signal="sine")
+    hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="hinf", signal="sine")
+    own = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="pd", signal="sine")
+    diff = None
+    why = ""
+    if pd and hinf and pd.attenuation_db and hinf.attenuation_db:
+        diff = difference(hinf.attenuation_db, pd.attenuation_db)
+    else:
+        why = _why(pd if not (pd and pd.attenuation_db) else hinf, "attenuation_db", "sine attenuation")
+    return Claim(
+        "Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD",
+        stack,
+        f"sine at the first mode: H-infinity {_txt(hinf.attenuation_db if hinf else None, '+.1f', ' dB')}, "
+        f"PD (equal damping) {_txt(pd.attenuation_db if pd else None, '+.1f', ' dB')}, difference "
+        f"{_txt(diff, '+.1f', ' dB')}; PD at its own best "
+        f"{_txt(own.attenuation_db if own else None, '+.1f', ' dB')}",
+        threshold_verdict(diff, MATERIAL_DB, True, "H-infinity minus PD attenuation (dB)", why),
+        {"difference_db": diff.as_dict() if diff else None},
+    )
+
+
+def _effort(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
+    def pair(label: str) -> tuple[Interval | None, str, str]:
+        acld = _find(on, kind="effort", treatment="acld", law=label)
+        acpcld = _find(on, kind="effort", treatment="acpcld", law=label)
+        if acld is None or acpcld is None:
+            missing = [t for t, s in (("ACLD", acld), ("AC/PCLD", acpcld)) if s is None]
+            return None, "", f"effort session of {' and '.join(missing)} not run"
+        if not (acpcld.voltage_rms_v > 0 and acld.voltage_rms_v > 0):
+            return None, "", "a loop put out no voltage"
+        if acld.saturation_count or acpcld.saturation_count:
+            return None, "", "a loop saturated (the loops are then not linear)"
+        # Noise-free, deterministic sessions: the ratio is exact (an interval of zero width).
+        value = acld.voltage_rms_v / acpcld.voltage_rms_v
+        text = f"{acld.voltage_rms_v:.3g} V / {acpcld.voltage_rms_v:.3g} V = {value:.2f}"
+        return Interval.from_log(value, 1e-12), text, ""
+
+    eq, eq_text, eq_why = pair(PD_EFFORT)
+    own, own_text, _ = pair("hinf")
+    target = (_design_result(evidence, f"{stack}-acld-hinf") or {}).get("closed_loop_modes", [None])[0]
+    zeta = target.get("damping_ratio") if target else None
+    return Claim(
+        "ACLD needs about half the control effort of AC/PCLD (same impulse into the controller)",
+        stack,
+        f"voltage RMS ACLD / AC-PCLD at equal damping (PD loops designed to zeta1 {_txt(zeta, '.4f')}): "
+        f"{eq_text or 'missing'}; H-infinity at its own best: {own_text or 'missing'}",
+        within_verdict(
+            eq,
+            0.3,
+            0.7,
+            "the RMS ratio at equal damping (noise-free sessions: exact)",
+            eq_why or "no ratio",
+        ),
+        {"equal_damping_rms_ratio": eq.value if eq else None, "hinf_rms_ratio": own.value if own else None},
+    )
+
+
+def _gap(stack: str, evidence: Evidence) -> Claim:
+    gap = evidence.first_mode_gap_db
+    identified = gap.get("identified")
+    twin = gap.get("twin")
+    return Claim(
+        "About 20 dB between ACLD and AC/PCLD at the first mode (tip / voltage, identified open loop)",
+        stack,
+        f"ACLD minus AC/PCLD peak gain at the first mode: identified {_txt(identified, '+.1f', ' dB')}, "
+        f"twin {_txt(twin, '+.1f', ' dB')}" + (f" ({gap['note']})" if gap.get("note") else ""),
+        within_verdict(
+            identified,
+            14.0,
+            26.0,
+            "the identified gap (dB; interval from the two first-mode damping intervals)",
+            gap.get("why", "identified plants missing"),
+        ),
+        {"identified_db": identified.as_dict() if identified else None, "twin_db": twin},
+    )
+
+
+def _orders(stack: str, evidence: Evidence) -> Claim:
+    parts, exact = [], []
+    for key in (f"{stack}-acld-hinf", f"{stack}-acpcld-hinf", f"identified-{stack}-acld-hinf"):
+        result = _design_result(evidence, key)
+        if result is None:
+            parts.append(f"{key}: {evidence.failures.get(key, 'not designed')}")
+            continue
+        full, reduced = result.get("full_order"), result.get("reduced_order")
+        parts.append(f"{key}: full {full}, reduced {reduced}")
+        exact.append(full == PAPER_FULL_ORDER and reduced == PAPER_REDUCED_ORDER)
+    gate = (
+        f"orders are integers (exact): full {PAPER_FULL_ORDER} and reduced {PAPER_REDUCED_ORDER} "
+        "in every design"
+    )
+    verdict = (
+        Verdict(all(exact), gate)
+        if exact
+        else Verdict(None, gate, "no H-infinity design in this run (none made, or every one failed)")
+    )
+    return Claim(
+        "H-infinity controller of order 13, reduced to order 2 (Schur balanced reduction)",
+        stack,
+        "; ".join(parts),
+        verdict,
+    )
+
+
+def _reduction(stack: str, evidence: Evidence) -> Claim:
+    parts, factors = [], []
+    for treatment in ("acld", "acpcld"):
+        result = _design_result(evidence, f"{stack}-{treatment}-hinf")
+        if result is None:
+            continue
+        full, reduced = result.get("gamma_full_plant"), result.get("gamma_reduced")
+        if full and reduced:
+            factors.append(reduced / full)
+            parts.append(
+                f"{treatment}: weighted norm {reduced:.3g} (order {result.get('reduced_order')}) vs "
+                f"{full:.3g} (full order {result.get('full_order')}), x{reduced / full:.2f}"
+            )
+    gate = (
+        f"weighted closed-loop norm of the reduced controller <= {REDUCTION_TOLERANCE:g} x the full "
+        "one's (exact)"
+    )
+    if not factors:
+        verdict = Verdict(None, gate, "no H-infinity design in this run (none made, or every one failed)")
+        summary = "designs missing"
+    else:
+        verdict = Verdict(all(f <= REDUCTION_TOLERANCE for f in factors), gate)
+        worst = max(factors)
+        summary = "; ".join(parts) + (
+            f": the order-{PAPER_REDUCED_ORDER} controller violates the weighted specification "
+            f"{min(factors):.1f}-{worst:.1f}x its full design"
+            if worst > REDUCTION_TOLERANCE
+            else ""
+        )
+    return Claim(
+        "The reduced (order 2) controller keeps the H-infinity design's weighted specification",
+        stack,
+        summary,
+        verdict,
+        {"norm_factors": factors},
+    )
+
+
+def _robustness(stack: str, evidence: Evidence) -> Claim:
+    parts, verdicts = [], []
+    for treatment in ("acld", "acpcld"):
+        for law, label in (("hinf", "H-infinity"), (PD_EQUAL, "PD (equal damping)"), ("pd", "PD (own best)")):
+            rows = evidence.robustness.get((treatment, law))
+            if not rows:
+                continue
+            worst = min(rows, key=lambda r: r[1])
+            unstable = [f"{t:g}" for t, _, stable in rows if not stable]
+            parts.append(
+                f"{treatment} {label}: lowest margin {worst[1]:.2g} at {worst[0]:g} C"
+                + (f", unstable at {', '.join(unstable)} C" if unstable else "")
+            )
+            if law == "hinf":
+                verdicts.append(Verdict(min(r[1] for r in rows) > 1.0, ""))
+    gate = (
+        "eq 18 margin (bound / actual multiplicative uncertainty) > 1 at every temperature, 10-60 C "
+        "(model, exact)"
+    )
+    verdict = (
+        all_of(verdicts, gate)
+        if verdicts
+        else Verdict(None, gate, "no H-infinity design assessed (the model step did not run or failed)")
+    )
+    return Claim(
+        "Figure 13: the H-infinity loop is guaranteed stable from 10 to 60 C (eq 18)",
+        stack,
+        "; ".join(parts) or "no design assessed",
+        Verdict(verdict.agrees, gate, verdict.reason),
+        {f"{t}-{law}": rows for (t, law), rows in evidence.robustness.items()},
+    )
+
+
+def _constrained_pd(stack: str, evidence: Evidence) -> Claim:
+    parts, verdicts = [], []
+    for treatment in ("acld", "acpcld"):
+        found = evidence.constrained_pd.get(treatment)
+        if not found:
+            continue
+        if found.get("error"):
+            parts.append(f"{treatment}: {found['error']}")
+            continue
+        gain = found["damping_20c"] / found["open_loop_damping"]
+        parts.append(
+            f"{treatment}: the highest-damping PD stable at every temperature reaches zeta1 "
+            f"{found['damping_20c']:.4f} at 20 C (open loop {found['open_loop_damping']:.4f}, x{gain:.2f}; "
+            f"H-infinity {found['hinf_damping']:.4f})"
+            + ("" if found["bounded"] else "; no PD up to the H-infinity damping is unstable anywhere")
+        )
+        verdicts.append(Verdict(gain < 2.0, ""))
+    gate = (
+        "zeta1 gain at 20 C of the stable-over-10-60-C PD < 2 (model, exact; bisection on the scale of "
+        "the equal-damping PD's gains)"
+    )
+    verdict = (
+        all_of(verdicts, gate)
+        if verdicts
+        else Verdict(None, gate, "not computed (no equal-damping PD design, or the model step failed)")
+    )
+    return Claim(
+        "Conclusion: a PD constrained to be stable over 10-60 C does little (does not double zeta1)",
+        stack,
+        "; ".join(parts) or "no stability-constrained PD computed",
+        Verdict(verdict.agrees, gate, verdict.reason),
+        {t: dict(v) for t, v in evidence.constrained_pd.items()},
+    )
+
+
+def _design_route(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
+    key = f"identified-{stack}-acld-hinf"
+    result = _design_result(evidence, key)
+    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
+    run = _find(on, kind="redesign", treatment="acld")
+    gain, why = damping_gain(ol, run, "identified-plant H-infinity on the twin")
+    if result is None:
+        why = f"design from the identified plant: {evidence.failures.get(key, 'not made')}"
+    order = (
+        f"full order {result.get('full_order')} (paper {PAPER_FULL_ORDER}), "
+        f"reduced {result.get('reduced_order')}"
+        if result
+        else "no design"
+    )
+    return Claim(
+        "The paper's route: H-infinity designed from the ERA-identified plant damps the beam (x2 zeta1)",
+        stack,
+        f"{order}; on the twin (ACLD, 20 C, white): zeta1 "
+        f"{_txt(ol.first_mode_damping if ol else None, '.4f')} -> "
+        f"{_txt(run.first_mode_damping if run else None, '.4f')}, x{_txt(gain, '.2f')}",
+        threshold_verdict(gain, 2.0, True, "the twin's zeta1 gain with the identified-plant design", why),
+        {
+            "damping_gain": gain.as_dict() if gain else None,
+            "full_order": result.get("full_order") if result else None,
+        },
+    )
+
+
+def claims_by_stack(claims: Sequence[Claim]) -> Mapping[str, list[Claim]]:
+    out: dict[str, list[Claim]] = {}
+    for claim in claims:
+        out.setdefault(claim.stack, []).append(claim)
+    return out

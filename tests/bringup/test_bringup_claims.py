@@ -1,0 +1,125 @@
+"""The claims' gates on metrics and model numbers whose truth is set here."""
+
+from __future__ import annotations
+
+import pytest
+
+from acld_bringup import claims as cl
+from acld_bringup import metrics as mx
+from acld_bringup.evidence import Interval
+
+
+def _session(name, law, signal="white", kind="closed_loop", treatment="acld", temperature=20.0):
+    return mx.SessionMetrics(name, kind, treatment, temperature, "paper", law, signal, 20.0, 4000)
+
+
+def _by_claim(claims):
+    return {c.claim.split(":")[0].split(" (")[0]: c for c in claims}
+
+
+def _claims(sessions, evidence=None):
+    return _by_claim(cl.evaluate_claims(sessions, "paper", evidence or cl.Evidence()))
+
+
+def test_damping_doubled_is_decided_on_the_equal_damping_pair_and_its_intervals():
+    ol, pd_eq, hinf = _session("ol", "off"), _session("eq", "pd_eq"), _session("h", "hinf")
+    ol.first_mode_damping = Interval.from_log(0.02, 0.05)
+    pd_eq.first_mode_damping = Interval.from_log(0.09, 0.05)
+    hinf.first_mode_damping = Interval.from_log(0.09, 0.05)
+    claim = _claims([ol, pd_eq, hinf])[
+        "Damping of the first mode more than doubled at 20 C by both controllers"
+    ]
+    assert claim.verdict.text() == "agrees"
+    # A wide interval on one law: the pair does not decide.
+    pd_eq.first_mode_damping = Interval.from_log(0.05, 0.5)
+    claim = _claims([ol, pd_eq, hinf])[
+        "Damping of the first mode more than doubled at 20 C by both controllers"
+    ]
+    assert claim.verdict.agrees is None and "holds 2" in claim.verdict.reason
+    # The PD at its own best is shown, never judged: without the equal-damping PD, inconclusive.
+    own = _session("own", "pd")
+    own.first_mode_damping = Interval.from_log(0.09, 0.05)
+    claim = _claims([ol, own, hinf])[
+        "Damping of the first mode more than doubled at 20 C by both controllers"
+    ]
+    assert claim.verdict.agrees is None and "session not run" in claim.verdict.reason
+
+
+def test_spillover_in_a_band_of_laser_noise_proves_nothing():
+    ol, pd_eq, hinf = _session("ol", "off"), _session("eq", "pd_eq"), _session("h", "hinf")
+    ol.band_centres_hz = [6.6, 46.8]
+    pd_eq.mode2_change_db = Interval.from_linear(4.0, 0.5)
+    hinf.mode2_change_db = Interval.from_linear(0.0, 0.5)
+    ol.second_band_snr = 0.4
+    claim = _claims([ol, pd_eq, hinf])["PD amplifies the second mode"]
+    assert claim.verdict.agrees is None and "laser noise (SNR 0.4 < 1)" in claim.verdict.reason
+    ol.second_band_snr = 5.0
+    assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "agrees"
+    pd_eq.mode2_change_db = Interval.from_linear(0.0, 0.5)
+    assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "does not agree"
+
+
+def test_effort_at_equal_damping_on_noise_free_sessions():
+    sessions = []
+    for treatment, volts in (("acld", 1.0), ("acpcld", 2.0)):
+        for law in ("pd_effort", "hinf"):
+            s = _session(f"{treatment}-{law}", law, "off", "effort", treatment)
+            s.voltage_rms_v, s.saturation_count = volts * (3.0 if law == "hinf" else 1.0), 0
+            sessions.append(s)
+    claim = _claims(sessions)["ACLD needs about half the control effort of AC/PCLD"]
+    assert claim.verdict.text() == "agrees" and claim.values["equal_damping_rms_ratio"] == pytest.approx(0.5)
+    sessions[2].saturation_count = 4  # AC/PCLD's equal-damping loop saturated: not linear
+    claim = _claims(sessions)["ACLD needs about half the control effort of AC/PCLD"]
+    assert claim.verdict.agrees is None and "saturated" in claim.verdict.reason
+
+
+def test_model_rows_state_orders_norms_margins_and_the_constrained_pd():
+    designs = {
+        "paper-acld-hinf": {
+            "full_order": 20,
+            "reduced_order": 2,
+            "gamma_full_plant": 1.0,
+            "gamma_reduced": 7.8,
+            "closed_loop_modes": [{"frequency_hz": 6.6, "damping_ratio": 0.11}],
+        },
+        "paper-acpcld-hinf": {
+            "full_order": 20,
+            "reduced_order": 2,
+            "gamma_full_plant": 1.0,
+            "gamma_reduced": 5.7,
+        },
+        "identified-paper-acld-hinf": {"full_order": 16, "reduced_order": 2},
+    }
+    evidence = cl.Evidence(
+        designs=designs,
+        robustness={
+            ("acld", "hinf"): [(10.0, 3.0, True), (60.0, 1.5, True)],
+            ("acld", "pd_eq"): [(10.0, 0.5, True), (60.0, 0.2, False)],
+        },
+        constrained_pd={
+            "acld": {
+                "scale": 0.3,
+                "bounded": True,
+                "unstable_at": [60.0],
+                "damping_20c": 0.03,
+                "open_loop_damping": 0.02,
+                "hinf_damping": 0.11,
+            }
+        },
+    )
+    claims = _claims([], evidence)
+    orders = claims["H-infinity controller of order 13, reduced to order 2"]
+    assert (
+        orders.verdict.text() == "does not agree" and "identified-paper-acld-hinf: full 16" in orders.measured
+    )
+    reduction = claims["The reduced"]
+    assert reduction.verdict.text() == "does not agree"
+    assert "violates the weighted specification 5.7-7.8x its full design" in reduction.measured
+    robust = claims["Figure 13"]
+    assert robust.verdict.text() == "agrees" and "unstable at 60 C" in robust.measured
+    constrained = claims["Conclusion"]
+    assert constrained.verdict.text() == "agrees" and "x1.50" in constrained.measured
+    evidence.robustness[("acld", "hinf")] = [(10.0, 3.0, True), (60.0, 0.8, True)]
+    assert _claims([], evidence)["Figure 13"].verdict.text() == "does not agree"
+    route = claims["The paper's route"]
+    assert route.verdict.agrees is None and "full order 16 (paper 13)" in route.measured
