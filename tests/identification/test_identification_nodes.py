@@ -1,4 +1,10 @@
-"""Recorder, player and the bag verbs as processes on a live graph, run as a user types them."""
+"""Recorder, player and the bag verbs as processes on a live graph, run as a user types them.
+
+Only what needs DDS or a signal from outside: every message of a burst reaches the bag, SIGTERM
+finalizes, SIGKILL leaves the last chunks. What the recorder decides (topics, stamps, splits,
+the finalization line, a failed write, overwriting) is tested in-process in
+test_identification_recorder_session.py, the refusal as typed in test_bag_cli_verbs.py.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,6 @@ import subprocess
 import time
 
 import pytest
-from support import wait_for
 
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
@@ -135,12 +140,3 @@ def test_sigterm_finalizes_and_sigkill_leaves_the_last_chunks(launch, ros, tmp_p
         check=False,
     )
     assert result.returncode == 2 and f"{TIP} {n_tip}" in result.stderr
-
-
-def test_recorder_refuses_to_overwrite(launch, tmp_path):
-    path = tmp_path / "exists"
-    path.mkdir()
-    recorder = _recorder(launch, path)
-    assert recorder.wait(30.0) == 1
-    assert f"Output folder '{path}' already exists." in recorder.output()
-    assert wait_for(lambda: not recorder.alive(), 1.0)

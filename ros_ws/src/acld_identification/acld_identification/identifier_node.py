@@ -34,7 +34,9 @@ class IdentifierNode(Node):
         )
         self.declare_parameter("order", 0, int_descriptor("ERA model order; 0 chooses from the data", 0, 200))
         self.declare_parameter(
-            "inputs", ",".join(PLANT_INPUTS), string_descriptor("comma-separated inputs to identify")
+            "inputs",
+            ",".join(PLANT_INPUTS),
+            string_descriptor("comma-separated inputs to identify", subset_of=PLANT_INPUTS),
         )
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -46,6 +47,9 @@ DISCOVERY_SETTLE_S = 0.5
 ACK_EVERY = 500
 #: Period of the progress line, s.
 PROGRESS_PERIOD_S = 0.2
+#: Highest playback factor and /clock rate (Hz) the player takes.
+MAX_RATE = 1e6
+MAX_CLOCK_HZ = 1e4
 #: Default longest gap between two recorded messages that is waited through, s.
 DEFAULT_MAX_GAP_S = 10.0
 
@@ -148,30 +152,39 @@ class PlayerNode(Node):
         self.declare_parameter(
             "bag", bag_path or "", string_descriptor("bag directory to play", read_only=True)
         )
-        self.declare_parameter(
-            "rate", float(options.rate), float_descriptor("playback speed factor (1 = recorded)")
-        )
-        self.declare_parameter(
-            "lockstep",
-            bool(options.lockstep),
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_BOOL,
-                description="play as fast as the subscribers acknowledge, /clock from the recorded stamps",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "clock_hz",
-            float(options.clock_hz),
-            float_descriptor(
-                "publish /clock at this rate from the playback time, Hz (0: off)", read_only=True
-            ),
-        )
+        try:  # a value out of its descriptor's range (rate, clock_hz) is one line, not a traceback
+            self.declare_parameter(
+                "rate",
+                float(options.rate),
+                float_descriptor("playback speed factor (1 = recorded; > 0)", 0.0, MAX_RATE),
+            )
+            self.declare_parameter(
+                "lockstep",
+                bool(options.lockstep),
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_BOOL,
+                    description="play as fast as the subscribers acknowledge, "
+                    "/clock from the recorded stamps",
+                    read_only=True,
+                ),
+            )
+            self.declare_parameter(
+                "clock_hz",
+                float(options.clock_hz),
+                float_descriptor(
+                    "publish /clock at this rate from the playback time, Hz (0: off)",
+                    0.0,
+                    MAX_CLOCK_HZ,
+                    read_only=True,
+                ),
+            )
+        except ParameterException as err:
+            raise ValueError(f"acld_player: {err}") from err
         path = Path(self.get_parameter("bag").value)
         self._rate = float(self.get_parameter("rate").value)
         self._lockstep = bool(self.get_parameter("lockstep").value)
         clock_hz = float(self.get_parameter("clock_hz").value)
-        for reason in (_rate_problem(self._rate), finite_in_range("clock_hz", clock_hz, 0.0, 1e4)):
+        for reason in (_rate_problem(self._rate), finite_in_range("clock_hz", clock_hz, 0.0, MAX_CLOCK_HZ)):
             if reason:
                 raise ValueError(reason)
         if self._lockstep and clock_hz > 0:
@@ -387,7 +400,7 @@ class PlayerNode(Node):
 
 def _rate_problem(rate) -> str | None:
     """None for a usable playback factor, else the reason to refuse it."""
-    reason = finite_in_range("rate", rate, 0.0, 1e6)
+    reason = finite_in_range("rate", rate, 0.0, MAX_RATE)
     if reason is None and rate <= 0:
         reason = f"rate must be a positive factor, got {rate}"
     return reason

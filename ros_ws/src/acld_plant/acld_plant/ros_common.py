@@ -200,14 +200,20 @@ def int_descriptor(
 
 
 def string_descriptor(
-    description: str, choices: Iterable[str] | None = None, read_only: bool = False
+    description: str,
+    choices: Iterable[str] | None = None,
+    read_only: bool = False,
+    subset_of: Iterable[str] | None = None,
 ) -> ParameterDescriptor:
-    """A string parameter descriptor; allowed ``choices`` are listed in ``additional_constraints``."""
+    """A string parameter descriptor; the allowed values are listed in ``additional_constraints``:
+    ``choices`` for one of them, ``subset_of`` for a comma-separated list of some of them."""
     descriptor = ParameterDescriptor(
         type=ParameterType.PARAMETER_STRING, description=description, read_only=read_only
     )
     if choices is not None:
         descriptor.additional_constraints = "one of: " + ", ".join(choices)
+    elif subset_of is not None:
+        descriptor.additional_constraints = "comma-separated subset of: " + ", ".join(subset_of)
     return descriptor
 
 

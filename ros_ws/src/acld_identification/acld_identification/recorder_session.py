@@ -1,0 +1,325 @@
+"""What a recorder decides, without ROS: topics, stamps, splits, finalization, a full disk, a stop.
+
+:class:`RecorderSession` takes the raw CDR bytes a subscription received and writes them to a
+rosbag2-layout MCAP bag (:class:`acld_identification.bag.BagWriter`, which splits the storage
+files by size or duration); it says which topics of the graph to subscribe to, which stamp each
+message is logged with, stops at the first failed write (disk full, quota, I/O error) and
+finalizes the bag as far as the disk allows, with the one line to print. :class:`StopSignals`
+turns SIGINT and SIGTERM into a request the recorder's loop polls, and ignores them while the
+bag is finalized. ``recorder_node`` only wires these to rclpy.
+
+Times are integer nanoseconds (log time = receive time, publish time = the message's header
+stamp where its type starts with one).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from acld_core.contract import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_identification import bag
+
+CONTRACT_TOPICS = {
+    TIP_TOPIC: "geometry_msgs/msg/Vector3Stamped",
+    VOLTAGE_TOPIC: "geometry_msgs/msg/Vector3Stamped",
+    SPEAKER_TOPIC: "geometry_msgs/msg/Vector3Stamped",
+    CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
+}
+PARAMETER_EVENTS_TOPIC = "/parameter_events"
+DISCOVERED_TOPICS = (PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
+#: Beam parameters stored in the bag's custom_data (as ``acld_beam.<name>``), so that ``era``
+#: knows which model the session ran: asked once when the beam appears, then followed on
+#: /parameter_events.
+BEAM_NODE = "acld_beam"
+BEAM_PARAMETERS = (
+    "treatment",
+    "temperature_c",
+    "stack",
+    "n_elements",
+    "tip_mass_kg",
+    "sensor_noise_m",
+    "clock",
+)
+
+
+@dataclass(frozen=True)
+class RecordSelection:
+    """Which topics a recorder records (rosbag2's record options).
+
+    Attributes
+    ----------
+    topics : tuple of str
+        Topics recorded by name.
+    all_topics : bool
+        Every topic (hidden ones only with ``include_hidden``).
+    regex : str
+        Topics whose name contains a match of this regular expression.
+    exclude_regex : str
+        Topics whose name contains a match are not recorded (on top of the others).
+    exclude_topics : tuple of str
+        Topics not recorded (on top of the others).
+    include_hidden : bool
+        Hidden topics (a name part starting with ``_``) too.
+    contract : bool
+        The testbed's contract topics, ``/parameter_events`` and ``/diagnostics`` always (the
+        ``acld_recorder`` node's default); False for ``ros2 bag record``.
+    """
+
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    regex: str = ""
+    exclude_regex: str = ""
+    exclude_topics: tuple[str, ...] = ()
+    include_hidden: bool = False
+    contract: bool = True
+
+    def wants(self, topic: str) -> bool:
+        """True when ``topic`` is to be recorded."""
+        if not self.include_hidden and any(part.startswith("_") for part in topic.split("/")):
+            return False
+        if topic in self.exclude_topics or (self.exclude_regex and re.search(self.exclude_regex, topic)):
+            return False
+        if self.contract and (topic in CONTRACT_TOPICS or topic in DISCOVERED_TOPICS):
+            return True
+        return self.all_topics or topic in self.topics or bool(self.regex and re.search(self.regex, topic))
+
+
+class RecorderSession:
+    """One recording: the bag, the topics it tracks, and why it stopped (if it did).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Bag directory to create (refused if it exists: :class:`bag.BagExistsError`).
+    selection : RecordSelection
+        The topics to record.
+    custom_data : mapping of str to str, optional
+        Stored in metadata.yaml's ``custom_data`` (the beam's parameters are added to it).
+    max_bag_size : int
+        Split into a new storage file at this size, bytes (0: never).
+    max_bag_duration_s : int
+        Split into a new storage file after this long of log time, s (0: never).
+    chunk_period_s : float
+        A chunk is closed at the latest this long after it was opened, s (wall clock): what
+        a SIGKILL can lose.
+    """
+
+    def __init__(
+        self,
+        path,
+        selection: RecordSelection | None = None,
+        *,
+        custom_data: Mapping[str, str] | None = None,
+        max_bag_size: int = 0,
+        max_bag_duration_s: int = 0,
+        chunk_period_s: float = 1.0,
+    ) -> None:
+        self.selection = selection if selection is not None else RecordSelection()
+        self.writer = bag.BagWriter(
+            path,
+            chunk_period_s=chunk_period_s,
+            custom_data=custom_data,
+            max_file_size_bytes=int(max_bag_size),
+            max_file_duration_ns=int(max_bag_duration_s) * 1_000_000_000,
+        )
+        self._types: dict[str, str] = {}
+        self._stamped: dict[str, bool] = {}
+        #: Messages written so far.
+        self.received = 0
+        #: Why recording stopped early (a write failed), or None.
+        self.failure: str | None = None
+
+    @property
+    def path(self):
+        return self.writer.path
+
+    @property
+    def recording(self) -> bool:
+        """True until the bag is finalized or a write failed."""
+        return self.failure is None and not self.writer.closed
+
+    @property
+    def tracked(self) -> dict[str, str]:
+        """Topic -> message type of every topic subscribed to so far."""
+        return dict(self._types)
+
+    def contract_topics(self) -> list[tuple[str, str]]:
+        """The contract topics (name, type) to subscribe to at start (reliable, deep queue)."""
+        return [(topic, kind) for topic, kind in CONTRACT_TOPICS.items() if self.selection.wants(topic)]
+
+    def to_subscribe(self, graph: Iterable[tuple[str, Sequence[str], int]]) -> list[tuple[str, str]]:
+        """The topics of ``graph`` to subscribe to now, as (name, type).
+
+        ``graph`` holds (topic, its types, its number of publishers) as the graph lists them.
+        A topic is taken when the selection wants it, it is not tracked yet, its first type
+        is a message type and it has a publisher (whose QoS the subscription must match).
+        """
+        chosen = []
+        for topic, types, publishers in graph:
+            if topic in self._types or not types or publishers <= 0:
+                continue
+            if not self.selection.wants(topic) or "/msg/" not in types[0]:
+                continue
+            chosen.append((topic, types[0]))
+        return chosen
+
+    def track(self, topic: str, type_name: str) -> None:
+        """Record ``topic`` from now on (call once its subscription exists)."""
+        type_name = bag.normalize_type_name(type_name)
+        self._types[topic] = type_name
+        self._stamped[topic] = bag.stamp_first(type_name)
+
+    def record(
+        self,
+        topic: str,
+        data: bytes,
+        received_ns: int,
+        offered_qos: Callable[[], Sequence[Mapping[str, Any]]] = tuple,
+    ) -> bool:
+        """Write one message; True when written.
+
+        Parameters
+        ----------
+        topic : str
+            A tracked topic.
+        data : bytes
+            The message's CDR bytes, written untouched.
+        received_ns : int
+            Its log time, ns (receive time, or the ROS time under sim time); <= 0 is not
+            written (sim time before the first /clock).
+        offered_qos : callable
+            The publishers' QoS as rosbag2 profile dicts, asked when the topic's first message
+            is written (the bag's channel records them).
+
+        A failed write stops the recording (:attr:`failure` says why); nothing more is written.
+        """
+        if not self.recording or received_ns <= 0:
+            return False
+        stamp = received_ns
+        if self._stamped[topic]:
+            try:
+                stamp = bag.leading_stamp_ns(data)
+            except bag.BagError:
+                stamp = received_ns
+        try:
+            if topic not in self.writer.counts:
+                self.writer.add_topic(topic, self._types[topic], offered_qos())
+            self.writer.write(topic, data, received_ns, stamp)
+        except OSError as err:
+            self._fail(err)
+            return False
+        self.received += 1
+        return True
+
+    def note_parameters(self, node: str, values: Mapping[str, object], newer: bool = True) -> None:
+        """Keep the beam's model parameters among ``values`` (name -> bool, int, float or str;
+        None, another type, is left out) in custom_data; ``newer=False`` (an answer to a
+        question asked earlier) keeps what a parameter event stored already."""
+        if node.lstrip("/").split("/")[-1] != BEAM_NODE or self.writer.closed:
+            return
+        for name, value in values.items():
+            key = f"{BEAM_NODE}.{name}"
+            if name not in BEAM_PARAMETERS or value is None or (not newer and key in self.writer.custom_data):
+                continue
+            self.writer.custom_data[key] = str(value)
+
+    def tick(self) -> bool:
+        """The periodic work: close a chunk that is due. True while still recording."""
+        if not self.recording:
+            return False
+        try:
+            self.writer.flush_due()
+        except OSError as err:
+            self._fail(err)
+            return False
+        return True
+
+    def _fail(self, err: OSError) -> None:
+        if self.failure is None:
+            self.failure = (
+                f"recording to {self.writer.path} stopped after {self.received} messages: "
+                f"{err.strerror or err}"
+            )
+
+    def finish(self) -> str:
+        """Finalize the bag (summary, statistics, metadata.yaml); the one line to print.
+
+        After a failed write, or when the disk is still full, the line starts with
+        ``error:`` and :attr:`failure` is set; what is on disk stays readable up to its last
+        complete chunk. Calling it again returns the same kind of line without writing.
+        """
+        try:
+            info = self.writer.close()
+        except Exception as err:  # the disk is still full: what is on disk stays readable
+            return self._unfinalized(err)
+        if self.failure is not None:
+            return f"error: {self.failure}; bag finalized ({bag.describe_prefix(info)})"
+        return f"recorded {info.message_count} messages to {info.path} ({bag.describe_prefix(info)})"
+
+    def _unfinalized(self, err: Exception) -> str:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else f"{type(err).__name__}: {err}"
+        detail = ""
+        if self.failure is None:
+            self.failure = f"finalizing {self.writer.path} failed: {reason}"
+        else:
+            detail = f"; finalizing failed too: {reason}"
+        try:
+            readable = bag.describe_prefix(bag.read_info(self.writer.path))
+        except bag.BagError as read_err:
+            readable = f"nothing readable: {read_err}"
+        return f"error: {self.failure}{detail}; the bag is not finalized, readable: {readable}"
+
+
+class StopSignals:
+    """SIGINT and SIGTERM as a stop request the recorder polls; a context manager.
+
+    While installed, either signal only sets :attr:`requested` (no exception lands in the
+    middle of a write). :meth:`held` ignores both while the bag is finalized, so a second
+    Ctrl-C cannot leave a half-written summary. The previous handlers come back on exit.
+    Install from the main thread (Python delivers signals there only).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._previous: dict[int, Any] = {}
+
+    @property
+    def requested(self) -> bool:
+        return self._event.is_set()
+
+    def request(self) -> None:
+        self._event.set()
+
+    def __enter__(self) -> StopSignals:
+        for signum in self.SIGNALS:
+            self._previous[signum] = signal.signal(signum, lambda _s, _f: self._event.set())
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        for signum, handler in self._previous.items():
+            # None: a handler installed outside Python; leave the signal ignored then.
+            signal.signal(signum, handler if handler is not None else signal.SIG_IGN)
+        self._previous.clear()
+
+    @contextmanager
+    def held(self) -> Iterator[None]:
+        """Ignore both signals inside the block (the finalization), then listen again."""
+        saved = {}
+        for signum in self.SIGNALS:
+            try:
+                saved[signum] = signal.signal(signum, signal.SIG_IGN)
+            except ValueError:  # not the main thread: nothing to hold
+                pass
+        try:
+            yield
+        finally:
+            for signum, handler in saved.items():
+                signal.signal(signum, handler if handler is not None else signal.SIG_IGN)
