@@ -292,3 +292,88 @@ def test_the_parameter_template_names_the_real_nodes_and_is_applied_under_the_op
         beam["temperature_c"] == 50.0
         and beam["voltage_limit_v"] == base["acld_beam"]["ros__parameters"]["voltage_limit_v"]
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# The node list both launchers start: graph_nodes (graph and launch/graph.launch.py)
+
+LAUNCH_FILE = graph.Path(graph.__file__).resolve().parents[1] / "launch" / "graph.launch.py"
+
+
+def test_graph_nodes_are_the_roles_with_their_parameter_file_sections(tmp_path):
+    base = {"acld_beam": {"ros__parameters": {"seed": 7}}, "acld_other": {"ros__parameters": {"x": 1}}}
+    options = graph.SessionOptions(bag=tmp_path / "s", law=None, excitation_v=2.0, identifier=True)
+    nodes = graph.graph_nodes(options, base)
+    assert [n.role for n in nodes] == list(options.roles)
+    document = graph.session_parameters(options, base)
+    for node in nodes:
+        assert (node.package, node.executable, node.name) == graph.EXECUTABLES[node.role]
+        assert node.parameters == document[node.name]["ros__parameters"]
+        assert node.command("p.yaml") == graph.child_command(node.role, "p.yaml")
+    excitation = next(n for n in nodes if n.role == "excitation")
+    assert excitation.arguments == ("excite",) and excitation.parameters["amplitude_v"] == 2.0
+    assert next(n for n in nodes if n.role == "beam").parameters["seed"] == 7
+
+
+def test_launch_arguments_and_presets_give_the_graph_options(tmp_path):
+    options, _ = graph.options_from_launch_arguments(
+        {"preset": "realtime_pd", "temperature": "35.0", "bag": str(tmp_path / "b")}
+    )
+    assert (options.clock, options.law, options.temperature_c, options.bag) == (
+        "realtime",
+        "pd",
+        35.0,
+        tmp_path / "b",
+    )
+    identification, _ = graph.options_from_launch_arguments({"preset": "identification", "bag": "x"})
+    assert identification.roles == ("recorder", "identifier", "excitation", "speaker", "beam")
+    assert identification.excitation_v == 2.0
+    live, _ = graph.options_from_launch_arguments({"preset": "live_view", "foxglove": "9000", "bag": "x"})
+    assert live.foxglove_port == 9000 and live.clock == "realtime"
+    defaults, _ = graph.options_from_launch_arguments({"bag": "x"})
+    assert defaults == graph.SessionOptions(bag=graph.Path("x"))
+    for values, message in (
+        ({"preset": "nope"}, "no launch preset 'nope' \\(known: identification, live_view"),
+        ({"temperature": "warm"}, "temperature must be a number, got 'warm'"),
+        ({"identifier": "yes"}, "identifier must be true or false"),
+        ({"controller": "lqr"}, "law must be one of"),
+        ({"speed": "1"}, "unknown launch arguments \\['speed'\\]"),
+    ):
+        with pytest.raises(GraphError, match=message):
+            graph.options_from_launch_arguments(values)
+
+
+def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monkeypatch):
+    """Where launch_ros is importable: the launch file's Node actions are graph_nodes' nodes."""
+    # launch_ros first: the package's own launch/ directory is an importable namespace "launch".
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed (no wheel on the package index)")
+    import importlib.util
+
+    from launch import LaunchContext
+    from launch.actions import DeclareLaunchArgument
+
+    spec = importlib.util.spec_from_file_location("graph_launch", LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    declared = [e.name for e in description.entities if isinstance(e, DeclareLaunchArgument)]
+    assert declared == ["preset", *graph.LAUNCH_ARGUMENTS]
+    context = LaunchContext()
+    for name in declared:
+        context.launch_configurations[name] = ""
+    chosen = {"preset": "identification", "bag": str(tmp_path / "b")}
+    context.launch_configurations.update(chosen)
+    started = []
+    monkeypatch.setattr(module, "Node", lambda **kwargs: started.append(kwargs) or kwargs)
+    module.launch_nodes(context)
+    options, base = graph.options_from_launch_arguments(
+        {"preset": "identification", "bag": str(tmp_path / "b")}
+    )
+    expected = graph.graph_nodes(options, base)
+    assert [(k["package"], k["executable"], k["name"], k["arguments"]) for k in started] == [
+        (n.package, n.executable, n.name, list(n.arguments)) for n in expected
+    ]
+    assert [k["parameters"] for k in started] == [[dict(n.parameters)] for n in expected]
+    from launch_ros.actions import Node
+
+    assert all(isinstance(Node(**k), Node) for k in started)  # launch_ros takes them as given

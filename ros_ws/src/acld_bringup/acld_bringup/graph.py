@@ -296,14 +296,168 @@ def params_path_for(bag: str | os.PathLike) -> Path:
     return bag.with_name(bag.name + ".params.yaml")
 
 
+@dataclass(frozen=True)
+class GraphNode:
+    """One node of a session as a launcher starts it (``graph`` or ``graph.launch.py``).
+
+    Attributes
+    ----------
+    role : str
+        The node's role in the session (``beam``, ``speaker``, ...; see START_ORDER).
+    package, executable : str
+        What ``ros2 run`` (or launch_ros's ``Node``) starts.
+    name : str
+        The node's name (``__node`` remapping).
+    arguments : tuple of str
+        Arguments before ``--ros-args`` (the excitation's ``excite``).
+    parameters : dict
+        The node's parameters (its section of the session's parameter file).
+    """
+
+    role: str
+    package: str
+    executable: str
+    name: str
+    arguments: tuple[str, ...]
+    parameters: Mapping[str, Any]
+
+    def command(self, params_file: str | os.PathLike) -> list[str]:
+        """``ros2 run`` command line of this node with the session's parameter file."""
+        return [
+            "ros2", "run", self.package, self.executable, *self.arguments,
+            "--ros-args", "-r", f"__node:={self.name}", "--params-file", str(params_file),
+        ]  # fmt: skip
+
+
+def graph_nodes(options: SessionOptions, base: Mapping[str, Any] | None = None) -> list[GraphNode]:
+    """The nodes of a session in start order, with their parameters: what ``graph`` starts
+    (one ``ros2 run`` per node on the session's parameter file) and what
+    ``launch/graph.launch.py`` starts (one launch_ros ``Node`` each).
+
+    Parameters
+    ----------
+    options : SessionOptions
+    base : mapping, optional
+        A parsed parameter file the options are applied on (:func:`session_parameters`).
+    """
+    document = session_parameters(options, base)
+    nodes = []
+    for role in options.roles:
+        package, executable, name = EXECUTABLES[role]
+        nodes.append(
+            GraphNode(
+                role=role,
+                package=package,
+                executable=executable,
+                name=name,
+                arguments=("excite",) if role == "excitation" else (),
+                parameters=copy.deepcopy(document[name]["ros__parameters"]),
+            )
+        )
+    return nodes
+
+
 def child_command(role: str, params_file: str | os.PathLike) -> list[str]:
     """``ros2 run`` command line of one child."""
     package, executable, node = EXECUTABLES[role]
-    command = ["ros2", "run", package, executable]
-    if role == "excitation":
-        command.append("excite")
-    command += ["--ros-args", "-r", f"__node:={node}", "--params-file", str(params_file)]
-    return command
+    arguments = ("excite",) if role == "excitation" else ()
+    return GraphNode(role, package, executable, node, arguments, {}).command(params_file)
+
+
+#: The launch file's arguments: name -> (default, description). The same options as
+#: ``graph``'s command line (``--controller none`` runs no controller node).
+LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
+    "treatment": ("acld", f"one of {', '.join(TREATMENTS)}"),
+    "temperature": ("20.0", "beam temperature, C"),
+    "stack": ("paper", "paper, stiff or a stack file"),
+    "controller": ("hinf", f"law at start, one of {', '.join(CONTROLLERS)}; none: no controller node"),
+    "controller_file": ("", "controller.yaml for the controller node"),
+    "signal": ("white", f"speaker signal, one of {', '.join(SPEAKER_SIGNALS)}"),
+    "clock": ("lockstep", f"one of {', '.join(CLOCK_MODES)}"),
+    "bag": ("", "bag directory (default results/session-YYYYmmdd-HHMMSS)"),
+    "params_file": ("", "base ROS 2 parameter file (default: the installed config/graph.yaml)"),
+    "excitation": ("0.0", "RMS V of a white voltage excitation (needs controller:=none)"),
+    "identifier": ("false", "also start the identifier node (true/false)"),
+    "foxglove": ("", "also start the Foxglove live view on this port (empty: none)"),
+}
+
+
+def presets_dir() -> Path:
+    """The launch presets: ``share/acld_bringup/launch/presets`` when installed, else the
+    source tree's ``launch/presets``."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("acld_bringup")) / "launch" / "presets"
+        if installed.is_dir():
+            return installed
+    except Exception:  # not installed through colcon, or no ament index
+        pass
+    return Path(__file__).resolve().parents[1] / "launch" / "presets"
+
+
+def launch_preset(name: str) -> dict[str, str]:
+    """The launch arguments of preset ``name`` (``launch/presets/NAME.yaml``, or a path to
+    such a file): a mapping of argument names to values. Raises GraphError."""
+    path = Path(name) if name.endswith(".yaml") else presets_dir() / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in presets_dir().glob("*.yaml"))
+        raise GraphError(f"no launch preset {name!r} (known: {', '.join(known)})")
+    document = read_plain_yaml(path, "launch preset", error=GraphError) or {}
+    if not isinstance(document, dict):
+        raise GraphError(f"launch preset {path} must map argument names to values, got {document!r}")
+    unknown = sorted(set(document) - set(LAUNCH_ARGUMENTS))
+    if unknown:
+        raise GraphError(f"launch preset {path}: unknown arguments {unknown}")
+    return {key: "" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
+            for key, value in document.items()}  # fmt: skip
+
+
+def options_from_launch_arguments(values: Mapping[str, str]) -> tuple[SessionOptions, dict[str, Any] | None]:
+    """The session options and base parameters named by the launch file's arguments.
+
+    ``values`` maps names of :data:`LAUNCH_ARGUMENTS` to their text, and ``preset`` to a
+    preset (:func:`launch_preset`); an argument missing or empty takes the preset's value,
+    else its default. Raises GraphError naming a value that is not understood.
+    """
+    unknown = sorted(set(values) - set(LAUNCH_ARGUMENTS) - {"preset"})
+    if unknown:
+        raise GraphError(f"unknown launch arguments {unknown}; known: preset, {', '.join(LAUNCH_ARGUMENTS)}")
+    preset = launch_preset(values["preset"]) if values.get("preset") else {}
+    text = {
+        name: str(values.get(name) or preset.get(name) or default).strip()
+        for name, (default, _) in LAUNCH_ARGUMENTS.items()
+    }
+
+    def number(name: str) -> float:
+        try:
+            return float(text[name])
+        except ValueError as err:
+            raise GraphError(f"{name} must be a number, got {text[name]!r}") from err
+
+    if text["identifier"].lower() not in ("true", "false"):
+        raise GraphError(f"identifier must be true or false, got {text['identifier']!r}")
+    port = None
+    if text["foxglove"]:
+        try:
+            port = int(text["foxglove"])
+        except ValueError as err:
+            raise GraphError(f"foxglove must be a TCP port, got {text['foxglove']!r}") from err
+    params_file = text["params_file"] or default_params_file()
+    options = SessionOptions(
+        bag=Path(text["bag"]) if text["bag"] else Path("results") / time.strftime("session-%Y%m%d-%H%M%S"),
+        treatment=text["treatment"],
+        temperature_c=number("temperature"),
+        stack=text["stack"],
+        law=None if text["controller"] == "none" else text["controller"],
+        signal=text["signal"],
+        clock=text["clock"],
+        controller_file=text["controller_file"],
+        excitation_v=number("excitation"),
+        identifier=text["identifier"].lower() == "true",
+        foxglove_port=port,
+    )
+    return options, (read_params_file(params_file) if params_file else None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -693,7 +847,7 @@ def run_session(
     document = session_parameters(options, base_params)
     params_file = write_params_file(params_path_for(bag), document)
     log_dir = Path(log_dir) if log_dir is not None else bag.with_name(bag.name + ".logs")
-    commands = {role: child_command(role, params_file.resolve()) for role in options.roles}
+    commands = {node.role: node.command(params_file.resolve()) for node in graph_nodes(options, base_params)}
     env = dict(env) if env is not None else dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
     saved_env = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID",)}

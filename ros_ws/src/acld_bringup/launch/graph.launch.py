@@ -1,0 +1,51 @@
+"""The testbed's graph for ``ros2 launch acld_bringup graph.launch.py`` (a full ROS 2 install).
+
+The same nodes, names and parameters as ``ros2 run acld_bringup graph`` (both come from
+``acld_bringup.graph.graph_nodes``), started by launch instead of the graph's supervisor::
+
+    ros2 launch acld_bringup graph.launch.py                          # lockstep, H-infinity
+    ros2 launch acld_bringup graph.launch.py preset:=realtime_pd      # a preset ...
+    ros2 launch acld_bringup graph.launch.py preset:=realtime_pd temperature:=35.0  # ... changed
+
+Arguments: ``preset`` (``launch/presets/NAME.yaml`` or a path) and those of
+``acld_bringup.graph.LAUNCH_ARGUMENTS`` (``ros2 launch acld_bringup graph.launch.py -s``
+lists them). An argument left out takes the preset's value, else its default.
+
+What the supervisor adds is not here: the session length (``--duration``), live swaps
+(``--swap``, ``--set``) and the stop order (controller off first, recorder last); stop with
+Ctrl-C, which launch sends to every node at once.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from acld_bringup.graph import LAUNCH_ARGUMENTS, graph_nodes, options_from_launch_arguments
+
+
+def launch_nodes(context, *args, **kwargs):
+    """The graph's nodes for the arguments given (launch_ros ``Node`` actions)."""
+    names = ("preset", *LAUNCH_ARGUMENTS)
+    values = {name: LaunchConfiguration(name).perform(context) for name in names}
+    options, base = options_from_launch_arguments(values)
+    return [
+        Node(
+            package=node.package,
+            executable=node.executable,
+            name=node.name,
+            arguments=list(node.arguments),
+            parameters=[dict(node.parameters)],
+            output="screen",
+        )
+        for node in graph_nodes(options, base)
+    ]
+
+
+def generate_launch_description() -> LaunchDescription:
+    arguments = [DeclareLaunchArgument("preset", default_value="", description="launch/presets/NAME.yaml")]
+    arguments += [
+        DeclareLaunchArgument(name, default_value="", description=f"{description} (default {default!r})")
+        for name, (default, description) in LAUNCH_ARGUMENTS.items()
+    ]
+    return LaunchDescription([*arguments, OpaqueFunction(function=launch_nodes)])
