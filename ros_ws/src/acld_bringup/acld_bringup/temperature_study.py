@@ -116,15 +116,21 @@ def growth_ratio(tip_m: np.ndarray) -> float:
 
 
 def bag_stability(
-    saturation_count: int | None, growth: float, first_mode_damping: Interval | None, why: str = ""
+    saturation_count: int | None,
+    samples: int,
+    growth: float,
+    first_mode_damping: Interval | None,
+    why: str = "",
 ) -> str:
-    """The loop's stability as the record shows it: ``unstable: ...`` (samples at the voltage
-    limit, or a growing tip response), ``stable`` (bounded, the first mode identified with its
-    whole damping interval above 0) or ``inconclusive: <reason>``."""
-    if saturation_count:
-        return f"unstable: {saturation_count} samples at the voltage limit"
+    """The loop's stability as the record shows it: ``unstable: ...`` (a tip response that
+    grows, or a voltage at the limit for more than half the record: a limit cycle on the
+    rail), ``stable`` (bounded, the first mode identified with its whole damping interval
+    above 0) or ``inconclusive: <reason>``. A few samples clipped at the limit under white
+    noise are not instability (they are counted in their own column)."""
     if math.isfinite(growth) and growth > GROWTH_LIMIT:
         return f"unstable: tip RMS grows {growth:.1f}x from the first to the last quarter"
+    if saturation_count and samples and saturation_count > 0.5 * samples:
+        return f"unstable: {saturation_count} of {samples} samples at the voltage limit"
     if not math.isfinite(growth):
         return "inconclusive: record too short"
     if first_mode_damping is None:
@@ -167,7 +173,11 @@ def point_row(
         "twin_zeta2": metrics.twin_second_mode_damping,
         "growth": growth,
         "stable_bags": bag_stability(
-            metrics.saturation_count, growth, metrics.first_mode_damping, metrics.notes.get("first_mode", "")
+            metrics.saturation_count,
+            metrics.samples,
+            growth,
+            metrics.first_mode_damping,
+            metrics.notes.get("first_mode", ""),
         ),
         "stable_twin": twin_stable,
         "eq18_margin": margin[1] if margin is not None else None,
@@ -247,7 +257,7 @@ def _num(value: float | None, spec: str) -> str:
 def _margin(value: float | None) -> str:
     if value is None:
         return "-"
-    return "inf (no change)" if value >= 1e299 else f"{value:.3g}"
+    return "> 1e6" if value >= 1e6 else f"{value:.3g}"
 
 
 def table(rows: Sequence[Mapping[str, Any]], stack: str, treatment: str) -> str:
@@ -471,6 +481,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="workers send each session's files back and the client writes them under --results "
         "(no shared storage needed)",
     )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="only re-make the tables and figures from the bags already under --results",
+    )
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -516,6 +531,15 @@ def run(args: argparse.Namespace) -> int:
         return 2
     plan = study_plan(temperatures, _names(args.stacks), _names(args.treatments), args.scale)
     results = Path(args.results)
+    if args.report_only:
+        try:
+            manifest = read_manifest(results)
+        except Exception as err:
+            print(f"error: no study under {results}: {err}", file=sys.stderr)
+            return 2
+        path, _ = write_study_report(results, max(1, args.jobs), manifest.get("study"))
+        print(path)
+        return 0
     tasks: list[dict[str, Any]] = []
     load_start = os.getloadavg()[0]
     start = time.monotonic()
