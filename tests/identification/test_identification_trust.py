@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from acld_identification import era, signals, stabilization, synthetic, uncertainty
+from acld_identification import era, refine, signals, stabilization, synthetic, uncertainty
 from acld_identification.errors import IdentificationError
 from acld_identification.identify import identify
 
@@ -93,9 +93,8 @@ def test_okid_era_finds_every_mode_of_clean_data_and_keeps_only_stable_ones():
         assert abs(mode.frequency_hz - truth.frequency_hz) < 0.005 * truth.frequency_hz
     assert all(len(orders) >= 6 for orders in result.stable_orders)
     removed = [m for m in result.realization.modes if m.spurious]
-    assert removed and all(
-        stabilization.NOT_STABLE in m.flags or uncertainty.NOT_REPRODUCED in m.flags for m in removed
-    )
+    reasons = (stabilization.NOT_STABLE, uncertainty.NOT_REPRODUCED, refine.NOT_SIGNIFICANT)
+    assert removed and all(any(reason in m.flags for reason in reasons) for m in removed)
 
 
 def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():

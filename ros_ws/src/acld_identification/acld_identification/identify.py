@@ -16,7 +16,7 @@ import numpy as np
 
 from acld_core.linsys import PlantModel
 from acld_identification import closed_loop as loop
-from acld_identification import era, uncertainty
+from acld_identification import era, refine, uncertainty
 from acld_identification import stabilization as stab
 from acld_identification import subspace as sub
 from acld_identification.errors import IdentificationError
@@ -178,6 +178,55 @@ def _subspace(fit_part, dt, order, options):
     }
 
 
+def _with_poles(model: era.EraResult, ref: refine.Refined) -> era.EraResult:
+    """``model`` with the refined realization and each mode moved to its refined pole (same order)."""
+    modes = []
+    for mode in model.modes:
+        i = int(np.argmin(np.abs(ref.start_poles - mode.eigenvalue)))
+        lam = complex(ref.poles[i])
+        s_pole = np.log(lam) / model.dt
+        modes.append(
+            replace(
+                mode,
+                frequency_hz=float(abs(s_pole) / (2 * np.pi)),
+                damping_ratio=float(-s_pole.real / abs(s_pole)),
+                eigenvalue=lam,
+            )
+        )
+    return replace(model, A=ref.A, B=ref.B, C=ref.C, D=ref.D, order=ref.A.shape[0], modes=modes)
+
+
+def _refined(model, fit_part, check_part, signals):
+    """Output-error refinement (:mod:`acld_identification.refine`): on the identification part
+    (its held-out fit is reported), then on the whole record from there (the model written and
+    its intervals), unless both would use the same samples.
+
+    Returns ((model, intervals, fit, significant), detail), or (None, detail) when the
+    refinement is refused; ``significant`` per mode (:meth:`refine.Refined.significant`).
+    """
+    dt = model.dt
+    first = refine.refine(model.A, list(zip(fit_part.u, fit_part.y, strict=True)), dt)
+    if first is None:
+        return None, {"applied": False}
+    fitted = _with_poles(model, first)
+    fit = _validate(fitted, check_part, len(signals.outputs))
+    final = first
+    if fit_part is not signals:
+        again = refine.refine(first.A, list(zip(signals.u, signals.y, strict=True)), dt)
+        final = again if again is not None else first
+    out = fitted if final is first else _with_poles(fitted, final)
+    nearest = [int(np.argmin(np.abs(final.poles - m.eigenvalue))) for m in out.modes]
+    ci = np.array([final.intervals[j] for j in nearest])
+    significant = [final.significant(j) for j in nearest]
+    detail = {
+        "applied": True,
+        "samples": int(final.samples),
+        "evaluations": int(first.iterations + (final.iterations if final is not first else 0)),
+        "cost_reduction": float(1.0 - first.cost / first.cost_start) if first.cost_start > 0 else 0.0,
+    }
+    return (out, ci.reshape(-1, 2, 2), fit, significant), detail
+
+
 def _validate(model: era.EraResult, check_part, outputs: int) -> np.ndarray:
     fits, weights = [], []
     for seg_u, seg_y in zip(check_part.u, check_part.y, strict=True):
@@ -207,6 +256,7 @@ def identify(
     intervals: bool = True,
     low_hz: float = 1.0,
     horizon: int | None = None,
+    refine_modes: bool = True,
 ) -> Identification:
     """Identify the plant from :class:`acld_identification.signals.Signals`, validated on held-out data.
 
@@ -245,6 +295,9 @@ def identify(
         Lowest frequency of interest (Hz); sets the subspace horizon.
     horizon : int, optional
         Subspace past/future block rows (default from ``max_order`` and ``low_hz``).
+    refine_modes : bool
+        Refine the modes by output-error least squares (:mod:`acld_identification.refine`;
+        open loop only): the poles, the model and the intervals then come from it.
 
     Returns
     -------
@@ -325,8 +378,17 @@ def identify(
         complex(mode.eigenvalue): orders
         for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
     }
+    # The output-error refinement (open loop) gives the poles, the model and the intervals; the
+    # jackknife is the fallback when it is refused or not asked for (closed loop).
+    use_oe = refine_modes and not loop_test.closed
+    refined, refinement = None, {"applied": False}
     ci = np.full((len(model.modes), 2, 2), np.nan)
-    if intervals and model.modes:
+    if use_oe and model.modes:
+        refined, refinement = _refined(model, fit_part, check_part, signals)
+    if refined is not None:
+        ci = refined[1]
+        significant = refined[3]
+    elif intervals and model.modes:
         try:
             replicates = candidate["replicates"]()
             full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
@@ -338,26 +400,46 @@ def identify(
             ci = uncertainty.jackknife_intervals(full, matched)
         except IdentificationError:
             pass  # too little data per replicate: intervals stay NaN
-        if candidate["diagram"] and not keep_spurious:
-            # A mode the data blocks do not reproduce is fitted noise, however stable across orders.
-            keep = [
-                uncertainty.reproduced(mode, bounds) for mode, bounds in zip(model.modes, ci, strict=True)
-            ]
-            if not all(keep):
-                dropped = {complex(m.eigenvalue) for m, k in zip(model.modes, keep, strict=True) if not k}
-                realization = replace(
-                    realization,
-                    modes=[
-                        replace(m, flags=(*m.flags, uncertainty.NOT_REPRODUCED))
-                        if complex(m.eigenvalue) in dropped
-                        else m
-                        for m in realization.modes
-                    ],
+    checked = refined is not None or intervals
+    if checked and model.modes and candidate["diagram"] and not keep_spurious:
+        # A mode the data do not pin down is fitted noise, however stable across orders.
+        # With the output-error refinement, also a mode that accounts for no more of the
+        # output than noise would.
+        why = [
+            uncertainty.NOT_REPRODUCED
+            if not uncertainty.reproduced(mode, bounds)
+            else refine.NOT_SIGNIFICANT
+            if refined is not None and not significant[i]
+            else None
+            for i, (mode, bounds) in enumerate(zip(model.modes, ci, strict=True))
+        ]
+        keep = [reason is None for reason in why]
+        if not all(keep):
+            dropped = {complex(m.eigenvalue): r for m, r in zip(model.modes, why, strict=True) if r}
+            realization = replace(
+                realization,
+                modes=[
+                    replace(m, flags=(*m.flags, dropped[complex(m.eigenvalue)]))
+                    if complex(m.eigenvalue) in dropped
+                    else m
+                    for m in realization.modes
+                ],
+            )
+            model = era.remove_modes(realization)
+            ci = ci[np.array(keep)]
+            fit = _validate(model, check_part, len(signals.outputs))
+            if refined is not None:
+                refined, refinement = (
+                    (None, {"applied": False})
+                    if not model.modes
+                    else _refined(model, fit_part, check_part, signals)
                 )
-                model = era.remove_modes(realization)
-                ci = ci[np.array(keep)]
-                fit = _validate(model, check_part, len(signals.outputs))
+                ci = refined[1] if refined is not None else np.full((len(model.modes), 2, 2), np.nan)
     stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
+    if refined is not None:
+        model, ci, fit, _ = refined
+    if not intervals:
+        ci = np.full((len(model.modes), 2, 2), np.nan)
     poles = np.linalg.eigvals(model.A)
     if not keep_spurious:
         if not model.modes:
@@ -384,6 +466,7 @@ def identify(
         },
         "method_errors": errors,
         "closed_loop": loop_test.as_dict(),
+        "refinement": refinement,
     }
     if continuous:
         A, B, C, D = era.to_continuous(model.A, model.B, model.C, model.D, signals.dt)

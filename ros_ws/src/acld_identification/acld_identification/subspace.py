@@ -107,17 +107,16 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
             rows[a, b] = correlate(
                 w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method=method
             )
-    for a in range(c):
-        for b in range(c):
-            first_row, first_col = rows[a, b], rows[b, a]
-            enter = np.outer(w[a, t1 - s : t1 + s - 1], w[b, t1 - s : t1 + s - 1])
-            leave = np.outer(w[a, t0 - s : t0 + s - 1], w[b, t0 - s : t0 + s - 1])
-            step = enter - leave
-            block = np.empty((lags, lags))
-            block[0], block[:, 0] = first_row, first_col
-            for i in range(1, lags):
-                block[i, 1:] = block[i - 1, :-1] + step[i - 1, : lags - 1]
-            core[a, b] = block
+    seg_in = w[:, t1 - s : t1 + s - 1]
+    seg_out = w[:, t0 - s : t0 + s - 1]
+    step = (
+        seg_in[:, None, :, None] * seg_in[None, :, None, :]
+        - seg_out[:, None, :, None] * seg_out[None, :, None, :]
+    )
+    core[:, :, 0, :] = rows
+    core[:, :, :, 0] = rows.transpose(1, 0, 2)
+    for i in range(1, lags):  # along the diagonals, every channel pair at once
+        core[:, :, i, 1:] = core[:, :, i - 1, :-1] + step[:, :, i - 1, : lags - 1]
     spec = _layout(s, m, q)
     index_c = np.array([ch for ch, _ in spec])
     index_l = np.array([lag + s for _, lag in spec])
@@ -322,13 +321,27 @@ class SubspaceModel:
     observability: np.ndarray
 
 
-def realize(fac: SubspaceFactor, pairs, order: int, U=None, sv=None) -> SubspaceModel:
-    """The model of ``order`` states from a factor and the data (for B and D)."""
+#: Samples B and D are fitted on at most (10 min at 200 Hz): they enter the model linearly, and
+#: from that many samples their error is far below that of the poles.
+BD_SAMPLES = 120_000
+
+
+def realize(
+    fac: SubspaceFactor, pairs, order: int, U=None, sv=None, bd_samples: int = BD_SAMPLES
+) -> SubspaceModel:
+    """The model of ``order`` states from a factor and the data (for B and D, at most
+    ``bd_samples`` samples: the first ones)."""
     if U is None or sv is None:
         U, sv = observability(fac)
     A, C = system_matrices(U, sv, order, fac.outputs)
     A, C, gamma = stable_part(A, C, U[:, :order] * np.sqrt(sv[:order]))
-    scaled = [(u / fac.u_scale[:, None], y / fac.y_scale[:, None]) for u, y in pairs]
+    scaled, budget = [], bd_samples
+    for u, y in pairs:
+        if budget <= 0:
+            break
+        k = min(u.shape[1], budget)
+        scaled.append((u[:, :k] / fac.u_scale[:, None], y[:, :k] / fac.y_scale[:, None]))
+        budget -= k
     B, D = input_matrices(A, C, scaled)
     # Undo the scaling: u = Su us, y = Sy ys.
     B = B / fac.u_scale[None, :]
