@@ -32,6 +32,14 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     return report(ctx, data, cpu, names, duration)
 
 
+def _reference(base, name: str) -> str:
+    """The fastest ping-pong's figure ``name`` (s) in ms, with the executor that gave it."""
+    if not base:
+        return "not run"
+    executor = base.executor_of(name)
+    return f"{getattr(base, name) * 1e3:.3f} ms" + (f" ({executor})" if executor else "")
+
+
 def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration: float) -> dict[str, Any]:
     ms = 1e3
     base = ctx.baseline
@@ -43,7 +51,7 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
             {
                 "quantity": f"sample to voltage, {label}",
                 "loop": f"{value * ms:.3f} ms",
-                "ping-pong RTT": f"{reference * ms:.3f} ms" if base else "not run",
+                "ping-pong RTT (fastest)": _reference(base, f"rtt_{key}_s"),
                 "ratio": f"{ratio(value, reference):.2f}" if base else "",
             }
         )
@@ -86,7 +94,7 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
         p99_ratio = ratio(data.get("loop_p99_s", float("nan")), base.rtt_p99_s)
         targets.append(
             {
-                "target": f"loop p99 within {TARGET_P99_RATIO} x ping-pong RTT p99",
+                "target": f"loop p99 within {TARGET_P99_RATIO} x the fastest ping-pong RTT p99",
                 "met": p99_ratio <= TARGET_P99_RATIO,
                 "detail": f"ratio {p99_ratio:.2f}",
             }

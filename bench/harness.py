@@ -50,23 +50,37 @@ def add_source_paths() -> None:
 
 @dataclass(frozen=True)
 class Baseline:
-    """The bare rclpy ping-pong measured at the start of the same run (times in s)."""
+    """The bare rclpy ping-pong measured at the start of the same run (times in s).
+
+    With both executors measured, each figure is the fastest of the two (lowest time, most
+    round trips per second) and ``executors`` names the executor that gave it, so that every
+    ratio a benchmark reports is against the fastest ping-pong.
+    """
 
     rtt_p50_s: float
     rtt_p99_s: float
     rtt_p999_s: float
     rtt_max_s: float
     round_trips_per_s: float
+    executors: Mapping[str, str] = field(default_factory=dict)
+
+    def executor_of(self, name: str) -> str:
+        """The executor whose ping-pong gave field ``name`` (``""`` if one executor ran)."""
+        return self.executors.get(name, "")
 
     @classmethod
     def from_result(cls, data: Mapping[str, Any]) -> Baseline:
-        return cls(
-            rtt_p50_s=float(data["rtt_p50_s"]),
-            rtt_p99_s=float(data["rtt_p99_s"]),
-            rtt_p999_s=float(data["rtt_p999_s"]),
-            rtt_max_s=float(data["rtt_max_s"]),
-            round_trips_per_s=float(data["round_trips_per_s"]),
-        )
+        """From ``bench_pingpong``'s data: per executor under ``"executors"``, else one run."""
+        runs = data.get("executors") or {"": data}
+        fields: dict[str, float] = {}
+        sources: dict[str, str] = {}
+        for name in ("rtt_p50_s", "rtt_p99_s", "rtt_p999_s", "rtt_max_s", "round_trips_per_s"):
+            pick = max if name == "round_trips_per_s" else min
+            kind = pick(runs, key=lambda k, n=name: float(runs[k][n]))
+            fields[name] = float(runs[kind][name])
+            if kind:
+                sources[name] = kind
+        return cls(**fields, executors=sources)
 
 
 @dataclass(frozen=True)

@@ -2,12 +2,14 @@
 
 Two roles, each its own process::
 
-    python bench/pingpong.py echo                  # answers every /bench/ping on /bench/pong
-    python bench/pingpong.py ping --duration 10    # one message in flight; prints one JSON line
+    python bench/pingpong.py echo --executor events                  # answers every /bench/ping
+    python bench/pingpong.py ping --executor events --duration 10    # prints one JSON line
 
 Both use the contract's signal QoS (reliable, keep-last 10) and ``geometry_msgs/Vector3Stamped``,
-the message every signal of the graph uses, and the stock ``SingleThreadedExecutor``, as the
-nodes do. The pinger keeps one ping in flight: it publishes, spins until the answer with the same
+the message every signal of the graph uses, and the executor the nodes use
+(``acld_plant.ros_common.make_executor``): ``--executor events`` (rclpy's C++ events executor)
+or ``single_threaded`` (the stock ``SingleThreadedExecutor``); both processes use the same one.
+The pinger keeps one ping in flight: it publishes, spins until the answer with the same
 sequence number (carried in ``vector.x``) arrives, records the round-trip time from
 ``time.perf_counter_ns`` and sends the next one. So round trips per second is the inverse of the
 mean round-trip time, and the round trip is what a sample to actuation hop costs with nothing in
@@ -42,15 +44,20 @@ def echo_main(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
 
     qos = _qos()
+    from acld_plant.ros_common import close_executor, make_executor, spin_until_shutdown
+
     rclpy.init()
     node = rclpy.create_node("bench_pingpong_echo")
+    executor, _ = make_executor(node.context, args.executor)
+    executor.add_node(node)
     publisher = node.create_publisher(Vector3Stamped, PONG_TOPIC, qos)
     node.create_subscription(Vector3Stamped, PING_TOPIC, publisher.publish, qos)
     try:
-        rclpy.spin(node)
+        spin_until_shutdown(executor, node.context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        close_executor(executor, node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
@@ -59,12 +66,13 @@ def echo_main(args: argparse.Namespace) -> int:
 def ping_main(args: argparse.Namespace) -> int:
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
-    from rclpy.executors import SingleThreadedExecutor
 
     qos = _qos()
+    from acld_plant.ros_common import close_executor, make_executor
+
     rclpy.init()
     node = rclpy.create_node("bench_pingpong_ping")
-    executor = SingleThreadedExecutor()
+    executor, kind = make_executor(node.context, args.executor)
     executor.add_node(node)
     answers: list[float] = []
     node.create_subscription(Vector3Stamped, PONG_TOPIC, lambda m: answers.append(m.vector.x), qos)
@@ -110,7 +118,7 @@ def ping_main(args: argparse.Namespace) -> int:
         else:
             lost += 1
     measured_s = (time.perf_counter_ns() - measure_start) / 1e9 if measure_start is not None else 0.0
-    executor.shutdown()
+    close_executor(executor, node)
     node.destroy_node()
     rclpy.try_shutdown()
     if not rtts_ns:
@@ -123,6 +131,7 @@ def ping_main(args: argparse.Namespace) -> int:
             "lost": lost,
             "measured_s": measured_s,
             "round_trips_per_s": len(rtts_ns) / measured_s if measured_s > 0 else float("nan"),
+            "executor": kind,
         }
     )
     print(json.dumps(result))
@@ -132,8 +141,15 @@ def ping_main(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     roles = parser.add_subparsers(dest="role", required=True)
-    roles.add_parser("echo", help="answer every ping")
+    echo = roles.add_parser("echo", help="answer every ping")
     ping = roles.add_parser("ping", help="send pings, print one JSON line of statistics")
+    for role in (echo, ping):
+        role.add_argument(
+            "--executor",
+            choices=("events", "single_threaded"),
+            default=None,
+            help="executor of this process (default: the nodes', events where rclpy has it)",
+        )
     ping.add_argument("--duration", type=float, default=10.0, help="measuring time, s (default 10)")
     ping.add_argument("--warmup-s", type=float, default=1.0, help="unrecorded warm-up, s (default 1)")
     ping.add_argument("--max-round-trips", type=int, default=10_000_000, help="upper bound on pings")
