@@ -66,6 +66,9 @@ EVENT_TOPIC = "acld-engine"
 STAGING = ".engine"
 #: Files the client ships to every task in ``return_files`` mode (globs under RESULTS).
 DEFAULT_INPUTS = ("designs/*.yaml", "identified/*.yaml")
+#: A worker's directory for the attempts' own results directories in ``return_files`` mode
+#: (default: its temporary directory).
+ATTEMPTS_VARIABLE = "ACLD_ENGINE_ATTEMPTS_DIR"
 #: Seconds between the client's looks at the cluster while tasks run.
 POLL_S = 0.5
 
@@ -232,9 +235,13 @@ def rebase(value: Any, old: str, new: str) -> Any:
         return dataclasses.replace(value, **changes) if changes else value
     if isinstance(value, Mapping):
         items = {k: rebase(v, old, new) for k, v in value.items()}
+        if all(items[k] is v for k, v in value.items()):
+            return value
         return type(value)(items) if isinstance(value, dict) else items
     if isinstance(value, (list, tuple)) and not hasattr(value, "_fields"):
         items_ = [rebase(v, old, new) for v in value]
+        if all(a is b for a, b in zip(items_, value, strict=True)):
+            return value
         return type(value)(items_)
     return value
 
@@ -320,7 +327,8 @@ def run_attempt(
     try:
         if client_results is not None:
             if return_files:
-                staging = Path(tempfile.mkdtemp(prefix="acld-attempt-"))
+                own = os.environ.get(ATTEMPTS_VARIABLE) or None
+                staging = Path(tempfile.mkdtemp(prefix="acld-attempt-", dir=own))
                 for relative, data in inputs.items():
                     path = staging / relative
                     path.parent.mkdir(parents=True, exist_ok=True)
@@ -623,24 +631,33 @@ class Engine:
                     done, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
+                by_key = {future.key: index for future, index in pending.items()}
+
+                def lost(key: str, where: tuple[str, str], by_key: dict[str, int] = by_key) -> None:
+                    if (key, where[0]) in reported or key not in by_key:
+                        return
+                    reported.add((key, where[0]))
+                    line = (
+                        f"[engine] worker {where[0]} (host {where[1]}) left the cluster while running "
+                        f"{labels[by_key[key]]}; the scheduler runs it again on another worker (nothing "
+                        "of the lost attempt is kept)"
+                    )
+                    reports[by_key[key]].events.append(line)
+                    self.log(line)
+
                 for message in self._new_events():
-                    if message.get("event") == "start" and isinstance(message.get("key"), str):
-                        started[message["key"]] = (str(message.get("worker")), str(message.get("host")))
-                        for future, index in pending.items():
-                            if future.key == message["key"]:
-                                reports[index].attempts += 1
+                    key = message.get("key")
+                    if message.get("event") != "start" or key not in by_key:
+                        continue
+                    where = (str(message.get("worker")), str(message.get("host")))
+                    if key in started and started[key] != where:
+                        lost(key, started[key])  # started again: the earlier attempt was lost
+                    started[key] = where
+                    reports[by_key[key]].attempts += 1
                 alive = self._alive() if started else {}
-                for future, index in pending.items():
-                    where = started.get(future.key)
-                    if where and where[0] not in alive and (future.key, where[0]) not in reported:
-                        reported.add((future.key, where[0]))
-                        line = (
-                            f"[engine] worker {where[0]} (host {where[1]}) left the cluster while running "
-                            f"{labels[index]}; the scheduler runs it again on another worker (nothing of "
-                            "the lost attempt is kept)"
-                        )
-                        reports[index].events.append(line)
-                        self.log(line)
+                for key, where in started.items():
+                    if where[0] not in alive:
+                        lost(key, where)
                 for future in list(done):
                     index = pending.pop(future)
                     report = reports[index]
