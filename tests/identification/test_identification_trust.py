@@ -113,24 +113,26 @@ def test_a_mode_stable_across_orders_is_kept_whatever_its_emac():
 
 
 def test_intervals_cover_the_truth_about_95_percent_of_the_time():
+    # 20 seeded cases of two modes (40 s, SNR 2-20): 80 intervals on frequency and damping.
     covered, total = 0, 0
-    for seed in range(6):
+    for seed in range(20):
         case = synthetic.random_case(100 + seed, n_modes=2, seconds=40.0, snr_range=(2.0, 20.0))
         u, y = synthetic.simulate_case(case)
         result = identify(_signals(case, u, y), method="subspace")
+        assert result.order_selection["refinement"]["applied"]
         for truth in case.modes:
             index = int(np.argmin([abs(m.frequency_hz - truth.frequency_hz) for m in result.model.modes]))
             mode, bounds = result.model.modes[index], result.intervals[index]
+            total += 2
             if abs(mode.frequency_hz - truth.frequency_hz) > 0.05 * truth.frequency_hz:
-                total += 2  # a missed mode counts as two intervals that miss
-                continue
+                continue  # a missed mode counts as two intervals that miss
             covered += int(bounds[0, 0] <= truth.frequency_hz <= bounds[0, 1])
             covered += int(bounds[1, 0] <= truth.damping_ratio <= bounds[1, 1])
-            total += 2
-    # 24 intervals at a true coverage of 95 %: the count is binomial, mean 22.8, sd 1.07; 20
-    # (83 %) is about 2.6 sd below. All 24 covered is allowed (the benchmark measures coverage
-    # on 56 intervals; the pair test bounds the widths).
-    assert covered >= 20, f"{covered} of {total} intervals cover the truth"
+    # At a true coverage of 95 % the count is binomial (80, 0.95): mean 76, sd 1.95. The band
+    # 70-79 (87.5-98.8 %) fails for intervals that are too narrow and for intervals so wide
+    # that all 80 cover (the probability of 80 of 80 at 95 % is 1.7 %).
+    assert total == 80
+    assert 70 <= covered <= 79, f"{covered} of {total} intervals cover the truth"
 
 
 def test_closed_loop_voltage_without_excitation_is_refused():
