@@ -81,16 +81,17 @@ def study_plan(
     stacks: Sequence[str] = STACKS,
     treatments: Sequence[str] = ACTIVE_TREATMENTS,
     scale: float = 1.0,
+    laws: Sequence[str] = STUDY_LAWS,
 ) -> Plan:
-    """The experiment's plan for the map: white sessions only, every law at every temperature,
-    the 20 C white length everywhere (both modes' damping is judged at every point), no
-    identification, effort or swap sessions."""
+    """The experiment's plan for the map: white sessions only, every law (of ``laws``) at every
+    temperature, the 20 C white length everywhere (both modes' damping is judged at every
+    point), no identification, effort or swap sessions."""
     durations = Durations().scaled(scale)
     return Plan(
         treatments=tuple(treatments),
         temperatures_c=tuple(float(t) for t in temperatures_c),
         stacks=tuple(stacks),
-        laws=STUDY_LAWS,
+        laws=tuple(laws),
         signals=("white",),
         identification=False,
         effort=False,
@@ -467,6 +468,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--stacks", default=",".join(STACKS))
     parser.add_argument("--treatments", default=",".join(ACTIVE_TREATMENTS))
+    parser.add_argument(
+        "--laws", default=",".join(STUDY_LAWS), help=f"some of {', '.join(STUDY_LAWS)} (default all)"
+    )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument("--jobs", type=int, default=2, help="workers of the local Dask cluster (default 2)")
     parser.add_argument(
@@ -513,6 +517,7 @@ def run(args: argparse.Namespace) -> int:
     for option, chosen, known in (
         ("--stacks", _names(args.stacks), STACKS),
         ("--treatments", _names(args.treatments), ACTIVE_TREATMENTS),
+        ("--laws", _names(args.laws), STUDY_LAWS),
     ):
         unknown = [c for c in chosen if c not in known]
         if unknown or not chosen:
@@ -529,7 +534,9 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler is None and args.jobs < 1:
         print(f"error: --jobs must be at least 1, got {args.jobs}", file=sys.stderr)
         return 2
-    plan = study_plan(temperatures, _names(args.stacks), _names(args.treatments), args.scale)
+    plan = study_plan(
+        temperatures, _names(args.stacks), _names(args.treatments), args.scale, _names(args.laws)
+    )
     results = Path(args.results)
     if args.report_only:
         try:
