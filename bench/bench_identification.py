@@ -9,10 +9,13 @@ Case classes (``acld_identification.synthetic``, seeded; the truth travels with 
 - ``twin``: the beam model (``beam_model``, 20 C) of both stacks (paper, stiff) and both
   treatments (ACLD, AC-PCLD) by exact ZOH at 200 Hz, white force 0.004 N and white voltage 40 V
   (the demo's identification excitation), laser noise 20 um, 180 s; truth = the model's first
-  two modes. The twin sweep repeats this for 20, 60, 180 and 300 s sessions (this project only).
+  two modes. The twin sweep repeats this for 30, 60, 90 and 120 s sessions, three seeded
+  sessions each (this project only): the shortest session length that meets the target.
 
 This project runs as the ``era`` command does (``method="auto"``: OKID-ERA and subspace, the
-better held-out fit wins; order from the stabilization diagram; intervals by the jackknife). The
+better held-out fit wins; order from the stabilization diagram; the modes refined by output
+error, intervals from its sandwich covariance; records longer than 10 min at 200 Hz keep the
+subspace estimate and the jackknife intervals). The
 peers are given the true order (2 x modes; 4 on the twin): python-control ``markov(y, u, 250)``
 + ``eigensys_realization``, mdof ``sysid(method="okid-era")`` and ``sysid(method="srim")``,
 nfoursid ``NFourSID(num_block_rows=max(20, order))``; mdof's OKID-ERA with ``m=100`` Markov
@@ -20,8 +23,13 @@ parameters (its default of 300 took 3 to 10 minutes per case on this machine). E
 relative, over the modes with SNR >= 1 (every mode in the low-SNR class; a mode missed counts
 as the error of the nearest pole found, 100 % if none).
 Coverage: the fraction of true frequencies and damping ratios inside this project's 95 %
-intervals (NaN intervals count as misses). Ratios are this project's worst error (and time)
-over the best peer's on the same class.
+intervals (NaN intervals count as misses), over the peer cases and ``COVERAGE_CASES`` more
+seeded cases per synthetic class (this project only). Ratios are this project's worst error
+(and time) over the best peer's on the same class.
+
+Options (``--option identification.KEY=VALUE``): ``classes`` (comma-separated class names,
+``twin`` included; default all), ``peers`` (0: this project only), ``coverage_cases`` (per
+class), ``sweep`` (0: no twin session-length sweep), ``hour`` (0: no one-hour case).
 """
 
 from __future__ import annotations
@@ -44,7 +52,11 @@ CLASSES = {
 TWINS = (("paper", "acld"), ("paper", "acpcld"), ("stiff", "acld"), ("stiff", "acpcld"))
 TWIN_SECONDS = 180.0
 #: Session lengths (s) of the twin sweep: how long an identification session must be.
-SWEEP_SECONDS = (20.0, 60.0, 180.0, 300.0)
+SWEEP_SECONDS = (30.0, 60.0, 90.0, 120.0)
+#: Seeded sessions per sweep cell (a length meets the target when every one of them does).
+SWEEP_SEEDS = 3
+#: Extra seeded cases per synthetic class for the interval coverage (this project only).
+COVERAGE_CASES = 10
 
 
 def _poles(A, dt):
@@ -155,16 +167,52 @@ MDOF_OKID_MARKOV = 100
 PEERS = ("python-control markov + ERA", "mdof OKID-ERA", "mdof SRIM", "nfoursid N4SID")
 
 
+def _compare(cls, ours, peers, rows, targets):
+    """The ratio row and the damping target of one class against its best peer."""
+    best_z = min(peers.items(), key=lambda kv: kv[1]["z"])
+    times = [v["t"] for v in peers.values() if v["t"] == v["t"]]
+    best_t = min(times) if times else float("nan")
+    rows.append(
+        {
+            "class": cls,
+            "method": f"ratio to best peer ({best_z[0]})",
+            "worst freq err": f"{ours['f'] / max(min(p['f'] for p in peers.values()), 1e-12):.2f}",
+            "worst damping err": f"{ours['z'] / max(best_z[1]['z'], 1e-12):.2f}",
+            "95 % coverage": "",
+            "time (sum)": f"{ours['t'] / best_t:.2f}",
+        }
+    )
+    targets.append(
+        {
+            "target": f"{cls}: worst damping error below the best peer's ({best_z[0]})",
+            "met": ours["z"] < best_z[1]["z"],
+            "detail": f"{100 * ours['z']:.2f} % vs {100 * best_z[1]['z']:.2f} %",
+        }
+    )
+
+
 def run(ctx) -> dict:
     import warnings
 
+    options = ctx.options or {}
+    wanted = options.get("identification.classes")
+    wanted = set(wanted.split(",")) if wanted else set(CLASSES) | {"twin"}
+    peers = PEERS if options.get("identification.peers", "1") not in ("0", "no") else ()
     per_class = 1 if ctx.quick else 2
     cases = [
         (name, spec, ctx.seed * 1000 + 10 * k + i)
         for i, (name, spec) in enumerate(CLASSES.items())
         for k in range(per_class)
+        if name in wanted
     ]
-    twins = TWINS[:1] if ctx.quick else TWINS
+    extra = int(options.get("identification.coverage_cases", 2 if ctx.quick else COVERAGE_CASES))
+    coverage_cases = [
+        (name, spec, ctx.seed * 1000 + 500 + 10 * k + i)
+        for i, (name, spec) in enumerate(CLASSES.items())
+        for k in range(extra)
+        if name in wanted
+    ]
+    twins = (TWINS[:1] if ctx.quick else TWINS) if "twin" in wanted else ()
     summary: dict[str, dict] = {}
     raw = []
 
@@ -190,12 +238,23 @@ def run(ctx) -> dict:
         )
         for stack, treatment in twins
     ]
+    coverage = {"covered": 0, "total": 0, "cases": 0}
+    for cls, spec, seed in coverage_cases:
+        ctx.log(f"coverage: {cls} seed {seed}")
+        u, y, dt, truth, _, inputs = _synthetic(cls, spec, seed)
+        _, _, covered, total, _ = _ours(u, y, dt, truth, inputs)
+        coverage["covered"] += covered
+        coverage["total"] += total
+        coverage["cases"] += 1
+        raw.append(
+            {"class": cls, "case": f"seed {seed}", "method": "coverage", "covered": covered, "total": total}
+        )
     for cls, label, make in work:
         ctx.log(f"{cls}: {label}")
         u, y, dt, truth, order, inputs = make()
         errors, seconds, covered, total, chosen = _ours(u, y, dt, truth, inputs)
         record(cls, label, "this project (auto order)", errors, seconds, (covered, total))
-        for peer in PEERS:
+        for peer in peers:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
@@ -207,9 +266,7 @@ def run(ctx) -> dict:
     rows, targets = [], []
     for cls, methods in summary.items():
         ours = methods["this project (auto order)"]
-        peers = {k: v for k, v in methods.items() if k != "this project (auto order)"}
-        best_z = min(peers.items(), key=lambda kv: kv[1]["z"])
-        best_t = min(v["t"] for v in peers.values() if v["t"] == v["t"])
+        others = {k: v for k, v in methods.items() if k != "this project (auto order)"}
         for method, v in methods.items():
             cov = f"{100 * v['cov'][0] / v['cov'][1]:.0f} % of {v['cov'][1]}" if v["cov"][1] else "-"
             rows.append(
@@ -222,23 +279,8 @@ def run(ctx) -> dict:
                     "time (sum)": f"{v['t']:.2f} s",
                 }
             )
-        rows.append(
-            {
-                "class": cls,
-                "method": f"ratio to best peer ({best_z[0]})",
-                "worst freq err": f"{ours['f'] / max(min(p['f'] for p in peers.values()), 1e-12):.2f}",
-                "worst damping err": f"{ours['z'] / max(best_z[1]['z'], 1e-12):.2f}",
-                "95 % coverage": "",
-                "time (sum)": f"{ours['t'] / best_t:.2f}",
-            }
-        )
-        targets.append(
-            {
-                "target": f"{cls}: worst damping error below the best peer's ({best_z[0]})",
-                "met": ours["z"] < best_z[1]["z"],
-                "detail": f"{100 * ours['z']:.2f} % vs {100 * best_z[1]['z']:.2f} %",
-            }
-        )
+        if others:
+            _compare(cls, ours, others, rows, targets)
         targets.append(
             {
                 "target": f"{cls}: every mode within 0.5 % in frequency",
@@ -256,30 +298,40 @@ def run(ctx) -> dict:
             }
         )
     sweep_rows = []
-    for stack, treatment in TWINS if not ctx.quick else ():
+    do_sweep = options.get("identification.sweep", "1") not in ("0", "no") and not ctx.quick
+    for stack, treatment in TWINS if do_sweep and "twin" in wanted else ():
         cells = {"stack, treatment": f"{stack}, {treatment}"}
         for seconds_of_data in SWEEP_SECONDS:
             ctx.log(f"twin sweep: {stack} {treatment} {seconds_of_data:g} s")
-            u, y, dt, truth, _, inputs = _twin(stack, treatment, seconds_of_data, ctx.seed + 2)
-            errors, _, _, _, chosen = _ours(u, y, dt, truth, inputs)
-            worst_f, worst_z = max(e[0] for e in errors), max(e[1] for e in errors)
+            worst_f = worst_z = 0.0
+            for k in range(SWEEP_SEEDS):
+                u, y, dt, truth, _, inputs = _twin(stack, treatment, seconds_of_data, ctx.seed + 2 + k)
+                try:
+                    errors, _, _, _, chosen = _ours(u, y, dt, truth, inputs)
+                except Exception as err:  # a refusal counts as a miss of every mode
+                    ctx.log(f"  refused: {err}")
+                    errors, chosen = [(1.0, 1.0)] * len(truth), "refused"
+                worst_f = max(worst_f, max(e[0] for e in errors))
+                worst_z = max(worst_z, max(e[1] for e in errors))
+                raw.append(
+                    {
+                        "class": "twin sweep",
+                        "case": f"{stack} {treatment} {seconds_of_data:g} s seed {ctx.seed + 2 + k}",
+                        "method": chosen,
+                        "errors": errors,
+                    }
+                )
             met = "meets" if worst_f < 0.005 and worst_z < 0.05 else "misses"
-            cells[f"{seconds_of_data:g} s"] = (
-                f"{met}: {100 * worst_f:.3f} % / {100 * worst_z:.2f} % ({chosen})"
-            )
-            raw.append(
-                {
-                    "class": "twin sweep",
-                    "case": f"{stack} {treatment} {seconds_of_data:g} s",
-                    "method": chosen,
-                    "errors": errors,
-                }
-            )
+            cells[f"{seconds_of_data:g} s"] = f"{met}: {100 * worst_f:.3f} % / {100 * worst_z:.2f} %"
         sweep_rows.append(cells)
-    if not ctx.quick:  # one hour of the twin (ACLD, paper stack), this project only
+    do_hour = options.get("identification.hour", "1") not in ("0", "no") and not ctx.quick
+    if do_hour and "twin" in wanted:  # one hour of the twin (ACLD, paper stack), this project only
         ctx.log("twin: one hour")
         u, y, dt, truth, _, inputs = _twin("paper", "acld", 3600.0, ctx.seed + 1)
+        cpu = time.process_time()
         errors, seconds, covered, total, chosen = _ours(u, y, dt, truth, inputs)
+        cpu = time.process_time() - cpu
+        load = os.getloadavg()[0]
         rows.append(
             {
                 "class": "twin, 60 min (720,000 samples)",
@@ -287,23 +339,31 @@ def run(ctx) -> dict:
                 "worst freq err": f"{100 * max(e[0] for e in errors):.3f} %",
                 "worst damping err": f"{100 * max(e[1] for e in errors):.2f} %",
                 "95 % coverage": f"{100 * covered / total:.0f} % of {total}",
-                "time (sum)": f"{seconds:.2f} s",
+                "time (sum)": f"{seconds:.2f} s (CPU {cpu:.2f} s, load {load:.1f})",
             }
         )
         targets.append(
             {
                 "target": "one hour of data in under 2 s",
                 "met": seconds < 2.0,
-                "detail": f"{seconds:.1f} s (method auto with intervals)",
+                "detail": f"{seconds:.1f} s wall, {cpu:.1f} s CPU at load average {load:.1f} on "
+                f"{os.cpu_count()} cores (method auto with intervals)",
             }
         )
-    covered = sum(v["this project (auto order)"]["cov"][0] for v in summary.values())
-    total = sum(v["this project (auto order)"]["cov"][1] for v in summary.values())
+    synthetic_classes = [cls for cls in summary if cls in CLASSES]
+    covered = coverage["covered"] + sum(
+        summary[c]["this project (auto order)"]["cov"][0] for c in synthetic_classes
+    )
+    total = coverage["total"] + sum(
+        summary[c]["this project (auto order)"]["cov"][1] for c in synthetic_classes
+    )
+    cases_counted = coverage["cases"] + sum(1 for name, _, _ in cases)
     targets.append(
         {
-            "target": "95 % intervals cover the truth 90-99 % of the time",
+            "target": "95 % intervals cover the truth 90-99 % of the time (synthetic set)",
             "met": total > 0 and 0.90 <= covered / total <= 0.99,
-            "detail": f"{covered} of {total} ({100 * covered / max(total, 1):.1f} %)",
+            "detail": f"{covered} of {total} intervals ({100 * covered / max(total, 1):.1f} %) "
+            f"over {cases_counted} seeded cases",
         }
     )
     return {
@@ -311,7 +371,8 @@ def run(ctx) -> dict:
         "tables": [
             {
                 "title": "Twin session length (white 0.004 N + 40 V, laser noise 20 um): worst frequency / "
-                "damping error of modes 1-2 against the model, target 0.5 % / 5 %",
+                f"damping error of modes 1-2 against the model over {SWEEP_SEEDS} seeded sessions, "
+                "target 0.5 % / 5 %",
                 "rows": sweep_rows,
             }
         ]

@@ -2,7 +2,9 @@
 
 Methods: OKID + ERA, subspace (PO-MOESP), or ``auto`` (both, the better fit on the held-out data
 wins). The order comes from the stabilization diagram unless ``--order`` is given; each mode
-carries a 95 % interval on frequency and damping (delete-one-block jackknife). Closed-loop data
+is refined by output-error least squares and carries a 95 % interval on frequency and damping
+(the refinement's sandwich covariance; the delete-one-block jackknife where the refinement does
+not apply: closed loop, records over 10 min at 200 Hz, ``--no-refine``). Closed-loop data
 (the voltage is a feedback of the output) are refused by the subspace method and identified by
 OKID + ERA from the measured inputs; a result that is no plant (unstable, no mode) is refused
 with exit status 2. Writes a plant file (format acld-statespace/1, continuous time unless ``--discrete``) that
@@ -40,8 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--no-intervals",
         action="store_true",
-        help="skip the 95 %% intervals and the check that the data blocks reproduce each mode "
-        "(10 fewer identifications)",
+        help="skip the 95 %% intervals (without the output-error refinement also the check that "
+        "the data blocks reproduce each mode: 10 fewer identifications)",
+    )
+    parser.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="keep the first estimate of the modes (no output-error refinement)",
     )
     parser.add_argument("bag", help="bag directory (rosbag2 layout, MCAP storage)")
     parser.add_argument(
@@ -178,6 +185,7 @@ def run(args: argparse.Namespace) -> dict:
         method=args.method,
         max_order=args.max_order,
         intervals=not args.no_intervals,
+        refine_modes=not args.no_refine,
         meta={
             "bag": str(Path(args.bag).name),
             "samples": data.samples,
