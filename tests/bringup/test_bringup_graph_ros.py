@@ -146,3 +146,18 @@ def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros)
     assert ros.spin_until(lambda: all(n in seen for n in nodes), 90), (seen, graph.output())
     assert all(seen[n] in EXECUTOR_KINDS for n in nodes), seen
     assert seen["acld_speaker"] == executor_kind() and seen["acld_controller"] == executor_kind(), seen
+    # What graph started is graph_nodes' list (what launch/graph.launch.py starts too): the same
+    # nodes and command lines, each node's section of the parameter file its parameters.
+    from acld_bringup.graph import SessionOptions, default_params_file, graph_nodes, read_params_file
+
+    options = SessionOptions(bag=tmp_path / "session", law="pd", clock="realtime", duration_s=600.0)
+    expected = graph_nodes(options, read_params_file(default_params_file()))
+    params_file = tmp_path / "session.params.yaml"
+    written = read_params_file(params_file)
+    assert {n.name: n.parameters for n in expected} == {
+        name: written[name]["ros__parameters"] for name in (n.name for n in expected)
+    }
+    out = subprocess.run(["pgrep", "-a", "-f", str(params_file)], capture_output=True, text=True).stdout
+    for node in expected:
+        typed = " ".join(node.command(params_file.resolve())[1:])
+        assert any(line.endswith(typed) for line in out.splitlines()), (typed, out)
