@@ -43,37 +43,29 @@ def print_error(text: str) -> str:
     return f"[ERROR] [ros2bag]: {text}"
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a float > 0 (rosbag2's rule for --rate, --clock and --delay)."""
-    try:
-        value = float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"{text} is not the valid type (float)") from err
-    if not value > 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text} is not in the valid range (> 0.0)")
-    return value
+def number_type(kind: type, low: float, strict: bool, range_message: str) -> Callable[[str], float]:
+    """An argparse type: a finite ``kind`` (int or float) above ``low`` (``strict``) or at
+    least ``low``, with rosbag2's messages (``{text}`` in ``range_message`` is the input)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(f"{text} is not the valid type ({kind.__name__})") from err
+        inside = value > low if strict else value >= low
+        if not inside or value == float("inf"):
+            raise argparse.ArgumentTypeError(range_message.format(text=text))
+        return value
+
+    parse.__name__ = f"{'positive' if strict else 'not_negative'}_{kind.__name__}"
+    return parse
 
 
-def not_negative_float(text: str) -> float:
-    """argparse type: a float >= 0 (rosbag2's rule for --start-offset)."""
-    try:
-        value = float(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"{text} is not the valid type (float)") from err
-    if not value >= 0.0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"Value {text} is less than zero.")
-    return value
-
-
-def not_negative_int(text: str) -> int:
-    """argparse type: an int >= 0."""
-    try:
-        value = int(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(f"{text} is not the valid type (int)") from err
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"Value {text} is less than zero.")
-    return value
+#: argparse types: a float > 0 (rosbag2's rule for --rate, --clock and --delay), a float >= 0
+#: (--start-offset), an int >= 0.
+positive_float = number_type(float, 0.0, True, "{text} is not in the valid range (> 0.0)")
+not_negative_float = number_type(float, 0.0, False, "Value {text} is less than zero.")
+not_negative_int = number_type(int, 0, False, "Value {text} is less than zero.")
 
 
 def existing_path(text: str) -> str:
