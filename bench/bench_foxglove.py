@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 import threading
 import time
 from typing import Any
 
-from graph_nodes import CpuMeter, NodeSet, installed_module, require, wait_for_marker
-from harness import BENCH_DIR, BenchContext, BenchError, BenchSkipError, Child, load_json_line, ratio
+from graph_nodes import NodeSet, installed_module, probe_window, require, start_loop
+from harness import BenchContext, BenchError, BenchSkipError, Child, ratio
 
 TITLE = "Foxglove live view: loop latency with a connected client"
 ORDER = 15
@@ -39,38 +38,6 @@ TARGET_P99_RATIO = 1.2
 ROUNDS = 2
 NO_CLIENT, CLIENT = "no client", "client connected"
 PORT_LINE = re.compile(r"ws://127\.0\.0\.1:(\d+)")
-
-
-def probe(
-    ctx: BenchContext, nodes: NodeSet, duration_s: float, warmup_s: float, name: str
-) -> tuple[dict, dict]:
-    """One window of ``loop_probe.py latency``: its figures and each node's CPU over it."""
-    child = Child(
-        [
-            sys.executable,
-            str(BENCH_DIR / "loop_probe.py"),
-            "latency",
-            "--duration",
-            str(duration_s),
-            "--warmup",
-            str(warmup_s),
-            "--start-timeout",
-            "180",
-        ],
-        ctx.env,
-        ctx.work_dir / f"probe-{name}.log",
-    )
-    try:
-        wait_for_marker(child, nodes, timeout_s=180.0 + warmup_s + 30.0)
-        meter = CpuMeter(nodes)
-        meter.begin()
-        data = load_json_line(child.communicate(timeout_s=duration_s + 60.0))
-        cpu = meter.end()
-    finally:
-        child.stop()
-    if "error" in data:
-        raise BenchError(f"probe ({name}): {data['error']}")
-    return data, cpu
 
 
 class Viewer:
@@ -128,9 +95,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             "the websockets client library is not installed (pip install -r requirements.txt)"
         ) from err
     with NodeSet(ctx) as nodes:
-        nodes.start("beam", ["-p", "clock:=realtime"])
-        nodes.start("speaker", ["-p", "signal:=white", "-p", f"seed:={ctx.seed}"])
-        nodes.start("controller", ["-p", "controller:=hinf"])
+        start_loop(ctx, nodes, "realtime", record=False)
         bridge = Child(
             ["ros2", "run", "acld_bringup", "foxglove", "--ros-args", "-p", "port:=0"],
             ctx.env,
@@ -149,14 +114,14 @@ def run(ctx: BenchContext) -> dict[str, Any]:
         received, channels, viewer_cpu = 0, [], []
         for round_ in range(1, ROUNDS + 1):
             ctx.log(f"foxglove: round {round_} of {ROUNDS}, the live view with no client ({half:g} s)")
-            data, used = probe(ctx, nodes, half, warmup, f"no-client-{round_}")
+            data, used = probe_window(ctx, nodes, "latency", half, warmup, f"probe-no-client-{round_}")
             windows[NO_CLIENT].append(data)
             cpu[NO_CLIENT].append(used)
             viewer = Viewer(port)
             try:
                 ctx.log(f"foxglove: round {round_} of {ROUNDS}, a client on every channel ({half:g} s)")
                 before, cpu_before, wall_before = viewer.messages, time.process_time(), time.monotonic()
-                data, used = probe(ctx, nodes, half, warmup, f"client-{round_}")
+                data, used = probe_window(ctx, nodes, "latency", half, warmup, f"probe-client-{round_}")
                 received += viewer.messages - before
                 wall = time.monotonic() - wall_before
                 viewer_cpu.append(100.0 * (time.process_time() - cpu_before) / wall)

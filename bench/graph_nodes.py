@@ -113,6 +113,60 @@ class CpuMeter:
         return {name: 100.0 * (cpu1[name] - cpu0.get(name, 0.0)) / wall for name in cpu1}
 
 
+def start_loop(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> list[str]:
+    """Start beam, speaker (white), H-infinity controller and (``record``) the recorder with
+    the beam's ``clock`` (realtime or lockstep; the others on sim time in lockstep); the names."""
+    sim = ["-p", "use_sim_time:=true"] if clock == "lockstep" else []
+    nodes.start("beam", ["-p", f"clock:={clock}"])
+    nodes.start("speaker", ["-p", "signal:=white", "-p", f"seed:={ctx.seed}", *sim])
+    nodes.start("controller", ["-p", "controller:=hinf", *sim])
+    if record:
+        mode = "lockstep" if clock == "lockstep" else "latency"
+        nodes.start("recorder", ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim])
+    return list(nodes.children)
+
+
+def probe_window(
+    ctx: BenchContext,
+    nodes: NodeSet,
+    mode: str,
+    duration_s: float,
+    warmup_s: float,
+    name: str = "probe",
+    probe_args: Sequence[str] = (),
+) -> tuple[dict, dict[str, float]]:
+    """One window of ``loop_probe.py <mode>`` (latency or lockstep) on the running ``nodes``:
+    the probe's figures for ``duration_s`` after ``warmup_s`` (s), and each node's CPU (% of one
+    core) over the probe's measuring window, which opens once the graph answers."""
+    probe = Child(
+        [
+            sys.executable,
+            str(BENCH_DIR / "loop_probe.py"),
+            mode,
+            "--duration",
+            str(duration_s),
+            "--warmup",
+            str(warmup_s),
+            *probe_args,
+            "--start-timeout",
+            "180",
+        ],
+        ctx.env,
+        ctx.work_dir / f"{name}.log",
+    )
+    try:
+        wait_for_marker(probe, nodes, timeout_s=180.0 + warmup_s + 30.0)
+        meter = CpuMeter(nodes)
+        meter.begin()
+        data = load_json_line(probe.communicate(timeout_s=duration_s + 60.0))
+        cpu = meter.end()
+    finally:
+        probe.stop()
+    if "error" in data:
+        raise BenchError(f"{name}: {data['error']}")
+    return data, cpu
+
+
 def measure_graph(
     ctx: BenchContext,
     clock: str,
@@ -121,49 +175,17 @@ def measure_graph(
     record: bool,
     probe_args: Sequence[str] = (),
 ) -> tuple[dict, dict[str, float], list[str]]:
-    """Run beam, speaker (white), H-infinity controller and (``record``) the recorder with the
-    beam's ``clock`` (realtime or lockstep; the others on sim time in lockstep), measure with
-    ``loop_probe.py <mode>`` (latency in realtime, lockstep otherwise) for ``duration_s``
-    after ``warmup_s``, and return the probe's figures, each node's CPU (% of one core) over
-    the probe's measuring window, and the node names."""
+    """Run the loop of :func:`start_loop`, measure with ``loop_probe.py <mode>`` (latency in
+    realtime, lockstep otherwise) for ``duration_s`` after ``warmup_s`` (:func:`probe_window`),
+    and return the probe's figures, each node's CPU (% of one core) over the probe's
+    measuring window, and the node names."""
     names = ["beam", "speaker", "controller"] + (["recorder"] if record else [])
     require(names, ctx.env)
-    sim = ["-p", "use_sim_time:=true"] if clock == "lockstep" else []
     mode = "lockstep" if clock == "lockstep" else "latency"
     with NodeSet(ctx) as nodes:
-        nodes.start("beam", ["-p", f"clock:={clock}"])
-        nodes.start("speaker", ["-p", "signal:=white", "-p", f"seed:={ctx.seed}", *sim])
-        nodes.start("controller", ["-p", "controller:=hinf", *sim])
-        if record:
-            nodes.start("recorder", ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim])
-        probe = Child(
-            [
-                sys.executable,
-                str(BENCH_DIR / "loop_probe.py"),
-                mode,
-                "--duration",
-                str(duration_s),
-                "--warmup",
-                str(warmup_s),
-                *probe_args,
-                "--start-timeout",
-                "180",
-            ],
-            ctx.env,
-            ctx.work_dir / "probe.log",
-        )
-        # CPU over the probe's measuring window, which opens once the graph answers.
-        try:
-            wait_for_marker(probe, nodes, timeout_s=180.0 + warmup_s + 30.0)
-            meter = CpuMeter(nodes)
-            meter.begin()
-            data = load_json_line(probe.communicate(timeout_s=duration_s + 60.0))
-            cpu = meter.end()
-        finally:
-            probe.stop()
+        start_loop(ctx, nodes, clock, record)
+        data, cpu = probe_window(ctx, nodes, mode, duration_s, warmup_s, probe_args=probe_args)
         nodes.check_alive()
-    if "error" in data:
-        raise BenchError(f"probe: {data['error']}")
     return data, cpu, names
 
 
