@@ -163,3 +163,41 @@ def test_publisher_labels_name_the_node_and_the_gid_tail():
         "/acld_pd (08090a0b0c0d0e0f)",
         "/lab/acld_hinf (abababababababab)",
     ]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_subscription_waiter_and_the_executor_share_a_subscription(context, kind):
+    """Messages taken by the waiter run the callback once; the executor's turn after it takes
+    nothing twice (the events executor queued an event per message and finds them taken)."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from acld_plant.ros_common import SubscriptionWaiter
+
+    executor, _ = make_executor(context, kind)
+    node = rclpy.create_node("acld_waiter_probe", context=context)
+    talker = rclpy.create_node("acld_waiter_talker", context=context)
+    seen: list[float] = []
+    subscription = node.create_subscription(
+        Vector3Stamped, "/acld/waiter", lambda m: seen.append(m.vector.z), 10
+    )
+    publisher = talker.create_publisher(Vector3Stamped, "/acld/waiter", 10)
+    executor.add_node(node)
+    waiter = SubscriptionWaiter(node, [subscription])
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
+        for k in range(1, 6):
+            message = Vector3Stamped()
+            message.vector.z = float(k)
+            publisher.publish(message)
+            deadline = time.monotonic() + 5.0
+            while len(seen) < k and time.monotonic() < deadline:
+                waiter.wait(0.05)
+            executor.spin_once(timeout_sec=0.0)
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.02)
+        assert seen == [1.0, 2.0, 3.0, 4.0, 5.0]
+    finally:
+        waiter.close()
+        ros_common.close_executor(executor, node)
+        node.destroy_node()
+        talker.destroy_node()
