@@ -9,7 +9,6 @@ import pytest
 from acld_bringup import protocol
 from acld_controller.design import built_in_plant, design_controller, structural_modes
 from acld_controller.loop import close_loop
-from acld_core.linsys import zoh
 
 
 @pytest.fixture(scope="module")
@@ -40,13 +39,13 @@ def test_scaled_law_scales_every_gain():
 
 
 def test_a_pd_that_is_unstable_somewhere_is_scaled_until_stable_everywhere(pd_design):
-    temperatures = (20.0, 60.0)
+    temperatures = (20.0, 60.0)  # the design point and the hottest
     # The PD rule's law with its gains raised 400-fold destabilizes the beam.
     K = protocol.scaled_law(pd_design.controller.matrices, 400.0)
     found = protocol.stability_constrained_pd("paper", "acld", K, 0.1, temperatures)
     assert found["bounded"] and found["unstable_at"] and 0 < found["scale"] < 1
     for temperature in temperatures:
-        plant = zoh(built_in_plant("acld", temperature, "paper"), 0.005)
+        plant = protocol._sampled("acld", temperature, "paper")  # the plant the law meets
         assert close_loop(plant, protocol.scaled_law(K, found["scale"])).stable
     # The PD rule itself is stable at both temperatures: the constraint does not bind.
     free = protocol.stability_constrained_pd(

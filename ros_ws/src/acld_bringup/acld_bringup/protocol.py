@@ -18,6 +18,7 @@ For one stack and treatment, from the controller files the experiment designed a
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -25,18 +26,35 @@ from typing import Any
 
 import numpy as np
 
-#: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C).
-ROBUSTNESS_TEMPERATURES_C = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+#: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C; at the 20 C
+#: design point the uncertainty is zero and every designed loop is stable by construction).
+ROBUSTNESS_TEMPERATURES_C = (10.0, 30.0, 40.0, 50.0, 60.0)
 #: Points of the log frequency grid of eq 18 (refined around the modes).
 GRID_POINTS = 300
 #: Bisection steps on the PD gain scale.
 BISECTION_STEPS = 10
 
 
+@functools.lru_cache(maxsize=16)
 def _plant(treatment: str, temperature_c: float, stack: str):
+    """The built-in beam model (the designs' own), built once per process."""
     from acld_controller.design import built_in_plant
 
     return built_in_plant(treatment, temperature_c, stack)
+
+
+@functools.lru_cache(maxsize=16)
+def _sampled(treatment: str, temperature_c: float, stack: str):
+    """The beam at ``temperature_c`` as a 200 Hz law meets it, built once: the designer's own
+    sampled plant (``acld_controller.loop.sampled_design_plant``: zero-order hold with its
+    actuation delay) where the controller package has it, else the plain zero-order hold."""
+    from acld_controller import loop
+    from acld_core.contract import SAMPLE_PERIOD_S
+    from acld_core.linsys import zoh
+
+    plant = _plant(treatment, temperature_c, stack)
+    sampler = getattr(loop, "sampled_design_plant", None)
+    return sampler(plant, SAMPLE_PERIOD_S) if sampler is not None else zoh(plant, SAMPLE_PERIOD_S)
 
 
 def scaled_law(K: Sequence[np.ndarray], scale: float) -> tuple[np.ndarray, ...]:
@@ -71,7 +89,6 @@ def robustness_rows(
     from acld_controller.loop import close_loop
     from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
     from acld_core.contract import SAMPLE_PERIOD_S
-    from acld_core.linsys import zoh
 
     design = _plant(treatment, 20.0, stack)
     f = frequency_grid(design, SAMPLE_PERIOD_S, GRID_POINTS)
@@ -84,7 +101,7 @@ def robustness_rows(
     for temperature in temperatures_c:
         beam = _plant(treatment, temperature, stack)
         uncertainty = np.abs(voltage_response(beam, f) / g0 - 1.0)
-        sampled = zoh(beam, SAMPLE_PERIOD_S)
+        sampled = _sampled(treatment, temperature, stack)
         for law, K in laws.items():
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(uncertainty > 0, bounds[law] / uncertainty, np.inf)
@@ -109,10 +126,8 @@ def stability_constrained_pd(
     """
     from acld_controller.design import loop_modes, structural_modes
     from acld_controller.loop import close_loop
-    from acld_core.contract import SAMPLE_PERIOD_S
-    from acld_core.linsys import zoh
 
-    sampled = {t: zoh(_plant(treatment, t, stack), SAMPLE_PERIOD_S) for t in temperatures_c}
+    sampled = {t: _sampled(treatment, t, stack) for t in temperatures_c}
 
     def unstable(scale: float) -> list[float]:
         return [t for t, plant in sampled.items() if not close_loop(plant, scaled_law(K, scale)).stable]
