@@ -67,6 +67,15 @@ def test_defaults_are_valid_and_of_their_declared_type():
         ({"voltage_source_policy": "all"}, "voltage_source_policy must be one of any, first"),
         ({"lockstep_wait_for": "speaker, laser"}, "lockstep_wait_for lists ['laser']"),
         ({"no_such": 1.0}, "unknown beam parameter 'no_such'"),
+        (
+            {"actuation_delay_s": 0.0025},
+            "actuation_delay_s (0.0025 s) must be a multiple of the internal step",
+        ),
+        (
+            {"actuation_delay_s": 0.006},
+            "actuation_delay_s (0.006 s) must be at most one sample period (0.005 s)",
+        ),
+        ({"actuation_delay_s": 0.002, "internal_rate_hz": 400.0}, "multiple of the internal step (0.0025 s"),
     ],
 )
 def test_a_bad_start_configuration_is_refused_with_one_line_naming_it(values, message):
@@ -102,3 +111,16 @@ def test_a_plant_file_fixes_the_temperature():
 def test_names_of_a_comma_separated_list():
     assert names_of("") == []
     assert names_of(" control_voltage ,speaker,, ") == ["control_voltage", "speaker"]
+
+
+def test_the_actuation_delay_defaults_to_the_contract_and_takes_whole_internal_steps():
+    from acld_core.contract import ACTUATION_DELAY_S, INTERNAL_STEP_S
+
+    assert SPECS["actuation_delay_s"].default == ACTUATION_DELAY_S == 0.002
+    assert BeamParameters()["internal_rate_hz"] == 1.0 / INTERNAL_STEP_S
+    for delay in (0.0, 0.001, 0.002, 0.005):
+        assert BeamParameters({"actuation_delay_s": delay})["actuation_delay_s"] == delay
+    # A finer internal step allows finer delays; a coarser one only its own multiples.
+    assert BeamParameters({"internal_rate_hz": 2000.0, "actuation_delay_s": 0.0025})
+    assert BeamParameters({"internal_rate_hz": 200.0, "actuation_delay_s": 0.005})
+    assert "actuation_delay_s" not in RUNTIME_PARAMETERS

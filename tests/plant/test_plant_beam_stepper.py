@@ -247,3 +247,71 @@ def test_lockstep_steps_without_answer_trip_the_watchdog_in_sample_time_and_an_a
     assert volts[resume_at - 1 :] == [40.0] * (200 - resume_at)
     assert stepper.missed == resume_at - quiet_from
     assert stepper.sim.stats().watchdog_trips == 1
+
+
+def test_lockstep_with_an_actuation_delay_equals_the_core_with_the_same_delay():
+    sim = BeamSimulator(two_mode_plant(), sensor_noise_m=0.0, start_time_s=1 / FS, actuation_delay_s=0.002)
+    out = Recorder()
+    stepper = BeamStepper(sim, VoltageGate(DT_NS, 0, 1), True, out.tip, out.apply, out.clock)
+    volts = np.r_[np.zeros(5), np.full(40, 60.0)]
+    for v in volts:
+        stamp = stepper.begin_step()
+        stepper.set_awaited(True, False)
+        stepper.on_voltage(stamp, v, now_mono_ns=10**15)  # the arrival time plays no part
+        stepper.end_step()
+    stepper.begin_step()
+    assert stepper.late_voltages == 0
+    core = BeamSimulator(two_mode_plant(), sensor_noise_m=0.0, start_time_s=1 / FS, actuation_delay_s=0.002)
+    assert [tip for _, tip in out.tips[:45]] == list(core.run(np.zeros(45), volts))
+    undelayed = BeamSimulator(two_mode_plant(), sensor_noise_m=0.0).run(np.zeros(45), volts)
+    assert abs(out.tips[6][1]) < abs(undelayed[6])  # the first period of the step acts 2 ms late
+    # The applied report of period k: the voltage answering sample k (acting from t_k + 2 ms).
+    assert [v for _, v, _ in out.applied] == list(volts)
+
+
+def test_realtime_voltages_in_time_act_from_the_delay_and_late_ones_from_their_arrival():
+    sim = BeamSimulator(two_mode_plant(), sensor_noise_m=0.0, actuation_delay_s=0.002)
+    out = Recorder()
+    clock = FakeClock(T0_MONO)
+    stepper = BeamStepper(
+        sim, VoltageGate(DT_NS, 0, sim.watchdog_samples), False, out.tip, out.apply, monotonic_ns=clock
+    )
+    stepper.start_realtime(T0_WALL, T0_MONO)
+    sim.state = np.array([1e-4, -1e-5, 2e-3, 0.0])
+    x = sim.state
+    # Sample 0's answer arrives 1.5 ms after its instant: in time, acts from 2 ms.
+    stepper.on_voltage(T0_WALL, 30.0, T0_MONO + 1_500_000)
+    # A speaker force arriving 0.4 ms into the period acts from the first internal step, 1 ms.
+    stepper.on_speaker(T0_WALL, 0.1, T0_MONO + 400_000)
+    clock.now_ns = T0_MONO + DT_NS
+    stepper.tick(clock.now_ns)
+    expected = internal_steps(sim, x, [(0, 0), (0.1, 0), (0.1, 30), (0.1, 30), (0.1, 30)])
+    np.testing.assert_allclose(sim.state, expected, rtol=1e-12, atol=1e-18)
+    assert stepper.late_voltages == 0
+    # Sample 1's answer arrives 2.3 ms after its instant: late, acts from 3 ms; counted.
+    x = sim.state
+    stepper.on_voltage(T0_WALL + DT_NS, -10.0, T0_MONO + DT_NS + 2_300_000)
+    clock.now_ns = T0_MONO + 2 * DT_NS
+    stepper.tick(clock.now_ns)
+    expected = internal_steps(sim, x, [(0.1, 30), (0.1, 30), (0.1, 30), (0.1, -10), (0.1, -10)])
+    np.testing.assert_allclose(sim.state, expected, rtol=1e-12, atol=1e-18)
+    assert stepper.late_voltages == 1
+    # An answer to sample 2 that arrives only in period 3 acts from its arrival there.
+    clock.now_ns = T0_MONO + 3 * DT_NS
+    stepper.tick(clock.now_ns)
+    x = sim.state
+    stepper.on_voltage(T0_WALL + 2 * DT_NS, 5.0, T0_MONO + 3 * DT_NS + 100_000)
+    clock.now_ns = T0_MONO + 4 * DT_NS
+    stepper.tick(clock.now_ns)
+    expected = internal_steps(sim, x, [(0.1, -10)] + [(0.1, 5)] * 4)
+    np.testing.assert_allclose(sim.state, expected, rtol=1e-12, atol=1e-18)
+    assert stepper.late_voltages == 2
+    assert [v for _, v, _ in out.applied] == [30.0, -10.0, -10.0, 5.0]
+
+
+def internal_steps(sim, x, schedule):
+    """Reference: the internal ZOH steps of one period, ``schedule[j]`` = (N, V) at step j."""
+    Ad, Bd = sim.internal_matrices
+    for u in schedule:
+        x = Ad @ x + Bd @ np.asarray(u, dtype=float)
+    return x

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
 
+from acld_core.contract import ACTUATION_DELAY_S
 from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 from acld_plant.signals import SignalGenerator, SignalSpec
 
@@ -34,6 +35,8 @@ pytestmark = pytest.mark.ros
 
 FS = 200.0
 DT_NS = 5_000_000
+#: The beam's default actuation delay, s.
+DELAY_S = ACTUATION_DELAY_S
 TIP, VOLTAGE, SPEAKER, APPLIED = (
     "/acld/tip_displacement",
     "/acld/control_voltage",
@@ -283,7 +286,9 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     volts = {stamp_to_ns(a.header.stamp) // DT_NS: a.vector.x for a in applied}
     commands = np.array([volts[k] for k in range(1, switch + 200)])
     # Replay offline: the node must equal the core simulator switched at the same sample.
-    replay = BeamSimulator(beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0, start_time_s=1 / FS)
+    replay = BeamSimulator(
+        beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0, start_time_s=1 / FS, actuation_delay_s=DELAY_S
+    )
     expected = list(replay.run(np.zeros(switch - 1), commands[: switch - 1]))
     state = replay.state
     replay.set_plant(beam_model("acld", 50.0, "stiff"))
@@ -294,12 +299,55 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
     # No jump: the first reading of the new plant continues the old one's trend, while the plant
     # that stayed at 20 C would have gone on differently.
-    stay = BeamSimulator(beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0)
+    stay = BeamSimulator(beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0, actuation_delay_s=DELAY_S)
     stay.state = state
+    stay.command_voltage(commands[switch - 2], act_step=0)  # the voltage held into the switch
     unchanged = stay.run(np.zeros(200), commands[switch - 1 : switch + 199])
     assert measured[switch - 1] == pytest.approx(unchanged[0], rel=1e-9)
     after = measured[switch - 1 :]
     assert np.max(np.abs(after - unchanged)) > 1e-3 * np.max(np.abs(unchanged))
+
+
+def test_lockstep_beam_applies_each_voltage_after_the_actuation_delay(launch, ros):
+    from acld_plant.beam import beam_model
+    from acld_plant.simulator import BeamSimulator
+
+    # A voltage step answering sample 11 on: with the 2 ms delay each voltage acts from
+    # t_k + 2 ms, the previous one until then, and the beam equals the core with that delay.
+    responder = Responder(ros, lambda k, y: 0.0 if k <= 10 else 100.0)
+    applied = ros.collect(Vector3Stamped, APPLIED, SIGNAL_QOS)
+    diagnostics = ros.collect(DiagnosticArray, "/diagnostics")
+    beam(
+        launch,
+        clock="lockstep",
+        lockstep_wait_for="control_voltage",
+        sensor_noise_m=0.0,
+        actuation_delay_s=0.002,
+    )
+    assert ros.spin_until(lambda: len(responder.samples) >= 61 and len(applied) >= 60, 60.0), logs(launch)
+    volts = np.array([0.0] * 10 + [100.0] * 50)
+    # The applied report of period k is the voltage answering sample k (it acts from t_k + d).
+    by_stamp = {stamp_to_ns(a.header.stamp): a.vector.x for a in applied}
+    assert [by_stamp[k * DT_NS] for k in range(1, 61)] == list(volts)
+    measured = np.array([y for _, y in responder.samples[:61]])
+    model = beam_model("acld", 20.0, "paper")
+    delayed = BeamSimulator(model, sensor_noise_m=0.0, start_time_s=1 / FS, actuation_delay_s=0.002)
+    expected = np.r_[delayed.run(np.zeros(60), volts), delayed.measure()]
+    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+    undelayed = BeamSimulator(model, sensor_noise_m=0.0, start_time_s=1 / FS)
+    prompt = np.r_[undelayed.run(np.zeros(60), volts), undelayed.measure()]
+    assert measured[10] == prompt[10] == 0.0  # sample 11 is read before its answer acts
+    # One period after the step the delayed beam has moved 3/5 of a period's worth less.
+    assert 0 < abs(measured[11]) < 0.8 * abs(prompt[11])
+    assert np.max(np.abs(measured - prompt)) > 0.01 * np.max(np.abs(prompt))
+
+    def reported():
+        values = latest_beam_values(diagnostics)
+        return values if "actuation_delay_s" in values else None
+
+    values = ros.spin_until(reported, 10.0)
+    assert values and float(values["actuation_delay_s"]) == 0.002 and values["late_voltages"] == "0"
+    responder.close()
 
 
 def test_speaker_follows_clock_under_sim_time_and_switches_signals_at_run_time(launch, ros):
@@ -359,6 +407,7 @@ def test_realtime_speaker_publishes_on_its_wall_timer(launch, ros):
     [
         ({"temperature_c": "30"}, "decimal point"),
         ({"internal_rate_hz": "1100.0"}, "integer multiple"),
+        ({"actuation_delay_s": "0.0015"}, "multiple of the internal step"),
         ({"stack": "no-such-stack"}, "no-such-stack"),
     ],
 )

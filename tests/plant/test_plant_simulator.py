@@ -299,3 +299,148 @@ def test_the_period_split_around_a_publication_is_bit_identical_to_one_advance()
         split.end_period()
     assert got == expected
     assert np.array_equal(split.state, whole.state)
+
+
+def zoh_pair(A, B, tau):
+    """``(expm(A tau), integral_0^tau expm(A s) ds B)`` from one matrix exponential (exact ZOH)."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A * tau, B * tau
+    e = expm(block)
+    return e[:n, :n], e[:n, n:]
+
+
+def test_a_voltage_step_with_an_actuation_delay_is_the_analytic_zoh_with_that_delay():
+    # With delay d the voltage commanded for sample k acts over [t_k + d, t_{k+1}), the previous
+    # one over [t_k, t_k + d): x_{k+1} = Phi x_k + G1 u_{k-1} + G0 u_k with
+    # G0 = Gamma(dt - d), G1 = expm(A (dt - d)) Gamma(d) (the discrete plant with a fractional
+    # input delay), computed here straight from the continuous model.
+    model = modal_model()
+    d = 0.002
+    volts = np.r_[np.zeros(5), np.full(60, 80.0)]  # a step at sample 5
+    sim = BeamSimulator(model, sensor_noise_m=0.0, actuation_delay_s=d)
+    assert (sim.delay_steps, sim.actuation_delay_s) == (2, d)
+    readings = sim.run(np.zeros(volts.size), volts)
+    Phi, _ = zoh_pair(model.A, model.B[:, 1:], DT)
+    E_rest, G0 = zoh_pair(model.A, model.B[:, 1:], DT - d)
+    _, G_d = zoh_pair(model.A, model.B[:, 1:], d)
+    G1 = E_rest @ G_d
+    x, previous, expected = np.zeros(model.n_states), 0.0, []
+    for v in volts:
+        expected.append(float(model.C[0] @ x))
+        x = Phi @ x + G1[:, 0] * previous + G0[:, 0] * v
+        previous = v
+    scale = np.max(np.abs(expected))
+    assert scale > 1e-4  # the beam moved (80 V on 1e-3 m/(V s^2) modes)
+    np.testing.assert_allclose(readings, expected, rtol=0, atol=1e-12 * scale)
+    # The first period of the step: the delayed beam has moved less than the undelayed one.
+    undelayed = BeamSimulator(model, sensor_noise_m=0.0).run(np.zeros(volts.size), volts)
+    assert readings[5] == undelayed[5] == 0.0
+    assert 0 < abs(readings[6]) < abs(undelayed[6])
+    assert np.max(np.abs(readings - undelayed)) > 0.02 * scale  # 1e10 x the rounding above
+
+
+def test_no_actuation_delay_is_bit_identical_to_holding_the_inputs_over_the_period():
+    # d = 0: x_{k+1} = Phi x_k + Gamma u_k computed as before the delay existed, bit for bit.
+    rng = np.random.default_rng(8)
+    volts, forces = rng.normal(0, 50, 400), rng.normal(0, 0.05, 400)
+    sim = BeamSimulator(modal_model(), sensor_noise_m=0.0, actuation_delay_s=0.0)
+    readings = sim.run(forces, volts)
+    Phi, Gamma = sim.sample_matrices
+    C = np.ascontiguousarray(modal_model().C[0])
+    x, x_next, gu, u, expected = (np.zeros(4), np.empty(4), np.empty(4), np.zeros(2), [])
+    for k in range(400):
+        expected.append(float(C.dot(x)))
+        u[0], u[1] = forces[k], volts[k]
+        np.dot(Phi, x, out=x_next)
+        np.dot(Gamma, u, out=gu)
+        x_next += gu
+        x, x_next = x_next, x
+    assert list(readings) == expected
+
+
+def internal_steps(sim, x, schedule):
+    """Reference: ``n`` internal ZOH steps of one period, ``schedule[j]`` the inputs at step j."""
+    Ad, Bd = sim.internal_matrices
+    for u in schedule:
+        x = Ad @ x + Bd @ np.asarray(u, dtype=float)
+    return x
+
+
+def test_inputs_changed_within_a_period_are_integrated_exactly_over_the_internal_steps():
+    sim = BeamSimulator(modal_model(), sensor_noise_m=0.0, actuation_delay_s=0.002)
+    sim.state = np.array([1e-4, -2e-5, 3e-3, 1e-3])
+    x0 = sim.state
+    sim.command_voltage(10.0)  # from step 2 (the delay)
+    sim.apply_speaker_force(0.2, act_step=1)
+    sim.command_voltage(-30.0, act_step=4)  # a second, late one from step 4
+    assert sim.end_period() == -30.0
+    expected = internal_steps(sim, x0, [(0, 0), (0.2, 0), (0.2, 10), (0.2, 10), (0.2, -30)])
+    np.testing.assert_allclose(sim.state, expected, rtol=1e-12, atol=1e-18)
+    # The inputs at the end go on: the next period starts with them (and the delay's share of
+    # the next command sees -30 V before it).
+    x1 = sim.state
+    sim.command_voltage(5.0)
+    sim.end_period()
+    expected = internal_steps(sim, x1, [(0.2, -30), (0.2, -30), (0.2, 5), (0.2, 5), (0.2, 5)])
+    np.testing.assert_allclose(sim.state, expected, rtol=1e-12, atol=1e-18)
+    # A change at the end of the period acts from the next one only.
+    x2 = sim.state
+    sim.command_voltage(7.0, act_step=5)
+    sim.end_period()
+    np.testing.assert_allclose(sim.state, internal_steps(sim, x2, [(0.2, 5)] * 5), rtol=1e-12, atol=1e-18)
+    x3 = sim.state
+    sim.end_period()
+    np.testing.assert_allclose(sim.state, internal_steps(sim, x3, [(0.2, 7)] * 5), rtol=1e-12, atol=1e-18)
+
+
+def test_a_plant_change_within_a_period_keeps_its_input_changes():
+    one = BeamSimulator(modal_model(), sensor_noise_m=0.0, actuation_delay_s=0.003)
+    two = BeamSimulator(modal_model(), sensor_noise_m=0.0, actuation_delay_s=0.003)
+    for sim in (one, two):
+        sim.command_voltage(20.0)
+        sim.end_period()
+    one.command_voltage(-20.0)
+    one.set_plant(modal_model(damping=(0.05, 0.05)))  # after the change was scheduled
+    two.set_plant(modal_model(damping=(0.05, 0.05)))
+    two.command_voltage(-20.0)
+    one.end_period()
+    two.end_period()
+    np.testing.assert_allclose(one.state, two.state, rtol=1e-12, atol=1e-18)
+
+
+@pytest.mark.parametrize(
+    ("delay", "match"),
+    [
+        (0.0015, r"actuation_delay_s \(0.0015 s\) must be a multiple of the internal step \(0.001 s"),
+        (0.006, r"actuation_delay_s \(0.006 s\) must be at most one sample period \(0.005 s\)"),
+        (-0.001, "actuation_delay_s must be non-negative"),
+    ],
+)
+def test_an_actuation_delay_off_the_internal_steps_or_beyond_a_period_is_refused(delay, match):
+    with pytest.raises(SimulatorError, match=match):
+        BeamSimulator(modal_model(), actuation_delay_s=delay)
+    assert BeamSimulator(modal_model(), actuation_delay_s=0.005).delay_steps == 5
+
+
+def test_the_watchdog_puts_zero_volts_from_the_delay_on():
+    sim = BeamSimulator(modal_model(), sensor_noise_m=0.0, watchdog_timeout_s=0.01, actuation_delay_s=0.002)
+    sim.command_voltage(50.0)
+    applied = [sim.advance() for _ in range(4)]
+    assert applied == [50.0, 50.0, 0.0, 0.0] and sim.stats().watchdog_trips == 1
+    # Period 2 had 50 V until t_2 + 2 ms, then 0 V.
+    replay = BeamSimulator(modal_model(), sensor_noise_m=0.0, actuation_delay_s=0.002)
+    replay.command_voltage(50.0)
+    replay.advance()
+    replay.advance()
+    x = replay.state
+    replay.command_voltage(0.0)
+    replay.advance()
+    sim2 = BeamSimulator(modal_model(), sensor_noise_m=0.0, watchdog_timeout_s=0.01, actuation_delay_s=0.002)
+    sim2.command_voltage(50.0)
+    for _ in range(3):
+        sim2.advance()
+    np.testing.assert_array_equal(sim2.state, replay.state)
+    assert not np.array_equal(x, replay.state)

@@ -6,8 +6,9 @@ over :class:`acld_plant.simulator.BeamSimulator`; this module declares the param
 the topics and runs the loop of the clock mode.
 
 Topics: publishes ``/acld/tip_displacement`` (``vector.z``, m), ``/acld/applied_voltage``
-(extension: ``vector.x`` the voltage actually applied from the stamp to the next sample, V,
-after clamp and watchdog; ``vector.z`` the speaker force applied, N), ``/clock`` (lockstep),
+(extension: ``vector.x`` the voltage acting at the end of the period that starts at the
+stamp, V, after clamp and watchdog: the answer to that sample, from the stamp plus
+``actuation_delay_s`` on; ``vector.z`` the speaker force, N), ``/clock`` (lockstep),
 ``/diagnostics`` (1 Hz wall); subscribes ``/acld/control_voltage`` (``vector.x``, V) and
 ``/acld/speaker`` (``vector.z``, N).
 
@@ -15,18 +16,21 @@ Clock modes:
 
 ``realtime``
     A loop on the steady clock at ``sample_rate_hz`` (it sleeps on the two input subscriptions
-    until the next sample instant). Each tick integrates the plant over the last
-    sample period with the latest voltage and speaker force held, then publishes the laser
-    sample stamped with its wall-clock instant ``t0 + k dt`` (a regular sample clock, like a
-    DAQ's; how late the publication came is reported as ``publish_lateness_*`` in the
-    diagnostics). When the node lags the steady clock by a whole period
-    or more, it integrates the periods it missed (inputs held), publishes only the newest
-    sample and counts the others as missed, so sim time keeps up with wall time.
+    until the next sample instant). Each tick closes the sample period that ends there and
+    publishes the laser sample stamped with its wall-clock instant ``t0 + k dt`` (a regular
+    sample clock, like a DAQ's; how late the publication came is reported as
+    ``publish_lateness_*`` in the diagnostics); the input-free part of the next period's
+    integration comes after the publication. A voltage acts from its sample's instant plus
+    ``actuation_delay_s``, or from the internal step after its arrival if it came later
+    (``late_voltages``). When the node lags the steady clock by a whole period or more, it
+    integrates the periods it missed (inputs held), publishes only the newest sample and
+    counts the others as missed, so sim time keeps up with wall time.
 ``lockstep``
     The node runs its own loop: publish ``/clock`` = t_k and the sample stamped t_k; wait until
     every input topic that has a publisher delivered a message stamped t_k, or
     ``lockstep_timeout_s`` of wall time passed (a missed sample: the last good inputs stay
-    held, the watchdog still runs in sample time); integrate to t_{k+1}; repeat. Older stamps
+    held, the watchdog still runs in sample time); integrate to t_{k+1} (the voltage from
+    t_k + ``actuation_delay_s``); repeat. Older stamps
     are counted as stale and ignored. ``lockstep_wait_for`` (comma-separated ``control_voltage``,
     ``speaker``) holds the first step until those inputs have a publisher and their trigger
     topic a subscriber, so a run started before its controller is still deterministic;
@@ -152,6 +156,7 @@ class BeamNode(Node):
             seed=int(p["seed"]),
             start_time_s=1.0 / rate if self._lockstep else 0.0,
             speaker_force_limit_n=self._speaker_force_limit(),
+            actuation_delay_s=float(p["actuation_delay_s"]),
         )
         # Realtime samples are stamped t0 + k dt on the wall clock (origin set when t0 is
         # known); lockstep samples k dt. Realtime answers count within the watchdog window.
@@ -303,7 +308,7 @@ class BeamNode(Node):
         self.stepper.on_voltage(_stamp_ns(msg.header.stamp), msg.vector.x, time.monotonic_ns())
 
     def _on_speaker(self, msg: Vector3Stamped) -> None:
-        self.stepper.on_speaker(_stamp_ns(msg.header.stamp), msg.vector.z)
+        self.stepper.on_speaker(_stamp_ns(msg.header.stamp), msg.vector.z, time.monotonic_ns())
 
     # ------------------------------------------------------------------ loops
     def spin_forever(self) -> None:
@@ -452,6 +457,8 @@ class BeamNode(Node):
             "samples": stepper.published,
             "missed_samples": stepper.missed,
             "stale_inputs": stepper.stale,
+            "actuation_delay_s": self.sim.actuation_delay_s,
+            "late_voltages": stepper.late_voltages,
             "accepted_inputs": gate.accepted,
             "forged_inputs": gate.forged,
             "expired_inputs": gate.expired,

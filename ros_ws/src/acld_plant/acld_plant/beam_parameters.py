@@ -10,9 +10,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Final
 
-from acld_core.contract import CLOCK_MODES, TREATMENTS
+from acld_core.contract import ACTUATION_DELAY_S, CLOCK_MODES, TREATMENTS
+from acld_plant.errors import SimulatorError
 from acld_plant.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
-from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES
+from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
 from acld_plant.viscoelastic import VALID_TEMPERATURE_C
 
 #: Inputs ``lockstep_wait_for`` may name.
@@ -102,6 +103,16 @@ BEAM_PARAMETERS: Final = (
         1e6,
     ),
     ParameterSpec("seed", 0, INTEGER, "seed of the laser noise ({range})", 0, 2**31 - 1),
+    ParameterSpec(
+        "actuation_delay_s",
+        ACTUATION_DELAY_S,
+        DOUBLE,
+        "time in s from a sample's instant to the moment the voltage answering it acts ({range}, at "
+        "most one sample period, a multiple of 1 / internal_rate_hz; 0: from the sample instant); "
+        "until then the previous voltage acts",
+        0.0,
+        1.0,
+    ),
     ParameterSpec(
         "lockstep_timeout_s",
         0.5,
@@ -206,8 +217,9 @@ class BeamParameters:
         """Reason to refuse a whole start configuration, or None.
 
         Every value is checked against its spec (type, range, choices), then across
-        parameters: ``internal_rate_hz`` must be an integer multiple of ``sample_rate_hz`` and
-        ``lockstep_wait_for`` may name only :data:`WAITABLE_INPUTS`.
+        parameters: ``internal_rate_hz`` must be an integer multiple of ``sample_rate_hz``,
+        ``actuation_delay_s`` a multiple of the internal step and at most one sample period,
+        and ``lockstep_wait_for`` may name only :data:`WAITABLE_INPUTS`.
         """
         for spec in BEAM_PARAMETERS:
             reason = spec.check(values[spec.name])
@@ -221,6 +233,10 @@ class BeamParameters:
             return (
                 f"internal_rate_hz ({internal:g}) must be an integer multiple of sample_rate_hz ({sample:g})"
             )
+        try:
+            delay_steps(float(values["actuation_delay_s"]), internal, round(ratio))  # type: ignore[arg-type]
+        except SimulatorError as err:
+            return str(err)
         unknown = [name for name in names_of(str(values["lockstep_wait_for"])) if name not in WAITABLE_INPUTS]
         if unknown:
             return f"lockstep_wait_for lists {unknown}; allowed: {', '.join(WAITABLE_INPUTS)}"

@@ -24,6 +24,13 @@ period, the next sample's laser noise, the report of the inputs applied) is done
 publication (:meth:`~acld_plant.simulator.BeamSimulator.begin_period`), so the sample path
 is one small product, a dot product and the publication.
 
+Actuation delay (``sim.actuation_delay_s``, ``d``): the voltage answering sample ``k`` acts from
+``t_k + d``, the previous one until then, in both modes. In realtime a voltage cannot act
+before it arrives: one that arrives later than ``t_k + d`` acts from the first internal step
+after its arrival and is counted (:attr:`BeamStepper.late_voltages`); a speaker force acts from
+the first internal step after its arrival too. The integration over a period with changes is
+the exact ZOH over the internal steps (:meth:`~acld_plant.simulator.BeamSimulator.end_period`).
+
 Voltages pass the gate first (answers to the beam's own recent samples from one source); a
 voltage the gate refuses for its stamp is counted stale, one refused because several sources
 publish is not (it still answers the awaited step).
@@ -130,6 +137,12 @@ class BeamStepper:
         self.missed = 0
         #: Inputs refused for their stamp (voltages: forged, expired or duplicate).
         self.stale = 0
+        #: Realtime: voltages that arrived later than their sample's instant plus the
+        #: actuation delay (they act from the internal step after their arrival).
+        self.late_voltages = 0
+        self._substeps = sim.substeps
+        self._step_ns = self.dt_ns / sim.substeps  # the internal step, ns
+        self._delay_ns = sim.delay_steps * self._step_ns
         #: Stamp of the newest published sample, ns.
         self.last_stamp_ns = 0
         #: Realtime: stamp of a sample to the arrival of the voltage answering it, ms.
@@ -153,6 +166,9 @@ class BeamStepper:
     def on_voltage(self, stamp_ns: int, value: float, now_mono_ns: int = 0) -> str:
         """A voltage stamped ``stamp_ns`` (ns) arrived at ``now_mono_ns`` (steady clock, ns).
 
+        Lockstep: it acts from ``t_k + actuation_delay_s`` (``now_mono_ns`` is not used).
+        Realtime: the same if it arrived by then; if later, it acts from the first internal
+        step after its arrival and is counted in :attr:`late_voltages`.
         Returns the gate's verdict (:data:`~acld_plant.simulator.ACCEPTED` when it is applied).
         """
         verdict = self.gate.judge(stamp_ns)
@@ -162,23 +178,36 @@ class BeamStepper:
             if verdict != MULTIPLE_SOURCES:
                 self.stale += 1
             return verdict
-        if not self.lockstep and stamp_ns > 0:
-            self.voltage_latency.add((now_mono_ns - self._mono_of(stamp_ns)) * 1e-6)
-        self.sim.command_voltage(value)
+        if self.lockstep:
+            self.sim.command_voltage(value)
+            return verdict
+        sample_mono_ns = self._mono_of(stamp_ns)
+        self.voltage_latency.add((now_mono_ns - sample_mono_ns) * 1e-6)
+        period_start_ns = self._t0_mono_ns + self.sim.sample_index * self.dt_ns
+        if now_mono_ns - sample_mono_ns <= self._delay_ns:  # in time: from the sample + delay
+            step = round((sample_mono_ns - period_start_ns + self._delay_ns) / self._step_ns)
+        else:
+            self.late_voltages += 1
+            step = self._step_after(now_mono_ns, period_start_ns)
+        self.sim.command_voltage(value, step)
         return verdict
 
-    def on_speaker(self, stamp_ns: int, value: float) -> bool:
-        """A speaker force stamped ``stamp_ns`` (ns) arrived; True when it acts.
+    def on_speaker(self, stamp_ns: int, value: float, now_mono_ns: int = 0) -> bool:
+        """A speaker force stamped ``stamp_ns`` (ns) arrived at ``now_mono_ns``; True when it acts.
 
-        Lockstep: only the first force stamped with the awaited step acts. Realtime: the latest
-        force acts, whatever its stamp.
+        Lockstep: only the first force stamped with the awaited step acts, from ``t_k``.
+        Realtime: the latest force acts, whatever its stamp, from the first internal step
+        after its arrival.
         """
         if self.lockstep:
             if stamp_ns != self._await_ns or self._got[_SPEAKER]:
                 self.stale += 1
                 return False
             self._got[_SPEAKER] = True
-        self.sim.apply_speaker_force(value)
+            self.sim.apply_speaker_force(value)
+            return True
+        period_start_ns = self._t0_mono_ns + self.sim.sample_index * self.dt_ns
+        self.sim.apply_speaker_force(value, self._step_after(now_mono_ns, period_start_ns))
         return True
 
     # ------------------------------------------------------------------ lockstep
@@ -260,6 +289,10 @@ class BeamStepper:
     # ------------------------------------------------------------------ common
     def _mono_of(self, stamp_ns: int) -> int:
         return self._t0_mono_ns + (stamp_ns - self._t0_wall_ns)
+
+    def _step_after(self, now_mono_ns: int, period_start_ns: int) -> int:
+        """The first internal step of the current period after ``now_mono_ns`` (at most n)."""
+        return min(int((now_mono_ns - period_start_ns) // self._step_ns) + 1, self._substeps)
 
     def _publish_sample(self, stamp_ns: int) -> None:
         self._publish_tip(stamp_ns, self.sim.measure())

@@ -42,9 +42,7 @@ def declare(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, object]:
         try:
             node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
         except InvalidParameterTypeException as err:
-            raise ValueError(
-                f"{node.get_name()}: {err} (write a double with a decimal point: 30.0)"
-            ) from err
+            raise ValueError(f"{node.get_name()}: {err} (write a double with a decimal point: 30.0)") from err
         except ParameterException as err:  # a start value out of its range
             raise ValueError(f"{node.get_name()}: {err}") from err
         values[spec.name] = node.get_parameter(spec.name).value

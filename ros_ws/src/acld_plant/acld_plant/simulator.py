@@ -340,6 +340,35 @@ def _check_positive(name: str, value: float) -> float:
     return value
 
 
+def delay_steps(actuation_delay_s: float, internal_rate_hz: float, substeps: int) -> int:
+    """The actuation delay in internal steps; SimulatorError unless a whole number in 0..substeps.
+
+    Parameters
+    ----------
+    actuation_delay_s : float
+        Delay, s: from 0 to one sample period (``substeps / internal_rate_hz``), a multiple of
+        the internal step ``1 / internal_rate_hz`` (to 1e-9 of a step).
+    internal_rate_hz : float
+        Internal rate, Hz.
+    substeps : int
+        Internal steps per sample period.
+    """
+    delay = _check_nonnegative("actuation_delay_s", actuation_delay_s)
+    steps = delay * internal_rate_hz
+    whole = round(steps)
+    if abs(steps - whole) > 1e-9 * max(1.0, steps):
+        raise SimulatorError(
+            f"actuation_delay_s ({delay:g} s) must be a multiple of the internal step "
+            f"({1.0 / internal_rate_hz:g} s, 1 / internal_rate_hz)"
+        )
+    if whole > substeps:
+        raise SimulatorError(
+            f"actuation_delay_s ({delay:g} s) must be at most one sample period "
+            f"({substeps / internal_rate_hz:g} s)"
+        )
+    return int(whole)
+
+
 def _check_nonnegative(name: str, value: float) -> float:
     try:
         value = float(value)
@@ -375,6 +404,10 @@ class BeamSimulator:
         Time of sample 0, s (the ``beam`` node uses ``dt`` in lockstep so that t=0 is avoided).
     speaker_force_limit_n : float
         Clamp of the speaker force, N (default the rig's, see :class:`acld_plant.stack.Rig`).
+    actuation_delay_s : float
+        Time from a sample's instant to the moment the voltage commanded for it acts, s
+        (default 0: it acts from the sample instant). From 0 to one sample period, a whole
+        number of internal steps; until then the previous voltage acts.
 
     Raises
     ------
@@ -393,6 +426,7 @@ class BeamSimulator:
         seed: int = 0,
         start_time_s: float = 0.0,
         speaker_force_limit_n: float = DEFAULT_SPEAKER_FORCE_LIMIT_N,
+        actuation_delay_s: float = 0.0,
     ) -> None:
         self.sample_rate_hz = _check_positive("sample_rate_hz", sample_rate_hz)
         self.internal_rate_hz = _check_positive("internal_rate_hz", internal_rate_hz)
@@ -418,6 +452,8 @@ class BeamSimulator:
         self.set_voltage_limit(voltage_limit_v)
         self.set_watchdog_timeout(watchdog_timeout_s)
         self.speaker_force_limit_n = _check_positive("speaker_force_limit_n", speaker_force_limit_n)
+        self.delay_steps = delay_steps(actuation_delay_s, self.internal_rate_hz, self.substeps)
+        self.actuation_delay_s = self.delay_steps / self.internal_rate_hz
 
         self._k = 0
         self._refused_voltage = 0
@@ -430,13 +466,17 @@ class BeamSimulator:
         self._plant_changed_at = -1
         self._commanded_v = 0.0  # last valid (clamped) command
         self._last_command_k: int | None = None  # sample index of the last valid command
-        self._u = np.zeros(2)  # held [speaker_force N, applied voltage V]
+        self._u = np.zeros(2)  # [speaker_force N, voltage V] acting from t_k
+        self._tail = np.zeros(2)  # the same acting at the end of the period (after changes)
+        self._last_step = [0, 0]  # per input: internal step of its last change this period
+        self._changes: list[tuple[int, int, float]] = []  # (input, step, change) at steps > 0
         self._last_applied_v = 0.0
         self._model: PlantModel | None = None
         self._install(model)
         self._x = np.zeros(model.n_states)
         self._x_next = np.empty_like(self._x)
         self._gu = np.empty_like(self._x)
+        self._acc = np.zeros_like(self._x)  # sum of S_j[:, input] * change, steps j > 0
         self._begun = False  # Phi x of the current sample not computed yet
         self._noise_k = -1  # sample whose laser noise is in _noise_value
         self._noise_value = 0.0
@@ -458,6 +498,15 @@ class BeamSimulator:
         for _ in range(self.substeps):
             Gamma += power @ Bd
             power = Ad @ power
+        # S_j: the state at t_{k+1} per unit of input held from internal step j to the end,
+        # sum_{i < n - j} Ad^i Bd (S_0 = Gamma, S_n = 0); one column per input, contiguous.
+        n = self.substeps
+        S = np.zeros((n + 1, *Bd.shape))
+        power = np.eye(Ad.shape[0])
+        for i in range(n):
+            S[n - 1 - i] = S[n - i] + power @ Bd
+            power = Ad @ power
+        self._S = [[np.ascontiguousarray(S[j][:, c]) for j in range(n + 1)] for c in range(Bd.shape[1])]
         self._model = model
         self._Ad, self._Bd = Ad, Bd
         self._Phi = np.ascontiguousarray(Phi)
@@ -520,6 +569,9 @@ class BeamSimulator:
         self._x = new_x
         self._x_next = np.empty_like(new_x)
         self._gu = np.empty_like(new_x)
+        self._acc = np.zeros_like(new_x)
+        for which, step, change in self._changes:  # this period's changes, new model's S
+            self._acc += self._S[which][step] * change
         self._begun = False
         self._plant_changes += 1
         self._plant_changed_at = self._k
@@ -530,12 +582,19 @@ class BeamSimulator:
         self.sensor_noise_m = _check_nonnegative("sensor_noise_m", sensor_noise_m)
 
     def set_voltage_limit(self, voltage_limit_v: float) -> None:
-        """Set the voltage clamp, V (> 0); the held command is re-clamped (not counted)."""
+        """Set the voltage clamp, V (> 0); the held command is re-clamped (not counted).
+
+        The re-clamped voltage acts from the last change of the current period on (from its
+        start when it had none).
+        """
         self.voltage_limit_v = _check_positive("voltage_limit_v", voltage_limit_v)
         if hasattr(self, "_u"):
             limit = self.voltage_limit_v
             self._commanded_v = min(max(self._commanded_v, -limit), limit)
-            self._u[_VOLTAGE] = min(max(self._u[_VOLTAGE], -limit), limit)
+            held = float(self._tail[_VOLTAGE])
+            clamped = min(max(held, -limit), limit)
+            if clamped != held:
+                self._change(_VOLTAGE, self._last_step[_VOLTAGE], clamped)
 
     def set_watchdog_timeout(self, watchdog_timeout_s: float) -> None:
         """Set the watchdog timeout, s (> 0); rounded up to whole samples."""
@@ -543,11 +602,15 @@ class BeamSimulator:
         self.watchdog_samples = max(1, math.ceil(self.watchdog_timeout_s * self.sample_rate_hz - 1e-9))
 
     # ----------------------------------------------------------------- inputs
-    def command_voltage(self, voltage_v: float) -> bool:
+    def command_voltage(self, voltage_v: float, act_step: int | None = None) -> bool:
         """Command the actuator voltage (V) for the current sample period.
 
-        Returns True when the command was accepted (possibly clamped), False when refused
-        (not a finite number). See the module docstring for the guard rules.
+        It acts from internal step ``act_step`` of the period (``t_k + act_step h``; default
+        :attr:`delay_steps`, i.e. ``t_k + actuation_delay_s``) to the next change; before, the
+        previous voltage acts. ``act_step`` is at least the step of the period's last change
+        and at most :attr:`substeps` (from ``t_{k+1}`` on). Returns True when the command was
+        accepted (possibly clamped), False when refused (not a finite number). See the module
+        docstring for the guard rules.
         """
         try:
             value = float(voltage_v)
@@ -563,11 +626,12 @@ class BeamSimulator:
         self._commanded_v = value
         self._last_command_k = self._k
         self._watchdog_active = False
-        self._u[_VOLTAGE] = value
+        self._change(_VOLTAGE, self.delay_steps if act_step is None else act_step, value)
         return True
 
-    def apply_speaker_force(self, force_n: float) -> bool:
-        """Set the speaker force (N) for the current sample period; False if refused."""
+    def apply_speaker_force(self, force_n: float, act_step: int = 0) -> bool:
+        """Set the speaker force (N) from internal step ``act_step`` of the current period on
+        (default 0: from ``t_k``, as :meth:`command_voltage`); False if refused."""
         try:
             value = float(force_n)
         except (TypeError, ValueError):
@@ -580,22 +644,43 @@ class BeamSimulator:
             # for good; no speaker pushes harder than the limit.
             self._clamped_speaker += 1
             value = math.copysign(self.speaker_force_limit_n, value)
-        self._u[_SPEAKER] = value
+        self._change(_SPEAKER, act_step, value)
         return True
 
     def hold_zero_voltage(self) -> None:
         """Put the actuator at 0 V now and hold it there until the next accepted command
         (the voltage gate's hold while several sources publish); the watchdog is unaffected."""
         self._commanded_v = 0.0
-        self._u[_VOLTAGE] = 0.0
+        self._change(_VOLTAGE, self._last_step[_VOLTAGE], 0.0)
 
     def _watchdog(self) -> None:
+        """Trip when no valid command came for the window: 0 V from this period's switch step."""
         if self._last_command_k is None or self._watchdog_active:
             return
         if self._k - self._last_command_k >= self.watchdog_samples:
             self._watchdog_active = True
             self._watchdog_trips += 1
-            self._u[_VOLTAGE] = 0.0
+            self._change(_VOLTAGE, self.delay_steps, 0.0)
+
+    def _change(self, which: int, step: int, value: float) -> None:
+        """Input ``which`` takes ``value`` from internal step ``step`` of the current period.
+
+        Steps are kept in order per input (a step before the input's last change is taken as
+        that change's step) and at most :attr:`substeps`. A change at step 0 sets the input
+        for the whole period; a later one adds its share ``S_step (value - before)`` to the
+        period's integration, exactly (the inputs are piecewise constant on the internal steps).
+        """
+        last = self._last_step[which]
+        step = min(max(int(step), last), self.substeps)
+        self._last_step[which] = step
+        if step == 0:
+            self._u[which] = value
+        else:
+            change = value - self._tail[which]
+            if change != 0.0:
+                self._acc += self._S[which][step] * change
+                self._changes.append((which, step, change))
+        self._tail[which] = value
 
     # ----------------------------------------------------------------- stepping
     @property
@@ -623,13 +708,17 @@ class BeamSimulator:
 
     @property
     def applied_voltage_v(self) -> float:
-        """Voltage applied over the last sample period (after guards and watchdog), V."""
+        """Voltage applied at the end of the last sample period (after guards and watchdog), V.
+
+        With no actuation delay and no change within the period, the voltage over the whole
+        period; with a delay, the voltage commanded for the period, from ``t_k + delay`` on.
+        """
         return self._last_applied_v
 
     @property
     def speaker_force_n(self) -> float:
-        """Speaker force that the next ``advance`` applies, N."""
-        return float(self._u[_SPEAKER])
+        """Speaker force acting at the end of the current period (so far), N."""
+        return float(self._tail[_SPEAKER])
 
     def tip_displacement(self) -> float:
         """Noise-free tip displacement at the current sample, m."""
@@ -668,18 +757,27 @@ class BeamSimulator:
             self._noise_k = self._k + 1
 
     def end_period(self) -> float:
-        """Integrate from ``t_k`` to ``t_{k+1}`` with the inputs held; return the voltage applied.
+        """Integrate from ``t_k`` to ``t_{k+1}``; return the voltage acting at the end, V.
 
-        The watchdog is evaluated first, so the returned voltage (V) is what the plant saw. The
-        result is bit for bit that of ``Phi x_k + Gamma u_k`` computed at once.
+        The watchdog is evaluated first, so the returned voltage is what the plant saw. With
+        the inputs held over the whole period the result is bit for bit ``Phi x_k + Gamma u_k``;
+        inputs changed within the period (an actuation delay, a late voltage) add
+        ``S_j (u_after - u_before)`` for a change at internal step ``j``: the exact ZOH over
+        the internal steps.
         """
         self._watchdog()
-        self._last_applied_v = float(self._u[_VOLTAGE])
+        self._last_applied_v = float(self._tail[_VOLTAGE])
         if not self._begun:
             np.dot(self._Phi, self._x, out=self._x_next)
         np.dot(self._Gamma, self._u, out=self._gu)
         self._x_next += self._gu
+        if self._changes:
+            self._x_next += self._acc
+            self._acc.fill(0.0)
+            self._changes.clear()
         self._x, self._x_next = self._x_next, self._x
+        self._u[:] = self._tail
+        self._last_step[0] = self._last_step[1] = 0
         self._k += 1
         self._begun = False
         return self._last_applied_v
@@ -704,7 +802,7 @@ class BeamSimulator:
             watchdog_trips=self._watchdog_trips,
             watchdog_active=self._watchdog_active,
             applied_voltage_v=self._last_applied_v,
-            speaker_force_n=float(self._u[_SPEAKER]),
+            speaker_force_n=float(self._tail[_SPEAKER]),
             plant_changes=self._plant_changes,
             plant_changed_at=self._plant_changed_at,
         )
