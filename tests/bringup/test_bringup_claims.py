@@ -30,6 +30,13 @@ def test_damping_doubled_is_decided_on_the_equal_damping_pair_and_its_intervals(
         "Damping of the first mode more than doubled at 20 C by both controllers"
     ]
     assert claim.verdict.text() == "agrees"
+    # A loop at its voltage limit is not the linear loop the claim is about.
+    hinf.saturation_count = 3
+    claim = _claims([ol, pd_eq, hinf])[
+        "Damping of the first mode more than doubled at 20 C by both controllers"
+    ]
+    assert claim.verdict.agrees is None and "saturated (3 samples" in claim.verdict.reason
+    hinf.saturation_count = 0
     # A wide interval on one law: the pair does not decide.
     pd_eq.first_mode_damping = Interval.from_log(0.05, 0.5)
     claim = _claims([ol, pd_eq, hinf])[

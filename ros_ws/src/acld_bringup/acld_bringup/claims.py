@@ -107,6 +107,24 @@ def _why(session: SessionMetrics | None, field_name: str, what: str) -> str:
     return f"{what}: {note}" if note else f"{what}: not computed"
 
 
+def saturated(session: SessionMetrics | None, label: str) -> str:
+    """Why a session's loop is not the linear loop a claim is about ("" when it is): samples at
+    the voltage limit."""
+    if session is not None and session.saturation_count:
+        return f"{label}: the loop saturated ({session.saturation_count} samples at the voltage limit)"
+    return ""
+
+
+def linear(value: Interval | None, why: str, *checks: str) -> tuple[Interval | None, str]:
+    """``value`` unless a check found the loop saturated (then None and that reason)."""
+    problems = [c for c in checks if c]
+    return (None, "; ".join(problems)) if problems else (value, why)
+
+
+def _gated(value_why: tuple[Interval | None, str], threshold: float, above: bool, what: str) -> Verdict:
+    return threshold_verdict(value_why[0], threshold, above, what, value_why[1])
+
+
 def damping_gain(
     ol: SessionMetrics | None, cl: SessionMetrics | None, label: str
 ) -> tuple[Interval | None, str]:
@@ -115,7 +133,7 @@ def damping_gain(
         return None, _why(ol, "first_mode", f"open loop ({label})")
     if cl is None or cl.first_mode_damping is None:
         return None, _why(cl, "first_mode", label)
-    return ratio(cl.first_mode_damping, ol.first_mode_damping), ""
+    return linear(ratio(cl.first_mode_damping, ol.first_mode_damping), "", saturated(cl, label))
 
 
 def _design_result(evidence: Evidence, key: str) -> dict[str, Any] | None:
@@ -194,19 +212,25 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
     else:
         verdict = all_of(
             [
-                threshold_verdict(
-                    pd.mode2_change_db if pd else None,
+                _gated(
+                    linear(
+                        pd.mode2_change_db if pd else None,
+                        _why(pd, "attenuation_db", "PD mode-2 change"),
+                        saturated(pd, "PD"),
+                    ),
                     MATERIAL_DB,
                     True,
                     "PD's mode-2 change (dB)",
-                    _why(pd, "attenuation_db", "PD mode-2 change"),
                 ),
-                threshold_verdict(
-                    hinf.mode2_change_db if hinf else None,
+                _gated(
+                    linear(
+                        hinf.mode2_change_db if hinf else None,
+                        _why(hinf, "attenuation_db", "H-infinity mode-2 change"),
+                        saturated(hinf, "H-infinity"),
+                    ),
                     MATERIAL_DB,
                     False,
                     "H-infinity's mode-2 change (dB)",
-                    _why(hinf, "attenuation_db", "H-infinity mode-2 change"),
                 ),
             ],
             gate,
@@ -278,7 +302,12 @@ def _figure15(on: Sequence[SessionMetrics], stack: str) -> Claim:
         f"PD (equal damping) {_txt(pd.attenuation_db if pd else None, '+.1f', ' dB')}, difference "
         f"{_txt(diff, '+.1f', ' dB')}; PD at its own best "
         f"{_txt(own.attenuation_db if own else None, '+.1f', ' dB')}",
-        threshold_verdict(diff, MATERIAL_DB, True, "H-infinity minus PD attenuation (dB)", why),
+        _gated(
+            linear(diff, why, saturated(hinf, "H-infinity"), saturated(pd, "PD")),
+            MATERIAL_DB,
+            True,
+            "H-infinity minus PD attenuation (dB)",
+        ),
         {"difference_db": diff.as_dict() if diff else None},
     )
 

@@ -146,8 +146,9 @@ class Plan:
     #: Upper -6 dB edge of the speaker's white band: 0.45 x the 200 Hz sample rate, Hz.
     white_high_hz: float = 0.45 * 200.0
     excitation_v: float = 40.0
-    #: Figure 18: impulse into the controller's input, m of laser reading.
-    effort_impulse_m: float = 1e-4
+    #: Figure 18: impulse into the controller's input, m of laser reading (small enough that no
+    #: loop saturates: the ratio is that of the linear loops).
+    effort_impulse_m: float = 2e-5
     voltage_limit_v: float = 200.0
     #: Time from a sample's instant to the moment its voltage acts, s: given to the beam
     #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``) where they
