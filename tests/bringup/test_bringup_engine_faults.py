@@ -215,6 +215,28 @@ def test_an_attempt_on_shared_storage_publishes_only_what_it_wrote(tmp_path):
     assert answer["cpu_s"] >= 0 and answer["wall_s"] >= 0
 
 
+def test_attempts_staged_at_the_same_time_merge_their_shared_directories(tmp_path):
+    results = tmp_path / "results"
+    (results / "logs").mkdir(parents=True)
+    (results / "logs" / "design.log").write_text("kept")
+    stagings = []
+    for name in ("a", "b"):  # both linked before either published: each makes logs/params
+        staging = tmp_path / f"attempt-{name}"
+        staging.mkdir()
+        eng._link_existing(results, staging)
+        (staging / "logs" / "params").mkdir()
+        (staging / "logs" / "params" / f"{name}.yaml").write_text(name)
+        (staging / "bags" / name).mkdir(parents=True)
+        (staging / "bags" / name / "data").write_text(name)
+        stagings.append(staging)
+    for staging in stagings:
+        eng._publish(staging, results)
+    assert sorted(p.name for p in (results / "logs" / "params").iterdir()) == ["a.yaml", "b.yaml"]
+    assert (results / "logs" / "design.log").read_text() == "kept"
+    assert not (results / "logs" / "design.log").is_symlink()
+    assert [(results / "bags" / n / "data").read_text() for n in ("a", "b")] == ["a", "b"]
+
+
 def test_an_attempt_returning_files_writes_nothing_under_results(tmp_path):
     import cloudpickle
 

@@ -148,7 +148,7 @@ def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_seri
         results = tmp_path / f"jobs{jobs}"
         argv = [
             "--results", str(results), "--stacks", "paper", "--treatments", "acld",
-            "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.15", "--jobs", str(jobs),
+            "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.3", "--jobs", str(jobs),
             "--no-progress", *extra,
         ]  # fmt: skip
         assert ts.main(argv) == 0

@@ -264,21 +264,31 @@ def _link_existing(results: Path, staging: Path) -> None:
 
 
 def _publish(staging: Path, results: Path) -> None:
-    """Rename what the attempt made (everything but the links) into the results directory."""
+    """Move what the attempt made (everything but the links) into the results directory: a new
+    directory whole (one rename: a bag appears complete or not at all), into an existing one
+    entry by entry (``logs/``, ``logs/params/``: other tasks' files stay)."""
     for entry in staging.iterdir():
-        if entry.is_symlink():
-            continue
-        if entry.is_dir():
-            (results / entry.name).mkdir(parents=True, exist_ok=True)
-            for child in entry.iterdir():
-                if child.is_symlink():
-                    continue
-                _replace(child, results / entry.name / child.name)
-        else:
-            _replace(entry, results / entry.name)
+        _merge(entry, results / entry.name)
 
 
-def _replace(source: Path, target: Path) -> None:
+def _merge(source: Path, target: Path) -> None:
+    if source.is_symlink():
+        return
+    if source.is_dir():
+        if not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                os.replace(source, target)
+                return
+            except OSError:  # another task made it meanwhile: merge into it
+                pass
+        if target.is_dir() and not target.is_symlink():
+            for child in source.iterdir():
+                _merge(child, target / child.name)
+            return
+        target.unlink()
+        os.replace(source, target)
+        return
     if target.is_dir() and not target.is_symlink():
         shutil.rmtree(target)
     os.replace(source, target)
