@@ -64,6 +64,15 @@ def test_spillover_in_a_band_of_laser_noise_proves_nothing():
     assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "agrees"
     pd_eq.mode2_change_db = Interval.from_linear(0.0, 0.5)
     assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "does not agree"
+    # The band unchanged within its interval but zeta2 halved, decidedly: the PD amplifies mode 2.
+    pd_eq.mode2_change_db = Interval.from_linear(0.8, 0.5)
+    ol.second_mode_damping = Interval.from_log(0.027, 0.1)
+    pd_eq.second_mode_damping = Interval.from_log(0.0135, 0.1)
+    assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "agrees"
+    # H-infinity's change straddling +1 dB leaves its part, and the claim, undecided.
+    hinf.mode2_change_db = Interval.from_linear(0.0, 1.2)
+    claim = _claims([ol, pd_eq, hinf])["PD amplifies the second mode"]
+    assert claim.verdict.agrees is None and "H-infinity's mode-2 change" in claim.verdict.reason
 
 
 def test_effort_at_equal_damping_on_noise_free_sessions():

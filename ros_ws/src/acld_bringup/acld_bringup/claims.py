@@ -23,6 +23,7 @@ from acld_bringup.evidence import (
     all_of,
     difference,
     ratio,
+    side,
     threshold_verdict,
     within_verdict,
 )
@@ -183,6 +184,43 @@ def _damping_doubled(on: Sequence[SessionMetrics], stack: str) -> Claim:
     )
 
 
+#: Mode-2 damping counts as lost when the closed-loop / open-loop zeta2 interval lies below this.
+DAMPING_LOSS = 0.8
+
+
+def _amplifies(
+    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str
+) -> tuple[bool | None, str, Interval | None]:
+    """Whether ``cl``'s loop amplifies mode 2 against open loop, decided by either metric: its
+    mode-2 band louder (interval wholly > +1 dB) or its zeta2 lost (ratio wholly < 0.8); not
+    amplified when the band is wholly < +1 dB and zeta2 is not lost. (decision, reason, ratio)."""
+    if cl is None:
+        return None, f"{label}: session not run", None
+    problem = saturated(cl, label)
+    if problem:
+        return None, problem, None
+    change = cl.mode2_change_db
+    loss = None
+    if ol is not None and ol.second_mode_damping is not None and cl.second_mode_damping is not None:
+        loss = ratio(cl.second_mode_damping, ol.second_mode_damping)
+    louder = side(change, MATERIAL_DB) if change is not None else 0
+    lost = side(loss, DAMPING_LOSS) if loss is not None else 0
+    if louder > 0 or lost < 0:
+        return True, "", loss
+    if louder < 0 and lost >= 0:
+        return False, "", loss
+    parts = []
+    if change is None:
+        parts.append(f"{label}'s mode-2 change not computed")
+    elif louder == 0:
+        parts.append(
+            f"the interval of {label}'s mode-2 change [{change.low:+.2g}, {change.high:+.2g}] dB holds +1 dB"
+        )
+    if loss is not None and lost == 0:
+        parts.append(f"its zeta2 ratio [{loss.low:.2g}, {loss.high:.2g}] holds {DAMPING_LOSS:g}")
+    return None, "; ".join(parts), loss
+
+
 def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
     ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
     pd = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=PD_EQUAL, signal="white")
@@ -191,16 +229,22 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
     centre = ol.band_centres_hz[1] if ol and ol.band_centres_hz else None
     snr = ol.second_band_snr if ol else None
     gate = (
-        f"mode-2 band (twin's f2 +-15 %) SNR over laser noise >= {MIN_BAND_SNR:g}; PD's change wholly > "
-        f"+{MATERIAL_DB:g} dB and H-infinity's wholly < +{MATERIAL_DB:g} dB"
+        f"open-loop mode-2 band (twin's f2 +-15 %) SNR over laser noise >= {MIN_BAND_SNR:g}; a loop "
+        f"amplifies mode 2 when its band change is wholly > +{MATERIAL_DB:g} dB or its zeta2 / open-loop "
+        f"zeta2 is wholly < {DAMPING_LOSS:g}, and does not when the change is wholly < "
+        f"+{MATERIAL_DB:g} dB and zeta2 is not lost"
     )
+    pd_says, pd_why, pd_loss = _amplifies(ol, pd, "PD")
+    hinf_says, hinf_why, hinf_loss = _amplifies(ol, hinf, "H-infinity")
     measured = (
         f"mode-2 band at {_txt(centre, '.1f', ' Hz')} (ACLD, 20 C, white), open-loop SNR {_txt(snr, '.2g')}: "
         f"PD (equal damping) {_txt(pd.mode2_change_db if pd else None, '+.1f', ' dB')}, "
         f"H-infinity {_txt(hinf.mode2_change_db if hinf else None, '+.1f', ' dB')}; "
         f"PD at its own best {_txt(own.mode2_change_db if own else None, '+.1f', ' dB')}; "
         f"zeta2 open loop {_txt(ol.second_mode_damping if ol else None, '.4f')}, "
-        f"PD (equal damping) {_txt(pd.second_mode_damping if pd else None, '.4f')}"
+        f"PD (equal damping) {_txt(pd.second_mode_damping if pd else None, '.4f')} "
+        f"(x{_txt(pd_loss, '.2f')}), "
+        f"H-infinity {_txt(hinf.second_mode_damping if hinf else None, '.4f')}"
     )
     if snr is None or snr < MIN_BAND_SNR:
         why = (
@@ -212,26 +256,8 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
     else:
         verdict = all_of(
             [
-                _gated(
-                    linear(
-                        pd.mode2_change_db if pd else None,
-                        _why(pd, "attenuation_db", "PD mode-2 change"),
-                        saturated(pd, "PD"),
-                    ),
-                    MATERIAL_DB,
-                    True,
-                    "PD's mode-2 change (dB)",
-                ),
-                _gated(
-                    linear(
-                        hinf.mode2_change_db if hinf else None,
-                        _why(hinf, "attenuation_db", "H-infinity mode-2 change"),
-                        saturated(hinf, "H-infinity"),
-                    ),
-                    MATERIAL_DB,
-                    False,
-                    "H-infinity's mode-2 change (dB)",
-                ),
+                Verdict(pd_says, "", pd_why),
+                Verdict(None if hinf_says is None else not hinf_says, "", hinf_why),
             ],
             gate,
         )
@@ -243,6 +269,7 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
         {
             "pd_eq_mode2_change_db": pd.mode2_change_db.as_dict() if pd and pd.mode2_change_db else None,
             "hinf_mode2_change_db": hinf.mode2_change_db.as_dict() if hinf and hinf.mode2_change_db else None,
+            "pd_eq_zeta2_ratio": pd_loss.as_dict() if pd_loss else None,
             "open_loop_mode2_snr": snr,
         },
     )
