@@ -28,7 +28,9 @@ seeded cases per synthetic class (this project only). Ratios are this project's 
 (and time) over the best peer's on the same class.
 
 Options (``--option identification.KEY=VALUE``): ``classes`` (comma-separated class names,
-``twin`` included; default all), ``peers`` (0: this project only), ``coverage_cases`` (per
+``twin`` included; default all), ``peers`` (0: not rerun; the peers do not depend on this
+project's code, so their numbers on the same seeded cases come from the last run recorded in
+``results.json``, named in the method column), ``coverage_cases`` (per
 class), ``sweep`` (0: no twin session-length sweep), ``hour`` (0: no one-hour case).
 """
 
@@ -167,6 +169,27 @@ MDOF_OKID_MARKOV = 100
 PEERS = ("python-control markov + ERA", "mdof OKID-ERA", "mdof SRIM", "nfoursid N4SID")
 
 
+def _cached_peers(cases) -> dict:
+    """Peer results on ``cases`` ((class, label) pairs) from ``bench/results.json``, if recorded.
+
+    The peers do not depend on this project's code, and the cases are seeded: their numbers
+    from an earlier run of this benchmark with the same seed stand for a rerun.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent / "results.json"
+    try:
+        entry = json.loads(path.read_text())["entries"]["identification"]
+        raw = entry["body"]["data"]["cases"]
+    except (OSError, KeyError, ValueError):
+        return {"run": None, "cases": []}
+    found = [
+        item for item in raw if item.get("method") in PEERS and (item.get("class"), item.get("case")) in cases
+    ]
+    return {"run": entry.get("run"), "cases": found}
+
+
 def _compare(cls, ours, peers, rows, targets):
     """The ratio row and the damping target of one class against its best peer."""
     best_z = min(peers.items(), key=lambda kv: kv[1]["z"])
@@ -263,6 +286,16 @@ def run(ctx) -> dict:
             except Exception as err:  # a peer that fails on a case counts as missing every mode
                 ctx.log(f"  {peer} failed: {err}")
                 record(cls, label, peer, [(1.0, 1.0)] * len(truth), float("nan"))
+    if not peers:  # the peers' numbers on the same seeded cases from the last run that has them
+        cached = _cached_peers({(cls, label) for cls, label, _ in work})
+        for item in cached["cases"]:
+            record(
+                item["class"],
+                item["case"],
+                f"{item['method']} (run {cached['run']})",
+                item["errors"],
+                item["seconds"],
+            )
     rows, targets = [], []
     for cls, methods in summary.items():
         ours = methods["this project (auto order)"]
