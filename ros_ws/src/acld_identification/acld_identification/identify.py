@@ -3,9 +3,10 @@
 :func:`identify` runs OKID -> ERA (:mod:`acld_identification.okid`, :mod:`acld_identification.era`)
 or the subspace method (:mod:`acld_identification.subspace`), or both (``auto``: the better fit
 on held-out data wins); chooses the order from the stabilization diagram
-(:mod:`acld_identification.stabilization`); gives each mode its 95 % intervals
-(:mod:`acld_identification.uncertainty`); and refuses closed-loop data it cannot identify
-(:mod:`acld_identification.closed_loop`). No rclpy here.
+(:mod:`acld_identification.stabilization`); refines the modes by output-error least squares
+in open loop (:mod:`acld_identification.refine`), whose covariance gives each mode its 95 %
+intervals (else the jackknife of :mod:`acld_identification.uncertainty`); and refuses
+closed-loop data it cannot identify (:mod:`acld_identification.closed_loop`). No rclpy here.
 """
 
 from __future__ import annotations
