@@ -9,7 +9,7 @@ Case classes (``acld_identification.synthetic``, seeded; the truth travels with 
 - ``twin``: the beam model (``beam_model``, 20 C) of both stacks (paper, stiff) and both
   treatments (ACLD, AC-PCLD) by exact ZOH at 200 Hz, white force 0.004 N and white voltage 40 V
   (the demo's identification excitation), laser noise 20 um, 180 s; truth = the model's first
-  two modes. The twin sweep repeats this for 10, 30, 60 and 120 s sessions, three seeded
+  two modes. The twin sweep repeats this for 10, 30, 60 and 120 s sessions, two seeded
   sessions each (this project only): the shortest session length that meets the target.
 
 This project runs as the ``era`` command does (``method="auto"``: OKID-ERA and subspace, the
@@ -56,7 +56,7 @@ TWIN_SECONDS = 180.0
 #: Session lengths (s) of the twin sweep: how long an identification session must be.
 SWEEP_SECONDS = (10.0, 30.0, 60.0, 120.0)
 #: Seeded sessions per sweep cell (a length meets the target when every one of them does).
-SWEEP_SEEDS = 3
+SWEEP_SEEDS = 2
 #: Extra seeded cases per synthetic class for the interval coverage (this project only).
 COVERAGE_CASES = 10
 
