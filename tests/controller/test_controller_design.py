@@ -15,9 +15,10 @@ import pytest
 from controller_plants import modal_plant
 
 from acld_controller.controller_file import read_controller
-from acld_controller.design import built_in_plant, design_controller, loop_modes
+from acld_controller.design import PACKAGED_DESIGNS, built_in_plant, design_controller, design_key, loop_modes
 from acld_controller.design_cli import main
-from acld_controller.loop import close_loop
+from acld_controller.loop import close_loop, sampled_design_plant
+from acld_core.contract import ACTUATION_DELAY_S
 from acld_core.formats import write_plant
 from acld_core.linsys import zoh
 
@@ -40,14 +41,14 @@ def test_hinf_at_least_doubles_first_mode_damping_without_taking_it_from_other_m
     for o, c in zip(open_modes[1:], closed_modes[1:], strict=True):
         if o["frequency_hz"] < 0.5 / DT:
             assert c["damping_ratio"] >= 0.99 * o["damping_ratio"], (o, c)
-    assert summary["gamma"] <= 1.0 + 1e-9
+    assert summary["gamma"] <= 1.0 + 1e-3  # the W1 selection's bisection width
     assert summary["reduced_order"] == 2 and summary["full_order"] > 2
 
 
 def test_voltage_stays_inside_its_limit_for_the_design_disturbance(acld):
     plant, hinf, _ = acld
     disturbance = hinf.summary["weights"]["disturbance_n"]
-    loop = close_loop(zoh(plant, DT), hinf.controller.matrices)
+    loop = close_loop(sampled_design_plant(plant, DT), hinf.controller.matrices)
     f = np.concatenate([np.logspace(-1, math.log10(99.0), 3000), np.linspace(5.0, 9.0, 2000)])
     volts_per_newton = np.abs(loop.frequency_response(f)[1, 0])
     assert disturbance * np.max(volts_per_newton) <= 200.0
@@ -188,3 +189,48 @@ def test_a_pd_designed_to_the_hinf_first_mode_damping_reaches_it_through_the_com
     )
     assert refused.returncode == 2 and "use it with --law pd" in refused.stderr
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_designs_include_the_actuation_delay_and_record_it(acld):
+    """The default design plant is the beam whose voltage acts ACTUATION_DELAY_S after each
+    sample: one more state (the previous voltage), and the delay in the controller's meta."""
+    plant, hinf, pd = acld
+    for design in (hinf, pd):
+        assert design.summary["actuation_delay_s"] == ACTUATION_DELAY_S
+        assert design.controller.meta["design"]["actuation_delay_s"] == ACTUATION_DELAY_S
+    sampled = sampled_design_plant(plant, DT)
+    assert sampled.n_states == plant.n_states + 1 and sampled.meta["input_delay_s"] == ACTUATION_DELAY_S
+    # The closed-loop modes are those of the delayed loop: here the delay costs the PD some of
+    # its second-mode damping, which the loop without delay does not show.
+    with_delay = pd.summary["closed_loop_modes"][1]["damping_ratio"]
+    without = loop_modes(plant, pd.controller.matrices, DT, actuation_delay_s=0.0)[1][1].damping_ratio
+    assert with_delay < without
+
+
+@pytest.mark.parametrize("law", ["pd", "hinf"])
+def test_no_delay_gives_the_designs_made_before_the_delay_existed_bit_for_bit(law):
+    """``actuation_delay_s = 0``: the key of the design shipped with the package (made before the
+    delay existed) and exactly its matrices."""
+    plant = built_in_plant("acld", 20.0, "paper")
+    shipped = read_controller(PACKAGED_DESIGNS / f"{law}-{design_key(plant, law, None, DT)}.yaml")
+    assert design_key(plant, law, None, DT, 0.0) == design_key(plant, law, None, DT)
+    assert "actuation_delay_s" not in shipped.meta["design"]
+    fresh = design_controller(plant, law, actuation_delay_s=0.0)
+    assert fresh.summary["actuation_delay_s"] == 0.0
+    for ours, theirs in zip(fresh.controller.matrices, shipped.matrices, strict=True):
+        assert np.array_equal(ours, theirs)
+
+
+def test_design_command_takes_the_delay_and_refuses_one_beyond_a_period(tmp_path, capsys):
+    plant_path = tmp_path / "modal.yaml"
+    write_plant(plant_path, modal_plant())
+    out = tmp_path / "pd.yaml"
+    args = ["--plant", str(plant_path), "--law", "pd", "--out", str(out), "--json"]
+    assert main([*args, "--actuation-delay-s", "0.001"]) == 0
+    assert json.loads(capsys.readouterr().out)["actuation_delay_s"] == 0.001
+    assert read_controller(out).meta["design"]["actuation_delay_s"] == 0.001
+    out.unlink()
+    assert main([*args, "--actuation-delay-s", "0.006"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("design: ") and "delay_s must lie in [0, dt]" in err and "\n" not in err
+    assert not out.exists()

@@ -73,6 +73,9 @@ def test_at_50c_on_acpcld_hinf_keeps_at_least_the_open_loop_damping(designs):
 
 @pytest.mark.slow
 def test_acld_needs_less_control_effort_than_acpcld_for_the_same_damping():
-    comparison = matched_effort("paper", 20.0)
+    # Without the actuation delay: with the default 2 ms the AC/PCLD design does not reach the
+    # ACLD's first-mode damping within the search's 8 designs (0.093 against 0.112,
+    # docs/control.md), so there is no equal-damping pair to compare.
+    comparison = matched_effort("paper", 20.0, actuation_delay_s=0.0)
     assert comparison.damping_acpcld == pytest.approx(comparison.damping_acld, rel=0.05)
     assert comparison.peak_ratio < 1.0

@@ -43,10 +43,10 @@ from acld_controller.controller_file import ControllerFile, read_controller
 from acld_controller.design import built_in_plant, cached_design
 from acld_controller.errors import AcldControllerError
 from acld_controller.law import Controller, InputImpulse, StepResult
-from acld_controller.loop import close_loop
+from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdOptions, pd_wplane
 from acld_core.contract import CONTROLLERS, SAMPLE_PERIOD_S
-from acld_core.linsys import Matrices, PlantModel, tustin, zoh
+from acld_core.linsys import Matrices, PlantModel, tustin
 
 #: Largest plausible laser reading, m: the beam is 0.3 m long; a larger value is refused
 #: (counted in ``rejected_samples``) instead of driving the laws' states towards overflow.
@@ -114,6 +114,9 @@ class ControllerBank:
         Where each built-in design came from (``cache``, ``designed``).
     impulse : (float, float)
         Test impulse (amplitude m, session time s; negative time: none).
+    actuation_delay_s : float, optional
+        Time from a sample's instant to the moment its voltage acts, s, assumed by the checks
+        (default :func:`~acld_controller.loop.design_delay`).
     """
 
     def __init__(
@@ -125,12 +128,14 @@ class ControllerBank:
         dt: float = SAMPLE_PERIOD_S,
         sources: Mapping[str, str] | None = None,
         impulse: tuple[float, float] = (0.0, -1.0),
+        actuation_delay_s: float | None = None,
     ):
         if active not in CONTROLLERS:
             raise ValueError(f"parameter controller must be one of {list(CONTROLLERS)}, got {active!r}")
         self.dt = float(dt)
         self.plant = plant
-        self.sampled_plant = zoh(plant, self.dt)
+        self.actuation_delay_s = design_delay(plant, actuation_delay_s)
+        self.sampled_plant = sampled_design_plant(plant, self.dt, self.actuation_delay_s)
         self.builtin = dict(builtin)
         self.builtin_sources = {name: (sources or {}).get(name, "cache") for name in self.builtin}
         self.sources = dict(self.builtin_sources)
@@ -167,6 +172,7 @@ class ControllerBank:
         dt: float = SAMPLE_PERIOD_S,
         impulse: tuple[float, float] = (0.0, -1.0),
         cache_dir: str | Path | None = None,
+        actuation_delay_s: float | None = None,
     ) -> ControllerBank:
         """The bank of the built-in beam model: both laws designed (or found in the design
         cache, see :func:`acld_controller.design.cached_design`). ValueError with the reason
@@ -176,14 +182,16 @@ class ControllerBank:
         start = time.perf_counter()
         try:
             plant = built_in_plant(treatment, temperature_c, stack)
-            hinf, hinf_cached = cached_design(plant, "hinf", None, dt, cache_dir)
-            pd, pd_cached = cached_design(plant, "pd", None, dt, cache_dir)
+            hinf, hinf_cached = cached_design(plant, "hinf", None, dt, cache_dir, actuation_delay_s)
+            pd, pd_cached = cached_design(plant, "pd", None, dt, cache_dir, actuation_delay_s)
         except (AcldControllerError, ValueError) as err:
             raise ValueError(
                 f"cannot design the controllers for {treatment}/{stack} at {temperature_c} C: {err}"
             ) from err
         sources = {"hinf": "cache" if hinf_cached else "designed", "pd": "cache" if pd_cached else "designed"}
-        bank = cls(plant, {"hinf": hinf, "pd": pd}, active, voltage_limit_v, dt, sources, impulse)
+        bank = cls(
+            plant, {"hinf": hinf, "pd": pd}, active, voltage_limit_v, dt, sources, impulse, actuation_delay_s
+        )
         bank.startup_s = time.perf_counter() - start
         return bank
 

@@ -90,6 +90,7 @@ class ControllerNode(Node):
             float(value["voltage_limit_v"]),
             self.dt,
             (float(value["input_impulse_m"]), float(value["input_impulse_at_s"])),
+            actuation_delay_s=float(value["actuation_delay_s"]),
         )
         specs = controller_parameters(initial_law, *self.bank.pd_gains)
         for spec in specs[-2:]:
@@ -120,7 +121,9 @@ class ControllerNode(Node):
         b = self.bank
         self.get_logger().info(
             f"acld_controller: law {b.controller.active}, designs for {value['treatment']}/{value['stack']} "
-            f"at {float(value['design_temperature_c']):g} C (hinf {b.sources['hinf']}, pd {b.sources['pd']}) "
+            f"at {float(value['design_temperature_c']):g} C with an actuation delay of "
+            f"{1e3 * b.actuation_delay_s:g} ms "
+            f"(hinf {b.sources['hinf']}, pd {b.sources['pd']}) "
             f"ready in {b.startup_s:.2f} s"
         )
 

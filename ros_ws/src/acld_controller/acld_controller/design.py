@@ -20,10 +20,10 @@ import numpy as np
 from acld_controller.controller_file import ControllerFile, read_controller, write_controller
 from acld_controller.errors import ControllerFileError, DesignError
 from acld_controller.hinf import HinfDesign, HinfWeights, design_hinf, weights_from_mapping
-from acld_controller.loop import close_loop
+from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
 from acld_core.contract import LAWS, SAMPLE_PERIOD_S
-from acld_core.linsys import Matrices, Mode, PlantModel, zoh
+from acld_core.linsys import Matrices, Mode, PlantModel
 from acld_core.safe_files import read_plain_yaml
 
 #: Bumped whenever a change of the design code changes its results (invalidates caches).
@@ -75,19 +75,20 @@ def _continuous_poles(plant: PlantModel) -> np.ndarray:
 
 
 def loop_modes(
-    plant: PlantModel, K: Matrices, dt: float = SAMPLE_PERIOD_S
+    plant: PlantModel, K: Matrices, dt: float = SAMPLE_PERIOD_S, actuation_delay_s: float | None = None
 ) -> tuple[list[Mode], list[Mode | None]]:
     """Open-loop structural modes and, for each, the closed-loop mode the tip response shows.
 
-    The loop is the sampled one (ZOH plant, discrete law ``K``). Each closed-loop pole is
-    mapped to the s-plane on the alias branch of the open-loop pole nearest to it. For an
+    The loop is the sampled one (ZOH plant with the voltage acting ``actuation_delay_s`` after
+    each sample, default :func:`~acld_controller.loop.design_delay`; discrete law ``K``). Each
+    closed-loop pole is mapped to the s-plane on the alias branch of the open-loop pole nearest to it. For an
     open-loop mode at f, the closed-loop poles between 0.6 f and 1.6 f compete and the one
     that contributes the highest resonant peak to the speaker-to-tip response (largest
     |residue| / (1 - |z|)) is reported: when the controller adds a pole of its own next to the
     mode, the reported one is the one that dominates the beam's motion.
     """
     open_modes = structural_modes(plant)
-    loop = close_loop(zoh(plant, dt), K)
+    loop = close_loop(sampled_design_plant(plant, dt, actuation_delay_s), K)
     eigenvalues, right = np.linalg.eig(loop.A)
     left = np.linalg.inv(right)
     residues = np.abs((loop.C[[0]] @ right)[0] * (left @ loop.B[:, [0]])[:, 0])
@@ -124,8 +125,14 @@ def design_controller(
     hinf_weights: HinfWeights | None = None,
     pd_options: PdOptions | None = None,
     dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ) -> ControllerDesign:
     """Design ``law`` (hinf or pd) for ``plant`` and describe the sampled closed loop.
+
+    The design plant, the synthesis or tuning and every check use the plant sampled with the
+    voltage acting ``actuation_delay_s`` (s) after each sample (default
+    :func:`~acld_controller.loop.design_delay`; 0: the plain ZOH of earlier designs, bit for
+    bit); the summary records it as ``actuation_delay_s``.
 
     Returns a ControllerDesign whose summary has ``law``, ``gamma`` (None for PD),
     ``full_order``, ``reduced_order``, ``open_loop_modes``, ``closed_loop_modes`` (lists of
@@ -134,10 +141,11 @@ def design_controller(
     """
     if law not in LAWS:
         raise DesignError(f"law must be one of {list(LAWS)}, got {law!r}")
+    delay = design_delay(plant, actuation_delay_s)
     start = time.perf_counter()
     hinf = pd = None
     if law == "hinf":
-        hinf = design_hinf(plant, hinf_weights, dt)
+        hinf = design_hinf(plant, hinf_weights, dt, delay)
         K = hinf.controller
         extra = {
             "gamma": hinf.gamma,
@@ -155,7 +163,7 @@ def design_controller(
             "w1_selection": [[g, ok] for g, ok in hinf.history],
         }
     else:
-        pd = design_pd(plant, pd_options, dt)
+        pd = design_pd(plant, pd_options, dt, delay)
         K = pd.controller
         extra = {
             "gamma": None,
@@ -169,8 +177,8 @@ def design_controller(
             "options": pd.options.as_dict(),
         }
     elapsed = time.perf_counter() - start
-    open_modes, closed_modes = loop_modes(plant, K, dt)
-    stable = close_loop(zoh(plant, dt), K).stable
+    open_modes, closed_modes = loop_modes(plant, K, dt, delay)
+    stable = close_loop(sampled_design_plant(plant, dt, delay), K).stable
     summary = {
         "law": law,
         **extra,
@@ -178,6 +186,7 @@ def design_controller(
         "closed_loop_modes": _modes_json(closed_modes),
         "stable": bool(stable),
         "dt": dt,
+        "actuation_delay_s": delay,
         "design_time_s": elapsed,
         "plant": {"n_states": plant.n_states, "dt": plant.dt, **_plain_meta(plant.meta)},
     }
@@ -231,8 +240,10 @@ def default_cache_dir() -> Path:
     return base / "acld_controller"
 
 
-def design_key(plant: PlantModel, law: str, options: Any, dt: float) -> str:
-    """Content hash of everything a design depends on (plant matrices, law, options, code)."""
+def design_key(plant: PlantModel, law: str, options: Any, dt: float, actuation_delay_s: float = 0.0) -> str:
+    """Content hash of everything a design depends on (plant matrices, law, options, the
+    actuation delay, code). A delay of 0 hashes as before the delay existed, so the designs
+    made without one keep their keys."""
     digest = hashlib.sha256()
     for matrix in (plant.A, plant.B, plant.C, plant.D):
         digest.update(np.ascontiguousarray(matrix, dtype=float).tobytes())
@@ -245,6 +256,8 @@ def design_key(plant: PlantModel, law: str, options: Any, dt: float) -> str:
         "dt": dt,
         "version": DESIGN_VERSION,
     }
+    if actuation_delay_s:
+        payload["actuation_delay_s"] = float(actuation_delay_s)
     digest.update(json.dumps(payload, sort_keys=True, default=str).encode())
     return digest.hexdigest()[:32]
 
@@ -255,20 +268,23 @@ def cached_design(
     options: HinfWeights | PdOptions | None = None,
     dt: float = SAMPLE_PERIOD_S,
     cache_dir: str | Path | None = None,
+    actuation_delay_s: float | None = None,
 ) -> tuple[ControllerFile, bool]:
     """The controller file of ``design_controller(plant, law, ...)``, from the cache if present.
 
     Returns ``(controller, from_cache)``. A cache entry is keyed by :func:`design_key` (the
-    plant's matrices, the law, its options, the design code's version), looked up first among
-    the designs shipped in the package's ``data`` directory, then in ``cache_dir``; an
-    unreadable entry is ignored and rewritten. A cache that cannot be written is not an error.
+    plant's matrices, the law, its options, the actuation delay, the design code's version),
+    looked up first among the designs shipped in the package's ``data`` directory, then in
+    ``cache_dir``; an unreadable entry is ignored and rewritten. A cache that cannot be
+    written is not an error.
     """
     if law == "hinf" and options is not None and not isinstance(options, HinfWeights):
         raise DesignError("options for hinf must be HinfWeights")
     if law == "pd" and options is not None and not isinstance(options, PdOptions):
         raise DesignError("options for pd must be PdOptions")
+    delay = design_delay(plant, actuation_delay_s)
     directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    name = f"{law}-{design_key(plant, law, options, dt)}.yaml"
+    name = f"{law}-{design_key(plant, law, options, dt, delay)}.yaml"
     path = directory / name
     for candidate in (PACKAGED_DESIGNS / name, path):
         if candidate.exists():
@@ -277,9 +293,9 @@ def cached_design(
             except ControllerFileError:
                 pass
     if law == "hinf":
-        design = design_controller(plant, law, hinf_weights=options, dt=dt)
+        design = design_controller(plant, law, hinf_weights=options, dt=dt, actuation_delay_s=delay)
     else:
-        design = design_controller(plant, law, pd_options=options, dt=dt)
+        design = design_controller(plant, law, pd_options=options, dt=dt, actuation_delay_s=delay)
     try:
         write_controller(path, design.controller)
     except OSError:

@@ -26,7 +26,7 @@ from acld_controller.design import built_in_plant, design_controller, read_desig
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions
-from acld_core.contract import LAWS, TREATMENTS
+from acld_core.contract import ACTUATION_DELAY_S, LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
 from acld_plant.errors import AcldPlantError
@@ -51,6 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ZETA",
         help="PD only: first-mode damping ratio the PD rule must reach, in (0, 1) (overrides the "
         "design file's pd.damping_target; e.g. the H-infinity design's, for a comparison at equal damping)",
+    )
+    parser.add_argument(
+        "--actuation-delay-s",
+        type=float,
+        metavar="S",
+        help="time from a sample's instant to the moment its voltage acts, s, in [0, 0.005] "
+        f"(default {ACTUATION_DELAY_S:g} for a built-in or continuous plant, 0 for a discrete "
+        "identified one; 0 gives the designs without delay)",
     )
     parser.add_argument(
         "--out", type=Path, required=True, help="controller file to write (acld-controller/1)"
@@ -88,7 +96,13 @@ def main(argv: list[str] | None = None) -> int:
             if args.law != "pd":
                 raise DesignError("--damping-target is an option of the PD rule: use it with --law pd")
             options = replace(options, damping_target=args.damping_target)  # validated by PdOptions
-        design = design_controller(plant, args.law, hinf_weights=weights, pd_options=options)
+        design = design_controller(
+            plant,
+            args.law,
+            hinf_weights=weights,
+            pd_options=options,
+            actuation_delay_s=args.actuation_delay_s,
+        )
     except (SynthesisError, SlicotError) as err:
         print(f"design: {err}", file=sys.stderr)
         return 1
@@ -114,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
 
         start = time.perf_counter()
         rows = robustness_matrix(
-            progress=None if args.json else lambda label: print(f"  {label}", file=sys.stderr)
+            progress=None if args.json else lambda label: print(f"  {label}", file=sys.stderr),
+            actuation_delay_s=args.actuation_delay_s,
         )
         summary["robustness"] = [row.as_dict() for row in rows]
         summary["robustness_time_s"] = time.perf_counter() - start
@@ -129,14 +144,16 @@ def _plots(args, plant, design, weights, options):
     from acld_controller.plots import save_design_figures
 
     other_law = "pd" if design.law == "hinf" else "hinf"
-    other = design_controller(plant, other_law, hinf_weights=weights, pd_options=options)
+    other = design_controller(
+        plant, other_law, hinf_weights=weights, pd_options=options, actuation_delay_s=args.actuation_delay_s
+    )
     hinf = design.hinf or other.hinf
     pd = design.pd or other.pd
     beams = None
     if args.plant is None:
         treatment = args.treatment or "acld"
         beams = {f"{t:g} C": built_in_plant(treatment, t, args.stack) for t in (10.0, 30.0, 50.0, 60.0)}
-    return save_design_figures(args.plots, plant, hinf, pd, beams)
+    return save_design_figures(args.plots, plant, hinf, pd, beams, actuation_delay_s=args.actuation_delay_s)
 
 
 def _print_human(summary: dict) -> None:

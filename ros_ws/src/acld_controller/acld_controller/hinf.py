@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 
 from acld_controller.errors import DesignError, SynthesisError
-from acld_controller.loop import channel, check_plant, close_loop
+from acld_controller.loop import channel, check_plant, close_loop, design_delay, sampled_design_plant
 from acld_core import slicot
 from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE
 from acld_core.linsys import (
@@ -77,7 +77,6 @@ from acld_core.linsys import (
     normalize_abcd,
     sweep_norm,
     tustin,
-    zoh,
 )
 
 
@@ -291,18 +290,23 @@ def target_mode_hz(plant: PlantModel, max_damping: float = 0.3, min_hz: float = 
 RESIDUALIZE_ABOVE_NYQUIST = 20.0
 
 
-def wplane_plant(plant: PlantModel, dt: float, prewarp_hz: float) -> Matrices:
-    """The sampled plant (ZOH for a continuous plant) mapped to the w-plane at ``prewarp_hz``.
+def wplane_plant(
+    plant: PlantModel, dt: float, prewarp_hz: float, actuation_delay_s: float | None = None
+) -> Matrices:
+    """The sampled plant (ZOH for a continuous plant, the control voltage acting
+    ``actuation_delay_s`` after each sample: :func:`~acld_controller.loop.sampled_design_plant`)
+    mapped to the w-plane at ``prewarp_hz``.
 
     A continuous plant is first modal-truncated at 20 times the Nyquist frequency with its
     static gain kept (:func:`~acld_controller.sampling.modal_truncation`): poles that fast
     settle within a few microseconds, far inside one sample, and only their static gain is
     seen by a 200 Hz loop.
     """
+    delay = design_delay(plant, actuation_delay_s)
     if plant.is_continuous:
         reduced = modal_truncation(plant.A, plant.B, plant.C, plant.D, RESIDUALIZE_ABOVE_NYQUIST * 0.5 / dt)
         plant = PlantModel(*reduced, dt=0.0, inputs=plant.inputs, outputs=plant.outputs, meta=plant.meta)
-    sampled = zoh(plant, dt)
+    sampled = sampled_design_plant(plant, dt, delay)
     return inverse_tustin(sampled.A, sampled.B, sampled.C, sampled.D, dt, prewarp_hz)
 
 
@@ -664,7 +668,10 @@ def paper_controller(K: Matrices, noise_m: float) -> Matrices:
 
 
 def design_hinf(
-    plant: PlantModel, weights: HinfWeights | None = None, dt: float = SAMPLE_PERIOD_S
+    plant: PlantModel,
+    weights: HinfWeights | None = None,
+    dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ) -> HinfDesign:
     """Design the paper's H-infinity damping controller for ``plant`` and realize it at ``dt``.
 
@@ -677,6 +684,10 @@ def design_hinf(
         Weights and scalings; defaults select W1 automatically.
     dt : float
         Controller sample period, s.
+    actuation_delay_s : float, optional
+        Time from a sample's instant to the moment its voltage acts, s (0 <= d <= dt); default
+        :func:`~acld_controller.loop.design_delay`. The design plant, the synthesis and the
+        stability check all include it.
 
     Returns
     -------
@@ -696,7 +707,7 @@ def design_hinf(
         raise DesignError(f"target mode {target_hz:.4g} Hz is not below the Nyquist frequency {0.5 / dt} Hz")
     if weights.disturbance_n is None:
         weights = replace(weights, disturbance_n=authority_disturbance(plant, weights, target_hz))
-    Gw = wplane_plant(plant, dt, target_hz)
+    Gw = wplane_plant(plant, dt, target_hz, actuation_delay_s)
     Gn, hsv = balanced_truncation(
         *normalized_plant(Gw, plant, weights), order=weights.design_order, balanced=True
     )
@@ -719,7 +730,7 @@ def design_hinf(
     # Stability of the realized (reduced, discrete) controller on the full-order sampled plant.
     K_red = voltage_law(F_red, weights.noise_m)
     controller = tustin(*K_red, dt, target_hz)
-    reduced_stabilizes = close_loop(zoh(plant, dt), controller).stable
+    reduced_stabilizes = close_loop(sampled_design_plant(plant, dt, actuation_delay_s), controller).stable
     K_full = voltage_law(syn.F, weights.noise_m)
     return HinfDesign(
         controller=controller,

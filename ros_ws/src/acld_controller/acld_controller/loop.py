@@ -10,8 +10,18 @@ The controller runs at 200 Hz against a beam that holds each voltage over the sa
 3. the controller is designed there in continuous time and mapped back with the same Tustin
    transform.
 
-The maps themselves (:func:`~acld_core.linsys.zoh`, :func:`~acld_core.linsys.tustin`,
-:func:`~acld_core.linsys.inverse_tustin`) live in :mod:`acld_core.linsys`.
+The maps themselves (:func:`~acld_core.linsys.zoh`, :func:`~acld_core.linsys.zoh_delayed`,
+:func:`~acld_core.linsys.tustin`, :func:`~acld_core.linsys.inverse_tustin`) live in
+:mod:`acld_core.linsys`.
+
+Actuation delay. The voltage that answers sample k acts ``actuation_delay_s`` after the sample
+instant (the computation and the hop to the beam; the beam's ``actuation_delay_s``), so step 1
+samples a continuous plant with the control voltage delayed by it
+(:func:`sampled_design_plant`, the modified z-transform: one more state, the previous
+voltage). Every design, check and margin of this package uses that plant;
+:func:`design_delay` gives the default, :data:`~acld_core.contract.ACTUATION_DELAY_S` for a
+continuous model and 0 for a discrete (identified) one, whose data already hold the beam's
+delay. A delay of 0 is the plain ZOH, bit for bit.
 
 The bilinear map sends the imaginary axis onto the unit circle and the left half-plane into the
 unit disk, so stability and every H-infinity norm are preserved *exactly*: the discrete loop
@@ -32,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from acld_controller.errors import DesignError
-from acld_core.contract import CONTROL_VOLTAGE, SPEAKER_FORCE
-from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd
+from acld_core.contract import ACTUATION_DELAY_S, CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE
+from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd, zoh, zoh_delayed
 
 
 def channel(plant: PlantModel, name: str) -> int:
@@ -51,6 +61,52 @@ def check_plant(plant: PlantModel) -> None:
     channel(plant, CONTROL_VOLTAGE.name)
     if len(plant.outputs) != 1:
         raise DesignError(f"plant must have one output (tip_displacement), got {list(plant.outputs)}")
+
+
+def design_delay(plant: PlantModel, actuation_delay_s: float | None = None) -> float:
+    """The actuation delay a design of ``plant`` assumes, s: ``actuation_delay_s`` when given,
+    else :data:`~acld_core.contract.ACTUATION_DELAY_S` for a continuous model and 0 for a
+    discrete one (identified from data that already hold the beam's delay)."""
+    if actuation_delay_s is None:
+        return ACTUATION_DELAY_S if plant.is_continuous else 0.0
+    if isinstance(actuation_delay_s, bool) or not (
+        isinstance(actuation_delay_s, (int, float))
+        and math.isfinite(actuation_delay_s)
+        and actuation_delay_s >= 0
+    ):
+        raise DesignError(f"actuation_delay_s must be a delay in s, >= 0, got {actuation_delay_s!r}")
+    return float(actuation_delay_s)
+
+
+_SAMPLED_MEMO: list[tuple[PlantModel, float, float, PlantModel]] = []
+
+
+def sampled_design_plant(
+    plant: PlantModel, dt: float = SAMPLE_PERIOD_S, actuation_delay_s: float | None = None
+) -> PlantModel:
+    """The plant a law at period ``dt`` (s) meets: ZOH with the control voltage acting
+    :func:`design_delay` (s) after each sample instant (one more state when it is not 0).
+
+    Raises
+    ------
+    DesignError
+        A delay beyond one period, or a fractional delay of a discrete plant.
+    """
+    delay = design_delay(plant, actuation_delay_s)
+    if delay == 0.0:
+        return zoh(plant, dt)
+    for cached, cached_dt, cached_delay, sampled in _SAMPLED_MEMO:
+        if cached is plant and cached_dt == dt and cached_delay == delay:
+            return sampled
+    try:
+        sampled = zoh_delayed(plant, dt, delay, (CONTROL_VOLTAGE.name,))
+    except ValueError as err:
+        raise DesignError(
+            f"cannot sample the design plant with an actuation delay of {delay} s: {err}"
+        ) from err
+    _SAMPLED_MEMO.insert(0, (plant, dt, delay, sampled))
+    del _SAMPLED_MEMO[8:]
+    return sampled
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from acld_core.contract import CONTROLLERS, TREATMENTS
+from acld_core.contract import ACTUATION_DELAY_S, CONTROLLERS, SAMPLE_PERIOD_S, TREATMENTS
 
 #: Bounds of the live gains (V/m and V s/m) and of the voltage limit (V).
 GAIN_LIMIT = 1e7
@@ -100,6 +100,15 @@ def controller_parameters(initial_law: str, kp: float, kd: float) -> tuple[Param
             "core temperature of the design model, C",
             low=-20.0,
             high=100.0,
+            read_only=True,
+        ),
+        ParameterSpec(
+            "actuation_delay_s",
+            ACTUATION_DELAY_S,
+            "actuation delay of the design model: time from a sample's instant to the moment its "
+            "voltage acts, s (the beam's actuation_delay_s; 0: designs without delay)",
+            low=0.0,
+            high=SAMPLE_PERIOD_S,
             read_only=True,
         ),
         ParameterSpec(

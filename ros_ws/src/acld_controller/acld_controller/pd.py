@@ -35,7 +35,7 @@ import numpy as np
 
 from acld_controller.errors import DesignError
 from acld_controller.hinf import target_mode_hz, wplane_plant
-from acld_controller.loop import channel, check_plant, close_loop
+from acld_controller.loop import channel, check_plant, close_loop, sampled_design_plant
 from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
 from acld_core.linsys import (
     Matrices,
@@ -44,7 +44,6 @@ from acld_core.linsys import (
     modes_from_poles,
     sampled_poles_to_s,
     tustin,
-    zoh,
 )
 
 
@@ -181,7 +180,12 @@ def _first_mode_damping(
     return float(-pole.real / abs(pole))
 
 
-def design_pd(plant: PlantModel, options: PdOptions | None = None, dt: float = SAMPLE_PERIOD_S) -> PdDesign:
+def design_pd(
+    plant: PlantModel,
+    options: PdOptions | None = None,
+    dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
+) -> PdDesign:
     """Tune the filtered PD law for the first mode of ``plant`` by the modal-placement rule.
 
     Parameters
@@ -191,6 +195,10 @@ def design_pd(plant: PlantModel, options: PdOptions | None = None, dt: float = S
     options : PdOptions, optional
     dt : float
         Sample period, s.
+    actuation_delay_s : float, optional
+        Time from a sample's instant to the moment its voltage acts, s; default
+        :func:`~acld_controller.loop.design_delay`. The residues, the damping target's secant
+        search and the realized loop all include it.
 
     Raises
     ------
@@ -201,14 +209,14 @@ def design_pd(plant: PlantModel, options: PdOptions | None = None, dt: float = S
     check_plant(plant)
     options = options or PdOptions()
     target_hz = options.target_hz or target_mode_hz(plant)
-    A, B, C, _D = wplane_plant(plant, dt, target_hz)
+    A, B, C, _D = wplane_plant(plant, dt, target_hz, actuation_delay_s)
     iv = channel(plant, CONTROL_VOLTAGE.name)
     modal = modal_residues(A, B[:, [iv]], C)
     w_target = 2 * math.pi * target_hz
     i1 = int(np.argmin(np.abs(np.abs(modal.poles) - w_target)))
     p1, R1 = modal.poles[i1], modal.residues[i1]
     tau = 1.0 / (options.filter_ratio * w_target)
-    plant_d = zoh(plant, dt)
+    plant_d = sampled_design_plant(plant, dt, actuation_delay_s)
     reference_s = (
         np.linalg.eigvals(plant.A)
         if plant.is_continuous
@@ -286,7 +294,11 @@ class ModeShift:
 
 
 def spillover(
-    plant: PlantModel, wplane_law: Matrices, prewarp_hz: float, dt: float = SAMPLE_PERIOD_S
+    plant: PlantModel,
+    wplane_law: Matrices,
+    prewarp_hz: float,
+    dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ) -> list[ModeShift]:
     """Per plant mode below the Nyquist frequency: damping open loop, predicted and realized.
 
@@ -295,7 +307,7 @@ def spillover(
     law), with each pole mapped back on its alias branch.
     """
     check_plant(plant)
-    A, B, C, _D = wplane_plant(plant, dt, prewarp_hz)
+    A, B, C, _D = wplane_plant(plant, dt, prewarp_hz, actuation_delay_s)
     iv = channel(plant, CONTROL_VOLTAGE.name)
     modal = modal_residues(A, B[:, [iv]], C)
     open_s = (
@@ -303,7 +315,7 @@ def spillover(
         if plant.is_continuous
         else sampled_poles_to_s(np.linalg.eigvals(plant.A), dt)
     )
-    loop = close_loop(zoh(plant, dt), tustin(*wplane_law, dt, prewarp_hz))
+    loop = close_loop(sampled_design_plant(plant, dt, actuation_delay_s), tustin(*wplane_law, dt, prewarp_hz))
     closed_s = sampled_poles_to_s(loop.poles, dt, open_s)
     open_modes = [s for s in open_s if s.imag > 0 and abs(s) / (2 * math.pi) < 0.5 / dt]
     open_modes.sort(key=abs)

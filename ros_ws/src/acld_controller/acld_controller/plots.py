@@ -14,11 +14,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from acld_controller.hinf import HinfDesign, weight_responses
-from acld_controller.loop import channel, close_loop
+from acld_controller.loop import channel, close_loop, sampled_design_plant
 from acld_controller.pd import PdDesign
 from acld_controller.robustness import assess, frequency_grid, law_response
 from acld_core.contract import SAMPLE_PERIOD_S, SPEAKER_FORCE
-from acld_core.linsys import Matrices, PlantModel, frequency_response, zoh
+from acld_core.linsys import Matrices, PlantModel, frequency_response
 
 
 def _db(values) -> np.ndarray:
@@ -66,10 +66,16 @@ def figure_controllers(laws: dict[str, Matrices], dt: float = SAMPLE_PERIOD_S) -
     return fig
 
 
-def figure_damping(plant: PlantModel, laws: dict[str, Matrices], dt: float = SAMPLE_PERIOD_S) -> Figure:
-    """Figure 12: speaker-to-tip response, open loop and closed loop, frequency and time domain."""
+def figure_damping(
+    plant: PlantModel,
+    laws: dict[str, Matrices],
+    dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
+) -> Figure:
+    """Figure 12: speaker-to-tip response, open loop and closed loop, frequency and time domain
+    (the sampled loop, the voltage acting ``actuation_delay_s`` after each sample)."""
     f = _grid(dt)
-    sampled = zoh(plant, dt)
+    sampled = sampled_design_plant(plant, dt, actuation_delay_s)
     i_d = channel(plant, SPEAKER_FORCE.name)
     open_response = frequency_response(sampled.A, sampled.B[:, [i_d]], sampled.C, sampled.D[:, [i_d]], f, dt)[
         0, 0
@@ -144,6 +150,7 @@ def save_design_figures(
     pd: PdDesign | None,
     beams: dict[str, PlantModel] | None = None,
     dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ) -> list[Path]:
     """Write figure10_weights.png ... figure13_uncertainty.png into ``directory``; return paths."""
     directory = Path(directory)
@@ -157,7 +164,7 @@ def save_design_figures(
     if hinf is not None:
         figures.append(("figure10_weights.png", figure_weights(hinf)))
     figures.append(("figure11_controllers.png", figure_controllers(laws, dt)))
-    figures.append(("figure12_damping.png", figure_damping(plant, laws, dt)))
+    figures.append(("figure12_damping.png", figure_damping(plant, laws, dt, actuation_delay_s)))
     figures.append(("figure13_uncertainty.png", figure_uncertainty(plant, laws, beams, dt)))
     paths = []
     for name, fig in figures:

@@ -26,9 +26,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from acld_controller.errors import DesignError
-from acld_controller.loop import channel, close_loop
+from acld_controller.loop import channel, close_loop, design_delay, sampled_design_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, LAWS, SAMPLE_PERIOD_S, STACKS
-from acld_core.linsys import Matrices, PlantModel, fast_response, zoh
+from acld_core.linsys import Matrices, PlantModel, fast_response
 
 #: Temperatures of the robustness matrix, C.
 TEMPERATURES_C = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
@@ -45,9 +45,16 @@ def frequency_grid(plant: PlantModel, dt: float = SAMPLE_PERIOD_S, points: int =
     return np.unique(np.concatenate(grid))
 
 
-def voltage_response(plant: PlantModel, frequency_hz: np.ndarray, dt: float = SAMPLE_PERIOD_S) -> np.ndarray:
-    """Sampled (ZOH) response voltage -> tip at ``frequency_hz``, m/V, shape (frequencies,)."""
-    sampled = zoh(plant, dt)
+def voltage_response(
+    plant: PlantModel,
+    frequency_hz: np.ndarray,
+    dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
+) -> np.ndarray:
+    """Sampled response voltage -> tip at ``frequency_hz``, m/V, shape (frequencies,): ZOH with
+    the voltage acting ``actuation_delay_s`` after each sample (default
+    :func:`~acld_controller.loop.design_delay`)."""
+    sampled = sampled_design_plant(plant, dt, actuation_delay_s)
     iv = channel(plant, CONTROL_VOLTAGE.name)
     response = fast_response(sampled.A, sampled.B[:, [iv]], sampled.C, sampled.D[:, [iv]], frequency_hz, dt)
     return response[0, 0]
@@ -75,18 +82,18 @@ def eq18_bound(G: np.ndarray, K: np.ndarray) -> dict[str, np.ndarray]:
 _G0_MEMO: list = []
 
 
-def _design_response(plant: PlantModel, f: np.ndarray, dt: float) -> np.ndarray:
+def _design_response(plant: PlantModel, f: np.ndarray, dt: float, delay: float | None = None) -> np.ndarray:
     """voltage_response of the design plant, remembered (it is the same for every temperature)."""
     for cached_plant, cached_f, cached_dt, response in _G0_MEMO:
         if (
             cached_plant is plant
-            and cached_dt == dt
+            and cached_dt == (dt, delay)
             and cached_f.shape == f.shape
             and np.array_equal(cached_f, f)
         ):
             return response
-    response = voltage_response(plant, f, dt)
-    _G0_MEMO.insert(0, (plant, f, dt, response))
+    response = voltage_response(plant, f, dt, delay)
+    _G0_MEMO.insert(0, (plant, f, (dt, delay), response))
     del _G0_MEMO[4:]
     return response
 
@@ -115,6 +122,7 @@ def assess(
     K: Matrices,
     dt: float = SAMPLE_PERIOD_S,
     frequency_hz: np.ndarray | None = None,
+    actuation_delay_s: float | None = None,
 ) -> dict:
     """Eq 18 against the actual uncertainty of ``beam`` w.r.t. ``design_plant``, and stability.
 
@@ -123,15 +131,16 @@ def assess(
     ``guaranteed`` and ``stable``.
     """
     f = frequency_grid(design_plant, dt) if frequency_hz is None else np.asarray(frequency_hz, dtype=float)
-    G0 = _design_response(design_plant, f, dt)
-    GT = voltage_response(beam, f, dt)
+    delay = design_delay(design_plant, actuation_delay_s)
+    G0 = _design_response(design_plant, f, dt, delay)
+    GT = voltage_response(beam, f, dt, delay)
     Kf = law_response(K, f, dt)
     bounds = eq18_bound(G0, Kf)
     uncertainty = np.abs(GT / G0 - 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(uncertainty > 0, bounds["multiplicative"] / uncertainty, np.inf)
     margin = float(np.min(ratio))
-    stable = close_loop(zoh(beam, dt), K).stable
+    stable = close_loop(sampled_design_plant(beam, dt, delay), K).stable
     return {
         "frequency_hz": f,
         "bound": bounds["multiplicative"],
@@ -152,6 +161,7 @@ def robustness_matrix(
     dt: float = SAMPLE_PERIOD_S,
     cache_dir=None,
     progress=None,
+    actuation_delay_s: float | None = None,
 ) -> list[RobustnessCase]:
     """Design each law at ``design_temperature_c`` and test it on the beam at each temperature.
 
@@ -166,14 +176,14 @@ def robustness_matrix(
             design_plant = built_in_plant(treatment, design_temperature_c, stack)
             f = frequency_grid(design_plant, dt)
             for law in laws:
-                controller, _ = cached_design(design_plant, law, None, dt, cache_dir)
+                controller, _ = cached_design(design_plant, law, None, dt, cache_dir, actuation_delay_s)
                 K = controller.matrices
                 for temperature in temperatures_c:
                     if progress is not None:
                         progress(f"{stack}/{treatment}/{law}/{temperature:g} C")
                     beam = built_in_plant(treatment, temperature, stack)
-                    result = assess(design_plant, beam, K, dt, f)
-                    open_modes, closed_modes = loop_modes(beam, K, dt)
+                    result = assess(design_plant, beam, K, dt, f, actuation_delay_s)
+                    open_modes, closed_modes = loop_modes(beam, K, dt, actuation_delay_s)
                     rows.append(
                         RobustnessCase(
                             treatment=treatment,
@@ -193,7 +203,12 @@ def robustness_matrix(
 
 
 def impulse_effort(
-    plant: PlantModel, K: Matrices, amplitude: float = 1e-3, duration_s: float = 2.0, dt=SAMPLE_PERIOD_S
+    plant: PlantModel,
+    K: Matrices,
+    amplitude: float = 1e-3,
+    duration_s: float = 2.0,
+    dt=SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ):
     """Voltage (V) of the closed loop after a one-sample impulse of ``amplitude`` into the law.
 
@@ -203,7 +218,7 @@ def impulse_effort(
     """
     if not (math.isfinite(amplitude) and amplitude != 0):
         raise DesignError(f"amplitude must be finite and nonzero, got {amplitude!r}")
-    loop = close_loop(zoh(plant, dt), K)
+    loop = close_loop(sampled_design_plant(plant, dt, actuation_delay_s), K)
     steps = round(duration_s / dt)
     x = np.zeros((loop.A.shape[0], 1))
     out = np.empty(steps)
@@ -246,6 +261,7 @@ def matched_effort(
     rtol: float = 0.03,
     max_designs: int = 8,
     dt: float = SAMPLE_PERIOD_S,
+    actuation_delay_s: float | None = None,
 ) -> EffortComparison:
     """Design H-infinity for ACLD (default weights), then for AC/PCLD with the W1 gain fixed
     its authority fraction adjusted (bracket, then log-scale bisection; at most ``max_designs``
@@ -257,11 +273,16 @@ def matched_effort(
 
     acld = built_in_plant("acld", temperature_c, stack)
     acpcld = built_in_plant("acpcld", temperature_c, stack)
-    reference = design_controller(acld, "hinf")
+    reference = design_controller(acld, "hinf", actuation_delay_s=actuation_delay_s)
     goal = reference.summary["closed_loop_modes"][0]["damping_ratio"]
 
     def damping(fraction: float):
-        design = design_controller(acpcld, "hinf", hinf_weights=HinfWeights(authority_fraction=fraction))
+        design = design_controller(
+            acpcld,
+            "hinf",
+            hinf_weights=HinfWeights(authority_fraction=fraction),
+            actuation_delay_s=actuation_delay_s,
+        )
         return design, design.summary["closed_loop_modes"][0]["damping_ratio"]
 
     # The damping falls as the authority fraction grows (a larger design disturbance per volt),
@@ -285,8 +306,12 @@ def matched_effort(
         if abs(zeta / goal - 1) < best[0]:
             best = (abs(zeta / goal - 1), fraction, design, zeta)
     _, fraction, design, zeta = best
-    v_acld = impulse_effort(acld, reference.controller.matrices, impulse, dt=dt)
-    v_acpcld = impulse_effort(acpcld, design.controller.matrices, impulse, dt=dt)
+    v_acld = impulse_effort(
+        acld, reference.controller.matrices, impulse, dt=dt, actuation_delay_s=actuation_delay_s
+    )
+    v_acpcld = impulse_effort(
+        acpcld, design.controller.matrices, impulse, dt=dt, actuation_delay_s=actuation_delay_s
+    )
     return EffortComparison(
         damping_acld=goal,
         damping_acpcld=zeta,
