@@ -364,3 +364,30 @@ def test_changes_posted_from_another_thread_during_answers_always_land_on_a_boun
         if i in switched_at:
             replica.switch(switched_at[i])
         assert replica.step(tip(i), i).voltage_v == v, i
+
+
+def test_a_swap_to_a_law_beyond_the_voltage_limit_keeps_the_bound_on_its_own_output(template):
+    """The cause of the lockstep live-swap runs that "broke the bound": the incoming law's own
+    output was beyond the voltage limit at the swap (the beam had rung up while off), and the
+    check measured the incoming law's step after saturation. The documented bound is on the
+    law's own output; measured so, it holds (with equality: v[k] itself is not clipped)."""
+    limit = 10.0
+    own = Controller({n: d.matrices for n, d in template.builtin.items()}, "hinf", limit, dt=DT)
+    own_out, clipped = [0.0], [0.0]  # index j: sample j
+    for j in range(1, 401):
+        own_out.append(own.laws["hinf"].output(tip(j)))
+        clipped.append(own.step(tip(j), j).voltage_v)
+    # The first swap instant after 100 samples off where the incoming law asks for more than the
+    # limit at both samples around the swap, rising.
+    k = next(j for j in range(101, 401) if limit < own_out[j - 1] < own_out[j])
+    bank = ControllerBank(template.plant, template.builtin, CONTROLLER_OFF, limit, DT)
+    volts = run(bank, range(1, k))
+    bank.post(Change(active="hinf"))
+    volts += run(bank, range(k, k + 1))
+    mismatch = bank.applied.last_mismatch_v
+    step = abs(volts[-1] - volts[-2])
+    on_clipped = bank.controller.bumpless_bound(clipped[k] - clipped[k - 1], mismatch)
+    on_own = bank.controller.bumpless_bound(own_out[k] - own_out[k - 1], mismatch)
+    assert clipped[k] == clipped[k - 1] == limit  # the clipped incoming law does not move
+    assert step > on_clipped + 0.1  # the old check's measure: "broken"
+    assert step <= on_own + 1e-9  # the documented bound holds

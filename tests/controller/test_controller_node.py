@@ -170,7 +170,10 @@ def _replay_with_gaps(laws, sent, by_k, answers):
             name = SCHEDULE[position]
             mismatch = replica.switch(name)
             out = _clone(replica).step(y, k).voltage_v
-            incoming = 0.0 if name == CONTROLLER_OFF else _clone(shadows[name]).step(y, k).voltage_v
+            # The bound is on the incoming law's own output (before saturation): a law that
+            # asks for more than the voltage limit at the swap has its own step, not the
+            # clipped one (test_controller_bank.py, saturated incoming law).
+            incoming = 0.0 if name == CONTROLLER_OFF else _clone(shadows[name]).laws[name].output(y)
             checks.append(
                 (
                     k,
@@ -182,7 +185,8 @@ def _replay_with_gaps(laws, sent, by_k, answers):
         assert math.isclose(out, v, rel_tol=1e-7, abs_tol=1e-9), f"sample {k}: node {v} V, replica {out} V"
         replica.step(y, k)
         for name, shadow in shadows.items():
-            previous_in[name] = shadow.step(y, k).voltage_v
+            shadow.step(y, k)
+            previous_in[name] = shadow.laws[name].last_output
         previous_v = v
     assert position == len(SCHEDULE) - 1, f"only {position} of {len(SCHEDULE) - 1} switches found"
     return checks

@@ -52,12 +52,15 @@ from acld_plant.ros_common import (
     refuse,
     run_node,
     signal_publisher_qos,
+    spin_waiting_on,
     stamp_to_ns,
     string_descriptor,
 )
 
 #: Wall time without a tip sample after which /diagnostics reports the input as stale, s.
 STALE_INPUT_S = 1.0
+#: How often the sample loop gives the executor a turn (parameter services, diagnostics), s.
+TURN_PERIOD_S = 0.02
 #: Longest wall time a check off the sample path (a controller_file read and checked, a PD's
 #: closed loop) may take, s; a slower one is refused (the built-in designs' files take
 #: milliseconds).
@@ -241,6 +244,13 @@ class ControllerNode(Node):
         self.compute_last_s = elapsed
         self.compute_total_s += elapsed
         self.compute_max_s = max(self.compute_max_s, elapsed)
+
+    def spin_forever(self) -> None:
+        """Wait on the tip samples alone; parameter services and diagnostics get a turn at most
+        every :data:`TURN_PERIOD_S` (:func:`acld_plant.ros_common.spin_waiting_on`: an executor
+        turn per sample costs more than the control law itself). Safe for the bumpless bound:
+        a parameter set handled at any moment is applied at a sample boundary by the bank."""
+        spin_waiting_on(self, [self.subscription], TURN_PERIOD_S)
 
     def _diagnostics(self):
         b = self.bank
