@@ -58,7 +58,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -77,11 +77,15 @@ from acld_plant.beam_parameters import BEAM_PARAMETERS, RUNTIME_PARAMETERS, Beam
 from acld_plant.beam_stepper import BeamStepper
 from acld_plant.node_parameters import declare
 from acld_plant.ros_common import (
+    EVENTS_EXECUTOR,
     SIGNAL_QOS,
     DiagnosticsPublisher,
     SubscriptionWaiter,
     accept,
+    close_executor,
     guard_parameter_sets,
+    make_executor,
+    publisher_labels,
     refuse,
     run_node,
     signal_publisher_qos,
@@ -181,7 +185,9 @@ class BeamNode(Node):
             self.create_subscription(Vector3Stamped, VOLTAGE_TOPIC, self._on_voltage, SIGNAL_QOS),
             self.create_subscription(Vector3Stamped, SPEAKER_TOPIC, self._on_speaker, SIGNAL_QOS),
         ]
-        self._inputs = SubscriptionWaiter(self, inputs)
+        self._input_subscriptions = inputs
+        self._inputs: SubscriptionWaiter | None = None
+        self._wait = self._wait_on_inputs
         self._next_service = 0.0
         self._tip_msg = Vector3Stamped()
         self._applied_msg = Vector3Stamped()
@@ -312,9 +318,22 @@ class BeamNode(Node):
 
     # ------------------------------------------------------------------ loops
     def spin_forever(self) -> None:
-        """Run the node: the realtime loop or the lockstep loop."""
-        executor = SingleThreadedExecutor(context=self.context)
+        """Run the node: the realtime loop or the lockstep loop.
+
+        On the executor of :func:`~acld_plant.ros_common.make_executor`. The events executor
+        (where rclpy has it) is waited on for the inputs, which it dispatches one by one along
+        with the timers and services; under the single-threaded executor both loops wait on
+        the two input subscriptions alone and give the executor a turn now and then.
+        """
+        executor, kind = make_executor(self.context)
         executor.add_node(self)
+        if kind == EVENTS_EXECUTOR:
+            # The events executor dispatches every message from its own event: wait on it. A
+            # waiter taking the messages first would leave the executor one stale event per
+            # message, more than its turns can clear, and its timers behind them.
+            self._wait = lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)
+        else:
+            self._inputs = SubscriptionWaiter(self, self._input_subscriptions)
         try:
             if not self._lockstep:
                 self._realtime_loop(executor)
@@ -327,16 +346,17 @@ class BeamNode(Node):
                 raise
             # Shut down between a context check and a publish (Ctrl-C, SIGTERM): a normal exit.
         finally:
-            executor.remove_node(self)
-            executor.shutdown(timeout_sec=0)
-            self._inputs.close()
+            close_executor(executor, self)
+            if self._inputs is not None:
+                self._inputs.close()
 
-    def _realtime_loop(self, executor: SingleThreadedExecutor) -> None:
-        """Realtime: sleep on the inputs until the next sample instant of the steady clock.
+    def _realtime_loop(self, executor: Executor) -> None:
+        """Realtime: wait on the inputs until the next sample instant of the steady clock.
 
-        Waiting on the two input subscriptions with a timeout that ends at the next sample
-        instant costs far less than an executor turn per tick, and wakes up on time; the
-        executor gets one turn after a tick at most every 20 ms (parameters, diagnostics).
+        The wait ends at the next sample instant, so the loop wakes up on time. Under the
+        single-threaded executor it waits on the two input subscriptions alone (far cheaper
+        than an executor turn per tick) and gives the executor one turn after a tick at most
+        every 20 ms (parameters, diagnostics); the events executor dispatches those itself.
         """
         stepper = self.stepper
         next_turn = 0.0
@@ -344,7 +364,7 @@ class BeamNode(Node):
             due_ns = stepper.next_due_mono_ns()
             now_ns = time.monotonic_ns()
             if now_ns < due_ns:
-                self._inputs.wait((due_ns - now_ns) * 1e-9)
+                self._wait((due_ns - now_ns) * 1e-9)
                 continue
             stepper.tick(now_ns)
             self._apply_pending_model(block=False)  # a new model integrates from the next period
@@ -352,6 +372,10 @@ class BeamNode(Node):
             if now >= next_turn:
                 next_turn = now + _SERVICE_PERIOD_S
                 executor.spin_once(timeout_sec=0.0)
+
+    def _wait_on_inputs(self, timeout_s: float) -> None:
+        """Single-threaded executor: wait up to ``timeout_s`` (s) on the two inputs alone."""
+        self._inputs.wait(timeout_s)
 
     def _check_sources(self) -> None:
         """Count the publishers of the voltage topic; hold 0 V when the policy says so."""
@@ -361,11 +385,7 @@ class BeamNode(Node):
             return  # shutting down
         was_holding = self._gate.holding
         self._gate.set_publishers(len(infos))
-        self._voltage_sources = sorted(
-            f"{info.node_namespace.rstrip('/')}/{info.node_name} "
-            f"({''.join(f'{b:02x}' for b in info.endpoint_gid[-8:])})"
-            for info in infos
-        )
+        self._voltage_sources = publisher_labels(infos)
         if self._gate.holding and not was_holding:
             self.sim.hold_zero_voltage()
             self.get_logger().error(
@@ -383,7 +403,7 @@ class BeamNode(Node):
             )
             self._graph_checked = now
 
-    def _wait_for_start(self, executor: SingleThreadedExecutor) -> None:
+    def _wait_for_start(self, executor: Executor) -> None:
         if not self._wait_for and self._wait_subscribers == 0:
             return
         waited = list(self._wait_for)
@@ -411,7 +431,7 @@ class BeamNode(Node):
             executor.spin_once(timeout_sec=0.05)
         self.get_logger().info("lockstep: inputs matched, first step")
 
-    def _lockstep_step(self, executor: SingleThreadedExecutor) -> None:
+    def _lockstep_step(self, executor: Executor) -> None:
         stepper = self.stepper
         stepper.begin_step()
         self._refresh_graph()
@@ -422,7 +442,7 @@ class BeamNode(Node):
             if remaining <= 0:
                 self._refresh_graph(force=True)
                 break
-            self._inputs.wait(min(remaining, _SERVICE_PERIOD_S))
+            self._wait(min(remaining, _SERVICE_PERIOD_S))
             if not self.context.ok():
                 return
             now = time.monotonic()
@@ -434,7 +454,7 @@ class BeamNode(Node):
         self._apply_pending_model(block=True)
         stepper.end_step()
 
-    def _service(self, executor: SingleThreadedExecutor, now: float) -> None:
+    def _service(self, executor: Executor, now: float) -> None:
         """Run what is ready besides the inputs (parameter services, diagnostics timer)."""
         self._next_service = now + _SERVICE_PERIOD_S
         executor.spin_once(timeout_sec=0.0)
