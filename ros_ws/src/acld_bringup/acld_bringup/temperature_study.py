@@ -333,22 +333,28 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
         ax = axes[2, j]
         for law in CONTROLLED_LAWS:
             color, marker = LAW_STYLES[law]
+            # At the design temperature the plant is the design plant: no uncertainty, no margin
+            # to draw (the table says "> 1e6").
             points = [
                 r
                 for r in mine
-                if r["treatment"] == treatment and r["law"] == law and r["eq18_margin"] is not None
+                if r["treatment"] == treatment
+                and r["law"] == law
+                and r["eq18_margin"] is not None
+                and r["eq18_margin"] < 1e6
             ]
             if not points:
                 continue
             t = [r["temperature_c"] for r in points]
-            margin = [min(r["eq18_margin"], 1e6) for r in points]
+            margin = [r["eq18_margin"] for r in points]
             ax.semilogy(t, margin, "-", marker=marker, color=color, ms=4, label=LAW_NAMES[law])
             for r, value in zip(points, margin, strict=True):
                 if r["stable_twin"] is False:
                     ax.plot(r["temperature_c"], value, "x", color="k", ms=10)
         ax.axhline(1.0, color="k", lw=1)
         ax.set(
-            title=f"{TREATMENT_NAMES.get(treatment, treatment)}: eq 18 margin (> 1: guaranteed; x: unstable)",
+            title=f"{TREATMENT_NAMES.get(treatment, treatment)}: eq 18 margin (> 1: guaranteed; x: unstable; "
+            f"none at {DESIGN_TEMPERATURE_C:g} C)",
             xlabel="beam temperature (C)",
             ylabel="min over f of (1/|T|) / |Delta_m| (1)",
         )
