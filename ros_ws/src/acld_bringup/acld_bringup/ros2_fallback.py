@@ -20,7 +20,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 VERBS = {
     "run": "Run a package specific executable",
@@ -185,6 +185,9 @@ DISCOVERY_MIN_S = 3.5
 DISCOVERY_QUIET_S = 1.0
 #: ... but never longer than this, s.
 DISCOVERY_LIMIT_S = 10.0
+#: ``topic pub`` with reliable QoS: longest wait for every matched subscriber's acknowledgement
+#: before the command exits, s.
+PUB_ACK_WAIT_S = 2.0
 #: rclpy's hidden-name prefix (ros2cli leaves hidden nodes, topics and services out).
 HIDDEN_PREFIX = "_"
 
@@ -305,23 +308,57 @@ def wait_for_node(graph: GraphNode, full_name: str, timeout: float, include_hidd
         raise CommandError("Node not found")
 
 
+def list_verb(
+    graph: GraphNode,
+    args: argparse.Namespace,
+    entries: Callable[[], Iterable[tuple[str, Sequence[str]]]],
+    count: bool,
+    show_types: bool = False,
+    warn_duplicates: bool = False,
+) -> int:
+    """``node list``, ``topic list`` and ``service list``: watch the graph settle (at least
+    ``--spin-time``, see :meth:`GraphNode.settle`), then print the sorted ``entries()``
+    (name, types) one a line, with their types (``-t``), or only their number (``-c``)."""
+    graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
+    listed = sorted(entries())
+    if count:
+        print(len(listed))
+        return 0
+    names = [name for name, _ in listed]
+    if warn_duplicates and len(set(names)) < len(names):
+        print(
+            "WARNING: Be aware that there are nodes in the graph that share an exact "
+            "name, which can have unintended side effects.",
+            file=sys.stderr,
+        )
+    for name, types in listed:
+        print(f"{name} [{', '.join(types)}]" if show_types else name)
+    return 0
+
+
+def wait_for_types(graph: GraphNode, listing: Callable[[], Iterable], name: str, wait: float) -> list[str]:
+    """The types of ``name`` in ``listing()`` (the graph's (name, types) pairs of topics or
+    services), waiting up to ``wait`` s for it to be discovered; [] if it is not."""
+    deadline = time.monotonic() + wait
+    while True:
+        types = dict(listing()).get(name)
+        if types:
+            return list(types)
+        if time.monotonic() > deadline:
+            return []
+        graph.spin_for(0.05)
+
+
 def cmd_node(args: argparse.Namespace) -> int:
     with GraphNode() as graph:
         if args.node_verb == "list":
-            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
-            names = node_names(graph, include_hidden=args.all)
-            if args.count_nodes:
-                print(len(names))
-            else:
-                if len(set(names)) < len(names):
-                    print(
-                        "WARNING: Be aware that there are nodes in the graph that share an exact "
-                        "name, which can have unintended side effects.",
-                        file=sys.stderr,
-                    )
-                for name in names:
-                    print(name)
-            return 0
+            return list_verb(
+                graph,
+                args,
+                lambda: [(name, ()) for name in node_names(graph, include_hidden=args.all)],
+                count=args.count_nodes,
+                warn_duplicates=True,
+            )
         full_name = absolute_name(args.node_name)
         try:
             wait_for_node(graph, full_name, args.timeout, include_hidden=True)
@@ -591,14 +628,7 @@ def load_values(text: str):
 
 def topic_types(graph: GraphNode, topic: str, wait: float) -> list[str]:
     """The types of ``topic``, waiting up to ``wait`` s for it to be discovered."""
-    deadline = time.monotonic() + wait
-    while True:
-        types = dict(graph.node.get_topic_names_and_types())
-        if topic in types:
-            return list(types[topic])
-        if time.monotonic() > deadline:
-            return []
-        graph.spin_for(0.05)
+    return wait_for_types(graph, graph.node.get_topic_names_and_types, topic, wait)
 
 
 def subscription_qos(graph: GraphNode, topic: str, depth: int = 10):
@@ -621,18 +651,17 @@ def cmd_topic(args: argparse.Namespace) -> int:
     with GraphNode() as graph:
         verb = args.topic_verb
         if verb == "list":
-            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
-            topics = sorted(
-                (name, types)
-                for name, types in graph.node.get_topic_names_and_types()
-                if args.include_hidden_topics or not is_hidden(name)
+            return list_verb(
+                graph,
+                args,
+                lambda: [
+                    (name, types)
+                    for name, types in graph.node.get_topic_names_and_types()
+                    if args.include_hidden_topics or not is_hidden(name)
+                ],
+                count=args.count_topics,
+                show_types=args.show_types,
             )
-            if args.count_topics:
-                print(len(topics))
-                return 0
-            for name, types in topics:
-                print(f"{name} [{', '.join(types)}]" if args.show_types else name)
-            return 0
         if verb == "type":
             types = topic_types(graph, args.topic_name, args.timeout)
             for type_name in types:
@@ -766,6 +795,7 @@ def _hz(graph: GraphNode, args: argparse.Namespace, message_class) -> int:
 
 
 def _pub(graph: GraphNode, args: argparse.Namespace) -> int:
+    from rclpy.duration import Duration
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     message_class = import_message(args.message_type)
@@ -813,6 +843,10 @@ def _pub(graph: GraphNode, args: argparse.Namespace) -> int:
             break
         next_due += period
         graph.spin_for(max(0.0, next_due - time.monotonic()))
+    if qos.reliability == ReliabilityPolicy.RELIABLE:
+        # A subscriber the writer has matched may not have matched the writer yet: its copy
+        # comes with the next heartbeat. Exiting before that loses it (at most PUB_ACK_WAIT_S).
+        publisher.wait_for_all_acked(Duration(seconds=max(args.keep_alive, PUB_ACK_WAIT_S)))
     graph.spin_for(args.keep_alive)
     return 0
 
@@ -825,27 +859,21 @@ def cmd_service(args: argparse.Namespace) -> int:
     with GraphNode() as graph:
         node = graph.node
         if args.service_verb == "list":
-            graph.settle_graph(DISCOVERY_MIN_S if args.spin_time is None else args.spin_time)
-            services = sorted(
-                (name, types)
-                for name, types in node.get_service_names_and_types()
-                if (args.include_hidden_services or not is_hidden(name))
-                and not name.startswith(f"/{node.get_name()}/")
+            return list_verb(
+                graph,
+                args,
+                lambda: [
+                    (name, types)
+                    for name, types in node.get_service_names_and_types()
+                    if (args.include_hidden_services or not is_hidden(name))
+                    and not name.startswith(f"/{node.get_name()}/")
+                ],
+                count=args.count_services,
+                show_types=args.show_types,
             )
-            if args.count_services:
-                print(len(services))
-                return 0
-            for name, types in services:
-                print(f"{name} [{', '.join(types)}]" if args.show_types else name)
-            return 0
         if args.service_verb == "type":
-            deadline = time.monotonic() + args.timeout
-            while True:
-                types = dict(node.get_service_names_and_types()).get(args.service_name)
-                if types or time.monotonic() > deadline:
-                    break
-                graph.spin_for(0.05)
-            for type_name in types or []:
+            types = wait_for_types(graph, node.get_service_names_and_types, args.service_name, args.timeout)
+            for type_name in types:
                 print(type_name)
             return 0 if types else 1
         service_class = import_interface(args.service_type, "srv")
