@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -26,8 +27,15 @@ def wait_for(predicate: Callable[[], Any], timeout_s: float, interval_s: float =
 class Process:
     """A child process in its own process group, its output captured to a log file."""
 
-    def __init__(self, args: list[str], log_path: Path, env: Mapping[str, str | None] | None = None):
-        """``env`` is added to this process's environment; a value of None removes the variable."""
+    def __init__(
+        self,
+        args: list[str],
+        log_path: Path,
+        env: Mapping[str, str | None] | None = None,
+        cwd: Path | None = None,
+    ):
+        """``env`` is added to this process's environment; a value of None removes the variable.
+        ``cwd``: the working directory (relative paths in ``args`` are typed from there)."""
         self.args = list(args)
         self.log_path = log_path
         log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -38,6 +46,7 @@ class Process:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             env={k: v for k, v in {**os.environ, **(env or {})}.items() if v is not None},
+            cwd=cwd,
             start_new_session=True,
         )
 
@@ -90,10 +99,14 @@ class Launcher:
         self.processes: list[Process] = []
 
     def __call__(
-        self, args: list[str], name: str | None = None, env: Mapping[str, str | None] | None = None
+        self,
+        args: list[str],
+        name: str | None = None,
+        env: Mapping[str, str | None] | None = None,
+        cwd: Path | None = None,
     ) -> Process:
         name = name or Path(args[0]).name
-        process = Process(args, self.log_dir / f"{len(self.processes):02d}-{name}.log", env)
+        process = Process(args, self.log_dir / f"{len(self.processes):02d}-{name}.log", env, cwd)
         self.processes.append(process)
         return process
 
@@ -151,3 +164,57 @@ class RosProbe:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+#: A talker process (see :func:`start_talker`): argv = node name, period in s, then TOPIC=TYPE pairs
+#: with TYPE ``vector`` (geometry_msgs/Vector3Stamped) or ``string`` (std_msgs/String).
+TALKER_SCRIPT = """
+import sys
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node(sys.argv[1])
+publishers = []
+for pair in sys.argv[3:]:
+    topic, kind = pair.split("=")
+    message_type = Vector3Stamped if kind == "vector" else String
+    publishers.append((kind, node.create_publisher(message_type, topic, 100)))
+count = 0
+def tick():
+    global count
+    count += 1
+    for kind, publisher in publishers:
+        if kind == "vector":
+            message = Vector3Stamped()
+            message.header.stamp.sec = count
+            message.header.frame_id = "tip"
+            message.vector.z = 0.5 * count
+        else:
+            message = String(data=str(count))
+        publisher.publish(message)
+node.create_timer(float(sys.argv[2]), tick)
+print("up", flush=True)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def start_talker(
+    launch, directory: Path, node_name: str, topics: Mapping[str, str], period_s: float
+) -> Process:
+    """Start a talker process with the test's ``launch`` fixture and return it once it is up
+    (at most 20 s): ``start_talker(launch, tmp_path, "acld_talker", {"/acld/x": "vector"}, 0.02)``.
+
+    Each tick (every ``period_s``, s) it publishes on every topic of ``topics`` (name ->
+    ``vector`` or ``string``): a Vector3Stamped with header.stamp.sec = the tick count,
+    frame_id "tip" and vector.z = 0.5 * count, or a String of the count.
+    """
+    script = directory / "talker.py"
+    script.write_text(TALKER_SCRIPT)
+    pairs = [f"{topic}={kind}" for topic, kind in topics.items()]
+    process = launch([sys.executable, str(script), node_name, str(period_s), *pairs], name=node_name)
+    assert wait_for(lambda: "up" in process.output(), 20.0), process.output()
+    return process

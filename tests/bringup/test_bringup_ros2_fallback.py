@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from support import wait_for
+from support import start_talker, wait_for
 
 ROS2 = shutil.which("ros2")
 
@@ -211,33 +211,9 @@ def test_param_set_prints_the_refusal_reason_and_fails(launch, tmp_path):
     assert ros2("param", "get", "/acld_no_such_node", "gain", "--timeout", "1").returncode != 0
 
 
-TALKER = """
-import rclpy, time
-from geometry_msgs.msg import Vector3Stamped
-rclpy.init()
-node = rclpy.create_node("acld_talker")
-pub = node.create_publisher(Vector3Stamped, "/acld/test_signal", 10)
-count = 0
-def tick():
-    global count
-    count += 1
-    msg = Vector3Stamped()
-    msg.header.frame_id = "tip"
-    msg.vector.z = 0.5 * count
-    pub.publish(msg)
-node.create_timer(0.02, tick)
-try:
-    rclpy.spin(node)
-except KeyboardInterrupt:
-    pass
-"""
-
-
 @pytest.mark.ros
 def test_node_and_topic_verbs_see_a_running_talker(launch, tmp_path):
-    script = tmp_path / "talker.py"
-    script.write_text(TALKER)
-    launch([sys.executable, str(script)], name="talker")
+    start_talker(launch, tmp_path, "acld_talker", {"/acld/test_signal": "vector"}, 0.02)
     assert wait_for(lambda: "/acld_talker" in ros2("node", "list").stdout.split(), 20)
     # A fresh participant learns remote endpoints a moment after the participants themselves,
     # as with ros2cli without its daemon: ask again until the talker's topic shows.

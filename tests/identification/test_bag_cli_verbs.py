@@ -12,7 +12,7 @@ import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
-from support import wait_for
+from support import start_talker, wait_for
 
 from acld_identification import bag
 
@@ -214,37 +214,9 @@ def test_play_loop_starts_again_until_stopped(launch, ros, tmp_path):
     assert player.wait(20.0) is not None
 
 
-TALKER = """
-import rclpy
-from geometry_msgs.msg import Vector3Stamped
-from std_msgs.msg import String
-rclpy.init()
-node = rclpy.create_node("acld_bag_talker")
-tip = node.create_publisher(Vector3Stamped, "/acld/tip_displacement", 100)
-noise = node.create_publisher(String, "/acld/noise", 100)
-count = 0
-def tick():
-    global count
-    count += 1
-    message = Vector3Stamped()
-    message.header.stamp.sec = count
-    tip.publish(message)
-    noise.publish(String(data=str(count)))
-node.create_timer(0.002, tick)
-print("up", flush=True)
-try:
-    rclpy.spin(node)
-except KeyboardInterrupt:
-    pass
-"""
-
-
 @pytest.mark.ros
 def test_record_regex_and_exclude_and_a_clean_stop_on_sigint(launch, tmp_path):
-    script = tmp_path / "talker.py"
-    script.write_text(TALKER)
-    talker = launch(["python3", str(script)], name="talker")
-    assert wait_for(lambda: "up" in talker.output(), 20.0), talker.output()
+    start_talker(launch, tmp_path, "acld_bag_talker", {TIP: "vector", "/acld/noise": "string"}, 0.002)
     path = tmp_path / "recorded"
     recorder = launch(
         [ROS2, "bag", "record", "-e", "^/acld/", "--exclude-regex", "noise", "-o", str(path), "-d", "1"],
