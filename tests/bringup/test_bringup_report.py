@@ -18,6 +18,10 @@ from acld_bringup import metrics as mx
 from acld_core.formats import write_manifest
 from acld_identification import bag
 
+#: Each report identifies every white session with its jackknife intervals: on a shared, busy
+#: 2-core machine the module's fixture alone can take longer than the default per-test timeout.
+pytestmark = pytest.mark.timeout(1800)
+
 DT = 0.005
 #: The synthetic beam's modes are the twin's (paper stack, ACLD, 20 C): the bands are centred there.
 F1, F2 = report.twin_mode_frequencies("paper", "acld", 20.0)
