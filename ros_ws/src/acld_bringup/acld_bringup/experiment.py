@@ -141,7 +141,7 @@ class Plan:
     swap: bool = True
     durations: Durations = field(default_factory=Durations)
     #: Standard deviation of the speaker's white force, N (the sine's peak is ``sine_amplitude_n``).
-    speaker_amplitude_n: float = 0.01
+    speaker_amplitude_n: float = 0.008
     sine_amplitude_n: float = 0.004
     #: Upper -6 dB edge of the speaker's white band: 0.45 x the 200 Hz sample rate, Hz.
     white_high_hz: float = 0.45 * 200.0
