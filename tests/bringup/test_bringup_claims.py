@@ -75,6 +75,16 @@ def test_spillover_in_a_band_of_laser_noise_proves_nothing():
     assert claim.verdict.agrees is None and "H-infinity's mode-2 change" in claim.verdict.reason
 
 
+def test_a_saturated_loop_decides_nothing_at_50_c():
+    pd = _session("pd", "pd_eq", "sine", treatment="acpcld", temperature=50.0)
+    hinf = _session("h", "hinf", "sine", treatment="acpcld", temperature=50.0)
+    pd.attenuation_db, hinf.attenuation_db = Interval.from_linear(-3.0, 0.5), Interval.from_linear(5.0, 0.5)
+    assert _claims([pd, hinf])["AC/PCLD at 50 C"].verdict.text() == "agrees"
+    pd.saturation_count = 502
+    claim = _claims([pd, hinf])["AC/PCLD at 50 C"]
+    assert claim.verdict.agrees is None and "PD: the loop saturated (502 samples" in claim.verdict.reason
+
+
 def test_effort_at_equal_damping_on_noise_free_sessions():
     sessions = []
     for treatment, volts in (("acld", 1.0), ("acpcld", 2.0)):

@@ -284,15 +284,19 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str) -> Claim:
     a_hinf = hinf.attenuation_db if hinf else None
     verdict = all_of(
         [
-            threshold_verdict(
-                a_pd, 0.0, False, "PD's attenuation (dB)", _why(pd, "attenuation_db", "PD sine")
+            _gated(
+                linear(a_pd, _why(pd, "attenuation_db", "PD sine"), saturated(pd, "PD")),
+                0.0,
+                False,
+                "PD's attenuation (dB)",
             ),
-            threshold_verdict(
-                a_hinf,
+            _gated(
+                linear(
+                    a_hinf, _why(hinf, "attenuation_db", "H-infinity sine"), saturated(hinf, "H-infinity")
+                ),
                 0.0,
                 True,
                 "H-infinity's attenuation (dB)",
-                _why(hinf, "attenuation_db", "H-infinity sine"),
             ),
         ],
         "sine at the first mode: PD's attenuation wholly < 0 dB and H-infinity's wholly > 0 dB",
