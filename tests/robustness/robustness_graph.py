@@ -222,12 +222,15 @@ class Limits:
     def accepted(self, value: float, outcome: SetOutcome) -> None:
         self.changes.append((outcome.requested_at, outcome.answered_at, float(value)))
 
-    def bound(self, t: float, margin: float) -> float:
+    def bound(self, t: float, margin: float, until_t: float | None = None) -> float:
+        """The largest value in force at any probe time in ``[t, until_t]`` (default ``[t, t]``),
+        widened by ``margin`` s on each side."""
+        end = t if until_t is None else until_t
         allowed = []
         for index, (requested, _, value) in enumerate(self.changes):
             # in force from its request until the answer of the next change
             until = self.changes[index + 1][1] if index + 1 < len(self.changes) else math.inf
-            if requested - margin <= t <= until + margin:
+            if requested - margin <= end and t <= until + margin:
                 allowed.append(value)
         return max(allowed)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 
 import pytest
 from geometry_msgs.msg import Vector3Stamped
@@ -43,7 +44,7 @@ from robustness_graph import (
     vector,
 )
 
-from acld_plant.ros_common import SIGNAL_QOS
+from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
 
 pytestmark = pytest.mark.ros
 
@@ -235,11 +236,21 @@ class Fuzzer:
         assert not self.problems, f"{self.node}:\n" + "\n".join(self.problems)
 
 
+#: Probe monotonic time minus ROS system time (s): a message's stamp on the probe's clock.
+STAMP_TO_PROBE_S = time.monotonic() - time.time()
+
+
 def within(samples: Timed, limits: Limits, axis: str = "x") -> None:
-    """Every sample finite and within the limit in force when it arrived."""
+    """Every sample finite and within a limit in force between its stamp and its arrival.
+
+    The node limited the value somewhere between the sample's instant (its stamp) and the
+    probe's receive time; on a loaded machine that span can exceed any fixed margin, so the
+    bound is the largest limit in force anywhere in it.
+    """
     for when, msg in samples.items:
         value = getattr(msg.vector, axis)
-        bound = limits.bound(when, MARGIN_S)
+        stamped = stamp_to_ns(msg.header.stamp) * 1e-9 + STAMP_TO_PROBE_S
+        bound = limits.bound(min(stamped, when), MARGIN_S, until_t=when)
         assert math.isfinite(value) and abs(value) <= bound, f"{value} beyond the limit {bound}"
 
 
