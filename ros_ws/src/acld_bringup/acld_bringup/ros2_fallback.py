@@ -188,6 +188,9 @@ DISCOVERY_LIMIT_S = 10.0
 #: ``topic pub`` with reliable QoS: longest wait for every matched subscriber's acknowledgement
 #: before the command exits, s.
 PUB_ACK_WAIT_S = 2.0
+#: Verbs aimed at one node (node info, param ...): default longest wait for it to be seen, s.
+#: A fresh participant on a loaded machine can need more than 5 s to discover a node.
+NODE_WAIT_S = DISCOVERY_LIMIT_S
 #: rclpy's hidden-name prefix (ros2cli leaves hidden nodes, topics and services out).
 HIDDEN_PREFIX = "_"
 
@@ -1261,7 +1264,9 @@ def build_parser() -> argparse.ArgumentParser:
     node_info.add_argument(
         "--include-hidden", action="store_true", help="Display hidden topics, services, and actions as well"
     )
-    _timeout_argument(node_info, 5.0, "Wait for N seconds until the node is discovered (default %(default)s)")
+    _timeout_argument(
+        node_info, NODE_WAIT_S, "Wait for N seconds until the node is discovered (default %(default)s)"
+    )
 
     topic = verbs.add_parser("topic", help=VERBS["topic"]).add_subparsers(dest="topic_verb", required=True)
     topic_list = topic.add_parser("list", help="Output a list of available topics")
@@ -1483,7 +1488,7 @@ def build_parser() -> argparse.ArgumentParser:
     param_describe.add_argument("parameter_names", nargs="*", help="Names of the parameters")
     for sub in (param_list, param_get, param_set, param_dump, param_load, param_describe):
         _timeout_argument(
-            sub, 5.0, "Wait for N seconds until node becomes available (default %(default)s sec)"
+            sub, NODE_WAIT_S, "Wait for N seconds until node becomes available (default %(default)s sec)"
         )
 
     interface = verbs.add_parser("interface", help=VERBS["interface"]).add_subparsers(
