@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -144,20 +145,25 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_serial_run(tmp_path):
-    def run(jobs: int, *extra: str) -> dict:
+    def run(jobs: int, *extra: str, typed: bool = False) -> dict:
         results = tmp_path / f"jobs{jobs}"
         argv = [
             "--results", str(results), "--stacks", "paper", "--treatments", "acld",
             "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.3", "--jobs", str(jobs),
             "--no-progress", *extra,
         ]  # fmt: skip
-        assert ts.main(argv) == 0
+        if typed:  # as the user types it
+            command = ["ros2", "run", "acld_bringup", "experiment", "--study", "temperature", *argv]
+            done = subprocess.run(command, capture_output=True, text=True, timeout=3000)
+            assert done.returncode == 0, done.stderr[-3000:]
+        else:
+            assert ts.main(argv) == 0
         document = json.loads((results / ts.DATA).read_text())
         assert (results / ts.REPORT).exists() and (results / "figures" / "temperature-paper.png").exists()
         assert document["run"]["workers"] == jobs
         return document
 
-    serial, parallel = run(1), run(2, "--return-bags")
+    serial, parallel = run(1), run(2, "--return-bags", typed=True)
     assert parallel["run"]["return_bags"] and not serial["run"]["return_bags"]
     points = {p["session"]: p for p in serial["points"]}
     assert set(points) == {

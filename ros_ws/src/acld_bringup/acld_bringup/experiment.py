@@ -961,6 +961,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--results", default="results", help="results directory (default results)")
     parser.add_argument(
+        "--study",
+        choices=("temperature",),
+        help="run a study instead: temperature = the 10-60 C map (its options: --study temperature -h)",
+    )
+    parser.add_argument(
         "--jobs",
         type=int,
         default=2,
@@ -1000,6 +1005,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--ros-args" in argv:
         argv = argv[: argv.index("--ros-args")]
+    if "--study" in argv:
+        # The temperature map has options of its own; it reuses this module's steps.
+        from acld_bringup import temperature_study
+
+        return temperature_study.main(argv)
     args = build_parser().parse_args(argv)
 
     def names(text: str) -> tuple[str, ...]:
