@@ -123,9 +123,9 @@ def test_a_child_that_cannot_start_is_reported_with_its_exit_code(launch, tmp_pa
 
 
 def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros):
-    """Realtime graph with a PD: the speaker and the controller run on run_node's executor
-    (the events executor where this rclpy has it) and say so on /diagnostics; every status
-    names an executor."""
+    """Realtime graph with a PD: the beam, the speaker and the controller run on the executor
+    of ros_common.make_executor (the events executor where this rclpy has it) and say so on
+    /diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from acld_plant.ros_common import EXECUTOR_KINDS, executor_kind
@@ -145,7 +145,7 @@ def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros)
     nodes = ("acld_beam", "acld_speaker", "acld_controller")
     assert ros.spin_until(lambda: all(n in seen for n in nodes), 90), (seen, graph.output())
     assert all(seen[n] in EXECUTOR_KINDS for n in nodes), seen
-    assert seen["acld_speaker"] == executor_kind() and seen["acld_controller"] == executor_kind(), seen
+    assert all(seen[n] == executor_kind() for n in nodes), seen
     # What graph started is graph_nodes' list (what launch/graph.launch.py starts too): the same
     # nodes and command lines, each node's section of the parameter file its parameters.
     from acld_bringup.graph import SessionOptions, default_params_file, graph_nodes, read_params_file
