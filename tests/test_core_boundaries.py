@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml")))
 
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
-ROS_SHELL = {"ros_common", "ros2_fallback", "graph", "experiment", "bag_cli"}
+ROS_SHELL = {"ros_common", "node_parameters", "ros2_fallback", "graph", "experiment", "bag_cli"}
 #: Modules that draw or drive command lines: they may import matplotlib.
 FIGURE_SHELL = {"plots", "report", "experiment", "graph"}
 

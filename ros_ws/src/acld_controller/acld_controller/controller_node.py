@@ -40,21 +40,20 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from acld_controller.bank import Change, ControllerBank
-from acld_controller.params import ParameterSpec, ParameterTable, controller_parameters
+from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_plant.node_parameters import declare
 from acld_plant.ros_common import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
     SubscriptionWaiter,
     accept,
-    float_descriptor,
     guard_parameter_sets,
     refuse,
     run_node,
     signal_publisher_qos,
     spin_waiting_on,
     stamp_to_ns,
-    string_descriptor,
 )
 
 #: Wall time without a tip sample after which /diagnostics reports the input as stale, s.
@@ -67,14 +66,6 @@ TURN_PERIOD_S = 0.02
 CONTROLLER_FILE_TIME_LIMIT_S = 5.0
 
 
-def _declare(node: Node, spec: ParameterSpec) -> None:
-    if spec.is_float:
-        descriptor = float_descriptor(spec.description, spec.low, spec.high, read_only=spec.read_only)
-    else:
-        descriptor = string_descriptor(spec.description, spec.choices or None, read_only=spec.read_only)
-    node.declare_parameter(spec.name, spec.default, descriptor)
-
-
 class ControllerNode(Node):
     """The controller node; ``initial_law`` is the default of parameter ``controller``."""
 
@@ -82,9 +73,7 @@ class ControllerNode(Node):
         super().__init__("acld_controller")
         self.dt = SAMPLE_PERIOD_S
         *first, _, _ = controller_parameters(initial_law, 0.0, 0.0)
-        for spec in first:
-            _declare(self, spec)
-        value = {spec.name: self.get_parameter(spec.name).value for spec in first}
+        value = declare(self, first)
         self.bank = ControllerBank.for_beam(
             str(value["treatment"]),
             str(value["stack"]),
@@ -96,8 +85,7 @@ class ControllerNode(Node):
             actuation_delay_s=float(value["actuation_delay_s"]),
         )
         specs = controller_parameters(initial_law, *self.bank.pd_gains)
-        for spec in specs[-2:]:
-            _declare(self, spec)
+        declare(self, specs[-2:])
         self.table = ParameterTable(specs, {spec.name: self.get_parameter(spec.name).value for spec in specs})
         self.bank.start_with(
             float(self.table.values["kp"]),  # type: ignore[arg-type]

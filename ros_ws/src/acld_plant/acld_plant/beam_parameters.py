@@ -1,7 +1,7 @@
 """The beam node's parameters: one table of defaults, types, ranges and descriptions, and its checks.
 
 No ROS in here: the node (:mod:`acld_plant.beam_node`) declares each
-:class:`~acld_plant.parameters.ParameterSpec` of :data:`BEAM_PARAMETERS` and asks
+:class:`~acld_core.parameters.ParameterSpec` of :data:`BEAM_PARAMETERS` and asks
 :class:`BeamParameters` whether a start configuration or a change at run time is acceptable.
 """
 
@@ -12,7 +12,7 @@ from typing import Final
 
 from acld_core.contract import ACTUATION_DELAY_S, CLOCK_MODES, TREATMENTS
 from acld_plant.errors import SimulatorError
-from acld_plant.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
 from acld_plant.viscoelastic import VALID_TEMPERATURE_C
 

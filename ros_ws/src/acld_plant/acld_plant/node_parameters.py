@@ -1,4 +1,4 @@
-"""Declaring a table of :class:`~acld_plant.parameters.ParameterSpec` on a node (shell, rclpy).
+"""Declaring a table of :class:`~acld_core.parameters.ParameterSpec` on a node (shell, rclpy).
 
 The beam and the speaker describe their parameters in plain tables
 (:data:`acld_plant.beam_parameters.BEAM_PARAMETERS`,
@@ -14,7 +14,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 
-from acld_plant.parameters import DOUBLE, INTEGER, ParameterSpec
+from acld_core.parameters import DOUBLE, INTEGER, ParameterSpec
 from acld_plant.ros_common import float_descriptor, int_descriptor, string_descriptor
 
 
