@@ -25,7 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "graph = acld_bringup.graph:main",
-            "experiment = acld_bringup.experiment:main",
+            "experiment = acld_bringup.experiment_cli:main",
             "report = acld_bringup.report:main",
             "foxglove = acld_bringup.foxglove_bridge:main",
         ],

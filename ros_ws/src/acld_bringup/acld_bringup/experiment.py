@@ -1005,11 +1005,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--ros-args" in argv:
         argv = argv[: argv.index("--ros-args")]
-    if "--study" in argv:
-        # The temperature map has options of its own; it reuses this module's steps.
-        from acld_bringup import temperature_study
-
-        return temperature_study.main(argv)
     args = build_parser().parse_args(argv)
 
     def names(text: str) -> tuple[str, ...]:
