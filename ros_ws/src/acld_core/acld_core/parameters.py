@@ -2,8 +2,9 @@
 
 No ROS in here. Every node's parameter table is a tuple of :class:`ParameterSpec`: what the
 node declares (the shell turns each into a ``ParameterDescriptor``,
-:func:`acld_plant.node_parameters.declare`) and what its plain checks use, so the range a descriptor enforces and the range its description quotes are the same two
-numbers, :attr:`ParameterSpec.low` and :attr:`ParameterSpec.high`.
+:func:`acld_plant.node_parameters.declare`) and what its plain checks use, so the range a
+descriptor enforces and the range its description quotes are the same two numbers,
+:attr:`ParameterSpec.low` and :attr:`ParameterSpec.high`.
 """
 
 from __future__ import annotations

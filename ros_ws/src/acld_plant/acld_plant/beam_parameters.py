@@ -11,8 +11,8 @@ from collections.abc import Mapping
 from typing import Final
 
 from acld_core.contract import ACTUATION_DELAY_S, CLOCK_MODES, TREATMENTS
-from acld_plant.errors import SimulatorError
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
 from acld_plant.viscoelastic import VALID_TEMPERATURE_C
 

@@ -17,8 +17,8 @@ from collections.abc import Mapping
 from typing import Final
 
 from acld_core.contract import SPEAKER_SIGNALS
-from acld_plant.errors import SpeakerSignalError
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_plant.errors import SpeakerSignalError
 from acld_plant.signals import CHIRP_METHODS, SignalGenerator, SignalSpec
 
 
