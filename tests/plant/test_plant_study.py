@@ -127,14 +127,16 @@ def test_the_pd_test_gives_the_control_documents_numbers_and_never_fails_on_this
         assert not row["pd_worse_than_open_loop"]
 
 
-def test_a_soft_thick_core_under_pzt_makes_the_20_c_pd_unstable_at_50_c_through_a_higher_mode():
-    row = study.evaluate(study.variant("stiff", {"h2": 4e-3, "g": 0.3}))
+def test_a_very_soft_core_under_pzt_makes_the_20_c_pd_unstable_at_50_c_through_the_second_mode():
+    # The loops are the twin's: the voltage acts the default actuation delay after each sample.
+    row = study.evaluate(study.variant("stiff", {"g": 0.01}))
     # The rule works at 20 C (three times the open-loop damping on the first mode, stable) ...
     assert row["pd_valid"] and row["pd_stable_20"]
     assert row["pd_zeta1_20"] == pytest.approx(3 * row["acpcld_zeta1_20"], rel=0.02)
-    # ... the core softens, the second mode falls from about 190 Hz to 91 Hz, near the 100 Hz
-    # Nyquist frequency where the derivative's lead is gone, and the loop goes unstable there.
-    assert row["acpcld_f2_20_hz"] > 150.0 and 80.0 < row["acpcld_f2_50_hz"] < 100.0
+    # ... the core softens, f1 falls by a quarter and the second mode from 55 to 47 Hz, and
+    # the loop goes unstable there.
+    assert row["acpcld_f1_change_pct"] < -20.0
+    assert 50.0 < row["acpcld_f2_20_hz"] < 60.0 and 40.0 < row["acpcld_f2_50_hz"] < 50.0
     assert not row["pd_stable_50"] and row["pd_worse_than_open_loop"]
     assert row["pd_unstable_mode_hz_50"] == pytest.approx(row["acpcld_f2_50_hz"], rel=1e-9)
     assert row["pd_ratio_50"] > 1.0  # the first mode itself is still more damped than open loop

@@ -393,9 +393,8 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
     # acld_controller builds on this package; it is imported here, where the test needs it,
     # so that the model itself does not depend on the controller package.
     from acld_controller.design import loop_modes
-    from acld_controller.loop import close_loop
+    from acld_controller.loop import close_loop, sampled_design_plant
     from acld_controller.pd import design_pd
-    from acld_core.linsys import zoh
 
     dt = SAMPLE_PERIOD_S
     design_plant = beam_model("acpcld", LOW_TEMPERATURE_C, stack, n_elements, core_model=core_model)
@@ -409,10 +408,10 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
         result["pd_invalid_reason"] = f"PD rule refused: {err}"
         return result
     K = design.controller
-    loop_20 = close_loop(zoh(design_plant, dt), K)
+    loop_20 = close_loop(sampled_design_plant(design_plant, dt), K)
     _, closed_20 = loop_modes(design_plant, K, dt)
     realized_20 = None if closed_20[0] is None else closed_20[0].damping_ratio
-    loop_50 = close_loop(zoh(beam, dt), K)
+    loop_50 = close_loop(sampled_design_plant(beam, dt), K)
     open_50, closed_50 = loop_modes(beam, K, dt)
     open_zeta = open_50[0].damping_ratio
     closed_zeta = None if closed_50[0] is None else closed_50[0].damping_ratio
