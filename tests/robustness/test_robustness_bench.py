@@ -104,14 +104,22 @@ def test_a_short_ping_pong_run_writes_consistent_results_and_keeps_other_section
     assert "## Bare rclpy ping-pong (baseline)" in text and "cpu: " in text
     results = json.loads(out.with_suffix(".json").read_text())
     data = results["entries"]["pingpong"]["body"]["data"]
-    assert data["lost"] == 0
-    assert data["round_trips"] > 0
-    assert data["rtt_p50_s"] <= data["rtt_p99_s"] <= data["rtt_p999_s"] <= data["rtt_max_s"]
-    # One message in flight: round trips per second is the inverse of the mean round trip,
-    # up to the loop's bookkeeping between round trips (a few per cent).
-    assert data["round_trips_per_s"] * data["rtt_mean_s"] == pytest.approx(1.0, rel=0.25)
-    # Two DDS hops cannot take less than two process wake-ups: at least microseconds.
-    assert data["rtt_p50_s"] > 1e-6
+    runs = data["executors"]
+    assert "single_threaded" in runs  # the events executor too where rclpy has it
+    for run in runs.values():
+        assert run["lost"] == 0
+        assert run["round_trips"] > 0
+        assert run["rtt_p50_s"] <= run["rtt_p99_s"] <= run["rtt_p999_s"] <= run["rtt_max_s"]
+        # One message in flight: round trips per second is the inverse of the mean round trip,
+        # up to the loop's bookkeeping between round trips (a few per cent).
+        assert run["round_trips_per_s"] * run["rtt_mean_s"] == pytest.approx(1.0, rel=0.25)
+        # Two DDS hops cannot take less than two process wake-ups: at least microseconds.
+        assert run["rtt_p50_s"] > 1e-6
+    # Every ratio of the other benchmarks is against the fastest figure of either executor.
+    for key in ("rtt_p50_s", "rtt_p99_s", "rtt_p999_s", "rtt_max_s"):
+        assert data[key] == min(run[key] for run in runs.values())
+        assert runs[data["fastest"][key]][key] == data[key]
+    assert data["round_trips_per_s"] == max(run["round_trips_per_s"] for run in runs.values())
 
     # A section of an earlier run survives a run that does not redo it, under its own run.
     results["entries"]["elsewhere"] = {
