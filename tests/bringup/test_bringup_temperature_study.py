@@ -163,7 +163,7 @@ def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_seri
         assert document["run"]["workers"] == jobs
         return document
 
-    serial, parallel = run(1), run(2, "--return-bags", typed=True)
+    serial, parallel = run(1, typed=True), run(2, "--return-bags", typed=True)
     assert parallel["run"]["return_bags"] and not serial["run"]["return_bags"]
     points = {p["session"]: p for p in serial["points"]}
     assert set(points) == {

@@ -296,7 +296,9 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     # Equal to rounding: two processes need not sum a 200-state model's products in the same
     # order (bit-equality failed on a loaded machine by 1e-12 m on a 1e-3 m response), while a
     # switch one sample off changes the response by about 1e-3 of its size.
-    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+    # Equal to rounding: the node's process and this one may sum in another order (BLAS), a
+    # 1e-9 relative difference; a delay one internal step off changes the response by percent.
+    np.testing.assert_allclose(measured, expected, rtol=1e-7, atol=1e-7 * np.max(np.abs(expected)))
     # No jump: the first reading of the new plant continues the old one's trend, while the plant
     # that stayed at 20 C would have gone on differently.
     stay = BeamSimulator(beam_model("acld", 20.0, "stiff"), sensor_noise_m=0.0, actuation_delay_s=DELAY_S)
@@ -333,7 +335,9 @@ def test_lockstep_beam_applies_each_voltage_after_the_actuation_delay(launch, ro
     model = beam_model("acld", 20.0, "paper")
     delayed = BeamSimulator(model, sensor_noise_m=0.0, start_time_s=1 / FS, actuation_delay_s=0.002)
     expected = np.r_[delayed.run(np.zeros(60), volts), delayed.measure()]
-    np.testing.assert_allclose(measured, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+    # Equal to rounding: the node's process and this one may sum in another order (BLAS), a
+    # 1e-9 relative difference; a delay one internal step off changes the response by percent.
+    np.testing.assert_allclose(measured, expected, rtol=1e-7, atol=1e-7 * np.max(np.abs(expected)))
     undelayed = BeamSimulator(model, sensor_noise_m=0.0, start_time_s=1 / FS)
     prompt = np.r_[undelayed.run(np.zeros(60), volts), undelayed.measure()]
     assert measured[10] == prompt[10] == 0.0  # sample 11 is read before its answer acts
