@@ -145,25 +145,23 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_serial_run(tmp_path):
-    def run(jobs: int, *extra: str, typed: bool = False) -> dict:
+    def run(jobs: int, *extra: str) -> dict:
+        """The study as the user types it (both runs: in-process and typed runs differ at rounding)."""
         results = tmp_path / f"jobs{jobs}"
-        argv = [
+        command = [
+            "ros2", "run", "acld_bringup", "experiment", "--study", "temperature",
             "--results", str(results), "--stacks", "paper", "--treatments", "acld",
             "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.3", "--jobs", str(jobs),
             "--no-progress", *extra,
         ]  # fmt: skip
-        if typed:  # as the user types it
-            command = ["ros2", "run", "acld_bringup", "experiment", "--study", "temperature", *argv]
-            done = subprocess.run(command, capture_output=True, text=True, timeout=3000)
-            assert done.returncode == 0, done.stderr[-3000:]
-        else:
-            assert ts.main(argv) == 0
+        done = subprocess.run(command, capture_output=True, text=True, timeout=3000)
+        assert done.returncode == 0, done.stderr[-3000:]
         document = json.loads((results / ts.DATA).read_text())
         assert (results / ts.REPORT).exists() and (results / "figures" / "temperature-paper.png").exists()
         assert document["run"]["workers"] == jobs
         return document
 
-    serial, parallel = run(1, typed=True), run(2, "--return-bags", typed=True)
+    serial, parallel = run(1), run(2, "--return-bags")
     assert parallel["run"]["return_bags"] and not serial["run"]["return_bags"]
     points = {p["session"]: p for p in serial["points"]}
     assert set(points) == {
