@@ -39,7 +39,7 @@ def _measure(ctx: BenchContext, executor: str, duration: float) -> dict[str, Any
 
 def run(ctx: BenchContext) -> dict[str, Any]:
     add_source_paths()
-    from acld_plant.ros_common import EVENTS_EXECUTOR, SINGLE_THREADED_EXECUTOR, events_executor_available
+    from acld_ros.spin import EVENTS_EXECUTOR, SINGLE_THREADED_EXECUTOR, events_executor_available
 
     duration = ctx.duration(DEFAULT_DURATION_S, quick_s=3.0)
     kinds = [SINGLE_THREADED_EXECUTOR] + ([EVENTS_EXECUTOR] if events_executor_available() else [])

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace, diagnostics: dict[str, dict]) -> dict:
     from rosgraph_msgs.msg import Clock
 
     from acld_core.contract import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
+    from acld_ros.topics import SIGNAL_QOS, stamp_to_ns
 
     rclpy.init()
     node = rclpy.create_node("acld_bench_probe")

@@ -7,7 +7,7 @@ Two roles, each its own process::
 
 Both use the contract's signal QoS (reliable, keep-last 10) and ``geometry_msgs/Vector3Stamped``,
 the message every signal of the graph uses, and the executor the nodes use
-(``acld_plant.ros_common.make_executor``): ``--executor events`` (rclpy's C++ events executor)
+(``acld_ros.spin.make_executor``): ``--executor events`` (rclpy's C++ events executor)
 or ``single_threaded`` (the stock ``SingleThreadedExecutor``); both processes use the same one.
 The pinger keeps one ping in flight: it publishes, spins until the answer with the same
 sequence number (carried in ``vector.x``) arrives, records the round-trip time from
@@ -33,7 +33,7 @@ PONG_TOPIC = "/bench/pong"
 
 def _qos():
     add_source_paths()
-    from acld_plant.ros_common import SIGNAL_QOS
+    from acld_ros.topics import SIGNAL_QOS
 
     return SIGNAL_QOS
 
@@ -44,7 +44,7 @@ def echo_main(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
 
     qos = _qos()
-    from acld_plant.ros_common import close_executor, make_executor, spin_until_shutdown
+    from acld_ros.spin import close_executor, make_executor, spin_until_shutdown
 
     rclpy.init()
     node = rclpy.create_node("bench_pingpong_echo")
@@ -68,7 +68,7 @@ def ping_main(args: argparse.Namespace) -> int:
     from geometry_msgs.msg import Vector3Stamped
 
     qos = _qos()
-    from acld_plant.ros_common import close_executor, make_executor
+    from acld_ros.spin import close_executor, make_executor
 
     rclpy.init()
     node = rclpy.create_node("bench_pingpong_ping")

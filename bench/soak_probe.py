@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import stamp_to_ns
+    from acld_ros.topics import stamp_to_ns
 
     qos = QoSProfile(depth=DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
     rclpy.init()

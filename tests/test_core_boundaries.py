@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 
@@ -16,7 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml")))
 
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
-ROS_SHELL = {"ros_common", "node_parameters", "ros2_fallback", "graph", "experiment", "bag_cli"}
+#: The package acld_ros is shell as a whole (the ROS layer every node shares).
+ROS_SHELL = {"ros2_fallback", "graph", "experiment", "bag_cli"}
+ROS_PACKAGE = "acld_ros"
 #: Modules that draw or drive command lines: they may import matplotlib.
 FIGURE_SHELL = {"plots", "report", "experiment", "graph"}
 
@@ -30,12 +33,12 @@ def modules() -> list[tuple[str, str]]:
     return found
 
 
-def is_ros_shell(name: str) -> bool:
-    return name in ROS_SHELL or name.endswith("_node")
+def is_ros_shell(package: str, name: str) -> bool:
+    return package == ROS_PACKAGE or name in ROS_SHELL or name.endswith("_node")
 
 
-def is_figure_shell(name: str) -> bool:
-    return name in FIGURE_SHELL or name.endswith("_cli") or is_ros_shell(name)
+def is_figure_shell(package: str, name: str) -> bool:
+    return name in FIGURE_SHELL or name.endswith("_cli") or is_ros_shell(package, name)
 
 
 BLOCKER = """
@@ -65,18 +68,18 @@ def import_without(blocked: list[str], module: str) -> subprocess.CompletedProce
     )
 
 
-CORE = [(package, name) for package, name in modules() if not is_ros_shell(name)]
+CORE = [(package, name) for package, name in modules() if not is_ros_shell(package, name)]
 
 
 @pytest.mark.parametrize(("package", "name"), CORE, ids=[f"{p}.{n}" for p, n in CORE])
 def test_core_module_imports_without_rclpy(package, name):
-    blocked = ["rclpy"] if is_figure_shell(name) else ["rclpy", "matplotlib"]
+    blocked = ["rclpy"] if is_figure_shell(package, name) else ["rclpy", "matplotlib"]
     result = import_without(blocked, f"{package}.{name}")
     assert result.returncode == 0, result.stderr[-2000:]
 
 
 def test_the_blocker_really_blocks():
-    result = import_without(["rclpy"], "acld_plant.ros_common")
+    result = import_without(["rclpy"], "acld_ros.spin")
     assert result.returncode != 0
     assert "rclpy is not available to the core" in result.stderr
 
@@ -134,7 +137,7 @@ def test_no_import_cycles_not_even_through_imports_inside_functions():
     assert not cycles, "import cycles:\n" + "\n".join(sorted(set(cycles)))
 
 
-SHELL = [(package, name) for package, name in modules() if is_ros_shell(name)]
+SHELL = [(package, name) for package, name in modules() if is_ros_shell(package, name)]
 
 
 @pytest.mark.parametrize(("package", "name"), SHELL, ids=[f"{p}.{n}" for p, n in SHELL])
@@ -142,3 +145,34 @@ def test_every_shell_module_imports(package, name):
     """Nodes and command lines import (a name that moved or was renamed fails here, not at start)."""
     result = import_without([], f"{package}.{name}")
     assert result.returncode == 0, result.stderr[-2000:]
+
+
+def declared_dependencies() -> dict[str, set[str]]:
+    """Package -> the testbed packages its package.xml names as exec_depend."""
+    declared = {}
+    for package in PACKAGES:
+        root = ElementTree.parse(ROOT / "ros_ws" / "src" / package / "package.xml").getroot()
+        declared[package] = {e.text for e in root.iter("exec_depend") if e.text in PACKAGES}
+    return declared
+
+
+def test_every_package_a_module_imports_is_declared_and_the_packages_form_no_cycle():
+    """colcon orders the build by package.xml: an import of an undeclared testbed package works
+    in this workspace by accident (and a declared cycle would not build)."""
+    declared = declared_dependencies()
+    undeclared = sorted(
+        f"{module} imports {target} ({target.split('.')[0]} is not an exec_depend of {module.split('.')[0]})"
+        for module, targets in import_graph().items()
+        for target in targets
+        if target.split(".")[0] != module.split(".")[0]
+        and target.split(".")[0] not in declared[module.split(".")[0]]
+    )
+    assert not undeclared, "\n".join(undeclared)
+    order: list[str] = []
+    remaining = dict(declared)
+    while remaining:
+        ready = [p for p, deps in remaining.items() if deps <= set(order)]
+        assert ready, f"package dependency cycle among {sorted(remaining)}"
+        order.extend(sorted(ready))
+        for package in ready:
+            del remaining[package]

@@ -205,21 +205,21 @@ def _identifier(_scratch: Path) -> Any:
 
 
 def _excitation(_scratch: Path) -> Any:
-    import acld_plant.ros_common as ros_common
+    import acld_ros.spin as spin
     from acld_bringup import graph
 
     captured: list[Callable[[], Any]] = []
-    original = ros_common.run_node
+    original = spin.run_node
 
     def capture(factory: Callable[[], Any], _args: list[str] | None = None) -> int:
         captured.append(factory)
         return 0
 
-    ros_common.run_node = capture
+    spin.run_node = capture
     try:
         graph.excitation_main([])
     finally:
-        ros_common.run_node = original
+        spin.run_node = original
     if not captured:
         raise RuntimeError("acld_bringup.graph.excitation_main did not hand a node factory to run_node")
     return captured[0]()

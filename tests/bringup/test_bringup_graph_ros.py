@@ -124,11 +124,11 @@ def test_a_child_that_cannot_start_is_reported_with_its_exit_code(launch, tmp_pa
 
 def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros):
     """Realtime graph with a PD: the beam, the speaker and the controller run on the executor
-    of ros_common.make_executor (the events executor where this rclpy has it) and say so on
+    of acld_ros.spin.make_executor (the events executor where this rclpy has it) and say so on
     /diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from acld_plant.ros_common import EXECUTOR_KINDS, executor_kind
+    from acld_ros.spin import EXECUTOR_KINDS, executor_kind
 
     graph = launch(
         ["ros2", "run", "acld_bringup", "graph", "--controller", "pd", "--clock", "realtime",

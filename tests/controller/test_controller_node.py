@@ -26,7 +26,7 @@ from rosgraph_msgs.msg import Clock
 from acld_controller.design import built_in_plant, cached_design
 from acld_controller.law import Controller
 from acld_core.contract import CONTROLLER_OFF
-from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
+from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 
 pytestmark = pytest.mark.ros
 

@@ -20,7 +20,7 @@ def test_identify_service_answers_with_the_modes_and_writes_the_plant(launch, ro
     from std_srvs.srv import Trigger
 
     from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp
+    from acld_ros.topics import SIGNAL_QOS, ns_to_stamp
 
     out = tmp_path / "live_plant.yaml"
     launch(["ros2", "run", "acld_identification", "identifier", "--ros-args", "-p", f"output:={out}"])

@@ -24,7 +24,7 @@ def test_lockstep_session_identified_and_redesigned(launch, ros, tmp_path, capsy
     from geometry_msgs.msg import Vector3Stamped
 
     from acld_core.contract import SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import SIGNAL_QOS
+    from acld_ros.topics import SIGNAL_QOS
 
     session = tmp_path / "session"
     recorder = launch(

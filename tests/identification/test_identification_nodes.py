@@ -32,7 +32,7 @@ def _publish_burst(ros, count, rate_hz=2000.0, recorders=1):
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
-    from acld_plant.ros_common import ns_to_stamp
+    from acld_ros.topics import ns_to_stamp
 
     # Reliable with a writer history deep enough for the whole burst: then a message can only
     # be lost by the subscriber, which is what the recorder promises not to do. (With the

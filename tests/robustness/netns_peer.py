@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from acld_core.contract import APPLIED_VOLTAGE_TOPIC
-    from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
+    from acld_ros.topics import SIGNAL_QOS, stamp_to_ns
 
     rclpy.init()
     node = rclpy.create_node(f"acld_netns_{args.role}")

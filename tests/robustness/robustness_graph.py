@@ -20,8 +20,8 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from acld_core.linsys import PlantModel
-from acld_plant.ros_common import ns_to_stamp
 from acld_plant.simulator import BeamSimulator
+from acld_ros.topics import ns_to_stamp
 
 TIP = "/acld/tip_displacement"
 VOLTAGE = "/acld/control_voltage"

@@ -34,7 +34,7 @@ from robustness_graph import (
     statuses,
 )
 
-from acld_plant.ros_common import stamp_to_ns
+from acld_ros.topics import stamp_to_ns
 
 pytestmark = pytest.mark.ros
 

@@ -27,8 +27,8 @@ from acld_controller.controller_file import (
     write_controller,
 )
 from acld_plant.errors import StackError
-from acld_plant.ros_common import SIGNAL_QOS
 from acld_plant.stack import load_stack
+from acld_ros.topics import SIGNAL_QOS
 
 HEADER = "format: acld-controller/1\nlaw: hinf\ndt: 0.005\n"
 

@@ -30,7 +30,6 @@ from robustness_graph import (
 )
 
 from acld_plant.errors import SimulatorError
-from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
 from acld_plant.simulator import (
     ACCEPTED,
     DUPLICATE,
@@ -40,6 +39,7 @@ from acld_plant.simulator import (
     VoltageGate,
 )
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
+from acld_ros.topics import SIGNAL_QOS, stamp_to_ns
 
 ORIGIN = 1_797_000_000_000_000_000  # a realtime beam's t0 on the wall clock, ns
 

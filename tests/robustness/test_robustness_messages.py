@@ -46,8 +46,8 @@ from robustness_graph import (
 from rosgraph_msgs.msg import Clock
 
 from acld_core.linsys import PlantModel
-from acld_plant.ros_common import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 from acld_plant.simulator import BeamSimulator
+from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 
 #: Values no sensor or controller should send: not finite, or absurdly large but finite.
 NON_FINITE = (math.nan, math.inf, -math.inf)

@@ -44,7 +44,7 @@ from robustness_graph import (
     vector,
 )
 
-from acld_plant.ros_common import SIGNAL_QOS, stamp_to_ns
+from acld_ros.topics import SIGNAL_QOS, stamp_to_ns
 
 pytestmark = pytest.mark.ros
 

@@ -162,7 +162,7 @@ def test_any_participant_on_the_domain_commands_the_actuator_and_sets_parameters
     from rcl_interfaces.srv import SetParameters
 
     from acld_core.contract import TIP_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import SIGNAL_QOS
+    from acld_ros.topics import SIGNAL_QOS
 
     beam = launch(["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=realtime"], name="beam")
     applied = []

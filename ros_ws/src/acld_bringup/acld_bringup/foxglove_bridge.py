@@ -381,16 +381,15 @@ def _make_node_class():
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
     from acld_identification.bag import message_definition
-    from acld_plant.ros_common import (
+    from acld_ros.parameters import int_descriptor
+    from acld_ros.spin import (
         EVENTS_EXECUTOR,
-        SIGNAL_QOS,
-        DiagnosticsPublisher,
         SubscriptionWaiter,
         close_executor,
-        int_descriptor,
         make_executor,
         spin_until_shutdown,
     )
+    from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher
 
     # Best effort: a reliable writer of the loop never waits for, nor resends to, the bridge.
     live_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -564,7 +563,7 @@ def _make_node_class():
             return self.view.outcome(entry.name, value, result.successful, result.reason, current)
 
         def spin_forever(self) -> None:
-            """Spin on the executor of :func:`acld_plant.ros_common.make_executor`.
+            """Spin on the executor of :func:`acld_ros.spin.make_executor`.
 
             The events executor dispatches each message from its own event: a plain spin.
             On the single-threaded executor a turn rebuilds a wait set of every entity of the
@@ -651,7 +650,7 @@ def _message_class(type_name: str):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    from acld_plant.ros_common import run_node
+    from acld_ros.spin import run_node
 
     node_class = _make_node_class()
     return run_node(node_class, list(args) if args is not None else None)

@@ -732,7 +732,7 @@ class GraphMonitor:
         from rosgraph_msgs.msg import Clock
 
         from acld_core.contract import CLOCK_TOPIC
-        from acld_plant.ros_common import close_executor, make_executor
+        from acld_ros.spin import close_executor, make_executor
 
         self._rclpy = rclpy
         self.context = Context()
@@ -931,15 +931,9 @@ def excitation_main(args: Sequence[str]) -> int:
     from rosgraph_msgs.msg import Clock
 
     from acld_core.contract import CLOCK_TOPIC, VOLTAGE_TOPIC
-    from acld_plant.ros_common import (
-        SIGNAL_QOS,
-        float_descriptor,
-        int_descriptor,
-        ns_to_stamp,
-        run_node,
-        signal_publisher_qos,
-        stamp_to_ns,
-    )
+    from acld_ros.parameters import float_descriptor, int_descriptor
+    from acld_ros.spin import run_node
+    from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
     class Excitation(Node):
         """Seeded white-noise voltage, one sample per /clock tick (lockstep) or per timer tick."""

@@ -205,7 +205,7 @@ class GraphNode:
     def __init__(self):
         import rclpy
 
-        from acld_plant.ros_common import close_executor, make_executor
+        from acld_ros.spin import close_executor, make_executor
 
         self._rclpy = rclpy
         self._close_executor = close_executor

@@ -42,17 +42,13 @@ from rclpy.node import Node
 from acld_controller.bank import Change, ControllerBank
 from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
-from acld_plant.node_parameters import declare
-from acld_plant.ros_common import (
+from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
+from acld_ros.spin import SubscriptionWaiter, run_node, spin_waiting_on
+from acld_ros.topics import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
-    SubscriptionWaiter,
-    accept,
-    guard_parameter_sets,
-    refuse,
-    run_node,
+    publisher_labels,
     signal_publisher_qos,
-    spin_waiting_on,
     stamp_to_ns,
 )
 
@@ -235,7 +231,7 @@ class ControllerNode(Node):
 
     def spin_forever(self) -> None:
         """Wait on the tip samples alone; parameter services and diagnostics get a turn at most
-        every :data:`TURN_PERIOD_S` (:func:`acld_plant.ros_common.spin_waiting_on`: an executor
+        every :data:`TURN_PERIOD_S` (:func:`acld_ros.spin.spin_waiting_on`: an executor
         turn per sample costs more than the control law itself). Safe for the bumpless bound:
         a parameter set handled at any moment is applied at a sample boundary by the bank."""
         spin_waiting_on(self, [self.subscription], TURN_PERIOD_S)
@@ -300,11 +296,7 @@ class ControllerNode(Node):
 
     def _tip_sources(self) -> list[str]:
         """The publishers of the tip topic, as ``namespace/node (gid tail)``."""
-        return sorted(
-            f"{info.node_namespace.rstrip('/')}/{info.node_name} "
-            f"({''.join(f'{b:02x}' for b in info.endpoint_gid[-8:])})"
-            for info in self.get_publishers_info_by_topic(TIP_TOPIC)
-        )
+        return publisher_labels(self.get_publishers_info_by_topic(TIP_TOPIC))
 
     def close(self) -> None:
         """Release the wait set and the worker thread of the checks."""

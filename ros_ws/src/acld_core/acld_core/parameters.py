@@ -2,7 +2,7 @@
 
 No ROS in here. Every node's parameter table is a tuple of :class:`ParameterSpec`: what the
 node declares (the shell turns each into a ``ParameterDescriptor``,
-:func:`acld_plant.node_parameters.declare`) and what its plain checks use, so the range a
+:func:`acld_ros.parameters.declare`) and what its plain checks use, so the range a
 descriptor enforces and the range its description quotes are the same two numbers,
 :attr:`ParameterSpec.low` and :attr:`ParameterSpec.high`.
 """
@@ -17,6 +17,11 @@ from typing import Final
 DOUBLE: Final = "double"
 INTEGER: Final = "integer"
 STRING: Final = "string"
+
+
+def names_of(text: str) -> list[str]:
+    """The names of a comma-separated list, blanks removed (``"a, b"`` -> ``["a", "b"]``)."""
+    return [name for name in str(text).replace(" ", "").split(",") if name]
 
 
 def _number(value: float) -> str:
@@ -44,6 +49,9 @@ class ParameterSpec:
         Inclusive range of a number.
     choices : tuple of str, optional
         Allowed values of a string.
+    subset_of : tuple of str, optional
+        Allowed names of a string that is a comma-separated list of some of them (``""`` is
+        the empty list).
     runtime : bool
         True when the parameter may change while the node runs; all others are read-only.
     """
@@ -55,6 +63,7 @@ class ParameterSpec:
     low: float | int | None = None
     high: float | int | None = None
     choices: tuple[str, ...] | None = None
+    subset_of: tuple[str, ...] | None = None
     runtime: bool = False
 
     @property
@@ -70,12 +79,16 @@ class ParameterSpec:
         return self.text.replace("{range}", self.range_text)
 
     def check(self, value: object) -> str | None:
-        """None when ``value`` is of this parameter's type, in its range or choices; else why not."""
+        """None when ``value`` is of this parameter's type, in its range, choices or subset; else why not."""
         if self.kind == STRING:
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {type(value).__name__}"
             if self.choices is not None and value not in self.choices:
                 return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+            if self.subset_of is not None:
+                unknown = [name for name in names_of(value) if name not in self.subset_of]
+                if unknown:
+                    return f"{self.name} lists {unknown}; allowed: {', '.join(self.subset_of)}"
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f"{self.name} must be a number, got {type(value).__name__}"

@@ -400,7 +400,7 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
 def play(args: argparse.Namespace) -> int:
     """Run ``ros2 bag play`` for parsed arguments (see :func:`add_play_arguments`)."""
     from acld_identification.player_node import PlayerNode, PlayOptions
-    from acld_plant.ros_common import run_node
+    from acld_ros.spin import run_node
 
     options = PlayOptions(
         rate=args.rate,
@@ -513,7 +513,7 @@ def play_entry(args: list[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
     if _ros_args_only(argv[1:]):
         from acld_identification.player_node import PlayerNode
-        from acld_plant.ros_common import run_node
+        from acld_ros.spin import run_node
 
         return run_node(PlayerNode, argv)
     return play(verb_parser("play", prog=os.path.basename(argv[0]) or "play").parse_args(argv[1:]))

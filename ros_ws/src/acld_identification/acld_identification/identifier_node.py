@@ -16,14 +16,8 @@ from std_srvs.srv import Trigger
 from acld_core.contract import PLANT_INPUTS, SIGNALS
 from acld_identification.errors import AcldIdentificationError
 from acld_identification.live import LiveIdentifier, parse_inputs
-from acld_plant.ros_common import (
-    accept,
-    guard_parameter_sets,
-    int_descriptor,
-    refuse,
-    run_node,
-    string_descriptor,
-)
+from acld_ros.parameters import accept, guard_parameter_sets, int_descriptor, refuse, string_descriptor
+from acld_ros.spin import run_node
 
 
 class IdentifierNode(Node):

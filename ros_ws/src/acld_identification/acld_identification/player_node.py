@@ -26,18 +26,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
 from acld_identification.recorder_node import message_class
-from acld_plant.ros_common import (
+from acld_ros.parameters import (
     accept,
-    close_executor,
     finite_in_range,
     float_descriptor,
     guard_parameter_sets,
-    make_executor,
-    ns_to_stamp,
     refuse,
-    run_node,
     string_descriptor,
 )
+from acld_ros.spin import close_executor, make_executor, run_node
+from acld_ros.topics import ns_to_stamp
 
 #: Longest wait for subscribers to be matched before playing, s.
 DISCOVERY_TIMEOUT_S = 10.0
@@ -281,7 +279,7 @@ class PlayerNode(Node):
             self._spin_once(min(left, 0.02 if self._clock_publisher else 0.05))
 
     def _spin_once(self, timeout_s: float) -> None:
-        """One turn of the player's executor (ros_common.make_executor's), at most
+        """One turn of the player's executor (acld_ros.spin.make_executor's), at most
         ``timeout_s`` (s); the events executor returns early after a callback."""
         self._executor.spin_once(timeout_sec=timeout_s)
 

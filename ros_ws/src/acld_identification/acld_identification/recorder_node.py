@@ -41,13 +41,8 @@ from acld_identification.recorder_session import (
     RecordSelection,
     StopSignals,
 )
-from acld_plant.ros_common import (
-    close_executor,
-    executor_kind,
-    guard_parameter_sets,
-    make_executor,
-    string_descriptor,
-)
+from acld_ros.parameters import guard_parameter_sets, string_descriptor
+from acld_ros.spin import close_executor, executor_kind, make_executor
 
 __all__ = [
     "BEAM_NODE",
@@ -291,7 +286,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
     Here :class:`StopSignals` only sets a flag; the loop sees it when the executor's turn
     returns (at most STOP_POLL_S later: a Python signal handler runs between two turns), and
     the bag is drained, finalized and the node destroyed with the context still up, the
-    signals ignored meanwhile. The executor is :func:`acld_plant.ros_common.make_executor`'s.
+    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s.
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions

@@ -75,23 +75,11 @@ from acld_core.formats import read_plant
 from acld_core.linsys import PlantModel
 from acld_plant.beam_parameters import BEAM_PARAMETERS, RUNTIME_PARAMETERS, BeamParameters
 from acld_plant.beam_stepper import BeamStepper
-from acld_plant.node_parameters import declare
-from acld_plant.ros_common import (
-    EVENTS_EXECUTOR,
-    SIGNAL_QOS,
-    DiagnosticsPublisher,
-    SubscriptionWaiter,
-    accept,
-    close_executor,
-    guard_parameter_sets,
-    make_executor,
-    publisher_labels,
-    refuse,
-    run_node,
-    signal_publisher_qos,
-)
 from acld_plant.simulator import BeamSimulator, VoltageGate
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
+from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
+from acld_ros.spin import EVENTS_EXECUTOR, SubscriptionWaiter, close_executor, make_executor, run_node
+from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, publisher_labels, signal_publisher_qos
 
 _VOLTAGE, _SPEAKER = 0, 1
 #: How often the publishers of the voltage topic are counted, s.
@@ -320,7 +308,7 @@ class BeamNode(Node):
     def spin_forever(self) -> None:
         """Run the node: the realtime loop or the lockstep loop.
 
-        On the executor of :func:`~acld_plant.ros_common.make_executor`. The events executor
+        On the executor of :func:`~acld_ros.spin.make_executor`. The events executor
         (where rclpy has it) is waited on for the inputs, which it dispatches one by one along
         with the timers and services; under the single-threaded executor both loops wait on
         the two input subscriptions alone and give the executor a turn now and then.

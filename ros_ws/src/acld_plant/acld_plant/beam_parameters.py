@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from typing import Final
 
 from acld_core.contract import ACTUATION_DELAY_S, CLOCK_MODES, TREATMENTS
-from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, names_of
 from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
 from acld_plant.viscoelastic import VALID_TEMPERATURE_C
@@ -128,6 +128,7 @@ BEAM_PARAMETERS: Final = (
         STRING,
         "lockstep: comma-separated inputs (control_voltage, speaker) whose publisher must be present "
         "before the first step",
+        subset_of=WAITABLE_INPUTS,
     ),
     ParameterSpec(
         "voltage_source_policy",
@@ -153,11 +154,6 @@ BEAM_PARAMETERS: Final = (
 SPECS: Final = {spec.name: spec for spec in BEAM_PARAMETERS}
 #: Parameters that may change while the node runs.
 RUNTIME_PARAMETERS: Final = tuple(spec.name for spec in BEAM_PARAMETERS if spec.runtime)
-
-
-def names_of(text: str) -> list[str]:
-    """The names of a comma-separated list, blanks removed (``"a, b"`` -> ``["a", "b"]``)."""
-    return [name for name in str(text).replace(" ", "").split(",") if name]
 
 
 def defaults() -> dict[str, float | int | str]:
@@ -216,10 +212,10 @@ class BeamParameters:
     def check_start(values: Mapping[str, object]) -> str | None:
         """Reason to refuse a whole start configuration, or None.
 
-        Every value is checked against its spec (type, range, choices), then across
-        parameters: ``internal_rate_hz`` must be an integer multiple of ``sample_rate_hz``,
-        ``actuation_delay_s`` a multiple of the internal step and at most one sample period,
-        and ``lockstep_wait_for`` may name only :data:`WAITABLE_INPUTS`.
+        Every value is checked against its spec (type, range, choices; ``lockstep_wait_for``
+        may name only :data:`WAITABLE_INPUTS`), then across parameters: ``internal_rate_hz``
+        must be an integer multiple of ``sample_rate_hz``, ``actuation_delay_s`` a multiple of
+        the internal step and at most one sample period.
         """
         for spec in BEAM_PARAMETERS:
             reason = spec.check(values[spec.name])
@@ -237,9 +233,6 @@ class BeamParameters:
             delay_steps(float(values["actuation_delay_s"]), internal, round(ratio))  # type: ignore[arg-type]
         except SimulatorError as err:
             return str(err)
-        unknown = [name for name in names_of(str(values["lockstep_wait_for"])) if name not in WAITABLE_INPUTS]
-        if unknown:
-            return f"lockstep_wait_for lists {unknown}; allowed: {', '.join(WAITABLE_INPUTS)}"
         return None
 
     def check_change(self, changes: Mapping[str, object]) -> str | None:

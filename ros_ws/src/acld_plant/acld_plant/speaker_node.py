@@ -25,19 +25,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.node_parameters import declare
-from acld_plant.ros_common import (
-    SIGNAL_QOS,
-    DiagnosticsPublisher,
-    accept,
-    guard_parameter_sets,
-    refuse,
-    run_node,
-    signal_publisher_qos,
-    spin_waiting_on,
-    stamp_to_ns,
-)
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
+from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
+from acld_ros.spin import run_node, spin_waiting_on
+from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, signal_publisher_qos, stamp_to_ns
 
 #: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
 _TURN_PERIOD_S = 0.1

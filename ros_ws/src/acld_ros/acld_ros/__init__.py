@@ -1,0 +1,1 @@
+"""The ROS 2 layer every node of the testbed shares (rclpy); the rclpy-free core is acld_core."""

@@ -1,0 +1,99 @@
+"""What every node's topics share: the contract's QoS, stamps, publisher labels, /diagnostics.
+
+Shell code (rclpy). Units are SI at this boundary; stamps are integer nanoseconds only where
+messages need them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from acld_core.contract import DIAGNOSTICS_TOPIC
+from acld_ros.spin import executor_name
+
+#: The contract's QoS for every signal topic: reliable, keep-last 10.
+SIGNAL_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+#: Writer QoS of the signal topics in lockstep. A keep-last writer drops its oldest sample for a
+#: reader that has not acknowledged it yet, and a lockstep beam runs as fast as its controller
+#: answers, so 10 samples are a few milliseconds of slack for a recorder the OS descheduled.
+#: The depth is the writer's own (matching is on reliability and durability, which are the
+#: contract's), so every contract subscriber matches as before.
+LOCKSTEP_SIGNAL_QOS = QoSProfile(
+    depth=2000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
+
+
+def signal_publisher_qos(lockstep: bool) -> QoSProfile:
+    """QoS of a signal topic's publisher: the contract's, deeper in lockstep (see above)."""
+    return LOCKSTEP_SIGNAL_QOS if lockstep else SIGNAL_QOS
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """``builtin_interfaces/Time`` to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(nanoseconds: int) -> Time:
+    """Integer nanoseconds to ``builtin_interfaces/Time``."""
+    nanoseconds = int(nanoseconds)
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def publisher_label(info) -> str:
+    """One publisher endpoint as ``namespace/node (gid tail)``: its node's full name and the
+    last 8 bytes of its endpoint GID in hex (two publishers of one node differ by the tail).
+
+    Parameters
+    ----------
+    info : rclpy.topic_endpoint_info.TopicEndpointInfo
+        As returned by ``Node.get_publishers_info_by_topic``.
+    """
+    gid_tail = "".join(f"{b:02x}" for b in info.endpoint_gid[-8:])
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name} ({gid_tail})"
+
+
+def publisher_labels(infos: Iterable) -> list[str]:
+    """:func:`publisher_label` of each endpoint of ``infos``, sorted (the diagnostics' order)."""
+    return sorted(publisher_label(info) for info in infos)
+
+
+class DiagnosticsPublisher:
+    """Publishes one DiagnosticStatus per node on /diagnostics at a fixed wall rate.
+
+    Every status carries the key ``executor``: the executor that spins the node
+    (:func:`executor_name`), after the node's own values.
+    """
+
+    def __init__(
+        self, node: Node, collect: Callable[[], tuple[int, str, Mapping[str, object]]], period_s=1.0
+    ):
+        """``collect()`` returns (level, message, values) where level is a DiagnosticStatus level."""
+        self._node = node
+        self._collect = collect
+        self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._timer = node.create_timer(period_s, self.publish)
+
+    def publish(self) -> None:
+        level, message, values = self._collect()
+        values = {**values, "executor": executor_name(self._node.executor)}
+        status = DiagnosticStatus(
+            level=bytes([level]) if isinstance(level, int) else level,
+            name=f"{self._node.get_name()}",
+            message=message,
+            hardware_id="acld-testbed",
+            values=[KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._publisher.publish(array)
+
+
+def _format_value(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
