@@ -19,11 +19,17 @@ temperature the contract's keys ``treatment``, ``temperature_c``, ``n_states``, 
 several, ``{"models": [...]}`` of such objects. Exit status 2 for bad arguments (argparse)
 or a refused model (message on stderr).
 
-``--study`` runs :mod:`acld_plant.study` (model only, no nodes): the default maps of
-:func:`acld_plant.study.default_sweeps`, or with ``--sweep KEY=V1,V2 ...`` one grid around
-``--stack`` (at most two parameters with several values). It prints the table (or with
-``--json`` the whole study document) and with ``--out DIR`` writes ``DIR/study.png`` (the
-maps), ``DIR/study.md`` (the table) and ``DIR/study.json``. Progress goes to stderr (tqdm).
+``--study`` runs the what-would-it-take study (model only, no nodes): the default maps of
+``default_sweeps``, or with ``--sweep KEY=V1,V2 ...`` one grid around ``--stack`` (at most two
+parameters with several values). It prints the table (or with ``--json`` the whole study
+document) and with ``--out DIR`` writes ``DIR/study.png`` (the maps), ``DIR/study.md`` (the
+table) and ``DIR/study.json``. Progress goes to stderr (tqdm).
+
+The study designs PD controllers, so it belongs to ``acld_controller`` (``acld_controller.study``),
+which builds on this package; this package does not import it. The command finds the study
+through the entry point ``study`` of the group :data:`STUDY_GROUP` (registered in
+acld_controller's ``setup.py``), as ``ros2`` finds its verbs. When no installed package
+provides it, ``--study`` is refused with one line naming the package to install (exit 2).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import json
 import math
 import sys
 import time
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +58,14 @@ from acld_plant.beam import (
 from acld_plant.errors import AcldPlantError
 from acld_plant.fe import TREATMENTS
 from acld_plant.viscoelastic import SERIES_KINDS
+
+#: Entry point group of the study ``--study`` runs, and the entry point's name in it.
+STUDY_GROUP = "acld_plant.model_study"
+STUDY_ENTRY_POINT = "study"
+#: The package that provides the study (named when none is installed).
+STUDY_PACKAGE = "acld_controller"
+#: What the command uses of the study.
+STUDY_INTERFACE = ("parse_sweep", "default_sweeps", "run_study", "StudyError")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -251,9 +266,44 @@ def _sensitivity_text(rows: list[dict[str, Any]]) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def _run_study(args: argparse.Namespace) -> int:
-    from acld_plant import study
+class StudyUnavailableError(AcldPlantError):
+    """No installed package provides the study, or the one that does cannot be loaded."""
 
+
+def find_study() -> Any:
+    """The study module an installed package registers as ``study`` in :data:`STUDY_GROUP`.
+
+    It provides :data:`STUDY_INTERFACE`: ``parse_sweep``, ``default_sweeps``, ``run_study``
+    and ``StudyError`` (see ``acld_controller.study``).
+
+    Raises
+    ------
+    StudyUnavailableError
+        No package provides the entry point (the message names :data:`STUDY_PACKAGE`), or
+        loading it fails (the message gives the error).
+    """
+    found = [point for point in entry_points(group=STUDY_GROUP) if point.name == STUDY_ENTRY_POINT]
+    if not found:
+        raise StudyUnavailableError(
+            f"--study needs the {STUDY_PACKAGE} package, which provides the study (entry point "
+            f"{STUDY_ENTRY_POINT!r} of {STUDY_GROUP}); install {STUDY_PACKAGE} (in this workspace: "
+            "make build, then source ./activate)"
+        )
+    point = found[0]
+    try:
+        study = point.load()
+    except Exception as err:  # an installed but broken provider: say which and why
+        raise StudyUnavailableError(
+            f"--study: the study {point.value} cannot be loaded ({type(err).__name__}: {err})"
+        ) from None
+    missing = [name for name in STUDY_INTERFACE if not hasattr(study, name)]
+    if missing:
+        raise StudyUnavailableError(f"--study: {point.value} is not a study (it lacks {', '.join(missing)})")
+    return study
+
+
+def _run_study(args: argparse.Namespace) -> int:
+    study = find_study()
     if args.sweep is not None:
         sweep = study.parse_sweep(args.sweep, args.stack, name=f"sweep around {args.stack}")
         if len(sweep.varied) > 2:
@@ -430,8 +480,7 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from acld_plant.study import GAP_BAND_DB
-
+    low, high = document["criteria"]["gap_band_db"]
     sweeps = [sweep for sweep in document["sweeps"] if sweep["varied"]]
     if not sweeps:
         return False
@@ -456,7 +505,7 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
                 ax.minorticks_off()
                 ax.set_xlabel(_AXIS_NAMES[varied[0]])
                 if key == "gap_20_db":
-                    ax.axhspan(*GAP_BAND_DB, color="green", alpha=0.15)
+                    ax.axhspan(low, high, color="green", alpha=0.15)
                 if key == "pd_ratio_50":
                     ax.axhline(1.0, color="red", linestyle="--", linewidth=1)
                 ax.grid(True, alpha=0.3)
@@ -493,7 +542,7 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
             ax.set_title(f"{sweep['name']}\n{title}", fontsize=8)
     fig.suptitle(
         "What would it take: red = the paper's finding (gap within "
-        f"{GAP_BAND_DB[0]:g} to {GAP_BAND_DB[1]:g} dB; PD worse than open loop); * = the base stack; "
+        f"{low:g} to {high:g} dB; PD worse than open loop); * = the base stack; "
         "no test = the PD rule fails at 20 C",
         fontsize=9,
     )

@@ -42,7 +42,17 @@ designed on the AC/PCLD beam at 20 C and closed, sampled at 200 Hz, around the A
   is below the open-loop damping (the paper's Figure 17 finding on AC/PCLD). It is only
   decided where the rule worked at 20 C (``pd_valid``; see :func:`_pd_test`).
 
-No rclpy and no matplotlib here; the figure and the progress bar are in ``model_cli``.
+The study needs the beam model (:mod:`acld_plant`) and the controller design (this
+package), so it lives here, in the package that builds on both. ``ros2 run acld_plant model
+--study`` finds it through the entry point ``study`` of the group ``acld_plant.model_study``
+(``acld_plant.model_cli.STUDY_GROUP``, registered in this package's ``setup.py``), the way
+``ros2`` finds its verbs: the plant package never imports the controller package, and its ``model``
+command refuses ``--study`` with one line when no installed package provides the study. What
+the command uses of this module: :func:`parse_sweep`, :func:`default_sweeps`,
+:func:`run_study` and :class:`StudyError`.
+
+No rclpy and no matplotlib here; the table, the figure and the progress bar are in
+``acld_plant.model_cli``.
 """
 
 from __future__ import annotations
@@ -55,6 +65,9 @@ from typing import Any
 
 import numpy as np
 
+from acld_controller.design import loop_modes, structural_modes
+from acld_controller.loop import close_loop, sampled_design_plant
+from acld_controller.pd import design_pd
 from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
 from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model, first_mode_gain_db, shear_lag_length, vibration_modes
@@ -362,8 +375,6 @@ def _instability(poles: np.ndarray, open_loop: PlantModel, dt: float) -> tuple[f
     sampled pole is nearest to it in the z-plane (a mode above the Nyquist frequency is
     seen through its alias). (None, None) for a stable loop.
     """
-    from acld_controller.design import structural_modes
-
     worst = complex(poles[np.argmax(np.abs(poles))])
     if abs(worst) < 1.0:
         return None, None
@@ -390,12 +401,6 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
     is out of reach) or the first mode is damped beyond ``target_mode_hz``'s 0.3 (the rule
     then targets mode 2), a 50 C failure would say nothing about temperature.
     """
-    # acld_controller builds on this package; it is imported here, where the test needs it,
-    # so that the model itself does not depend on the controller package.
-    from acld_controller.design import loop_modes
-    from acld_controller.loop import close_loop, sampled_design_plant
-    from acld_controller.pd import design_pd
-
     dt = SAMPLE_PERIOD_S
     design_plant = beam_model("acpcld", LOW_TEMPERATURE_C, stack, n_elements, core_model=core_model)
     beam = beam_model("acpcld", HIGH_TEMPERATURE_C, stack, n_elements, core_model=core_model)
@@ -562,13 +567,6 @@ def run_study(
         each verdict).
     """
     sweeps = default_sweeps() if sweeps is None else list(sweeps)
-    if pd:
-        try:
-            import acld_controller.pd  # noqa: F401
-        except ImportError as err:
-            raise StudyError(
-                f"the PD test needs the acld_controller package ({err}); --no-pd leaves the test out"
-            ) from err
     rows: list[dict[str, Any]] = []
     described = []
     summary = []

@@ -3,22 +3,26 @@
 Physics on small grids (a stiffer constraining layer raises f1, the ACLD - AC/PCLD gap grows
 with the core's lever arm and shrinks as the constraining layer pulls the neutral axis up, a
 softer core under a stiff layer moves f1 more between 20 and 50 C), exact reproduction of
-``model --json`` by a point of the grid, the command's files and its refusals.
+``model --json`` by a point of the grid, the command's files and its refusals. The study is
+``acld_controller.study``; acld_plant's ``model`` command finds it through an entry point:
+the command as typed, and the refusal when no package provides it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.metadata
 import itertools
 import json
-import sys
+import subprocess
 from importlib import resources
 
 import pytest
 import yaml
 
-from acld_plant import study
+from acld_controller import study
+from acld_plant import model_cli
 from acld_plant.beam import paper_comparison
 from acld_plant.model_cli import main
 from acld_plant.stack import load_stack
@@ -270,11 +274,67 @@ def test_the_command_refuses_an_out_path_that_is_a_file(capsys, tmp_path):
     assert path.read_text(encoding="utf-8") == "x"
 
 
-def test_without_the_controller_package_the_pd_test_is_refused_once_and_no_pd_still_runs(capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "acld_controller.pd", None)  # import fails as if not installed
-    code, out, err = run(capsys, "--study", "--sweep", "g=1")
+def test_the_command_finds_the_study_of_acld_controller_through_its_entry_point():
+    (point,) = [p for p in importlib.metadata.entry_points(group=model_cli.STUDY_GROUP) if p.name == "study"]
+    assert point.value == "acld_controller.study"
+    assert model_cli.find_study() is study
+
+
+@pytest.mark.parametrize("extra", [[], ["--no-pd"], ["--out", "study"]])
+def test_without_a_package_providing_the_study_the_command_refuses_with_one_line(
+    capsys, monkeypatch, tmp_path, extra
+):
+    monkeypatch.setattr(model_cli, "entry_points", lambda **_: ())  # as if acld_controller were absent
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "--study", "--sweep", "g=1", *extra)
     assert code == 2 and out == ""
-    assert "the PD test needs the acld_controller package" in err and "--no-pd" in err
     assert err.count("\n") == 1
-    code, out, _ = run(capsys, "--study", "--sweep", "g=1", "--no-pd")
-    assert code == 0 and "| paper | 6.624 |" in out
+    assert err.startswith("model: --study needs the acld_controller package")
+    assert "acld_plant.model_study" in err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+    code, out, _ = run(capsys, "--treatment", "acld", "--json")  # the rest of the command works
+    assert code == 0 and json.loads(out)["treatment"] == "acld"
+
+
+def test_a_provider_that_cannot_be_loaded_is_named_in_one_line(capsys, monkeypatch):
+    broken = importlib.metadata.EntryPoint(
+        name="study", value="acld_controller.no_such_study", group=model_cli.STUDY_GROUP
+    )
+    monkeypatch.setattr(model_cli, "entry_points", lambda **_: (broken,))
+    code, out, err = run(capsys, "--study", "--sweep", "g=1")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "acld_controller.no_such_study cannot be loaded (ModuleNotFoundError" in err
+    not_a_study = importlib.metadata.EntryPoint(
+        name="study", value="acld_plant.beam", group=model_cli.STUDY_GROUP
+    )
+    monkeypatch.setattr(model_cli, "entry_points", lambda **_: (not_a_study,))
+    code, out, err = run(capsys, "--study", "--sweep", "g=1")
+    assert code == 2 and "acld_plant.beam is not a study (it lacks parse_sweep" in err
+
+
+@pytest.mark.ros
+def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path):
+    command = [
+        "ros2", "run", "acld_plant", "model", "--study", "--sweep", "h2=5e-4,2e-3", "--json",
+        "--out", str(tmp_path / "study"),
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    typed = json.loads(done.stdout)
+    here = study.run_study([study.parse_sweep(["h2=5e-4,2e-3"], "paper", name="sweep around paper")])
+    assert [row["name"] for row in typed["rows"]] == ["paper", "paper[h2=2 mm]"]
+    assert typed["sweeps"] == here["sweeps"] and typed["criteria"] == here["criteria"]
+    assert [item["gap_about_20db"] for item in typed["summary"]] == [["paper[h2=2 mm]"]]
+    for got, want in zip(typed["rows"], here["rows"], strict=True):
+        assert got.keys() == want.keys()
+        for key, value in want.items():
+            if isinstance(value, float):
+                assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            else:
+                assert got[key] == value, key
+    base = typed["rows"][0]
+    assert base["gap_20_db"] == pytest.approx(7.03, abs=0.01) and base["pd_valid"]
+    assert base["pd_zeta1_50"] == pytest.approx(0.0525, abs=2e-4)
+    table = (tmp_path / "study" / "study.md").read_text(encoding="utf-8").splitlines()
+    assert "| paper | 6.624 | 0.0183 | 7.0 |" in table[2]
+    assert (tmp_path / "study" / "study.png").read_bytes()[:8] == PNG_MAGIC
