@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import subprocess
 
 import pytest
@@ -184,3 +186,111 @@ def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(
     for name, metrics in serial.items():
         for key in ("samples", "first_mode_hz", "first_mode_damping", "voltage_rms_v", "tone_amplitude_m"):
             assert parallel[name].get(key) == metrics.get(key), (name, key)
+
+
+def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
+    bag = tmp_path / "bag"
+    (bag / "sub").mkdir(parents=True)
+    (bag / "metadata.yaml").write_bytes(b"rosbag2_bagfile_information: {}\n")
+    (bag / "sub" / "bag_0.mcap").write_bytes(bytes(range(256)) * 5000)  # more than one read chunk
+    digests = experiment.bag_digests(bag)
+    assert list(digests) == ["metadata.yaml", "sub/bag_0.mcap"]
+    assert digests["sub/bag_0.mcap"] == {
+        "bytes": 1_280_000,
+        "sha256": hashlib.sha256(bytes(range(256)) * 5000).hexdigest(),
+    }
+    assert digests["metadata.yaml"]["bytes"] == 33
+
+
+def test_the_era_step_is_given_its_bag_and_parameter_file_and_nothing_else(tmp_path):
+    (session,) = experiment.identification_sessions(
+        experiment.Plan(stacks=("stiff",), treatments=("acld",)), {"beam": True, "design": True}
+    )
+    bags = tmp_path / "bags"
+    for name in (session.name, "stiff-acld-20C-off"):
+        (bags / name).mkdir(parents=True)
+        (bags / name / "metadata.yaml").write_text("x")
+        (bags / f"{name}.params.yaml").write_text("y")
+    matched = sorted(
+        path.relative_to(tmp_path).as_posix()
+        for pattern in experiment.era_inputs(session)
+        for path in tmp_path.glob(pattern)
+        if path.is_file()
+    )
+    assert matched == [f"bags/{session.name}.params.yaml", f"bags/{session.name}/metadata.yaml"]
+
+
+def test_bad_engine_options_are_one_line_with_status_2(tmp_path, capsys):
+    import socket
+
+    from acld_bringup import engine
+
+    small = ["--stacks", "paper", "--treatments", "acld", "--temperatures", "20", "--no-progress"]
+    assert experiment.main(["--results", str(tmp_path / "r"), "--jobs", "0", *small]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error: --jobs must be at least 1, got 0" in err[0]
+    assert not (tmp_path / "r").exists()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    earlier = tmp_path / "r" / "bags" / "earlier-session" / "metadata.yaml"
+    earlier.parent.mkdir(parents=True)
+    earlier.write_text("kept")
+    with engine.options(connect_timeout_s=2.0):
+        where = ["--scheduler", f"tcp://127.0.0.1:{port}", "--return-bags"]
+        status = experiment.main(["--results", str(tmp_path / "r"), *where, *small])
+    assert status == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(err) == 1 and f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err[0]
+    assert earlier.read_text() == "kept"  # the previous results are not cleaned for a run that cannot start
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_wrote_it(tmp_path):
+    """No shared storage: every step runs in a worker's own directory (here one the test can
+    watch), its files come back as bytes; the ERA step is shipped its identification bag."""
+    results = (tmp_path / "results").resolve()
+    attempts = (tmp_path / "worker-attempts").resolve()
+    attempts.mkdir()
+    command = [
+        "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
+        "--temperatures", "20", "--stacks", "stiff", "--signals", "white", "--laws", "off,pd",
+        "--no-effort", "--no-swap", "--scale", "0.5", "--no-progress", "--jobs", "2", "--return-bags",
+    ]  # fmt: skip
+    env = {**os.environ, "ACLD_ENGINE_ATTEMPTS_DIR": str(attempts)}
+    done = subprocess.run(command, capture_output=True, text=True, timeout=1800, check=False, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    manifest = yaml.safe_load((results / "manifest.yaml").read_text())
+    assert manifest["return_bags"] is True and manifest["jobs"] == 2
+    kinds = {s["run"]: s["kind"] for s in manifest["sessions"]}
+    assert sorted(kinds.values()) == ["closed_loop", "closed_loop", "identification", "redesign"]
+    for run in manifest["runs"]:
+        assert run["status"] == 0, run
+        bag = results / run["bag"]
+        # Byte for byte what the worker wrote: its digests, taken there, match the client's copy.
+        assert run["bag_files"] and experiment.bag_digests(bag) == run["bag_files"], run["name"]
+        assert any(name.endswith(".mcap") or name.endswith(".db3") for name in run["bag_files"])
+        # The graph ran in the worker's own directory, not under --results.
+        params = (results / "bags" / f"{run['name']}.params.yaml").read_text()
+        assert str(attempts) in params and str(results) not in params
+        assert (results / "logs" / f"graph-{run['name']}.log").exists()
+    assert list(attempts.iterdir()) == []  # every attempt's directory is gone
+    assert not (results / ".engine").exists()
+    # ERA ran on a worker from the shipped identification bag; the redesign used its plant.
+    (era,) = manifest["identified"].values()
+    assert era["status"] == 0 and era["files"]["bag"].startswith(str(results))
+    assert (results / "identified" / "stiff-acld.yaml").exists()
+    assert manifest["designs"]["identified-stiff-acld-hinf"]["status"] == 0
+    # The report is computed on the client from the returned bags.
+    stored = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
+    for law in ("off", "pd"):
+        m = stored[f"stiff-acld-20C-{law}-white"]
+        assert m["samples"] == pytest.approx(0.5 * 20 * 200, abs=2) and m["voltage_coverage"] > 0.99
+    assert stored["stiff-acld-20C-pd-white"]["voltage_rms_v"] > 0
+    assert stored["stiff-acld-20C-off-white"]["voltage_rms_v"] == 0.0
+    zeta = {
+        law: stored[f"stiff-acld-20C-{law}-white"]["first_mode_damping"]["value"] for law in ("off", "pd")
+    }
+    assert zeta["pd"] > zeta["off"]  # the PD damps the first mode, read from the returned bags
+    assert (results / "report.md").exists()

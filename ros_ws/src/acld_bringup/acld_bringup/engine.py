@@ -18,7 +18,8 @@ bag where the next attempt or a finished session is:
 * ``return_files``: the attempt's directory is in the worker's own temporary directory, the
   client's ``inputs`` (the design and identified-plant files) are shipped to it, and on success
   its new files (bags, logs, designs) travel back as bytes and the client writes them under
-  ``RESULTS``. Steps that read a bag (the experiment's ERA step) need shared storage.
+  ``RESULTS``. A step that reads more than the engine's inputs (the experiment's ERA step reads
+  an identification bag) is given its own extra globs (``inputs`` of :meth:`Engine.map`).
 
 Paths in a step's arguments and result are rewritten between the client's results directory
 and the attempt's.
@@ -415,6 +416,16 @@ def _results_of(call: Sequence[Any]) -> str | None:
     return None
 
 
+def _read_inputs(results: Path, patterns: Sequence[str]) -> dict[str, bytes]:
+    """``{path relative to results: bytes}`` of the files the globs ``patterns`` match there."""
+    return {
+        path.relative_to(results).as_posix(): path.read_bytes()
+        for pattern in patterns
+        for path in sorted(results.glob(pattern))
+        if path.is_file()
+    }
+
+
 def _write_returned(results: Path, files: Mapping[str, bytes]) -> None:
     """Write the files a task returned under ``results`` (each path must stay inside it)."""
     from acld_core.safe_files import path_inside
@@ -594,12 +605,16 @@ class Engine:
         calls: Sequence[tuple[Any, ...]],
         on_done: Callable[[T], None],
         labels: Sequence[str] | None = None,
+        inputs: Sequence[Sequence[str]] | None = None,
     ) -> list[T]:
         """``function(*call)`` for every call as tasks; results in the order of ``calls``.
 
         ``on_done`` is called on this (the client's) side with each result as it arrives (its
         files already under the results directory). ``labels`` name the tasks in messages
-        (default: :func:`describe`). A task that raises re-raises here (with a note naming
+        (default: :func:`describe`). ``inputs``, one sequence of globs per call (under the
+        call's results directory), are the files that call reads besides the engine's own
+        inputs; in ``return_files`` mode they are shipped to its attempts (with shared storage
+        the attempt sees them anyway). A task that raises re-raises here (with a note naming
         the task and its worker) after the tasks still running are cancelled.
         """
         import cloudpickle
@@ -610,26 +625,26 @@ class Engine:
         labels = list(labels) if labels is not None else [describe(function, call) for call in calls]
         if len(labels) != len(calls):
             raise ValueError(f"{len(labels)} labels for {len(calls)} calls")
+        extra: list[tuple[str, ...]] = [tuple(g) for g in inputs] if inputs is not None else [()] * len(calls)
+        if len(extra) != len(calls):
+            raise ValueError(f"{len(extra)} input lists for {len(calls)} calls")
         shipped: dict[str, dict[str, bytes]] = {}
         pending: dict[Any, int] = {}
         arguments: list[tuple[Any, ...]] = []
         reports = [TaskReport(label) for label in labels]
         for index, call in enumerate(calls):
             results = _results_of(call)
-            inputs: dict[str, bytes] = {}
+            given: dict[str, bytes] = {}
             if results is not None and self.return_files:
                 if results not in shipped:
-                    shipped[results] = {
-                        path.relative_to(results).as_posix(): path.read_bytes()
-                        for pattern in self.inputs
-                        for path in sorted(Path(results).glob(pattern))
-                        if path.is_file()
-                    }
-                inputs = shipped[results]
+                    shipped[results] = _read_inputs(Path(results), self.inputs)
+                given = shipped[results]
+                if extra[index]:
+                    given = {**given, **_read_inputs(Path(results), extra[index])}
             elif results is not None:
                 self._staging_roots.add(Path(results) / STAGING)
             payload = cloudpickle.dumps((function, tuple(call)))
-            arguments.append((payload, results, self.return_files, inputs))
+            arguments.append((payload, results, self.return_files, given))
             key = f"{re.sub(r'[^A-Za-z0-9_.]+', '-', labels[index])}-{uuid.uuid4().hex[:8]}"
             pending[self._submit(runner, key, (key, *arguments[index]))] = index
         out: list[Any] = [None] * len(calls)

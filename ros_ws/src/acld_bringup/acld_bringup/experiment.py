@@ -25,12 +25,21 @@ separate ROS domains, and is recorded to a bag under ``RESULTS/bags/``. The step
    controller's parameter service while the session runs;
 6. the report (``results/report.md``), computed from the bags.
 
-``results/manifest.yaml`` lists every step with its files and wall time.
+``results/manifest.yaml`` lists every step with its files and wall time, and every graph run
+with the size and SHA-256 of each file of its bag as the worker that ran it wrote them.
+
+Where the steps run: a local Dask cluster (``--jobs``) or an existing one (``--scheduler``),
+with ``--results`` on storage every worker shares, or with ``--return-bags`` each worker sends
+its steps' files (bags, logs, designs, identified plants) back to the client, which writes them
+under ``--results`` (see :mod:`acld_bringup.engine`); the ERA step is then given the bag it
+identifies.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
+import hashlib
 import json
 import math
 import os
@@ -47,7 +56,7 @@ import numpy as np
 import yaml
 
 from acld_bringup import report
-from acld_bringup.engine import Engine
+from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.metrics import session_name_for as session_name
@@ -601,6 +610,13 @@ def era_step(ctx: StepContext, session: Session) -> StepRecord:
     return record
 
 
+def era_inputs(session: Session) -> tuple[str, ...]:
+    """Globs (under the results directory) of what :func:`era_step` reads: the session's bag
+    and the parameter file beside it (shipped to the worker when it returns its files)."""
+    name = glob.escape(session.name)
+    return (f"bags/{name}/**/*", f"bags/{name}.params.yaml")
+
+
 def model_step(
     ctx: StepContext, stack: str, treatment: str, files: dict[str, str], temperatures_c: tuple[float, ...]
 ) -> StepRecord:
@@ -682,6 +698,8 @@ def session_step(ctx: StepContext, session: Session) -> StepRecord:
     record = StepRecord(
         session.name, session.kind, wall, status, {"bag": str(bag)}, {"attempts": attempt + 1, "gaps": gaps}
     )
+    if bag.is_dir():
+        record.result["bag_files"] = bag_digests(bag)
     if status != 0:
         record.message = log.read_text(errors="replace")[-1500:]
     elif not complete:
@@ -689,10 +707,28 @@ def session_step(ctx: StepContext, session: Session) -> StepRecord:
     return record
 
 
+def bag_digests(bag: Path) -> dict[str, dict[str, Any]]:
+    """``{path relative to the bag directory: {"bytes": size, "sha256": hex digest}}`` of every
+    file of the bag ``bag`` (a directory), in path order."""
+    digests: dict[str, dict[str, Any]] = {}
+    for path in sorted(bag.rglob("*")):
+        if not path.is_file():
+            continue
+        sha = hashlib.sha256()
+        with path.open("rb") as stream:
+            for chunk in iter(lambda stream=stream: stream.read(1 << 20), b""):
+                sha.update(chunk)
+        digests[path.relative_to(bag).as_posix()] = {"bytes": path.stat().st_size, "sha256": sha.hexdigest()}
+    return digests
+
+
 class Experiment:
     """Runs a :class:`Plan` into a results directory, its steps as tasks of an :class:`Engine`.
 
     ``jobs`` workers on a local cluster, or the workers of the Dask cluster at ``scheduler``.
+    ``return_bags``: the workers send the steps' files back to the client instead of writing
+    them on shared storage (None: the enclosing :func:`acld_bringup.engine.options`, default
+    shared storage).
     """
 
     def __init__(
@@ -702,11 +738,13 @@ class Experiment:
         jobs: int = 2,
         progress: bool = True,
         scheduler: str | None = None,
+        return_bags: bool | None = None,
     ):
         self.plan = plan
         self.results = Path(results)
         self.jobs = max(1, int(jobs))
         self.scheduler = scheduler
+        self.return_bags = return_bags
         self.progress = progress
         self.records: list[StepRecord] = []
         self.sessions: list[Session] = []
@@ -715,11 +753,21 @@ class Experiment:
             self.results.resolve(), plan.voltage_limit_v, plan.actuation_delay_s, self.support["design"]
         )
         self._engine: Engine | None = None
+        #: Whether the engine of the last run returned the files to the client.
+        self.returned_files = False
 
     def run_many(
-        self, step: Callable[..., StepRecord], calls: Sequence[tuple[Any, ...]], label: str, bar
+        self,
+        step: Callable[..., StepRecord],
+        calls: Sequence[tuple[Any, ...]],
+        label: str,
+        bar,
+        inputs: Sequence[Sequence[str]] | None = None,
     ) -> list[StepRecord]:
-        """``step(context, *call)`` for every call on the engine; records in call order."""
+        """``step(context, *call)`` for every call on the engine; records in call order.
+
+        ``inputs``: per call, globs of the files under the results directory it reads besides
+        the designs and identified plants (see :meth:`acld_bringup.engine.Engine.map`)."""
         if self._engine is None:
             raise ExperimentError("the experiment's engine is not running (call run())")
 
@@ -733,7 +781,7 @@ class Experiment:
                 if record.message:
                     bar_write(record.message)
 
-        records = self._engine.map(step, [(self.context, *call) for call in calls], done)
+        records = self._engine.map(step, [(self.context, *call) for call in calls], done, inputs=inputs)
         self.records.extend(records)
         return records
 
@@ -741,7 +789,6 @@ class Experiment:
         from tqdm import tqdm
 
         start = time.monotonic()
-        clean_results(self.results)
         closed = closed_loop_sessions(self.plan, first_mode_hz, self.support)
         ident = identification_sessions(self.plan, self.support)
         special = effort_sessions(self.plan, self.support) + swap_sessions(self.plan, self.support)
@@ -758,8 +805,12 @@ class Experiment:
         )
         bar = tqdm(total=total, desc="experiment", unit="step", disable=not self.progress, dynamic_ncols=True)
         try:
-            with Engine(self.jobs, self.scheduler) as engine:
+            with Engine(self.jobs, self.scheduler, return_files=self.return_bags) as engine:
+                # The previous results go only once the engine runs (an unreachable scheduler
+                # loses nothing).
+                clean_results(self.results)
                 self._engine = engine
+                self.returned_files = engine.return_files
                 first = self.run_many(design_step, own_best, "design", bar)
                 dampings = {r.name: design_damping(r) for r in first}
                 self.run_many(
@@ -770,11 +821,9 @@ class Experiment:
                 )
                 designed = {r.name for r in self.records if r.kind == "design" and r.status == 0}
                 ident_records = self.run_many(session_step, [(s,) for s in ident], "identification", bar)
+                identified = [s for s, r in zip(ident, ident_records, strict=False) if r.status == 0]
                 era_records = self.run_many(
-                    era_step,
-                    [(s,) for s, r in zip(ident, ident_records, strict=False) if r.status == 0],
-                    "era",
-                    bar,
+                    era_step, [(s,) for s in identified], "era", bar, [era_inputs(s) for s in identified]
                 )
                 redesign_records = self.run_many(
                     redesign_step,
@@ -828,6 +877,8 @@ class Experiment:
             "format": MANIFEST_FORMAT,
             "wall_s": round(wall_s, 3),
             "jobs": self.jobs,
+            "scheduler": self.scheduler,
+            "return_bags": self.returned_files,
             "plan": {
                 "treatments": list(self.plan.treatments),
                 "temperatures_c": list(self.plan.temperatures_c),
@@ -858,6 +909,7 @@ class Experiment:
                     "wall_s": round(by_name[s.name].wall_s, 3) if s.name in by_name else None,
                     "attempts": by_name[s.name].result.get("attempts") if s.name in by_name else None,
                     "recording_gaps": by_name[s.name].result.get("gaps", []) if s.name in by_name else [],
+                    "bag_files": by_name[s.name].result.get("bag_files", {}) if s.name in by_name else {},
                     "message": by_name[s.name].message if s.name in by_name else "",
                 }
                 for s in self.sessions
@@ -976,7 +1028,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="tcp://HOST:PORT",
         help="run the steps on this existing Dask cluster instead (workers with the workspace installed "
-        "and --results on storage they share)",
+        "and --results on storage they share, or --return-bags)",
+    )
+    parser.add_argument(
+        "--return-bags",
+        action="store_true",
+        help="workers send each step's files (bags, logs, designs) back and the client writes them "
+        "under --results (no shared storage needed)",
     )
     parser.add_argument("--treatments", default=",".join(ACTIVE_TREATMENTS))
     parser.add_argument(
@@ -1033,8 +1091,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         durations=Durations().scaled(args.scale),
         actuation_delay_s=args.actuation_delay_s,
     )
+    if args.scheduler is None and args.jobs < 1:
+        print(f"error: --jobs must be at least 1, got {args.jobs}", file=sys.stderr)
+        return 2
     experiment = Experiment(
-        plan, Path(args.results), jobs=args.jobs, progress=not args.no_progress, scheduler=args.scheduler
+        plan,
+        Path(args.results),
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        scheduler=args.scheduler,
+        return_bags=args.return_bags,
     )
     modes: dict[tuple[str, str, float], float] = {}
 
@@ -1044,7 +1110,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             modes[key] = model_first_mode_hz(stack, treatment, temperature)
         return modes[key]
 
-    manifest = experiment.run(first_mode)
+    try:
+        manifest = experiment.run(first_mode)
+    except EngineError as err:  # no scheduler, no usable worker, a task that kept losing its worker
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     failed = [r["name"] for r in manifest["runs"] if r["status"] != 0]
     failed += [name for name, d in manifest["designs"].items() if d["status"] != 0]
     print(
