@@ -22,6 +22,9 @@ TITLE = "Control-loop latency (realtime) and CPU per node"
 ORDER = 10
 DEFAULT_DURATION_S = 120.0
 TARGET_P99_RATIO = 1.5
+TARGET_P999_S = 2e-3
+TARGET_CPU_PERCENT = 5.0
+PERIOD_S = 1 / 200.0
 
 
 def run(ctx: BenchContext) -> dict[str, Any]:
@@ -58,6 +61,10 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
     counts = [
         {"quantity": "tip samples in the window", "value": str(data["samples"])},
         {"quantity": "answered / missed", "value": f"{data['answered']} / {data['missed']}"},
+        {
+            "quantity": f"answered later than one period ({PERIOD_S * ms:g} ms)",
+            "value": str(data.get("late_answers", "not counted")),
+        },
         {"quantity": "duplicate answers", "value": str(data["duplicate_answers"])},
         {"quantity": "tip samples the beam skipped (stamp gaps)", "value": str(data["beam_gaps"])},
         {"quantity": "tip sample rate", "value": f"{data['sample_rate_hz']:.2f} Hz"},
@@ -99,6 +106,30 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
                 "detail": f"ratio {p99_ratio:.2f}",
             }
         )
+    p999 = data.get("loop_p999_s", float("nan"))
+    targets.append(
+        {
+            "target": f"loop p99.9 under {TARGET_P999_S * ms:g} ms",
+            "met": p999 < TARGET_P999_S,
+            "detail": f"{p999 * ms:.3f} ms",
+        }
+    )
+    late = data.get("late_answers")
+    targets.append(
+        {
+            "target": f"no sample answered later than its period ({PERIOD_S * ms:g} ms) in 10 minutes",
+            "met": late == 0 and duration >= 600.0,
+            "detail": f"{late} of {data['answered']} later" if late is not None else "not counted",
+        }
+    )
+    worst = max(names, key=lambda name: cpu.get(name, float("inf")))
+    targets.append(
+        {
+            "target": f"CPU at most {TARGET_CPU_PERCENT:g} % of a core per node at 200 Hz",
+            "met": all(cpu.get(name, float("inf")) <= TARGET_CPU_PERCENT for name in names),
+            "detail": f"highest: {worst} {cpu.get(worst, float('nan')):.1f} %",
+        }
+    )
     targets.append(
         {
             "target": "no missed sample in 10 minutes",

@@ -151,6 +151,8 @@ def _latency_result(tips, answers, duplicates, stop_ns, start_ns, measured_s, ar
         "samples": len(stamps),
         "answered": len(latencies),
         "missed": missed,
+        # Answered after the next sample was due: the voltage acted a period late or more.
+        "late_answers": sum(1 for latency in latencies if latency > period_ns / 1e9),
         "duplicate_answers": duplicates,
         "beam_gaps": late,
         "measured_s": measured_s,

@@ -60,6 +60,7 @@ import importlib
 import json
 import os
 import random
+import re
 import shutil
 import sys
 import tempfile
@@ -152,7 +153,22 @@ def load_previous(path: Path) -> dict[str, Any]:
     return data
 
 
-def render_entry(entry: dict[str, Any], run: dict[str, Any]) -> list[str]:
+#: Hand-made measurements kept with a benchmark's section (``notes/NAME.md``: alternating runs
+#: of two commits, say), so that regenerating the section does not drop them.
+NOTES_DIR = BENCH_DIR / "notes"
+#: How a section names an earlier run whose figures it shows (peers not rerun, say).
+RUN_REFERENCE = re.compile(r"\(run (\d+)\)")
+
+
+def runs_referenced(entries: dict[str, Any]) -> set[str]:
+    """The runs the sections come from, and every earlier run their text cites as ``(run N)``."""
+    used = {str(e["run"]) for e in entries.values()}
+    for entry in entries.values():
+        used.update(RUN_REFERENCE.findall(json.dumps(entry.get("body", {}), default=str)))
+    return used
+
+
+def render_entry(entry: dict[str, Any], run: dict[str, Any], notes_dir: Path = NOTES_DIR) -> list[str]:
     lines = ["", f"## {entry['title']} (`{entry['name']}`)", ""]
     lines.append(f"Run {entry['run']}: {run['date']}, `{run['command']}`.")
     lines.append("")
@@ -172,6 +188,9 @@ def render_entry(entry: dict[str, Any], run: dict[str, Any]) -> list[str]:
         lines += ["", *render_table(target_rows)]
     for note in body.get("notes", []):
         lines += ["", note]
+    notes = notes_dir / f"{entry['name']}.md"
+    if notes.is_file():
+        lines += ["", notes.read_text(encoding="utf-8").strip()]
     lines += ["", f"Wall time of this benchmark: {entry['wall_s']:.0f} s."]
     return lines
 
@@ -294,8 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     for entry in results:
         merged["entries"][entry["name"]] = {**entry, "run": int(run_id)}
-    # Runs no section refers to any more are dropped.
-    used = {str(e["run"]) for e in merged["entries"].values()}
+    # Runs no section comes from or cites any more are dropped.
+    used = runs_referenced(merged["entries"])
     merged["runs"] = {r: v for r, v in merged["runs"].items() if r in used}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(render(merged, list(available)))

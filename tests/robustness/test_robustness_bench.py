@@ -50,6 +50,26 @@ def test_the_baseline_runs_first_and_every_benchmark_has_a_run_function():
     assert all(callable(m.run) and isinstance(getattr(m, "TITLE", ""), str) for m in modules.values())
 
 
+def test_a_cited_run_is_kept_and_hand_made_notes_follow_their_section(tmp_path):
+    """A section that shows an earlier run's figures keeps that run's row in the table of runs,
+    and a hand-made measurement in notes/NAME.md survives the section's regeneration."""
+    entries = {
+        "identification": {
+            "name": "identification",
+            "run": 16,
+            "body": {"rows": [{"method": "mdof SRIM (run 11)"}]},
+        },
+        "beam": {"name": "beam", "title": "Beam", "status": "ok", "wall_s": 3.0, "run": 14, "body": {}},
+    }
+    assert bench_run.runs_referenced(entries) == {"16", "11", "14"}
+    (tmp_path / "beam.md").write_text("### Alternating runs\n\n| a | b |\n")
+    run = {"date": "2026-12-15 12:38 UTC", "command": "python bench/run.py --only beam"}
+    lines = bench_run.render_entry(entries["beam"], run, notes_dir=tmp_path)
+    assert lines[-3:] == ["### Alternating runs\n\n| a | b |", "", "Wall time of this benchmark: 3 s."]
+    without = bench_run.render_entry(entries["beam"], run, notes_dir=tmp_path / "none")
+    assert "### Alternating runs" not in "\n".join(without)
+
+
 SPIN = "import time\nend = time.process_time() + 0.5\nwhile time.process_time() < end: pass\ntime.sleep(20)"
 
 
