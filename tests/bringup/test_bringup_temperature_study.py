@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -53,6 +54,16 @@ def test_stability_from_the_record_needs_the_evidence():
     assert ts.bag_stability(0, 4000, float("nan"), zeta) == "inconclusive: record too short"
 
 
+def test_the_twin_beam_alone_is_judged_by_its_own_poles(monkeypatch):
+    # The built-in beams are passively damped at both ends of the map's grid ...
+    assert all(ts.open_loop_stable("stiff", "acpcld", t) for t in (10.0, 60.0))
+    # ... and the verdict comes from the poles: one moved into the right half-plane fails it.
+    beam = ts.built_in_plant("acld", 20.0, "paper")
+    grown = beam.A + 1.01 * np.max(np.linalg.eigvals(beam.A).real) * -np.eye(beam.A.shape[0])
+    monkeypatch.setattr(ts, "built_in_plant", lambda *_: SimpleNamespace(A=grown))
+    assert ts.open_loop_stable("paper", "acld", 20.0) is False
+
+
 def _metrics(law: str, temperature: float = 30.0) -> SessionMetrics:
     m = SessionMetrics(
         name=f"stiff-acpcld-{temperature:.0f}C-{law}-white",
@@ -79,8 +90,10 @@ def test_a_point_row_carries_bags_twin_and_margin_and_renders_in_its_table():
     assert row["zeta1"] == {"value": 0.05, "low": 0.045, "high": 0.055}
     assert row["twin_zeta1"] == 0.051 and row["zeta2"] is None
     assert row["stable_bags"] == "stable" and row["stable_twin"] is True and row["eq18_margin"] == 2.5
-    off = ts.point_row(_metrics("off"), tip, None, [(9.1, 0.03)])
+    off = ts.point_row(_metrics("off"), tip, None, True)
     assert off["eq18_margin"] is None and off["stable_twin"] is True
+    assert ts.point_row(_metrics("off"), tip, None, False)["stable_twin"] is False
+    assert ts.point_row(_metrics("off"), tip, None)["stable_twin"] is None  # not assessed
     text = ts.table([row, off], "stiff", "acpcld").splitlines()
     assert len(text) == 4
     assert (

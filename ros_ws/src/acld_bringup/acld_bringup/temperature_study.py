@@ -9,9 +9,9 @@ length at every temperature), run as a task of :mod:`acld_bringup.engine`.
 
 From the bags (:func:`acld_bringup.report.compute_metrics`): the first two modes' frequency and
 damping with their 95 % intervals next to the twin's modes of the same loop, RMS voltage and
-samples at the voltage limit; closed-loop stability from the record (bounded: no saturation, no
-growth of the tip response, the first mode identified with a positive damping interval) next
-to the twin's eigenvalue test; and the eq 18 margin of each law at each temperature
+samples at the voltage limit; closed-loop stability from the record (bounded: no limit cycle on
+the voltage rail, no growth of the tip response, the first mode identified with a positive
+damping interval) next to the twin's eigenvalue test; and the eq 18 margin of each law at each temperature
 (:func:`acld_bringup.protocol.robustness_rows`, computed on the designs and the twin).
 
 Writes ``RESULTS/temperature-study.md`` (the tables), ``RESULTS/temperature-study.json`` and
@@ -46,6 +46,7 @@ from acld_bringup.experiment import (
     design_key,
     model_first_mode_hz,
 )
+from acld_controller.design import built_in_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, STACKS
 from acld_core.formats import read_manifest, write_manifest
 
@@ -59,6 +60,9 @@ CONTROLLED_LAWS = ("pd", PD_EQUAL, "hinf")
 #: A record whose tip RMS over its last quarter exceeds this multiple of its first quarter's
 #: is growing: unstable.
 GROWTH_LIMIT = 3.0
+#: A record with more than this fraction of its samples at the voltage limit is a limit cycle
+#: on the rail (unstable); fewer clipped samples under white noise are counted, not judged.
+LIMIT_CYCLE_FRACTION = 0.5
 REPORT = "temperature-study.md"
 DATA = "temperature-study.json"
 LAW_NAMES = {
@@ -124,13 +128,13 @@ def bag_stability(
     why: str = "",
 ) -> str:
     """The loop's stability as the record shows it: ``unstable: ...`` (a tip response that
-    grows, or a voltage at the limit for more than half the record: a limit cycle on the
-    rail), ``stable`` (bounded, the first mode identified with its whole damping interval
+    grows, or a voltage at the limit for more than :data:`LIMIT_CYCLE_FRACTION` of the record:
+    a limit cycle on the rail), ``stable`` (bounded, the first mode identified with its whole damping interval
     above 0) or ``inconclusive: <reason>``. A few samples clipped at the limit under white
     noise are not instability (they are counted in their own column)."""
     if math.isfinite(growth) and growth > GROWTH_LIMIT:
         return f"unstable: tip RMS grows {growth:.1f}x from the first to the last quarter"
-    if saturation_count and samples and saturation_count > 0.5 * samples:
+    if saturation_count and samples and saturation_count > LIMIT_CYCLE_FRACTION * samples:
         return f"unstable: {saturation_count} of {samples} samples at the voltage limit"
     if not math.isfinite(growth):
         return "inconclusive: record too short"
@@ -141,23 +145,31 @@ def bag_stability(
     return "inconclusive: the first mode's damping interval reaches 0"
 
 
+def open_loop_stable(stack: str, treatment: str, temperature_c: float) -> bool:
+    """True when every pole of the twin's beam alone (the built-in model at ``temperature_c``)
+    lies strictly in the left half-plane."""
+    beam = built_in_plant(treatment, temperature_c, stack)
+    return bool(np.max(np.linalg.eigvals(beam.A).real) < 0.0)
+
+
 def point_row(
     metrics: Any,
     tip_m: np.ndarray | None,
     margin: tuple[float, float, bool] | None,
-    twin_open_loop: Sequence[tuple[float, float] | None] = (),
+    twin_stable_open_loop: bool | None = None,
 ) -> dict[str, Any]:
     """One point of the map as plain JSON from its session's metrics
-    (:class:`acld_bringup.metrics.SessionMetrics`), its tip record (samples,) and its law's eq 18
-    row ``(temperature C, margin, stable on the twin)`` (None for open loop)."""
+    (:class:`acld_bringup.metrics.SessionMetrics`), its tip record (samples,), its law's eq 18
+    row ``(temperature C, margin, stable on the twin)`` (None for open loop) and, for an
+    open-loop point, whether the twin's beam alone is stable (:func:`open_loop_stable`)."""
 
     def interval(item: Interval | None) -> dict[str, float] | None:
         return item.as_dict() if item is not None else None
 
     growth = growth_ratio(tip_m) if tip_m is not None else float("nan")
     twin_stable: bool | None = margin[2] if margin is not None else None
-    if metrics.law == CONTROLLER_OFF and twin_open_loop:
-        twin_stable = True  # the beam alone: its structural modes are damped
+    if metrics.law == CONTROLLER_OFF:
+        twin_stable = twin_stable_open_loop
     return {
         "stack": metrics.stack,
         "treatment": metrics.treatment,
@@ -235,7 +247,9 @@ def study_rows(results: Path, jobs: int = 2) -> tuple[list[dict[str, Any]], list
     for m in metrics:
         margin = eq18.get((m.stack, m.treatment, m.law), {}).get(float(m.temperature_c))
         tip = signals[m.name].tip_m if m.name in signals else None
-        rows.append(point_row(m, tip, margin, [(m.twin_first_mode_hz, m.twin_first_mode_damping)]))
+        alone = m.law == CONTROLLER_OFF
+        twin_open = open_loop_stable(m.stack, m.treatment, float(m.temperature_c)) if alone else None
+        rows.append(point_row(m, tip, margin, twin_open))
     order = {law: i for i, law in enumerate(STUDY_LAWS)}
     rows.sort(key=lambda r: (r["stack"], r["treatment"], r["temperature_c"], order.get(r["law"], 9)))
     return rows, problems, manifest
@@ -410,12 +424,17 @@ def write_study_report(
         f"{len(rows)} points: stacks {', '.join(plan.get('stacks', []))}; treatments "
         f"{', '.join(plan.get('treatments', []))}; temperatures "
         f"{', '.join(f'{t:g}' for t in plan.get('temperatures_c', []))} C; laws "
-        f"{', '.join(LAW_NAMES[law] for law in STUDY_LAWS)}, each designed at {DESIGN_TEMPERATURE_C:g} C. "
+        f"{', '.join(LAW_NAMES.get(law, law) for law in plan.get('laws', []))}, each designed at "
+        f"{DESIGN_TEMPERATURE_C:g} C. "
         f"Each point is one lockstep session of white speaker force "
         f"({plan.get('durations_s', {}).get('white_s', float('nan')):g} sim s, "
         f"{plan.get('speaker_amplitude_n', float('nan')):g} N RMS up to "
         f"{plan.get('white_high_hz', float('nan')):g} Hz), actuation delay "
-        f"{1e3 * float(plan.get('actuation_delay_s', 0.0)):g} ms.",
+        + (
+            f"{1e3 * float(plan['actuation_delay_s']):g} ms."
+            if "actuation_delay_s" in plan
+            else "not recorded in the manifest."
+        ),
         "",
     ]
     if info:
@@ -435,12 +454,14 @@ def write_study_report(
             "",
         ]
     out += [
-        "Identified (bags): OKID/ERA of speaker force to tip displacement with delete-one-block "
-        "jackknife 95 % intervals, each mode matched to the twin's mode of the same loop. Twin: the "
-        "sampled loop's own modes. Stability (bags): unstable when samples hit the voltage limit or "
-        f"the tip RMS grows more than {GROWTH_LIMIT:g}x over the record, stable when bounded with "
-        "the first mode identified and its damping interval above 0, else inconclusive. Stable (twin): "
-        "the eigenvalues of the sampled loop. eq 18 margin: min over frequency of (1/|T|)/|Delta_m| "
+        "Identified (bags): speaker force to tip displacement as `era` identifies it (order from the "
+        "stabilization diagram, modes refined by output error, 95 % intervals from that fit's "
+        "covariance), each mode matched to the twin's mode of the same loop. Twin: the sampled loop's "
+        "own modes. Stability (bags): unstable when more than "
+        f"{LIMIT_CYCLE_FRACTION:.0%} of the samples sit at the voltage limit or the tip RMS grows more "
+        f"than {GROWTH_LIMIT:g}x over the record, stable when bounded with the first mode identified "
+        "and its damping interval above 0, else inconclusive. Stable (twin): the eigenvalues of the "
+        "sampled loop (open loop: of the beam alone). eq 18 margin: min over frequency of (1/|T|)/|Delta_m| "
         "of the law on the 20 C design plant against the beam at that temperature (> 1: stability "
         "guaranteed by the small-gain bound).",
         "",
