@@ -215,12 +215,13 @@ def test_the_tour_sessions_as_typed(tmp_path):
 
 def test_every_documented_command_is_typed_by_a_test():
     """Run after the tests above (file order): each ``ros2`` line of the docs was typed by one
-    of them, or is one NOT_HERE explains. Run alone, it checks the list itself."""
+    of them, or is one NOT_HERE explains. Run alone, it checks the parser and says it skipped."""
     documented = documented_commands()
     assert "ros2 param set /acld_controller controller pd" in documented  # the parser finds them
     assert "ros2 bag info results/tour-hinf" in documented
     untyped = [
         c for c in documented if c not in TYPED and not any(c.startswith(prefix) for prefix in NOT_HERE)
     ]
-    if TYPED:  # the tests above ran in this session
-        assert untyped == [], f"documented but typed by no test: {untyped}"
+    if not TYPED:
+        pytest.skip("the typing tests of this file did not run in this session (they fill TYPED)")
+    assert untyped == [], f"documented but typed by no test: {untyped}"
