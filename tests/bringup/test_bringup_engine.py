@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 import pytest
 
 from acld_bringup.engine import Engine
+from acld_bringup.experiment import StepContext
 from acld_core.domains import claim_domain, claimed_domain
 
 
@@ -17,6 +20,17 @@ def square_on_a_claimed_domain(x: int) -> tuple[int, int, int]:
 
 def fail(x: int) -> int:
     raise ValueError(f"task {x} failed on purpose")
+
+
+def digest_a_bag(ctx: StepContext, name: str) -> dict[str, object]:
+    """What a task sees under its results directory's ``bags/``, and the digest of one bag's
+    file, written under ``identified/``."""
+    bags = Path(ctx.results) / "bags"
+    seen = sorted(p.relative_to(bags).as_posix() for p in bags.rglob("*") if p.is_file())
+    out = Path(ctx.results) / "identified" / f"{name}.txt"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(hashlib.sha256((bags / name / "data.bin").read_bytes()).hexdigest())
+    return {"seen": seen, "out": str(out)}
 
 
 def test_a_local_cluster_runs_every_call_reports_each_and_keeps_the_call_order():
@@ -57,3 +71,26 @@ def test_claims_never_share_a_domain_and_a_held_one_is_refused():
     finally:
         first.release()
     claim_domain([first.domain]).release()  # released: free again
+
+
+def test_returning_files_ships_each_call_its_own_inputs_and_brings_back_what_it_wrote(tmp_path):
+    results = (tmp_path / "results").resolve()
+    data = {"a": b"first bag", "b": b"second bag" * 10_000}
+    for name, content in data.items():
+        (results / "bags" / name).mkdir(parents=True)
+        (results / "bags" / name / "data.bin").write_bytes(content)
+    ctx = StepContext(results, 200.0)
+    calls = [(ctx, "a"), (ctx, "b")]
+    with Engine(jobs=2, return_files=True) as engine:
+        out = engine.map(digest_a_bag, calls, lambda _: None, inputs=[("bags/a/**/*",), ("bags/b/**/*",)])
+        # Each attempt's directory holds the files shipped to it, not the client's whole results.
+        assert [o["seen"] for o in out] == [["a/data.bin"], ["b/data.bin"]]
+        for name, o in zip(data, out, strict=True):
+            assert o["out"] == str(results / "identified" / f"{name}.txt")  # the client's path
+            assert Path(o["out"]).read_text() == hashlib.sha256(data[name]).hexdigest()
+        assert sorted(p.name for p in (results / "bags").rglob("*")) == ["a", "b", "data.bin", "data.bin"]
+        assert (results / "bags" / "b" / "data.bin").read_bytes() == data["b"]  # not written back over
+        with pytest.raises(FileNotFoundError, match="data.bin"):  # not shipped: not there
+            engine.map(digest_a_bag, [(ctx, "a")], lambda _: None)
+        with pytest.raises(ValueError, match="2 input lists for 1 calls"):
+            engine.map(digest_a_bag, [(ctx, "a")], lambda _: None, inputs=[(), ()])

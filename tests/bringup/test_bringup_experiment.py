@@ -247,6 +247,7 @@ def test_bad_engine_options_are_one_line_with_status_2(tmp_path, capsys):
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # designs, four graph runs, ERA and a redesign on a shared, busy machine
 def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_wrote_it(tmp_path):
     """No shared storage: every step runs in a worker's own directory (here one the test can
     watch), its files come back as bytes; the ERA step is shipped its identification bag."""
