@@ -150,7 +150,13 @@ def test_where_the_pd_rule_fails_at_20_c_the_50_c_test_is_not_decided():
     row = study.evaluate(study.variant("stiff", {"h2": 2e-3, "g": 0.03}))
     # Open-loop first-mode damping about 0.2: three times it is out of the rule's reach.
     assert row["acpcld_zeta1_20"] > 0.15
-    assert not row["pd_valid"] and row["pd_invalid_reason"] == "the rule's own 20 C loop is unstable"
+    # The rule either refuses the target (no stable PD of it reaches three times 0.2) or
+    # gives a loop that is unstable at 20 C: either way the 50 C test is not decided.
+    reason = row["pd_invalid_reason"]
+    assert not row["pd_valid"] and (
+        reason == "the rule's own 20 C loop is unstable"
+        or (reason.startswith("PD rule refused: damping target") and "out of reach" in reason)
+    ), reason
     assert not row["pd_worse_than_open_loop"]
 
 
