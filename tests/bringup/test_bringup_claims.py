@@ -149,3 +149,105 @@ def test_model_rows_state_orders_norms_margins_and_the_constrained_pd():
     assert _claims([], evidence)["Figure 13"].verdict.text() == "does not agree"
     route = claims["The paper's route"]
     assert route.verdict.agrees is None and "full order 16 (paper 13)" in route.measured
+
+
+REFUSED = {
+    "design failed": {
+        "status": 1,
+        "message": "design: damping target 0.0773 is out of reach",
+        "result": {
+            "law": "pd",
+            "damping_target": 0.0773,
+            "reachable_damping": 0.0512,
+            "damping_target_requested": 0.0773,
+        },
+    }
+}
+
+
+def test_a_refused_equal_damping_design_makes_the_pair_claims_inconclusive_with_the_maximum():
+    """No stable PD reaches the H-infinity damping: the equal-damping pair does not exist, and
+    every claim judged on it says so with the reachable maximum (never a PD of another damping)."""
+    reason = cl.unreachable_reason("paper-acld-pd_eq", REFUSED["design failed"]["result"])
+    assert (
+        reason
+        == "no stable PD of the PD rule reaches the H-infinity damping 0.0773 (max zeta1 0.0512 at 20 C)"
+    )
+    effort_reason = cl.unreachable_reason("paper-acpcld-pd_effort", {"reachable_damping": 0.04})
+    assert (
+        effort_reason
+        == "no stable PD of the PD rule reaches the ACLD H-infinity damping (max zeta1 0.0400 at 20 C)"
+    )
+    # A design that failed otherwise (no reachable maximum in its JSON) is no refusal.
+    assert cl.unreachable_reason("paper-acld-pd_eq", {"law": "pd"}) is None
+    assert cl.unreachable_reason("paper-acld-pd_eq", {"reachable_damping": float("nan")}) is None
+    refused = {
+        "paper-acld-pd_eq": reason,
+        "paper-acpcld-pd_eq": reason.replace("0.0773", "0.0861").replace("0.0512", "0.0433"),
+        "paper-acpcld-pd_effort": effort_reason,
+    }
+    evidence = cl.Evidence(refused=refused)
+    ol, hinf = _session("ol", "off"), _session("h", "hinf")
+    ol.first_mode_damping = Interval.from_log(0.011, 0.05)
+    hinf.first_mode_damping = Interval.from_log(0.077, 0.05)
+    ol.second_band_snr = 5.0
+    hinf.mode2_change_db = Interval.from_linear(0.0, 0.5)
+    sine = [_session(f"h-{c}", "hinf", "sine", treatment="acpcld", temperature=c) for c in (20.0, 50.0)]
+    for s in sine:
+        s.attenuation_db = Interval.from_linear(10.0, 0.5)
+    effort = [_session(f"{t}-hinf", "hinf", "off", "effort", t) for t in ("acld", "acpcld")]
+    for s in effort:
+        s.voltage_rms_v = 1.0
+    claims = _claims([ol, hinf, *sine, *effort], evidence)
+    # H-infinity alone more than doubles zeta1; the PD part is the refusal: inconclusive with it.
+    doubled = claims["Damping of the first mode more than doubled at 20 C by both controllers"]
+    assert doubled.verdict.text() == f"inconclusive: {reason}"
+    spill = claims["PD amplifies the second mode"]
+    assert spill.verdict.agrees is None and reason in spill.verdict.reason
+    for name in ("AC/PCLD at 50 C", "Figure 15"):
+        verdict = claims[name].verdict
+        assert verdict.agrees is None and refused["paper-acpcld-pd_eq"] in verdict.reason, name
+    effort_claim = claims["ACLD needs about half the control effort of AC/PCLD"]
+    assert effort_claim.verdict.text() == f"inconclusive: ACLD: {reason}; AC/PCLD: {effort_reason}"
+    # Without the refusal the same sessions say only that the session was not run.
+    plain = _claims([ol, hinf, *sine, *effort])
+    doubled = plain["Damping of the first mode more than doubled at 20 C by both controllers"]
+    assert doubled.verdict.reason == "PD (equal damping): session not run"
+
+
+def test_the_report_reads_the_refusal_and_its_maximum_from_the_manifest():
+    from acld_bringup import report
+
+    manifest = {
+        "designs": {
+            "stiff-acld-pd_eq": REFUSED["design failed"],
+            "stiff-acld-hinf": {"status": 0, "result": {"full_order": 20}},
+            "stiff-acpcld-pd_eq": {"status": 1, "message": "design: segfault", "result": {}},
+        }
+    }
+    done, failed, refused = report._design_results(manifest)
+    assert set(done) == {"stiff-acld-hinf"} and set(failed) == {"stiff-acld-pd_eq", "stiff-acpcld-pd_eq"}
+    assert refused == {
+        "stiff-acld-pd_eq": "no stable PD of the PD rule reaches the H-infinity damping 0.0773 "
+        "(max zeta1 0.0512 at 20 C)"
+    }
+
+
+def test_the_constrained_pd_row_says_where_no_pd_reaches_the_hinf_damping():
+    found = {
+        "scale": 1.0,
+        "bounded": False,
+        "unstable_at": [],
+        "damping_20c": 0.05,
+        "open_loop_damping": 0.0108,
+        "hinf_damping": 0.0773,
+        "start": "reachable_maximum",
+        "reachable": {"damping": 0.05},
+    }
+    claim = _claims([], cl.Evidence(constrained_pd={"acld": found}))["Conclusion"]
+    assert (
+        "no stable PD of the rule reaches the H-infinity damping at 20 C: scaled from the highest it "
+        "reaches, zeta1 0.0500" in claim.measured
+    )
+    assert "no PD up to the highest damping a stable PD reaches is unstable anywhere" in claim.measured
+    assert claim.verdict.text() == "does not agree"  # x4.63: the constraint does not bind here

@@ -77,6 +77,10 @@ def test_a_verdict_is_decided_only_when_the_interval_is_on_one_side():
     assert (inside.agrees, outside.agrees, edge.agrees) == (True, False, None)
     parts = [above, straddling]
     assert ev.all_of(parts, "g").agrees is None and ev.all_of([above, below], "g").agrees is False
+    # A claim with no parts at all is inconclusive for the reason given, under its gate.
+    assert ev.all_of([], "g", "no design") == ev.Verdict(None, "g", "no design")
+    assert ev.all_of([], "g").text() == "inconclusive: no evidence"
+    assert ev.all_of([above, above], "g") == ev.Verdict(True, "g")
 
 
 def test_intervals_refuse_what_is_no_interval():

@@ -6,7 +6,10 @@ their intervals) and from numbers computed on the designs and the twin's model
 metric lies wholly on one side of the claim's threshold; otherwise "inconclusive" with the
 reason (:mod:`acld_bringup.evidence`). Claims about loops are judged on the equal-damping pair:
 the H-infinity design and the PD designed to the same 20 C first-mode damping (law ``pd_eq``);
-the PD at its own best is shown beside it.
+the PD at its own best is shown beside it. Where no stable PD of the PD rule reaches the
+H-infinity damping (the design refuses the target and names the reachable maximum), the pair
+does not exist and a claim judged on it is inconclusive with that reason
+(:func:`unreachable_reason`): never a PD of another damping in its place.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ REDUCTION_TOLERANCE = 1.1
 #: Below this signal-to-noise ratio (structural power / laser-noise power in the band) a band
 #: is laser noise and a change in it proves nothing.
 MIN_BAND_SNR = 1.0
+NO_HINF_DESIGN = "no H-infinity design in this run (none made, or every one failed)"
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,10 @@ class Evidence:
         gain at the first mode of the tip/voltage transfer functions.
     failures : dict
         ``{design key or session name: reason}`` of what failed.
+    refused : dict
+        ``{design key: reason}`` of the PD designs to a damping target (``pd_eq``,
+        ``pd_effort``) refused because no stable PD of the PD rule reaches the target
+        (:func:`unreachable_reason`).
     """
 
     designs: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -82,6 +90,26 @@ class Evidence:
     constrained_pd: dict[str, dict[str, Any]] = field(default_factory=dict)
     first_mode_gap_db: dict[str, Any] = field(default_factory=dict)
     failures: dict[str, str] = field(default_factory=dict)
+    refused: dict[str, str] = field(default_factory=dict)
+
+
+def unreachable_reason(key: str, result: Mapping[str, Any]) -> str | None:
+    """Why the targeted PD design ``key`` (``stack-treatment-pd_eq`` or ``-pd_effort``) does not
+    exist, from the design command's JSON on its refusal (``reachable_damping``: the highest
+    first-mode damping a stable PD reaches at 20 C); None when ``result`` is no such refusal."""
+    reachable = result.get("reachable_damping")
+    if not isinstance(reachable, (int, float)) or not math.isfinite(reachable):
+        return None
+    source = "the ACLD H-infinity damping" if key.endswith(PD_EFFORT) else "the H-infinity damping"
+    target = result.get("damping_target")
+    asked = f" {target:.4f}" if isinstance(target, (int, float)) and math.isfinite(target) else ""
+    return f"no stable PD of the PD rule reaches {source}{asked} (max zeta1 {reachable:.4f} at 20 C)"
+
+
+def _absent(evidence: Evidence, stack: str, treatment: str, law: str = PD_EQUAL) -> str:
+    """The refusal of the targeted PD design a claim's pair needs ("" when it was made or
+    failed for another reason)."""
+    return evidence.refused.get(f"{stack}-{treatment}-{law}", "")
 
 
 def _find(sessions: Sequence[SessionMetrics], **match: Any) -> SessionMetrics | None:
@@ -101,9 +129,10 @@ def _txt(item: Interval | float | None, spec: str = ".3g", unit: str = "") -> st
     return f"{item:{spec}}{unit}"
 
 
-def _why(session: SessionMetrics | None, field_name: str, what: str) -> str:
+def _why(session: SessionMetrics | None, field_name: str, what: str, absent: str = "") -> str:
+    """Why ``session``'s ``field_name`` is missing; ``absent``: why the session does not exist."""
     if session is None:
-        return f"{what}: session not run"
+        return absent or f"{what}: session not run"
     note = session.notes.get(field_name) or session.notes.get(field_name.split("_")[0] + "_mode")
     return f"{what}: {note}" if note else f"{what}: not computed"
 
@@ -127,9 +156,12 @@ def _gated(value_why: tuple[Interval | None, str], threshold: float, above: bool
 
 
 def damping_gain(
-    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str
+    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str, absent: str = ""
 ) -> tuple[Interval | None, str]:
-    """Closed-loop over open-loop first-mode damping with its interval, or the reason it is missing."""
+    """Closed-loop over open-loop first-mode damping with its interval, or the reason it is
+    missing (``absent``: why the closed-loop session does not exist)."""
+    if cl is None and absent:
+        return None, absent
     if ol is None or ol.first_mode_damping is None:
         return None, _why(ol, "first_mode", f"open loop ({label})")
     if cl is None or cl.first_mode_damping is None:
@@ -145,10 +177,10 @@ def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Ev
     """The paper's claims evaluated on the sessions of one ``stack`` (references attached)."""
     on = [s for s in sessions if s.stack == stack]
     claims = [
-        _damping_doubled(on, stack),
-        _spillover(on, stack),
-        _hot_acpcld(on, stack),
-        _figure15(on, stack),
+        _damping_doubled(on, stack, evidence),
+        _spillover(on, stack, evidence),
+        _hot_acpcld(on, stack, evidence),
+        _figure15(on, stack, evidence),
         _effort(on, stack, evidence),
         _gap(stack, evidence),
         _orders(stack, evidence),
@@ -160,12 +192,13 @@ def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Ev
     return claims
 
 
-def _damping_doubled(on: Sequence[SessionMetrics], stack: str) -> Claim:
+def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
     parts, verdicts, values = [], [], {}
     for law, label in ((PD_EQUAL, "PD (equal damping)"), ("hinf", "H-infinity")):
         cl = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=law, signal="white")
-        gain, why = damping_gain(ol, cl, label)
+        absent = _absent(evidence, stack, "acld") if law == PD_EQUAL else ""
+        gain, why = damping_gain(ol, cl, label, absent)
         values[f"{law}_damping_gain"] = gain.as_dict() if gain else None
         verdicts.append(threshold_verdict(gain, 2.0, True, f"{label} zeta1 / open loop", why))
         parts.append(
@@ -189,13 +222,14 @@ DAMPING_LOSS = 0.8
 
 
 def _amplifies(
-    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str
+    ol: SessionMetrics | None, cl: SessionMetrics | None, label: str, absent: str = ""
 ) -> tuple[bool | None, str, Interval | None]:
     """Whether ``cl``'s loop amplifies mode 2 against open loop, decided by either metric: its
     mode-2 band louder (interval wholly > +1 dB) or its zeta2 lost (ratio wholly < 0.8); not
-    amplified when the band is wholly < +1 dB and zeta2 is not lost. (decision, reason, ratio)."""
+    amplified when the band is wholly < +1 dB and zeta2 is not lost. (decision, reason, ratio);
+    ``absent``: why the session does not exist."""
     if cl is None:
-        return None, f"{label}: session not run", None
+        return None, _why(cl, "", label, absent), None
     problem = saturated(cl, label)
     if problem:
         return None, problem, None
@@ -221,7 +255,7 @@ def _amplifies(
     return None, "; ".join(parts), loss
 
 
-def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
+def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
     pd = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=PD_EQUAL, signal="white")
     hinf = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="hinf", signal="white")
@@ -234,7 +268,7 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
         f"zeta2 is wholly < {DAMPING_LOSS:g}, and does not when the change is wholly < "
         f"+{MATERIAL_DB:g} dB and zeta2 is not lost"
     )
-    pd_says, pd_why, pd_loss = _amplifies(ol, pd, "PD")
+    pd_says, pd_why, pd_loss = _amplifies(ol, pd, "PD", _absent(evidence, stack, "acld"))
     hinf_says, hinf_why, hinf_loss = _amplifies(ol, hinf, "H-infinity")
     measured = (
         f"mode-2 band at {_txt(centre, '.1f', ' Hz')} (ACLD, 20 C, white), open-loop SNR {_txt(snr, '.2g')}: "
@@ -275,7 +309,7 @@ def _spillover(on: Sequence[SessionMetrics], stack: str) -> Claim:
     )
 
 
-def _hot_acpcld(on: Sequence[SessionMetrics], stack: str) -> Claim:
+def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="sine")
     hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal="sine")
     wpd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="white")
@@ -285,7 +319,11 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str) -> Claim:
     verdict = all_of(
         [
             _gated(
-                linear(a_pd, _why(pd, "attenuation_db", "PD sine"), saturated(pd, "PD")),
+                linear(
+                    a_pd,
+                    _why(pd, "attenuation_db", "PD sine", _absent(evidence, stack, "acpcld")),
+                    saturated(pd, "PD"),
+                ),
                 0.0,
                 False,
                 "PD's attenuation (dB)",
@@ -316,7 +354,7 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str) -> Claim:
     )
 
 
-def _figure15(on: Sequence[SessionMetrics], stack: str) -> Claim:
+def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law=PD_EQUAL, signal="sine")
     hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="hinf", signal="sine")
     own = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="pd", signal="sine")
@@ -325,7 +363,11 @@ def _figure15(on: Sequence[SessionMetrics], stack: str) -> Claim:
     if pd and hinf and pd.attenuation_db and hinf.attenuation_db:
         diff = difference(hinf.attenuation_db, pd.attenuation_db)
     else:
-        why = _why(pd if not (pd and pd.attenuation_db) else hinf, "attenuation_db", "sine attenuation")
+        why = (
+            _why(pd, "attenuation_db", "sine attenuation", _absent(evidence, stack, "acpcld"))
+            if not (pd and pd.attenuation_db)
+            else _why(hinf, "attenuation_db", "sine attenuation")
+        )
     return Claim(
         "Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD",
         stack,
@@ -347,6 +389,16 @@ def _effort(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Cla
     def pair(label: str) -> tuple[Interval | None, str, str]:
         acld = _find(on, kind="effort", treatment="acld", law=label)
         acpcld = _find(on, kind="effort", treatment="acpcld", law=label)
+        refusals = [
+            f"{name}: {why}"
+            for name, t, session, design in (
+                ("ACLD", "acld", acld, PD_EQUAL),
+                ("AC/PCLD", "acpcld", acpcld, PD_EFFORT),
+            )
+            if session is None and label == PD_EFFORT and (why := _absent(evidence, stack, t, design))
+        ]
+        if refusals:
+            return None, "", "; ".join(refusals)
         if acld is None or acpcld is None:
             missing = [t for t, s in (("ACLD", acld), ("AC/PCLD", acpcld)) if s is None]
             return None, "", f"effort session of {' and '.join(missing)} not run"
@@ -413,16 +465,11 @@ def _orders(stack: str, evidence: Evidence) -> Claim:
         f"orders are integers (exact): full {PAPER_FULL_ORDER} and reduced {PAPER_REDUCED_ORDER} "
         "in every design"
     )
-    verdict = (
-        Verdict(all(exact), gate)
-        if exact
-        else Verdict(None, gate, "no H-infinity design in this run (none made, or every one failed)")
-    )
     return Claim(
         "H-infinity controller of order 13, reduced to order 2 (Schur balanced reduction)",
         stack,
         "; ".join(parts),
-        verdict,
+        all_of([Verdict(e, "") for e in exact], gate, NO_HINF_DESIGN),
     )
 
 
@@ -443,11 +490,10 @@ def _reduction(stack: str, evidence: Evidence) -> Claim:
         f"weighted closed-loop norm of the reduced controller <= {REDUCTION_TOLERANCE:g} x the full "
         "one's (exact)"
     )
+    verdict = all_of([Verdict(f <= REDUCTION_TOLERANCE, "") for f in factors], gate, NO_HINF_DESIGN)
     if not factors:
-        verdict = Verdict(None, gate, "no H-infinity design in this run (none made, or every one failed)")
         summary = "designs missing"
     else:
-        verdict = Verdict(all(f <= REDUCTION_TOLERANCE for f in factors), gate)
         worst = max(factors)
         summary = "; ".join(parts) + (
             f": the order-{PAPER_REDUCED_ORDER} controller violates the weighted specification "
@@ -483,16 +529,11 @@ def _robustness(stack: str, evidence: Evidence) -> Claim:
         "eq 18 margin (bound / actual multiplicative uncertainty) > 1 at every temperature, 10-60 C "
         "(model, exact)"
     )
-    verdict = (
-        all_of(verdicts, gate)
-        if verdicts
-        else Verdict(None, gate, "no H-infinity design assessed (the model step did not run or failed)")
-    )
     return Claim(
         "Figure 13: the H-infinity loop is guaranteed stable from 10 to 60 C (eq 18)",
         stack,
         "; ".join(parts) or "no design assessed",
-        Verdict(verdict.agrees, gate, verdict.reason),
+        all_of(verdicts, gate, "no H-infinity design assessed (the model step did not run or failed)"),
         {f"{t}-{law}": rows for (t, law), rows in evidence.robustness.items()},
     )
 
@@ -507,27 +548,30 @@ def _constrained_pd(stack: str, evidence: Evidence) -> Claim:
             parts.append(f"{treatment}: {found['error']}")
             continue
         gain = found["damping_20c"] / found["open_loop_damping"]
+        reachable = (found.get("reachable") or {}).get("damping")
+        top = "the H-infinity damping" if reachable is None else "the highest damping a stable PD reaches"
         parts.append(
             f"{treatment}: the highest-damping PD stable at every temperature reaches zeta1 "
             f"{found['damping_20c']:.4f} at 20 C (open loop {found['open_loop_damping']:.4f}, x{gain:.2f}; "
             f"H-infinity {found['hinf_damping']:.4f})"
-            + ("" if found["bounded"] else "; no PD up to the H-infinity damping is unstable anywhere")
+            + (
+                ""
+                if reachable is None
+                else f"; no stable PD of the rule reaches the H-infinity damping at 20 C: scaled from "
+                f"the highest it reaches, zeta1 {reachable:.4f}"
+            )
+            + ("" if found["bounded"] else f"; no PD up to {top} is unstable anywhere")
         )
         verdicts.append(Verdict(gain < 2.0, ""))
     gate = (
         "zeta1 gain at 20 C of the stable-over-10-60-C PD < 2 (model, exact; bisection on the scale of "
-        "the equal-damping PD's gains)"
-    )
-    verdict = (
-        all_of(verdicts, gate)
-        if verdicts
-        else Verdict(None, gate, "not computed (no equal-damping PD design, or the model step failed)")
+        "the equal-damping PD's gains, or of the highest-damping stable PD's where none reaches it)"
     )
     return Claim(
         "Conclusion: a PD constrained to be stable over 10-60 C does little (does not double zeta1)",
         stack,
         "; ".join(parts) or "no stability-constrained PD computed",
-        Verdict(verdict.agrees, gate, verdict.reason),
+        all_of(verdicts, gate, "not computed (no equal-damping PD design, or the model step failed)"),
         {t: dict(v) for t, v in evidence.constrained_pd.items()},
     )
 

@@ -146,12 +146,15 @@ class Verdict:
         return "agrees" if self.agrees else "does not agree"
 
 
-def all_of(parts: list[Verdict], gate: str) -> Verdict:
+def all_of(parts: list[Verdict], gate: str, missing: str = "no evidence") -> Verdict:
     """A claim made of parts: agrees when every part agrees, does not agree when one part is
-    decided against, else inconclusive with the undecided parts' reasons."""
+    decided against, else inconclusive with the undecided parts' reasons; inconclusive with
+    ``missing`` (why there is nothing to judge) when there are no parts."""
+    if not parts:
+        return Verdict(None, gate, missing)
     if any(p.agrees is False for p in parts):
         return Verdict(False, gate)
-    if parts and all(p.agrees is True for p in parts):
+    if all(p.agrees is True for p in parts):
         return Verdict(True, gate)
     reasons = [p.reason for p in parts if p.agrees is None and p.reason] or ["no evidence"]
     return Verdict(None, gate, "; ".join(reasons))

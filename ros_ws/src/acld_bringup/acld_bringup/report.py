@@ -31,7 +31,7 @@ import numpy as np
 
 from acld_bringup import evidence
 from acld_bringup import metrics as mx
-from acld_bringup.claims import Claim, Evidence, evaluate_claims
+from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_core.contract import ACTIVE_TREATMENTS, SPEAKER_FORCE
 from acld_core.errors import FormatError, SignalError
@@ -648,15 +648,22 @@ def claims_table(claims: Sequence[Claim]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _design_results(manifest: Mapping[str, Any]) -> tuple[dict[str, dict], dict[str, str]]:
-    """``({design key: design JSON} of the successful designs, {key: failure reason})``."""
-    done, failed = {}, {}
+def _design_results(
+    manifest: Mapping[str, Any],
+) -> tuple[dict[str, dict], dict[str, str], dict[str, str]]:
+    """``({design key: design JSON} of the successful designs, {key: failure reason}, {key:
+    refusal})``: a refusal is a PD design to a damping target that no stable PD reaches (the
+    design's JSON names the reachable maximum, :func:`claims.unreachable_reason`)."""
+    done, failed, refused = {}, {}, {}
     for key, record in (manifest.get("designs") or {}).items():
         if record.get("status") == 0:
             done[key] = record.get("result") or {}
-        else:
-            failed[key] = f"design failed (status {record.get('status')}): {record.get('message', '')[-200:]}"
-    return done, failed
+            continue
+        failed[key] = f"design failed (status {record.get('status')}): {record.get('message', '')[-200:]}"
+        why = unreachable_reason(key, record.get("result") or {})
+        if why:
+            refused[key] = why
+    return done, failed, refused
 
 
 def _identified(
@@ -748,7 +755,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
     for name, record in (manifest.get("model") or {}).items():
         if record.get("status") != 0:
             problems.append(f"{name}: {record.get('message', 'failed')}")
-    designs, failures = _design_results(manifest)
+    designs, failures, refused = _design_results(manifest)
     made: dict[str, Path] = {}
 
     def attempt(key: str, make) -> None:
@@ -786,7 +793,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
                     figures / f"fig{n}-{tr}-{te:.0f}C-{st}.png", n, tr, te, st, signals, by_name
                 ),
             )
-        proof = Evidence(designs=designs, failures=failures)
+        proof = Evidence(designs=designs, failures=failures, refused=refused)
         for treatment in ACTIVE_TREATMENTS:
             document = model.get((stack, treatment))
             if document is None:
