@@ -96,6 +96,7 @@ class ControllerNode(Node):
         # In lockstep (sim time) the deeper writer queue keeps a slow recorder from losing samples.
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
+        self._out = Vector3Stamped()
         self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
         # The checks run off the sample path; samples are answered meanwhile.
         self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
@@ -219,10 +220,12 @@ class ControllerNode(Node):
             self.last_sample_wall_s = time.monotonic()
         if result is None:
             return
-        out = Vector3Stamped()
-        out.header.stamp = msg.header.stamp
+        out = self._out  # preallocated: publish() serializes it before returning
+        stamp = msg.header.stamp
+        out.header.stamp.sec = stamp.sec
+        out.header.stamp.nanosec = stamp.nanosec
         out.header.frame_id = msg.header.frame_id
-        out.vector.x = float(result.voltage_v)
+        out.vector.x = result.voltage_v
         self.publisher.publish(out)
         elapsed = time.perf_counter() - start
         self.compute_last_s = elapsed

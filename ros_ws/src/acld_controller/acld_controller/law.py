@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import place_poles
 
 from acld_controller.errors import LawError
 from acld_core.contract import CONTROLLER_OFF
@@ -76,8 +77,6 @@ def antiwindup_gain(A: np.ndarray, C: np.ndarray, radius: float = 0.5) -> np.nda
         if abs(C[0, 0]) < 1e-300:
             return np.zeros((1, 1))
         return np.array([[(A[0, 0] - poles[0].real) / C[0, 0]]])
-    from scipy.signal import place_poles
-
     # place_poles needs conjugate pairs and no repeated real pole: nudge repeated reals only.
     poles = np.array(
         [p.real * (1 + 1e-3 * i) if abs(p.imag) < 1e-12 else p for i, p in enumerate(poles)], dtype=complex
@@ -100,8 +99,13 @@ class DiscreteLaw:
     def __init__(self, A, B, C, D, antiwindup_radius: float = 0.5):
         self.A, self.B, self.C, self.D = _check_matrices(A, B, C, D)
         self.L = antiwindup_gain(self.A, self.C, antiwindup_radius)
-        self.x = np.zeros((self.A.shape[0], 1))
+        #: State, shape (n,).
+        self.x = np.zeros(self.A.shape[0])
         self.last_output = 0.0
+        # Flat copies for the per-sample arithmetic (B, C and D are not changed after this).
+        self._b = self.B[:, 0].copy()
+        self._c = self.C[0].copy()
+        self._d = float(self.D[0, 0])
 
     @property
     def order(self) -> int:
@@ -109,15 +113,18 @@ class DiscreteLaw:
 
     def output(self, y: float) -> float:
         """The law's unsaturated voltage for measurement ``y`` (m) at the current state, V."""
-        if self.order == 0:
-            return float(self.D[0, 0] * y)
-        return float((self.C @ self.x)[0, 0] + self.D[0, 0] * y)
+        if not self.x.size:
+            return self._d * y
+        return float(self._c.dot(self.x)) + self._d * y
 
     def update(self, y: float, output: float, applied: float) -> None:
         """Advance the state with measurement ``y``; ``applied`` is the law's share, V."""
         self.last_output = output
-        if self.order:
-            self.x = self.A @ self.x + self.B * y + self.L * (applied - output)
+        if self.x.size:
+            x = self.A.dot(self.x)
+            x += self._b * y
+            x += self.L[:, 0] * (applied - output)
+            self.x = x
 
     def reset(self) -> None:
         self.x = np.zeros_like(self.x)
@@ -309,7 +316,7 @@ class Controller:
             self.last_index = index
         saturations_before = self.saturations
         voltage = self._advance_laws(y)
-        if not (math.isfinite(voltage) and all(np.all(np.isfinite(law.x)) for law in self.laws.values())):
+        if not (math.isfinite(voltage) and all(np.isfinite(law.x).all() for law in self.laws.values())):
             # A state overflowed (a reading near the float limit got through): restart the laws
             # rather than ever command a NaN or infinite voltage (counted in resets).
             self.reset()
