@@ -73,6 +73,7 @@ from acld_core.contract import (
 )
 from acld_core.formats import read_plant
 from acld_core.linsys import PlantModel
+from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS, RUNTIME_PARAMETERS, BeamParameters
 from acld_plant.beam_stepper import BeamStepper
 from acld_plant.simulator import BeamSimulator, VoltageGate
@@ -94,8 +95,6 @@ def build_beam_model(
     treatment: str, stack: str, temperature_c: float, n_elements: int, tip_mass_kg: float
 ) -> PlantModel:
     """The finite-element beam model of the physics core (negative tip mass = calibrated)."""
-    from acld_plant.beam import beam_model
-
     return beam_model(
         treatment=treatment,
         temperature_c=temperature_c,
@@ -196,7 +195,7 @@ class BeamNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         DiagnosticsPublisher(self, self._collect_diagnostics)
-        self._check_sources()
+        self._check_sources(labels=True)
         self.create_timer(_SOURCE_CHECK_PERIOD_S, self._check_sources)
         if not self._lockstep:
             # Sample k is stamped t0 + k dt on the wall clock, the instant the simulated beam is
@@ -365,19 +364,25 @@ class BeamNode(Node):
         """Single-threaded executor: wait up to ``timeout_s`` (s) on the two inputs alone."""
         self._inputs.wait(timeout_s)
 
-    def _check_sources(self) -> None:
-        """Count the publishers of the voltage topic; hold 0 V when the policy says so."""
+    def _check_sources(self, labels: bool = False) -> None:
+        """Count the publishers of the voltage topic; hold 0 V when the policy says so.
+
+        A count is cheap; the endpoints' labels (a list of endpoint records built in Python)
+        are read only when the count changed or ``labels`` asks (each diagnostics period).
+        """
         try:
-            infos = self.get_publishers_info_by_topic(VOLTAGE_TOPIC)
+            count = self.count_publishers(VOLTAGE_TOPIC)
+            if labels or count != len(self._voltage_sources):
+                self._voltage_sources = publisher_labels(self.get_publishers_info_by_topic(VOLTAGE_TOPIC))
+                count = len(self._voltage_sources)
         except _rclpy.RCLError:
             return  # shutting down
         was_holding = self._gate.holding
-        self._gate.set_publishers(len(infos))
-        self._voltage_sources = publisher_labels(infos)
+        self._gate.set_publishers(count)
         if self._gate.holding and not was_holding:
             self.sim.hold_zero_voltage()
             self.get_logger().error(
-                f"{len(infos)} publishers on {VOLTAGE_TOPIC} ({', '.join(self._voltage_sources)}): "
+                f"{count} publishers on {VOLTAGE_TOPIC} ({', '.join(self._voltage_sources)}): "
                 "refusing every voltage and holding 0 V until one remains"
             )
         elif was_holding and not self._gate.holding:
@@ -449,6 +454,7 @@ class BeamNode(Node):
 
     # ------------------------------------------------------------------ diagnostics
     def _collect_diagnostics(self):
+        self._check_sources(labels=True)
         now = time.monotonic()
         start, count = self._window
         stepper = self.stepper

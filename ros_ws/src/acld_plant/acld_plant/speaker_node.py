@@ -19,6 +19,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -79,13 +80,16 @@ class SpeakerNode(Node):
             self.get_logger().info(f"signal now {self.core.generator.spec}")
 
     def _publish(self, stamp_ns: int, value: float) -> None:
-        if not self.context.ok():  # shutting down (Ctrl-C): nothing to publish to
-            return
         msg = self._msg
         msg.header.stamp.sec = stamp_ns // _NS
         msg.header.stamp.nanosec = stamp_ns % _NS
         msg.vector.z = value
-        self._pub.publish(msg)
+        try:
+            self._pub.publish(msg)
+        except _rclpy.RCLError:
+            if self.context.ok():
+                raise
+            # shutting down (Ctrl-C) between a dispatch and the publication: nothing to publish to
 
     def _on_clock(self, msg: ClockMsg) -> None:
         stamp_ns = stamp_to_ns(msg.clock)
