@@ -138,6 +138,14 @@ def design_controller(
     ``full_order``, ``reduced_order``, ``open_loop_modes``, ``closed_loop_modes`` (lists of
     ``{frequency_hz, damping_ratio}``), ``stable`` (the realized law stabilizes the full-order
     sampled plant), ``design_time_s`` and the law's own numbers.
+
+    Raises
+    ------
+    UnreachableDampingError
+        A PD damping target that no stable PD of the rule reaches
+        (:class:`~acld_controller.pd.UnreachableDampingError`: the highest damping reached).
+    DesignError
+        Bad plant, law or options.
     """
     if law not in LAWS:
         raise DesignError(f"law must be one of {list(LAWS)}, got {law!r}")

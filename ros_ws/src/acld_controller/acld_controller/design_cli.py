@@ -8,7 +8,9 @@ Examples::
         --design-file weights.yaml --out c.yaml
     ros2 run acld_controller design --treatment acld --out hinf.yaml --robustness --json
 
-Exit codes: 0 done, 1 the design failed (synthesis, unstable loop), 2 bad input.
+Exit codes: 0 done, 1 the design failed (synthesis, unstable loop, a PD damping target no
+stable PD reaches: the line names the highest damping one reaches, and ``--json`` prints it as
+``reachable_damping``), 2 bad input.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from acld_controller.controller_file import write_controller
 from acld_controller.design import built_in_plant, design_controller, read_design_file
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
-from acld_controller.pd import PdOptions
+from acld_controller.pd import PdOptions, UnreachableDampingError
 from acld_core.contract import ACTUATION_DELAY_S, LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
@@ -50,7 +52,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="ZETA",
         help="PD only: first-mode damping ratio the PD rule must reach, in (0, 1) (overrides the "
-        "design file's pd.damping_target; e.g. the H-infinity design's, for a comparison at equal damping)",
+        "design file's pd.damping_target; e.g. the H-infinity design's, for a comparison at equal "
+        "damping); a target no stable PD reaches is refused with the highest damping one reaches",
+    )
+    parser.add_argument(
+        "--filter-ratio",
+        type=float,
+        metavar="R",
+        help="PD only: derivative filter corner over the target mode's frequency (default 10, or the "
+        "design file's pd.filter_ratio); a lower one keeps the derivative's gain off a mode near Nyquist",
     )
     parser.add_argument(
         "--actuation-delay-s",
@@ -96,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
             if args.law != "pd":
                 raise DesignError("--damping-target is an option of the PD rule: use it with --law pd")
             options = replace(options, damping_target=args.damping_target)  # validated by PdOptions
+        if args.filter_ratio is not None:
+            if args.law != "pd":
+                raise DesignError("--filter-ratio is an option of the PD rule: use it with --law pd")
+            options = replace(options, filter_ratio=args.filter_ratio)  # validated by PdOptions
         design = design_controller(
             plant,
             args.law,
@@ -103,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
             pd_options=options,
             actuation_delay_s=args.actuation_delay_s,
         )
+    except UnreachableDampingError as err:
+        print(f"design: {err}", file=sys.stderr)
+        if args.json:
+            print(json.dumps(_finite(err.as_dict()), indent=2))
+        return 1
     except (SynthesisError, SlicotError) as err:
         print(f"design: {err}", file=sys.stderr)
         return 1
