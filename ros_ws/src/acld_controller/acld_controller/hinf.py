@@ -71,6 +71,7 @@ from acld_core.linsys import (
     Matrices,
     PlantModel,
     balanced_truncation,
+    frequency_response,
     hinf_norm,
     inverse_tustin,
     modal_truncation,
@@ -262,8 +263,6 @@ def w3_weight(weights: HinfWeights) -> Matrices | None:
 
 def weight_responses(weights: HinfWeights, target_hz: float, gain: float, frequency_hz) -> dict:
     """|W1^-1| and |W2^-1| over ``frequency_hz`` (Figure 10); W1 in noise units, W2^-1 in V."""
-    from acld_core.linsys import frequency_response
-
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     w1 = frequency_response(*w1_weight(weights, target_hz, gain), f)[0, 0]
     num, den = w2_inverse_tf(weights, target_hz)

@@ -25,7 +25,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from acld_controller.design import built_in_plant, cached_design, design_controller, loop_modes
 from acld_controller.errors import DesignError
+from acld_controller.hinf import HinfWeights
 from acld_controller.loop import channel, close_loop, design_delay, sampled_design_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, LAWS, SAMPLE_PERIOD_S, STACKS
 from acld_core.linsys import Matrices, PlantModel, fast_response
@@ -168,8 +170,6 @@ def robustness_matrix(
     ``progress`` (optional) is called with a short label before each case. Designs come from
     :func:`acld_controller.design.cached_design`.
     """
-    from acld_controller.design import built_in_plant, cached_design, loop_modes
-
     rows = []
     for stack in stacks:
         for treatment in treatments:
@@ -268,9 +268,6 @@ def matched_effort(
     designs, the closest kept) until its first-mode damping matches the ACLD's within
     ``rtol``; compare the voltages after an impulse of
     ``impulse`` (controller-input units, m) into each controller with the loop closed."""
-    from acld_controller.design import built_in_plant, design_controller
-    from acld_controller.hinf import HinfWeights
-
     acld = built_in_plant("acld", temperature_c, stack)
     acpcld = built_in_plant("acpcld", temperature_c, stack)
     reference = design_controller(acld, "hinf", actuation_delay_s=actuation_delay_s)
