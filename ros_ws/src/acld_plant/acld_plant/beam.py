@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
 from acld_core.linsys import Mode, PlantModel
@@ -90,8 +90,6 @@ def calibrated_tip_mass(stack: Stack) -> float:
 
 def clamped_beam_frequencies(stack: Stack, n_modes: int = 3) -> np.ndarray:
     """Analytic natural frequencies (Hz) of the bare clamped-free beam of ``stack`` without tip mass."""
-    from scipy.optimize import brentq
-
     base = stack.base
     rho_a = base.density_kg_m3 * stack.width_m * base.thickness_m
     ei = base.youngs_modulus_pa * stack.width_m * base.thickness_m**3 / 12.0
