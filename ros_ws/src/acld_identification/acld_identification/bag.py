@@ -23,6 +23,7 @@ MCAP format specification and ros2 profile, https://mcap.dev/spec
 
 from __future__ import annotations
 
+import datetime
 import io
 import json
 import os
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from acld_core.safe_files import expect_mapping, expect_strings, load_plain_yaml, path_inside, read_plain_yaml
 from acld_identification.errors import (
@@ -77,8 +79,6 @@ def normalize_type_name(type_name: str) -> str:
 
 
 def _share_dir(package: str) -> Path:
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
     try:
         return Path(get_package_share_directory(package))
     except PackageNotFoundError as err:
@@ -181,8 +181,6 @@ def leading_stamp_ns(data: bytes) -> int:
 
 def default_bag_name() -> str:
     """rosbag2's default bag name: rosbag2_YYYY_MM_DD-HH_MM_SS (local time)."""
-    import datetime
-
     return datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
 
 
@@ -1007,8 +1005,6 @@ def _info_time(ns: int) -> str:
 
     Integer arithmetic throughout, so the nanoseconds are exact.
     """
-    import datetime
-
     seconds, nanoseconds = divmod(int(ns), 1_000_000_000)
     moment = datetime.datetime.fromtimestamp(seconds).astimezone()
     date = f"{moment:%b} {moment.day:2d} {moment:%Y}"

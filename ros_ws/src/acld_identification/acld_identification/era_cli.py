@@ -21,8 +21,11 @@ import sys
 import time
 from pathlib import Path
 
+from acld_core.formats import read_plant, write_plant
+from acld_identification import era, plots, signals
 from acld_identification.errors import AcldIdentificationError
 from acld_identification.identify import identify
+from acld_plant.beam import beam_model
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,15 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
 def _reference_model(args, parameters):
     """The model to compare with: --model-plant, else the beam model the bag's parameters name."""
     if args.model_plant is not None:
-        from acld_core.formats import read_plant
-
         return read_plant(args.model_plant), f"plant file {args.model_plant}"
     treatment = args.treatment or parameters.get("treatment")
     temperature = args.temperature if args.temperature is not None else parameters.get("temperature_c")
     if treatment is None or temperature is None:
         return None, "no reference (the bag names no treatment/temperature; give --model-plant)"
-    from acld_plant.beam import beam_model
-
     stack = args.stack or parameters.get("stack") or "paper"
     options = {}
     try:
@@ -159,8 +158,6 @@ def check_output(out: Path, bag: Path, force: bool) -> None:
 def run(args: argparse.Namespace) -> dict:
     """Identify from ``args.bag``; returns the JSON-ready result (and writes files as asked)."""
     from tqdm import tqdm
-
-    from acld_identification import era, signals
 
     inputs = tuple(name.strip() for name in args.inputs.split(",") if name.strip())
     if args.out is not None:
@@ -228,8 +225,6 @@ def run(args: argparse.Namespace) -> dict:
         "identify_s": identify_s,
     }
     if args.out is not None:
-        from acld_core.formats import write_plant
-
         write_plant(args.out, result.plant)
         output["plant_file"] = str(args.out)
     reference, described = None, None
@@ -239,8 +234,6 @@ def run(args: argparse.Namespace) -> dict:
     if reference is not None:
         output["model_modes"] = _against_model(result.model.modes, reference.modes(), 0.5 / data.dt)
     if args.plots is not None:
-        from acld_identification import plots
-
         args.plots.mkdir(parents=True, exist_ok=True)
         plots.frequency_responses(args.plots / "frequency_response.png", result.plant, reference)
         plots.singular_values(

@@ -18,10 +18,12 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
@@ -144,8 +146,6 @@ class PlayerNode(Node):
 
     def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None):
         super().__init__("acld_player")
-        from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-
         options = options or PlayOptions()
         self.declare_parameter(
             "bag", bag_path or "", string_descriptor("bag directory to play", read_only=True)
@@ -226,8 +226,6 @@ class PlayerNode(Node):
             raise bag.EmptyBagError(f"bag {path} has no messages on the topics selected for playing")
         self._clock_publisher = None
         if clock_hz > 0 or (self._lockstep and "/clock" not in self._pubs):
-            from rosgraph_msgs.msg import Clock
-
             self._clock_publisher = self.create_publisher(Clock, "/clock", 10)
         self.published = 0
         self.skipped_gaps = 0
@@ -296,8 +294,6 @@ class PlayerNode(Node):
             self._print_progress(bag_now())
 
     def _publish_clock(self, stamp_ns: int) -> None:
-        from rosgraph_msgs.msg import Clock
-
         self._clock_publisher.publish(Clock(clock=ns_to_stamp(int(stamp_ns))))
 
     def _print_progress(self, stamp_ns: int) -> None:

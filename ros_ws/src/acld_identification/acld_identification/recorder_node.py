@@ -24,11 +24,13 @@ import importlib
 import sys
 import time
 
+import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent, ParameterType
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 from acld_identification import bag
 from acld_identification.recorder_session import (
@@ -42,7 +44,7 @@ from acld_identification.recorder_session import (
     StopSignals,
 )
 from acld_ros.parameters import guard_parameter_sets, string_descriptor
-from acld_ros.spin import close_executor, executor_kind, make_executor
+from acld_ros.spin import close_executor, executor_kind, make_executor, spin_turn
 
 __all__ = [
     "BEAM_NODE",
@@ -59,7 +61,7 @@ __all__ = [
 QUEUE_DEPTH = 10000
 #: Longest time the finalization spends writing what was queued at the stop, s.
 DRAIN_LIMIT_S = 5.0
-#: Longest turn of the executor, s: a stop signal is seen at most this late.
+#: Turn of the executor, s: a stop signal or a failed write is seen at most this late.
 STOP_POLL_S = 0.2
 
 
@@ -286,11 +288,10 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
     Here :class:`StopSignals` only sets a flag; the loop sees it when the executor's turn
     returns (at most STOP_POLL_S later: a Python signal handler runs between two turns), and
     the bag is drained, finalized and the node destroyed with the context still up, the
-    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s.
+    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s; each
+    turn (:func:`acld_ros.spin.spin_turn`) dispatches every message of STOP_POLL_S inside the
+    executor, so a message costs no return to this loop.
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
@@ -305,7 +306,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
             executor, _ = make_executor(node.context)
             executor.add_node(node)
             while not stop.requested and rclpy.ok() and node.session.recording:
-                executor.spin_once(timeout_sec=STOP_POLL_S)
+                spin_turn(executor, STOP_POLL_S)
         finally:
             with stop.held():
                 if node is not None:

@@ -30,7 +30,7 @@ from scipy.signal import detrend as _detrend
 from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SIGNAL_TYPE, SIGNALS
 from acld_core.errors import SignalError
 from acld_core.signals import SamplingIssue, Series, align_series, decode_vector3_stamped
-from acld_identification.bag import BagMessage, BagReader
+from acld_identification.bag import BagMessage, BagReader, message_definition
 
 
 @dataclass(frozen=True)
@@ -266,8 +266,6 @@ def session_parameters(path: str | os.PathLike, node: str = "acld_beam") -> dict
     later parameter events override earlier values and custom_data.
     """
     from mcap_ros2._dynamic import generate_dynamic
-
-    from acld_identification.bag import message_definition
 
     reader = BagReader(path, allow_truncated=True)
     events = list(reader.messages(["/parameter_events"]))
