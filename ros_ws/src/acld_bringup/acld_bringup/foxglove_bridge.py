@@ -61,6 +61,7 @@ from acld_core.contract import (
     VOLTAGE_TOPIC,
 )
 from acld_core.signals import decode_vector3_stamped
+from acld_identification.bag import message_definition
 
 #: Node name of the bridge.
 NODE_NAME = "acld_foxglove"
@@ -380,7 +381,6 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-    from acld_identification.bag import message_definition
     from acld_ros.parameters import int_descriptor
     from acld_ros.spin import (
         EVENTS_EXECUTOR,

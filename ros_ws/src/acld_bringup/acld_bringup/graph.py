@@ -48,9 +48,18 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from ament_index_python.packages import get_package_share_directory
 
 from acld_bringup.errors import GraphError
-from acld_core.contract import CLOCK_MODES, CONTROL_VOLTAGE, CONTROLLERS, SPEAKER_SIGNALS, TREATMENTS
+from acld_core.contract import (
+    CLOCK_MODES,
+    CLOCK_TOPIC,
+    CONTROL_VOLTAGE,
+    CONTROLLERS,
+    SPEAKER_SIGNALS,
+    TREATMENTS,
+    VOLTAGE_TOPIC,
+)
 from acld_core.safe_files import read_plain_yaml
 
 #: Roles of the graph's children, in start order.
@@ -274,8 +283,6 @@ def read_params_file(path: str | os.PathLike) -> dict[str, Any]:
 def default_params_file() -> Path | None:
     """The installed template ``share/acld_bringup/config/graph.yaml`` (None if not installed)."""
     try:
-        from ament_index_python.packages import get_package_share_directory
-
         path = Path(get_package_share_directory("acld_bringup")) / "config" / "graph.yaml"
     except Exception:  # not installed through colcon, or no ament index
         return None
@@ -386,8 +393,6 @@ def presets_dir() -> Path:
     """The launch presets: ``share/acld_bringup/launch/presets`` when installed, else the
     source tree's ``launch/presets``."""
     try:
-        from ament_index_python.packages import get_package_share_directory
-
         installed = Path(get_package_share_directory("acld_bringup")) / "launch" / "presets"
         if installed.is_dir():
             return installed
@@ -731,7 +736,6 @@ class GraphMonitor:
         from rclpy.context import Context
         from rosgraph_msgs.msg import Clock
 
-        from acld_core.contract import CLOCK_TOPIC
         from acld_ros.spin import close_executor, make_executor
 
         self._rclpy = rclpy
@@ -930,7 +934,6 @@ def excitation_main(args: Sequence[str]) -> int:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from acld_core.contract import CLOCK_TOPIC, VOLTAGE_TOPIC
     from acld_ros.parameters import float_descriptor, int_descriptor
     from acld_ros.spin import run_node
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns

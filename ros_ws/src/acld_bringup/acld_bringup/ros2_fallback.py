@@ -10,17 +10,30 @@ follow ros2cli's (Jazzy) so scripts work with both; docs/ros2-cli.md lists them.
 from __future__ import annotations
 
 import argparse
+import array
+import ctypes
 import importlib
 import importlib.util
 import itertools
 import math
 import os
 import re
+import shlex
 import signal
 import subprocess
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
+
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_package_share_directory,
+    get_packages_with_prefixes,
+    get_resource,
+    get_resources,
+)
 
 VERBS = {
     "run": "Run a package specific executable",
@@ -44,8 +57,6 @@ class CommandError(Exception):
 
 
 def package_prefix(package: str) -> str:
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-
     try:
         return get_package_prefix(package)
     except PackageNotFoundError as err:
@@ -81,8 +92,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     path = resolve_executable(args.package_name, args.executable_name)
     command = [path, *args.argv]
     if args.prefix:
-        import shlex
-
         command = shlex.split(args.prefix) + command
     parent = os.getpid()
 
@@ -92,8 +101,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         # killed `ros2 run` (Linux prctl PR_SET_PDEATHSIG).
         os.setpgid(0, 0)
         try:
-            import ctypes
-
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
         except (OSError, AttributeError):
             pass
@@ -155,8 +162,6 @@ def _take_terminal_back(fd: int) -> None:
 
 
 def cmd_pkg(args: argparse.Namespace) -> int:
-    from ament_index_python.packages import get_packages_with_prefixes
-
     if args.pkg_verb == "list":
         try:
             packages = get_packages_with_prefixes()
@@ -452,8 +457,6 @@ def message_to_ordered(
     message, truncate_length: int | None = None, no_arr: bool = False, no_str: bool = False
 ):
     """A message as nested OrderedDicts of plain values (field order kept)."""
-    from collections import OrderedDict
-
     out = OrderedDict()
     for (name, _), field_type in zip(
         message.get_fields_and_field_types().items(), message.SLOT_TYPES, strict=True
@@ -463,8 +466,6 @@ def message_to_ordered(
 
 
 def _plain(value, field_type, truncate_length, no_arr, no_str):
-    import array
-
     import numpy
 
     if isinstance(value, bytes):
@@ -494,8 +495,6 @@ def _plain(value, field_type, truncate_length, no_arr, no_str):
 
 
 def _yaml_dumper():
-    import collections
-
     import yaml
 
     class Dumper(yaml.Dumper):
@@ -507,7 +506,7 @@ def _yaml_dumper():
             [(dumper.represent_data(k), dumper.represent_data(v)) for k, v in data.items()],
         )
 
-    Dumper.add_representer(collections.OrderedDict, ordered)
+    Dumper.add_representer(OrderedDict, ordered)
     return Dumper
 
 
@@ -528,8 +527,6 @@ def message_to_yaml(
 
 def message_to_csv(message, truncate_length: int | None = None, no_arr=False, no_str=False) -> str:
     """A message as ``ros2 topic echo --csv`` prints it: the values, comma-separated."""
-    import array
-
     import numpy
 
     def text(value, field_type=None) -> str:
@@ -934,8 +931,6 @@ _VALUE_LABELS = {
 
 def parameter_python_value(value):
     """A ParameterValue message as a plain Python value (rclpy's conversion; lists for arrays)."""
-    import array
-
     from rclpy.parameter import parameter_value_to_python
 
     if value.type == 0:
@@ -1085,8 +1080,6 @@ def interface_path(type_name: str) -> str:
     if len(parts) != 3 or not all(parts):
         raise CommandError(f"Invalid name '{type_name}'. Expected three parts separated by '/'")
     package, kind, name = parts
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
     try:
         share = get_package_share_directory(package)
     except PackageNotFoundError as err:
@@ -1135,12 +1128,8 @@ def cmd_interface(args: argparse.Namespace) -> int:
             type_name = sys.stdin.readline().strip()
         _show_interface(type_name, not args.no_comments, args.all_comments, 0)
         return 0
-    from ament_index_python.packages import get_resources
-
     kinds = {"msg": "Messages", "srv": "Services", "action": "Actions"}
     found: dict[str, list[str]] = {kind: [] for kind in kinds}
-    from ament_index_python.packages import get_resource
-
     for package in sorted(get_resources("rosidl_interfaces")):
         content, _ = get_resource("rosidl_interfaces", package)
         for line in content.splitlines():
