@@ -68,3 +68,18 @@ def test_eq18_margins_follow_the_controller_packages_assessment(pd_design):
     assert temperature == 50.0 and stable == reference["stable"]
     # The protocol's coarser grid can only miss a narrow minimum: never a lower margin.
     assert reference["margin"] <= margin * 1.0001 and margin == pytest.approx(reference["margin"], rel=0.15)
+
+
+def test_without_an_equal_damping_pd_the_constraint_starts_from_the_highest_reachable_pd():
+    """Stiff stack, ACLD: no stable PD of the rule reaches the H-infinity damping (0.0773), so
+    the stability-constrained PD is scaled from the highest-damping stable one at 20 C."""
+    assert protocol.reachable_pd("paper", "acld", 0.05) is None  # reachable: pd_eq exists
+    best = protocol.reachable_pd("stiff", "acld", 0.0773)
+    assert best is not None and 0.070 < best["reach"]["damping"] < 0.0773
+    plant = protocol._sampled("acld", 20.0, "stiff")
+    assert close_loop(plant, best["controller"]).stable
+    found = protocol.stability_constrained_pd("stiff", "acld", best["controller"], 0.0773, (20.0, 60.0))
+    assert found["damping_20c"] <= best["reach"]["damping"] * 1.001
+    for temperature in (20.0, 60.0):
+        beam = protocol._sampled("acld", temperature, "stiff")
+        assert close_loop(beam, protocol.scaled_law(best["controller"], found["scale"])).stable

@@ -11,6 +11,9 @@ For one stack and treatment, from the controller files the experiment designed a
 * the conclusion's stability-constrained PD (:func:`stability_constrained_pd`): the PD at the
   H-infinity design's damping with both gains scaled down (bisection on the scale) until the
   loop is stable on the beam at every temperature of 10-60 C; its 20 C first-mode damping.
+  Where no stable PD reaches the H-infinity damping at 20 C (the design refuses ``pd_eq``),
+  the scaling starts from the highest-damping stable PD of the rule instead
+  (:func:`reachable_pd`), and the result says so (``start``).
 
 :func:`model_evidence` does all three and is what the experiment's ``model`` step writes to
 ``RESULTS/model/STACK-TREATMENT.json``.
@@ -157,6 +160,20 @@ def stability_constrained_pd(
     }
 
 
+def reachable_pd(stack: str, treatment: str, damping_target: float) -> dict[str, Any] | None:
+    """The highest-damping stable PD of the rule on the 20 C beam when ``damping_target`` is out
+    of its reach: ``{controller: (A, B, C, D), reach: PdReach.as_dict()}``; None when a PD
+    reaches the target (the equal-damping PD then exists and is the experiment's ``pd_eq``)."""
+    from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
+
+    try:
+        design_pd(_plant(treatment, 20.0, stack), PdOptions(damping_target=damping_target))
+    except UnreachableDampingError as err:
+        reach = {k: v if math.isfinite(v) else None for k, v in err.reach.as_dict().items()}
+        return {"controller": err.best.controller, "reach": reach}
+    return None
+
+
 def model_evidence(
     stack: str,
     treatment: str,
@@ -168,7 +185,9 @@ def model_evidence(
     Parameters
     ----------
     controller_files : dict
-        ``{law label: controller file}`` (``hinf``, ``pd``, ``pd_eq``, ...).
+        ``{law label: controller file}`` (``hinf``, ``pd``, ``pd_eq``, ...); without ``pd_eq``
+        (its design refused: no stable PD reaches the H-infinity damping), the
+        stability-constrained PD starts from :func:`reachable_pd`.
     session_temperatures_c : sequence of float
         Temperatures of the sessions whose twin loop modes are wanted, C.
     """
@@ -188,8 +207,20 @@ def model_evidence(
             stack, treatment, {law: K for law, K in matrices.items() if law in ("hinf", "pd", "pd_eq")}
         ).items()
     }
-    if "pd_eq" in matrices and "hinf" in laws:
+    if "hinf" in laws:
         hinf_modes = laws["hinf"].meta.get("design", {}).get("closed_loop_modes") or [None]
         hinf_damping = hinf_modes[0]["damping_ratio"] if hinf_modes[0] else float("nan")
-        out["constrained_pd"] = stability_constrained_pd(stack, treatment, matrices["pd_eq"], hinf_damping)
+        if "pd_eq" in matrices:
+            out["constrained_pd"] = {
+                **stability_constrained_pd(stack, treatment, matrices["pd_eq"], hinf_damping),
+                "start": "equal_damping",
+            }
+        elif 0 < hinf_damping < 1:
+            best = reachable_pd(stack, treatment, hinf_damping)
+            if best is not None:
+                out["constrained_pd"] = {
+                    **stability_constrained_pd(stack, treatment, best["controller"], hinf_damping),
+                    "start": "reachable_maximum",
+                    "reachable": best["reach"],
+                }
     return out
