@@ -130,6 +130,7 @@ class RecorderSession:
         )
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
+        self._in_writer: set[str] = set()  # topics added to the writer (first message written)
         #: Messages written so far.
         self.received = 0
         #: Why recording stopped early (a write failed), or None.
@@ -208,8 +209,9 @@ class RecorderSession:
             except bag.BagError:
                 stamp = received_ns
         try:
-            if topic not in self.writer.counts:
+            if topic not in self._in_writer:
                 self.writer.add_topic(topic, self._types[topic], offered_qos())
+                self._in_writer.add(topic)
             self.writer.write(topic, data, received_ns, stamp)
         except OSError as err:
             self._fail(err)
