@@ -162,11 +162,6 @@ def _subspace(fit_part, dt, order, options):
     )
     realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order))
 
-    def replicate(k):
-        Uk, svk = sub.observability(fac, fac.G - fac.blocks[k])
-        A, C = sub.system_matrices(Uk, svk, int(order), q)
-        return uncertainty.poles(A, dt)
-
     return {
         "okid": None,
         "order": int(order),
@@ -174,7 +169,7 @@ def _subspace(fit_part, dt, order, options):
         "stable_orders": stable_orders,
         "diagram": diagram,
         "chains": chains,
-        "replicates": lambda: [replicate(k) for k in range(len(fac.blocks))],
+        "replicates": lambda: [uncertainty.poles(A, dt) for A, _ in sub.replicates(fac, int(order))],
         "detail": {"horizon": horizon},
     }
 

@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 from scipy.signal import correlate
 
@@ -85,42 +86,58 @@ def _layout(s: int, m: int, q: int) -> list[tuple[int, int]]:
     return spec
 
 
+def _gram_index(s: int, m: int, q: int) -> np.ndarray:
+    """Rows of the lag-major product matrix (row lag x channels + channel, lags -s..s-1) that
+    make up Z, in the order of :func:`_layout`."""
+    c = m + q
+    return np.array([(lag + s) * c + ch for ch, lag in _layout(s, m, q)], dtype=np.intp)
+
+
 def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
     """Z Z^T of the Hankel columns t = t0..t1-1 of the signals ``w`` (channels, samples).
 
     Entry ((a, l1), (b, l2)) is sum_t w_a(t + l1) w_b(t + l2), lags -s..s-1. Per channel pair
-    the first lag row is one cross-correlation (FFT for long records; the first column is the
-    first row of the swapped pair); every other entry follows along its diagonal by adding the
-    product entering at t1 and removing the one leaving at t0. O(N log N) per channel pair
-    instead of O(N s^2); no Hankel matrix is formed.
+    the first lag row is one cross-correlation (for long records by FFT: one transform per
+    channel and window, one inverse per pair; the first column is the first row of the swapped
+    pair); every other entry follows along its diagonal by adding the product entering at t1
+    and removing the one leaving at t0. O(N log N) per channel instead of O(N s^2) per pair; no
+    Hankel matrix is formed.
     """
     c = w.shape[0]
     lags = 2 * s
     q = c - m
+    n = t1 - t0
     # Direct sums cost (t1 - t0) 2 s per pair, the FFT about 3 (t1 - t0) log2(t1 - t0).
-    method = "fft" if t1 - t0 > 4096 and 2 * s > 6 * math.log2(t1 - t0) else "direct"
-    core = np.empty((c, c, lags, lags))  # core[a, b, i, j]: lags i - s and j - s
-    # rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1
-    rows = np.empty((c, c, lags))
-    for a in range(c):
-        for b in range(c):
-            rows[a, b] = correlate(
-                w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method=method
-            )
-    seg_in = w[:, t1 - s : t1 + s - 1]
-    seg_out = w[:, t0 - s : t0 + s - 1]
-    step = (
-        seg_in[:, None, :, None] * seg_in[None, :, None, :]
-        - seg_out[:, None, :, None] * seg_out[None, :, None, :]
-    )
-    core[:, :, 0, :] = rows
-    core[:, :, :, 0] = rows.transpose(1, 0, 2)
+    use_fft = n > 4096 and 2 * s > 6 * math.log2(n)
+    # rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1, j = 0..2s-1
+    if use_fft:
+        # Circular correlation of x_a = w_a[t0-s : t1-s] with y_b = w_b[t0-s : t1+s-1] equals
+        # the linear one at lags 0..2s-1 for a transform length >= len(y_b).
+        size = scipy.fft.next_fast_len(n + lags - 1, real=True)
+        X = scipy.fft.rfft(w[:, t0 - s : t1 - s], size, axis=1)
+        Y = scipy.fft.rfft(w[:, t0 - s : t1 + s - 1], size, axis=1)
+        rows = scipy.fft.irfft(np.conj(X)[:, None, :] * Y[None, :, :], size, axis=2)[:, :, :lags]
+    else:
+        rows = np.empty((c, c, lags))
+        for a in range(c):
+            for b in range(c):
+                rows[a, b] = correlate(
+                    w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method="direct"
+                )
+    # core[i, a, j, b]: channels a, b at lags i - s and j - s (lag-major: reshapes to the
+    # (lags c) x (lags c) product matrix without a copy).
+    core = np.empty((lags, c, lags, c))
+    core[0] = rows.transpose(0, 2, 1)
+    core[:, :, 0, :] = rows.transpose(2, 1, 0)
+    seg_in = w[:, t1 - s : t1 + s - 1].T  # (2s - 1, c): sample entering at lag i - s
+    seg_out = w[:, t0 - s : t0 + s - 1].T  # leaving
     for i in range(1, lags):  # along the diagonals, every channel pair at once
-        core[:, :, i, 1:] = core[:, :, i - 1, :-1] + step[:, :, i - 1, : lags - 1]
-    spec = _layout(s, m, q)
-    index_c = np.array([ch for ch, _ in spec])
-    index_l = np.array([lag + s for _, lag in spec])
-    return core[index_c[:, None], index_c[None, :], index_l[:, None], index_l[None, :]]
+        step = seg_in[i - 1][:, None, None] * seg_in[: lags - 1][None, :, :]
+        step -= seg_out[i - 1][:, None, None] * seg_out[: lags - 1][None, :, :]
+        np.add(core[i - 1, :, :-1, :], step, out=core[i, :, 1:, :])
+    flat = core.reshape(lags * c, lags * c)
+    index = _gram_index(s, m, q)
+    return flat[np.ix_(index, index)]
 
 
 def horizon_for(max_order: int, outputs: int, dt: float | None = None, low_hz: float | None = None) -> int:
@@ -202,26 +219,55 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
     return SubspaceFactor(G, grams, s, m, q, columns, u_scale, y_scale)
 
 
-def observability(fac: SubspaceFactor, G: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def observability(
+    fac: SubspaceFactor, G: np.ndarray | None = None, overwrite: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Left singular vectors and singular values of L32 (the past-explained future outputs).
 
-    L is the lower Cholesky factor of the Gram matrix (Z = L Q^T). Returns (U, s): U shape
-    (horizon x outputs, k), s shape (k,), descending.
+    L is the lower Cholesky factor of the Gram matrix (Z = L Q^T), with a ridge of 1e-13 times
+    its mean diagonal. Returns (U, s): U shape (horizon x outputs, k), s shape (k,), descending.
+    With ``overwrite`` the given ``G`` is used as the work space of the factorization (its
+    content is lost; no copy of the (w, w) matrix is made).
     """
     G = fac.G if G is None else G
     s, m, q = fac.horizon, fac.inputs, fac.outputs
     ridge = 1e-13 * np.trace(G) / G.shape[0]
+    work = G if overwrite else G.copy()
+    work.flat[:: work.shape[0] + 1] += ridge
     try:
-        L = scipy.linalg.cholesky(G + ridge * np.eye(G.shape[0]), lower=True, check_finite=False)
+        # The Gram matrix is symmetric: its C-ordered storage is the Fortran-ordered storage
+        # of the same matrix, which LAPACK factors in place as R^T R (R = L^T).
+        R = scipy.linalg.cholesky(work.T, lower=False, overwrite_a=True, check_finite=False)
     except np.linalg.LinAlgError as err:
         raise IdentificationError(
             "the stacked data are rank deficient (an input that is not persistently exciting?)"
         ) from err
     a = s * m
     b = a + s * (m + q)
-    L32 = L[b:, a:b]
+    L32 = R[a:b, b:].T
     U, sv, _ = np.linalg.svd(L32, full_matrices=False)
     return U, sv
+
+
+def replicates(fac: SubspaceFactor, order: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A and C of ``order`` states from the data without each block in turn (delete-one-block).
+
+    Replicate k factors G - blocks[k]: the Gram matrix of every other block's Hankel columns,
+    the same as forming the stacked Hankel matrix of the data without block k and factoring
+    it, without touching the samples again. One (w, w) work space serves every replicate.
+
+    Returns
+    -------
+    list of (A, C), one per block, A shape (order, order), C shape (outputs, order) (scaled
+    outputs, as :func:`system_matrices`).
+    """
+    out = []
+    work = np.empty_like(fac.G)
+    for block in fac.blocks:
+        np.subtract(fac.G, block, out=work)
+        U, sv = observability(fac, work, overwrite=True)
+        out.append(system_matrices(U, sv, int(order), fac.outputs))
+    return out
 
 
 def system_matrices(U: np.ndarray, sv: np.ndarray, order: int, outputs: int) -> tuple[np.ndarray, np.ndarray]:
