@@ -28,7 +28,8 @@ seeded cases per synthetic class (this project only). Ratios are this project's 
 (and time) over the best peer's on the same class.
 
 Options (``--option identification.KEY=VALUE``): ``classes`` (comma-separated class names,
-``twin`` included; default all), ``peers`` (0: not rerun; the peers do not depend on this
+``twin`` included, which also runs the one-hour case; ``hour`` runs the one-hour case alone;
+default all), ``peers`` (0: not rerun; the peers do not depend on this
 project's code, so their numbers on the same seeded cases come from the last run recorded in
 ``results.json``, named in the method column), ``coverage_cases`` (per
 class), ``sweep`` (0: no twin session-length sweep), ``hour`` (0: no one-hour case).
@@ -358,7 +359,8 @@ def run(ctx) -> dict:
             cells[f"{seconds_of_data:g} s"] = f"{met}: {100 * worst_f:.3f} % / {100 * worst_z:.2f} %"
         sweep_rows.append(cells)
     do_hour = options.get("identification.hour", "1") not in ("0", "no") and not ctx.quick
-    if do_hour and "twin" in wanted:  # one hour of the twin (ACLD, paper stack), this project only
+    # One hour of the twin (ACLD, paper stack), this project only.
+    if do_hour and ("twin" in wanted or "hour" in wanted):
         ctx.log("twin: one hour")
         u, y, dt, truth, _, inputs = _twin("paper", "acld", 3600.0, ctx.seed + 1)
         cpu = time.process_time()
@@ -391,14 +393,15 @@ def run(ctx) -> dict:
         summary[c]["this project (auto order)"]["cov"][1] for c in synthetic_classes
     )
     cases_counted = coverage["cases"] + sum(1 for name, _, _ in cases)
-    targets.append(
-        {
-            "target": "95 % intervals cover the truth 90-99 % of the time (synthetic set)",
-            "met": total > 0 and 0.90 <= covered / total <= 0.99,
-            "detail": f"{covered} of {total} intervals ({100 * covered / max(total, 1):.1f} %) "
-            f"over {cases_counted} seeded cases",
-        }
-    )
+    if total:  # no synthetic class run (the one-hour case alone): no coverage to report
+        targets.append(
+            {
+                "target": "95 % intervals cover the truth 90-99 % of the time (synthetic set)",
+                "met": 0.90 <= covered / total <= 0.99,
+                "detail": f"{covered} of {total} intervals ({100 * covered / total:.1f} %) "
+                f"over {cases_counted} seeded cases",
+            }
+        )
     return {
         "rows": rows,
         "tables": [
