@@ -94,3 +94,23 @@ def test_returning_files_ships_each_call_its_own_inputs_and_brings_back_what_it_
             engine.map(digest_a_bag, [(ctx, "a")], lambda _: None)
         with pytest.raises(ValueError, match="2 input lists for 1 calls"):
             engine.map(digest_a_bag, [(ctx, "a")], lambda _: None, inputs=[(), ()])
+
+
+def test_a_local_cluster_slow_to_close_on_a_loaded_machine_ends_the_run_with_one_line():
+    lines: list[str] = []
+    engine = Engine(jobs=1, log=lines.append)
+    with engine:
+        assert engine.map(square_on_a_claimed_domain, [(4,)], lambda _: None)[0][0] == 16
+        cluster = engine._cluster
+        real_close = cluster.close
+
+        def close_then_time_out(*args, **kwargs):
+            real_close(*args, **kwargs)
+            raise TimeoutError  # what distributed raises when a worker takes too long to stop
+
+        cluster.close = close_then_time_out
+    assert lines == [
+        "[engine] the local cluster did not close in time (its nannies kill the workers that do not "
+        "stop); the results are complete"
+    ]
+    assert engine._cluster is None and engine._client is None

@@ -199,7 +199,7 @@ def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
         "bytes": 1_280_000,
         "sha256": hashlib.sha256(bytes(range(256)) * 5000).hexdigest(),
     }
-    assert digests["metadata.yaml"]["bytes"] == 33
+    assert digests["metadata.yaml"]["bytes"] == len(b"rosbag2_bagfile_information: {}\n")
 
 
 def test_the_era_step_is_given_its_bag_and_parameter_file_and_nothing_else(tmp_path):

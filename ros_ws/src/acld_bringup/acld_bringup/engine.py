@@ -520,7 +520,16 @@ class Engine:
         if self._client is not None:
             self._client.close()
         if self._cluster is not None:
-            self._cluster.close()
+            try:
+                self._cluster.close()
+            except TimeoutError:
+                # A loaded machine: a worker that does not stop within the nanny's few seconds
+                # is killed by it, and the close gives up waiting. Every task's result and files
+                # are already on the client; failing here would only lose the run's manifest.
+                self.log(
+                    "[engine] the local cluster did not close in time (its nannies kill the workers "
+                    "that do not stop); the results are complete"
+                )
         self._client = self._cluster = None
         for root in self._staging_roots:
             # Attempts that died leave their directory (their graph may have outlived them).
