@@ -29,6 +29,7 @@ def _recorder(launch, path, *extra):
 
 def _publish_burst(ros, count, rate_hz=2000.0, recorders=1):
     from geometry_msgs.msg import Vector3Stamped
+    from rclpy.duration import Duration
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
@@ -61,7 +62,10 @@ def _publish_burst(ros, count, rate_hz=2000.0, recorders=1):
             clock.publish(c)
         while time.monotonic() < start + k * period:
             pass
-    ros.spin_for(1.0)
+    # Every message acknowledged by every recorder's reader (its queue holds the whole burst):
+    # what is then missing from a bag was lost by the recorder, not still on its way.
+    for publisher in (tip, clock):
+        assert publisher.wait_for_all_acked(Duration(seconds=30)), "the burst was not acknowledged"
     return count, count // 4
 
 
