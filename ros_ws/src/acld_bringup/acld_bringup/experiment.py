@@ -528,13 +528,21 @@ class StepContext:
         return self.designs / f"{key}.yaml"
 
 
+#: Derivative filter corner of the equal-damping (and effort) PD, x its first-mode frequency,
+#: when the rule's own filter reaches no stable PD at the target damping (the stiff stack with
+#: the 2 ms delay: its 82 Hz second mode goes unstable first; docs/control.md).
+PAIR_FILTER_RATIO = 3.0
+
+
 def design_step(
     ctx: StepContext, stack: str, treatment: str, law: str, damping_target: float | None = None
 ) -> StepRecord:
     """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``).
 
     ``law`` is a design law label: ``hinf``, ``pd`` (each at its own best), or ``pd_eq`` /
-    ``pd_effort``: the PD rule with ``--damping-target damping_target``.
+    ``pd_effort``: the PD rule with ``--damping-target damping_target``; when the rule refuses
+    the target as unreachable, the rule with ``--filter-ratio`` :data:`PAIR_FILTER_RATIO`
+    (the refusal is kept in the record's result, ``refused_with_the_rule_filter``).
     """
     key = design_key(stack, treatment, law)
     out = ctx.design_file(key)
@@ -556,7 +564,18 @@ def design_step(
         command += ["--plots", str(plots)]
         files["plots"] = str(plots)
     status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
-    record = StepRecord(key, "design", wall, status, files, last_json(text))
+    result = last_json(text)
+    if status != 0 and law in (PD_EQUAL, PD_EFFORT) and "reachable_damping" in result:
+        # The rule's stable gains end below the target (a second mode near Nyquist loses its
+        # damping first): the same rule with its derivative filter lowered, reported as such.
+        refused = result
+        status, text, retry_wall = run_command(
+            [*command, "--filter-ratio", f"{PAIR_FILTER_RATIO:g}"], ctx.logs / f"design-{key}.log"
+        )
+        wall += retry_wall
+        result = {**last_json(text), "refused_with_the_rule_filter": refused}
+        result["filter_ratio"] = PAIR_FILTER_RATIO
+    record = StepRecord(key, "design", wall, status, files, result)
     if damping_target is not None:
         record.result["damping_target_requested"] = damping_target
     if status != 0:

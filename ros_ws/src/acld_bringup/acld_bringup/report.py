@@ -906,12 +906,22 @@ def render_markdown(
         "Each verdict is decided only when the 95 % interval of its metric lies wholly on one side of the "
         "gate's threshold; otherwise it is inconclusive and says why. Loop claims are judged on the "
         "equal-damping pair (H-infinity and the PD designed to the same 20 C first-mode damping); the "
-        "PD at its own best is shown beside it. Damping intervals: delete-one-block jackknife of the "
-        "OKID/ERA identification; band-power and tone intervals: segment scatter and fit residual; "
-        "ratios and differences combine the intervals in quadrature. Model rows are exact "
-        "computations on the designs and the twin.",
+        "PD at its own best is shown beside it. Damping intervals: the identification's 95 % intervals "
+        "(the output-error fit's covariance, or the delete-one-block jackknife in closed loop); "
+        "band-power and tone intervals: segment scatter and fit residual; ratios and differences "
+        "combine the intervals in quadrature. Model rows are exact computations on the designs and the twin.",
         "",
     ]
+    for key, record in sorted((manifest.get("designs") or {}).items()):
+        result = record.get("result") or {}
+        if "filter_ratio" in result and "refused_with_the_rule_filter" in result:
+            refusal = unreachable_reason(key, result["refused_with_the_rule_filter"]) or "refused"
+            outcome = "designed" if record.get("status") == 0 else "refused again"
+            out += [
+                f"- `{key}`: with the rule's derivative filter, {refusal}; {outcome} with the filter "
+                f"corner at {float(result['filter_ratio']):g} x the first mode.",
+            ]
+    out += [""]
     out += ["## Results", "", results_table(rows)]
     out += [
         "Identified values carry their 95 % interval; the twin's are its own modes with the session's "

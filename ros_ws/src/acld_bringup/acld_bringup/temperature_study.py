@@ -455,9 +455,9 @@ def write_study_report(
         ]
     out += [
         "Identified (bags): speaker force to tip displacement as `era` identifies it (order from the "
-        "stabilization diagram, modes refined by output error, 95 % intervals from that fit's "
-        "covariance), each mode matched to the twin's mode of the same loop. Twin: the sampled loop's "
-        "own modes. Stability (bags): unstable when more than "
+        "stabilization diagram; 95 % intervals from the output-error fit's covariance, or the "
+        "delete-one-block jackknife in closed loop), each mode matched to the twin's mode of the same "
+        "loop. Twin: the sampled loop's own modes. Stability (bags): unstable when more than "
         f"{LIMIT_CYCLE_FRACTION:.0%} of the samples sit at the voltage limit or the tip RMS grows more "
         f"than {GROWTH_LIMIT:g}x over the record, stable when bounded with the first mode identified "
         "and its damping interval above 0, else inconclusive. Stable (twin): the eigenvalues of the "
