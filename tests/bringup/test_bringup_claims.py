@@ -10,7 +10,9 @@ from acld_bringup.evidence import Interval
 
 
 def _session(name, law, signal="white", kind="closed_loop", treatment="acld", temperature=20.0):
-    return mx.SessionMetrics(name, kind, treatment, temperature, "paper", law, signal, 20.0, 4000)
+    session = mx.SessionMetrics(name, kind, treatment, temperature, "paper", law, signal, 20.0, 4000)
+    session.saturation_count = 0  # counted against a known limit: no sample at it
+    return session
 
 
 def _by_claim(claims):
@@ -57,6 +59,9 @@ def test_spillover_in_a_band_of_laser_noise_proves_nothing():
     ol.band_centres_hz = [6.6, 46.8]
     pd_eq.mode2_change_db = Interval.from_linear(4.0, 0.5)
     hinf.mode2_change_db = Interval.from_linear(0.0, 0.5)
+    # zeta2 of each loop at open loop's, +-10 %: its ratio [0.87, 1.15] decidedly not lost.
+    for session in (ol, pd_eq, hinf):
+        session.second_mode_damping = Interval.from_log(0.027, 0.1)
     ol.second_band_snr = 0.4
     claim = _claims([ol, pd_eq, hinf])["PD amplifies the second mode"]
     assert claim.verdict.agrees is None and "laser noise (SNR 0.4 < 1)" in claim.verdict.reason
@@ -73,6 +78,21 @@ def test_spillover_in_a_band_of_laser_noise_proves_nothing():
     hinf.mode2_change_db = Interval.from_linear(0.0, 1.2)
     claim = _claims([ol, pd_eq, hinf])["PD amplifies the second mode"]
     assert claim.verdict.agrees is None and "H-infinity's mode-2 change" in claim.verdict.reason
+    # A quiet band alone does not show that H-infinity keeps mode 2: its zeta2 must be known too.
+    hinf.mode2_change_db = Interval.from_linear(0.0, 0.5)
+    assert _claims([ol, pd_eq, hinf])["PD amplifies the second mode"].verdict.text() == "agrees"
+    hinf.second_mode_damping = None
+    claim = _claims([ol, pd_eq, hinf])["PD amplifies the second mode"]
+    assert claim.verdict.agrees is None and "H-infinity's zeta2 ratio not computed" in claim.verdict.reason
+
+
+def test_a_loop_whose_saturation_was_not_counted_decides_nothing():
+    pd = _session("pd", "pd_eq", "sine", treatment="acpcld", temperature=50.0)
+    hinf = _session("h", "hinf", "sine", treatment="acpcld", temperature=50.0)
+    pd.attenuation_db, hinf.attenuation_db = Interval.from_linear(-3.0, 0.5), Interval.from_linear(5.0, 0.5)
+    pd.saturation_count = None
+    claim = _claims([pd, hinf])["AC/PCLD at 50 C"]
+    assert claim.verdict.agrees is None and "saturation unknown" in claim.verdict.reason
 
 
 def test_a_saturated_loop_decides_nothing_at_50_c():

@@ -139,8 +139,12 @@ def _why(session: SessionMetrics | None, field_name: str, what: str, absent: str
 
 def saturated(session: SessionMetrics | None, label: str) -> str:
     """Why a session's loop is not the linear loop a claim is about ("" when it is): samples at
-    the voltage limit."""
-    if session is not None and session.saturation_count:
+    the voltage limit, or no limit known to count them against."""
+    if session is None:
+        return ""
+    if session.saturation_count is None:
+        return f"{label}: saturation unknown (the session's parameters hold no voltage_limit_v)"
+    if session.saturation_count:
         return f"{label}: the loop saturated ({session.saturation_count} samples at the voltage limit)"
     return ""
 
@@ -226,7 +230,8 @@ def _amplifies(
 ) -> tuple[bool | None, str, Interval | None]:
     """Whether ``cl``'s loop amplifies mode 2 against open loop, decided by either metric: its
     mode-2 band louder (interval wholly > +1 dB) or its zeta2 lost (ratio wholly < 0.8); not
-    amplified when the band is wholly < +1 dB and zeta2 is not lost. (decision, reason, ratio);
+    amplified only when the band is wholly < +1 dB and the zeta2 ratio wholly > 0.8 (a missing
+    ratio decides nothing). (decision, reason, ratio);
     ``absent``: why the session does not exist."""
     if cl is None:
         return None, _why(cl, "", label, absent), None
@@ -241,9 +246,13 @@ def _amplifies(
     lost = side(loss, DAMPING_LOSS) if loss is not None else 0
     if louder > 0 or lost < 0:
         return True, "", loss
-    if louder < 0 and lost >= 0:
+    if louder < 0 and lost > 0:
         return False, "", loss
     parts = []
+    if loss is None:
+        parts.append(
+            f"{label}'s zeta2 ratio not computed (mode 2 not identified with an interval in both sessions)"
+        )
     if change is None:
         parts.append(f"{label}'s mode-2 change not computed")
     elif louder == 0:
@@ -404,8 +413,9 @@ def _effort(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Cla
             return None, "", f"effort session of {' and '.join(missing)} not run"
         if not (acpcld.voltage_rms_v > 0 and acld.voltage_rms_v > 0):
             return None, "", "a loop put out no voltage"
-        if acld.saturation_count or acpcld.saturation_count:
-            return None, "", "a loop saturated (the loops are then not linear)"
+        problem = saturated(acld, "ACLD") or saturated(acpcld, "AC/PCLD")
+        if problem:
+            return None, "", f"{problem}: the loops are then not linear"
         # Noise-free, deterministic sessions: the ratio is exact (an interval of zero width).
         value = acld.voltage_rms_v / acpcld.voltage_rms_v
         text = f"{acld.voltage_rms_v:.3g} V / {acpcld.voltage_rms_v:.3g} V = {value:.2f}"
