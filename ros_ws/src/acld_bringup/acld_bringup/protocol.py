@@ -50,14 +50,11 @@ def _plant(treatment: str, temperature_c: float, stack: str):
 def _sampled(treatment: str, temperature_c: float, stack: str):
     """The beam at ``temperature_c`` as a 200 Hz law meets it, built once: the designer's own
     sampled plant (``acld_controller.loop.sampled_design_plant``: zero-order hold with its
-    actuation delay) where the controller package has it, else the plain zero-order hold."""
+    actuation delay)."""
     from acld_controller import loop
     from acld_core.contract import SAMPLE_PERIOD_S
-    from acld_core.linsys import zoh
 
-    plant = _plant(treatment, temperature_c, stack)
-    sampler = getattr(loop, "sampled_design_plant", None)
-    return sampler(plant, SAMPLE_PERIOD_S) if sampler is not None else zoh(plant, SAMPLE_PERIOD_S)
+    return loop.sampled_design_plant(_plant(treatment, temperature_c, stack), SAMPLE_PERIOD_S)
 
 
 def scaled_law(K: Sequence[np.ndarray], scale: float) -> tuple[np.ndarray, ...]:
@@ -150,10 +147,18 @@ def stability_constrained_pd(
     beam = _plant(treatment, 20.0, stack)
     open_loop = structural_modes(beam)[0].damping_ratio
     closed = loop_modes(beam, scaled_law(K, scale))[1][0] if scale > 0 else None
+    if scale > 0 and closed is None:
+        return {
+            "error": f"the PD at {scale:.3g} x its gains has no first-mode counterpart at 20 C",
+            "scale": scale,
+            "open_loop_damping": float(open_loop),
+            "hinf_damping": float(hinf_damping),
+        }
     return {
         "scale": scale,
         "bounded": bool(first),
         "unstable_at": first,
+        # scale 0: no PD gain is stable at every temperature, so what remains is open loop.
         "damping_20c": float(closed.damping_ratio) if closed is not None else float(open_loop),
         "open_loop_damping": float(open_loop),
         "hinf_damping": float(hinf_damping),
