@@ -72,6 +72,19 @@ ROS = (
 #: node): what only their other part needs waits in the functions of that part.
 #: file (below ros_ws/src) -> (modules or packages a function may import there, why).
 DEFERRED_IN = {
+    "acld_bringup/acld_bringup/engine.py": (
+        ("socket", "sys", "acld_bringup.engine"),
+        "the workspace probe and the task runner are sent to Dask workers by value "
+        "(cloudpickle): what they use is imported on the worker, where they run",
+    ),
+    "acld_controller/acld_controller/design_cli.py": (
+        ("acld_controller.plots",),
+        "the design figures (matplotlib) only with --plots",
+    ),
+    "acld_plant/acld_plant/model_cli.py": (
+        ("acld_plant.plots",),
+        "the model figures (matplotlib) only with a figure option (--authority-plot, --modulus-plot, --out)",
+    ),
     "acld_bringup/acld_bringup/graph.py": (
         (*ROS, "numpy"),
         "the supervisor and the experiment runner import this module without rclpy (the nodes "
@@ -96,33 +109,8 @@ DEFERRED_IN = {
     ),
 }
 
-#: Being edited this session; hoisted next (then this set is emptied).
-PENDING = {
-    "acld_bringup/acld_bringup/engine.py",
-    "acld_bringup/acld_bringup/report.py",
-    "acld_bringup/acld_bringup/protocol.py",
-    "acld_bringup/acld_bringup/experiment.py",
-    "acld_bringup/acld_bringup/experiment_cli.py",
-    "acld_bringup/acld_bringup/metrics.py",
-    "acld_bringup/acld_bringup/claims.py",
-    "acld_bringup/acld_bringup/evidence.py",
-    "acld_bringup/acld_bringup/temperature_study.py",
-    "acld_plant/acld_plant/model_cli.py",
-    "acld_controller/acld_controller/pd.py",
-    "acld_controller/acld_controller/design.py",
-    "acld_controller/acld_controller/design_cli.py",
-    "acld_controller/acld_controller/loop.py",
-    "acld_controller/acld_controller/study.py",
-    "acld_identification/acld_identification/subspace.py",
-    "acld_identification/acld_identification/uncertainty.py",
-    "acld_identification/acld_identification/identify.py",
-    "acld_identification/acld_identification/okid.py",
-    "acld_identification/acld_identification/era.py",
-    "acld_identification/acld_identification/stabilization.py",
-    "acld_identification/acld_identification/refine.py",
-    "acld_identification/acld_identification/modal.py",
-    "acld_identification/acld_identification/synthetic.py",
-}
+#: Modules not yet checked (empty: every module follows the rule).
+PENDING: set[str] = set()
 
 #: Entry modules that need a heavy optional module on every path: module -> those modules.
 ENTRY_NEEDS: dict[str, set[str]] = {}

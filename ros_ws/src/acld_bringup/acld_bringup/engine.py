@@ -58,6 +58,7 @@ from types import TracebackType
 from typing import Any, TypeVar
 
 from acld_bringup.errors import ExperimentError
+from acld_core.safe_files import path_inside
 
 T = TypeVar("T")
 
@@ -428,8 +429,6 @@ def _read_inputs(results: Path, patterns: Sequence[str]) -> dict[str, bytes]:
 
 def _write_returned(results: Path, files: Mapping[str, bytes]) -> None:
     """Write the files a task returned under ``results`` (each path must stay inside it)."""
-    from acld_core.safe_files import path_inside
-
     for relative, data in files.items():
         target = path_inside(relative, results, "a returned file", error=EngineError)
         target.parent.mkdir(parents=True, exist_ok=True)

@@ -59,18 +59,26 @@ from acld_bringup import report
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
+from acld_bringup.metrics import load_session
 from acld_bringup.metrics import session_name_for as session_name
+from acld_bringup.protocol import model_evidence
+from acld_controller.design import built_in_plant, default_cache_dir
+from acld_controller.design import design_key as design_cache_key
+from acld_controller.design_cli import build_parser as design_parser
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
     ACTUATION_DELAY_S,
     CONTROLLER_OFF,
     MANIFEST,
     MANIFEST_FORMAT,
+    SAMPLE_PERIOD_S,
     SPEAKER_FORCE,
     STACKS,
 )
 from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
+from acld_plant.beam import beam_model
+from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 TEMPERATURES_C = (20.0, 50.0)
 #: Law label of the PD designed to the H-infinity design's first-mode damping (the graph runs
@@ -179,14 +187,7 @@ EFFORT_IMPULSE_AT_S = 0.5
 def delay_support() -> dict[str, bool]:
     """Whether the beam has the ``actuation_delay_s`` parameter and the designer the
     ``--actuation-delay-s`` option (``{"beam": bool, "design": bool}``)."""
-    support = {"beam": False, "design": False}
-    try:
-        from acld_plant.beam_parameters import BEAM_PARAMETERS
-
-        support["beam"] = any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)
-    except ImportError:
-        pass
-    from acld_controller.design_cli import build_parser as design_parser
+    support = {"beam": any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)}
 
     support["design"] = any("--actuation-delay-s" in a.option_strings for a in design_parser()._actions)
     return support
@@ -641,8 +642,6 @@ def model_step(
 ) -> StepRecord:
     """The twin-model computations of one stack and treatment (:func:`protocol.model_evidence`):
     each session loop's modes, eq 18 over 10-60 C and the stability-constrained PD."""
-    from acld_bringup.protocol import model_evidence
-
     key = f"{stack}-{treatment}"
     out = ctx.results / "model" / f"{key}.json"
     start = time.monotonic()
@@ -963,8 +962,6 @@ def recording_gap(bag: Path, duration_s: float, sample_rate_hz: float = 200.0) -
     sample t_k = k dt, k = 1 .. duration_s / dt, and the sample of each input the bag holds at
     all), else what is missing (a recorder matched late, or descheduled until its transport
     dropped samples, misses some)."""
-    from acld_bringup.metrics import load_session
-
     try:
         signals = load_session(bag).first(duration_s)
     except Exception as err:
@@ -989,11 +986,8 @@ def seed_design_cache(stack: str, treatment: str, law: str, controller_file: Pat
     (``design_controller`` on ``built_in_plant`` with default options); the cache is keyed
     by :func:`acld_controller.design.design_key` of that plant.
     """
-    from acld_controller.design import built_in_plant, default_cache_dir, design_key
-    from acld_core.contract import SAMPLE_PERIOD_S
-
     plant = built_in_plant(treatment, DESIGN_TEMPERATURE_C, stack)
-    path = default_cache_dir() / f"{law}-{design_key(plant, law, None, SAMPLE_PERIOD_S)}.yaml"
+    path = default_cache_dir() / f"{law}-{design_cache_key(plant, law, None, SAMPLE_PERIOD_S)}.yaml"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(controller_file, path)
@@ -1015,8 +1009,6 @@ def clean_results(results: Path) -> None:
 
 def model_first_mode_hz(stack: str, treatment: str, temperature_c: float) -> float:
     """Frequency (Hz) of the peak of the model's speaker -> tip response in 3..20 Hz."""
-    from acld_plant.beam import beam_model
-
     model = beam_model(treatment, temperature_c, stack)
     coarse = np.linspace(3.0, 20.0, 171)
     column = model.inputs.index(SPEAKER_FORCE.name)

@@ -57,6 +57,10 @@ from acld_core.contract import CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISP
 from acld_core.errors import SignalError
 from acld_core.safe_files import read_plain_yaml
 from acld_core.signals import AlignedSignals, Series, align_series
+from acld_identification.bag import BagReader
+from acld_identification.errors import BagError, IdentificationError
+from acld_identification.identify import identify
+from acld_identification.signals import Signals, series_from_messages, session_parameters
 
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
 MIN_IDENTIFICATION_SAMPLES = 1000
@@ -103,9 +107,6 @@ def align_signals(
 
 def load_session(bag: str | os.PathLike) -> AlignedSignals:
     """Read a session's bag (a truncated bag: its readable prefix) into aligned signals."""
-    from acld_identification.bag import BagReader
-    from acld_identification.errors import BagError
-    from acld_identification.signals import series_from_messages
 
     try:
         reader = BagReader(bag, allow_truncated=True)
@@ -137,12 +138,11 @@ def read_session_params(bag: str | os.PathLike) -> dict[str, Any]:
         str(node): dict((entry or {}).get("ros__parameters") or {}) if isinstance(entry, dict) else {}
         for node, entry in document.items()
     }
-    try:
-        from acld_identification.signals import session_parameters
 
+    try:
         params["recorded"] = dict(session_parameters(bag, "acld_beam"))
-    except Exception:  # a bag without parameter records: the file alone
-        params["recorded"] = {}
+    except BagError as err:
+        raise MetricsError(f"the parameters recorded in session {bag} are unreadable: {err}") from err
     return params
 
 
@@ -174,9 +174,6 @@ def identify_modes(u: np.ndarray, y: np.ndarray, dt: float) -> list[IdentifiedMo
     Only modes the identification keeps (stable across orders, not spurious) are returned,
     ascending in frequency.
     """
-    from acld_identification.errors import IdentificationError
-    from acld_identification.identify import identify
-    from acld_identification.signals import Signals
 
     u = np.asarray(u, dtype=float).ravel()
     y = np.asarray(y, dtype=float).ravel()

@@ -29,6 +29,14 @@ from typing import Any
 
 import numpy as np
 
+from acld_controller import loop
+from acld_controller.controller_file import read_controller
+from acld_controller.design import built_in_plant, loop_modes, structural_modes
+from acld_controller.loop import close_loop
+from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
+from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
+from acld_core.contract import SAMPLE_PERIOD_S
+
 #: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C; at the 20 C
 #: design point the uncertainty is zero and every designed loop is stable by construction).
 ROBUSTNESS_TEMPERATURES_C = (10.0, 30.0, 40.0, 50.0, 60.0)
@@ -41,8 +49,6 @@ BISECTION_STEPS = 10
 @functools.lru_cache(maxsize=16)
 def _plant(treatment: str, temperature_c: float, stack: str):
     """The built-in beam model (the designs' own), built once per process."""
-    from acld_controller.design import built_in_plant
-
     return built_in_plant(treatment, temperature_c, stack)
 
 
@@ -51,9 +57,6 @@ def _sampled(treatment: str, temperature_c: float, stack: str):
     """The beam at ``temperature_c`` as a 200 Hz law meets it, built once: the designer's own
     sampled plant (``acld_controller.loop.sampled_design_plant``: zero-order hold with its
     actuation delay)."""
-    from acld_controller import loop
-    from acld_core.contract import SAMPLE_PERIOD_S
-
     return loop.sampled_design_plant(_plant(treatment, temperature_c, stack), SAMPLE_PERIOD_S)
 
 
@@ -69,8 +72,6 @@ def twin_loop_modes(
     """Modes 1 and 2 (frequency Hz, damping) of the twin's loop: the beam at ``temperature_c``
     with the law ``K`` (None: open loop), sampled at 200 Hz; None where a mode has no
     closed-loop counterpart."""
-    from acld_controller.design import loop_modes, structural_modes
-
     beam = _plant(treatment, temperature_c, stack)
     if K is None:
         modes: list[Any] = structural_modes(beam)[:2]
@@ -86,10 +87,6 @@ def robustness_rows(
     temperatures_c: Sequence[float] = ROBUSTNESS_TEMPERATURES_C,
 ) -> dict[str, list[tuple[float, float, bool]]]:
     """``{law: [(temperature C, eq 18 margin, stable), ...]}`` of each law designed at 20 C."""
-    from acld_controller.loop import close_loop
-    from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
-    from acld_core.contract import SAMPLE_PERIOD_S
-
     design = _plant(treatment, 20.0, stack)
     f = frequency_grid(design, SAMPLE_PERIOD_S, GRID_POINTS)
     g0 = voltage_response(design, f)
@@ -124,9 +121,6 @@ def stability_constrained_pd(
     ``bounded`` is False when ``K`` itself is stable at every temperature (the constraint does
     not bind: the scale stays 1).
     """
-    from acld_controller.design import loop_modes, structural_modes
-    from acld_controller.loop import close_loop
-
     sampled = {t: _sampled(treatment, t, stack) for t in temperatures_c}
 
     def unstable(scale: float) -> list[float]:
@@ -169,8 +163,6 @@ def reachable_pd(stack: str, treatment: str, damping_target: float) -> dict[str,
     """The highest-damping stable PD of the rule on the 20 C beam when ``damping_target`` is out
     of its reach: ``{controller: (A, B, C, D), reach: PdReach.as_dict()}``; None when a PD
     reaches the target (the equal-damping PD then exists and is the experiment's ``pd_eq``)."""
-    from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
-
     try:
         design_pd(_plant(treatment, 20.0, stack), PdOptions(damping_target=damping_target))
     except UnreachableDampingError as err:
@@ -196,8 +188,6 @@ def model_evidence(
     session_temperatures_c : sequence of float
         Temperatures of the sessions whose twin loop modes are wanted, C.
     """
-    from acld_controller.controller_file import read_controller
-
     laws = {law: read_controller(path) for law, path in controller_files.items()}
     matrices = {law: c.matrices for law, c in laws.items()}
     out: dict[str, Any] = {"stack": stack, "treatment": treatment, "twin_loop_modes": {}}

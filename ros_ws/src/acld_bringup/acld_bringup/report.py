@@ -24,6 +24,7 @@ import os
 import shutil
 import sys
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +34,14 @@ from acld_bringup import evidence
 from acld_bringup import metrics as mx
 from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
-from acld_core.contract import ACTIVE_TREATMENTS, SPEAKER_FORCE
+from acld_bringup.protocol import twin_loop_modes
+from acld_controller.controller_file import read_controller
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE
 from acld_core.errors import FormatError, SignalError
-from acld_core.formats import read_manifest
+from acld_core.formats import read_manifest, read_plant
 from acld_core.signals import AlignedSignals
+from acld_plant.beam import beam_model, first_mode_gain_db, vibration_modes
+from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 
 LAW_LABELS = {
     "off": "open loop",
@@ -79,8 +84,6 @@ def twin_mode_frequencies(
     """The twin's own first two vibration modes (Hz) at a session's stack, treatment and
     temperature: the centres of every session's band powers (None where the model has no such
     mode, e.g. an unknown stack)."""
-    from acld_plant.beam import beam_model, vibration_modes
-
     try:
         modes = vibration_modes(beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack))
     except (ValueError, OSError):
@@ -90,16 +93,21 @@ def twin_mode_frequencies(
     return frequencies[0], frequencies[1]
 
 
-def _model_evidence(results: Path, manifest: Mapping[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
-    """``{(stack, treatment): model evidence JSON}`` the experiment's model steps wrote."""
+def _model_evidence(
+    results: Path, manifest: Mapping[str, Any], problems: list[str] | None = None
+) -> dict[tuple[str, str], dict[str, Any]]:
+    """``{(stack, treatment): model evidence JSON}`` the experiment's model steps wrote; an
+    unreadable file is a line in ``problems`` (the claims then name the model step as missing)."""
     out = {}
-    for record in (manifest.get("model") or {}).values():
+    for name, record in (manifest.get("model") or {}).items():
         if record.get("status") != 0:
             continue
         path = _resolve(results, record["files"]["evidence"])
         try:
             document = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, json.JSONDecodeError) as err:
+            if problems is not None:
+                problems.append(f"{name}: its evidence file {path.name} is unreadable ({err})")
             continue
         out[(document["stack"], document["treatment"])] = document
     return out
@@ -110,16 +118,12 @@ def _twin_loop(
 ) -> list[tuple[float, float] | None]:
     """The twin's modes 1 and 2 of the session's loop (from the model step, or computed here for
     the redesigned controllers); empty when unknown."""
-    from acld_bringup.protocol import twin_loop_modes
-
     law = entry.get("law")
     document = model.get((entry["stack"], entry["treatment"]), {})
     stored = (document.get("twin_loop_modes") or {}).get(f"{float(entry['temperature_c']):g}", {})
     if entry.get("kind") == "closed_loop" and law in stored:
         return [tuple(m) if m else None for m in stored[law]]
     if entry.get("kind") == "redesign" and entry.get("design"):
-        from acld_controller.controller_file import read_controller
-
         path = results / "designs" / f"{entry['design']}.yaml"
         if path.exists():
             K = read_controller(path).matrices
@@ -188,8 +192,6 @@ def compute_metrics(results: Path, manifest: Mapping[str, Any], jobs: int = 2):
     loaded: dict[str, AlignedSignals] = {}
     groups = list(by_bag.values())
     if jobs > 1 and len(groups) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             parts = list(pool.map(_bag_metrics, [str(results)] * len(groups), groups, [twin] * len(groups)))
     else:
@@ -216,8 +218,6 @@ def _save(fig, path: Path) -> Path:
 
 def figure_core_modulus(path: Path, temperatures_c: Sequence[float] = (20.0, 35.0, 50.0)) -> Path:
     """Figure 6: shear modulus and loss factor of the core vs frequency at temperatures."""
-    from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
-
     plt = _pyplot()
     material = MATERIALS["DYAD-606"]
     frequency = np.logspace(0, math.log10(200.0), 200)
@@ -238,8 +238,6 @@ def figure_core_modulus(path: Path, temperatures_c: Sequence[float] = (20.0, 35.
 
 def figure_model_tf(path: Path, stack: str) -> Path:
     """Figure 7: model transfer functions tip / voltage (and tip / speaker) at 20 and 50 C."""
-    from acld_plant.beam import beam_model
-
     plt = _pyplot()
     frequency = np.logspace(0, 2, 400)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
@@ -272,9 +270,6 @@ def figure_identified_tf(
     """Figure 9: the open-loop transfer functions identified by ERA against the twin's model
     (20 C), one figure per treatment: magnitude per input, each identified mode's 95 %
     frequency interval shaded and its damping interval written beside the twin's value."""
-    from acld_core.formats import read_plant
-    from acld_plant.beam import beam_model
-
     plt = _pyplot()
     out = {}
     for treatment in ACTIVE_TREATMENTS:
@@ -334,8 +329,6 @@ def figure_identified_tf(
 def _twin_open_modes(
     stack: str, treatment: str, temperature_c: float = 20.0
 ) -> tuple[tuple[float, float], ...]:
-    from acld_plant.beam import beam_model, vibration_modes
-
     modes = vibration_modes(beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack))
     return tuple((m.frequency_hz, m.damping_ratio) for m in modes[:3])
 
@@ -702,10 +695,6 @@ def first_mode_gap_db(
     is taken from the two first-mode damping intervals (log half-widths in quadrature, x 20 /
     ln 10); gains' own scatter is smaller and left out.
     """
-    from acld_core.contract import CONTROL_VOLTAGE
-    from acld_core.formats import read_plant
-    from acld_plant.beam import beam_model, first_mode_gain_db
-
     out: dict[str, Any] = {
         "twin": first_mode_gain_db(beam_model("acld", 20.0, stack))[0]
         - first_mode_gain_db(beam_model("acpcld", 20.0, stack))[0]
@@ -742,7 +731,6 @@ def first_mode_gap_db(
 
 def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
     """Compute everything from the bags under ``results`` and write the report; its path."""
-
     results = Path(results)
     manifest = read_manifest(results)
     rows, problems, signals = compute_metrics(results, manifest, jobs)
@@ -751,7 +739,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
     figures = results / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     stacks = [s for s in manifest.get("plan", {}).get("stacks", []) if any(m.stack == s for m in rows)]
-    model = _model_evidence(results, manifest)
+    model = _model_evidence(results, manifest, problems)
     for name, record in (manifest.get("model") or {}).items():
         if record.get("status") != 0:
             problems.append(f"{name}: {record.get('message', 'failed')}")

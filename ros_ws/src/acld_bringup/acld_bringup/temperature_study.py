@@ -46,6 +46,9 @@ from acld_bringup.experiment import (
     design_key,
     model_first_mode_hz,
 )
+from acld_bringup.protocol import robustness_rows
+from acld_bringup.report import _pyplot, compute_metrics
+from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, STACKS
 from acld_core.formats import read_manifest, write_manifest
@@ -206,9 +209,6 @@ def margins(
     """``{(stack, treatment, law): {temperature: (temperature, eq 18 margin, stable)}}`` of the
     designs under ``results/designs`` (:func:`acld_bringup.protocol.robustness_rows`), and the
     problems met."""
-    from acld_bringup.protocol import robustness_rows
-    from acld_controller.controller_file import read_controller
-
     out: dict[tuple[str, str, str], dict[float, tuple[float, float, bool]]] = {}
     problems = []
     for stack in stacks:
@@ -234,8 +234,6 @@ def margins(
 
 def study_rows(results: Path, jobs: int = 2) -> tuple[list[dict[str, Any]], list[str], dict[str, Any]]:
     """Every point of the map from the study's results directory: (rows, problems, manifest)."""
-    from acld_bringup.report import compute_metrics
-
     manifest = read_manifest(results)
     plan = manifest.get("plan", {})
     metrics, problems, signals = compute_metrics(results, manifest, jobs)
@@ -301,8 +299,6 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
     """Per stack: damping of modes 1 and 2 against the temperature per law and treatment
     (identified with 95 % intervals as points, the twin's as lines), and the eq 18 margin
     (crosses: the twin's loop unstable there)."""
-    from acld_bringup.report import _pyplot
-
     mine = [r for r in rows if r["stack"] == stack]
     treatments = [t for t in ACTIVE_TREATMENTS if any(r["treatment"] == t for r in mine)]
     if not mine or not treatments:

@@ -25,6 +25,7 @@ from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapp
 from acld_core.contract import LAWS, SAMPLE_PERIOD_S
 from acld_core.linsys import Matrices, Mode, PlantModel
 from acld_core.safe_files import read_plain_yaml
+from acld_plant.beam import beam_model
 
 #: Bumped whenever a change of the design code changes its results (invalidates caches).
 DESIGN_VERSION = 2
@@ -232,8 +233,6 @@ def read_design_file(path: str | Path) -> tuple[HinfWeights, PdOptions]:
 
 def built_in_plant(treatment: str = "acld", temperature_c: float = 20.0, stack: str = "paper") -> PlantModel:
     """The beam model of acld_plant (continuous, inputs N and V, output m)."""
-    from acld_plant.beam import beam_model
-
     return beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack)
 
 

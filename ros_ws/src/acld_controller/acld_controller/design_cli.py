@@ -28,6 +28,7 @@ from acld_controller.design import built_in_plant, design_controller, read_desig
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions, UnreachableDampingError
+from acld_controller.robustness import robustness_matrix
 from acld_core.contract import ACTUATION_DELAY_S, LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
@@ -143,8 +144,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.plots is not None:
         summary["plots"] = [str(p) for p in _plots(args, plant, design, weights, options)]
     if args.robustness:
-        from acld_controller.robustness import robustness_matrix
-
         start = time.perf_counter()
         rows = robustness_matrix(
             progress=None if args.json else lambda label: print(f"  {label}", file=sys.stderr),

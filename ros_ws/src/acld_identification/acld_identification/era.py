@@ -40,7 +40,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.linalg import logm
+from scipy.linalg import block_diag, logm
 from scipy.signal import lfilter
 
 from acld_identification import modal
@@ -402,7 +402,6 @@ def remove_modes(
         blocks_C.append(np.hstack([2 * Cm[:, i : i + 1].real, -2 * Cm[:, i : i + 1].imag]))
     if not blocks_A:
         raise IdentificationError("every mode is spurious: nothing left after removal")
-    from scipy.linalg import block_diag
 
     A = block_diag(*blocks_A)
     B = np.vstack(blocks_B)

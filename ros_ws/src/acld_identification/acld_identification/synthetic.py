@@ -33,6 +33,7 @@ from scipy.linalg import solve_discrete_lyapunov
 from scipy.signal import cont2discrete, lfilter
 
 from acld_core.signals import encode_vector3_stamped
+from acld_identification.bag import BagWriter, qos_profile, read_info
 from acld_identification.errors import IdentificationError
 
 TRUTH_KEY = "acld_identification.truth"
@@ -269,8 +270,6 @@ def write_bag(
     channels = [("tip_displacement", y[0])] + [(name, u[i]) for i, name in enumerate(case.inputs)]
     truth = json.dumps(case.truth())
     if writer == "acld":
-        from acld_identification.bag import BagWriter, qos_profile
-
         with BagWriter(path, custom_data={TRUTH_KEY: truth}) as out:
             for name, _ in channels:
                 out.add_topic(TOPICS[name][0], VECTOR3_STAMPED, [qos_profile(depth=10)])
@@ -302,7 +301,5 @@ def write_bag(
 
 def read_truth(path: str | os.PathLike) -> Case | None:
     """The case a bag written by :func:`write_bag` carries, or None for other bags."""
-    from acld_identification.bag import read_info
-
     text = read_info(path).custom_data.get(TRUTH_KEY)
     return case_from_truth(json.loads(text)) if text else None

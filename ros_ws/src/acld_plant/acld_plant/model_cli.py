@@ -43,6 +43,8 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE
 from acld_core.errors import AcldCoreError
 from acld_core.formats import write_plant
@@ -478,7 +480,6 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     low, high = document["criteria"]["gap_band_db"]
     sweeps = [sweep for sweep in document["sweeps"] if sweep["varied"]]
