@@ -178,6 +178,11 @@ def test_paths_are_rebased_through_dataclasses_mappings_and_sequences(tmp_path):
     assert moved[0].files == {"bag": f"{new}/bags/a", "list": [Path(new) / "designs", 3]}
     assert moved[1] == f"see {new}/logs/a.log" and moved[0].name == "x"
     assert eng.rebase(step, "/elsewhere", new) is step  # nothing to change: the same object
+    # Whole paths only: a sibling whose name starts the same, or the path inside a longer one,
+    # is another directory.
+    sibling, deeper = f"{old}-stacks/a.yaml", f"/mnt{old}/b"
+    assert eng.rebase([sibling, deeper, Path(sibling)], old, new) == [sibling, deeper, Path(sibling)]
+    assert eng.rebase(f"--out={old} '{old}/c'", old, new) == f"--out={new} '{new}/c'"
 
 
 def test_discovery_is_kept_on_the_host():

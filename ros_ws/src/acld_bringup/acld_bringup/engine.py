@@ -217,14 +217,25 @@ def keep_discovery_local(environ: dict[str, str] | Any = os.environ) -> None:
     environ.pop("ROS_STATIC_PEERS", None)
 
 
+def _rebase_text(text: str, old: str, new: str) -> str:
+    """``text`` with each whole path ``old`` in it, or a path below it, starting at ``new``: not
+    inside a longer name (``/r/results`` does not touch ``/r/results-b`` or ``/q/r/results``)."""
+    if old not in text:
+        return text
+    pattern = r"(?<![\w./-])" + re.escape(old.rstrip("/")) + r"(?=$|/|[\s'\",;:=)\]])"
+    rebased = re.sub(pattern, lambda _: new.rstrip("/"), text)
+    return rebased if rebased != text else text
+
+
 def rebase(value: Any, old: str, new: str) -> Any:
     """``value`` with every path or string that names ``old`` (a directory) naming ``new``
     instead: through dataclasses, mappings, lists and tuples."""
     if isinstance(value, str):
-        return value.replace(old, new) if old in value else value
+        return _rebase_text(value, old, new)
     if isinstance(value, Path):
         text = str(value)
-        return Path(text.replace(old, new)) if old in text else value
+        rebased = _rebase_text(text, old, new)
+        return Path(rebased) if rebased is not text else value
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         changes = {}
         for item in dataclasses.fields(value):
