@@ -37,9 +37,12 @@ class), ``sweep`` (0: no twin session-length sweep), ``hour`` (0: no one-hour ca
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import re
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -176,18 +179,22 @@ def _cached_peers(cases) -> dict:
     The peers do not depend on this project's code, and the cases are seeded: their numbers
     from an earlier run of this benchmark with the same seed stand for a rerun.
     """
-    import json
-    from pathlib import Path
-
     path = Path(__file__).resolve().parent / "results.json"
     try:
         entry = json.loads(path.read_text())["entries"]["identification"]
         raw = entry["body"]["data"]["cases"]
     except (OSError, KeyError, ValueError):
         return {"run": None, "cases": []}
-    found = [
-        item for item in raw if item.get("method") in PEERS and (item.get("class"), item.get("case")) in cases
-    ]
+    found = []
+    for item in raw:
+        # A peer's figures already reused from an earlier run are named "METHOD (run N)":
+        # they keep the run that measured them.
+        cited = re.fullmatch(r"(.*) \(run (\d+)\)", str(item.get("method", "")))
+        method, run = item.get("method"), entry.get("run")
+        if cited:
+            method, run = cited.group(1), int(cited.group(2))
+        if method in PEERS and (item.get("class"), item.get("case")) in cases:
+            found.append({**item, "method": method, "run": run})
     return {"run": entry.get("run"), "cases": found}
 
 
@@ -293,7 +300,7 @@ def run(ctx) -> dict:
             record(
                 item["class"],
                 item["case"],
-                f"{item['method']} (run {cached['run']})",
+                f"{item['method']} (run {item['run']})",
                 item["errors"],
                 item["seconds"],
             )
