@@ -275,7 +275,7 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
         f"open-loop mode-2 band (twin's f2 +-15 %) SNR over laser noise >= {MIN_BAND_SNR:g}; a loop "
         f"amplifies mode 2 when its band change is wholly > +{MATERIAL_DB:g} dB or its zeta2 / open-loop "
         f"zeta2 is wholly < {DAMPING_LOSS:g}, and does not when the change is wholly < "
-        f"+{MATERIAL_DB:g} dB and zeta2 is not lost"
+        f"+{MATERIAL_DB:g} dB and its zeta2 ratio is wholly > {DAMPING_LOSS:g}"
     )
     pd_says, pd_why, pd_loss = _amplifies(ol, pd, "PD", _absent(evidence, stack, "acld"))
     hinf_says, hinf_why, hinf_loss = _amplifies(ol, hinf, "H-infinity")
