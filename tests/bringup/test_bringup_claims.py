@@ -117,6 +117,12 @@ def test_effort_at_equal_damping_on_noise_free_sessions():
     sessions[2].saturation_count = 4  # AC/PCLD's equal-damping loop saturated: not linear
     claim = _claims(sessions)["ACLD needs about half the control effort of AC/PCLD"]
     assert claim.verdict.agrees is None and "saturated" in claim.verdict.reason
+    # The H-infinity pair shown beside it, absent: the row says why, not just "missing".
+    sessions[2].saturation_count = 0
+    without = [s for s in sessions if not (s.law == "hinf" and s.treatment == "acpcld")]
+    claim = _claims(without)["ACLD needs about half the control effort of AC/PCLD"]
+    assert claim.verdict.text() == "agrees"
+    assert "H-infinity at its own best: missing (effort session of AC/PCLD not run)" in claim.measured
 
 
 def test_model_rows_state_orders_norms_margins_and_the_constrained_pd():

@@ -422,14 +422,15 @@ def _effort(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Cla
         return Interval.from_log(value, 1e-12), text, ""
 
     eq, eq_text, eq_why = pair(PD_EFFORT)
-    own, own_text, _ = pair("hinf")
+    own, own_text, own_why = pair("hinf")
     target = (_design_result(evidence, f"{stack}-acld-hinf") or {}).get("closed_loop_modes", [None])[0]
     zeta = target.get("damping_ratio") if target else None
     return Claim(
         "ACLD needs about half the control effort of AC/PCLD (same impulse into the controller)",
         stack,
         f"voltage RMS ACLD / AC-PCLD at equal damping (PD loops designed to zeta1 {_txt(zeta, '.4f')}): "
-        f"{eq_text or 'missing'}; H-infinity at its own best: {own_text or 'missing'}",
+        f"{eq_text or f'missing ({eq_why})'}; H-infinity at its own best: "
+        f"{own_text or f'missing ({own_why})'}",
         within_verdict(
             eq,
             0.3,
