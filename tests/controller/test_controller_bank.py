@@ -149,7 +149,7 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     for updates, fragment in (
         ({"controller": "lqr"}, "controller must be one of hinf, pd, off, got 'lqr'"),
         ({"kd": 1e9}, "kd = 1000000000.0 is outside [-10000000, 10000000]"),
-        ({"voltage_limit_v": -5.0}, "voltage_limit_v = -5.0 is outside [0.001, 1000]"),
+        ({"voltage_limit_v": -5.0}, "voltage_limit_v = -5.0 is outside [0.001, 2000]"),
         ({"voltage_limit_v": math.nan}, "voltage_limit_v must be finite"),
         ({"input_impulse_m": 1.0}, "input_impulse_m = 1.0 is outside [-0.01, 0.01]"),
         ({"kp": "fast"}, "kp must be a number, got str"),

@@ -72,8 +72,10 @@ from acld_core.contract import (
     MANIFEST,
     MANIFEST_FORMAT,
     SAMPLE_PERIOD_S,
+    SAMPLE_RATE_HZ,
     SPEAKER_FORCE,
     STACKS,
+    VOLTAGE_LIMIT_V,
 )
 from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
@@ -161,12 +163,12 @@ class Plan:
     speaker_amplitude_n: float = 0.008
     sine_amplitude_n: float = 0.004
     #: Upper -6 dB edge of the speaker's white band: 0.45 x the 200 Hz sample rate, Hz.
-    white_high_hz: float = 0.45 * 200.0
+    white_high_hz: float = 0.45 * SAMPLE_RATE_HZ
     excitation_v: float = 40.0
     #: Figure 18: impulse into the controller's input, m of laser reading (small enough that no
     #: loop saturates: the ratio is that of the linear loops).
     effort_impulse_m: float = 2e-5
-    voltage_limit_v: float = 200.0
+    voltage_limit_v: float = VOLTAGE_LIMIT_V
     #: Time from a sample's instant to the moment its voltage acts, s: given to the beam
     #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``) where they
     #: support it (see :func:`delay_support`).
@@ -957,7 +959,7 @@ class Experiment:
         }
 
 
-def recording_gap(bag: Path, duration_s: float, sample_rate_hz: float = 200.0) -> str | None:
+def recording_gap(bag: Path, duration_s: float, sample_rate_hz: float = SAMPLE_RATE_HZ) -> str | None:
     """None when a lockstep bag holds every step of its session's ``duration_s`` (each laser
     sample t_k = k dt, k = 1 .. duration_s / dt, and the sample of each input the bag holds at
     all), else what is missing (a recorder matched late, or descheduled until its transport

@@ -11,12 +11,18 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
-from acld_core.contract import ACTUATION_DELAY_S, CONTROLLERS, SAMPLE_PERIOD_S, TREATMENTS
+from acld_core.contract import (
+    ACTUATION_DELAY_S,
+    CONTROLLERS,
+    SAMPLE_PERIOD_S,
+    TREATMENTS,
+    VOLTAGE_LIMIT_MAX_V,
+    VOLTAGE_LIMIT_V,
+)
 from acld_core.parameters import DOUBLE, STRING, ParameterSpec
 
 #: Bounds of the live gains (V/m and V s/m) and of the voltage limit (V).
 GAIN_LIMIT = 1e7
-VOLTAGE_LIMIT_MAX_V = 1000.0
 #: Largest test impulse on the controller's input, m (ten times the laser's useful range).
 IMPULSE_LIMIT_M = 0.01
 #: Ranges of the test-impulse parameters: m, and s (-1: none).
@@ -66,7 +72,7 @@ def controller_parameters(initial_law: str, kp: float, kd: float) -> tuple[Param
         ),
         ParameterSpec(
             "voltage_limit_v",
-            200.0,
+            VOLTAGE_LIMIT_V,
             DOUBLE,
             "saturation of the commanded voltage, V ({range}; anti-windup)",
             low=0.001,

@@ -84,6 +84,12 @@ SAMPLE_PERIOD_S: Final = 0.005
 SAMPLE_RATE_HZ: Final = 1.0 / SAMPLE_PERIOD_S
 #: The beam's internal integration step (s): its ZOH runs at 1 kHz between samples.
 INTERNAL_STEP_S: Final = 0.001
+INTERNAL_RATE_HZ: Final = 1.0 / INTERNAL_STEP_S
+#: Default limit of the control voltage (V): the beam clamps what it applies to +-this, and the
+#: controller saturates what it commands at the same value (anti-windup).
+VOLTAGE_LIMIT_V: Final = 200.0
+#: Highest voltage limit either node accepts (V).
+VOLTAGE_LIMIT_MAX_V: Final = 2000.0
 #: Default actuation delay (s): the time from a sample's instant to the moment the voltage that
 #: answers it acts on the beam. The realtime graph's median sample-to-voltage latency
 #: (``bench/bench_latency.py``, about 2 ms) rounded to the internal step. Both the beam and the

@@ -10,7 +10,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Final
 
-from acld_core.contract import ACTUATION_DELAY_S, CLOCK_MODES, TREATMENTS
+from acld_core.contract import (
+    ACTUATION_DELAY_S,
+    CLOCK_MODES,
+    INTERNAL_RATE_HZ,
+    SAMPLE_RATE_HZ,
+    TREATMENTS,
+    VOLTAGE_LIMIT_MAX_V,
+    VOLTAGE_LIMIT_V,
+)
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, names_of
 from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
@@ -69,11 +77,11 @@ BEAM_PARAMETERS: Final = (
     ),
     ParameterSpec(
         "voltage_limit_v",
-        200.0,
+        VOLTAGE_LIMIT_V,
         DOUBLE,
         "clamp of the applied control voltage in V ({range})",
         1e-3,
-        2000.0,
+        VOLTAGE_LIMIT_MAX_V,
         runtime=True,
     ),
     ParameterSpec(
@@ -93,10 +101,12 @@ BEAM_PARAMETERS: Final = (
         "realtime (wall clock) or lockstep (the beam publishes /clock and waits for inputs)",
         choices=CLOCK_MODES,
     ),
-    ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "laser sample rate in Hz ({range})", 1.0, 10000.0),
+    ParameterSpec(
+        "sample_rate_hz", SAMPLE_RATE_HZ, DOUBLE, "laser sample rate in Hz ({range})", 1.0, 10000.0
+    ),
     ParameterSpec(
         "internal_rate_hz",
-        1000.0,
+        INTERNAL_RATE_HZ,
         DOUBLE,
         "ZOH discretization rate in Hz, an integer multiple of sample_rate_hz ({range})",
         1.0,

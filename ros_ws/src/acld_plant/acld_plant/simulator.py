@@ -47,7 +47,13 @@ from typing import Final
 import numpy as np
 from scipy.linalg import expm
 
-from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
+from acld_core.contract import (
+    INTERNAL_RATE_HZ,
+    PLANT_INPUTS,
+    PLANT_OUTPUTS,
+    SAMPLE_RATE_HZ,
+    VOLTAGE_LIMIT_V,
+)
 from acld_core.linsys import PlantModel
 from acld_plant.errors import SimulatorError
 from acld_plant.signals import GaussianSequence
@@ -418,10 +424,10 @@ class BeamSimulator:
     def __init__(
         self,
         model: PlantModel,
-        sample_rate_hz: float = 200.0,
-        internal_rate_hz: float = 1000.0,
+        sample_rate_hz: float = SAMPLE_RATE_HZ,
+        internal_rate_hz: float = INTERNAL_RATE_HZ,
         sensor_noise_m: float = DEFAULT_SENSOR_NOISE_M,
-        voltage_limit_v: float = 200.0,
+        voltage_limit_v: float = VOLTAGE_LIMIT_V,
         watchdog_timeout_s: float = 0.1,
         seed: int = 0,
         start_time_s: float = 0.0,
