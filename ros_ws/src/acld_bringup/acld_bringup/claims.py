@@ -31,6 +31,7 @@ from acld_bringup.evidence import (
     within_verdict,
 )
 from acld_bringup.metrics import SessionMetrics
+from acld_controller.study import GAP_BAND_DB
 
 PD_EQUAL = "pd_eq"
 PD_EFFORT = "pd_effort"
@@ -453,8 +454,7 @@ def _gap(stack: str, evidence: Evidence) -> Claim:
         f"twin {_txt(twin, '+.1f', ' dB')}" + (f" ({gap['note']})" if gap.get("note") else ""),
         within_verdict(
             identified,
-            14.0,
-            26.0,
+            *GAP_BAND_DB,
             "the identified gap (dB; interval from the two first-mode damping intervals)",
             gap.get("why", "identified plants missing"),
         ),
