@@ -28,7 +28,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
 
 from acld_core.contract import ACTUATION_DELAY_S
-from acld_plant.signals import SignalGenerator, SignalSpec
+from acld_plant.signals import SignalGenerator, SpeakerSignal
 from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 
 pytestmark = pytest.mark.ros
@@ -199,7 +199,7 @@ def test_lockstep_runs_are_deterministic_and_follow_the_protocol(launch, ros):
         assert [stamp for stamp, _ in samples] == [k * DT_NS for k in range(1, 401)]
         assert [stamp_to_ns(c.clock) for c in clocks[:400]] == [k * DT_NS for k in range(1, 401)]
         # The speaker answered every clock with its pure white-noise value at t_k.
-        generator = SignalGenerator(SignalSpec(kind="white", amplitude_n=0.02, seed=5))
+        generator = SignalGenerator(SpeakerSignal(kind="white", amplitude_n=0.02, seed=5))
         assert len(forces) > 300
         for force in forces:
             assert force.vector.z == generator.sample(stamp_to_ns(force.header.stamp) // DT_NS)
@@ -375,7 +375,9 @@ def test_speaker_follows_clock_under_sim_time_and_switches_signals_at_run_time(l
         return [(stamp_to_ns(f.header.stamp) // DT_NS, f.vector.z) for f in forces[start:]]
 
     # One force per clock message, stamped with it, valued as the pure generator at t_k.
-    chirp = SignalGenerator(SignalSpec(kind="chirp", amplitude_n=0.1, chirp_start_hz=2.0, chirp_end_hz=40.0))
+    chirp = SignalGenerator(
+        SpeakerSignal(kind="chirp", amplitude_n=0.1, chirp_start_hz=2.0, chirp_end_hz=40.0)
+    )
     got = tick(1, 60)
     assert got == [(k, chirp.sample(k)) for k in range(1, 61)]
     # An amplitude beyond the limit and an unknown signal are refused, with the reason.
@@ -386,7 +388,7 @@ def test_speaker_follows_clock_under_sim_time_and_switches_signals_at_run_time(l
     # A switch at run time takes effect at the next clock.
     assert set_parameter(ros, "acld_speaker", "signal", "impulse").successful
     assert set_parameter(ros, "acld_speaker", "impulse_period_s", 0.1).successful
-    impulse = SignalGenerator(SignalSpec(kind="impulse", amplitude_n=0.1, impulse_period_s=0.1))
+    impulse = SignalGenerator(SpeakerSignal(kind="impulse", amplitude_n=0.1, impulse_period_s=0.1))
     got = tick(61, 60)
     assert got == [(k, impulse.sample(k)) for k in range(61, 121)]
     assert sum(value != 0 for _, value in got) == 3  # samples 80, 100, 120

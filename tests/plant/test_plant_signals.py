@@ -9,14 +9,14 @@ import pytest
 from scipy.signal import welch
 
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import GaussianSequence, SignalGenerator, SignalSpec
+from acld_plant.signals import GaussianSequence, SignalGenerator, SpeakerSignal
 
 FS = 200.0
 
 
 def test_off_is_zero_and_sine_follows_its_formula():
-    assert SignalGenerator(SignalSpec(kind="off", amplitude_n=0.1)).samples(0, 100).tolist() == [0.0] * 100
-    spec = SignalSpec(kind="sine", amplitude_n=0.2, frequency_hz=7.0)
+    assert SignalGenerator(SpeakerSignal(kind="off", amplitude_n=0.1)).samples(0, 100).tolist() == [0.0] * 100
+    spec = SpeakerSignal(kind="sine", amplitude_n=0.2, frequency_hz=7.0)
     k = np.arange(1, 401)
     values = SignalGenerator(spec).samples(1, 400)
     np.testing.assert_allclose(values, 0.2 * np.sin(2 * math.pi * 7.0 * k / FS), rtol=0, atol=1e-13)
@@ -30,7 +30,7 @@ def _zero_crossings(values: np.ndarray) -> int:
 @pytest.mark.parametrize("method", ["linear", "logarithmic"])
 def test_chirp_sweeps_the_number_of_cycles_its_frequency_law_implies(method):
     fs, f0, f1, duration = 4000.0, 2.0, 60.0, 5.0
-    spec = SignalSpec(
+    spec = SpeakerSignal(
         kind="chirp",
         amplitude_n=0.1,
         sample_rate_hz=fs,
@@ -56,14 +56,14 @@ def test_chirp_sweeps_the_number_of_cycles_its_frequency_law_implies(method):
 
 
 def test_impulse_is_one_sample_every_period():
-    spec = SignalSpec(kind="impulse", amplitude_n=0.3, impulse_period_s=0.5)
+    spec = SpeakerSignal(kind="impulse", amplitude_n=0.3, impulse_period_s=0.5)
     values = SignalGenerator(spec).samples(0, 1000)
     assert np.flatnonzero(values).tolist() == list(range(0, 1000, 100))
     assert set(values[values != 0].tolist()) == {0.3}
 
 
 def test_white_noise_has_the_set_rms_and_its_band():
-    spec = SignalSpec(kind="white", amplitude_n=0.05, seed=3, white_low_hz=5.0, white_high_hz=60.0)
+    spec = SpeakerSignal(kind="white", amplitude_n=0.05, seed=3, white_low_hz=5.0, white_high_hz=60.0)
     n = 200_000
     values = SignalGenerator(spec).samples(0, n)
     # Correlated samples: the band (55 Hz of 100) gives about n * 0.55 * 2 independent values;
@@ -80,13 +80,13 @@ def test_white_noise_has_the_set_rms_and_its_band():
 
 
 def test_white_noise_is_a_pure_function_of_seed_and_index():
-    spec = SignalSpec(kind="white", amplitude_n=0.05, seed=11)
+    spec = SpeakerSignal(kind="white", amplitude_n=0.05, seed=11)
     sequential = SignalGenerator(spec).samples(0, 3000)
     jumping = SignalGenerator(spec)
     picks = [2999, 0, 1023, 1024, 2048, 17, 1500]  # block edges and random access
     assert [jumping.sample(k) for k in picks] == [sequential[k] for k in picks]
     assert np.array_equal(SignalGenerator(spec).samples(0, 3000), sequential)
-    other = SignalGenerator(SignalSpec(kind="white", amplitude_n=0.05, seed=12)).samples(0, 3000)
+    other = SignalGenerator(SpeakerSignal(kind="white", amplitude_n=0.05, seed=12)).samples(0, 3000)
     assert abs(np.corrcoef(other, sequential)[0, 1]) < 0.1
     # Time and index agree on the sample grid.
     assert jumping.value_at(1500 / FS) == sequential[1500]
@@ -103,7 +103,7 @@ def test_gaussian_sequence_blocks_are_reproducible_and_independent_of_access_ord
 
 
 def test_values_are_clipped_to_the_force_limit_and_reported():
-    spec = SignalSpec(kind="white", amplitude_n=0.25, force_limit_n=0.5, seed=1)
+    spec = SpeakerSignal(kind="white", amplitude_n=0.25, force_limit_n=0.5, seed=1)
     generator = SignalGenerator(spec)
     results = [generator.evaluate(k) for k in range(20000)]
     values = np.array([value for value, _ in results])
@@ -130,4 +130,4 @@ def test_values_are_clipped_to_the_force_limit_and_reported():
 )
 def test_bad_specs_are_refused_with_the_setting_named(kwargs, match):
     with pytest.raises(SpeakerSignalError, match=match):
-        SignalSpec(**kwargs)
+        SpeakerSignal(**kwargs)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import SignalGenerator, SignalSpec
+from acld_plant.signals import SignalGenerator, SpeakerSignal
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 
 DT_NS = 5_000_000
@@ -19,14 +19,16 @@ def core(**values):
 
 def test_a_clock_stamp_is_answered_with_the_pure_signal_at_its_sample():
     speaker = core(signal="chirp", amplitude_n=0.1, chirp_start_hz=2.0, chirp_end_hz=40.0)
-    chirp = SignalGenerator(SignalSpec(kind="chirp", amplitude_n=0.1, chirp_start_hz=2.0, chirp_end_hz=40.0))
+    chirp = SignalGenerator(
+        SpeakerSignal(kind="chirp", amplitude_n=0.1, chirp_start_hz=2.0, chirp_end_hz=40.0)
+    )
     assert [speaker.at_clock(k * DT_NS) for k in range(1, 61)] == [chirp.sample(k) for k in range(1, 61)]
     assert speaker.published == 60 and speaker.missed == 0
 
 
 def test_wall_ticks_keep_to_the_sample_grid_and_count_what_they_skip():
     speaker = core(signal="sine", amplitude_n=0.05, frequency_hz=10.0)
-    sine = SignalGenerator(SignalSpec(kind="sine", amplitude_n=0.05, frequency_hz=10.0))
+    sine = SignalGenerator(SpeakerSignal(kind="sine", amplitude_n=0.05, frequency_hz=10.0))
     t0_wall, t0_mono = 1_000_000_000_000, 7_000_000_000
     speaker.start_wall(t0_wall, t0_mono)
     assert speaker.tick(t0_mono + DT_NS + 100_000) == (t0_wall + DT_NS, sine.sample(1))
@@ -42,7 +44,7 @@ def test_changes_are_checked_as_a_whole_and_take_effect_at_the_next_sample():
     assert speaker.check_change({"sample_rate_hz": 100.0}).startswith("sample_rate_hz is read-only")
     assert speaker.check_change({"amplitude_n": 2.0, "force_limit_n": 5.0}) is None  # together: fine
     assert speaker.apply({"signal": "impulse", "impulse_period_s": 0.1})
-    impulse = SignalGenerator(SignalSpec(kind="impulse", amplitude_n=0.1, impulse_period_s=0.1))
+    impulse = SignalGenerator(SpeakerSignal(kind="impulse", amplitude_n=0.1, impulse_period_s=0.1))
     got = [speaker.at_clock(k * DT_NS) for k in range(61, 121)]
     assert got == [impulse.sample(k) for k in range(61, 121)]
     assert sum(value != 0 for value in got) == 3  # samples 80, 100, 120

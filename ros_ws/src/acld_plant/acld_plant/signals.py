@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.signal import firwin
 
-from acld_core.contract import SPEAKER_SIGNALS
+from acld_core.contract import SAMPLE_RATE_HZ, SPEAKER_SIGNALS
 from acld_plant.errors import SpeakerSignalError
 
 CHIRP_METHODS = ("linear", "logarithmic")
@@ -89,7 +89,7 @@ class GaussianSequence:
 
 
 @dataclass(frozen=True)
-class SignalSpec:
+class SpeakerSignal:
     """Settings of one speaker signal; validated on construction (raises SpeakerSignalError).
 
     Attributes
@@ -121,10 +121,10 @@ class SignalSpec:
     """
 
     kind: str = "off"
-    amplitude_n: float = 0.0
-    frequency_hz: float = 10.0
+    amplitude_n: float = 0.01
+    frequency_hz: float = 7.0
     seed: int = 0
-    sample_rate_hz: float = 200.0
+    sample_rate_hz: float = SAMPLE_RATE_HZ
     chirp_start_hz: float = 1.0
     chirp_end_hz: float = 80.0
     chirp_duration_s: float = 10.0
@@ -182,7 +182,7 @@ class SignalSpec:
             raise SpeakerSignalError("a logarithmic chirp needs chirp_start_hz != chirp_end_hz")
 
 
-def white_noise_taps(spec: SignalSpec) -> np.ndarray:
+def white_noise_taps(spec: SpeakerSignal) -> np.ndarray:
     """FIR taps of the white-noise band filter, normalized to unit output variance, shape (L,).
 
     The length is odd and chosen from the narrowest transition (about 4 fs / width taps,
@@ -211,11 +211,11 @@ def white_noise_taps(spec: SignalSpec) -> np.ndarray:
 
 
 class SignalGenerator:
-    """Values of one :class:`SignalSpec` at sample indices or sample times (pure, seeded)."""
+    """Values of one :class:`SpeakerSignal` at sample indices or sample times (pure, seeded)."""
 
-    def __init__(self, spec: SignalSpec) -> None:
-        if not isinstance(spec, SignalSpec):
-            raise SpeakerSignalError(f"spec must be a SignalSpec, got {type(spec).__name__}")
+    def __init__(self, spec: SpeakerSignal) -> None:
+        if not isinstance(spec, SpeakerSignal):
+            raise SpeakerSignalError(f"spec must be a SpeakerSignal, got {type(spec).__name__}")
         self.spec = spec
         self._period_samples = max(1, round(spec.impulse_period_s * spec.sample_rate_hz))
         if spec.kind == "white":

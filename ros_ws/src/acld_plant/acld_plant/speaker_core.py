@@ -19,7 +19,7 @@ from typing import Final
 from acld_core.contract import SPEAKER_SIGNALS
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import CHIRP_METHODS, SignalGenerator, SignalSpec
+from acld_plant.signals import CHIRP_METHODS, SignalGenerator, SpeakerSignal
 
 
 def _settable(*args, **kwargs) -> ParameterSpec:
@@ -27,46 +27,80 @@ def _settable(*args, **kwargs) -> ParameterSpec:
     return ParameterSpec(*args, runtime=True, **kwargs)
 
 
+#: The speaker signal's own defaults: the node's parameters start from them.
+_DEFAULT: Final = SpeakerSignal()
+
 #: Every parameter of the speaker node; all but ``sample_rate_hz`` settable at run time.
 SPEAKER_PARAMETERS: Final = (
     _settable(
-        "signal", "off", STRING, "speaker signal: off, sine, white, chirp or impulse", choices=SPEAKER_SIGNALS
+        "signal",
+        _DEFAULT.kind,
+        STRING,
+        "speaker signal: off, sine, white, chirp or impulse",
+        choices=SPEAKER_SIGNALS,
     ),
     _settable(
         "amplitude_n",
-        0.01,
+        _DEFAULT.amplitude_n,
         DOUBLE,
         "force amplitude in N: peak for sine, chirp and impulse, standard deviation for white; at most "
         "force_limit_n",
         0.0,
         10.0,
     ),
-    _settable("frequency_hz", 7.0, DOUBLE, "sine frequency in Hz, below the Nyquist frequency", 0.0, 5000.0),
-    _settable("seed", 0, INTEGER, "seed of the white noise ({range})", 0, 2**31 - 1),
-    _settable("chirp_start_hz", 1.0, DOUBLE, "chirp start frequency in Hz", 0.0, 5000.0),
-    _settable("chirp_end_hz", 80.0, DOUBLE, "chirp end frequency in Hz", 0.0, 5000.0),
-    _settable("chirp_duration_s", 10.0, DOUBLE, "length of one chirp sweep in s", 0.0, 3600.0),
-    _settable("chirp_method", "linear", STRING, "chirp frequency law", choices=CHIRP_METHODS),
-    _settable("impulse_period_s", 2.0, DOUBLE, "time between impulses in s", 0.0, 3600.0),
-    _settable("white_low_hz", 2.0, DOUBLE, "white noise band, lower -6 dB edge in Hz", 0.0, 5000.0),
-    _settable("white_high_hz", 80.0, DOUBLE, "white noise band, upper -6 dB edge in Hz", 0.0, 5000.0),
+    _settable(
+        "frequency_hz",
+        _DEFAULT.frequency_hz,
+        DOUBLE,
+        "sine frequency in Hz, below the Nyquist frequency",
+        0.0,
+        5000.0,
+    ),
+    _settable("seed", _DEFAULT.seed, INTEGER, "seed of the white noise ({range})", 0, 2**31 - 1),
+    _settable("chirp_start_hz", _DEFAULT.chirp_start_hz, DOUBLE, "chirp start frequency in Hz", 0.0, 5000.0),
+    _settable("chirp_end_hz", _DEFAULT.chirp_end_hz, DOUBLE, "chirp end frequency in Hz", 0.0, 5000.0),
+    _settable(
+        "chirp_duration_s", _DEFAULT.chirp_duration_s, DOUBLE, "length of one chirp sweep in s", 0.0, 3600.0
+    ),
+    _settable("chirp_method", _DEFAULT.chirp_method, STRING, "chirp frequency law", choices=CHIRP_METHODS),
+    _settable(
+        "impulse_period_s", _DEFAULT.impulse_period_s, DOUBLE, "time between impulses in s", 0.0, 3600.0
+    ),
+    _settable(
+        "white_low_hz", _DEFAULT.white_low_hz, DOUBLE, "white noise band, lower -6 dB edge in Hz", 0.0, 5000.0
+    ),
+    _settable(
+        "white_high_hz",
+        _DEFAULT.white_high_hz,
+        DOUBLE,
+        "white noise band, upper -6 dB edge in Hz",
+        0.0,
+        5000.0,
+    ),
     _settable(
         "force_limit_n",
-        0.5,
+        _DEFAULT.force_limit_n,
         DOUBLE,
         "amplitude limit of the speaker: every value is clipped to it, N",
         0.0,
         10.0,
     ),
-    ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "sample rate of the force in Hz ({range})", 1.0, 10000.0),
+    ParameterSpec(
+        "sample_rate_hz",
+        _DEFAULT.sample_rate_hz,
+        DOUBLE,
+        "sample rate of the force in Hz ({range})",
+        1.0,
+        10000.0,
+    ),
 )
 
-#: Node parameters that map one to one onto SignalSpec fields (``signal`` maps onto ``kind``).
+#: Node parameters that map one to one onto SpeakerSignal fields (``signal`` maps onto ``kind``).
 SPEC_PARAMETERS: Final = tuple(spec.name for spec in SPEAKER_PARAMETERS if spec.name != "sample_rate_hz")
 
 
-def spec_from(values: Mapping[str, object]) -> SignalSpec:
-    """A SignalSpec from node parameter values.
+def spec_from(values: Mapping[str, object]) -> SpeakerSignal:
+    """A SpeakerSignal from node parameter values.
 
     Raises
     ------
@@ -77,7 +111,7 @@ def spec_from(values: Mapping[str, object]) -> SignalSpec:
     for name, value in fields.items():
         if name not in ("kind", "chirp_method", "seed") and isinstance(value, int):
             fields[name] = float(value)
-    return SignalSpec(sample_rate_hz=float(values["sample_rate_hz"]), **fields)  # type: ignore[arg-type]
+    return SpeakerSignal(sample_rate_hz=float(values["sample_rate_hz"]), **fields)  # type: ignore[arg-type]
 
 
 class SpeakerCore:
