@@ -17,6 +17,7 @@ from typing import Final
 DOUBLE: Final = "double"
 INTEGER: Final = "integer"
 STRING: Final = "string"
+BOOL: Final = "bool"
 
 
 def names_of(text: str) -> list[str]:
@@ -42,7 +43,7 @@ class ParameterSpec:
     default : float, int or str
         Default value (its Python type is the parameter's type).
     kind : str
-        ``"double"``, ``"integer"`` or ``"string"``.
+        ``"double"``, ``"integer"``, ``"string"`` or ``"bool"``.
     text : str
         Description with the unit; ``{range}`` in it is replaced by the range, ``"low to high"``.
     low, high : float or int, optional
@@ -80,6 +81,8 @@ class ParameterSpec:
 
     def check(self, value: object) -> str | None:
         """None when ``value`` is of this parameter's type, in its range, choices or subset; else why not."""
+        if self.kind == BOOL:
+            return None if isinstance(value, bool) else f"{self.name} must be true or false, got {value!r}"
         if self.kind == STRING:
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {type(value).__name__}"

@@ -13,25 +13,17 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from acld_core.contract import PLANT_INPUTS, SIGNALS
+from acld_core.contract import SIGNALS
 from acld_identification.errors import AcldIdentificationError
-from acld_identification.live import LiveIdentifier, parse_inputs
-from acld_ros.parameters import accept, guard_parameter_sets, int_descriptor, refuse, string_descriptor
+from acld_identification.live import IDENTIFIER_PARAMETERS, LiveIdentifier, parse_inputs
+from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import run_node
 
 
 class IdentifierNode(Node):
     def __init__(self):
         super().__init__("acld_identification")
-        self.declare_parameter(
-            "output", "identified_plant.yaml", string_descriptor("plant file written on ~/identify")
-        )
-        self.declare_parameter("order", 0, int_descriptor("ERA model order; 0 chooses from the data", 0, 200))
-        self.declare_parameter(
-            "inputs",
-            ",".join(PLANT_INPUTS),
-            string_descriptor("comma-separated inputs to identify", subset_of=PLANT_INPUTS),
-        )
+        declare(self, IDENTIFIER_PARAMETERS)
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
         qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)

@@ -18,16 +18,32 @@ import numpy as np
 
 from acld_core.contract import PLANT_INPUTS, SIGNALS
 from acld_core.formats import write_plant
+from acld_core.parameters import INTEGER, STRING, ParameterSpec, names_of
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.identify import identify
 from acld_identification.signals import align
 
+#: The identifier node's parameters.
+IDENTIFIER_PARAMETERS = (
+    ParameterSpec(
+        "output", "identified_plant.yaml", STRING, "plant file written on ~/identify", runtime=True
+    ),
+    ParameterSpec("order", 0, INTEGER, "ERA model order; 0 chooses from the data", 0, 200, runtime=True),
+    ParameterSpec(
+        "inputs",
+        ",".join(PLANT_INPUTS),
+        STRING,
+        "comma-separated inputs to identify",
+        subset_of=PLANT_INPUTS,
+        runtime=True,
+    ),
+)
+
 
 def parse_inputs(text: str) -> tuple[str, ...] | str:
     """The inputs named by a comma-separated ``text``, or the reason to refuse it."""
-    names = tuple(name.strip() for name in str(text).split(",") if name.strip())
-    unknown = [name for name in names if name not in PLANT_INPUTS]
-    if not names or unknown:
+    names = tuple(names_of(text))
+    if not names or IDENTIFIER_PARAMETERS[2].check(text):
         return f"inputs must be a comma-separated subset of {list(PLANT_INPUTS)}, got {text!r}"
     return names
 

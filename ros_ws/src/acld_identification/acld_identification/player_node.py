@@ -18,24 +18,16 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from acld_core.parameters import BOOL, DOUBLE, STRING, ParameterSpec
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
 from acld_identification.recorder_node import message_class
-from acld_ros.parameters import (
-    accept,
-    finite_in_range,
-    float_descriptor,
-    guard_parameter_sets,
-    refuse,
-    string_descriptor,
-)
+from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import close_executor, make_executor, run_node
 from acld_ros.topics import ns_to_stamp
 
@@ -52,6 +44,29 @@ MAX_RATE = 1e6
 MAX_CLOCK_HZ = 1e4
 #: Default longest gap between two recorded messages that is waited through, s.
 DEFAULT_MAX_GAP_S = 10.0
+
+#: The node form's parameters (``ros2 bag play`` gives them their values from its options).
+PLAYER_PARAMETERS = (
+    ParameterSpec("bag", "", STRING, "bag directory to play"),
+    ParameterSpec(
+        "rate", 1.0, DOUBLE, "playback speed factor (1 = recorded; > 0)", 0.0, MAX_RATE, runtime=True
+    ),
+    ParameterSpec(
+        "lockstep",
+        False,
+        BOOL,
+        "play as fast as the subscribers acknowledge, /clock from the recorded stamps",
+    ),
+    ParameterSpec(
+        "clock_hz",
+        0.0,
+        DOUBLE,
+        "publish /clock at this rate from the playback time, Hz (0: off)",
+        0.0,
+        MAX_CLOCK_HZ,
+    ),
+)
+PLAYER_SPECS = {spec.name: spec for spec in PLAYER_PARAMETERS}
 
 
 @dataclass(frozen=True)
@@ -147,42 +162,15 @@ class PlayerNode(Node):
     def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None):
         super().__init__("acld_player")
         options = options or PlayOptions()
-        self.declare_parameter(
-            "bag", bag_path or "", string_descriptor("bag directory to play", read_only=True)
-        )
-        try:  # a value out of its descriptor's range (rate, clock_hz) is one line, not a traceback
-            self.declare_parameter(
-                "rate",
-                float(options.rate),
-                float_descriptor("playback speed factor (1 = recorded; > 0)", 0.0, MAX_RATE),
-            )
-            self.declare_parameter(
-                "lockstep",
-                bool(options.lockstep),
-                ParameterDescriptor(
-                    type=ParameterType.PARAMETER_BOOL,
-                    description="play as fast as the subscribers acknowledge, "
-                    "/clock from the recorded stamps",
-                    read_only=True,
-                ),
-            )
-            self.declare_parameter(
-                "clock_hz",
-                float(options.clock_hz),
-                float_descriptor(
-                    "publish /clock at this rate from the playback time, Hz (0: off)",
-                    0.0,
-                    MAX_CLOCK_HZ,
-                    read_only=True,
-                ),
-            )
-        except ParameterException as err:
-            raise ValueError(f"acld_player: {err}") from err
-        path = Path(self.get_parameter("bag").value)
-        self._rate = float(self.get_parameter("rate").value)
-        self._lockstep = bool(self.get_parameter("lockstep").value)
-        clock_hz = float(self.get_parameter("clock_hz").value)
-        for reason in (_rate_problem(self._rate), finite_in_range("clock_hz", clock_hz, 0.0, MAX_CLOCK_HZ)):
+        start = {"bag": bag_path or "", "rate": float(options.rate), "lockstep": bool(options.lockstep)}
+        start["clock_hz"] = float(options.clock_hz)
+        # A value out of its range (rate, clock_hz) is one line naming the node, not a traceback.
+        values = declare(self, (replace(spec, default=start[spec.name]) for spec in PLAYER_PARAMETERS))
+        path = Path(str(values["bag"]))
+        self._rate = float(values["rate"])  # type: ignore[arg-type]
+        self._lockstep = bool(values["lockstep"])
+        clock_hz = float(values["clock_hz"])  # type: ignore[arg-type]
+        for reason in (_rate_problem(self._rate), PLAYER_SPECS["clock_hz"].check(clock_hz)):
             if reason:
                 raise ValueError(reason)
         if self._lockstep and clock_hz > 0:
@@ -394,7 +382,7 @@ class PlayerNode(Node):
 
 def _rate_problem(rate) -> str | None:
     """None for a usable playback factor, else the reason to refuse it."""
-    reason = finite_in_range("rate", rate, 0.0, MAX_RATE)
+    reason = PLAYER_SPECS["rate"].check(rate)
     if reason is None and rate <= 0:
         reason = f"rate must be a positive factor, got {rate}"
     return reason

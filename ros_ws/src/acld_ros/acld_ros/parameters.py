@@ -10,7 +10,6 @@ The beam and the speaker describe their parameters in plain tables
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 
 from rcl_interfaces.msg import (
@@ -23,7 +22,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 
-from acld_core.parameters import DOUBLE, INTEGER, ParameterSpec
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, ParameterSpec
 
 
 def float_descriptor(
@@ -103,17 +102,6 @@ def guard_parameter_sets(node: Node) -> None:
     node.add_on_set_parameters_callback(check)
 
 
-def finite_in_range(name: str, value: float, low: float, high: float) -> str | None:
-    """None when ``low <= value <= high`` and finite, else the reason to refuse it."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        return f"{name} must be a number, got {type(value).__name__}"
-    if not math.isfinite(value):
-        return f"{name} must be finite, got {value}"
-    if not low <= value <= high:
-        return f"{name} = {value} is outside [{low}, {high}]"
-    return None
-
-
 def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
     """The ROS descriptor of ``spec``: its type, description, range or choices, read-only flag."""
     read_only = not spec.runtime
@@ -121,6 +109,10 @@ def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
         return float_descriptor(spec.description, spec.low, spec.high, read_only=read_only)
     if spec.kind == INTEGER:
         return int_descriptor(spec.description, spec.low, spec.high, read_only=read_only)
+    if spec.kind == BOOL:
+        return ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL, description=spec.description, read_only=read_only
+        )
     return string_descriptor(spec.description, spec.choices, read_only=read_only, subset_of=spec.subset_of)
 
 
