@@ -7,12 +7,13 @@ import math
 
 import pytest
 
-from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, names_of
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, ParameterSpec, names_of
 
 RATE = ParameterSpec("rate_hz", 200.0, DOUBLE, "sample rate in Hz ({range})", 1.0, 1e6)
 COUNT = ParameterSpec("n_elements", 5, INTEGER, "elements ({range})", 1, 2147483647)
 MODE = ParameterSpec("clock", "realtime", STRING, "timing", choices=("realtime", "lockstep"))
 INPUTS = ParameterSpec("wait_for", "", STRING, "inputs", subset_of=("control_voltage", "speaker"))
+LOCKSTEP = ParameterSpec("lockstep", False, BOOL, "paced by acknowledgements")
 
 
 def test_the_description_quotes_the_bounds_the_check_enforces():
@@ -36,6 +37,8 @@ def test_the_description_quotes_the_bounds_the_check_enforces():
         (MODE, 1, "clock must be a string, got int"),
         (MODE, "fast", "clock must be one of realtime, lockstep, got 'fast'"),
         (INPUTS, "speaker, laser", "wait_for lists ['laser']; allowed: control_voltage, speaker"),
+        (LOCKSTEP, 1, "lockstep must be true or false, got 1"),
+        (LOCKSTEP, "true", "lockstep must be true or false, got 'true'"),
     ],
 )
 def test_each_kind_refuses_with_one_line(spec, value, reason):

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import ParameterType
 
-from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, ParameterSpec
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 from acld_ros.parameters import descriptor_of
 
@@ -41,3 +41,12 @@ def test_every_string_parameter_of_the_beam_with_allowed_values_shows_them():
     for spec in BEAM_PARAMETERS:
         if spec.choices:
             assert by_name[spec.name].additional_constraints == "one of: " + ", ".join(spec.choices)
+
+
+def test_a_bool_is_a_bool_descriptor_and_the_player_table_keeps_its_read_only_flags():
+    from acld_identification.player_node import PLAYER_PARAMETERS
+
+    descriptor = descriptor_of(ParameterSpec("lockstep", False, BOOL, "paced"))
+    assert descriptor.type == ParameterType.PARAMETER_BOOL and descriptor.read_only is True
+    flags = {spec.name: descriptor_of(spec).read_only for spec in PLAYER_PARAMETERS}
+    assert flags == {"bag": True, "rate": False, "lockstep": True, "clock_hz": True}
