@@ -17,12 +17,13 @@ DT = 0.005
 def test_band_power_interval_covers_the_variance_share_of_white_noise():
     # Unit white noise spreads evenly over 0..100 Hz: 10 Hz of band holds 0.1 of the variance.
     covered = 0
-    for seed in range(20):
+    for seed in range(200):
         y = np.random.default_rng(seed).standard_normal(20_000)
         power = ev.band_power(y, DT, (20.0, 30.0))
         assert power.low < power.value < power.high
         covered += power.low <= 0.1 <= power.high
-    assert covered >= 17  # a 95 % interval: about 19 of 20
+    # A 95 % interval covers 90-99 % of 200 seeded draws: fewer is too narrow, all too wide.
+    assert 180 <= covered <= 198
     y = np.random.default_rng(0).standard_normal(200_000)
     assert ev.band_power(y, DT, (20.0, 30.0)).value == pytest.approx(0.1, rel=0.03)
 
@@ -38,14 +39,18 @@ def test_spectra_have_at_least_16_averages_or_refuse():
 
 def test_tone_amplitude_interval_from_the_fit_residual():
     t = np.arange(1, 1201) * DT
-    covered = 0
-    for seed in range(20):
+    covered, widths = 0, []
+    for seed in range(200):
         noise = 2e-5 * np.random.default_rng(seed).standard_normal(t.size)
         tone = ev.tone_amplitude(t, 1.3e-3 * np.sin(2 * math.pi * 6.64 * t + 0.4) + noise, 6.64)
-        # 600 samples after settling: standard error sigma sqrt(2 / 600) = 1.15e-6 m.
-        assert tone.high - tone.low == pytest.approx(2 * 1.96 * 2e-5 * math.sqrt(2 / 600), rel=0.1)
+        widths.append(tone.high - tone.low)
         covered += tone.low <= 1.3e-3 <= tone.high
-    assert covered >= 17
+    assert 180 <= covered <= 198
+    # 600 samples after settling: standard error sigma sqrt(2 / 600) = 1.15e-6 m; each width
+    # scatters with its residual's estimate (about +-6 % for 600 samples), their mean does not.
+    expected = 2 * 1.96 * 2e-5 * math.sqrt(2 / 600)
+    assert np.mean(widths) == pytest.approx(expected, rel=0.02)
+    assert all(w == pytest.approx(expected, rel=0.25) for w in widths)
 
 
 def test_ratios_and_decibels_add_half_widths_in_quadrature():
