@@ -32,6 +32,7 @@ from acld_bringup.evidence import (
 )
 from acld_bringup.metrics import SessionMetrics
 from acld_controller.study import GAP_BAND_DB
+from acld_core.contract import DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C
 
 PD_EQUAL = "pd_eq"
 PD_EFFORT = "pd_effort"
@@ -198,10 +199,24 @@ def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Ev
 
 
 def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
+    ol = _find(
+        on,
+        kind="closed_loop",
+        treatment="acld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="off",
+        signal="white",
+    )
     parts, verdicts, values = [], [], {}
     for law, label in ((PD_EQUAL, "PD (equal damping)"), ("hinf", "H-infinity")):
-        cl = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=law, signal="white")
+        cl = _find(
+            on,
+            kind="closed_loop",
+            treatment="acld",
+            temperature_c=DESIGN_TEMPERATURE_C,
+            law=law,
+            signal="white",
+        )
         absent = _absent(evidence, stack, "acld") if law == PD_EQUAL else ""
         gain, why = damping_gain(ol, cl, label, absent)
         values[f"{law}_damping_gain"] = gain.as_dict() if gain else None
@@ -210,7 +225,9 @@ def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidenc
             f"{label}: zeta1 {_txt(ol.first_mode_damping if ol else None, '.4f')} -> "
             f"{_txt(cl.first_mode_damping if cl else None, '.4f')}, x{_txt(gain, '.2f')}"
         )
-    own = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="pd", signal="white")
+    own = _find(
+        on, kind="closed_loop", treatment="acld", temperature_c=DESIGN_TEMPERATURE_C, law="pd", signal="white"
+    )
     gain, _ = damping_gain(ol, own, "PD (own best)")
     parts.append(f"beside it, PD at its own best: x{_txt(gain, '.2f')}")
     return Claim(
@@ -266,10 +283,33 @@ def _amplifies(
 
 
 def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
-    pd = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law=PD_EQUAL, signal="white")
-    hinf = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="hinf", signal="white")
-    own = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="pd", signal="white")
+    ol = _find(
+        on,
+        kind="closed_loop",
+        treatment="acld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="off",
+        signal="white",
+    )
+    pd = _find(
+        on,
+        kind="closed_loop",
+        treatment="acld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law=PD_EQUAL,
+        signal="white",
+    )
+    hinf = _find(
+        on,
+        kind="closed_loop",
+        treatment="acld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="hinf",
+        signal="white",
+    )
+    own = _find(
+        on, kind="closed_loop", treatment="acld", temperature_c=DESIGN_TEMPERATURE_C, law="pd", signal="white"
+    )
     centre = ol.band_centres_hz[1] if ol and ol.band_centres_hz else None
     snr = ol.second_band_snr if ol else None
     gate = (
@@ -320,10 +360,33 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
 
 
 def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="sine")
-    hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal="sine")
-    wpd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law=PD_EQUAL, signal="white")
-    whinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=50.0, law="hinf", signal="white")
+    pd = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=HOT_TEMPERATURE_C,
+        law=PD_EQUAL,
+        signal="sine",
+    )
+    hinf = _find(
+        on, kind="closed_loop", treatment="acpcld", temperature_c=HOT_TEMPERATURE_C, law="hinf", signal="sine"
+    )
+    wpd = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=HOT_TEMPERATURE_C,
+        law=PD_EQUAL,
+        signal="white",
+    )
+    whinf = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=HOT_TEMPERATURE_C,
+        law="hinf",
+        signal="white",
+    )
     a_pd = pd.attenuation_db if pd else None
     a_hinf = hinf.attenuation_db if hinf else None
     verdict = all_of(
@@ -365,9 +428,30 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) ->
 
 
 def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law=PD_EQUAL, signal="sine")
-    hinf = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="hinf", signal="sine")
-    own = _find(on, kind="closed_loop", treatment="acpcld", temperature_c=20.0, law="pd", signal="sine")
+    pd = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law=PD_EQUAL,
+        signal="sine",
+    )
+    hinf = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="hinf",
+        signal="sine",
+    )
+    own = _find(
+        on,
+        kind="closed_loop",
+        treatment="acpcld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="pd",
+        signal="sine",
+    )
     diff = None
     why = ""
     if pd and hinf and pd.attenuation_db and hinf.attenuation_db:
@@ -590,7 +674,14 @@ def _constrained_pd(stack: str, evidence: Evidence) -> Claim:
 def _design_route(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     key = f"identified-{stack}-acld-hinf"
     result = _design_result(evidence, key)
-    ol = _find(on, kind="closed_loop", treatment="acld", temperature_c=20.0, law="off", signal="white")
+    ol = _find(
+        on,
+        kind="closed_loop",
+        treatment="acld",
+        temperature_c=DESIGN_TEMPERATURE_C,
+        law="off",
+        signal="white",
+    )
     run = _find(on, kind="redesign", treatment="acld")
     gain, why = damping_gain(ol, run, "identified-plant H-infinity on the twin")
     if result is None:

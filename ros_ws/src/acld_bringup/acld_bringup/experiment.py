@@ -69,6 +69,8 @@ from acld_core.contract import (
     ACTIVE_TREATMENTS,
     ACTUATION_DELAY_S,
     CONTROLLER_OFF,
+    DESIGN_TEMPERATURE_C,
+    HOT_TEMPERATURE_C,
     MANIFEST,
     MANIFEST_FORMAT,
     SAMPLE_PERIOD_S,
@@ -82,7 +84,7 @@ from acld_core.formats import write_manifest
 from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 
-TEMPERATURES_C = (20.0, 50.0)
+TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
 #: Law label of the PD designed to the H-infinity design's first-mode damping (the graph runs
 #: it as the controller node's ``pd`` law from its own controller file).
 PD_EQUAL = "pd_eq"
@@ -92,7 +94,6 @@ PD_EFFORT = "pd_effort"
 #: PD at its own best.
 SESSION_LAWS = (CONTROLLER_OFF, PD_EQUAL, "hinf", "pd")
 SIGNALS = ("sine", "white")
-DESIGN_TEMPERATURE_C = 20.0
 #: The graph's controller law of each session law label.
 NODE_LAW = {CONTROLLER_OFF: CONTROLLER_OFF, "pd": "pd", "hinf": "hinf", PD_EQUAL: "pd", PD_EFFORT: "pd"}
 

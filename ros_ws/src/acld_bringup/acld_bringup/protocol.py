@@ -35,7 +35,7 @@ from acld_controller.design import built_in_plant, loop_modes, structural_modes
 from acld_controller.loop import close_loop
 from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
 from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
-from acld_core.contract import SAMPLE_PERIOD_S
+from acld_core.contract import DESIGN_TEMPERATURE_C, SAMPLE_PERIOD_S
 
 #: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C; at the 20 C
 #: design point the uncertainty is zero and every designed loop is stable by construction).
@@ -87,7 +87,7 @@ def robustness_rows(
     temperatures_c: Sequence[float] = ROBUSTNESS_TEMPERATURES_C,
 ) -> dict[str, list[tuple[float, float, bool]]]:
     """``{law: [(temperature C, eq 18 margin, stable), ...]}`` of each law designed at 20 C."""
-    design = _plant(treatment, 20.0, stack)
+    design = _plant(treatment, DESIGN_TEMPERATURE_C, stack)
     f = frequency_grid(design, SAMPLE_PERIOD_S, GRID_POINTS)
     g0 = voltage_response(design, f)
     responses = {
@@ -138,7 +138,7 @@ def stability_constrained_pd(
         scale = low
     else:
         scale = 1.0
-    beam = _plant(treatment, 20.0, stack)
+    beam = _plant(treatment, DESIGN_TEMPERATURE_C, stack)
     open_loop = structural_modes(beam)[0].damping_ratio
     closed = loop_modes(beam, scaled_law(K, scale))[1][0] if scale > 0 else None
     if scale > 0 and closed is None:
@@ -164,7 +164,7 @@ def reachable_pd(stack: str, treatment: str, damping_target: float) -> dict[str,
     of its reach: ``{controller: (A, B, C, D), reach: PdReach.as_dict()}``; None when a PD
     reaches the target (the equal-damping PD then exists and is the experiment's ``pd_eq``)."""
     try:
-        design_pd(_plant(treatment, 20.0, stack), PdOptions(damping_target=damping_target))
+        design_pd(_plant(treatment, DESIGN_TEMPERATURE_C, stack), PdOptions(damping_target=damping_target))
     except UnreachableDampingError as err:
         reach = {k: v if math.isfinite(v) else None for k, v in err.reach.as_dict().items()}
         return {"controller": err.best.controller, "reach": reach}

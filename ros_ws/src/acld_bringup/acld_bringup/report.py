@@ -36,7 +36,13 @@ from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_re
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE
+from acld_core.contract import (
+    ACTIVE_TREATMENTS,
+    CONTROL_VOLTAGE,
+    DESIGN_TEMPERATURE_C,
+    HOT_TEMPERATURE_C,
+    SPEAKER_FORCE,
+)
 from acld_core.errors import FormatError, SignalError
 from acld_core.formats import read_manifest, read_plant
 from acld_core.signals import AlignedSignals
@@ -60,7 +66,12 @@ LAW_STYLES = {
 }
 TREATMENT_LABELS = {"acld": "ACLD", "acpcld": "AC/PCLD", "pcld": "PCLD", "bare": "bare"}
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
-CLOSED_LOOP_FIGURES = ((14, "acld", 20.0), (15, "acpcld", 20.0), (16, "acld", 50.0), (17, "acpcld", 50.0))
+CLOSED_LOOP_FIGURES = (
+    (14, "acld", DESIGN_TEMPERATURE_C),
+    (15, "acpcld", DESIGN_TEMPERATURE_C),
+    (16, "acld", HOT_TEMPERATURE_C),
+    (17, "acpcld", HOT_TEMPERATURE_C),
+)
 
 
 def _pyplot():
@@ -242,7 +253,7 @@ def figure_model_tf(path: Path, stack: str) -> Path:
     frequency = np.logspace(0, 2, 400)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     for treatment, color in (("acld", "tab:blue"), ("acpcld", "tab:red")):
-        for temperature, style in ((20.0, "-"), (50.0, "--")):
+        for temperature, style in ((DESIGN_TEMPERATURE_C, "-"), (HOT_TEMPERATURE_C, "--")):
             model = beam_model(treatment, temperature, stack)
             response = model.frequency_response(frequency)[0]
             label = f"{TREATMENT_LABELS[treatment]} {temperature:g} C"
@@ -276,8 +287,8 @@ def figure_identified_tf(
         if treatment not in identified:
             continue
         plant = read_plant(identified[treatment])
-        reference = beam_model(treatment, 20.0, stack)
-        f1, f2 = twin_mode_frequencies(stack, treatment, 20.0)
+        reference = beam_model(treatment, DESIGN_TEMPERATURE_C, stack)
+        f1, f2 = twin_mode_frequencies(stack, treatment, DESIGN_TEMPERATURE_C)
         truth = _twin_open_modes(stack, treatment)
         frequency = np.logspace(0, math.log10(95.0), 800)
         response = plant.frequency_response(frequency)
@@ -327,7 +338,7 @@ def figure_identified_tf(
 
 @functools.lru_cache(maxsize=16)
 def _twin_open_modes(
-    stack: str, treatment: str, temperature_c: float = 20.0
+    stack: str, treatment: str, temperature_c: float = DESIGN_TEMPERATURE_C
 ) -> tuple[tuple[float, float], ...]:
     modes = vibration_modes(beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack))
     return tuple((m.frequency_hz, m.damping_ratio) for m in modes[:3])
@@ -696,8 +707,8 @@ def first_mode_gap_db(
     ln 10); gains' own scatter is smaller and left out.
     """
     out: dict[str, Any] = {
-        "twin": first_mode_gain_db(beam_model("acld", 20.0, stack))[0]
-        - first_mode_gain_db(beam_model("acpcld", 20.0, stack))[0]
+        "twin": first_mode_gain_db(beam_model("acld", DESIGN_TEMPERATURE_C, stack))[0]
+        - first_mode_gain_db(beam_model("acpcld", DESIGN_TEMPERATURE_C, stack))[0]
     }
     if not {"acld", "acpcld"} <= set(identified):
         out["why"] = "an identification (era) of ACLD or AC/PCLD failed or was not run"
@@ -705,7 +716,7 @@ def first_mode_gap_db(
     peaks, halves = {}, []
     for treatment in ACTIVE_TREATMENTS:
         plant = read_plant(identified[treatment])
-        f1 = twin_mode_frequencies(stack, treatment, 20.0)[0]
+        f1 = twin_mode_frequencies(stack, treatment, DESIGN_TEMPERATURE_C)[0]
         modes = [
             m
             for m in (era.get(treatment) or {}).get("modes", [])

@@ -68,7 +68,7 @@ import numpy as np
 from acld_controller.design import loop_modes, structural_modes
 from acld_controller.loop import close_loop, sampled_design_plant
 from acld_controller.pd import design_pd
-from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
+from acld_core.contract import CONTROL_VOLTAGE, DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C, SAMPLE_PERIOD_S
 from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model, first_mode_gain_db, shear_lag_length, vibration_modes
 from acld_plant.errors import ModelError
@@ -76,8 +76,8 @@ from acld_plant.stack import STACK_FORMAT, Layer, Stack, load_stack, stack_from_
 from acld_plant.viscoelastic import MATERIALS
 
 #: The two temperatures of the paper's experiments, C.
-LOW_TEMPERATURE_C = 20.0
-HIGH_TEMPERATURE_C = 50.0
+LOW_TEMPERATURE_C = DESIGN_TEMPERATURE_C
+HIGH_TEMPERATURE_C = HOT_TEMPERATURE_C
 #: The paper's gap between ACLD and AC/PCLD at the first mode (Figure 9), dB.
 PAPER_GAP_DB = 20.0
 #: What counts as "about 20 dB": the band the experiment report uses for the same claim, dB.

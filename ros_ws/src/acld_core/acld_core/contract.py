@@ -79,6 +79,11 @@ CLOCK_MODES: Final = ("realtime", "lockstep")
 #: The speaker's disturbance signals.
 SPEAKER_SIGNALS: Final = ("off", "sine", "white", "chirp", "impulse")
 
+#: The paper's two test temperatures, C: every law is designed at the first (its design plant),
+#: and the second is where the paper finds the PD worse than open loop.
+DESIGN_TEMPERATURE_C: Final = 20.0
+HOT_TEMPERATURE_C: Final = 50.0
+
 #: The controller's sample period (s): the paper's 200 Hz loop.
 SAMPLE_PERIOD_S: Final = 0.005
 SAMPLE_RATE_HZ: Final = 1.0 / SAMPLE_PERIOD_S
