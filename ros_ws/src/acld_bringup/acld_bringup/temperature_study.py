@@ -38,7 +38,6 @@ import numpy as np
 from acld_bringup import engine as engine_module
 from acld_bringup.evidence import Interval
 from acld_bringup.experiment import (
-    DESIGN_TEMPERATURE_C,
     PD_EQUAL,
     Durations,
     Experiment,
@@ -50,7 +49,7 @@ from acld_bringup.protocol import robustness_rows
 from acld_bringup.report import _pyplot, compute_metrics
 from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, STACKS
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, DESIGN_TEMPERATURE_C, STACKS
 from acld_core.formats import read_manifest, write_manifest
 
 #: The map's temperatures, C: 10 to 60 every 5.
