@@ -80,7 +80,14 @@ from acld_plant.simulator import BeamSimulator, VoltageGate
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import EVENTS_EXECUTOR, SubscriptionWaiter, close_executor, make_executor, run_node
-from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, publisher_labels, signal_publisher_qos
+from acld_ros.topics import (
+    SIGNAL_QOS,
+    DiagnosticsPublisher,
+    publisher_labels,
+    set_stamp,
+    signal_publisher_qos,
+    stamp_to_ns,
+)
 
 _VOLTAGE, _SPEAKER = 0, 1
 #: How often the publishers of the voltage topic are counted, s.
@@ -88,7 +95,6 @@ _SOURCE_CHECK_PERIOD_S = 0.1
 #: How often the loop hands one turn to the executor (parameter requests, the diagnostics
 #: timer), s; a turn costs far more than waiting on the two inputs alone.
 _SERVICE_PERIOD_S = 0.02
-_NS = 1_000_000_000
 
 
 def build_beam_model(
@@ -102,16 +108,6 @@ def build_beam_model(
         n_elements=n_elements,
         tip_mass_kg=None if tip_mass_kg < 0 else tip_mass_kg,
     )
-
-
-def _set_stamp(stamp, stamp_ns: int) -> None:
-    """Write integer nanoseconds into a ``builtin_interfaces/Time`` in place."""
-    stamp.sec = stamp_ns // _NS
-    stamp.nanosec = stamp_ns % _NS
-
-
-def _stamp_ns(stamp) -> int:
-    return stamp.sec * _NS + stamp.nanosec
 
 
 class BeamNode(Node):
@@ -279,7 +275,7 @@ class BeamNode(Node):
     # ------------------------------------------------------------------ publishing and inputs
     def _publish_tip(self, stamp_ns: int, tip_m: float) -> None:
         msg = self._tip_msg
-        _set_stamp(msg.header.stamp, stamp_ns)
+        set_stamp(msg.header.stamp, stamp_ns)
         msg.vector.z = tip_m
         self._tip_pub.publish(msg)
 
@@ -287,21 +283,21 @@ class BeamNode(Node):
         if self._applied_pub.get_subscription_count() == 0:
             return  # nobody listens: spare the serialization
         msg = self._applied_msg
-        _set_stamp(msg.header.stamp, stamp_ns)
+        set_stamp(msg.header.stamp, stamp_ns)
         msg.vector.x = voltage_v
         msg.vector.z = force_n
         self._applied_pub.publish(msg)
 
     def _publish_clock(self, stamp_ns: int) -> None:
         if self._clock_pub.get_subscription_count() > 0:  # else nobody follows /clock yet
-            _set_stamp(self._clock_msg.clock, stamp_ns)
+            set_stamp(self._clock_msg.clock, stamp_ns)
             self._clock_pub.publish(self._clock_msg)
 
     def _on_voltage(self, msg: Vector3Stamped) -> None:
-        self.stepper.on_voltage(_stamp_ns(msg.header.stamp), msg.vector.x, time.monotonic_ns())
+        self.stepper.on_voltage(stamp_to_ns(msg.header.stamp), msg.vector.x, time.monotonic_ns())
 
     def _on_speaker(self, msg: Vector3Stamped) -> None:
-        self.stepper.on_speaker(_stamp_ns(msg.header.stamp), msg.vector.z, time.monotonic_ns())
+        self.stepper.on_speaker(stamp_to_ns(msg.header.stamp), msg.vector.z, time.monotonic_ns())
 
     # ------------------------------------------------------------------ loops
     def spin_forever(self) -> None:

@@ -29,11 +29,10 @@ from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import run_node, spin_waiting_on
-from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, signal_publisher_qos, stamp_to_ns
+from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, set_stamp, signal_publisher_qos, stamp_to_ns
 
 #: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
 _TURN_PERIOD_S = 0.1
-_NS = 1_000_000_000
 
 
 class SpeakerNode(Node):
@@ -81,8 +80,7 @@ class SpeakerNode(Node):
 
     def _publish(self, stamp_ns: int, value: float) -> None:
         msg = self._msg
-        msg.header.stamp.sec = stamp_ns // _NS
-        msg.header.stamp.nanosec = stamp_ns % _NS
+        set_stamp(msg.header.stamp, stamp_ns)
         msg.vector.z = value
         try:
             self._pub.publish(msg)

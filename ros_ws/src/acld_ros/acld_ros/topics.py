@@ -33,15 +33,25 @@ def signal_publisher_qos(lockstep: bool) -> QoSProfile:
     return LOCKSTEP_SIGNAL_QOS if lockstep else SIGNAL_QOS
 
 
+_NS = 1_000_000_000
+
+
 def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
 
 
 def ns_to_stamp(nanoseconds: int) -> Time:
     """Integer nanoseconds to ``builtin_interfaces/Time``."""
     nanoseconds = int(nanoseconds)
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+    return Time(sec=nanoseconds // _NS, nanosec=nanoseconds % _NS)
+
+
+def set_stamp(stamp: Time, nanoseconds: int) -> None:
+    """Write integer nanoseconds into ``stamp`` in place (a message reused on the sample path
+    allocates no new ``Time``)."""
+    stamp.sec = nanoseconds // _NS
+    stamp.nanosec = nanoseconds % _NS
 
 
 def publisher_label(info) -> str:
