@@ -130,7 +130,6 @@ class RecorderSession:
         )
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
-        self._in_writer: set[str] = set()  # topics added to the writer (first message written)
         #: Messages written so far.
         self.received = 0
         #: Why recording stopped early (a write failed), or None.
@@ -209,9 +208,8 @@ class RecorderSession:
             except bag.BagError:
                 stamp = received_ns
         try:
-            if topic not in self._in_writer:
+            if topic not in self.writer.counts:
                 self.writer.add_topic(topic, self._types[topic], offered_qos())
-                self._in_writer.add(topic)
             self.writer.write(topic, data, received_ns, stamp)
         except OSError as err:
             self._fail(err)

@@ -18,7 +18,6 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
-from rclpy.task import Future
 
 #: Environment variable that picks the executor of every node of the testbed (for comparisons);
 #: unset: the events executor where the installed rclpy has it.
@@ -116,40 +115,13 @@ SPIN_TURN_S = 0.5
 def spin_until_shutdown(executor: Executor, context: Context, turn_s: float = SPIN_TURN_S) -> None:
     """Spin ``executor`` until ``context`` shuts down (Ctrl-C, ``rclpy.shutdown``).
 
-    Turns of ``turn_s`` (s) rather than ``executor.spin()``: the events executor's ``spin()``
-    of rclpy 7.1.6 runs no timer and does not return when the context shuts down. On the
-    events executor a turn is :func:`spin_turn` (every event of ``turn_s`` dispatched inside
-    the executor, without a return to Python between two messages); on another executor one
-    ``spin_once`` of at most ``turn_s``. Raises ``ExternalShutdownException`` when the
-    context shuts down during a turn (as ``rclpy.spin`` does).
+    Turns of at most ``turn_s`` (s) rather than ``executor.spin()``: the events executor's
+    ``spin()`` of rclpy 7.1.6 runs no timer and does not return when the context shuts down,
+    while its ``spin_once`` does both. Raises ``ExternalShutdownException`` when the context
+    shuts down during a turn (as ``rclpy.spin`` does).
     """
-    if executor_name(executor) == EVENTS_EXECUTOR:
-        never = Future()
-        while context.ok():
-            executor.spin_until_future_complete(never, timeout_sec=turn_s)
-        return
     while context.ok():
         executor.spin_once(timeout_sec=turn_s)
-
-
-def spin_turn(executor: Executor, turn_s: float, until: Future | None = None) -> None:
-    """Dispatch every event for ``turn_s`` (s) of wall time, or until ``until`` is done.
-
-    On the events executor the events of the whole turn are dispatched inside the executor
-    (``spin_until_future_complete`` on a future nobody completes, or on ``until``): one call
-    from Python per turn instead of one per message, timers included; it raises
-    ``ExternalShutdownException`` as soon as the context shuts down. On another executor,
-    ``spin_once`` until the turn is over or ``until`` is done.
-    """
-    if executor_name(executor) == EVENTS_EXECUTOR:
-        executor.spin_until_future_complete(until if until is not None else Future(), timeout_sec=turn_s)
-        return
-    end = time.monotonic() + turn_s
-    while True:
-        remaining = end - time.monotonic()
-        if remaining <= 0 or (until is not None and until.done()):
-            return
-        executor.spin_once(timeout_sec=remaining)
 
 
 def close_executor(executor: Executor, node: Node | None = None) -> None:
