@@ -208,7 +208,7 @@ def test_swap_while_the_beam_runs_in_lockstep(launch, ros, designs):
     ros.node.create_subscription(
         Vector3Stamped, TIP, lambda m: tips.__setitem__(stamp_to_ns(m.header.stamp), m.vector.z), SIGNAL_QOS
     )
-    ros.node.create_subscription(
+    volt_reader = ros.node.create_subscription(
         Vector3Stamped,
         VOLTAGE,
         lambda m: volts.__setitem__(stamp_to_ns(m.header.stamp), m.vector.x),
@@ -227,14 +227,17 @@ def test_swap_while_the_beam_runs_in_lockstep(launch, ros, designs):
 
     ros.node.create_subscription(Clock, "/clock", on_clock, SIGNAL_QOS)
     controller = start_controller(launch, cache, "hinf", use_sim_time="true")
-    # The probe must see the graph before the beam takes its first step (the replay starts at k = 1).
-    assert ros.spin_until(lambda: ros.node.count_publishers(VOLTAGE) > 0, 60.0), controller.output()
+    # The probe must see the graph before the beam takes its first step (the replay starts at k = 1):
+    # its voltage reader matched to the controller here, its tip reader counted by the beam
+    # (lockstep_wait_subscribers: the controller's and the probe's).
+    assert ros.spin_until(lambda: volt_reader.get_publisher_count() > 0, 60.0), controller.output()
     ros.spin_for(0.5)
     beam = launch(
         [
             "ros2", "run", "acld_plant", "beam", "--ros-args",
             "-p", "clock:=lockstep", "-p", "lockstep_wait_for:=control_voltage,speaker",
             "-p", "sensor_noise_m:=2e-5", "-p", "lockstep_timeout_s:=2.0",
+            "-p", "lockstep_wait_subscribers:=2",
         ],
         name="beam",
     )  # fmt: skip

@@ -44,7 +44,7 @@ from acld_identification.recorder_session import (
     StopSignals,
 )
 from acld_ros.parameters import guard_parameter_sets, string_descriptor
-from acld_ros.spin import close_executor, executor_kind, make_executor, spin_turn
+from acld_ros.spin import close_executor, executor_kind, make_executor
 
 __all__ = [
     "BEAM_NODE",
@@ -288,9 +288,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
     Here :class:`StopSignals` only sets a flag; the loop sees it when the executor's turn
     returns (at most STOP_POLL_S later: a Python signal handler runs between two turns), and
     the bag is drained, finalized and the node destroyed with the context still up, the
-    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s; each
-    turn (:func:`acld_ros.spin.spin_turn`) dispatches every message of STOP_POLL_S inside the
-    executor, so a message costs no return to this loop.
+    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s.
     """
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -306,7 +304,7 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
             executor, _ = make_executor(node.context)
             executor.add_node(node)
             while not stop.requested and rclpy.ok() and node.session.recording:
-                spin_turn(executor, STOP_POLL_S)
+                executor.spin_once(timeout_sec=STOP_POLL_S)
         finally:
             with stop.held():
                 if node is not None:
