@@ -113,6 +113,18 @@ def test_refinement_intervals_scale_with_the_noise_and_cover_the_truth():
     assert np.all((ratio > 2.0) & (ratio < 8.0)), ratio
 
 
+def test_an_interval_too_wide_for_a_float_is_left_uncomputed(monkeypatch):
+    """A log-damping half-width that exp() cannot take (a mode the data hardly constrain) gives
+    a NaN interval, as a singular fit does, instead of an OverflowError that stopped `era`."""
+    A, _, _, _, u, clean = _noise_free(CASE)
+    y = clean + CASE.noise_rms * np.random.default_rng(6).normal(size=clean.shape)
+    monkeypatch.setattr(refine.student_t, "ppf", lambda *_: 1e6)  # half-widths of ~1e6 nepers
+    result = refine.refine(A, [(u, y)], CASE.dt)
+    assert result is not None
+    assert np.all(np.isnan(np.asarray(result.intervals)[:, 1]))
+    assert np.all(np.isfinite(result.damping_ratio))
+
+
 def test_refinement_is_not_run_on_long_records_or_without_oscillatory_poles():
     A, _, _, _, u, y = _noise_free(CASE)
     assert refine.refine(A, [(u, y)], CASE.dt, max_samples=u.shape[1] - 1) is None

@@ -342,7 +342,10 @@ def _intervals(problem: _Problem, theta: np.ndarray, blocks: int) -> np.ndarray:
     for e in range(modes):
         f, lz = theta[2 * e], theta[2 * e + 1]
         out[e, 0] = f - half[2 * e], f + half[2 * e]
-        out[e, 1] = math.exp(lz - half[2 * e + 1]), math.exp(lz + half[2 * e + 1])
+        # A log-damping half-width beyond what a float can exponentiate is no interval at all:
+        # left NaN (not computed), as for a singular fit.
+        if lz + half[2 * e + 1] < math.log(np.finfo(float).max):
+            out[e, 1] = math.exp(lz - half[2 * e + 1]), math.exp(lz + half[2 * e + 1])
     return out
 
 
