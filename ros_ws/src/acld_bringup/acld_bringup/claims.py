@@ -121,6 +121,15 @@ def _find(sessions: Sequence[SessionMetrics], **match: Any) -> SessionMetrics | 
     return None
 
 
+def _loop(
+    on: Sequence[SessionMetrics], treatment: str, temperature_c: float, law: str, signal: str
+) -> SessionMetrics | None:
+    """The closed-loop session of ``treatment`` at ``temperature_c`` (C) with ``law`` and speaker
+    ``signal``, or None."""
+    match = {"treatment": treatment, "temperature_c": temperature_c, "law": law, "signal": signal}
+    return _find(on, kind="closed_loop", **match)
+
+
 def _txt(item: Interval | float | None, spec: str = ".3g", unit: str = "") -> str:
     if item is None:
         return "missing"
@@ -199,24 +208,10 @@ def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Ev
 
 
 def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    ol = _find(
-        on,
-        kind="closed_loop",
-        treatment="acld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="off",
-        signal="white",
-    )
+    ol = _loop(on, "acld", DESIGN_TEMPERATURE_C, "off", "white")
     parts, verdicts, values = [], [], {}
     for law, label in ((PD_EQUAL, "PD (equal damping)"), ("hinf", "H-infinity")):
-        cl = _find(
-            on,
-            kind="closed_loop",
-            treatment="acld",
-            temperature_c=DESIGN_TEMPERATURE_C,
-            law=law,
-            signal="white",
-        )
+        cl = _loop(on, "acld", DESIGN_TEMPERATURE_C, law, "white")
         absent = _absent(evidence, stack, "acld") if law == PD_EQUAL else ""
         gain, why = damping_gain(ol, cl, label, absent)
         values[f"{law}_damping_gain"] = gain.as_dict() if gain else None
@@ -225,9 +220,7 @@ def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidenc
             f"{label}: zeta1 {_txt(ol.first_mode_damping if ol else None, '.4f')} -> "
             f"{_txt(cl.first_mode_damping if cl else None, '.4f')}, x{_txt(gain, '.2f')}"
         )
-    own = _find(
-        on, kind="closed_loop", treatment="acld", temperature_c=DESIGN_TEMPERATURE_C, law="pd", signal="white"
-    )
+    own = _loop(on, "acld", DESIGN_TEMPERATURE_C, "pd", "white")
     gain, _ = damping_gain(ol, own, "PD (own best)")
     parts.append(f"beside it, PD at its own best: x{_txt(gain, '.2f')}")
     return Claim(
@@ -283,33 +276,10 @@ def _amplifies(
 
 
 def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    ol = _find(
-        on,
-        kind="closed_loop",
-        treatment="acld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="off",
-        signal="white",
-    )
-    pd = _find(
-        on,
-        kind="closed_loop",
-        treatment="acld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law=PD_EQUAL,
-        signal="white",
-    )
-    hinf = _find(
-        on,
-        kind="closed_loop",
-        treatment="acld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="hinf",
-        signal="white",
-    )
-    own = _find(
-        on, kind="closed_loop", treatment="acld", temperature_c=DESIGN_TEMPERATURE_C, law="pd", signal="white"
-    )
+    ol = _loop(on, "acld", DESIGN_TEMPERATURE_C, "off", "white")
+    pd = _loop(on, "acld", DESIGN_TEMPERATURE_C, PD_EQUAL, "white")
+    hinf = _loop(on, "acld", DESIGN_TEMPERATURE_C, "hinf", "white")
+    own = _loop(on, "acld", DESIGN_TEMPERATURE_C, "pd", "white")
     centre = ol.band_centres_hz[1] if ol and ol.band_centres_hz else None
     snr = ol.second_band_snr if ol else None
     gate = (
@@ -360,33 +330,10 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
 
 
 def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=HOT_TEMPERATURE_C,
-        law=PD_EQUAL,
-        signal="sine",
-    )
-    hinf = _find(
-        on, kind="closed_loop", treatment="acpcld", temperature_c=HOT_TEMPERATURE_C, law="hinf", signal="sine"
-    )
-    wpd = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=HOT_TEMPERATURE_C,
-        law=PD_EQUAL,
-        signal="white",
-    )
-    whinf = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=HOT_TEMPERATURE_C,
-        law="hinf",
-        signal="white",
-    )
+    pd = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "sine")
+    hinf = _loop(on, "acpcld", HOT_TEMPERATURE_C, "hinf", "sine")
+    wpd = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "white")
+    whinf = _loop(on, "acpcld", HOT_TEMPERATURE_C, "hinf", "white")
     a_pd = pd.attenuation_db if pd else None
     a_hinf = hinf.attenuation_db if hinf else None
     verdict = all_of(
@@ -428,30 +375,9 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) ->
 
 
 def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law=PD_EQUAL,
-        signal="sine",
-    )
-    hinf = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="hinf",
-        signal="sine",
-    )
-    own = _find(
-        on,
-        kind="closed_loop",
-        treatment="acpcld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="pd",
-        signal="sine",
-    )
+    pd = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, PD_EQUAL, "sine")
+    hinf = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, "hinf", "sine")
+    own = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, "pd", "sine")
     diff = None
     why = ""
     if pd and hinf and pd.attenuation_db and hinf.attenuation_db:
@@ -674,14 +600,7 @@ def _constrained_pd(stack: str, evidence: Evidence) -> Claim:
 def _design_route(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
     key = f"identified-{stack}-acld-hinf"
     result = _design_result(evidence, key)
-    ol = _find(
-        on,
-        kind="closed_loop",
-        treatment="acld",
-        temperature_c=DESIGN_TEMPERATURE_C,
-        law="off",
-        signal="white",
-    )
+    ol = _loop(on, "acld", DESIGN_TEMPERATURE_C, "off", "white")
     run = _find(on, kind="redesign", treatment="acld")
     gain, why = damping_gain(ol, run, "identified-plant H-infinity on the twin")
     if result is None:
