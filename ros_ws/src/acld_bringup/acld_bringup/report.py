@@ -34,6 +34,7 @@ from acld_bringup import evidence
 from acld_bringup import metrics as mx
 from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
+from acld_bringup.labels import LAW_LABELS, TREATMENT_LABELS
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
 from acld_core.contract import (
@@ -49,22 +50,12 @@ from acld_core.signals import AlignedSignals
 from acld_plant.beam import beam_model, first_mode_gain_db, vibration_modes
 from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 
-LAW_LABELS = {
-    "off": "open loop",
-    "pd": "PD (own best)",
-    "pd_eq": "PD (H-infinity's damping)",
-    "pd_effort": "PD (ACLD H-infinity's damping)",
-    "hinf": "H-infinity",
-    "none": "no controller",
-    "swap": "swap",
-}
 LAW_STYLES = {
     "off": ("0.45", "-"),
     "pd": ("tab:orange", ":"),
     "pd_eq": ("tab:red", "--"),
     "hinf": ("tab:blue", "-"),
 }
-TREATMENT_LABELS = {"acld": "ACLD", "acpcld": "AC/PCLD", "pcld": "PCLD", "bare": "bare"}
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
 CLOSED_LOOP_FIGURES = (
     (14, "acld", DESIGN_TEMPERATURE_C),

@@ -45,6 +45,7 @@ from acld_bringup.experiment import (
     design_key,
     model_first_mode_hz,
 )
+from acld_bringup.labels import LAW_LABELS, TREATMENT_LABELS
 from acld_bringup.protocol import robustness_rows
 from acld_bringup.report import _pyplot, compute_metrics
 from acld_controller.controller_file import read_controller
@@ -67,19 +68,12 @@ GROWTH_LIMIT = 3.0
 LIMIT_CYCLE_FRACTION = 0.5
 REPORT = "temperature-study.md"
 DATA = "temperature-study.json"
-LAW_NAMES = {
-    CONTROLLER_OFF: "open loop",
-    "pd": "PD (own best)",
-    PD_EQUAL: "PD (H-infinity's damping)",
-    "hinf": "H-infinity",
-}
 LAW_STYLES = {
     CONTROLLER_OFF: ("0.45", "o"),
     "pd": ("tab:orange", "v"),
     PD_EQUAL: ("tab:red", "s"),
     "hinf": ("tab:blue", "D"),
 }
-TREATMENT_NAMES = {"acld": "ACLD", "acpcld": "AC/PCLD"}
 
 
 def study_plan(
@@ -285,7 +279,7 @@ def table(rows: Sequence[Mapping[str, Any]], stack: str, treatment: str) -> str:
             continue
         twin = {True: "yes", False: "**no**", None: "-"}[r["stable_twin"]]
         lines.append(
-            f"| {r['temperature_c']:g} | {LAW_NAMES.get(r['law'], r['law'])} | {_ci(r['f1_hz'], '.3f')} | "
+            f"| {r['temperature_c']:g} | {LAW_LABELS.get(r['law'], r['law'])} | {_ci(r['f1_hz'], '.3f')} | "
             f"{_num(r['twin_f1_hz'], '.3f')} | {_ci(r['zeta1'], '.4f')} | {_num(r['twin_zeta1'], '.4f')} | "
             f"{_ci(r['f2_hz'], '.2f')} | {_num(r['twin_f2_hz'], '.2f')} | {_ci(r['zeta2'], '.4f')} | "
             f"{_num(r['twin_zeta2'], '.4f')} | {r['stable_bags']} | {twin} | {_margin(r['eq18_margin'])} | "
@@ -329,10 +323,10 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
                         color=color,
                         ms=4,
                         capsize=2,
-                        label=LAW_NAMES[law],
+                        label=LAW_LABELS[law],
                     )
             ax.set(
-                title=f"{TREATMENT_NAMES.get(treatment, treatment)}: damping of the {title}",
+                title=f"{TREATMENT_LABELS.get(treatment, treatment)}: damping of the {title}",
                 xlabel="beam temperature (C)",
                 ylabel="damping ratio (1)",
             )
@@ -356,14 +350,14 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
                 continue
             t = [r["temperature_c"] for r in points]
             margin = [r["eq18_margin"] for r in points]
-            ax.semilogy(t, margin, "-", marker=marker, color=color, ms=4, label=LAW_NAMES[law])
+            ax.semilogy(t, margin, "-", marker=marker, color=color, ms=4, label=LAW_LABELS[law])
             for r, value in zip(points, margin, strict=True):
                 if r["stable_twin"] is False:
                     ax.plot(r["temperature_c"], value, "x", color="k", ms=10)
         ax.axhline(1.0, color="k", lw=1)
         ax.set(
-            title=f"{TREATMENT_NAMES.get(treatment, treatment)}: eq 18 margin (> 1: guaranteed; x: unstable; "
-            f"none at {DESIGN_TEMPERATURE_C:g} C)",
+            title=f"{TREATMENT_LABELS.get(treatment, treatment)}: eq 18 margin "
+            f"(> 1: guaranteed; x: unstable; none at {DESIGN_TEMPERATURE_C:g} C)",
             xlabel="beam temperature (C)",
             ylabel="min over f of (1/|T|) / |Delta_m| (1)",
         )
@@ -419,7 +413,7 @@ def write_study_report(
         f"{len(rows)} points: stacks {', '.join(plan.get('stacks', []))}; treatments "
         f"{', '.join(plan.get('treatments', []))}; temperatures "
         f"{', '.join(f'{t:g}' for t in plan.get('temperatures_c', []))} C; laws "
-        f"{', '.join(LAW_NAMES.get(law, law) for law in plan.get('laws', []))}, each designed at "
+        f"{', '.join(LAW_LABELS.get(law, law) for law in plan.get('laws', []))}, each designed at "
         f"{DESIGN_TEMPERATURE_C:g} C. "
         f"Each point is one lockstep session of white speaker force "
         f"({plan.get('durations_s', {}).get('white_s', float('nan')):g} sim s, "
@@ -465,7 +459,7 @@ def write_study_report(
         out += [f"![{stack} stack]({os.path.relpath(path, results)})", ""]
     for stack in plan.get("stacks", []):
         for treatment in plan.get("treatments", []):
-            out += [f"## {stack} stack, {TREATMENT_NAMES.get(treatment, treatment)}", ""]
+            out += [f"## {stack} stack, {TREATMENT_LABELS.get(treatment, treatment)}", ""]
             out += [table(rows, stack, treatment), ""]
     if problems:
         out += ["## Problems", "", *[f"- {p}" for p in problems], ""]
