@@ -40,7 +40,9 @@ def test_parameter_file_has_a_section_per_node_with_the_options(tmp_path):
         "signal": "sine",
         "frequency_hz": 6.8,
         "use_sim_time": True,
+        "lockstep_wait_subscribers": 2,  # it publishes once both takers are known
     }
+    assert controller["lockstep_wait_subscribers"] == 1  # the recorder, besides itself
     assert doc["acld_recorder"]["ros__parameters"]["output"] == str(tmp_path / "s1")
     path = graph.write_params_file(graph.params_path_for(options.bag), doc)
     assert path.name == "s1.params.yaml"
@@ -52,9 +54,14 @@ def test_lockstep_beam_waits_for_every_node_that_takes_the_laser_samples(tmp_pat
     beam = graph.session_parameters(identification)["acld_beam"]["ros__parameters"]
     assert beam["lockstep_wait_for"] == "control_voltage,speaker"  # the excitation drives the voltage
     assert beam["lockstep_wait_subscribers"] == 2  # recorder and identifier; no controller
+    doc = graph.session_parameters(identification)
+    assert doc["acld_excitation"]["ros__parameters"]["lockstep_wait_subscribers"] == 2
+    assert doc["acld_speaker"]["ros__parameters"]["lockstep_wait_subscribers"] == 2
     open_loop = graph.SessionOptions(bag=tmp_path / "ol", law=None)
-    beam = graph.session_parameters(open_loop)["acld_beam"]["ros__parameters"]
+    doc = graph.session_parameters(open_loop)
+    beam = doc["acld_beam"]["ros__parameters"]
     assert beam["lockstep_wait_for"] == "speaker" and beam["lockstep_wait_subscribers"] == 1
+    assert doc["acld_speaker"]["ros__parameters"]["lockstep_wait_subscribers"] == 1
 
 
 def test_realtime_session_has_no_sim_time_and_identification_has_excitation_not_controller(tmp_path):
@@ -64,7 +71,8 @@ def test_realtime_session_has_no_sim_time_and_identification_has_excitation_not_
     assert "acld_controller" not in doc
     assert doc["acld_excitation"]["ros__parameters"] == {"amplitude_v": 2.0, "use_sim_time": False}
     assert "lockstep_wait_for" not in doc["acld_beam"]["ros__parameters"]
-    assert "lockstep_wait_subscribers" not in doc["acld_beam"]["ros__parameters"]
+    for node in ("acld_beam", "acld_speaker", "acld_excitation"):
+        assert "lockstep_wait_subscribers" not in doc[node]["ros__parameters"]  # wall clock: no wait
 
 
 def test_base_file_supplies_defaults_and_options_win(tmp_path):

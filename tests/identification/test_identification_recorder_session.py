@@ -67,6 +67,15 @@ def test_topics_the_node_form_and_the_ros2_bag_form_subscribe_to(tmp_path):
     ]
 
 
+def test_the_contract_topics_are_subscribed_at_start_with_the_laser_topic_last(tmp_path):
+    # Rule 1 of the lockstep start: whoever sees the laser subscription has matched the others.
+    topics = [topic for topic, _ in RecorderSession(tmp_path / "node").contract_topics()]
+    assert topics[-1] == TIP
+    assert set(topics) == {TIP, "/acld/control_voltage", "/acld/speaker", "/acld/applied_voltage", "/clock"}
+    two = RecordSelection(topics=(TIP, "/acld/speaker"), contract=False)  # ros2 bag record TIP SPEAKER
+    assert [t for t, _ in RecorderSession(tmp_path / "two", two).contract_topics()] == ["/acld/speaker", TIP]
+
+
 def test_messages_are_written_untouched_with_their_stamps(tmp_path):
     session = _session(tmp_path)
     asked = []

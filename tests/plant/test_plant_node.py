@@ -394,6 +394,25 @@ def test_speaker_follows_clock_under_sim_time_and_switches_signals_at_run_time(l
     assert sum(value != 0 for _, value in got) == 3  # samples 80, 100, 120
 
 
+def test_lockstep_speaker_publishes_only_once_it_sees_the_laser_takers(launch, ros):
+    """Rule 2 of acld_core.lockstep: its writer is created when the takers are known, so it is
+    matched to every reader known by then (here the probe's) from its first sample."""
+    forces = ros.collect(Vector3Stamped, SPEAKER, SIGNAL_QOS)
+    clock = ros.node.create_publisher(Clock, "/clock", SIGNAL_QOS)
+    process = speaker(launch, use_sim_time="true", signal="white", lockstep_wait_subscribers=1)
+    assert ros.spin_until(lambda: "waiting for 1 subscriptions" in process.output(), 30.0), logs(launch)
+    ros.spin_for(0.5)
+    assert ros.node.count_publishers(SPEAKER) == 0  # no taker of the laser samples yet
+    taker = ros.collect(Vector3Stamped, TIP, SIGNAL_QOS)
+    assert ros.spin_until(lambda: ros.node.count_publishers(SPEAKER) > 0, 30.0), logs(launch)
+    assert ros.spin_until(lambda: clock.get_subscription_count() > 0, 30.0), logs(launch)
+    assert forces == [] and taker == []
+    clock.publish(Clock(clock=ns_to_stamp(DT_NS)))
+    assert ros.spin_until(lambda: len(forces) >= 1, 10.0), logs(launch)
+    white = SignalGenerator(SpeakerSignal(kind="white"))
+    assert [(stamp_to_ns(f.header.stamp), f.vector.z) for f in forces] == [(DT_NS, white.sample(1))]
+
+
 def test_realtime_speaker_publishes_on_its_wall_timer(launch, ros):
     forces = ros.collect(Vector3Stamped, SPEAKER, SIGNAL_QOS)
     speaker(launch, signal="sine", amplitude_n=0.05, frequency_hz=10.0)

@@ -13,7 +13,9 @@ Supervision (the core below has no ROS in it and is tested without a graph):
   of them are in the graph, so that everything which answers or records its samples is
   there before the first one (in lockstep the beam also holds its first step until its
   inputs have publishers, ``lockstep_wait_for``, and its laser topic has a matched
-  subscription from each node that takes it, ``lockstep_wait_subscribers``);
+  subscription from each node that takes it, ``lockstep_wait_subscribers``; the speaker,
+  excitation and controller wait for those takers before they start, so that every reader
+  has sample 1: :mod:`acld_core.lockstep`);
 * the session ends when its duration has passed (sim seconds in lockstep, read from
   ``/clock``; wall seconds in realtime), on Ctrl-C / SIGTERM, or when a child dies;
 * stop order: the controller is first switched to ``off`` through its parameter service and
@@ -60,6 +62,7 @@ from acld_core.contract import (
     TREATMENTS,
     VOLTAGE_TOPIC,
 )
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
 from acld_core.safe_files import read_plain_yaml
 
 #: Roles of the graph's children, in start order.
@@ -210,6 +213,7 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
     """
     document: dict[str, Any] = copy.deepcopy(dict(base or {}))
     lockstep = options.clock == "lockstep"
+    start_waits: dict[str, int] = {}
 
     def section(role: str) -> dict[str, Any]:
         node = EXECUTABLES[role][2]
@@ -234,9 +238,12 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         if options.law is not None or options.excitation_v > 0:
             inputs.insert(0, CONTROL_VOLTAGE.name)
         beam["lockstep_wait_for"] = ",".join(inputs)
-        # ... and until everything that takes the laser samples is matched, so that the recorder
-        # has sample 1 even when its discovery of the beam came late.
-        beam["lockstep_wait_subscribers"] = sum(role in TIP_SUBSCRIBERS for role in options.roles)
+        # ... and until everything that takes the laser samples is matched, and the writers of
+        # the speaker, the controller and the excitation have seen those takers first, so that
+        # every reader has sample 1 however late its discovery came (acld_core.lockstep).
+        takers = sum(role in TIP_SUBSCRIBERS for role in options.roles)
+        beam[WAIT_SUBSCRIBERS] = takers
+        start_waits = {"speaker": takers, "excitation": takers, "controller": takers - 1}
     speaker = section("speaker")
     speaker["signal"] = options.signal
     recorder = section("recorder")
@@ -260,6 +267,8 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         params = section(role)
         if role not in ("beam", "foxglove"):  # the live view keeps wall timers
             params["use_sim_time"] = lockstep
+        if lockstep and start_waits.get(role, 0) > 0:
+            params[WAIT_SUBSCRIBERS] = start_waits[role]
     for node, params in options.overrides.items():
         entry = document.setdefault(node, {}).setdefault("ros__parameters", {})
         entry.update(dict(params))
@@ -934,8 +943,8 @@ def excitation_main(args: Sequence[str]) -> int:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from acld_ros.parameters import float_descriptor, int_descriptor
-    from acld_ros.spin import run_node
+    from acld_ros.parameters import declare, float_descriptor, int_descriptor
+    from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
     class Excitation(Node):
@@ -953,14 +962,33 @@ def excitation_main(args: Sequence[str]) -> int:
             self.amplitude = float(amplitude)
             self.rate = float(rate)
             self.seed = int(seed)
-            lockstep = bool(self.get_parameter("use_sim_time").value)
-            self.publisher = self.create_publisher(
-                Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep)
+            self.lockstep = bool(self.get_parameter("use_sim_time").value)
+            wait = int(
+                declare(self, (publisher_wait_spec("creates its publisher and follows /clock"),))[
+                    WAIT_SUBSCRIBERS
+                ]
             )
-            if lockstep:
-                self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)
-            else:
+            self.wait_subscribers = wait if self.lockstep else 0
+            self.publisher = None
+            if not self.lockstep:
+                self.publisher = self.create_publisher(
+                    Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(False)
+                )
                 self.create_timer(1.0 / self.rate, self.on_timer)
+            elif not self.wait_subscribers:
+                self.follow_clock()
+
+        def follow_clock(self) -> list:
+            # Rule 2 of acld_core.lockstep: the writer, created once every reader is known.
+            self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(True))
+            return [self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)]
+
+        def spin_forever(self) -> None:
+            if self.publisher is None:
+                ready = laser_start_ready(self, self.wait_subscribers)
+                spin_waiting_on(self, self.follow_clock, 0.1, ready=ready)
+            else:
+                spin_waiting_on(self, None, 0.1)
 
         def value(self, stamp_ns: int) -> float:
             # A pure function of (seed, sample index): reproducible, independent of delivery.

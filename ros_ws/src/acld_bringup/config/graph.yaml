@@ -21,6 +21,3 @@ acld_controller:
   ros__parameters:
     design_temperature_c: 20.0   # the designs are made at room temperature, as in the paper
     voltage_limit_v: 200.0
-acld_recorder:
-  ros__parameters:
-    topics: ["/acld/applied_voltage"]   # recorded besides the contract topics

@@ -15,9 +15,11 @@ detected from the stamps (see :mod:`acld_controller.law`).
 Parameters are validated in the on-set callback (nothing changes when one is refused, and the
 reason says why); an accepted set is posted to the bank in the post-set callback and applied at
 the next sample boundary (the bank's ordering: a swap never falls inside a sample). The
-expensive checks (a PD's closed loop, a ``controller_file``) run off the sample path: in a
-child process (forked, so it shares nothing with the sample path, not even the interpreter
-lock) that is killed after :data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps
+expensive checks (a PD's closed loop, a ``controller_file``) run off the sample path, a file's
+in a child process (:mod:`acld_controller.off_path`: forked from a single-threaded server
+started with the node, never from the node's threaded process; it shares nothing with the
+sample path, not even the interpreter lock) that is killed after
+:data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps
 answering samples, and a file that is not a regular file, too large, not plain YAML, of an
 absurd order or too slow to check is refused with the reason, leaving the running laws as
 they were.
@@ -25,10 +27,6 @@ they were.
 
 from __future__ import annotations
 
-import os
-import pickle
-import select
-import signal
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -39,11 +37,13 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from acld_controller.bank import Change, ControllerBank
+from acld_controller.bank import Change, ControllerBank, check_controller_file
+from acld_controller.off_path import Check, start_server
 from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import SubscriptionWaiter, run_node, spin_waiting_on
+from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, spin_waiting_on
 from acld_ros.topics import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
@@ -60,6 +60,8 @@ TURN_PERIOD_S = 0.02
 #: closed loop) may take, s; a slower one is refused (the built-in designs' files take
 #: milliseconds).
 CONTROLLER_FILE_TIME_LIMIT_S = 5.0
+#: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
+START_WAIT = publisher_wait_spec("subscribes to the samples")
 
 
 class ControllerNode(Node):
@@ -97,10 +99,15 @@ class ControllerNode(Node):
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
         self._out = Vector3Stamped()
-        self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
+        wait = int(declare(self, (START_WAIT,))[WAIT_SUBSCRIBERS])
+        self._wait_subscribers = wait if lockstep else 0  # a wall-clock controller starts at once
         # The checks run off the sample path; samples are answered meanwhile.
-        self._sample_waiter = SubscriptionWaiter(self, [self.subscription])
+        self._sample_waiter = SubscriptionWaiter(self, [])
+        self.subscription = None
+        if self._wait_subscribers == 0:
+            self._subscribe_samples()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
+        start_server()  # the controller_file checks' process server, ready before the first check
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
@@ -132,59 +139,34 @@ class ControllerNode(Node):
             self._sample_waiter.wait(min(remaining, 0.001))
         return future.result()
 
-    def _load_file(self, path: str) -> Any:
-        """The validated controller file at ``path``, or the reason it is refused."""
-        return self.bank.check_file(path)
-
     def _load_file_in_time(self, path: str) -> Any:
-        """:meth:`_load_file` off the sample path, within :data:`CONTROLLER_FILE_TIME_LIMIT_S`."""
-        return self._off_path(f"controller_file refused: reading and checking {path}", self._load_file, path)
+        """The validated controller file at ``path`` or the reason it is refused
+        (:func:`acld_controller.bank.check_controller_file`), checked off the sample path within
+        :data:`CONTROLLER_FILE_TIME_LIMIT_S`."""
+        return self._off_path(
+            f"controller_file refused: reading and checking {path}",
+            check_controller_file,
+            path,
+            self.bank.dt,
+            self.bank.sampled_plant,
+        )
 
     def _off_path(self, what: str, function: Callable[..., Any], *args: Any) -> Any:
-        """``function(*args)`` in a forked child, answering samples while it runs; the reason of a
-        refusal (``what`` and why) when it takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S`
-        (the child is then killed) or returns nothing readable."""
-        read_end, write_end = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the child: no ROS here, only the check
-            status = 1
-            try:
-                signal.signal(signal.SIGINT, signal.SIG_DFL)
-                signal.signal(signal.SIGTERM, signal.SIG_DFL)
-                os.close(read_end)
-                payload = pickle.dumps(function(*args))
-                view = memoryview(payload)
-                while view:
-                    view = view[os.write(write_end, view) :]
-                status = 0
-            finally:
-                os._exit(status)
-        os.close(write_end)
-        chunks: list[bytes] = []
+        """``function(*args)`` in a child process (:class:`acld_controller.off_path.Check`),
+        answering samples while it runs; the reason of a refusal (``what`` and why) when it
+        takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child is then killed) or
+        returns nothing readable. ``function`` and ``args`` must be picklable."""
+        check = Check(function, *args)
         deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
         try:
-            while True:
-                if select.select([read_end], [], [], 0)[0]:
-                    chunk = os.read(read_end, 1 << 16)
-                    if not chunk:
-                        break
-                    chunks.append(chunk)
-                    continue
+            while not check.done():
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
                 self._sample_waiter.wait(min(remaining, 0.001))
+            return check.result(what)
         finally:
-            os.close(read_end)
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            os.waitpid(pid, 0)
-        try:
-            return pickle.loads(b"".join(chunks))
-        except (pickle.UnpicklingError, EOFError, ValueError) as err:
-            return f"{what} failed ({type(err).__name__})"
+            check.close()
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, parameters) -> SetParametersResult:
@@ -232,11 +214,24 @@ class ControllerNode(Node):
         self.compute_total_s += elapsed
         self.compute_max_s = max(self.compute_max_s, elapsed)
 
+    def _subscribe_samples(self) -> list:
+        """The tip subscription. In lockstep with ``lockstep_wait_subscribers`` it is created
+        when the other takers' subscriptions are seen (rule 2 of :mod:`acld_core.lockstep`):
+        the beam, which waits for this one too, then knows the voltage writer is matched to
+        every reader of the session."""
+        self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
+        self._sample_waiter.add(self.subscription)
+        return [self.subscription]
+
     def spin_forever(self) -> None:
         """Wait on the tip samples alone; parameter services and diagnostics get a turn at most
         every :data:`TURN_PERIOD_S` (:func:`acld_ros.spin.spin_waiting_on`: an executor
         turn per sample costs more than the control law itself). Safe for the bumpless bound:
         a parameter set handled at any moment is applied at a sample boundary by the bank."""
+        if self.subscription is None:
+            ready = laser_start_ready(self, self._wait_subscribers)
+            spin_waiting_on(self, self._subscribe_samples, TURN_PERIOD_S, ready=ready)
+            return
         spin_waiting_on(self, [self.subscription], TURN_PERIOD_S)
 
     def _diagnostics(self):

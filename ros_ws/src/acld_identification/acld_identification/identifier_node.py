@@ -14,6 +14,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from acld_core.contract import SIGNALS
+from acld_core.lockstep import laser_last
 from acld_identification.errors import AcldIdentificationError
 from acld_identification.live import IDENTIFIER_PARAMETERS, LiveIdentifier, parse_inputs
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
@@ -28,7 +29,8 @@ class IdentifierNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._identifier = LiveIdentifier()
-        for name, spec in SIGNALS.items():
+        # The laser topic last: rule 1 of the lockstep start (acld_core.lockstep).
+        for name, spec in laser_last(SIGNALS.items(), topic_of=lambda item: item[1].topic):
             self.create_subscription(
                 Vector3Stamped, spec.topic, lambda data, n=name: self._identifier.add(n, data), qos, raw=True
             )

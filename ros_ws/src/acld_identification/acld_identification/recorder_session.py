@@ -22,13 +22,23 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from acld_core.contract import CLOCK_TOPIC, DIAGNOSTICS_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_core.contract import (
+    APPLIED_VOLTAGE_TOPIC,
+    CLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    SIGNAL_TYPE,
+    SPEAKER_TOPIC,
+    TIP_TOPIC,
+    VOLTAGE_TOPIC,
+)
+from acld_core.lockstep import laser_last
 from acld_identification import bag
 
 CONTRACT_TOPICS = {
-    TIP_TOPIC: "geometry_msgs/msg/Vector3Stamped",
-    VOLTAGE_TOPIC: "geometry_msgs/msg/Vector3Stamped",
-    SPEAKER_TOPIC: "geometry_msgs/msg/Vector3Stamped",
+    TIP_TOPIC: SIGNAL_TYPE,
+    VOLTAGE_TOPIC: SIGNAL_TYPE,
+    SPEAKER_TOPIC: SIGNAL_TYPE,
+    APPLIED_VOLTAGE_TOPIC: SIGNAL_TYPE,
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
 }
 PARAMETER_EVENTS_TOPIC = "/parameter_events"
@@ -150,8 +160,10 @@ class RecorderSession:
         return dict(self._types)
 
     def contract_topics(self) -> list[tuple[str, str]]:
-        """The contract topics (name, type) to subscribe to at start (reliable, deep queue)."""
-        return [(topic, kind) for topic, kind in CONTRACT_TOPICS.items() if self.selection.wants(topic)]
+        """The contract topics (name, type) to subscribe to at start (reliable, deep queue), in
+        the order to subscribe: the laser topic last (rule 1 of :mod:`acld_core.lockstep`)."""
+        wanted = [(topic, kind) for topic, kind in CONTRACT_TOPICS.items() if self.selection.wants(topic)]
+        return laser_last(wanted, topic_of=lambda item: item[0])
 
     def to_subscribe(self, graph: Iterable[tuple[str, Sequence[str], int]]) -> list[tuple[str, str]]:
         """The topics of ``graph`` to subscribe to now, as (name, type).

@@ -79,7 +79,14 @@ from acld_plant.beam_stepper import BeamStepper
 from acld_plant.simulator import BeamSimulator, VoltageGate
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import EVENTS_EXECUTOR, SubscriptionWaiter, close_executor, make_executor, run_node
+from acld_ros.spin import (
+    EVENTS_EXECUTOR,
+    SubscriptionWaiter,
+    close_executor,
+    make_executor,
+    run_node,
+    spin_until,
+)
 from acld_ros.topics import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
@@ -412,9 +419,11 @@ class BeamNode(Node):
                 ok &= self._clock_pub.get_subscription_count() > 0
             return ok
 
-        while self.context.ok() and not ready():
-            executor.spin_once(timeout_sec=0.05)
-        # Discovery is not symmetric: give the peers' writers time to match our readers too.
+        # Rule 3 of acld_core.lockstep: then every reader of the session is matched.
+        spin_until(executor, self.context, ready)
+        # That covers the readers of the session's signals. For this node's own two inputs,
+        # whose writers may have been created before this node started, give the peers time
+        # to match them too (a late input shows as a timed-out step, counted, not as a gap).
         settle = time.monotonic() + 0.3
         while self.context.ok() and time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)

@@ -19,6 +19,7 @@ from acld_core.contract import (
     VOLTAGE_LIMIT_MAX_V,
     VOLTAGE_LIMIT_V,
 )
+from acld_core.lockstep import MAX_WAIT_SUBSCRIBERS, WAIT_SUBSCRIBERS
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, names_of
 from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
@@ -150,13 +151,13 @@ BEAM_PARAMETERS: Final = (
         choices=VOLTAGE_SOURCE_POLICIES,
     ),
     ParameterSpec(
-        "lockstep_wait_subscribers",
+        WAIT_SUBSCRIBERS,
         0,
         INTEGER,
         "lockstep: matched subscriptions the laser topic must have before the first step ({range}; "
         "the graph counts its controller, recorder and identifier)",
         0,
-        64,
+        MAX_WAIT_SUBSCRIBERS,
     ),
 )
 

@@ -24,13 +24,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
+from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC, TIP_TOPIC
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
 from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import run_node, spin_waiting_on
+from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
 from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, set_stamp, signal_publisher_qos, stamp_to_ns
 
+#: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
+START_WAIT = publisher_wait_spec("creates its publisher and follows /clock")
 #: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
 _TURN_PERIOD_S = 0.1
 
@@ -47,7 +50,9 @@ class SpeakerNode(Node):
             raise ValueError(f"acld_speaker: {err}") from err
         rate = self.core.rate_hz
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(self._sim_time))
+        wait = int(declare(self, (START_WAIT,))[WAIT_SUBSCRIBERS])
+        self._wait_subscribers = wait if self._sim_time else 0  # a wall-clock speaker starts at once
+        self._pub = None
         self._msg = Vector3Stamped()
         self._window = (time.monotonic(), 0)
         guard_parameter_sets(self)
@@ -56,8 +61,15 @@ class SpeakerNode(Node):
         DiagnosticsPublisher(self, self._collect_diagnostics)
         self._clock_sub = None
         if self._sim_time:
-            self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS)
+            if self._wait_subscribers:
+                self.get_logger().info(
+                    f"lockstep: waiting for {self._wait_subscribers} subscriptions of {TIP_TOPIC} "
+                    "before publishing"
+                )
+            else:
+                self._follow_clock()
         else:
+            self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(False))
             self.core.start_wall(self.get_clock().now().nanoseconds, time.monotonic_ns())
             self.create_timer(1.0 / rate, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -65,8 +77,21 @@ class SpeakerNode(Node):
             f"{'following /clock' if self._sim_time else f'{rate:g} Hz wall timer'}"
         )
 
+    def _follow_clock(self) -> list:
+        """Lockstep: the publisher, then the /clock subscription (rule 2 of
+        :mod:`acld_core.lockstep`: created once every reader of the session is known, the
+        writer is matched to all of them from its first sample)."""
+        self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(True))
+        self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS)
+        return [self._clock_sub]
+
     def spin_forever(self) -> None:
-        """Spin; under sim time wait on /clock alone and give the executor a turn every 0.1 s."""
+        """Spin; under sim time wait on /clock alone and give the executor a turn every 0.1 s
+        (after the start wait of ``lockstep_wait_subscribers``, if any)."""
+        if self._clock_sub is None and self._sim_time:
+            ready = laser_start_ready(self, self._wait_subscribers)
+            spin_waiting_on(self, self._follow_clock, _TURN_PERIOD_S, ready=ready)
+            return
         spin_waiting_on(self, [self._clock_sub] if self._clock_sub is not None else None, _TURN_PERIOD_S)
 
     def _on_set(self, parameters: list[Parameter]):
@@ -79,6 +104,8 @@ class SpeakerNode(Node):
             self.get_logger().info(f"signal now {self.core.generator.spec}")
 
     def _publish(self, stamp_ns: int, value: float) -> None:
+        if self._pub is None:
+            return  # lockstep, before the start wait ended: no sample is asked for yet
         msg = self._msg
         set_stamp(msg.header.stamp, stamp_ns)
         msg.vector.z = value
@@ -111,6 +138,7 @@ class SpeakerNode(Node):
             "missed_samples": core.missed,
             "clipped_samples": core.clipped,
             "timing": "clock" if self._sim_time else "wall",
+            "started": self._pub is not None,
         }
         return DiagnosticStatus.OK, f"{spec.kind}", values
 

@@ -19,6 +19,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 
+from acld_core.contract import TIP_TOPIC
+
 #: Environment variable that picks the executor of every node of the testbed (for comparisons);
 #: unset: the events executor where the installed rclpy has it.
 EXECUTOR_ENV = "ACLD_EXECUTOR"
@@ -124,6 +126,32 @@ def spin_until_shutdown(executor: Executor, context: Context, turn_s: float = SP
         executor.spin_once(timeout_sec=turn_s)
 
 
+#: Poll period of :func:`spin_until`, s: how late a graph change is seen at most.
+GRAPH_POLL_S = 0.02
+
+
+def spin_until(
+    executor: Executor, context: Context, ready: Callable[[], bool], poll_s: float = GRAPH_POLL_S
+) -> bool:
+    """Spin ``executor`` (services, timers) until ``ready()`` holds; False if shut down first.
+
+    For conditions on the ROS graph (publishers, subscriptions), which change in the DDS
+    threads without an event for the executor: ``ready`` is asked after every turn of at most
+    ``poll_s`` (s).
+    """
+    while context.ok():
+        if ready():
+            return True
+        executor.spin_once(timeout_sec=poll_s)
+    return False
+
+
+def laser_start_ready(node: Node, count: int) -> Callable[[], bool]:
+    """The condition of rule 2 of :mod:`acld_core.lockstep`: ``node`` sees ``count``
+    subscriptions of the laser topic (its own, created later, not among them)."""
+    return lambda: node.count_subscribers(TIP_TOPIC) >= count
+
+
 def close_executor(executor: Executor, node: Node | None = None) -> None:
     """Take ``node`` off ``executor`` and shut the executor down (before the node is destroyed).
 
@@ -153,9 +181,15 @@ class SubscriptionWaiter:
     """
 
     def __init__(self, node: Node, subscriptions: list) -> None:
-        self._subscriptions = subscriptions
+        self._context = node.context
+        self._subscriptions = list(subscriptions)
         self._wait_set = _rclpy.WaitSet(len(subscriptions), 1, 0, 0, 0, 0, node.context.handle)
         self._sigint = SignalHandlerGuardCondition(context=node.context)
+
+    def add(self, subscription) -> None:
+        """Wait on ``subscription`` too from the next :meth:`wait` (a subscription created late)."""
+        self._subscriptions.append(subscription)
+        self._wait_set = _rclpy.WaitSet(len(self._subscriptions), 1, 0, 0, 0, 0, self._context.handle)
 
     def wait(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` (s) and dispatch every message that is ready."""
@@ -180,18 +214,33 @@ class SubscriptionWaiter:
         self._sigint.destroy()
 
 
-def spin_waiting_on(node: Node, subscriptions: list | None, turn_period_s: float) -> None:
+def spin_waiting_on(
+    node: Node,
+    subscriptions: list | Callable[[], list | None] | None,
+    turn_period_s: float,
+    ready: Callable[[], bool] | None = None,
+) -> None:
     """Spin ``node`` until shutdown on the executor of :func:`make_executor`.
 
     On the events executor, a plain spin (each message is dispatched from its own event, no
     wait set). On the single-threaded executor with ``subscriptions``, wait on those alone
     (see :class:`SubscriptionWaiter`) and give the executor one turn at most every
     ``turn_period_s`` (s) for parameter services and timers; without, a plain spin.
+
+    With ``ready``, the executor first spins until ``ready()`` holds (:func:`spin_until`); a
+    callable ``subscriptions`` is called then, and creates and returns the subscriptions (the
+    deferred start of :mod:`acld_core.lockstep`).
     """
     executor, kind = make_executor(node.context)
     executor.add_node(node)
-    waiter = SubscriptionWaiter(node, subscriptions) if subscriptions and kind != EVENTS_EXECUTOR else None
+    waiter = None
     try:
+        if ready is not None and not spin_until(executor, node.context, ready):
+            return
+        if callable(subscriptions):
+            subscriptions = subscriptions()
+        if subscriptions and kind != EVENTS_EXECUTOR:
+            waiter = SubscriptionWaiter(node, subscriptions)
         if waiter is None:
             spin_until_shutdown(executor, node.context)
             return
