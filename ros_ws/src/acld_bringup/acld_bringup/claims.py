@@ -30,12 +30,11 @@ from acld_bringup.evidence import (
     threshold_verdict,
     within_verdict,
 )
+from acld_bringup.labels import PD_EFFORT, PD_EQUAL
 from acld_bringup.metrics import SessionMetrics
 from acld_controller.study import GAP_BAND_DB
 from acld_core.contract import DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C
 
-PD_EQUAL = "pd_eq"
-PD_EFFORT = "pd_effort"
 #: The paper's H-infinity controller order before reduction, and after.
 PAPER_FULL_ORDER = 13
 PAPER_REDUCED_ORDER = 2

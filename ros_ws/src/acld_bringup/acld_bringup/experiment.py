@@ -59,6 +59,7 @@ from acld_bringup import report
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
+from acld_bringup.labels import PD_EFFORT, PD_EQUAL
 from acld_bringup.metrics import load_session
 from acld_bringup.metrics import session_name_for as session_name
 from acld_bringup.protocol import model_evidence
@@ -85,11 +86,6 @@ from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
-#: Law label of the PD designed to the H-infinity design's first-mode damping (the graph runs
-#: it as the controller node's ``pd`` law from its own controller file).
-PD_EQUAL = "pd_eq"
-#: Law label of the AC/PCLD PD designed to the ACLD H-infinity design's damping (effort).
-PD_EFFORT = "pd_effort"
 #: Session order of the controllers: open loop, the PD at equal damping, H-infinity, and the
 #: PD at its own best.
 SESSION_LAWS = (CONTROLLER_OFF, PD_EQUAL, "hinf", "pd")

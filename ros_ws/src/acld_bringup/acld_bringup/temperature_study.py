@@ -38,14 +38,13 @@ import numpy as np
 from acld_bringup import engine as engine_module
 from acld_bringup.evidence import Interval
 from acld_bringup.experiment import (
-    PD_EQUAL,
     Durations,
     Experiment,
     Plan,
     design_key,
     model_first_mode_hz,
 )
-from acld_bringup.labels import LAW_LABELS, TREATMENT_LABELS
+from acld_bringup.labels import LAW_LABELS, PD_EQUAL, TREATMENT_LABELS
 from acld_bringup.protocol import robustness_rows
 from acld_bringup.report import _pyplot, compute_metrics
 from acld_controller.controller_file import read_controller
