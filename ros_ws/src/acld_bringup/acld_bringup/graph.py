@@ -63,6 +63,7 @@ from acld_core.contract import (
     VOLTAGE_TOPIC,
 )
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
+from acld_core.parameters import DOUBLE, INTEGER, ParameterSpec
 from acld_core.safe_files import read_plain_yaml
 
 #: Roles of the graph's children, in start order.
@@ -380,22 +381,35 @@ def child_command(role: str, params_file: str | os.PathLike) -> list[str]:
     return GraphNode(role, package, executable, node, arguments, {}).command(params_file)
 
 
-#: The launch file's arguments: name -> (default, description). The same options as
-#: ``graph``'s command line (``--controller none`` runs no controller node).
-LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = {
-    "treatment": ("acld", f"one of {', '.join(TREATMENTS)}"),
-    "temperature": ("20.0", "beam temperature, C"),
-    "stack": ("paper", "paper, stiff or a stack file"),
-    "controller": ("hinf", f"law at start, one of {', '.join(CONTROLLERS)}; none: no controller node"),
-    "controller_file": ("", "controller.yaml for the controller node"),
-    "signal": ("white", f"speaker signal, one of {', '.join(SPEAKER_SIGNALS)}"),
-    "clock": ("lockstep", f"one of {', '.join(CLOCK_MODES)}"),
-    "bag": ("", "bag directory (default results/session-YYYYmmdd-HHMMSS)"),
-    "params_file": ("", "base ROS 2 parameter file (default: the installed config/graph.yaml)"),
-    "excitation": ("0.0", "RMS V of a white voltage excitation (needs controller:=none)"),
-    "identifier": ("false", "also start the identifier node (true/false)"),
-    "foxglove": ("", "also start the Foxglove live view on this port (empty: none)"),
+#: The launch file's arguments: the ``graph`` options a launched graph takes (it runs until it is
+#: stopped, without ``--duration``, ``--swap`` or ``--set``), with their launch descriptions.
+#: Their defaults are the command line's (:data:`LAUNCH_ARGUMENTS`).
+LAUNCH_DESCRIPTIONS: dict[str, str] = {
+    "treatment": f"one of {', '.join(TREATMENTS)}",
+    "temperature": "beam temperature, C",
+    "stack": "paper, stiff or a stack file",
+    "controller": f"law at start, one of {', '.join(CONTROLLERS)}; none: no controller node",
+    "controller_file": "controller.yaml for the controller node",
+    "signal": f"speaker signal, one of {', '.join(SPEAKER_SIGNALS)}",
+    "clock": f"one of {', '.join(CLOCK_MODES)}",
+    "bag": "bag directory (default results/session-YYYYmmdd-HHMMSS)",
+    "params_file": "base ROS 2 parameter file (default: the installed config/graph.yaml)",
+    "excitation": "RMS V of a white voltage excitation (needs controller:=none)",
+    "identifier": "also start the identifier node (true/false)",
+    "foxglove": "also start the Foxglove live view on this port (empty: none)",
 }
+
+
+def _launch_arguments() -> dict[str, tuple[str, str]]:
+    """name -> (default, description) of each launch argument, the default being the command
+    line's (:func:`build_parser`) as launch text (``""`` for none, ``false``)."""
+    defaults = {action.dest: action.default for action in build_parser()._actions}
+    arguments = {}
+    for name, description in LAUNCH_DESCRIPTIONS.items():
+        default = defaults[name]
+        text = "" if default is None else str(default).lower() if isinstance(default, bool) else str(default)
+        arguments[name] = (text, description)
+    return arguments
 
 
 def presets_dir() -> Path:
@@ -936,6 +950,15 @@ def run_session(
 # The excitation node (identification sessions): white voltage on /acld/control_voltage
 
 
+#: Parameters of the ``acld_excitation`` node (all read-only).
+EXCITATION_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("amplitude_v", 1.0, DOUBLE, "RMS of the white voltage, V", 0.0, 1000.0),
+    ParameterSpec("seed", 7, INTEGER, "noise seed", 0, 2**31 - 1),
+    ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "sample rate (realtime), Hz", 1.0, 10000.0),
+    publisher_wait_spec("creates its publisher and follows /clock"),
+)
+
+
 def excitation_main(args: Sequence[str]) -> int:
     """Run the ``acld_excitation`` node (``graph excite --ros-args ...``)."""
     import numpy as np
@@ -943,7 +966,7 @@ def excitation_main(args: Sequence[str]) -> int:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from acld_ros.parameters import declare, float_descriptor, int_descriptor
+    from acld_ros.parameters import declare
     from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
@@ -952,22 +975,12 @@ def excitation_main(args: Sequence[str]) -> int:
 
         def __init__(self) -> None:
             super().__init__("acld_excitation")
-            amplitude = self.declare_parameter(
-                "amplitude_v", 1.0, float_descriptor("RMS of the white voltage, V", 0.0, 1000.0, True)
-            ).value
-            seed = self.declare_parameter("seed", 7, int_descriptor("noise seed", 0, 2**31 - 1, True)).value
-            rate = self.declare_parameter(
-                "sample_rate_hz", 200.0, float_descriptor("sample rate (realtime), Hz", 1.0, 10000.0, True)
-            ).value
-            self.amplitude = float(amplitude)
-            self.rate = float(rate)
-            self.seed = int(seed)
+            values = declare(self, EXCITATION_PARAMETERS)
+            self.amplitude = float(values["amplitude_v"])
+            self.rate = float(values["sample_rate_hz"])
+            self.seed = int(values["seed"])
             self.lockstep = bool(self.get_parameter("use_sim_time").value)
-            wait = int(
-                declare(self, (publisher_wait_spec("creates its publisher and follows /clock"),))[
-                    WAIT_SUBSCRIBERS
-                ]
-            )
+            wait = int(values[WAIT_SUBSCRIBERS])
             self.wait_subscribers = wait if self.lockstep else 0
             self.publisher = None
             if not self.lockstep:
@@ -1076,6 +1089,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="set a node's parameter at session time T s (repeatable), e.g. 10:acld_speaker:signal:sine",
     )
     return parser
+
+
+#: The launch file's arguments: name -> (default, description).
+LAUNCH_ARGUMENTS: dict[str, tuple[str, str]] = _launch_arguments()
 
 
 def parse_change(text: str) -> tuple[float, str, str, Any]:
