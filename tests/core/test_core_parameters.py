@@ -7,13 +7,14 @@ import math
 
 import pytest
 
-from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, ParameterSpec, names_of
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, STRING_ARRAY, ParameterSpec, names_of
 
 RATE = ParameterSpec("rate_hz", 200.0, DOUBLE, "sample rate in Hz ({range})", 1.0, 1e6)
 COUNT = ParameterSpec("n_elements", 5, INTEGER, "elements ({range})", 1, 2147483647)
 MODE = ParameterSpec("clock", "realtime", STRING, "timing", choices=("realtime", "lockstep"))
 INPUTS = ParameterSpec("wait_for", "", STRING, "inputs", subset_of=("control_voltage", "speaker"))
 LOCKSTEP = ParameterSpec("lockstep", False, BOOL, "paced by acknowledgements")
+TOPICS = ParameterSpec("topics", ("",), STRING_ARRAY, "extra topics")
 
 
 def test_the_description_quotes_the_bounds_the_check_enforces():
@@ -39,10 +40,16 @@ def test_the_description_quotes_the_bounds_the_check_enforces():
         (INPUTS, "speaker, laser", "wait_for lists ['laser']; allowed: control_voltage, speaker"),
         (LOCKSTEP, 1, "lockstep must be true or false, got 1"),
         (LOCKSTEP, "true", "lockstep must be true or false, got 'true'"),
+        (TOPICS, "/a", "topics must be a list of strings, got '/a'"),
+        (TOPICS, ["/a", 3], "topics must be a list of strings, got ['/a', 3]"),
     ],
 )
 def test_each_kind_refuses_with_one_line(spec, value, reason):
     assert spec.check(value) == reason
+
+
+def test_a_string_array_accepts_lists_of_strings_empty_names_included():
+    assert TOPICS.check(["/a", "*"]) is None and TOPICS.check([""]) is None and TOPICS.check(()) is None
 
 
 @pytest.mark.parametrize("value", ["", "speaker", "control_voltage, speaker", " speaker ,control_voltage,"])

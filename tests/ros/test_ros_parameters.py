@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from rcl_interfaces.msg import ParameterType
 
-from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, ParameterSpec
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, STRING_ARRAY, ParameterSpec
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 from acld_ros.parameters import descriptor_of
 
@@ -50,3 +50,14 @@ def test_a_bool_is_a_bool_descriptor_and_the_player_table_keeps_its_read_only_fl
     assert descriptor.type == ParameterType.PARAMETER_BOOL and descriptor.read_only is True
     flags = {spec.name: descriptor_of(spec).read_only for spec in PLAYER_PARAMETERS}
     assert flags == {"bag": True, "rate": False, "lockstep": True, "clock_hz": True}
+
+
+def test_a_string_array_is_a_string_array_descriptor_and_the_recorder_table_is_read_only():
+    from acld_identification.recorder_node import RECORDER_PARAMETERS
+
+    descriptor = descriptor_of(ParameterSpec("topics", ("",), STRING_ARRAY, "extra topics"))
+    assert descriptor.type == ParameterType.PARAMETER_STRING_ARRAY and descriptor.read_only is True
+    assert [(spec.name, descriptor_of(spec).read_only) for spec in RECORDER_PARAMETERS] == [
+        ("output", True),
+        ("topics", True),
+    ]

@@ -18,6 +18,7 @@ DOUBLE: Final = "double"
 INTEGER: Final = "integer"
 STRING: Final = "string"
 BOOL: Final = "bool"
+STRING_ARRAY: Final = "string_array"
 
 
 def names_of(text: str) -> list[str]:
@@ -40,10 +41,10 @@ class ParameterSpec:
     ----------
     name : str
         Parameter name.
-    default : float, int or str
+    default : float, int, str or tuple of str
         Default value (its Python type is the parameter's type).
     kind : str
-        ``"double"``, ``"integer"``, ``"string"`` or ``"bool"``.
+        ``"double"``, ``"integer"``, ``"string"``, ``"bool"`` or ``"string_array"``.
     text : str
         Description with the unit; ``{range}`` in it is replaced by the range, ``"low to high"``.
     low, high : float or int, optional
@@ -58,7 +59,7 @@ class ParameterSpec:
     """
 
     name: str
-    default: float | int | str
+    default: float | int | str | tuple[str, ...]
     kind: str
     text: str
     low: float | int | None = None
@@ -83,6 +84,10 @@ class ParameterSpec:
         """None when ``value`` is of this parameter's type, in its range, choices or subset; else why not."""
         if self.kind == BOOL:
             return None if isinstance(value, bool) else f"{self.name} must be true or false, got {value!r}"
+        if self.kind == STRING_ARRAY:
+            if isinstance(value, (list, tuple)) and all(isinstance(item, str) for item in value):
+                return None
+            return f"{self.name} must be a list of strings, got {value!r}"
         if self.kind == STRING:
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {type(value).__name__}"

@@ -23,15 +23,17 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from dataclasses import replace
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent, ParameterType
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
+from acld_core.parameters import STRING, STRING_ARRAY, ParameterSpec
 from acld_identification import bag
 from acld_identification.recorder_session import (
     BEAM_NODE,
@@ -43,7 +45,7 @@ from acld_identification.recorder_session import (
     RecordSelection,
     StopSignals,
 )
-from acld_ros.parameters import guard_parameter_sets, string_descriptor
+from acld_ros.parameters import declare, guard_parameter_sets
 from acld_ros.spin import close_executor, executor_kind, make_executor
 
 __all__ = [
@@ -57,6 +59,17 @@ __all__ = [
     "run_recorder",
 ]
 
+#: The node's parameters (read-only). ``output``'s default is rosbag2's timestamped name, made
+#: when the node starts; ``topics`` holds one empty name for none (ROS has no typed empty list).
+RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("output", "", STRING, "bag directory to create (rosbag2 layout; never overwritten)"),
+    ParameterSpec(
+        "topics",
+        ("",),
+        STRING_ARRAY,
+        "extra topics to record besides the contract ones; '*' records every topic",
+    ),
+)
 #: Subscription queue depth: deep enough that a burst is never overwritten before it is taken.
 QUEUE_DEPTH = 10000
 #: Longest time the finalization spends writing what was queued at the stop, s.
@@ -146,18 +159,12 @@ class RecorderNode(Node):
         polling_interval_s: float = 0.25,
     ):
         super().__init__(node_name)
-        self.declare_parameter(
-            "output",
-            output or bag.default_bag_name(),
-            string_descriptor("bag directory to create (rosbag2 layout; never overwritten)", read_only=True),
-        )
-        self.declare_parameter(
-            "topics",
-            list(topics or []) or [""],
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY,
-                description="extra topics to record besides the contract ones; '*' records every topic",
-                read_only=True,
+        output_spec, topics_spec = RECORDER_PARAMETERS
+        declare(
+            self,
+            (
+                replace(output_spec, default=output or bag.default_bag_name()),
+                replace(topics_spec, default=tuple(topics or ()) or topics_spec.default),
             ),
         )
         guard_parameter_sets(self)

@@ -22,7 +22,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 
-from acld_core.parameters import BOOL, DOUBLE, INTEGER, ParameterSpec
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING_ARRAY, ParameterSpec
 
 
 def float_descriptor(
@@ -113,6 +113,10 @@ def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
         return ParameterDescriptor(
             type=ParameterType.PARAMETER_BOOL, description=spec.description, read_only=read_only
         )
+    if spec.kind == STRING_ARRAY:
+        return ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, description=spec.description, read_only=read_only
+        )
     return string_descriptor(spec.description, spec.choices, read_only=read_only, subset_of=spec.subset_of)
 
 
@@ -128,7 +132,8 @@ def declare(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, object]:
     values = {}
     for spec in specs:
         try:
-            node.declare_parameter(spec.name, spec.default, descriptor_of(spec))
+            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+            node.declare_parameter(spec.name, default, descriptor_of(spec))
         except InvalidParameterTypeException as err:
             raise ValueError(f"{node.get_name()}: {err} (write a double with a decimal point: 30.0)") from err
         except ParameterException as err:  # a start value out of its range
