@@ -189,7 +189,9 @@ def test_the_speaker_force_limit_is_the_rigs_and_is_checked(tmp_path):
 @pytest.mark.timeout(120)
 def test_a_check_beyond_the_time_limit_is_killed_and_refused(monkeypatch, tmp_path):
     """The backstop behind the size and order limits: a check that hangs (here the child
-    sleeps) is killed at the time limit and the file refused; the next check runs normally."""
+    sleeps) is killed at the time limit and the file refused; the next check runs normally.
+    The check runs in a process of its own: what it runs is pickled to it by name, so the
+    stand-ins are library functions (time.sleep, str), not patched methods of the node."""
     import rclpy
 
     from acld_controller import controller_node
@@ -203,12 +205,12 @@ def test_a_check_beyond_the_time_limit_is_killed_and_refused(monkeypatch, tmp_pa
         node.dt = 0.005
         node.subscription = node.create_subscription(Vector3Stamped, TIP, lambda _msg: None, SIGNAL_QOS)
         node._sample_waiter = controller_node.SubscriptionWaiter(node, [node.subscription])
-        monkeypatch.setattr(node, "_load_file", lambda path: time.sleep(60.0), raising=False)
+        node._checks = controller_node.CheckWorker()
         slow = str(tmp_path / "slow.yaml")
-        reason = node._load_file_in_time(slow)
+        what = f"controller_file refused: reading and checking {slow}"
+        reason = node._off_path(what, time.sleep, 60.0)
         assert reason == f"controller_file refused: reading and checking {slow} took longer than 0.5 s"
-        monkeypatch.setattr(node, "_load_file", lambda path: f"refused: {path} checked", raising=False)
-        assert node._load_file_in_time("x") == "refused: x checked"
+        assert node._off_path(what, str, "refused: x checked") == "refused: x checked"
     finally:
         node.close()
         node.destroy_node()

@@ -9,7 +9,7 @@ What the bank holds: the built-in designs of both laws (``hinf``, ``pd``) for th
 each law came from (``sources``), the test impulse and the counters of refused readings.
 
 Checks. A law may only be installed when it is itself stable and stabilizes the sampled design
-plant (:meth:`ControllerBank.loop_problem`). :meth:`ControllerBank.change_for` turns a set of
+plant (:func:`loop_problem`). :meth:`ControllerBank.change_for` turns a set of
 parameter updates into a checked :class:`Change` or the reason it is refused; its expensive
 parts (a PD's closed loop, reading and checking a controller file) go through a ``runner``
 supplied by the caller, so the node can run them off the sample path. A :class:`Change` holds
@@ -61,6 +61,66 @@ Runner = Callable[..., Any]
 def run_here(function: Callable[..., T], *args: Any) -> T:
     """The default :data:`Runner`: call ``function(*args)`` in this thread."""
     return function(*args)
+
+
+def loop_problem(sampled_plant: PlantModel, matrices: Matrices, what: str) -> str | None:
+    """None when a law is stable and stabilizes the sampled design plant, else the reason.
+
+    Parameters
+    ----------
+    sampled_plant : PlantModel
+        The design plant sampled at the law's period, with the actuation delay
+        (:func:`acld_controller.loop.sampled_design_plant`).
+    matrices : (A, B, C, D)
+        The discrete law, tip displacement (m) in, voltage (V) out.
+    what : str
+        The law's name in the reason.
+
+    Returns
+    -------
+    str or None
+        The one-line reason the law is refused, or None.
+    """
+    A = np.asarray(matrices[0])
+    if A.size and float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
+        return f"{what} is itself unstable (a pole on or outside the unit circle)"
+    if not close_loop(sampled_plant, matrices).stable:
+        return f"{what} does not stabilize the design model of the beam"
+    return None
+
+
+def check_controller_file(path: str, dt: float, sampled_plant: PlantModel) -> ControllerFile | str:
+    """The validated controller file at ``path``, or the reason it is refused (one line).
+
+    A module-level function of plain arguments, so that the node can run it in a process of
+    its own (:mod:`acld_controller.off_path`).
+
+    Parameters
+    ----------
+    path : str
+        The controller file.
+    dt : float
+        The node's sample period, s; the file's must match it.
+    sampled_plant : PlantModel
+        The design plant the law must stabilize (:func:`loop_problem`).
+
+    Returns
+    -------
+    ControllerFile or str
+        The file, or ``controller_file refused: ...``.
+    """
+    try:
+        loaded = read_controller(Path(path))
+        if abs(loaded.dt - dt) > 1e-9:
+            return f"controller_file refused: dt = {loaded.dt} s, the node runs at {dt} s"
+        problem = loop_problem(sampled_plant, loaded.matrices, f"controller_file {path}")
+    except AcldControllerError as err:
+        return f"controller_file refused: {err}"
+    except Exception as err:  # a hostile file must never take the node down
+        return f"controller_file refused: {path}: {type(err).__name__}: {' '.join(str(err).split())}"
+    if problem:
+        return f"controller_file refused: {problem}"
+    return loaded
 
 
 @dataclass(frozen=True)
@@ -202,12 +262,7 @@ class ControllerBank:
 
     def loop_problem(self, matrices: Matrices, what: str) -> str | None:
         """None when the law is stable and stabilizes the sampled design plant, else the reason."""
-        A = np.asarray(matrices[0])
-        if A.size and float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
-            return f"{what} is itself unstable (a pole on or outside the unit circle)"
-        if not close_loop(self.sampled_plant, matrices).stable:
-            return f"{what} does not stabilize the design model of the beam"
-        return None
+        return loop_problem(self.sampled_plant, matrices, what)
 
     def check_gains(self, kp: float, kd: float) -> Matrices | str:
         """The discrete PD law for ``kp`` (V/m), ``kd`` (V s/m), or the reason it is refused."""
@@ -216,19 +271,9 @@ class ControllerBank:
         return problem if problem else matrices
 
     def check_file(self, path: str) -> ControllerFile | str:
-        """The validated controller file at ``path``, or the reason it is refused (one line)."""
-        try:
-            loaded = read_controller(Path(path))
-            if abs(loaded.dt - self.dt) > 1e-9:
-                return f"controller_file refused: dt = {loaded.dt} s, the node runs at {self.dt} s"
-            problem = self.loop_problem(loaded.matrices, f"controller_file {path}")
-        except AcldControllerError as err:
-            return f"controller_file refused: {err}"
-        except Exception as err:  # a hostile file must never take the node down
-            return f"controller_file refused: {path}: {type(err).__name__}: {' '.join(str(err).split())}"
-        if problem:
-            return f"controller_file refused: {problem}"
-        return loaded
+        """The validated controller file at ``path``, or the reason it is refused (one line);
+        :func:`check_controller_file` for this bank's period and sampled plant."""
+        return check_controller_file(path, self.dt, self.sampled_plant)
 
     def change_for(
         self,

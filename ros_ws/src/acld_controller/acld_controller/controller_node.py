@@ -16,10 +16,10 @@ Parameters are validated in the on-set callback (nothing changes when one is ref
 reason says why); an accepted set is posted to the bank in the post-set callback and applied at
 the next sample boundary (the bank's ordering: a swap never falls inside a sample). The
 expensive checks (a PD's closed loop, a ``controller_file``) run off the sample path, a file's
-in a child process (:mod:`acld_controller.off_path`: forked from a single-threaded server
-started with the node, never from the node's threaded process; it shares nothing with the
-sample path, not even the interpreter lock) that is killed after
-:data:`CONTROLLER_FILE_TIME_LIMIT_S`; meanwhile the node keeps
+in a check process (:mod:`acld_controller.off_path`: a fresh interpreter started with the
+node, never a fork of the node's threaded process; it shares nothing with the sample path,
+not even the interpreter lock) that is killed after :data:`CONTROLLER_FILE_TIME_LIMIT_S`;
+meanwhile the node keeps
 answering samples, and a file that is not a regular file, too large, not plain YAML, of an
 absurd order or too slow to check is refused with the reason, leaving the running laws as
 they were.
@@ -38,7 +38,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from acld_controller.bank import Change, ControllerBank, check_controller_file
-from acld_controller.off_path import Check, start_server
+from acld_controller.off_path import CheckWorker
 from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
@@ -60,6 +60,9 @@ TURN_PERIOD_S = 0.02
 #: closed loop) may take, s; a slower one is refused (the built-in designs' files take
 #: milliseconds).
 CONTROLLER_FILE_TIME_LIMIT_S = 5.0
+#: Longest wall time the check process may take to start (a fresh interpreter importing the
+#: checks' modules, at the node's start or after a check was killed), s.
+CHECK_START_LIMIT_S = 60.0
 #: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
 START_WAIT = publisher_wait_spec("subscribes to the samples")
 
@@ -107,7 +110,9 @@ class ControllerNode(Node):
         if self._wait_subscribers == 0:
             self._subscribe_samples()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
-        start_server()  # the controller_file checks' process server, ready before the first check
+        # The controller_file checks' process, importing while the node starts.
+        self._checks = CheckWorker()
+        self._checks.start()
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)
@@ -152,21 +157,31 @@ class ControllerNode(Node):
         )
 
     def _off_path(self, what: str, function: Callable[..., Any], *args: Any) -> Any:
-        """``function(*args)`` in a child process (:class:`acld_controller.off_path.Check`),
+        """``function(*args)`` in the check process (:class:`acld_controller.off_path.CheckWorker`),
         answering samples while it runs; the reason of a refusal (``what`` and why) when it
-        takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the child is then killed) or
-        returns nothing readable. ``function`` and ``args`` must be picklable."""
-        check = Check(function, *args)
+        takes longer than :data:`CONTROLLER_FILE_TIME_LIMIT_S` (the process is then killed and
+        a new one started) or returns nothing readable. ``function`` must be a module-level
+        function and ``args`` picklable.
+
+        The time limit counts from the check's start: a process still importing (just after
+        the node's start or a kill) is waited for first, within :data:`CHECK_START_LIMIT_S`."""
+        checks = self._checks
+        deadline = time.monotonic() + CHECK_START_LIMIT_S
+        while not checks.ready():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                checks.restart()
+                return f"{what}: the check process did not start within {CHECK_START_LIMIT_S:g} s"
+            self._sample_waiter.wait(min(remaining, 0.001))
+        checks.submit(function, *args)
         deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
-        try:
-            while not check.done():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
-                self._sample_waiter.wait(min(remaining, 0.001))
-            return check.result(what)
-        finally:
-            check.close()
+        while not checks.done():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                checks.restart()
+                return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+            self._sample_waiter.wait(min(remaining, 0.001))
+        return checks.result(what)
 
     # ------------------------------------------------------------------ parameters
     def _validate(self, parameters) -> SetParametersResult:
@@ -297,11 +312,14 @@ class ControllerNode(Node):
         return publisher_labels(self.get_publishers_info_by_topic(TIP_TOPIC))
 
     def close(self) -> None:
-        """Release the wait set and the worker thread of the checks."""
+        """Release the wait set, the worker thread and the process of the checks."""
         self._sample_waiter.close()
         worker = getattr(self, "_worker", None)
         if worker is not None:
             worker.shutdown(wait=False, cancel_futures=True)
+        checks = getattr(self, "_checks", None)
+        if checks is not None:
+            checks.stop()
 
 
 def main_hinf(args: list[str] | None = None) -> int:
