@@ -56,6 +56,7 @@ import numpy as np
 import yaml
 
 from acld_bringup import report
+from acld_bringup.cli import comma_list, comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
@@ -1075,13 +1076,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = argv[: argv.index("--ros-args")]
     args = build_parser().parse_args(argv)
 
-    def names(text: str) -> tuple[str, ...]:
-        return tuple(item.strip() for item in text.split(",") if item.strip())
-
     try:
-        temperatures = tuple(float(t) for t in names(args.temperatures))
-    except ValueError:
-        print(f"error: --temperatures must be numbers in C, got {args.temperatures!r}", file=sys.stderr)
+        temperatures = comma_temperatures(args.temperatures)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
     if not (math.isfinite(args.actuation_delay_s) and args.actuation_delay_s >= 0):
         print(f"error: --actuation-delay-s must be >= 0 s, got {args.actuation_delay_s}", file=sys.stderr)
@@ -1090,11 +1088,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: --scale must be positive, got {args.scale}", file=sys.stderr)
         return 2
     plan = Plan(
-        treatments=names(args.treatments),
+        treatments=comma_list(args.treatments),
         temperatures_c=temperatures,
-        stacks=names(args.stacks),
-        laws=names(args.laws),
-        signals=names(args.signals),
+        stacks=comma_list(args.stacks),
+        laws=comma_list(args.laws),
+        signals=comma_list(args.signals),
         identification=not args.no_identification,
         effort=not args.no_effort,
         swap=not args.no_swap,

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from acld_bringup import engine as engine_module
+from acld_bringup.cli import comma_list, comma_temperatures
 from acld_bringup.evidence import Interval
 from acld_bringup.experiment import (
     Durations,
@@ -517,22 +518,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(item.strip() for item in text.split(",") if item.strip())
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the study the parsed options describe; 0 when every session and design succeeded,
     1 when some failed (the rest is still reported), 2 for bad options or no engine."""
     try:
-        temperatures = tuple(float(t) for t in _names(args.temperatures))
-    except ValueError:
-        print(f"error: --temperatures must be numbers in C, got {args.temperatures!r}", file=sys.stderr)
+        temperatures = comma_temperatures(args.temperatures)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
     for option, chosen, known in (
-        ("--stacks", _names(args.stacks), STACKS),
-        ("--treatments", _names(args.treatments), ACTIVE_TREATMENTS),
-        ("--laws", _names(args.laws), STUDY_LAWS),
+        ("--stacks", comma_list(args.stacks), STACKS),
+        ("--treatments", comma_list(args.treatments), ACTIVE_TREATMENTS),
+        ("--laws", comma_list(args.laws), STUDY_LAWS),
     ):
         unknown = [c for c in chosen if c not in known]
         if unknown or not chosen:
@@ -550,7 +547,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: --jobs must be at least 1, got {args.jobs}", file=sys.stderr)
         return 2
     plan = study_plan(
-        temperatures, _names(args.stacks), _names(args.treatments), args.scale, _names(args.laws)
+        temperatures, comma_list(args.stacks), comma_list(args.treatments), args.scale, comma_list(args.laws)
     )
     results = Path(args.results)
     if args.report_only:
