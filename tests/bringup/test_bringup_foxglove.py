@@ -306,6 +306,23 @@ def test_a_busy_port_is_refused_in_one_line(launch):
 
 
 @pytest.mark.ros
+def test_a_port_outside_its_range_is_refused_in_one_line(launch):
+    """The port is declared from the bridge's ParameterSpec table: a start value outside 0 to
+    65535 stops the node with one line, like every node's out-of-range start value."""
+    from acld_bringup.foxglove_bridge import BRIDGE_PARAMETERS
+
+    (port,) = BRIDGE_PARAMETERS
+    assert (port.name, port.default, port.range_text, port.runtime) == ("port", 8765, "0 to 65535", False)
+    process = launch(
+        ["ros2", "run", "acld_bringup", "foxglove", "--ros-args", "-p", "port:=70000"], name="foxglove"
+    )
+    assert process.wait(60) == 2, process.output()
+    lines = [line for line in process.output().splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and lines[0].startswith("error: acld_foxglove: ") and "port" in lines[0], lines
+    assert "Traceback" not in process.output()
+
+
+@pytest.mark.ros
 def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch, tmp_path):
     import signal
 

@@ -60,6 +60,7 @@ from acld_core.contract import (
     TIP_TOPIC,
     VOLTAGE_TOPIC,
 )
+from acld_core.parameters import INTEGER, ParameterSpec
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.bag import message_definition
 
@@ -68,6 +69,11 @@ NODE_NAME = "acld_foxglove"
 #: The only address the server binds to.
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
+#: The bridge's parameters (declared by :func:`acld_ros.parameters.declare`, listed in the
+#: package README): the port is fixed at start.
+BRIDGE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("port", DEFAULT_PORT, INTEGER, f"WebSocket port on {HOST} (0: any free port)", 0, 65535),
+)
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 #: The spectrum channel (JSON, computed by the bridge from the tip samples).
 SPECTRUM_TOPIC = "/acld/tip_spectrum"
@@ -381,7 +387,7 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-    from acld_ros.parameters import int_descriptor
+    from acld_ros.parameters import declare
     from acld_ros.spin import (
         EVENTS_EXECUTOR,
         SubscriptionWaiter,
@@ -406,11 +412,7 @@ def _make_node_class():
             super().__init__(NODE_NAME)
             # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
             os.nice(NICENESS)
-            port = self.declare_parameter(
-                "port",
-                DEFAULT_PORT,
-                int_descriptor(f"WebSocket port on {HOST} (0: any free port)", 0, 65535, read_only=True),
-            ).value
+            port = int(declare(self, BRIDGE_PARAMETERS)["port"])
             self.view = LiveView()
             self.counts = {"forwarded": 0, "sets": 0, "refused": 0, "subscriptions": 0}
             self.fox_context = foxglove.Context()
