@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from scipy.stats import f as f_dist
 
 LAGS = 10
@@ -75,6 +76,25 @@ def _lagged(x: np.ndarray, lags: range, start: int, stop: int) -> np.ndarray:
     return np.column_stack([x[start - lag : stop - lag] for lag in lags])
 
 
+def _nested_rss(X: np.ndarray, first: int, target: np.ndarray) -> tuple[float, float]:
+    """Residual sums of squares of ``target`` on the first ``first`` columns of ``X`` and on all.
+
+    One QR of [X, target] gives both (the trailing entries of its last column: nested least
+    squares), instead of a least-squares solve per model; rank-deficient regressors fall back
+    to the minimum-norm solves.
+    """
+    k = X.shape[1]
+    R = scipy.linalg.qr(np.column_stack([X, target]), mode="r", overwrite_a=True, check_finite=False)[0]
+    diagonal = np.abs(np.diag(R)[:k])
+    if diagonal.min() > 1e-10 * diagonal.max():
+        tail = R[first : k + 1, k]
+        return float(np.sum(tail**2)), float(tail[-1] ** 2)
+    X0 = X[:, :first]
+    rss0 = float(np.sum((target - X0 @ np.linalg.lstsq(X0, target, rcond=None)[0]) ** 2))
+    rss1 = float(np.sum((target - X @ np.linalg.lstsq(X, target, rcond=None)[0]) ** 2))
+    return rss0, rss1
+
+
 def detect(signals, lags: int = LAGS, alpha: float = ALPHA) -> LoopTest:
     """Test ``signals`` (:class:`acld_identification.signals.Signals`) for a closed loop."""
     if "control_voltage" not in signals.inputs:
@@ -103,8 +123,7 @@ def detect(signals, lags: int = LAGS, alpha: float = ALPHA) -> LoopTest:
     X0 = np.vstack(rows0)
     X1 = np.hstack([X0, np.vstack(rows1)])
     target = np.concatenate(targets)
-    rss0 = float(np.sum((target - X0 @ np.linalg.lstsq(X0, target, rcond=None)[0]) ** 2))
-    rss1 = float(np.sum((target - X1 @ np.linalg.lstsq(X1, target, rcond=None)[0]) ** 2))
+    rss0, rss1 = _nested_rss(X1, X0.shape[1], target)
     extra_columns = X1.shape[1] - X0.shape[1]
     dof = target.size - X1.shape[1]
     if rss0 <= 0 or dof <= 0:

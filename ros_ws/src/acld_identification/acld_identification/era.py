@@ -145,11 +145,8 @@ def hankel(markov: np.ndarray, rows: int, cols: int, shift: int = 0) -> np.ndarr
             f"Hankel {rows}x{cols} (shift {shift}) needs {rows + cols + shift} Markov parameters "
             f"after D, got {K - 1}"
         )
-    H = np.empty((rows * q, cols * m))
-    for i in range(rows):
-        for j in range(cols):
-            H[i * q : (i + 1) * q, j * m : (j + 1) * m] = markov[i + j + 1 + shift]
-    return H
+    lags = np.arange(rows)[:, None] + np.arange(cols)[None, :] + 1 + shift  # (rows, cols)
+    return markov[lags].transpose(0, 2, 1, 3).reshape(rows * q, cols * m)
 
 
 def choose_order(
@@ -483,8 +480,12 @@ def fit_percent(A, B, C, D, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     maps = modal.state_maps(C, lam, index, V, Vinv)  # (q, n, n)
     n, N = maps.shape[2], y.shape[1]
     G, h = np.zeros((n, n)), np.zeros(n)
+    # The powers only decay (a pole on or outside the unit circle never reaches zero): once a
+    # block's powers are all zero (modal.powers' cut-off), so are every later block's.
     for k0 in range(0, N, modal.BLOCK):
         P = modal.powers(lam, min(N, k0 + modal.BLOCK) - k0, k0)
+        if not P.any():
+            break
         PtP = P.T @ P
         for qq in range(maps.shape[0]):
             G += maps[qq].T @ PtP @ maps[qq]
@@ -493,6 +494,8 @@ def fit_percent(A, B, C, D, u: np.ndarray, y: np.ndarray) -> np.ndarray:
     model = forced.copy()
     for k0 in range(0, N, modal.BLOCK):
         P = modal.powers(lam, min(N, k0 + modal.BLOCK) - k0, k0)
+        if not P.any():
+            break
         model[:, k0 : k0 + P.shape[0]] += np.einsum("kr,qrj,j->qk", P, maps, x0)
     scale = np.linalg.norm(y - y.mean(axis=1, keepdims=True), axis=1)
     return 100.0 * (1.0 - np.linalg.norm(y - model, axis=1) / scale)

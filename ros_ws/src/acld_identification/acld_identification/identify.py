@@ -11,9 +11,11 @@ closed-loop data it cannot identify (:mod:`acld_identification.closed_loop`). No
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from acld_core.linsys import PlantModel
 from acld_identification import closed_loop as loop
@@ -72,12 +74,18 @@ class Identification:
 METHODS = ("okid-era", "subspace", "auto")
 
 
-def _stabilized(realization: era.EraResult, diagram, order_given: bool, order: int | None = None):
-    """Grade by the stabilization diagram (unless the order was given): modes, stable orders."""
+def _stabilized(
+    realization: era.EraResult, diagram, order_given: bool, order: int | None = None, chains=None
+):
+    """Grade by the stabilization diagram (unless the order was given): modes, stable orders.
+
+    ``chains`` are the diagram's stable modes when the caller has them already.
+    """
 
     if order_given or not diagram:
         return realization, [() for _ in realization.modes], []
-    chains = stab.stable_modes(diagram, realization.dt)
+    if chains is None:
+        chains = stab.stable_modes(diagram, realization.dt)
     modes, stable_orders = stab.classify(
         realization.modes, chains, realization.order if order is None else order
     )
@@ -98,7 +106,7 @@ def _okid_era(fit_part, dt, order, options, progress):
         progress=progress,
     )
     orders = list(range(2, options["max_order"] + 1, 2))
-    diagram = []
+    diagram, chains = [], None
     if order is None and not ok.exact:
         diagram = era.stabilization(ok.markov, dt, orders, rows, cols)
         chains = stab.stable_modes(diagram, dt)
@@ -109,7 +117,7 @@ def _okid_era(fit_part, dt, order, options, progress):
     realization = era.era(
         ok.markov, dt, order=order, rows=rows, cols=cols, max_order=options["max_order"], exact=ok.exact
     )
-    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram)
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, chains=chains)
 
     def replicate(us, ys):
         again = okid(us, ys, n_markov, observer_order=ok.observer_order)
@@ -139,10 +147,10 @@ def _subspace(fit_part, dt, order, options):
         samples = sum(seg.shape[1] for seg in fit_part.y)
         horizon = max(sub.horizon_for(top, q), min(horizon, samples // (6 * (m + q) + 2)))
     fac = sub.factor(fit_part.u, fit_part.y, horizon, blocks=uncertainty.BLOCKS)
-    diagram = []
+    diagram, chains = [], None
     U, sv = sub.observability(fac)
     if order is None:
-        diagram = sub.stabilization(fac, pairs, dt, range(2, options["max_order"] + 1, 2))
+        diagram = sub.stabilization(fac, pairs, dt, range(2, options["max_order"] + 1, 2), U=U, sv=sv)
         chains = stab.stable_modes(diagram, dt)
         if chains:
             order = stab.select_order(diagram, chains)
@@ -160,7 +168,7 @@ def _subspace(fit_part, dt, order, options):
     realization = era.EraResult(
         model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
     )
-    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order))
+    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order), chains)
 
     return {
         "okid": None,
@@ -234,6 +242,25 @@ def _validate(model: era.EraResult, check_part, outputs: int) -> np.ndarray:
     return np.average(np.array(fits), axis=0, weights=weights)
 
 
+def _one_blas_thread(function):
+    """Run ``function`` with one BLAS thread (both OpenBLAS copies, numpy's and scipy's).
+
+    The identification's matrices are small (the largest a 1500 x 1500 Gram matrix, most far
+    smaller): a second thread gains little on them and, on a loaded machine, OpenBLAS's
+    threads wait for each other; its threaded SVD of the subspace method's 250 x 750 block
+    took 1.8 s instead of 0.05 s on one thread (two cores, load average 5), and an hour of
+    data took 6.7 s instead of 2.3 s.
+    """
+
+    @functools.wraps(function)
+    def limited(*args, **kwargs):
+        with threadpool_limits(limits=1, user_api="blas"):
+            return function(*args, **kwargs)
+
+    return limited
+
+
+@_one_blas_thread
 def identify(
     signals,
     order: int | None = None,

@@ -31,7 +31,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
+from numpy.lib.stride_tricks import sliding_window_view
 
 from acld_identification.errors import IdentificationError
 
@@ -288,37 +290,80 @@ def _triangular_factor(pairs, u_scale, y_scale, p_max, width, rows, progress) ->
 def lagged_gram(u: np.ndarray, y: np.ndarray, p: int) -> np.ndarray:
     """X^T X of the augmented regressor of :func:`_regressor` (rows k = p..n-1), in O(n p).
 
-    Every entry is a lagged product sum sum_k v_a(k - L1) v_b(k - L2); it equals the full
-    correlation of channels a and b at lag L2 - L1 (one pass over the data per lag) minus at
-    most p products at each end. Exact up to round-off; no regressor matrix is formed.
+    Every entry is a lagged product sum sum_k v_a(k - L1) v_b(k - L2). Over every k (the
+    signals zero outside the record) it is the full correlation of channels a and b at lag
+    L2 - L1 (:func:`lag_products`); the rows k = 0..p-1 and n..n+p-1 that this adds are
+    formed (2 p rows of the zero-padded regressor) and their products subtracted. Exact up to
+    round-off; no regressor matrix of the record is formed.
     """
     m, q = u.shape[0], y.shape[0]
     v = np.vstack([u, y])
-    channels, n = v.shape
     # Column -> (channel, lag) in the order of _regressor.
     spec = [(a, 0) for a in range(m)]
     for i in range(1, p + 1):
-        spec.extend((c, i) for c in range(channels))
+        spec.extend((c, i) for c in range(m + q))
     spec.extend((m + b, 0) for b in range(q))
-    width = len(spec)
-    # corr[d][a, b] = sum_t v_a(t) v_b(t - d), d = 0..p
-    corr = [v[:, d:] @ v[:, : n - d].T for d in range(p + 1)]
-    G = np.empty((width, width))
-    for j1, (a, lag1) in enumerate(spec):
-        lo, hi = p - lag1, n - 1 - lag1  # t range of this entry
-        for j2 in range(j1, width):
-            b, lag2 = spec[j2]
-            d = lag2 - lag1
-            if d >= 0:
-                full = corr[d][a, b]
-                first, last = d, n - 1
-            else:
-                full = corr[-d][b, a]
-                first, last = 0, n - 1 + d
-            head = v[a, first:lo] @ v[b, first - d : lo - d] if lo > first else 0.0
-            tail = v[a, hi + 1 : last + 1] @ v[b, hi + 1 - d : last + 1 - d] if last > hi else 0.0
-            G[j1, j2] = G[j2, j1] = full - head - tail
-    return G
+    channel = np.array([a for a, _ in spec])
+    lag = np.array([i for _, i in spec])
+    corr = lag_products(v, p)  # corr[d, a, b] = sum_t v_a(t) v_b(t - d)
+    d = lag[None, :] - lag[:, None]
+    ahead = d >= 0
+    first = np.where(ahead, channel[:, None], channel[None, :])  # the channel of the later sample
+    G = corr[np.abs(d), first, np.where(ahead, channel[None, :], channel[:, None])]
+    zeros_u, zeros_y = np.zeros((m, p)), np.zeros((q, p))
+    head = _regressor(np.hstack([zeros_u, u[:, :p]]), np.hstack([zeros_y, y[:, :p]]), p, p, 2 * p)
+    tail = _regressor(np.hstack([u[:, -p:], zeros_u]), np.hstack([y[:, -p:], zeros_y]), p, p, 2 * p)
+    G = G - head.T @ head - tail.T @ tail
+    return np.triu(G) + np.triu(G, 1).T  # exactly symmetric, from the entries of lag L2 >= L1
+
+
+#: Length of :func:`lag_products`' transforms (short: cheap; a few times the lags: little
+#: of each transform spent on the overlap).
+LAG_TRANSFORM = 4096
+
+
+def lag_products(v: np.ndarray, p: int) -> np.ndarray:
+    """corr[d, a, b] = sum_t v_a(t) v_b(t - d) over t = d..n-1, lags d = 0..p.
+
+    Parameters
+    ----------
+    v : ndarray, shape (channels, n)
+        Signals (any units; the result is in their products' units).
+    p : int
+        Largest lag (samples).
+
+    Returns
+    -------
+    ndarray, shape (p + 1, channels, channels)
+
+    Notes
+    -----
+    Up to 16 transforms' worth of samples: one matrix product per lag. Beyond, the record is
+    cut into blocks of ``size - p`` samples (``size`` = ``LAG_TRANSFORM`` or more for long lags),
+    each correlated by FFT with itself and the p samples before it (one batched transform per
+    channel, the cross spectra summed over the blocks before one inverse per channel pair):
+    the same sums to round-off (2.5e-15 of the channels' energy on an hour at 200 Hz) in a
+    quarter of the time, since 3 x 3 products per lag are too small for the matrix product
+    to run at speed.
+    """
+    c, n = v.shape
+    size = max(LAG_TRANSFORM, scipy.fft.next_fast_len(4 * (p + 1), real=True))
+    if n <= 16 * size:
+        return np.array([v[:, d:] @ v[:, : n - d].T for d in range(p + 1)])
+    block = size - p
+    count = -(-n // block)
+    x = np.zeros((c, count * block))
+    x[:, :n] = v
+    # past[b, k, j] = v_b(k block - p + j), j = 0..size-1 (zero before the record)
+    padded = np.zeros((c, p + count * block))
+    padded[:, p : p + n] = v
+    past = sliding_window_view(padded, size, axis=1)[:, ::block]
+    X = scipy.fft.rfft(x.reshape(c, count, block), size, axis=2)
+    Y = scipy.fft.rfft(past, size, axis=2)
+    spectra = np.einsum("akf,bkf->abf", np.conj(X), Y)
+    # r[a, b, k] = sum_t v_a(t) v_b(t - p + k): lag d = p - k
+    r = scipy.fft.irfft(spectra, size, axis=2)[:, :, : p + 1]
+    return np.ascontiguousarray(r[:, :, ::-1].transpose(2, 0, 1))
 
 
 def pairs_u(pairs):
@@ -358,7 +403,8 @@ def system_markov(D: np.ndarray, observer_markov: np.ndarray, n_markov: int) -> 
     markov[0] = D
     for k in range(1, n_markov + 1):
         value = Y1[k - 1] + Y2[k - 1] @ D if k <= p else np.zeros((q, m))
-        for i in range(1, min(k - 1, p) + 1):
-            value = value + Y2[i - 1] @ markov[k - i]
+        lags = min(k - 1, p)
+        if lags:  # sum over i = 1..lags of Y2[i - 1] @ markov[k - i]
+            value = value + np.einsum("iab,ibc->ac", Y2[:lags], markov[k - 1 : k - 1 - lags : -1])
         markov[k] = value
     return markov

@@ -25,7 +25,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import detrend as _detrend
 
 from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SIGNAL_TYPE, SIGNALS
 from acld_core.errors import SignalError
@@ -123,6 +122,23 @@ def series_from_messages(messages: Iterable[BagMessage], names: Sequence[str]) -
     return {name: (np.asarray(stamps[name], dtype=np.int64), np.asarray(values[name])) for name in topics}
 
 
+def _remove_line(x: np.ndarray) -> np.ndarray:
+    """Each channel of ``x`` (channels, samples >= 2) minus its least-squares straight line.
+
+    The line's mean and slope in closed form about the middle sample, where the two are
+    uncorrelated: the line ``scipy.signal.detrend`` fits (to round-off) in two passes over the
+    data instead of an SVD of the (samples, 2) design matrix (0.1 s per call on an hour at
+    200 Hz). Returns an array of the shape of ``x``, in its units.
+    """
+    x = np.asarray(x, dtype=float)
+    t = np.arange(x.shape[-1], dtype=float)
+    t -= t[-1] / 2.0
+    mean = x.mean(axis=-1, keepdims=True)
+    # einsum, not a matrix product: a BLAS call this long would wake OpenBLAS's threads.
+    slope = np.einsum("...n,n->...", x, t)[..., None] / np.dot(t, t)
+    return x - mean - slope * t
+
+
 def align(
     series: dict[str, Series],
     inputs: Sequence[str] = PLANT_INPUTS,
@@ -189,8 +205,8 @@ def align(
             continue
         seg_u, seg_y = u_all[:, a:b], y_all[:, a:b]
         if detrend:
-            seg_u = _detrend(seg_u, axis=1, type="linear")
-            seg_y = _detrend(seg_y, axis=1, type="linear")
+            seg_u = _remove_line(seg_u)
+            seg_y = _remove_line(seg_y)
         u_segments.append(seg_u)
         y_segments.append(seg_y)
         starts.append(int(a))

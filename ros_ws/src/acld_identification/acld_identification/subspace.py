@@ -33,6 +33,7 @@ P. Van Overschee, B. De Moor, Subspace Identification for Linear Systems, Kluwer
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -125,19 +126,31 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
                     w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method="direct"
                 )
     # core[i, a, j, b]: channels a, b at lags i - s and j - s (lag-major: reshapes to the
-    # (lags c) x (lags c) product matrix without a copy).
+    # (lags c) x (lags c) product matrix without a copy). Only the blocks j >= i are formed:
+    # the rest is their mirror image (core[j, b, i, a]), which the gather below reads instead.
     core = np.empty((lags, c, lags, c))
     core[0] = rows.transpose(0, 2, 1)
-    core[:, :, 0, :] = rows.transpose(2, 1, 0)
     seg_in = w[:, t1 - s : t1 + s - 1].T  # (2s - 1, c): sample entering at lag i - s
     seg_out = w[:, t0 - s : t0 + s - 1].T  # leaving
     for i in range(1, lags):  # along the diagonals, every channel pair at once
-        step = seg_in[i - 1][:, None, None] * seg_in[: lags - 1][None, :, :]
-        step -= seg_out[i - 1][:, None, None] * seg_out[: lags - 1][None, :, :]
-        np.add(core[i - 1, :, :-1, :], step, out=core[i, :, 1:, :])
-    flat = core.reshape(lags * c, lags * c)
+        step = seg_in[i - 1][:, None, None] * seg_in[i - 1 : lags - 1][None, :, :]
+        step -= seg_out[i - 1][:, None, None] * seg_out[i - 1 : lags - 1][None, :, :]
+        np.add(core[i - 1, :, i - 1 : -1, :], step, out=core[i, :, i:, :])
+    width = len(_gram_index(s, m, q))
+    return core.reshape(-1).take(_upper_gather(s, m, q)).reshape(width, width)
+
+
+@functools.lru_cache(maxsize=4)
+def _upper_gather(s: int, m: int, q: int) -> np.ndarray:
+    """Flat positions in the lag-major product matrix of every entry of Z Z^T (row-major),
+    each read from the block at or above the diagonal (row lag <= column lag)."""
+    c = m + q
     index = _gram_index(s, m, q)
-    return flat[np.ix_(index, index)]
+    lag = index // c
+    above = lag[:, None] <= lag[None, :]
+    size = 2 * s * c
+    flat = np.where(above, index[:, None] * size + index[None, :], index[None, :] * size + index[:, None])
+    return flat.ravel()
 
 
 def horizon_for(max_order: int, outputs: int, dt: float | None = None, low_hz: float | None = None) -> int:
@@ -202,7 +215,7 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
             )
     # Hankel columns numbered over all segments; block k holds columns k*per .. (k+1)*per - 1.
     per = columns / blocks
-    grams = [np.zeros((width, width)) for _ in range(blocks)]
+    grams: list = [None] * blocks  # a block's first share is kept as computed, later ones added
     offset = 0
     for seg_u, seg_y in pairs:
         w = np.vstack([seg_u / u_scale[:, None], seg_y / y_scale[:, None]])
@@ -213,9 +226,13 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
             lo = max(first, first + round(k * per) - offset)
             hi = min(last, first + round((k + 1) * per) - offset)
             if hi > lo:
-                grams[k] += hankel_gram(w, s, m, lo, hi)
+                share = hankel_gram(w, s, m, lo, hi)
+                grams[k] = share if grams[k] is None else grams[k] + share
         offset += last - first
-    G = np.sum(grams, axis=0)
+    grams = [np.zeros((width, width)) if gram is None else gram for gram in grams]
+    G = grams[0].copy()
+    for gram in grams[1:]:  # in place: np.sum over the list would stack a copy of every block
+        G += gram
     return SubspaceFactor(G, grams, s, m, q, columns, u_scale, y_scale)
 
 
@@ -244,8 +261,12 @@ def observability(
         ) from err
     a = s * m
     b = a + s * (m + q)
-    L32 = R[a:b, b:].T
-    U, sv, _ = np.linalg.svd(L32, full_matrices=False)
+    # L32 = R[a:b, b:]^T, (horizon x outputs) x (horizon x (inputs + outputs)). Its left singular
+    # vectors and singular values are those of T^T for the QR R[a:b, b:] = Q T (L32 = T^T Q^T):
+    # the SVD of a square block instead of the wide one, with no right singular vectors of
+    # the long side (a QR and a 250 x 250 SVD take half the time of the 250 x 750 SVD).
+    T = scipy.linalg.qr(R[a:b, b:], mode="r", overwrite_a=False, check_finite=False)[0]
+    U, sv, _ = np.linalg.svd(T[: T.shape[1]].T)
     return U, sv
 
 
@@ -481,14 +502,16 @@ def grade(A: np.ndarray, B: np.ndarray, C: np.ndarray, gamma: np.ndarray, dt: fl
     return modes
 
 
-def stabilization(fac: SubspaceFactor, pairs, dt: float, orders, shape_samples: int = 5000):
+def stabilization(fac: SubspaceFactor, pairs, dt: float, orders, shape_samples: int = 5000, U=None, sv=None):
     """Modes for each model order from one factorization (for a stabilization diagram).
 
-    B (for the shapes) is fitted on at most ``shape_samples`` samples per order.
+    B (for the shapes) is fitted on at most ``shape_samples`` samples per order. ``U`` and
+    ``sv`` are :func:`observability` of ``fac`` when the caller has it already.
 
     Returns a list of (order, modes) with ``modes`` a list of EraMode.
     """
-    U, sv = observability(fac)
+    if U is None or sv is None:
+        U, sv = observability(fac)
     budget, short = shape_samples, []
     for u, y in pairs:
         if budget <= 0:
