@@ -110,9 +110,10 @@ class ControllerNode(Node):
         if self._wait_subscribers == 0:
             self._subscribe_samples()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
-        # The controller_file checks' process, importing while the node starts.
+        # The controller_file checks' process, started by the first check: a fresh interpreter
+        # importing scipy costs seconds of CPU, which most sessions (no file set while they run)
+        # should not pay at every start.
         self._checks = CheckWorker()
-        self._checks.start()
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)

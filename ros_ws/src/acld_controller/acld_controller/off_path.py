@@ -6,7 +6,7 @@ hangs can be killed. The process is not forked from the node: the node runs DDS 
 threads, and a fork copies a process whose other threads may hold locks (the allocator's,
 the logger's, DDS's) that nothing in the child will ever release. It is started with
 ``spawn`` (a fresh interpreter, started by fork and exec like :mod:`subprocess`, which is
-safe in a threaded process) when the node is created; it imports the checks' modules
+safe in a threaded process) at the node's first check; it imports the checks' modules
 (:data:`PRELOAD`) once, then runs one check after another. A check that is killed at its time
 limit takes the process with it; a new one is started at once for the next check.
 
@@ -70,7 +70,7 @@ def serve(connection: Any, preload: Sequence[str]) -> None:
 class CheckWorker:
     """The node's check process, one check at a time.
 
-    Use: :meth:`start` at node creation; per check, wait until :meth:`ready`, :meth:`submit`,
+    Use: per check, wait until :meth:`ready`, :meth:`submit`,
     poll :meth:`done`, then :meth:`result`, or :meth:`restart` when it takes too long.
     """
 
