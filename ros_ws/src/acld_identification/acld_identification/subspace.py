@@ -102,42 +102,86 @@ def hankel_gram(w: np.ndarray, s: int, m: int, t0: int, t1: int) -> np.ndarray:
     channel and window, one inverse per pair; the first column is the first row of the swapped
     pair); every other entry follows along its diagonal by adding the product entering at t1
     and removing the one leaving at t0. O(N log N) per channel instead of O(N s^2) per pair; no
-    Hankel matrix is formed.
+    Hankel matrix is formed. :func:`hankel_grams` does the same for several windows at once.
     """
+    return hankel_grams(w, s, m, [(t0, t1)])[0]
+
+
+#: Windows whose diagonals :func:`hankel_grams` runs together (memory: this many
+#: (2 s (inputs + outputs))^2 products, 18 MB each at horizon 250 with three channels).
+GRAM_BATCH = 10
+
+
+def hankel_grams(w: np.ndarray, s: int, m: int, windows) -> list[np.ndarray]:
+    """:func:`hankel_gram` of each window ``(t0, t1)`` of Hankel columns of ``w``.
+
+    The diagonal recursion runs for up to ``GRAM_BATCH`` windows at once (the same operations
+    per window as one at a time, so the same numbers): one pass of 2 s - 1 steps over arrays
+    of every window instead of one pass per window of arrays too small to run at speed.
+
+    Parameters
+    ----------
+    w : ndarray, shape (inputs + outputs, samples)
+        Scaled signals, inputs first.
+    s : int
+        Horizon (block rows of the past and of the future).
+    m : int
+        Inputs.
+    windows : sequence of (int, int)
+        Hankel column ranges [t0, t1), s <= t0 < t1 <= samples - s + 1.
+
+    Returns
+    -------
+    list of ndarray, shape (2 s (inputs + outputs), 2 s (inputs + outputs))
+    """
+    windows = [(int(t0), int(t1)) for t0, t1 in windows]
+    if len(windows) > GRAM_BATCH:
+        return [
+            g
+            for k in range(0, len(windows), GRAM_BATCH)
+            for g in hankel_grams(w, s, m, windows[k : k + GRAM_BATCH])
+        ]
     c = w.shape[0]
     lags = 2 * s
     q = c - m
+    count = len(windows)
+    # core[k, i, a, j, b]: window k, channels a, b at lags i - s and j - s (lag-major: reshapes
+    # to the (lags c) x (lags c) product matrix without a copy). Only the blocks j >= i are
+    # formed: the rest is their mirror image (core[k, j, b, i, a]), which the gather reads.
+    core = np.empty((count, lags, c, lags, c))
+    for k, (t0, t1) in enumerate(windows):
+        core[k, 0] = _first_lag_row(w, s, t0, t1).transpose(0, 2, 1)
+    seg_in = np.stack([w[:, t1 - s : t1 + s - 1].T for _, t1 in windows])  # (count, 2s-1, c): entering
+    seg_out = np.stack([w[:, t0 - s : t0 + s - 1].T for t0, _ in windows])  # leaving
+    for i in range(1, lags):  # along the diagonals, every window and channel pair at once
+        step = seg_in[:, i - 1, :, None, None] * seg_in[:, None, i - 1 : lags - 1, :]
+        step -= seg_out[:, i - 1, :, None, None] * seg_out[:, None, i - 1 : lags - 1, :]
+        np.add(core[:, i - 1, :, i - 1 : -1, :], step, out=core[:, i, :, i:, :])
+    width = len(_gram_index(s, m, q))
+    gather = _upper_gather(s, m, q)
+    return [core[k].reshape(-1).take(gather).reshape(width, width) for k in range(count)]
+
+
+def _first_lag_row(w: np.ndarray, s: int, t0: int, t1: int) -> np.ndarray:
+    """rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1, j = 0..2s-1."""
+    c = w.shape[0]
+    lags = 2 * s
     n = t1 - t0
     # Direct sums cost (t1 - t0) 2 s per pair, the FFT about 3 (t1 - t0) log2(t1 - t0).
-    use_fft = n > 4096 and 2 * s > 6 * math.log2(n)
-    # rows[a, b, j] = sum_t w_a(t - s) w_b(t - s + j), t = t0..t1-1, j = 0..2s-1
-    if use_fft:
+    if n > 4096 and 2 * s > 6 * math.log2(n):
         # Circular correlation of x_a = w_a[t0-s : t1-s] with y_b = w_b[t0-s : t1+s-1] equals
         # the linear one at lags 0..2s-1 for a transform length >= len(y_b).
         size = scipy.fft.next_fast_len(n + lags - 1, real=True)
         X = scipy.fft.rfft(w[:, t0 - s : t1 - s], size, axis=1)
         Y = scipy.fft.rfft(w[:, t0 - s : t1 + s - 1], size, axis=1)
-        rows = scipy.fft.irfft(np.conj(X)[:, None, :] * Y[None, :, :], size, axis=2)[:, :, :lags]
-    else:
-        rows = np.empty((c, c, lags))
-        for a in range(c):
-            for b in range(c):
-                rows[a, b] = correlate(
-                    w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method="direct"
-                )
-    # core[i, a, j, b]: channels a, b at lags i - s and j - s (lag-major: reshapes to the
-    # (lags c) x (lags c) product matrix without a copy). Only the blocks j >= i are formed:
-    # the rest is their mirror image (core[j, b, i, a]), which the gather below reads instead.
-    core = np.empty((lags, c, lags, c))
-    core[0] = rows.transpose(0, 2, 1)
-    seg_in = w[:, t1 - s : t1 + s - 1].T  # (2s - 1, c): sample entering at lag i - s
-    seg_out = w[:, t0 - s : t0 + s - 1].T  # leaving
-    for i in range(1, lags):  # along the diagonals, every channel pair at once
-        step = seg_in[i - 1][:, None, None] * seg_in[i - 1 : lags - 1][None, :, :]
-        step -= seg_out[i - 1][:, None, None] * seg_out[i - 1 : lags - 1][None, :, :]
-        np.add(core[i - 1, :, i - 1 : -1, :], step, out=core[i, :, i:, :])
-    width = len(_gram_index(s, m, q))
-    return core.reshape(-1).take(_upper_gather(s, m, q)).reshape(width, width)
+        return scipy.fft.irfft(np.conj(X)[:, None, :] * Y[None, :, :], size, axis=2)[:, :, :lags]
+    rows = np.empty((c, c, lags))
+    for a in range(c):
+        for b in range(c):
+            rows[a, b] = correlate(
+                w[b, t0 - s : t1 + s - 1], w[a, t0 - s : t1 - s], mode="valid", method="direct"
+            )
+    return rows
 
 
 @functools.lru_cache(maxsize=4)
@@ -222,12 +266,15 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
         first, last = s, w.shape[1] - s + 1
         if last <= first:
             continue
-        for k in range(blocks):
-            lo = max(first, first + round(k * per) - offset)
-            hi = min(last, first + round((k + 1) * per) - offset)
-            if hi > lo:
-                share = hankel_gram(w, s, m, lo, hi)
-                grams[k] = share if grams[k] is None else grams[k] + share
+        spans = [
+            (k, max(first, first + round(k * per) - offset), min(last, first + round((k + 1) * per) - offset))
+            for k in range(blocks)
+        ]
+        spans = [(k, lo, hi) for k, lo, hi in spans if hi > lo]
+        for (k, _, _), share in zip(
+            spans, hankel_grams(w, s, m, [(lo, hi) for _, lo, hi in spans]), strict=True
+        ):
+            grams[k] = share if grams[k] is None else grams[k] + share
         offset += last - first
     grams = [np.zeros((width, width)) if gram is None else gram for gram in grams]
     G = grams[0].copy()
