@@ -199,3 +199,31 @@ def test_a_subscription_waiter_and_the_executor_share_a_subscription(context, ki
         spin.close_executor(executor, node)
         node.destroy_node()
         talker.destroy_node()
+
+
+def test_the_lockstep_start_counts_reliable_laser_subscriptions_and_spin_until_waits_for_them(context):
+    """Rule 2 of acld_core.lockstep: a best-effort reader (the live view's) is no taker."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from acld_core.contract import TIP_TOPIC
+    from acld_ros.spin import laser_start_ready, laser_subscriptions
+
+    executor, _ = make_executor(context)
+    node = rclpy.create_node("acld_start_probe", context=context)
+    takers = rclpy.create_node("acld_start_takers", context=context)
+    executor.add_node(node)
+    try:
+        ready = laser_start_ready(node, 1)
+        assert laser_subscriptions(node) == (0, 0) and not ready()
+        best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        takers.create_subscription(Vector3Stamped, TIP_TOPIC, lambda m: None, best_effort)
+        assert spin_until(executor, lambda: laser_subscriptions(node) == (0, 1))
+        assert not ready()  # a live view only
+        takers.create_subscription(Vector3Stamped, TIP_TOPIC, lambda m: None, topics.SIGNAL_QOS)
+        assert spin.spin_until(executor, context, ready)
+        assert laser_subscriptions(node) == (1, 2)
+        context.try_shutdown()
+        assert spin.spin_until(executor, context, lambda: False) is False  # shut down: gives up
+    finally:
+        spin.close_executor(executor, node)

@@ -59,6 +59,7 @@ from acld_core.contract import (
     CONTROL_VOLTAGE,
     CONTROLLERS,
     SPEAKER_SIGNALS,
+    TIP_TOPIC,
     TREATMENTS,
     VOLTAGE_TOPIC,
 )
@@ -955,7 +956,7 @@ EXCITATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("amplitude_v", 1.0, DOUBLE, "RMS of the white voltage, V", 0.0, 1000.0),
     ParameterSpec("seed", 7, INTEGER, "noise seed", 0, 2**31 - 1),
     ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "sample rate (realtime), Hz", 1.0, 10000.0),
-    publisher_wait_spec("creates its publisher and follows /clock"),
+    publisher_wait_spec("creates its publisher"),
 )
 
 
@@ -983,25 +984,36 @@ def excitation_main(args: Sequence[str]) -> int:
             wait = int(values[WAIT_SUBSCRIBERS])
             self.wait_subscribers = wait if self.lockstep else 0
             self.publisher = None
+            self.clock_subscriptions: list = []
             if not self.lockstep:
                 self.publisher = self.create_publisher(
                     Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(False)
                 )
                 self.create_timer(1.0 / self.rate, self.on_timer)
-            elif not self.wait_subscribers:
-                self.follow_clock()
+                return
+            # The /clock reader from the start (the beam waits for the publisher, not for it).
+            self.clock_subscriptions = [
+                self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)
+            ]
+            if not self.wait_subscribers:
+                self.start_publishing()
+            else:
+                self.get_logger().info(
+                    f"lockstep: waiting for {self.wait_subscribers} subscriptions of {TIP_TOPIC} "
+                    "before publishing"
+                )
 
-        def follow_clock(self) -> list:
+        def start_publishing(self) -> list:
             # Rule 2 of acld_core.lockstep: the writer, created once every reader is known.
             self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(True))
-            return [self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)]
+            return self.clock_subscriptions
 
         def spin_forever(self) -> None:
             if self.publisher is None:
                 ready = laser_start_ready(self, self.wait_subscribers)
-                spin_waiting_on(self, self.follow_clock, 0.1, ready=ready)
+                spin_waiting_on(self, self.start_publishing, 0.1, ready=ready)
             else:
-                spin_waiting_on(self, None, 0.1)
+                spin_waiting_on(self, self.clock_subscriptions or None, 0.1)
 
         def value(self, stamp_ns: int) -> float:
             # A pure function of (seed, sample index): reproducible, independent of delivery.
@@ -1017,7 +1029,8 @@ def excitation_main(args: Sequence[str]) -> int:
             self.publisher.publish(msg)
 
         def on_clock(self, msg) -> None:
-            self.publish_at(stamp_to_ns(msg.clock))
+            if self.publisher is not None:  # else no sample is asked for yet
+                self.publish_at(stamp_to_ns(msg.clock))
 
         def on_timer(self) -> None:
             self.publish_at(self.get_clock().now().nanoseconds)

@@ -109,11 +109,17 @@ class ControllerNode(Node):
         self.subscription = None
         if self._wait_subscribers == 0:
             self._subscribe_samples()
+        else:
+            self.get_logger().info(
+                f"lockstep: waiting for {self._wait_subscribers} other subscriptions of {TIP_TOPIC} "
+                "before taking the samples"
+            )
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
-        # The controller_file checks' process, started by the first check: a fresh interpreter
-        # importing scipy costs seconds of CPU, which most sessions (no file set while they run)
-        # should not pay at every start.
+        # The controller_file checks' process, importing while the node starts (at the lowest
+        # CPU priority: its second of imports must not slow the start of a session), so that a
+        # file set at run time is answered in milliseconds, within a caller's timeout.
         self._checks = CheckWorker()
+        self._checks.start()
         self._saturations_at_last_diag = 0
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._validate)

@@ -6,8 +6,12 @@ hangs can be killed. The process is not forked from the node: the node runs DDS 
 threads, and a fork copies a process whose other threads may hold locks (the allocator's,
 the logger's, DDS's) that nothing in the child will ever release. It is started with
 ``spawn`` (a fresh interpreter, started by fork and exec like :mod:`subprocess`, which is
-safe in a threaded process) at the node's first check; it imports the checks' modules
-(:data:`PRELOAD`) once, then runs one check after another. A check that is killed at its time
+safe in a threaded process) when the node is created; it lowers its CPU priority to the
+lowest (its imports take a second of CPU while the session starts), imports the checks'
+modules (:data:`PRELOAD`) once, then runs one check after another. It ignores SIGINT: Ctrl-C
+and the graph's stop signal the whole process group, and the process ends with its node
+anyway (below). ``spawn`` also starts multiprocessing's resource tracker, one more small
+interpreter that exits with the node. A check that is killed at its time
 limit takes the process with it; a new one is started at once for the next check.
 
 The process ends with the node: :meth:`CheckWorker.stop` at the node's close, the
@@ -21,6 +25,8 @@ from __future__ import annotations
 
 import importlib
 import multiprocessing
+import os
+import signal
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -46,6 +52,8 @@ def serve(connection: Any, preload: Sequence[str]) -> None:
 
     Returns at the end of file, when the node has closed its end or is gone.
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the node stops it; see the module docstring
+    os.nice(19)
     for name in preload:
         importlib.import_module(name)
     connection.send(READY)
@@ -70,7 +78,7 @@ def serve(connection: Any, preload: Sequence[str]) -> None:
 class CheckWorker:
     """The node's check process, one check at a time.
 
-    Use: per check, wait until :meth:`ready`, :meth:`submit`,
+    Use: :meth:`start` at node creation; per check, wait until :meth:`ready`, :meth:`submit`,
     poll :meth:`done`, then :meth:`result`, or :meth:`restart` when it takes too long.
     """
 

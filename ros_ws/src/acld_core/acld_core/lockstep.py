@@ -1,4 +1,4 @@
-"""The lockstep start: every reader of a session has sample 1, without a fixed wait.
+"""The lockstep start: every reader of the session's signals has sample 1.
 
 In lockstep the beam publishes sample 1 as soon as it starts stepping, and a reliable DDS
 writer delivers a sample only to the readers it has matched when it writes it (volatile
@@ -9,22 +9,31 @@ were created (they travel on one reliable discovery stream each). The start ther
 one topic, the laser topic ``/acld/tip_displacement``, which every node that records or takes
 the session's signals subscribes to:
 
-1. A node that takes the laser samples (the recorder, the identifier, the controller) creates
-   its laser subscription after all its other subscriptions (:func:`laser_last`). Whoever sees
-   its laser subscription has seen, and matched, all its other readers.
+1. A node that takes the laser samples (a taker: the recorder, the identifier, the controller)
+   creates its laser subscription after its subscriptions to the other signals of the session
+   (:func:`laser_last`; the recorder's later subscriptions, to ``/parameter_events``,
+   ``/diagnostics`` and topics found while it runs, are not the session's signals). Whoever
+   sees its laser subscription has seen, and matched, those other readers. Takers read
+   reliably; the live view, which reads best effort and only while someone watches, is none.
 2. A node that publishes a signal of the session in lockstep waits until it sees
-   ``lockstep_wait_subscribers`` laser subscriptions besides its own before it starts: the
-   speaker and the voltage excitation create their publisher (and their ``/clock``
-   subscription) then, so that their writer is matched to every reader at its creation; the
-   controller, whose writer exists from the start, creates its laser subscription then.
+   ``lockstep_wait_subscribers`` reliable laser subscriptions besides its own before it
+   starts: the speaker and the voltage excitation create their publisher then (their
+   ``/clock`` reader exists from their start), so that their writer is matched to every
+   reader at its creation; the controller, whose writer exists from the start, creates its
+   laser subscription then.
 3. The beam holds its first step until its laser writer has matched
-   ``lockstep_wait_subscribers`` subscriptions (every taker, the controller's last one
-   included) and its inputs have their publishers. Its own writers (laser, applied voltage,
-   ``/clock``) are then matched to every reader of rule 1, and the controller's and the
-   speaker's to theirs by rule 2.
+   ``lockstep_wait_subscribers`` takers (the controller's last subscription included) and its
+   inputs have their publishers. Its own writers (laser, applied voltage, ``/clock``) are then
+   matched to every reader of rule 1, and the controller's and the speaker's to theirs by
+   rule 2.
 
-The graph (``ros2 run acld_bringup graph``) sets the counts from the roles it starts. A node
-started by hand with the counts at 0 starts at once, as before.
+What the rules do not order: the beam's own two readers, matched by writers that existed
+before the beam started, get 0.3 s to be matched after the rest holds; an input that is later
+than that shows as a timed-out step, counted in the beam's ``missed_samples``, not as a gap.
+The graph (``ros2 run acld_bringup graph``) sets the counts from the takers it starts
+(``acld_bringup.graph.TIP_SUBSCRIBERS``). A node started by hand with the counts at 0 starts
+at once, as before; a taker that never appears holds the session (the waiting node says so in
+its log).
 """
 
 from __future__ import annotations
@@ -69,8 +78,8 @@ def publisher_wait_spec(starts: str) -> ParameterSpec:
         WAIT_SUBSCRIBERS,
         0,
         INTEGER,
-        f"lockstep: subscriptions of {TIP_TOPIC} besides this node's own to see before it {starts} "
-        "({range}; 0: at once; the graph counts its controller, recorder and identifier)",
+        f"lockstep: reliable subscriptions of {TIP_TOPIC} besides this node's own to see before it "
+        f"{starts} ({{range}}; 0: at once; the graph counts the takers it starts)",
         0,
         MAX_WAIT_SUBSCRIBERS,
     )

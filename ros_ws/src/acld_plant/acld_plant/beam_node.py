@@ -83,6 +83,7 @@ from acld_ros.spin import (
     EVENTS_EXECUTOR,
     SubscriptionWaiter,
     close_executor,
+    laser_subscriptions,
     make_executor,
     run_node,
     spin_until,
@@ -411,7 +412,11 @@ class BeamNode(Node):
         tip_subscribers = max(self._wait_subscribers, int("control_voltage" in self._wait_for))
 
         def ready() -> bool:
-            ok = self._tip_pub.get_subscription_count() >= tip_subscribers
+            # Every taker matched: as many reliable readers seen, and the matched count covers
+            # them besides any best-effort reader (a live view's) that may be matched too.
+            reliable, seen = laser_subscriptions(self)
+            ok = reliable >= tip_subscribers
+            ok &= self._tip_pub.get_subscription_count() >= tip_subscribers + (seen - reliable)
             if "control_voltage" in self._wait_for:
                 ok &= self.count_publishers(VOLTAGE_TOPIC) > 0
             if "speaker" in self._wait_for:
@@ -421,9 +426,10 @@ class BeamNode(Node):
 
         # Rule 3 of acld_core.lockstep: then every reader of the session is matched.
         spin_until(executor, self.context, ready)
-        # That covers the readers of the session's signals. For this node's own two inputs,
-        # whose writers may have been created before this node started, give the peers time
-        # to match them too (a late input shows as a timed-out step, counted, not as a gap).
+        # That covers the readers of the session's signals. This node's own two readers are
+        # matched by writers created before it started (the graph starts the beam last), from
+        # the announcements it sent at its start: give the peers time to handle them (a late
+        # input shows as a timed-out step, counted in missed_samples, not as a silent gap).
         settle = time.monotonic() + 0.3
         while self.context.ok() and time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)

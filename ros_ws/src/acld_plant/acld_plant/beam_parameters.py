@@ -154,8 +154,8 @@ BEAM_PARAMETERS: Final = (
         WAIT_SUBSCRIBERS,
         0,
         INTEGER,
-        "lockstep: matched subscriptions the laser topic must have before the first step ({range}; "
-        "the graph counts its controller, recorder and identifier)",
+        "lockstep: matched reliable subscriptions the laser topic must have before the first step "
+        "({range}; the graph counts the takers it starts)",
         0,
         MAX_WAIT_SUBSCRIBERS,
     ),

@@ -33,7 +33,7 @@ from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
 from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, set_stamp, signal_publisher_qos, stamp_to_ns
 
 #: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
-START_WAIT = publisher_wait_spec("creates its publisher and follows /clock")
+START_WAIT = publisher_wait_spec("creates its publisher")
 #: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
 _TURN_PERIOD_S = 0.1
 
@@ -61,13 +61,16 @@ class SpeakerNode(Node):
         DiagnosticsPublisher(self, self._collect_diagnostics)
         self._clock_sub = None
         if self._sim_time:
+            # The /clock reader from the start: the beam's first step waits for this node's
+            # publisher, not for this reader, which must be matched before the first tick.
+            self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS)
             if self._wait_subscribers:
                 self.get_logger().info(
                     f"lockstep: waiting for {self._wait_subscribers} subscriptions of {TIP_TOPIC} "
                     "before publishing"
                 )
             else:
-                self._follow_clock()
+                self._start_publishing()
         else:
             self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(False))
             self.core.start_wall(self.get_clock().now().nanoseconds, time.monotonic_ns())
@@ -77,20 +80,19 @@ class SpeakerNode(Node):
             f"{'following /clock' if self._sim_time else f'{rate:g} Hz wall timer'}"
         )
 
-    def _follow_clock(self) -> list:
-        """Lockstep: the publisher, then the /clock subscription (rule 2 of
-        :mod:`acld_core.lockstep`: created once every reader of the session is known, the
-        writer is matched to all of them from its first sample)."""
+    def _start_publishing(self) -> list:
+        """Lockstep: the publisher (rule 2 of :mod:`acld_core.lockstep`: created once every
+        reader of the session is known, the writer is matched to all of them from its first
+        sample); the subscriptions to wait on."""
         self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(True))
-        self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS)
         return [self._clock_sub]
 
     def spin_forever(self) -> None:
         """Spin; under sim time wait on /clock alone and give the executor a turn every 0.1 s
         (after the start wait of ``lockstep_wait_subscribers``, if any)."""
-        if self._clock_sub is None and self._sim_time:
+        if self._pub is None and self._sim_time:
             ready = laser_start_ready(self, self._wait_subscribers)
-            spin_waiting_on(self, self._follow_clock, _TURN_PERIOD_S, ready=ready)
+            spin_waiting_on(self, self._start_publishing, _TURN_PERIOD_S, ready=ready)
             return
         spin_waiting_on(self, [self._clock_sub] if self._clock_sub is not None else None, _TURN_PERIOD_S)
 

@@ -17,6 +17,7 @@ from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition
 
 from acld_core.contract import TIP_TOPIC
@@ -146,10 +147,21 @@ def spin_until(
     return False
 
 
+def laser_subscriptions(node: Node) -> tuple[int, int]:
+    """(reliable, all) subscriptions of the laser topic in ``node``'s view of the graph.
+
+    The takers of the lockstep start (:mod:`acld_core.lockstep`) are the reliable ones: the
+    live view reads the laser topic best effort, and only while someone watches, so it must not
+    stand in for a taker that is not matched yet.
+    """
+    infos = node.get_subscriptions_info_by_topic(TIP_TOPIC)
+    return sum(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE for info in infos), len(infos)
+
+
 def laser_start_ready(node: Node, count: int) -> Callable[[], bool]:
-    """The condition of rule 2 of :mod:`acld_core.lockstep`: ``node`` sees ``count``
+    """The condition of rule 2 of :mod:`acld_core.lockstep`: ``node`` sees ``count`` reliable
     subscriptions of the laser topic (its own, created later, not among them)."""
-    return lambda: node.count_subscribers(TIP_TOPIC) >= count
+    return lambda: laser_subscriptions(node)[0] >= count
 
 
 def close_executor(executor: Executor, node: Node | None = None) -> None:
