@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from acld_bringup.labels import PD_EQUAL
 from acld_controller import loop
 from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, loop_modes, structural_modes
@@ -199,15 +200,15 @@ def model_evidence(
     out["robustness"] = {
         law: [list(row) for row in rows]
         for law, rows in robustness_rows(
-            stack, treatment, {law: K for law, K in matrices.items() if law in ("hinf", "pd", "pd_eq")}
+            stack, treatment, {law: K for law, K in matrices.items() if law in ("hinf", "pd", PD_EQUAL)}
         ).items()
     }
     if "hinf" in laws:
         hinf_modes = laws["hinf"].meta.get("design", {}).get("closed_loop_modes") or [None]
         hinf_damping = hinf_modes[0]["damping_ratio"] if hinf_modes[0] else float("nan")
-        if "pd_eq" in matrices:
+        if PD_EQUAL in matrices:
             out["constrained_pd"] = {
-                **stability_constrained_pd(stack, treatment, matrices["pd_eq"], hinf_damping),
+                **stability_constrained_pd(stack, treatment, matrices[PD_EQUAL], hinf_damping),
                 "start": "equal_damping",
             }
         elif 0 < hinf_damping < 1:

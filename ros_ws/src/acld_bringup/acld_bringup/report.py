@@ -34,7 +34,7 @@ from acld_bringup import evidence
 from acld_bringup import metrics as mx
 from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
-from acld_bringup.labels import LAW_LABELS, TREATMENT_LABELS
+from acld_bringup.labels import LAW_LABELS, PD_EFFORT, PD_EQUAL, TREATMENT_LABELS
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
 from acld_core.contract import (
@@ -53,7 +53,7 @@ from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 LAW_STYLES = {
     "off": ("0.45", "-"),
     "pd": ("tab:orange", ":"),
-    "pd_eq": ("tab:red", "--"),
+    PD_EQUAL: ("tab:red", "--"),
     "hinf": ("tab:blue", "-"),
 }
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
@@ -336,7 +336,7 @@ def _twin_open_modes(
 
 
 #: Laws drawn in Figures 14 to 17, in order.
-FIGURE_LAWS = ("off", "pd", "pd_eq", "hinf")
+FIGURE_LAWS = ("off", "pd", PD_EQUAL, "hinf")
 
 
 def figure_closed_loop(
@@ -436,7 +436,7 @@ def figure_effort(
         return None
     fig, axes = plt.subplots(2, len(stacks), figsize=(7 * len(stacks), 6), squeeze=False, sharex=True)
     for j, stack in enumerate(stacks):
-        for i, law in enumerate(("hinf", "pd_effort")):
+        for i, law in enumerate(("hinf", PD_EFFORT)):
             ax = axes[i, j]
             for treatment, color in (("acld", "tab:blue"), ("acpcld", "tab:red")):
                 m = next(
