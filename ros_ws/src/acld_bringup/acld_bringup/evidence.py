@@ -24,8 +24,8 @@ from scipy.signal import welch
 from scipy.stats import t as student_t
 
 from acld_bringup.errors import MetricsError
+from acld_core.contract import INTERVAL_LEVEL
 
-LEVEL = 0.95
 #: Fewest Welch averages of any spectrum the report shows or integrates.
 MIN_AVERAGES = 16
 #: Longest Welch segment, s (0.2 Hz resolution at 200 Hz).
@@ -256,7 +256,7 @@ def band_power(y: np.ndarray, dt: float, band_hz: tuple[float, float]) -> Interv
     if not (value > 0 and mean > 0):
         raise MetricsError(f"band {band_hz} Hz holds no power")
     se = float(powers_a.std(ddof=1)) / math.sqrt(count) / mean
-    half = float(student_t.ppf(0.5 + LEVEL / 2, count - 1)) * se
+    half = float(student_t.ppf(0.5 + INTERVAL_LEVEL / 2, count - 1)) * se
     return Interval.from_log(value, max(half, 1e-12))
 
 

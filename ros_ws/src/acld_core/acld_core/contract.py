@@ -101,6 +101,10 @@ VOLTAGE_LIMIT_MAX_V: Final = 2000.0
 #: controller designs use it, so the design plant is the plant the controller meets.
 ACTUATION_DELAY_S: Final = 0.002
 
+#: Confidence level of every interval the project prints or writes (modes' ``*_ci`` keys,
+#: metrics, verdicts): 95 %.
+INTERVAL_LEVEL: Final = 0.95
+
 #: File formats (the ``format`` key of each YAML document).
 PLANT_FORMAT: Final = "acld-statespace/1"
 CONTROLLER_FORMAT: Final = "acld-controller/1"

@@ -52,11 +52,11 @@ from scipy.optimize import least_squares
 from scipy.signal import lfilter
 from scipy.stats import t as student_t
 
+from acld_core.contract import INTERVAL_LEVEL
 from acld_identification import modal
 
 #: Contiguous blocks of samples for the sandwich covariance.
 BLOCKS = 20
-LEVEL = 0.95
 #: Longest identification data (samples) refined (10 min at 200 Hz).
 MAX_SAMPLES = 120_000
 #: A refined mode may move this far (relative frequency) from its first estimate.
@@ -338,7 +338,7 @@ def _intervals(problem: _Problem, theta: np.ndarray, blocks: int) -> np.ndarray:
     K = scores.shape[0]
     meat = scores.T @ scores
     cov = K / (K - 1) * Hinv @ meat @ Hinv
-    half = student_t.ppf(0.5 + LEVEL / 2, K - 1) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    half = student_t.ppf(0.5 + INTERVAL_LEVEL / 2, K - 1) * np.sqrt(np.maximum(np.diag(cov), 0.0))
     for e in range(modes):
         f, lz = theta[2 * e], theta[2 * e + 1]
         out[e, 0] = f - half[2 * e], f + half[2 * e]

@@ -26,11 +26,11 @@ from typing import NamedTuple
 import numpy as np
 from scipy.stats import t as student_t
 
+from acld_core.contract import INTERVAL_LEVEL
 from acld_identification.errors import IdentificationError
 from acld_identification.stabilization import admissible
 
 BLOCKS = 10
-LEVEL = 0.95
 MATCH_TOLERANCE = 0.05
 #: A mode is reproduced by the data blocks when its 95 % interval is narrower than this in
 #: frequency (relative full width) and in damping (ratio of the bounds).
@@ -96,7 +96,9 @@ def match(modes, replicate, dt: float, priority=None) -> np.ndarray:
     return out
 
 
-def jackknife_intervals(full: np.ndarray, replicates: np.ndarray, level: float = LEVEL) -> np.ndarray:
+def jackknife_intervals(
+    full: np.ndarray, replicates: np.ndarray, level: float = INTERVAL_LEVEL
+) -> np.ndarray:
     """Jackknife intervals on frequency (linear) and damping (log scale).
 
     Parameters
