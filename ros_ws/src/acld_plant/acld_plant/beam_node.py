@@ -90,11 +90,12 @@ from acld_ros.spin import (
 )
 from acld_ros.topics import (
     SIGNAL_QOS,
+    CdrError,
     DiagnosticsPublisher,
+    cdr_vector3_stamped,
     publisher_labels,
     set_stamp,
     signal_publisher_qos,
-    stamp_to_ns,
 )
 
 _VOLTAGE, _SPEAKER = 0, 1
@@ -172,9 +173,11 @@ class BeamNode(Node):
         self._tip_pub = self.create_publisher(Vector3Stamped, TIP_TOPIC, writer_qos)
         self._applied_pub = self.create_publisher(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, writer_qos)
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, writer_qos) if self._lockstep else None
+        # Raw: the two inputs are read from their CDR bytes (acld_ros.topics), not built into a
+        # message object per take, on the sample path.
         inputs = [
-            self.create_subscription(Vector3Stamped, VOLTAGE_TOPIC, self._on_voltage, SIGNAL_QOS),
-            self.create_subscription(Vector3Stamped, SPEAKER_TOPIC, self._on_speaker, SIGNAL_QOS),
+            self.create_subscription(Vector3Stamped, VOLTAGE_TOPIC, self._on_voltage, SIGNAL_QOS, raw=True),
+            self.create_subscription(Vector3Stamped, SPEAKER_TOPIC, self._on_speaker, SIGNAL_QOS, raw=True),
         ]
         self._input_subscriptions = inputs
         self._inputs: SubscriptionWaiter | None = None
@@ -301,11 +304,21 @@ class BeamNode(Node):
             set_stamp(self._clock_msg.clock, stamp_ns)
             self._clock_pub.publish(self._clock_msg)
 
-    def _on_voltage(self, msg: Vector3Stamped) -> None:
-        self.stepper.on_voltage(stamp_to_ns(msg.header.stamp), msg.vector.x, time.monotonic_ns())
+    def _on_voltage(self, data: bytes) -> None:
+        """A serialized voltage (``Vector3Stamped``, ``vector.x`` in V) arrived."""
+        try:
+            stamp_ns, voltage_v, _, _ = cdr_vector3_stamped(data)
+        except CdrError:
+            return  # not a Vector3Stamped: DDS hands over no such message from a conforming writer
+        self.stepper.on_voltage(stamp_ns, voltage_v, time.monotonic_ns())
 
-    def _on_speaker(self, msg: Vector3Stamped) -> None:
-        self.stepper.on_speaker(stamp_to_ns(msg.header.stamp), msg.vector.z, time.monotonic_ns())
+    def _on_speaker(self, data: bytes) -> None:
+        """A serialized speaker force (``Vector3Stamped``, ``vector.z`` in N) arrived."""
+        try:
+            stamp_ns, _, _, force_n = cdr_vector3_stamped(data)
+        except CdrError:
+            return
+        self.stepper.on_speaker(stamp_ns, force_n, time.monotonic_ns())
 
     # ------------------------------------------------------------------ loops
     def spin_forever(self) -> None:

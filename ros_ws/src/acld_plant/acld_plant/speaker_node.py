@@ -30,7 +30,14 @@ from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
-from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher, set_stamp, signal_publisher_qos, stamp_to_ns
+from acld_ros.topics import (
+    SIGNAL_QOS,
+    CdrError,
+    DiagnosticsPublisher,
+    cdr_time_ns,
+    set_stamp,
+    signal_publisher_qos,
+)
 
 #: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
 START_WAIT = publisher_wait_spec("creates its publisher")
@@ -63,7 +70,9 @@ class SpeakerNode(Node):
         if self._sim_time:
             # The /clock reader from the start: the beam's first step waits for this node's
             # publisher, not for this reader, which must be matched before the first tick.
-            self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS)
+            self._clock_sub = self.create_subscription(
+                ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS, raw=True
+            )
             if self._wait_subscribers:
                 self.get_logger().info(
                     f"lockstep: waiting for {self._wait_subscribers} subscriptions of {TIP_TOPIC} "
@@ -118,8 +127,12 @@ class SpeakerNode(Node):
                 raise
             # shutting down (Ctrl-C) between a dispatch and the publication: nothing to publish to
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        stamp_ns = stamp_to_ns(msg.clock)
+    def _on_clock(self, data: bytes) -> None:
+        """A serialized ``/clock`` (``rosgraph_msgs/Clock``) arrived: answer its stamp."""
+        try:
+            stamp_ns = cdr_time_ns(data)
+        except CdrError:
+            return  # not a Clock: DDS hands over no such message from a conforming writer
         self._publish(stamp_ns, self.core.at_clock(stamp_ns))
 
     def _on_tick(self) -> None:

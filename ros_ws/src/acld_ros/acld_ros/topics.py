@@ -6,6 +6,7 @@ messages need them.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Iterable, Mapping
 
 from builtin_interfaces.msg import Time
@@ -39,6 +40,59 @@ _NS = 1_000_000_000
 def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
     return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+# CDR readers for the messages a node takes on its sample path with ``raw=True``: rclpy would
+# build a message object (and one per nested field) for each take, several microseconds per
+# message, to hand over three numbers. Layout (XCDR1, as rmw_fastrtps writes it): a 4-byte
+# encapsulation header (byte 1: 1 little endian, 0 big endian), then the fields, each aligned
+# to its size counted from the end of that header.
+_ENCAPSULATION = 4
+_TIME = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
+_TIME_AND_LENGTH = {True: struct.Struct("<iII"), False: struct.Struct(">iII")}
+_VECTOR3 = {True: struct.Struct("<ddd"), False: struct.Struct(">ddd")}
+
+
+class CdrError(ValueError):
+    """Bytes that are not the CDR of the message asked for (too short)."""
+
+
+def cdr_time_ns(data: bytes) -> int:
+    """Stamp of a serialized message whose first field is a ``builtin_interfaces/Time``
+    (``rosgraph_msgs/Clock``), ns: what :func:`stamp_to_ns` gives for the deserialized one.
+
+    Raises
+    ------
+    CdrError
+        ``data`` is shorter than the header and a Time (12 bytes).
+    """
+    if len(data) < _ENCAPSULATION + 8:
+        raise CdrError(f"CDR message of {len(data)} bytes is too short to hold a Time")
+    sec, nanosec = _TIME[data[1] == 1].unpack_from(data, _ENCAPSULATION)
+    return sec * _NS + nanosec
+
+
+def cdr_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
+    """``(stamp ns, x, y, z)`` of a serialized ``geometry_msgs/Vector3Stamped``.
+
+    The same numbers, bit for bit, as :func:`stamp_to_ns` of its ``header.stamp`` and its
+    ``vector`` after deserialization (any ``frame_id``).
+
+    Raises
+    ------
+    CdrError
+        ``data`` is too short for the frame_id length it declares and the vector.
+    """
+    if len(data) < _ENCAPSULATION + 12:
+        raise CdrError(f"CDR message of {len(data)} bytes is too short to hold a Vector3Stamped")
+    little = data[1] == 1
+    sec, nanosec, frame_id_length = _TIME_AND_LENGTH[little].unpack_from(data, _ENCAPSULATION)
+    offset = 12 + frame_id_length  # past the string, counted from the end of the header
+    offset += -offset % 8  # the doubles are 8-aligned
+    if len(data) < _ENCAPSULATION + offset + 24:
+        raise CdrError(f"CDR message of {len(data)} bytes is too short for its Vector3Stamped")
+    x, y, z = _VECTOR3[little].unpack_from(data, _ENCAPSULATION + offset)
+    return sec * _NS + nanosec, x, y, z
 
 
 def ns_to_stamp(nanoseconds: int) -> Time:
