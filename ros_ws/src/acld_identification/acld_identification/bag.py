@@ -473,34 +473,43 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one raw CDR message; ``log_time_ns`` = receive time, publish time = its stamp."""
-        self._check_open()
-        if topic not in self._channels:
+        # The recorder's path for every message: plain comparisons and one lookup each, no
+        # helper calls that the common case (no split, chunk not due) does not need.
+        if self._closed:
+            raise BagError(f"bag {self.path} is already closed")
+        channel = self._channels.get(topic)
+        if channel is None:
             raise BagError(f"topic {topic!r} was not added to bag {self.path}; call add_topic first")
         log_time_ns = int(log_time_ns)
         publish_time_ns = log_time_ns if publish_time_ns is None else int(publish_time_ns)
-        if self._split_due(log_time_ns):
+        if (self._max_duration_ns or self._max_size) and self._split_due(log_time_ns):
             self._finish_file()
             self._open_file()
+            channel = self._channels[topic]
         self._writer.add_message(
-            channel_id=self._channels[topic],
+            channel_id=channel,
             log_time=log_time_ns,
-            data=bytes(data),
+            data=data if type(data) is bytes else bytes(data),
             publish_time=publish_time_ns,
             sequence=self._sequence,
         )
         self._sequence += 1
         self._pending_bytes += len(data) + 31  # message record overhead
         self._counts[topic] += 1
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
+        if self._start_ns is None or log_time_ns < self._start_ns:
+            self._start_ns = log_time_ns
+        if log_time_ns > self._end_ns:
+            self._end_ns = log_time_ns
         current = self._files[-1]
-        current[1] = log_time_ns if current[1] is None else min(current[1], log_time_ns)
-        current[2] = max(current[2], log_time_ns)
+        if current[1] is None or log_time_ns < current[1]:
+            current[1] = log_time_ns
+        if log_time_ns > current[2]:
+            current[2] = log_time_ns
         current[3] += 1
         if self._chunk_opened_ns is None:
             self._chunk_opened_ns = time.monotonic_ns()
-        else:
-            self.flush_due()
+        elif time.monotonic_ns() - self._chunk_opened_ns >= self._chunk_period_ns:
+            self.flush()
 
     def flush_due(self) -> bool:
         """Close the open chunk if it is older than ``chunk_period_s``; True if one was closed."""

@@ -24,10 +24,13 @@ import importlib
 import sys
 import time
 from dataclasses import replace
+from functools import partial
 
 import rclpy
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -174,6 +177,7 @@ class RecorderNode(Node):
                 topics=tuple(t for t in extra if t != "*"), all_topics=all_topics or "*" in extra
             )
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._clock = self.get_clock()
         self.session = RecorderSession(
             self.get_parameter("output").value,
             selection,
@@ -199,15 +203,24 @@ class RecorderNode(Node):
         return self.session.failure
 
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
+        # One callback per topic, made here: the message path builds no closure per message.
+        offered = partial(self._offered_profiles, topic)
         self._subs[topic] = self.create_subscription(
-            message_class(type_name), topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True
+            message_class(type_name),
+            topic,
+            lambda data, t=topic, o=offered: self._on_message(t, data, o),
+            qos,
+            raw=True,
         )
         self.session.track(topic, type_name)
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        received = self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+    def _offered_profiles(self, topic: str) -> list[dict]:
+        return offered_profiles(self.get_publishers_info_by_topic(topic))
+
+    def _on_message(self, topic: str, data: bytes, offered=None) -> None:
+        received = self._clock.now().nanoseconds if self._sim_time else time.time_ns()
         written = self.session.record(
-            topic, data, received, lambda: offered_profiles(self.get_publishers_info_by_topic(topic))
+            topic, data, received, offered if offered is not None else partial(self._offered_profiles, topic)
         )
         if written and topic == PARAMETER_EVENTS_TOPIC:
             event = deserialize_message(data, ParameterEvent)
@@ -310,8 +323,22 @@ def run_recorder(factory, args: list[str] | None = None) -> int:
                 return 2
             executor, _ = make_executor(node.context)
             executor.add_node(node)
-            while not stop.requested and rclpy.ok() and node.session.recording:
-                executor.spin_once(timeout_sec=STOP_POLL_S)
+            # One turn per message; the context is asked at most every STOP_POLL_S (each ask
+            # takes its lock), and a turn on a context shut down meanwhile ends the loop too.
+            context, session = node.context, node.session
+            next_check = time.monotonic()
+            while not stop.requested and session.recording:
+                now = time.monotonic()
+                if now >= next_check:
+                    if not context.ok():
+                        break
+                    next_check = now + STOP_POLL_S
+                try:
+                    executor.spin_once(timeout_sec=STOP_POLL_S)
+                except (ExternalShutdownException, _rclpy.RCLError):
+                    if context.ok():
+                        raise
+                    break
         finally:
             with stop.held():
                 if node is not None:

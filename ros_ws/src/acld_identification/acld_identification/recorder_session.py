@@ -140,6 +140,9 @@ class RecorderSession:
         )
         self._types: dict[str, str] = {}
         self._stamped: dict[str, bool] = {}
+        # Topics whose channel the bag has (added with their first message); the writer's
+        # ``counts`` would copy a dict per message to say the same.
+        self._declared: set[str] = set()
         #: Messages written so far.
         self.received = 0
         #: Why recording stopped early (a write failed), or None.
@@ -220,8 +223,9 @@ class RecorderSession:
             except bag.BagError:
                 stamp = received_ns
         try:
-            if topic not in self.writer.counts:
+            if topic not in self._declared:
                 self.writer.add_topic(topic, self._types[topic], offered_qos())
+                self._declared.add(topic)
             self.writer.write(topic, data, received_ns, stamp)
         except OSError as err:
             self._fail(err)
