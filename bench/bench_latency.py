@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from graph_nodes import measure_graph
+from graph_nodes import cpu_table, measure_graph
 from harness import BenchContext, ratio
 
 TITLE = "Control-loop latency (realtime) and CPU per node"
@@ -95,7 +95,7 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
                 ),
             }
         )
-    cpu_rows = [{"node": name, "CPU, % of one core": f"{cpu.get(name, float('nan')):.1f}"} for name in names]
+    cpu_rows = cpu_table(cpu, names, data["sample_rate_hz"])
     targets = []
     if base:
         p99_ratio = ratio(data.get("loop_p99_s", float("nan")), base.rtt_p99_s)
@@ -149,7 +149,9 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
             f"Graph: {', '.join(names)}; realtime clock, 200 Hz; {duration:g} s measured after the "
             "first answer and a warm-up. Latency = arrival of the answering voltage at a probe on the "
             "beam's host minus the tip sample's stamp (wall clock). CPU: user + system time of each "
-            "node's process tree over the same measuring window, as a percentage of one core."
+            "node's process tree over the same measuring window, as a percentage of one core and as "
+            "CPU s per 1000 tip samples (the percentage over the sample rate: the figure that a loaded "
+            "machine moves least)."
         ],
         "data": {**data, "cpu_percent": cpu, "nodes": names, "duration_s": duration},
     }

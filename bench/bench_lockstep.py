@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from graph_nodes import measure_graph
+from graph_nodes import cpu_table, measure_graph
 from harness import BenchContext, ratio
 
 TITLE = "Lockstep speed of the full graph"
@@ -53,7 +53,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
         {"quantity": "beam: stale inputs", "value": beam.get("stale_inputs", "?")},
         {"quantity": "/clock going backwards", "value": str(data["clock_backwards"])},
     ]
-    cpu_rows = [{"node": name, "CPU, % of one core": f"{cpu.get(name, float('nan')):.1f}"} for name in names]
+    cpu_rows = cpu_table(cpu, names, data["steps_per_s"])
     targets = [
         {
             "target": f"at least {TARGET_REALTIME_FACTOR:g} x real time",
@@ -75,7 +75,9 @@ def run(ctx: BenchContext) -> dict[str, Any]:
         "targets": targets,
         "notes": [
             f"Graph: {', '.join(names)}; lockstep at {SAMPLE_RATE_HZ:g} Hz sample time; "
-            f"{duration:g} s of wall time measured after the first step and a {warmup:g} s warm-up."
+            f"{duration:g} s of wall time measured after the first step and a {warmup:g} s warm-up. "
+            "CPU per node: user + system time of its process tree over the measuring window, as a "
+            "percentage of one core and as CPU s per 1000 steps."
         ],
         "data": {**data, "cpu_percent": cpu, "nodes": names, "duration_s": duration},
     }

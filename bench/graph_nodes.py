@@ -113,6 +113,26 @@ class CpuMeter:
         return {name: 100.0 * (cpu1[name] - cpu0.get(name, 0.0)) / wall for name in cpu1}
 
 
+def cpu_table(cpu: dict[str, float], names: Sequence[str], samples_per_s: float) -> list[dict[str, str]]:
+    """Rows of each node's CPU: % of one core and CPU s per 1000 samples at ``samples_per_s`` (Hz).
+
+    Per sample is what the nodes' code decides; the percentage also moves with the rate, which
+    in lockstep is whatever the graph reached.
+    """
+    rows = []
+    for name in names:
+        percent = cpu.get(name, float("nan"))
+        per_1000 = 10.0 * percent / samples_per_s if samples_per_s > 0 else float("nan")
+        rows.append(
+            {
+                "node": name,
+                "CPU, % of one core": f"{percent:.1f}",
+                "CPU s per 1000 samples": f"{per_1000:.3f}",
+            }
+        )
+    return rows
+
+
 def start_loop(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> list[str]:
     """Start beam, speaker (white), H-infinity controller and (``record``) the recorder with
     the beam's ``clock`` (realtime or lockstep; the others on sim time in lockstep); the names."""
