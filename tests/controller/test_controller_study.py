@@ -331,11 +331,15 @@ def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path)
     assert [row["name"] for row in typed["rows"]] == ["paper", "paper[h2=2 mm]"]
     assert typed["sweeps"] == here["sweeps"] and typed["criteria"] == here["criteria"]
     assert [item["gap_about_20db"] for item in typed["summary"]] == [["paper[h2=2 mm]"]]
+    # Equal to rounding: the command's process and this one need not sum the eigenproblems'
+    # products in the same order (BLAS kernels follow the arrays' memory alignment), which moved
+    # a damping ratio by 2e-9 relative in a run on a loaded machine; a sweep value not applied, or applied
+    # to another layer, moves these numbers by percent.
     for got, want in zip(typed["rows"], here["rows"], strict=True):
         assert got.keys() == want.keys()
         for key, value in want.items():
             if isinstance(value, float):
-                assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+                assert got[key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
             else:
                 assert got[key] == value, key
     base = typed["rows"][0]

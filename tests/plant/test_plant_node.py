@@ -293,11 +293,10 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     state = replay.state
     replay.set_plant(beam_model("acld", 50.0, "stiff"))
     expected += list(replay.run(np.zeros(200), commands[switch - 1 : switch + 199]))
-    # Equal to rounding: two processes need not sum a 200-state model's products in the same
-    # order (bit-equality failed on a loaded machine by 1e-12 m on a 1e-3 m response), while a
-    # switch one sample off changes the response by about 1e-3 of its size.
-    # Equal to rounding: the node's process and this one may sum in another order (BLAS), a
-    # 1e-9 relative difference; a delay one internal step off changes the response by percent.
+    # Equal to rounding: the node's process and this one need not sum a 200-state model's
+    # products in the same order (BLAS kernels follow the arrays' memory alignment): up to a few
+    # 1e-9 relative, while a switch one sample off changes the response by about 1e-3 of its
+    # size and a delay one internal step off by percent.
     np.testing.assert_allclose(measured, expected, rtol=1e-7, atol=1e-7 * np.max(np.abs(expected)))
     # No jump: the first reading of the new plant continues the old one's trend, while the plant
     # that stayed at 20 C would have gone on differently.
@@ -305,7 +304,7 @@ def test_runtime_temperature_change_is_seamless_and_changes_the_plant(launch, ro
     stay.state = state
     stay.command_voltage(commands[switch - 2], act_step=0)  # the voltage held into the switch
     unchanged = stay.run(np.zeros(200), commands[switch - 1 : switch + 199])
-    assert measured[switch - 1] == pytest.approx(unchanged[0], rel=1e-9)
+    assert measured[switch - 1] == pytest.approx(unchanged[0], rel=1e-7)  # same rounding as above
     after = measured[switch - 1 :]
     assert np.max(np.abs(after - unchanged)) > 1e-3 * np.max(np.abs(unchanged))
 

@@ -153,8 +153,13 @@ def write_tip_bag(path: Path, log_times_ns: list[int], extra_topic: str | None =
 
 def play_and_count(launch, ros, path: Path, *extra: str, expected: int) -> tuple[object, list]:
     received = ros.collect(Vector3Stamped, TIP, 1000)
+    # The player plays once the subscribers it has discovered are matched and stay so for
+    # 0.5 s; on a loaded machine it can find none by then (this probe's announcement still on
+    # its way) and play 200 messages in 0.25 s to nobody. rosbag2's --delay is the user's way
+    # to give discovery time; matching goes on during it.
     player = launch(
-        [sys.executable, "-m", "acld_identification.bag_cli", "play", str(path), *extra], name="play"
+        [sys.executable, "-m", "acld_identification.bag_cli", "play", str(path), "--delay", "3", *extra],
+        name="play",
     )
     assert ros.spin_until(lambda: len(received) >= expected, 90.0), launch.logs()
     assert player.wait(30.0) == 0, launch.logs()
