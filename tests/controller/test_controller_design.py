@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from acld_controller.design_cli import main
 from acld_controller.loop import close_loop, sampled_design_plant
 from acld_core.contract import ACTUATION_DELAY_S
 from acld_core.formats import write_plant
-from acld_core.linsys import zoh
+from acld_core.linsys import frequency_response, zoh
 
 DT = 0.005
 
@@ -208,17 +209,33 @@ def test_designs_include_the_actuation_delay_and_record_it(acld):
 
 
 @pytest.mark.parametrize("law", ["pd", "hinf"])
-def test_no_delay_gives_the_designs_made_before_the_delay_existed_bit_for_bit(law):
+def test_no_delay_gives_the_designs_made_before_the_delay_existed(law):
     """``actuation_delay_s = 0``: the key of the design shipped with the package (made before the
-    delay existed) and exactly its matrices."""
+    delay existed, on another machine) and its matrices, to the rounding of that machine (the
+    plant's last bits move the PD's secant iteration by 6e-9 relative; a delay, or any design
+    change, moves them by percent)."""
     plant = built_in_plant("acld", 20.0, "paper")
     shipped = read_controller(PACKAGED_DESIGNS / f"{law}-{design_key(plant, law, None, DT)}.yaml")
     assert design_key(plant, law, None, DT, 0.0) == design_key(plant, law, None, DT)
     assert "actuation_delay_s" not in shipped.meta["design"]
     fresh = design_controller(plant, law, actuation_delay_s=0.0)
     assert fresh.summary["actuation_delay_s"] == 0.0
-    for ours, theirs in zip(fresh.controller.matrices, shipped.matrices, strict=True):
-        assert np.array_equal(ours, theirs)
+    # The law's response, not its matrices: a realization is only defined up to the signs of
+    # its states (the H-infinity reduction returns another sign of one state here).
+    f = np.logspace(-1, math.log10(0.45 / DT), 200)
+    ours = frequency_response(*fresh.controller.matrices, f, dt=DT)
+    theirs = frequency_response(*shipped.matrices, f, dt=DT)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-6 * np.max(np.abs(theirs)))
+
+
+def test_the_design_key_ignores_the_last_bits_of_the_plant_and_sees_a_real_change():
+    plant = built_in_plant("acld", 20.0, "paper")
+    key = design_key(plant, "pd", None, DT)
+    rng = np.random.default_rng(3)
+    jittered = replace(plant, A=plant.A * (1 + 1e-14 * rng.standard_normal(plant.A.shape)))
+    assert design_key(jittered, "pd", None, DT) == key  # another machine's rounding
+    assert design_key(built_in_plant("acld", 20.5, "paper"), "pd", None, DT) != key
+    assert design_key(plant, "pd", None, DT, 0.002) != key and design_key(plant, "hinf", None, DT) != key
 
 
 def test_design_command_takes_the_delay_and_refuses_one_beyond_a_period(tmp_path, capsys):

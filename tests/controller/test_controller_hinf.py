@@ -74,8 +74,11 @@ def test_closed_loop_norm_is_below_gamma_by_an_independent_sweep(plant):
     T = P11 + np.einsum("ik,jk->ijk", P12[:, 0] * gain, P21[0])
     worst = float(np.max(np.linalg.svd(np.moveaxis(T, 2, 0), compute_uv=False)))
     assert worst <= syn.gamma * (1 + 1e-3)
-    # And the level is near the optimum: at the requested suboptimality of 2 %.
-    assert syn.gamma_optimal <= syn.gamma <= syn.gamma_optimal * 1.0201
+    # And the level is near the optimum: the requested suboptimality of 2 %, or the ladder's next
+    # step (2 % again) where SB10AD finds no controller at the first (it does on some machines'
+    # LAPACK: the level is 2 % above an optimum estimated to 0.1 %).
+    steps = math.log(syn.gamma / syn.gamma_optimal) / math.log(1.02)
+    assert syn.gamma_optimal < syn.gamma and abs(steps - round(steps)) < 1e-9 and round(steps) in (1, 2)
     assert worst >= 0.5 * syn.gamma  # the sweep saw the peak region, not only the flat parts
 
 

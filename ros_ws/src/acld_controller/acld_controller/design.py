@@ -247,14 +247,31 @@ def default_cache_dir() -> Path:
     return base / "acld_controller"
 
 
+#: Relative resolution of the plant matrices in a design key (of each matrix's largest entry).
+#: The bits of a model built on another machine differ far below it (BLAS sums in another
+#: order: the shipped designs' plants, built elsewhere, missed their keys here by the last
+#: bits), while plants that agree to it have designs that agree far inside any tolerance of
+#: the design itself.
+KEY_RESOLUTION = 1e-7
+
+
+def _key_bytes(matrix: np.ndarray) -> bytes:
+    """``matrix`` (any shape) quantized at :data:`KEY_RESOLUTION` of its largest entry."""
+    matrix = np.asarray(matrix, dtype=float)
+    scale = float(np.max(np.abs(matrix))) if matrix.size else 0.0
+    if scale == 0.0:
+        return str(matrix.shape).encode()
+    steps = np.rint(matrix / (scale * KEY_RESOLUTION)).astype(np.int64)
+    return f"{matrix.shape}{scale:.6e}".encode() + steps.tobytes()
+
+
 def design_key(plant: PlantModel, law: str, options: Any, dt: float, actuation_delay_s: float = 0.0) -> str:
-    """Content hash of everything a design depends on (plant matrices, law, options, the
-    actuation delay, code). A delay of 0 hashes as before the delay existed, so the designs
-    made without one keep their keys."""
+    """Content hash of everything a design depends on (plant matrices to
+    :data:`KEY_RESOLUTION`, law, options, the actuation delay, code). A delay of 0 hashes as
+    no delay."""
     digest = hashlib.sha256()
     for matrix in (plant.A, plant.B, plant.C, plant.D):
-        digest.update(np.ascontiguousarray(matrix, dtype=float).tobytes())
-        digest.update(str(matrix.shape).encode())
+        digest.update(_key_bytes(matrix))
     payload = {
         "dt_plant": plant.dt,
         "inputs": list(plant.inputs),
