@@ -102,6 +102,24 @@ def test_era_command_writes_a_plant_file_from_a_bag(tmp_path, capsys):
     }
 
 
+def test_signals_refuse_non_finite_samples_in_one_line():
+    stamps = np.arange(1, 2001, dtype=np.int64) * 5_000_000
+    noise = np.random.default_rng(0).normal(size=2000)
+    tip = noise.copy()
+    tip[[800, 900]] = [np.nan, np.inf]
+    series = {
+        "tip_displacement": (stamps, tip),
+        "speaker_force": (stamps, noise),
+        "control_voltage": (stamps, noise),
+    }
+    with pytest.raises(SignalError) as refused:
+        signals.align(series, source="bag s1")
+    assert str(refused.value) == (
+        "tip_displacement: 2 non-finite samples (NaN or inf) in bag s1, the first stamped 4.005 s; "
+        "identification needs finite data"
+    )
+
+
 def test_signals_refuse_missing_constant_and_short_data():
     stamps = np.arange(1, 2001, dtype=np.int64) * 5_000_000
     noise = np.random.default_rng(0).normal(size=2000)

@@ -172,6 +172,14 @@ def align(
                 f"{name}: no samples on {topic} in {source}; every input must be excited and the "
                 "output recorded (choose the inputs to identify with --inputs)"
             )
+        stamps, values = (np.asarray(part) for part in series[name])
+        bad = ~np.isfinite(values.astype(float))
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise SignalError(
+                f"{name}: {int(bad.sum())} non-finite samples (NaN or inf) in {source}, the first "
+                f"stamped {int(stamps[first]) * 1e-9:.3f} s; identification needs finite data"
+            )
     grid_name = outputs[0]
     others = list(dict.fromkeys(name for name in (*inputs, *outputs) if name != grid_name))
     try:
