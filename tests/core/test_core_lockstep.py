@@ -14,7 +14,10 @@ def test_the_laser_topic_is_subscribed_last_and_the_others_keep_their_order():
         TIP_TOPIC,
     ]
     pairs = [("tip", TIP_TOPIC), ("voltage", VOLTAGE_TOPIC)]
-    assert laser_last(pairs, topic_of=lambda pair: pair[1]) == [("voltage", VOLTAGE_TOPIC), ("tip", TIP_TOPIC)]
+    assert laser_last(pairs, topic_of=lambda pair: pair[1]) == [
+        ("voltage", VOLTAGE_TOPIC),
+        ("tip", TIP_TOPIC),
+    ]
     assert laser_last([VOLTAGE_TOPIC]) == [VOLTAGE_TOPIC]  # no laser topic: unchanged
 
 
