@@ -142,14 +142,21 @@ class ControllerNode(Node):
         # A check of numbers only (a PD's closed loop): in the worker thread, whose linear
         # algebra runs outside the interpreter lock, while this thread answers samples.
         future = self._worker.submit(function, *args)
-        deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
-        while not future.done():
+        if not self._answer_samples_until(future.done, CONTROLLER_FILE_TIME_LIMIT_S):
+            what = f"checking {getattr(function, '__name__', 'a change')}{args}"
+            return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+        return future.result()
+
+    def _answer_samples_until(self, done: Callable[[], bool], limit_s: float) -> bool:
+        """Answer samples (1 ms waits on the laser subscription) until ``done()``; False when
+        ``limit_s`` (s) passed first."""
+        deadline = time.monotonic() + limit_s
+        while not done():
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                what = f"checking {getattr(function, '__name__', 'a change')}{args}"
-                return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
+                return False
             self._sample_waiter.wait(min(remaining, 0.001))
-        return future.result()
+        return True
 
     def _load_file_in_time(self, path: str) -> Any:
         """The validated controller file at ``path`` or the reason it is refused
@@ -173,21 +180,13 @@ class ControllerNode(Node):
         The time limit counts from the check's start: a process still importing (just after
         the node's start or a kill) is waited for first, within :data:`CHECK_START_LIMIT_S`."""
         checks = self._checks
-        deadline = time.monotonic() + CHECK_START_LIMIT_S
-        while not checks.ready():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                checks.restart()
-                return f"{what}: the check process did not start within {CHECK_START_LIMIT_S:g} s"
-            self._sample_waiter.wait(min(remaining, 0.001))
+        if not self._answer_samples_until(checks.ready, CHECK_START_LIMIT_S):
+            checks.restart()
+            return f"{what}: the check process did not start within {CHECK_START_LIMIT_S:g} s"
         checks.submit(function, *args)
-        deadline = time.monotonic() + CONTROLLER_FILE_TIME_LIMIT_S
-        while not checks.done():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                checks.restart()
-                return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
-            self._sample_waiter.wait(min(remaining, 0.001))
+        if not self._answer_samples_until(checks.done, CONTROLLER_FILE_TIME_LIMIT_S):
+            checks.restart()
+            return f"{what} took longer than {CONTROLLER_FILE_TIME_LIMIT_S:g} s"
         return checks.result(what)
 
     # ------------------------------------------------------------------ parameters
