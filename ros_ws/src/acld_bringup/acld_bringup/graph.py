@@ -59,11 +59,10 @@ from acld_core.contract import (
     CONTROL_VOLTAGE,
     CONTROLLERS,
     SPEAKER_SIGNALS,
-    TIP_TOPIC,
     TREATMENTS,
     VOLTAGE_TOPIC,
 )
-from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_core.parameters import DOUBLE, INTEGER, ParameterSpec
 from acld_core.safe_files import read_plain_yaml
 
@@ -951,12 +950,14 @@ def run_session(
 # The excitation node (identification sessions): white voltage on /acld/control_voltage
 
 
+#: What the excitation does once the takers are seen (its parameter text and its log line).
+EXCITATION_STARTS = "creates its publisher"
 #: Parameters of the ``acld_excitation`` node (all read-only).
 EXCITATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("amplitude_v", 1.0, DOUBLE, "RMS of the white voltage, V", 0.0, 1000.0),
     ParameterSpec("seed", 7, INTEGER, "noise seed", 0, 2**31 - 1),
     ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "sample rate (realtime), Hz", 1.0, 10000.0),
-    publisher_wait_spec("creates its publisher"),
+    publisher_wait_spec(EXCITATION_STARTS),
 )
 
 
@@ -998,10 +999,7 @@ def excitation_main(args: Sequence[str]) -> int:
             if not self.wait_subscribers:
                 self.start_publishing()
             else:
-                self.get_logger().info(
-                    f"lockstep: waiting for {self.wait_subscribers} subscriptions of {TIP_TOPIC} "
-                    "before publishing"
-                )
+                self.get_logger().info(start_wait_line(self.wait_subscribers, EXCITATION_STARTS))
 
         def start_publishing(self) -> list:
             # Rule 2 of acld_core.lockstep: the writer, created once every reader is known.

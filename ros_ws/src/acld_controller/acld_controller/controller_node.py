@@ -41,7 +41,7 @@ from acld_controller.bank import Change, ControllerBank, check_controller_file
 from acld_controller.off_path import CheckWorker
 from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
-from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, spin_waiting_on
 from acld_ros.topics import (
@@ -64,7 +64,8 @@ CONTROLLER_FILE_TIME_LIMIT_S = 5.0
 #: checks' modules, at the node's start or after a check was killed), s.
 CHECK_START_LIMIT_S = 60.0
 #: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
-START_WAIT = publisher_wait_spec("subscribes to the samples")
+START_WAIT_STARTS = "subscribes to the samples"
+START_WAIT = publisher_wait_spec(START_WAIT_STARTS)
 
 
 class ControllerNode(Node):
@@ -110,10 +111,7 @@ class ControllerNode(Node):
         if self._wait_subscribers == 0:
             self._subscribe_samples()
         else:
-            self.get_logger().info(
-                f"lockstep: waiting for {self._wait_subscribers} other subscriptions of {TIP_TOPIC} "
-                "before taking the samples"
-            )
+            self.get_logger().info(start_wait_line(self._wait_subscribers, START_WAIT_STARTS))
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
         # The controller_file checks' process, importing while the node starts (at the lowest
         # CPU priority: its second of imports must not slow the start of a session), so that a

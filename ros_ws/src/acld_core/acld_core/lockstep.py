@@ -83,3 +83,9 @@ def publisher_wait_spec(starts: str) -> ParameterSpec:
         0,
         MAX_WAIT_SUBSCRIBERS,
     )
+
+
+def start_wait_line(count: int, starts: str) -> str:
+    """The log line of a node that waits (rule 2): ``count`` laser subscriptions, then ``starts``
+    (the same words as in its :func:`publisher_wait_spec`)."""
+    return f"lockstep: waiting for {count} subscriptions of {TIP_TOPIC} besides its own before it {starts}"

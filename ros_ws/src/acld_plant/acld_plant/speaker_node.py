@@ -24,8 +24,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC, TIP_TOPIC
-from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec
+from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
+from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
@@ -40,7 +40,9 @@ from acld_ros.topics import (
 )
 
 #: Lockstep start wait (:mod:`acld_core.lockstep`, rule 2).
-START_WAIT = publisher_wait_spec("creates its publisher")
+#: What the node does once the takers are seen (its parameter text and its log line).
+START_WAIT_STARTS = "creates its publisher"
+START_WAIT = publisher_wait_spec(START_WAIT_STARTS)
 #: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
 _TURN_PERIOD_S = 0.1
 
@@ -74,10 +76,7 @@ class SpeakerNode(Node):
                 ClockMsg, CLOCK_TOPIC, self._on_clock, SIGNAL_QOS, raw=True
             )
             if self._wait_subscribers:
-                self.get_logger().info(
-                    f"lockstep: waiting for {self._wait_subscribers} subscriptions of {TIP_TOPIC} "
-                    "before publishing"
-                )
+                self.get_logger().info(start_wait_line(self._wait_subscribers, START_WAIT_STARTS))
             else:
                 self._start_publishing()
         else:
