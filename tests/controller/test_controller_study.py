@@ -65,6 +65,26 @@ def test_the_base_point_reproduces_model_json_exactly(capsys, core_thickness_row
     assert base["gap_20_db"] == comparison["ACLD minus AC/PCLD first-mode gain from voltage (dB)"]
 
 
+def test_one_display_of_the_swept_values_names_the_variants_and_the_figure_ticks():
+    # The variant's name and the figure's ticks and axes read the same formatter.
+    assert study.value_text("h1", 5e-5) == "50 um"
+    assert study.value_text("h2", 1.23456e-3) == "1.235 mm"
+    assert study.value_text("h2", 1.23456e-3, digits=3) == "1.23 mm"
+    assert study.value_text("e1", 61e9) == "61 GPa"
+    assert study.value_text("g", 0.3) == "x0.3"
+    name = study.variant_name(load_stack("paper"), {"h2": 1.23456e-3, "g": 0.3})
+    assert name == "paper[h2=1.235 mm, G x0.3]"
+    assert [study.axis_name(key) for key in study.PARAMETERS] == [
+        "h1 constraining layer thickness",
+        "E1 constraining layer Young's modulus",
+        "h2 core thickness",
+        "G core shear modulus factor",
+    ]
+    base = {"h2_m": 2e-3}
+    assert model_cli._ticks(study, "h2", [1e-3, 2e-3], base) == ["1 mm", "2 mm*"]
+    assert set(model_cli.STUDY_INTERFACE) <= set(study.__all__)
+
+
 def test_a_variant_reproduces_model_json_for_the_same_stack_file(capsys, tmp_path):
     values = {"h1": 2e-4, "e1": 61e9, "h2": 1e-3, "g": 0.3}
     paper = load_stack("paper")

@@ -292,19 +292,45 @@ def stack_document(stack: Stack) -> dict[str, Any]:
     }
 
 
-def _format_value(key: str, value: float) -> str:
+#: How a swept parameter is named in a variant's name and on a figure's axis.
+_SYMBOLS = {"h1": "h1", "e1": "E1", "h2": "h2", "g": "G"}
+
+
+def value_text(key: str, value: float, digits: int = 4) -> str:
+    """A swept value in its display unit: ``200 um``, ``1 mm``, ``61 GPa``, ``x0.3``.
+
+    Parameters
+    ----------
+    key
+        One of :data:`PARAMETERS`.
+    value
+        The value in SI units (m, Pa; the core factor is dimensionless).
+    digits
+        Significant digits.
+    """
     if key in ("h1", "h2"):
-        return f"{key}={value * 1e6:.4g} um" if value < 1e-4 else f"{key}={value * 1e3:.4g} mm"
+        return f"{value * 1e6:.{digits}g} um" if value < 1e-4 else f"{value * 1e3:.{digits}g} mm"
     if key == "e1":
-        return f"E1={value / 1e9:.4g} GPa"
-    return f"G x{value:.4g}"
+        return f"{value / 1e9:.{digits}g} GPa"
+    return f"x{value:.{digits}g}"
+
+
+def axis_name(key: str) -> str:
+    """A figure axis' name for a swept parameter, e.g. ``h2 core thickness``."""
+    return f"{_SYMBOLS[key]} {PARAMETERS[key][0]}"
+
+
+def _variant_item(key: str, value: float) -> str:
+    # The core factor reads as a multiplier ("G x0.3"), the layers as values ("h2=2 mm").
+    separator = " " if key == "g" else "="
+    return f"{_SYMBOLS[key]}{separator}{value_text(key, value)}"
 
 
 def variant_name(base: Stack, values: Mapping[str, float]) -> str:
     """``base`` name with the values that differ from it, e.g. ``paper[h1=200 um, E1=61 GPa]``."""
     own = base_values(base)
     changed = [
-        _format_value(key, values[key]) for key in PARAMETERS if key in values and values[key] != own[key]
+        _variant_item(key, values[key]) for key in PARAMETERS if key in values and values[key] != own[key]
     ]
     return f"{base.name}[{', '.join(changed)}]" if changed else base.name
 
@@ -634,6 +660,7 @@ __all__ = [
     "PARAMETERS",
     "StudyError",
     "Sweep",
+    "axis_name",
     "base_values",
     "default_sweeps",
     "evaluate",
@@ -641,6 +668,7 @@ __all__ = [
     "run_study",
     "run_sweep",
     "stack_document",
+    "value_text",
     "variant",
     "variant_document",
     "variant_name",

@@ -67,7 +67,7 @@ STUDY_ENTRY_POINT = "study"
 #: The package that provides the study (named when none is installed).
 STUDY_PACKAGE = "acld_controller"
 #: What the command uses of the study.
-STUDY_INTERFACE = ("parse_sweep", "default_sweeps", "run_study", "StudyError")
+STUDY_INTERFACE = ("parse_sweep", "default_sweeps", "run_study", "StudyError", "value_text", "axis_name")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -275,8 +275,9 @@ class StudyUnavailableError(AcldPlantError):
 def find_study() -> Any:
     """The study module an installed package registers as ``study`` in :data:`STUDY_GROUP`.
 
-    It provides :data:`STUDY_INTERFACE`: ``parse_sweep``, ``default_sweeps``, ``run_study``
-    and ``StudyError`` (see ``acld_controller.study``).
+    It provides :data:`STUDY_INTERFACE`: ``parse_sweep``, ``default_sweeps``, ``run_study``,
+    ``StudyError`` and the display of the swept parameters, ``value_text`` and ``axis_name``
+    (see ``acld_controller.study``).
 
     Raises
     ------
@@ -334,7 +335,7 @@ def _run_study(args: argparse.Namespace) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "study.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
         (args.out / "study.md").write_text(table + "\n", encoding="utf-8")
-        drawn = study_figure(args.out / "study.png", document)
+        drawn = study_figure(args.out / "study.png", document, study)
         if not drawn:
             print("model: no sweep varies a parameter, so there is no figure", file=sys.stderr)
     if args.json:
@@ -440,26 +441,12 @@ _PANELS = (
 )
 
 
-def _axis_label(key: str, value: float) -> str:
-    if key in ("h1", "h2"):
-        return f"{value * 1e6:.3g} um" if value < 1e-4 else f"{value * 1e3:.3g} mm"
-    if key == "e1":
-        return f"{value / 1e9:.3g} GPa"
-    return f"x{value:.3g}"
-
-
-_AXIS_NAMES = {
-    "h1": "h1 constraining layer",
-    "e1": "E1 constraining layer",
-    "h2": "h2 core",
-    "g": "core modulus factor",
-}
 _ROW_KEYS = {"h1": "h1_m", "e1": "e1_pa", "h2": "h2_m", "g": "g"}
 
 
-def _ticks(key: str, values: list[float], base: dict[str, Any] | None) -> list[str]:
+def _ticks(study: Any, key: str, values: list[float], base: dict[str, Any] | None) -> list[str]:
     own = None if base is None else base[_ROW_KEYS[key]]
-    return [_axis_label(key, v) + ("*" if v == own else "") for v in values]
+    return [study.value_text(key, v, digits=3) + ("*" if v == own else "") for v in values]
 
 
 def _panel_value(row: dict[str, Any], key: str) -> float:
@@ -470,8 +457,11 @@ def _panel_value(row: dict[str, Any], key: str) -> float:
     return float(row[key])
 
 
-def study_figure(path: Path, document: dict[str, Any]) -> bool:
+def study_figure(path: Path, document: dict[str, Any], study: Any) -> bool:
     """Draw one row of panels per sweep (a map for two varied parameters, curves for one).
+
+    ``study`` is the module :func:`find_study` returns; it names the swept parameters and
+    formats their values.
 
     Cells (points) meeting a panel's verdict are outlined in red; the base stack's value is
     starred on each axis. Returns False when no sweep varies a parameter (nothing drawn).
@@ -502,9 +492,9 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
                 x = np.array(grids[0])
                 ax.semilogx(x, values, "o-")
                 ax.plot(x[met], values[met], "o", color="red", markersize=9, fillstyle="none")
-                ax.set_xticks(x, _ticks(varied[0], list(x), base), rotation=45, fontsize=7)
+                ax.set_xticks(x, _ticks(study, varied[0], list(x), base), rotation=45, fontsize=7)
                 ax.minorticks_off()
-                ax.set_xlabel(_AXIS_NAMES[varied[0]])
+                ax.set_xlabel(study.axis_name(varied[0]))
                 if key == "gap_20_db":
                     ax.axhspan(low, high, color="green", alpha=0.15)
                 if key == "pd_ratio_50":
@@ -536,10 +526,11 @@ def study_figure(path: Path, document: dict[str, Any]) -> bool:
                             outline = plt.Rectangle((i - 0.5, j - 0.5), 1, 1, fill=False, edgecolor="red")
                             outline.set_linewidth(2)
                             ax.add_patch(outline)
-                ax.set_xticks(range(shape[0]), _ticks(varied[0], grids[0], base), rotation=45, fontsize=7)
-                ax.set_yticks(range(shape[1]), _ticks(varied[1], grids[1], base), fontsize=7)
-                ax.set_xlabel(_AXIS_NAMES[varied[0]])
-                ax.set_ylabel(_AXIS_NAMES[varied[1]])
+                x_ticks = _ticks(study, varied[0], grids[0], base)
+                ax.set_xticks(range(shape[0]), x_ticks, rotation=45, fontsize=7)
+                ax.set_yticks(range(shape[1]), _ticks(study, varied[1], grids[1], base), fontsize=7)
+                ax.set_xlabel(study.axis_name(varied[0]))
+                ax.set_ylabel(study.axis_name(varied[1]))
             ax.set_title(f"{sweep['name']}\n{title}", fontsize=8)
     fig.suptitle(
         "What would it take: red = the paper's finding (gap within "
