@@ -1,5 +1,5 @@
-"""The experiment's comma-separated options (acld_bringup.cli), parsed one way by both
-commands, with the same one-line errors."""
+"""The experiment's comma-separated options (acld_core.parameters.comma_list, acld_bringup.cli),
+parsed one way by both commands, with the same one-line errors."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import pytest
 
 from acld_bringup import experiment
 from acld_bringup import temperature_study as ts
-from acld_bringup.cli import comma_list, comma_temperatures
+from acld_bringup.cli import comma_temperatures
+from acld_core.parameters import comma_list
 
 
 def test_items_are_stripped_and_blank_items_dropped():

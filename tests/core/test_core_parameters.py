@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, STRING_ARRAY, ParameterSpec, names_of
+from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING, STRING_ARRAY, ParameterSpec, comma_list
 
 RATE = ParameterSpec("rate_hz", 200.0, DOUBLE, "sample rate in Hz ({range})", 1.0, 1e6)
 COUNT = ParameterSpec("n_elements", 5, INTEGER, "elements ({range})", 1, 2147483647)
@@ -57,6 +57,6 @@ def test_a_subset_accepts_any_list_of_its_names(value):
     assert INPUTS.check(value) is None
 
 
-def test_names_of_drops_blanks_and_empty_items():
-    assert names_of(" a, b ,,c ") == ["a", "b", "c"]
-    assert names_of("") == []
+def test_comma_list_drops_blanks_and_empty_items():
+    assert comma_list(" a, b ,,c ") == ("a", "b", "c")
+    assert comma_list("") == ()

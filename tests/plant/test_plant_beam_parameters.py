@@ -12,7 +12,6 @@ from acld_plant.beam_parameters import (
     SPECS,
     BeamParameters,
     defaults,
-    names_of,
 )
 
 
@@ -106,11 +105,6 @@ def test_a_plant_file_fixes_the_temperature():
         "temperature_c cannot change: the plant comes from plant_file, not the beam model"
     )
     assert params.check_change({"sensor_noise_m": 0.0}) is None
-
-
-def test_names_of_a_comma_separated_list():
-    assert names_of("") == []
-    assert names_of(" control_voltage ,speaker,, ") == ["control_voltage", "speaker"]
 
 
 def test_the_actuation_delay_defaults_to_the_contract_and_takes_whole_internal_steps():

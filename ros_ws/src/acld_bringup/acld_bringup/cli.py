@@ -1,23 +1,10 @@
 """Option values of the experiment's commands (``experiment`` and ``experiment --study
-temperature``): comma-separated lists, parsed one way for both."""
+temperature``) beyond the plain comma-separated list (:func:`acld_core.parameters.comma_list`),
+parsed one way for both."""
 
 from __future__ import annotations
 
-
-def comma_list(text: str) -> tuple[str, ...]:
-    """The items of a comma-separated option value, each stripped, blank items dropped.
-
-    Parameters
-    ----------
-    text : str
-        The option's value, e.g. ``"acld, acpcld"``.
-
-    Returns
-    -------
-    tuple of str
-        The items in order (``("acld", "acpcld")``); empty for a blank value.
-    """
-    return tuple(item.strip() for item in text.split(",") if item.strip())
+from acld_core.parameters import comma_list
 
 
 def comma_temperatures(text: str) -> tuple[float, ...]:

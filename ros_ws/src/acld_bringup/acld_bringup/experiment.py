@@ -56,7 +56,7 @@ import numpy as np
 import yaml
 
 from acld_bringup import report
-from acld_bringup.cli import comma_list, comma_temperatures
+from acld_bringup.cli import comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
@@ -83,6 +83,7 @@ from acld_core.contract import (
 )
 from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
+from acld_core.parameters import comma_list
 from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 

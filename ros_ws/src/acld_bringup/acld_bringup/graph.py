@@ -403,10 +403,10 @@ LAUNCH_DESCRIPTIONS: dict[str, str] = {
 def _launch_arguments() -> dict[str, tuple[str, str]]:
     """name -> (default, description) of each launch argument, the default being the command
     line's (:func:`build_parser`) as launch text (``""`` for none, ``false``)."""
-    defaults = {action.dest: action.default for action in build_parser()._actions}
+    parser = build_parser()
     arguments = {}
     for name, description in LAUNCH_DESCRIPTIONS.items():
-        default = defaults[name]
+        default = parser.get_default(name)
         text = "" if default is None else str(default).lower() if isinstance(default, bool) else str(default)
         arguments[name] = (text, description)
     return arguments

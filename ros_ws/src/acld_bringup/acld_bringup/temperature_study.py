@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from acld_bringup import engine as engine_module
-from acld_bringup.cli import comma_list, comma_temperatures
+from acld_bringup.cli import comma_temperatures
 from acld_bringup.evidence import Interval
 from acld_bringup.experiment import (
     Durations,
@@ -52,6 +52,7 @@ from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, DESIGN_TEMPERATURE_C, STACKS
 from acld_core.formats import read_manifest, write_manifest
+from acld_core.parameters import comma_list
 
 #: The map's temperatures, C: 10 to 60 every 5.
 GRID_C = tuple(float(t) for t in range(10, 61, 5))

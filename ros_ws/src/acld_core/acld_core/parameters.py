@@ -21,9 +21,24 @@ BOOL: Final = "bool"
 STRING_ARRAY: Final = "string_array"
 
 
-def names_of(text: str) -> list[str]:
-    """The names of a comma-separated list, blanks removed (``"a, b"`` -> ``["a", "b"]``)."""
-    return [name for name in str(text).replace(" ", "").split(",") if name]
+def comma_list(text: str) -> tuple[str, ...]:
+    """The items of a comma-separated value, each stripped, blank items dropped.
+
+    The one reading of a list given as text, for a string parameter (``lockstep_wait_for``,
+    ``inputs``) and a command-line option (``--inputs``, ``--treatments``) alike.
+
+    Parameters
+    ----------
+    text : str
+        The value, e.g. ``"acld, acpcld"``.
+
+    Returns
+    -------
+    tuple of str
+        The items in order (``("acld", "acpcld")``); empty for a blank value. Spaces inside an
+        item stay: an item is a name, not to be guessed at.
+    """
+    return tuple(item.strip() for item in str(text).split(",") if item.strip())
 
 
 def _number(value: float) -> str:
@@ -94,7 +109,7 @@ class ParameterSpec:
             if self.choices is not None and value not in self.choices:
                 return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
             if self.subset_of is not None:
-                unknown = [name for name in names_of(value) if name not in self.subset_of]
+                unknown = [name for name in comma_list(value) if name not in self.subset_of]
                 if unknown:
                     return f"{self.name} lists {unknown}; allowed: {', '.join(self.subset_of)}"
             return None

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from acld_core.formats import read_plant, write_plant
+from acld_core.parameters import comma_list
 from acld_identification import era, plots, signals
 from acld_identification.errors import AcldIdentificationError
 from acld_identification.identify import identify
@@ -159,7 +160,7 @@ def run(args: argparse.Namespace) -> dict:
     """Identify from ``args.bag``; returns the JSON-ready result (and writes files as asked)."""
     from tqdm import tqdm
 
-    inputs = tuple(name.strip() for name in args.inputs.split(",") if name.strip())
+    inputs = comma_list(args.inputs)
     if args.out is not None:
         check_output(args.out, args.bag, args.force)
     started = time.perf_counter()

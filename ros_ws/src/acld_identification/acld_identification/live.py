@@ -18,7 +18,7 @@ import numpy as np
 
 from acld_core.contract import PLANT_INPUTS, SIGNALS
 from acld_core.formats import write_plant
-from acld_core.parameters import INTEGER, STRING, ParameterSpec, names_of
+from acld_core.parameters import INTEGER, STRING, ParameterSpec, comma_list
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.identify import identify
 from acld_identification.signals import align
@@ -42,7 +42,7 @@ IDENTIFIER_PARAMETERS = (
 
 def parse_inputs(text: str) -> tuple[str, ...] | str:
     """The inputs named by a comma-separated ``text``, or the reason to refuse it."""
-    names = tuple(names_of(text))
+    names = comma_list(text)
     if not names or IDENTIFIER_PARAMETERS[2].check(text):
         return f"inputs must be a comma-separated subset of {list(PLANT_INPUTS)}, got {text!r}"
     return names

@@ -20,7 +20,7 @@ from acld_core.contract import (
     VOLTAGE_LIMIT_V,
 )
 from acld_core.lockstep import MAX_WAIT_SUBSCRIBERS, WAIT_SUBSCRIBERS
-from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, names_of
+from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, comma_list
 from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
 from acld_plant.viscoelastic import VALID_TEMPERATURE_C
@@ -217,7 +217,7 @@ class BeamParameters:
     @property
     def wait_for(self) -> list[str]:
         """The inputs named by ``lockstep_wait_for``."""
-        return names_of(str(self._values["lockstep_wait_for"]))
+        return list(comma_list(str(self._values["lockstep_wait_for"])))
 
     @staticmethod
     def check_start(values: Mapping[str, object]) -> str | None:
