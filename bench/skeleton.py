@@ -15,13 +15,14 @@ What each does is the least its node must do on the wire, and no more:
   time, as the beam does) and the applied voltage; lockstep, each step publishes ``/clock``,
   the tip sample and the applied voltage stamped t_k, then spins until the speaker's and the
   controller's messages of that step have arrived (raw subscriptions, as the beam's). No model,
-  no integration, no diagnostics.
+  no integration, no diagnostics. At its exit it prints ``{"steps": N, "timeouts": M}``: the
+  steps it ran and those whose inputs did not all come within 1 s.
 - ``speaker``: realtime, a 200 Hz steady timer publishes a force; lockstep, each ``/clock``
   (raw) is answered with a force stamped t_k.
 - ``controller``: each tip sample (deserialized, as the controller's) is answered with a
   voltage carrying its stamp; no law.
-- ``recorder``: raw subscriptions to the five topics the recorder records, each message's
-  bytes kept until the next one (nothing written).
+- ``recorder``: raw subscriptions to the topics the recorder records (its own table, in its
+  order), each message's bytes kept until the next one (nothing written).
 
 So a benchmark of the skeleton measures what rclpy and the DDS stack cost for the graph's
 traffic on this machine: a target the skeleton itself misses cannot be met by any node code
@@ -31,6 +32,7 @@ on the same stack and topics. ``bench_floor.py`` runs it beside the real graph.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -95,6 +97,7 @@ def beam_main(args: argparse.Namespace) -> int:
     for topic in received:
         node.create_subscription(Vector3Stamped, topic, counter(topic), SIGNAL_QOS, raw=True)
     tip, applied = Vector3Stamped(), Vector3Stamped()
+    k = timeouts = 0
     period_ns = round(1e9 / SAMPLE_RATE_HZ)
     try:
         if not lockstep:
@@ -122,7 +125,6 @@ def beam_main(args: argparse.Namespace) -> int:
         while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.01)
         clock = ClockMsg()
-        k = 0
         while rclpy.ok():
             k += 1
             now = k * period_ns
@@ -138,6 +140,7 @@ def beam_main(args: argparse.Namespace) -> int:
             while min(received.values()) < k and time.monotonic() < step_deadline:
                 executor.spin_once(timeout_sec=STEP_TIMEOUT_S)
             if min(received.values()) < k:
+                timeouts += 1
                 for topic in received:
                     received[topic] = max(received[topic], k)
     except KeyboardInterrupt:
@@ -145,6 +148,8 @@ def beam_main(args: argparse.Namespace) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+        if lockstep:
+            print(json.dumps({"steps": k, "timeouts": timeouts}), flush=True)
     return 0
 
 
@@ -198,21 +203,30 @@ def controller_main(args: argparse.Namespace) -> int:
     return _spin(rclpy, node, executor)
 
 
+def recorded_topics() -> list[str]:
+    """The topics the recorder subscribes to at its start, in its order: the laser topic last
+    (the lockstep start rule)."""
+    add_source_paths()
+    from acld_core.lockstep import laser_last
+    from acld_identification.recorder_session import CONTRACT_TOPICS
+
+    return laser_last(CONTRACT_TOPICS)
+
+
 def recorder_main(args: argparse.Namespace) -> int:
     lockstep = args.clock == "lockstep"
     rclpy, node, executor = _setup("recorder", lockstep)
     from geometry_msgs.msg import Vector3Stamped
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from acld_core.contract import (
-        APPLIED_VOLTAGE_TOPIC,
-        CLOCK_TOPIC,
-        SPEAKER_TOPIC,
-        TIP_TOPIC,
-        VOLTAGE_TOPIC,
-    )
-    from acld_ros.topics import SIGNAL_QOS
+    from acld_core.contract import CLOCK_TOPIC
+    from acld_identification.recorder_node import QUEUE_DEPTH
 
+    # The recorder's reader QoS: reliable, a deep queue.
+    qos = QoSProfile(
+        depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+    )
     last: dict[str, bytes] = {}
 
     def keeper(topic: str):
@@ -221,11 +235,9 @@ def recorder_main(args: argparse.Namespace) -> int:
 
         return on_message
 
-    # As the recorder: the laser topic last (the lockstep start rule).
-    for topic in (VOLTAGE_TOPIC, SPEAKER_TOPIC, APPLIED_VOLTAGE_TOPIC, TIP_TOPIC):
-        node.create_subscription(Vector3Stamped, topic, keeper(topic), SIGNAL_QOS, raw=True)
-    if lockstep:
-        node.create_subscription(ClockMsg, CLOCK_TOPIC, keeper(CLOCK_TOPIC), SIGNAL_QOS, raw=True)
+    for topic in recorded_topics():
+        kind = ClockMsg if topic == CLOCK_TOPIC else Vector3Stamped
+        node.create_subscription(kind, topic, keeper(topic), qos, raw=True)
     return _spin(rclpy, node, executor)
 
 

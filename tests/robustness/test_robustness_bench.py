@@ -244,3 +244,35 @@ def test_soak_comparison_covers_only_what_both_subscribers_could_see():
     duplicated = np.concatenate([lossy, [60]])
     c = bench_soak.compare(probe, duplicated)
     assert (c["missing"], c["duplicates"]) == (2, 1)
+
+
+def test_the_skeleton_recorder_reads_what_the_recorder_records_in_its_order():
+    import skeleton
+
+    from acld_core.contract import TIP_TOPIC
+    from acld_identification.recorder_session import CONTRACT_TOPICS
+
+    topics = skeleton.recorded_topics()
+    assert sorted(topics) == sorted(CONTRACT_TOPICS) and topics[-1] == TIP_TOPIC
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
+def test_the_skeleton_graph_steps_in_lockstep_with_every_input_answered(launch):
+    # The floor's graph (bench/skeleton.py): the beam's /clock advances one sample period per
+    # step once the speaker and the controller have answered that step, and the probe sees it.
+    for role in ("speaker", "controller", "recorder"):
+        launch([sys.executable, str(BENCH / "skeleton.py"), role, "--clock", "lockstep"], name=role)
+    beam = launch([sys.executable, str(BENCH / "skeleton.py"), "beam", "--clock", "lockstep"], name="beam")
+    probe = launch(
+        [sys.executable, str(BENCH / "loop_probe.py"), "lockstep", "--duration", "2", "--warmup", "1"],
+        name="probe",
+    )
+    assert probe.wait(timeout_s=120) == 0, launch.logs()[-3000:]
+    data = json.loads(probe.output().strip().splitlines()[-1])
+    assert data["clock_backwards"] == 0 and data["sim_s"] > 0, data
+    beam.stop()
+    counts = json.loads(beam.log_path.read_text().strip().splitlines()[-1])
+    # Every step's inputs came (no 1 s timeout), and the probe saw part of those steps.
+    assert counts["timeouts"] == 0, counts
+    assert counts["steps"] >= round(data["sim_s"] * 200.0), (counts, data)
