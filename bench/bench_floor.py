@@ -67,12 +67,16 @@ def window(ctx: BenchContext, kind: str, clock: str, duration_s: float, warmup_s
     """One measuring window of the skeleton or the graph: the probe's figures and CPU per role."""
     mode = "lockstep" if clock == "lockstep" else "latency"
     probe_args = ["--rate-hz", str(SAMPLE_RATE_HZ)] if mode == "lockstep" else []
+    # Each window its own scratch directory: the graph's recorder refuses an existing bag.
+    label = f"{kind}_{clock}_{ctx.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+    ctx = dataclasses.replace(ctx, work_dir=ctx.work_dir / label)
+    ctx.work_dir.mkdir(parents=True, exist_ok=True)
     with NodeSet(ctx) as nodes:
         if kind == "skeleton":
             start_skeleton(ctx, nodes, clock)
         else:
             start_loop(ctx, nodes, clock, record=True)
-        name = f"probe_{kind}_{clock}_{ctx.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+        name = f"probe_{label}"
         data, cpu = probe_window(ctx, nodes, mode, duration_s, warmup_s, name=name, probe_args=probe_args)
         nodes.check_alive()
     return {"probe": data, "cpu_percent": cpu}
