@@ -142,7 +142,11 @@ def start_loop(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> l
     nodes.start("controller", ["-p", "controller:=hinf", *sim])
     if record:
         mode = "lockstep" if clock == "lockstep" else "latency"
-        nodes.start("recorder", ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim])
+        # --option graph.recorder_nice=N: the recorder started under `nice -n N` (a comparison).
+        nice = int(ctx.options.get("graph.recorder_nice", "0"))
+        child = nodes.start("recorder", ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim])
+        if nice:
+            os.setpriority(os.PRIO_PGRP, child.pid, nice)
     return list(nodes.children)
 
 
