@@ -14,17 +14,21 @@ memory, on purpose: shared-memory segments are readable by every user of the hos
 what the other benchmarks of this directory use (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
 with which rmw_fastrtps adds its shared-memory transport).
 
+With ``floor.mixed=1`` (the default) each transport also runs the realtime skeleton with one
+role at a time replaced by the testbed's node: which node's code adds the tail.
+
 Options: ``floor.transports=user,bench`` (default both), ``floor.realtime_s`` (default 30),
-``floor.lockstep_s`` (default 15), ``floor.warmup_s`` (default 3).
+``floor.lockstep_s`` (default 15), ``floor.warmup_s`` (default 3), ``floor.mixed=0|1``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Sequence
 from typing import Any
 
-from graph_nodes import NodeSet, probe_window, require, start_loop
+from graph_nodes import NodeSet, probe_window, require, start_loop, start_node
 from harness import BENCH_DIR, ROOT, BenchContext, BenchError, Child, ratio
 
 TITLE = "The floor: the graph against its skeleton (same traffic, no node code), both transports"
@@ -56,24 +60,29 @@ def transport_env(ctx: BenchContext, transport: str) -> dict[str, str]:
     return env
 
 
-def start_skeleton(ctx: BenchContext, nodes: NodeSet, clock: str) -> None:
-    """Start the four skeleton roles with ``clock`` (realtime or lockstep)."""
+def start_skeleton(ctx: BenchContext, nodes: NodeSet, clock: str, real: Sequence[str] = ()) -> None:
+    """Start the four roles with ``clock`` (realtime or lockstep): the skeleton's, except the
+    ``real`` ones, which are the testbed's nodes."""
     for role in ROLES:
+        if role in real:
+            start_node(ctx, nodes, role, clock)
+            continue
         command = [sys.executable, str(BENCH_DIR / "skeleton.py"), role, "--clock", clock]
         nodes.children[role] = Child(command, ctx.env, ctx.work_dir / f"skeleton_{role}_{clock}.log")
 
 
 def window(ctx: BenchContext, kind: str, clock: str, duration_s: float, warmup_s: float) -> dict[str, Any]:
-    """One measuring window of the skeleton or the graph: the probe's figures and CPU per role."""
+    """One measuring window of the skeleton, the graph, or (``real:<role>``) the skeleton with one
+    role the testbed's node: the probe's figures and CPU per role."""
     mode = "lockstep" if clock == "lockstep" else "latency"
     probe_args = ["--rate-hz", str(SAMPLE_RATE_HZ)] if mode == "lockstep" else []
     # Each window its own scratch directory: the graph's recorder refuses an existing bag.
-    label = f"{kind}_{clock}_{ctx.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+    label = f"{kind.replace(':', '_')}_{clock}_{ctx.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
     ctx = dataclasses.replace(ctx, work_dir=ctx.work_dir / label)
     ctx.work_dir.mkdir(parents=True, exist_ok=True)
     with NodeSet(ctx) as nodes:
-        if kind == "skeleton":
-            start_skeleton(ctx, nodes, clock)
+        if kind == "skeleton" or kind.startswith("real:"):
+            start_skeleton(ctx, nodes, clock, real=kind.partition(":")[2].split(",") if ":" in kind else ())
         else:
             start_loop(ctx, nodes, clock, record=True)
         name = f"probe_{label}"
@@ -100,6 +109,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     realtime_s = 5.0 if ctx.quick else float(ctx.options.get("floor.realtime_s", "30"))
     lockstep_s = 5.0 if ctx.quick else float(ctx.options.get("floor.lockstep_s", "15"))
     warmup = float(ctx.options.get("floor.warmup_s", "3"))
+    mixed = ctx.options.get("floor.mixed", "1") not in ("0", "false", "no")
     measured: dict[str, dict[str, dict[str, Any]]] = {}
     for transport in transports:
         sub = dataclasses.replace(ctx, env=transport_env(ctx, transport))
@@ -109,6 +119,12 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             for kind in ("skeleton", "graph"):
                 ctx.log(f"floor: {transport} transport, {clock}, {kind} ({duration:g} s)")
                 measured[transport][f"{kind}_{clock}"] = window(sub, kind, clock, duration, warmup)
+        if mixed:
+            # Which node's code adds the tail: the skeleton with one role the real node.
+            for role in ROLES:
+                kind = f"real:{role}"
+                ctx.log(f"floor: {transport} transport, realtime, skeleton with the real {role}")
+                measured[transport][f"{kind}_realtime"] = window(sub, kind, "realtime", realtime_s, warmup)
     rows: list[dict[str, str]] = []
     targets: list[dict[str, Any]] = []
     for transport in transports:
@@ -219,6 +235,29 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             for kind, met in (("skeleton", met_sk), ("graph", met_gr)):
                 target = f"{transport}: the {kind} meets: {what}"
                 targets.append({"target": target, "met": met, "detail": detail})
+    tables = []
+    if mixed:
+        mixed_rows = []
+        for transport in transports:
+            m = measured[transport]
+            variants = [("skeleton", "skeleton_realtime")]
+            variants += [(f"skeleton, real {role}", f"real:{role}_realtime") for role in ROLES]
+            variants += [("graph", "graph_realtime")]
+            for label, key in variants:
+                probe = m[key]["probe"]
+                mixed_rows.append(
+                    {
+                        "transport": transport,
+                        "roles": label,
+                        "p50": _ms(probe["loop_p50_s"]),
+                        "p99": _ms(probe["loop_p99_s"]),
+                        "p99.9": _ms(probe["loop_p999_s"]),
+                        "late (over one period)": f"{probe.get('late_answers', '?')} of {probe['answered']}",
+                    }
+                )
+        tables.append(
+            {"title": "Which node's code adds the tail (realtime, sample to voltage)", "rows": mixed_rows}
+        )
     notes = [
         "Transports: " + "; ".join(f"`{t}`: {TRANSPORTS[t]}" for t in transports) + ".",
         f"Each transport: the skeleton, then the graph, realtime ({realtime_s:g} s) and lockstep "
@@ -230,6 +269,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     ]
     return {
         "rows": rows,
+        "tables": tables,
         "targets": targets,
         "notes": notes,
         "data": {"measured": measured, "realtime_s": realtime_s, "lockstep_s": lockstep_s},

@@ -133,20 +133,35 @@ def cpu_table(cpu: dict[str, float], names: Sequence[str], samples_per_s: float)
     return rows
 
 
+def node_ros_args(ctx: BenchContext, name: str, clock: str) -> list[str]:
+    """The ``--ros-args`` of node ``name`` in the benchmarks' loop with the beam's ``clock``
+    (realtime or lockstep; the others on sim time in lockstep)."""
+    sim = ["-p", "use_sim_time:=true"] if clock == "lockstep" else []
+    if name == "beam":
+        return ["-p", f"clock:={clock}"]
+    if name == "speaker":
+        return ["-p", "signal:=white", "-p", f"seed:={ctx.seed}", *sim]
+    if name == "controller":
+        return ["-p", "controller:=hinf", *sim]
+    mode = "lockstep" if clock == "lockstep" else "latency"
+    return ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim]
+
+
+def start_node(ctx: BenchContext, nodes: NodeSet, name: str, clock: str) -> Child:
+    """Start node ``name`` of the loop (:func:`node_ros_args`). ``--option
+    graph.recorder_nice=N`` starts the recorder at niceness N (a comparison)."""
+    child = nodes.start(name, node_ros_args(ctx, name, clock))
+    nice = int(ctx.options.get("graph.recorder_nice", "0")) if name == "recorder" else 0
+    if nice:
+        os.setpriority(os.PRIO_PGRP, child.pid, nice)
+    return child
+
+
 def start_loop(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> list[str]:
     """Start beam, speaker (white), H-infinity controller and (``record``) the recorder with
-    the beam's ``clock`` (realtime or lockstep; the others on sim time in lockstep); the names."""
-    sim = ["-p", "use_sim_time:=true"] if clock == "lockstep" else []
-    nodes.start("beam", ["-p", f"clock:={clock}"])
-    nodes.start("speaker", ["-p", "signal:=white", "-p", f"seed:={ctx.seed}", *sim])
-    nodes.start("controller", ["-p", "controller:=hinf", *sim])
-    if record:
-        mode = "lockstep" if clock == "lockstep" else "latency"
-        # --option graph.recorder_nice=N: the recorder started under `nice -n N` (a comparison).
-        nice = int(ctx.options.get("graph.recorder_nice", "0"))
-        child = nodes.start("recorder", ["-p", f"output:={ctx.work_dir / f'{mode}_bag'}", *sim])
-        if nice:
-            os.setpriority(os.PRIO_PGRP, child.pid, nice)
+    the beam's ``clock`` (:func:`start_node`); the names."""
+    for name in ("beam", "speaker", "controller", *(("recorder",) if record else ())):
+        start_node(ctx, nodes, name, clock)
     return list(nodes.children)
 
 
