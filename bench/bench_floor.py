@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from graph_nodes import NodeSet, probe_window, require, start_loop, start_node
-from harness import BENCH_DIR, ROOT, BenchContext, BenchError, Child, ratio
+from harness import BENCH_DIR, ROOT, BenchContext, BenchError, Child, add_source_paths, ratio
 
 TITLE = "The floor: the graph against its skeleton (same traffic, no node code), both transports"
 ORDER = 22
@@ -101,8 +101,10 @@ def _ratio_text(graph: float, skeleton: float) -> str:
 
 def run(ctx: BenchContext) -> dict[str, Any]:
     require(list(ROLES), ctx.env)
-    text = ctx.options.get("floor.transports", "user,bench")
-    transports = [t.strip() for t in text.split(",") if t.strip()]
+    add_source_paths()
+    from acld_core.parameters import comma_list
+
+    transports = list(comma_list(ctx.options.get("floor.transports", "user,bench")))
     unknown = [t for t in transports if t not in TRANSPORTS]
     if unknown or not transports:
         raise BenchError(f"--option floor.transports takes {', '.join(TRANSPORTS)}, got {unknown}")

@@ -115,9 +115,11 @@ def run(ctx) -> dict[str, Any]:
     from harness import add_source_paths
 
     add_source_paths()
+    from acld_core.parameters import comma_list
+
     options = _options(ctx.options)
-    elements = [int(v) for v in options.get("elements", "5,20" if ctx.quick else "5,20,50").split(",")]
-    cores = options.get("core", "adf,ghm").split(",")
+    elements = [int(v) for v in comma_list(options.get("elements", "5,20" if ctx.quick else "5,20,50"))]
+    cores = list(comma_list(options.get("core", "adf,ghm")))
     rows = measure(elements, cores, ctx.quick)
     return {
         "rows": _table(rows),
