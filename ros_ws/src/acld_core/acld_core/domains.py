@@ -39,6 +39,17 @@ class DomainClaim:
 def claim_domain(candidates: Sequence[int] = SAFE_DOMAINS) -> DomainClaim:
     """Claim a domain id, chosen at random among ``candidates``, that no other claim holds.
 
+    Parameters
+    ----------
+    candidates : sequence of int
+        ROS domain ids to choose from (default :data:`SAFE_DOMAINS`).
+
+    Returns
+    -------
+    DomainClaim
+        The claim on the chosen domain; it holds until :meth:`DomainClaim.release` or the
+        end of this process.
+
     Raises
     ------
     RuntimeError
@@ -60,7 +71,23 @@ def claim_domain(candidates: Sequence[int] = SAFE_DOMAINS) -> DomainClaim:
 
 @contextmanager
 def claimed_domain(candidates: Sequence[int] = SAFE_DOMAINS) -> Iterator[int]:
-    """``with claimed_domain() as domain:`` a domain id held for the block."""
+    """``with claimed_domain() as domain:`` a domain id held for the block.
+
+    Parameters
+    ----------
+    candidates : sequence of int
+        ROS domain ids to choose from (default :data:`SAFE_DOMAINS`).
+
+    Yields
+    ------
+    int
+        The claimed domain id, released when the block ends.
+
+    Raises
+    ------
+    RuntimeError
+        Every candidate is held by another claim on this host (see :func:`claim_domain`).
+    """
     claim = claim_domain(candidates)
     try:
         yield claim.domain
@@ -69,6 +96,22 @@ def claimed_domain(candidates: Sequence[int] = SAFE_DOMAINS) -> Iterator[int]:
 
 
 def domains_from_environment(variable: str = "ACLD_TEST_ROS_DOMAIN_ID") -> Sequence[int]:
-    """The candidates: the one domain ``variable`` names when it is set, else :data:`SAFE_DOMAINS`."""
+    """The candidates: the one domain ``variable`` names when it is set, else :data:`SAFE_DOMAINS`.
+
+    Parameters
+    ----------
+    variable : str
+        Name of the environment variable that may hold one domain id.
+
+    Returns
+    -------
+    sequence of int
+        ``(id,)`` when ``variable`` is set and not blank, else :data:`SAFE_DOMAINS`.
+
+    Raises
+    ------
+    ValueError
+        ``variable`` is set to something that is not an integer.
+    """
     value = os.environ.get(variable, "").strip()
     return (int(value),) if value else SAFE_DOMAINS

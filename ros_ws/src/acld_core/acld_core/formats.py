@@ -35,7 +35,22 @@ MAX_PLANT_CHANNELS = 16
 
 
 def write_plant(path: str | Path, model: PlantModel) -> Path:
-    """Write ``model`` as a plant file (format acld-statespace/1) and return its path."""
+    """Write ``model`` as a plant file (format acld-statespace/1) and return its path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (replaced if it exists); missing parent directories are made.
+    model : PlantModel
+        The plant: ``A``, ``B``, ``C``, ``D`` of shapes (n, n), (n, m), (p, n), (p, m),
+        ``dt`` in s (0 for continuous time), the input and output names and ``meta`` (numpy
+        values in it are written as plain numbers and lists).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     document = {
         "format": PLANT_FORMAT,
@@ -66,6 +81,30 @@ def read_format_document(
     Shared by the testbed's file formats and read through :mod:`acld_core.safe_files`
     (regular files only, at most ``max_bytes`` bytes, plain YAML without aliases); every
     problem raises ``error`` naming ``what`` (for example "plant file"), the path and the cause.
+
+    Parameters
+    ----------
+    path : Path
+        The file to read.
+    what : str
+        What the file is, for messages ("plant file").
+    expected_format : str
+        The value its ``format`` key must have (e.g. ``"acld-statespace/1"``).
+    error : type
+        Exception class raised on every problem.
+    max_bytes : int
+        Size limit of the file, bytes.
+
+    Returns
+    -------
+    dict
+        The document, with its ``format`` key.
+
+    Raises
+    ------
+    error
+        The file cannot be read as plain YAML (see :func:`acld_core.safe_files.read_plain_yaml`),
+        is not a mapping, or has another format.
     """
     document = read_plain_yaml(path, what, max_bytes=max_bytes, error=error)
     if not isinstance(document, dict):
@@ -76,7 +115,27 @@ def read_format_document(
 
 
 def read_plant(path: str | Path) -> PlantModel:
-    """Read a plant file (format acld-statespace/1); raise PlantFileError naming the problem."""
+    """Read a plant file (format acld-statespace/1); raise PlantFileError naming the problem.
+
+    Parameters
+    ----------
+    path : str or Path
+        The plant file.
+
+    Returns
+    -------
+    PlantModel
+        The plant: ``A``, ``B``, ``C``, ``D`` of shapes (n, n), (n, m), (p, n), (p, m) with
+        n <= :data:`MAX_PLANT_ORDER` and m, p <= :data:`MAX_PLANT_CHANNELS`, ``dt`` in s (0 for
+        continuous time), the input and output names and ``meta`` (empty when absent).
+
+    Raises
+    ------
+    PlantFileError
+        The file cannot be read, has another format, lacks a key, has a matrix that is not a
+        finite numeric nested list within the size limits, a ``dt`` that is not a number,
+        names that are not strings, or matrices whose shapes do not fit together.
+    """
     path = Path(path)
     document = read_format_document(path, "plant file", PLANT_FORMAT, PlantFileError)
     missing = [key for key in ("dt", "inputs", "outputs", "A", "B", "C", "D") if key not in document]
@@ -107,7 +166,19 @@ def read_plant(path: str | Path) -> PlantModel:
 
 
 def plain_yaml_value(value: Any) -> Any:
-    """Convert numpy scalars and arrays inside ``value`` to plain Python for YAML."""
+    """Convert numpy scalars and arrays inside ``value`` to plain Python for YAML.
+
+    Parameters
+    ----------
+    value : Any
+        A value, possibly nested in dicts, lists and tuples.
+
+    Returns
+    -------
+    Any
+        The same structure with dict keys made strings, tuples made lists, arrays made nested
+        lists and numpy scalars made Python numbers; other values unchanged.
+    """
     if isinstance(value, dict):
         return {str(key): plain_yaml_value(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
@@ -121,7 +192,26 @@ def plain_yaml_value(value: Any) -> Any:
 
 def write_manifest(results: str | os.PathLike, manifest: dict[str, Any]) -> Path:
     """Write an experiment's manifest (``manifest.yaml``, format acld-experiment/1) into the
-    results directory ``results``; return its path."""
+    results directory ``results``; return its path.
+
+    Parameters
+    ----------
+    results : str or PathLike
+        The experiment's results directory (it must exist).
+    manifest : dict
+        The manifest; its ``format`` key must be ``acld-experiment/1``. Numpy values are
+        written as plain numbers and lists.
+
+    Returns
+    -------
+    Path
+        The manifest file written.
+
+    Raises
+    ------
+    FormatError
+        ``manifest`` has another format.
+    """
     if manifest.get("format") != MANIFEST_FORMAT:
         raise FormatError(f"a manifest must have format {MANIFEST_FORMAT!r}, got {manifest.get('format')!r}")
     path = Path(results) / MANIFEST
@@ -131,6 +221,16 @@ def write_manifest(results: str | os.PathLike, manifest: dict[str, Any]) -> Path
 
 def read_manifest(results: str | os.PathLike) -> dict[str, Any]:
     """The manifest of the experiment whose results directory is ``results``.
+
+    Parameters
+    ----------
+    results : str or PathLike
+        The experiment's results directory.
+
+    Returns
+    -------
+    dict
+        The manifest document, with its ``format`` key.
 
     Raises
     ------

@@ -61,6 +61,12 @@ def laser_last(items: Iterable[_T], topic_of: Callable[[_T], str] = str) -> list
         Subscriptions to create, in the order wanted otherwise.
     topic_of : callable
         The topic name of an item (default: the item itself is the name).
+
+    Returns
+    -------
+    list
+        The items whose topic is not the laser topic, in their order, then those whose topic
+        is, in theirs.
     """
     items = list(items)
     return [i for i in items if topic_of(i) != TIP_TOPIC] + [i for i in items if topic_of(i) == TIP_TOPIC]
@@ -73,6 +79,12 @@ def publisher_wait_spec(starts: str) -> ParameterSpec:
     ----------
     starts : str
         What the node does once the count is reached (for the description).
+
+    Returns
+    -------
+    ParameterSpec
+        The integer parameter ``lockstep_wait_subscribers``, default 0, range 0 to
+        :data:`MAX_WAIT_SUBSCRIBERS`, read-only.
     """
     return ParameterSpec(
         WAIT_SUBSCRIBERS,
@@ -87,5 +99,18 @@ def publisher_wait_spec(starts: str) -> ParameterSpec:
 
 def start_wait_line(count: int, starts: str) -> str:
     """The log line of a node that waits (rule 2): ``count`` laser subscriptions, then ``starts``
-    (the same words as in its :func:`publisher_wait_spec`)."""
+    (the same words as in its :func:`publisher_wait_spec`).
+
+    Parameters
+    ----------
+    count : int
+        Reliable laser subscriptions, besides the node's own, it waits for.
+    starts : str
+        What the node does once they are seen.
+
+    Returns
+    -------
+    str
+        The line, naming the laser topic.
+    """
     return f"lockstep: waiting for {count} subscriptions of {TIP_TOPIC} besides its own before it {starts}"

@@ -96,7 +96,19 @@ class ParameterSpec:
         return self.text.replace("{range}", self.range_text)
 
     def check(self, value: object) -> str | None:
-        """None when ``value`` is of this parameter's type, in its range, choices or subset; else why not."""
+        """None when ``value`` is of this parameter's type, in its range, choices or subset; else why not.
+
+        Parameters
+        ----------
+        value : object
+            A candidate value, in the parameter's unit (booleans are not numbers here).
+
+        Returns
+        -------
+        str or None
+            None when ``value`` is acceptable, else one line naming the parameter and the
+            problem.
+        """
         if self.kind == BOOL:
             return None if isinstance(value, bool) else f"{self.name} must be true or false, got {value!r}"
         if self.kind == STRING_ARRAY:

@@ -84,10 +84,17 @@ def read_bytes(
     error : type
         Exception class raised on every problem.
 
+    Returns
+    -------
+    bytes
+        The whole content, at most ``max_bytes`` bytes.
+
     Raises
     ------
     error
         Missing or unreadable file, not a regular file, or larger than ``max_bytes``.
+    ValueError
+        ``max_bytes`` is not a positive integer.
     """
     if isinstance(max_bytes, bool) or not isinstance(max_bytes, int) or max_bytes <= 0:
         raise ValueError(f"max_bytes must be a positive number of bytes, got {max_bytes!r}")
@@ -134,6 +141,22 @@ def read_text(
     error: ErrorType = FormatError,
 ) -> str:
     """The UTF-8 text of the regular file ``path`` (see :func:`read_bytes`).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file; a symbolic link is followed, and its target must be a regular file.
+    what : str
+        What the file is, for messages ("controller file").
+    max_bytes : int
+        Size limit, bytes (positive).
+    error : type
+        Exception class raised on every problem.
+
+    Returns
+    -------
+    str
+        The decoded text.
 
     Raises
     ------
@@ -191,6 +214,21 @@ def _scan_events(text: str, where: str, error: ErrorType) -> None:
 def load_plain_yaml(text: str, where: str, *, error: ErrorType = FormatError) -> Any:
     """The plain data of one YAML document ``text``; ``where`` names it in messages.
 
+    Parameters
+    ----------
+    text : str
+        The YAML text.
+    where : str
+        Names the document in messages (``"plant file p.yaml"``).
+    error : type
+        Exception class raised on every problem.
+
+    Returns
+    -------
+    Any
+        The document: dict, list, str, int, float, bool or None, nested (dates stay strings);
+        None for an empty document.
+
     Raises
     ------
     error
@@ -216,7 +254,30 @@ def read_plain_yaml(
     error: ErrorType = FormatError,
 ) -> Any:
     """The plain YAML document in the regular file ``path`` (:func:`read_text`, then
-    :func:`load_plain_yaml`)."""
+    :func:`load_plain_yaml`).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file; a symbolic link is followed, and its target must be a regular file.
+    what : str
+        What the file is, for messages ("controller file").
+    max_bytes : int
+        Size limit, bytes (positive).
+    error : type
+        Exception class raised on every problem.
+
+    Returns
+    -------
+    Any
+        The document's plain data (see :func:`load_plain_yaml`).
+
+    Raises
+    ------
+    error
+        As :func:`read_text` and :func:`load_plain_yaml`; the messages name ``what`` and
+        ``path``.
+    """
     text = read_text(path, what, max_bytes=max_bytes, error=error)
     return load_plain_yaml(text, f"{what} {path}", error=error)
 
@@ -224,7 +285,24 @@ def read_plain_yaml(
 def expect_mapping(value: Any, where: str, *, error: ErrorType = FormatError) -> dict[str, Any]:
     """``value`` if it is a mapping with string keys, else ``error`` naming ``where``.
 
-    ``where`` names the value, for example ``"controller file c.yaml: meta"``.
+    Parameters
+    ----------
+    value : Any
+        The parsed YAML value.
+    where : str
+        Names the value in messages, for example ``"controller file c.yaml: meta"``.
+    error : type
+        Exception class raised when ``value`` is not such a mapping.
+
+    Returns
+    -------
+    dict
+        ``value`` itself.
+
+    Raises
+    ------
+    error
+        ``value`` is not a dict, or one of its keys is not a string.
     """
     if not isinstance(value, dict):
         raise error(f"{where} must be a mapping, got {_type_name(value)}")
@@ -255,11 +333,19 @@ def expect_matrix(
         Names the value in messages (``"controller file c.yaml: A"``).
     max_rows, max_cols : int
         Size limits; a larger matrix is refused without reading its entries.
+    error : type
+        Exception class raised on every problem.
 
     Returns
     -------
     list of list of float
-        The rows.
+        The rows, shape (rows, columns) as nested lists.
+
+    Raises
+    ------
+    error
+        Not a list, more rows or columns than the limits, rows of unequal length, or an entry
+        that is not a finite number.
     """
     if not isinstance(value, list):
         raise error(f"{where} must be a matrix (a list of rows), got {_type_name(value)}")
@@ -288,7 +374,27 @@ def expect_matrix(
 
 
 def expect_strings(value: Any, where: str, *, error: ErrorType = FormatError) -> list[str]:
-    """``value`` if it is a list of strings, else ``error`` naming ``where``."""
+    """``value`` if it is a list of strings, else ``error`` naming ``where``.
+
+    Parameters
+    ----------
+    value : Any
+        The parsed YAML value.
+    where : str
+        Names the value in messages (``"plant file p.yaml: inputs"``).
+    error : type
+        Exception class raised when ``value`` is not a list of strings.
+
+    Returns
+    -------
+    list of str
+        ``value`` itself.
+
+    Raises
+    ------
+    error
+        ``value`` is not a list, or one of its items is not a string.
+    """
     if not isinstance(value, list):
         raise error(f"{where} must be a list of strings, got {_type_name(value)}")
     for i, item in enumerate(value):
@@ -307,10 +413,26 @@ def path_inside(
     """``path`` (relative to ``directory`` unless absolute), resolved, if it stays inside
     ``directory`` once symbolic links and ``..`` are resolved; else ``error``.
 
+    Parameters
+    ----------
+    path : str or PathLike
+        The path to check, absolute or relative to ``directory``.
+    directory : str or PathLike
+        The directory it must stay inside.
+    what : str
+        What the path is, for messages ("stack entry").
+    error : type
+        Exception class raised when the path leads outside.
+
     Returns
     -------
     Path
         The resolved path.
+
+    Raises
+    ------
+    error
+        ``path`` holds a NUL character, or leads outside ``directory``.
     """
     base = Path(directory).resolve()
     candidate = Path(path)

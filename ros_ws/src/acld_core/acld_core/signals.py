@@ -47,6 +47,17 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
     Plain CDR (XCDR1, as Fast DDS writes ROS 2 messages) aligns doubles to 8 bytes from the
     payload start, plain XCDR2 to 4; both byte orders.
 
+    Parameters
+    ----------
+    data : bytes
+        The serialized message, with its 4-byte encapsulation header.
+
+    Returns
+    -------
+    tuple of (int, float, float, float)
+        ``header.stamp`` in ns, then ``vector.x``, ``vector.y``, ``vector.z`` (in the unit of
+        the signal carried: m, V or N).
+
     Raises
     ------
     SignalError
@@ -70,7 +81,22 @@ def decode_vector3_stamped(data: bytes) -> tuple[int, float, float, float]:
 
 def encode_vector3_stamped(stamp_ns: int, x: float, y: float, z: float, frame_id: str = "") -> bytes:
     """CDR (little endian) of a ``geometry_msgs/msg/Vector3Stamped``: the inverse of
-    :func:`decode_vector3_stamped`, for data made without a ROS graph (tests, synthetic bags)."""
+    :func:`decode_vector3_stamped`, for data made without a ROS graph (tests, synthetic bags).
+
+    Parameters
+    ----------
+    stamp_ns : int
+        ``header.stamp``, ns (split into seconds and nanoseconds).
+    x, y, z : float
+        ``vector.x``, ``vector.y``, ``vector.z`` (the signal's SI unit: m, V or N).
+    frame_id : str
+        ``header.frame_id``.
+
+    Returns
+    -------
+    bytes
+        The serialized message: CDR little-endian encapsulation header, then the payload.
+    """
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     text = frame_id.encode("utf-8") + b"\0"
     head = b"\x00\x01\x00\x00" + struct.pack("<iII", sec, nanosec, len(text)) + text
@@ -143,7 +169,23 @@ class AlignedSignals:
         return self.values[self._row(name)]
 
     def seen(self, name: str) -> np.ndarray:
-        """Which grid samples had a sample of ``name``, shape (samples,) bool."""
+        """Which grid samples had a sample of ``name``, shape (samples,) bool.
+
+        Parameters
+        ----------
+        name : str
+            A signal name of :attr:`names`.
+
+        Returns
+        -------
+        ndarray of bool, shape (samples,)
+            The row of :attr:`present` for ``name``.
+
+        Raises
+        ------
+        SignalError
+            No signal ``name`` is aligned.
+        """
         return self.present[self._row(name)]
 
     def _row(self, name: str) -> int:
@@ -154,6 +196,7 @@ class AlignedSignals:
 
     @property
     def samples(self) -> int:
+        """Number of grid samples."""
         return int(self.time_ns.size)
 
     @property
@@ -175,20 +218,63 @@ class AlignedSignals:
         return self.dt if first < SIM_TIME_LIMIT_S else first
 
     def select(self, keep: np.ndarray) -> AlignedSignals:
-        """The grid samples where ``keep`` (bool, shape (samples,)) is true."""
+        """The grid samples where ``keep`` (bool, shape (samples,)) is true.
+
+        Parameters
+        ----------
+        keep : ndarray of bool, shape (samples,)
+            Which grid samples to keep.
+
+        Returns
+        -------
+        AlignedSignals
+            The kept samples, with the same names, matching and issues.
+        """
         return replace(
             self, time_ns=self.time_ns[keep], values=self.values[:, keep], present=self.present[:, keep]
         )
 
     def window(self, start_s: float, stop_s: float) -> AlignedSignals:
-        """The samples with ``start_s <= t - origin_s < stop_s`` (session time, s)."""
+        """The samples with ``start_s <= t - origin_s < stop_s`` (session time, s).
+
+        Parameters
+        ----------
+        start_s, stop_s : float
+            Window bounds in session time (s from :attr:`origin_s`), ``0 <= start_s < stop_s``.
+
+        Returns
+        -------
+        AlignedSignals
+            The samples in the window (see :meth:`select`).
+
+        Raises
+        ------
+        SignalError
+            The bounds are not finite or not ordered as above.
+        """
         if not (math.isfinite(start_s) and math.isfinite(stop_s) and 0 <= start_s < stop_s):
             raise SignalError(f"window must satisfy 0 <= start_s < stop_s, got [{start_s}, {stop_s})")
         rel = self.time_s - self.origin_s
         return self.select((rel >= start_s - 1e-9) & (rel < stop_s - 1e-9))
 
     def first(self, duration_s: float) -> AlignedSignals:
-        """The samples of the first ``duration_s`` seconds of the session."""
+        """The samples of the first ``duration_s`` seconds of the session.
+
+        Parameters
+        ----------
+        duration_s : float
+            Length of the session's start to keep, s (positive, finite).
+
+        Returns
+        -------
+        AlignedSignals
+            The samples with ``t - origin_s < duration_s`` (see :meth:`select`).
+
+        Raises
+        ------
+        SignalError
+            ``duration_s`` is not a positive finite time.
+        """
         if not (math.isfinite(duration_s) and duration_s > 0):
             raise SignalError(f"duration_s must be a positive time in s, got {duration_s!r}")
         return self.select(self.time_s - self.origin_s < duration_s - 1e-9)
@@ -196,30 +282,37 @@ class AlignedSignals:
     # The loop's three signals, by the names a session's metrics use.
     @property
     def tip_m(self) -> np.ndarray:
+        """Tip displacement, m, shape (samples,)."""
         return self[TIP_DISPLACEMENT.name]
 
     @property
     def voltage_v(self) -> np.ndarray:
+        """Control voltage, V, shape (samples,) (0 where absent)."""
         return self[CONTROL_VOLTAGE.name]
 
     @property
     def speaker_n(self) -> np.ndarray:
+        """Speaker force, N, shape (samples,) (0 where absent)."""
         return self[SPEAKER_FORCE.name]
 
     @property
     def voltage_seen(self) -> np.ndarray:
+        """Which grid samples had a control voltage, bool, shape (samples,)."""
         return self.seen(CONTROL_VOLTAGE.name)
 
     @property
     def speaker_seen(self) -> np.ndarray:
+        """Which grid samples had a speaker force, bool, shape (samples,)."""
         return self.seen(SPEAKER_FORCE.name)
 
     @property
     def voltage_found(self) -> int:
+        """Number of grid samples with a control voltage."""
         return int(np.count_nonzero(self.voltage_seen))
 
     @property
     def speaker_found(self) -> int:
+        """Number of grid samples with a speaker force."""
         return int(np.count_nonzero(self.speaker_seen))
 
 
@@ -253,6 +346,13 @@ def align_series(
         Allowed deviation of an interval from dt, as a fraction of dt, in (0, 0.5).
     source : str
         Named in error messages (e.g. the bag path).
+
+    Returns
+    -------
+    AlignedSignals
+        ``grid`` first, then ``names`` (or the other series) in order, on the de-duplicated
+        sorted grid stamps, with per-signal matching ('grid', 'stamp' or 'hold') and the
+        sampling issues found.
 
     Raises
     ------

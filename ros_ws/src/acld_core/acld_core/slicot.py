@@ -60,6 +60,18 @@ def peak_gain(
         True for a discrete-time system.
     tol : float
         Relative accuracy of the norm, > 0.
+
+    Returns
+    -------
+    PeakGain
+        The norm (in the system's output unit per input unit) and the frequency of its peak.
+
+    Raises
+    ------
+    SlicotError
+        slycot is not installed, or AB13DD fails.
+    LinearSystemError
+        ``tol`` is not positive.
     """
     slycot = _slycot("AB13DD")
     if not tol > 0:
@@ -113,6 +125,17 @@ def balanced_reduction(
         Number of poles with Re >= 0; when positive, AB09MD separates and keeps them.
     tol : float
         SLICOT's tolerance on the Hankel singular values (0 lets SLICOT choose).
+
+    Returns
+    -------
+    BalancedReduction
+        The reduced ``A``, ``B``, ``C`` (``D`` is unchanged by truncation), its order and the
+        Hankel singular values.
+
+    Raises
+    ------
+    SlicotError
+        slycot is not installed, or AB09AD / AB09MD fails.
     """
     slycot = _slycot("AB09AD")
     n, m = B.shape
