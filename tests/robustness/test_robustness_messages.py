@@ -44,6 +44,7 @@ from robustness_graph import (
     wait_status,
 )
 from rosgraph_msgs.msg import Clock
+from support import wait_for
 
 from acld_core.linsys import PlantModel
 from acld_plant.simulator import BeamSimulator
@@ -441,22 +442,16 @@ def test_speaker_answers_every_clock_even_odd_ones(launch, ros):
     assert status is not None, latest(diagnostics, "acld_speaker")
 
 
-def prefix_settled(path, quiet_s: float = 2.5) -> bool:
-    """True once the readable prefix of the bag being written has not grown for ``quiet_s``.
-
-    ``quiet_s`` exceeds the writer's chunk period (1 s, closed by a 0.25 s timer), so a prefix
-    that holds still is not merely waiting for its open chunk to close.
-    """
+def readable_tips(path) -> int:
+    """Laser samples in the readable prefix of the bag being written: those in its closed
+    chunks (the writer closes a chunk each 1 s); 0 before the first chunk closes."""
     from acld_identification import bag
 
-    counts = []
-    for _ in range(2):
-        try:
-            counts.append(bag.read_info(path).message_count)
-        except OSError:
-            return False
-        time.sleep(quiet_s)
-    return counts[0] == counts[1] > 0
+    try:
+        topic = bag.read_info(path).topic(TIP)
+    except OSError:
+        return 0
+    return 0 if topic is None else topic.message_count
 
 
 def fields(msg: Vector3Stamped) -> tuple:
@@ -486,10 +481,13 @@ def test_recorder_keeps_every_message_of_a_burst_value_for_value(launch, ros, tm
         if k % 500 == 0:
             ros.executor.spin_once(timeout_sec=0)
     # Delivery of a burst is repaired by DDS over several seconds: wait until every message is
-    # acknowledged, then until the bag's readable prefix stops growing, then stop the recorder
+    # acknowledged, then until the recorder has written the whole burst into closed chunks (an
+    # acknowledged message may still wait in the reader's queue), then stop the recorder
     # (SIGINT to the node alone; Ctrl-C on a terminal is the fault tests' business).
     assert pub.wait_for_all_acked(Duration(seconds=60.0))
-    ros.spin_until(lambda: prefix_settled(output), 30.0)
+    assert wait_for(lambda: readable_tips(output) >= BURST, 30.0, interval_s=0.25), (
+        f"{readable_tips(output)} of {BURST} in the recording's closed chunks; {launch.logs()}"
+    )
     os.kill(recorder.pid, signal.SIGINT)
     assert recorder.wait(20.0) == 0, launch.logs()
     messages, info = bag.read_messages(output)
