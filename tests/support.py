@@ -218,3 +218,16 @@ def start_talker(
     process = launch([sys.executable, str(script), node_name, str(period_s), *pairs], name=node_name)
     assert wait_for(lambda: "up" in process.output(), 20.0), process.output()
     return process
+
+
+def readable_tips(path: Path) -> int:
+    """Laser samples in the readable prefix of a recording being written: those in its closed
+    chunks (the recorder closes a chunk each 1 s); 0 before the first chunk closes."""
+    from acld_core.contract import TIP_TOPIC
+    from acld_identification import bag
+
+    try:
+        topic = bag.read_info(path).topic(TIP_TOPIC)
+    except OSError:
+        return 0
+    return 0 if topic is None else topic.message_count

@@ -13,7 +13,7 @@ import subprocess
 import time
 
 import pytest
-from support import wait_for
+from support import readable_tips, wait_for
 
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
@@ -116,16 +116,6 @@ def test_recorder_keeps_every_message_of_a_burst_and_rosbags_reads_them(launch, 
     assert [m.header.stamp.nanosec for m in received[:3]] == [5_000_000, 10_000_000, 15_000_000]
 
 
-def _readable_count(path) -> int:
-    """Laser samples in the readable prefix of a recording being written (0 before its first
-    chunk closes)."""
-    try:
-        topic = bag.read_info(path).topic(TIP)
-    except OSError:
-        return 0
-    return 0 if topic is None else topic.message_count
-
-
 def test_sigterm_finalizes_and_sigkill_leaves_the_last_chunks(launch, ros, tmp_path):
     finished = tmp_path / "term"
     killed = tmp_path / "killed"
@@ -133,7 +123,7 @@ def test_sigterm_finalizes_and_sigkill_leaves_the_last_chunks(launch, ros, tmp_p
     rec_kill = _recorder(launch, killed)
     n_tip, _ = _publish_burst(ros, 1000, rate_hz=400.0, recorders=2)
     # Every sample in closed chunks of both recordings (the chunk period is 1 s) before the kill.
-    assert wait_for(lambda: _readable_count(killed) == n_tip == _readable_count(finished), 30.0)
+    assert wait_for(lambda: readable_tips(killed) == n_tip == readable_tips(finished), 30.0)
     rec_kill.signal(signal.SIGKILL)
     rec_term.signal(signal.SIGTERM)
     assert rec_term.wait(20.0) == 0, rec_term.output()

@@ -33,6 +33,7 @@ from robustness_graph import (
     start,
     statuses,
 )
+from support import readable_tips
 
 from acld_ros.topics import stamp_to_ns
 
@@ -207,14 +208,7 @@ def test_ctrl_c_on_the_terminal_finalizes_the_bag(launch, ros, tmp_path):
     start(launch, "beam")
     recorder = start(launch, "record", output=str(output))
 
-    def recording_tips():
-        try:
-            topic = bag.read_info(output).topic(TIP)
-        except OSError:
-            return False
-        return topic is not None and topic.message_count > 0
-
-    assert ros.spin_until(recording_tips, 30.0), launch.logs()
+    assert ros.spin_until(lambda: readable_tips(output) > 0, 30.0), launch.logs()
     ros.spin_for(1.0)
     recorder.signal(signal.SIGINT)
     code = recorder.wait(30.0)

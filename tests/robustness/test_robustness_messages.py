@@ -44,7 +44,7 @@ from robustness_graph import (
     wait_status,
 )
 from rosgraph_msgs.msg import Clock
-from support import wait_for
+from support import readable_tips, wait_for
 
 from acld_core.linsys import PlantModel
 from acld_plant.simulator import BeamSimulator
@@ -440,18 +440,6 @@ def test_speaker_answers_every_clock_even_odd_ones(launch, ros):
     assert all(math.isfinite(f.vector.z) and abs(f.vector.z) <= 0.3 for f in forces)
     status = wait_status(ros, diagnostics, "acld_speaker", lambda s: int(s[2]["samples"]) >= 12, 5)
     assert status is not None, latest(diagnostics, "acld_speaker")
-
-
-def readable_tips(path) -> int:
-    """Laser samples in the readable prefix of the bag being written: those in its closed
-    chunks (the writer closes a chunk each 1 s); 0 before the first chunk closes."""
-    from acld_identification import bag
-
-    try:
-        topic = bag.read_info(path).topic(TIP)
-    except OSError:
-        return 0
-    return 0 if topic is None else topic.message_count
 
 
 def fields(msg: Vector3Stamped) -> tuple:
