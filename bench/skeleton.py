@@ -11,8 +11,9 @@ depths, with the nodes' executor (``acld_ros.spin.make_executor``) and, in locks
 
 What each does is the least its node must do on the wire, and no more:
 
-- ``beam``: realtime, a 200 Hz steady timer publishes the tip sample (stamped with the wall
-  time, as the beam does) and the applied voltage; lockstep, each step publishes ``/clock``,
+- ``beam``: realtime, as the beam's loop, it waits on the executor until the next 200 Hz instant
+  of the steady clock and publishes the tip sample stamped with that instant's wall time
+  (t0 + k dt) and the applied voltage; lockstep, each step publishes ``/clock``,
   the tip sample and the applied voltage stamped t_k, then spins until the speaker's and the
   controller's messages of that step have arrived (raw subscriptions, as the beam's). No model,
   no integration, no diagnostics. At its exit it prints ``{"steps": N, "timeouts": M}``: the
@@ -71,7 +72,6 @@ def beam_main(args: argparse.Namespace) -> int:
     lockstep = args.clock == "lockstep"
     rclpy, node, executor = _setup("beam", lockstep)
     from geometry_msgs.msg import Vector3Stamped
-    from rclpy.clock import Clock, ClockType
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from acld_core.contract import (
@@ -101,18 +101,24 @@ def beam_main(args: argparse.Namespace) -> int:
     period_ns = round(1e9 / SAMPLE_RATE_HZ)
     try:
         if not lockstep:
-
-            def on_tick() -> None:
-                now = time.time_ns()
-                _stamp(tip, now)
+            # As the beam: wait on the executor until the next instant of the steady clock, then
+            # publish the sample stamped with its wall-clock instant t0 + k dt (a regular sample
+            # clock), so the latency includes how late the wake-up came; when a whole period
+            # late, publish only the newest sample.
+            t0_mono, t0_wall = time.monotonic_ns(), time.time_ns()
+            while rclpy.ok():
+                due = t0_mono + (k + 1) * period_ns
+                now = time.monotonic_ns()
+                if now < due:
+                    executor.spin_once(timeout_sec=(due - now) * 1e-9)
+                    continue
+                k += 1 + (now - due) // period_ns
+                stamp = t0_wall + k * period_ns
+                _stamp(tip, stamp)
                 tip.vector.z = 1e-6
                 tip_pub.publish(tip)
-                _stamp(applied, now)
+                _stamp(applied, stamp)
                 applied_pub.publish(applied)
-
-            node.create_timer(1.0 / SAMPLE_RATE_HZ, on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
             return 0
         clock_pub = node.create_publisher(ClockMsg, CLOCK_TOPIC, writer_qos)
         deadline = time.monotonic() + START_TIMEOUT_S
