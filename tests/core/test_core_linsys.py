@@ -11,12 +11,19 @@ import pytest
 from acld_core import slicot
 from acld_core.errors import LinearSystemError
 from acld_core.linsys import (
+    OSCILLATORY_IMAG_FRACTION,
+    SAMPLED_REAL_FLOOR,
+    SAMPLED_REAL_FRACTION,
     PlantModel,
     balanced_truncation,
     hinf_norm,
+    is_mode_pole,
+    is_real_pole,
     modal_properties,
     modes_from_poles,
     zoh,
+    zoh_delayed,
+    zoh_matrices,
 )
 
 
@@ -43,6 +50,58 @@ def test_a_mode_is_an_upper_half_plane_pole_pair_listed_once_in_ascending_freque
     assert [round(mode.frequency_hz, 9) for mode in modes] == [7.0, 47.0]
     assert modes[0].damping_ratio == pytest.approx(0.01, rel=1e-12)
     assert modes[1].damping_ratio == pytest.approx(0.02, rel=1e-12)
+
+
+def test_the_mode_rule_puts_a_pair_just_below_its_threshold_among_the_real_poles():
+    # s-plane scale: relative to |s|, no floor.
+    magnitude = 2 * math.pi * 30.0
+    below = magnitude * complex(-1.0, 0.5 * OSCILLATORY_IMAG_FRACTION)
+    above = magnitude * complex(-1.0, 2.0 * OSCILLATORY_IMAG_FRACTION)
+    poles = np.array([below, below.conjugate(), above, above.conjugate(), -magnitude, 0.0])
+    assert is_real_pole(poles).tolist() == [True, True, False, False, True, True]
+    assert is_mode_pole(poles).tolist() == [False, False, True, False, False, False]
+    # The rule is the one modes_from_poles counts by: only the pair above it is a mode.
+    (mode,) = modes_from_poles(poles)
+    assert mode.frequency_hz == pytest.approx(30.0, rel=1e-12)
+    # A scalar is judged as the same element of an array, and answers a plain bool.
+    for pole in poles:
+        assert is_real_pole(pole) is bool(is_real_pole(np.array([pole]))[0])
+        assert is_mode_pole(complex(pole)) is bool(is_mode_pole(np.array([pole]))[0])
+
+
+def test_the_z_plane_scale_of_the_mode_rule_is_relative_to_at_least_one():
+    fraction, floor = SAMPLED_REAL_FRACTION, SAMPLED_REAL_FLOOR
+    # Inside the unit circle the threshold is the fraction itself (the floor of 1) ...
+    inside = [complex(0.01, 0.5e-12), complex(0.01, 2e-12), complex(0.9, -0.5e-12)]
+    assert is_real_pole(inside, fraction, floor).tolist() == [True, False, True]
+    assert is_mode_pole(inside, fraction, floor).tolist() == [False, True, False]
+    # ... outside it, relative to |z|.
+    outside = [complex(-4.0, 3e-12), complex(-4.0, 5e-12)]
+    assert is_real_pole(outside, fraction, floor).tolist() == [True, False]
+    # A fraction of 0 leaves only an exactly zero imaginary part real.
+    assert is_real_pole([0.5, complex(0.5, 1e-300)], 0.0).tolist() == [True, False]
+
+
+def test_one_matrix_exponential_makes_every_zero_order_hold():
+    A, B, C, D = oscillator(12.0, 0.03)
+    plant = PlantModel(A, B, C, D, inputs=("u",), outputs=("y",))
+    Ad, Bd = zoh_matrices(A, B, 0.005)
+    sampled = zoh(plant, 0.005)
+    assert np.array_equal(sampled.A, Ad) and np.array_equal(sampled.B, Bd)
+    # Against the closed form of the held oscillator: expm(A dt) and A^-1 (expm(A dt) - I) B.
+    eigenvalues, vectors = np.linalg.eig(A)
+    phi = (vectors * np.exp(eigenvalues * 0.005)) @ np.linalg.inv(vectors)
+    np.testing.assert_allclose(Ad, phi.real, rtol=1e-12, atol=1e-12 * np.abs(phi).max())
+    np.testing.assert_allclose(Bd, np.linalg.solve(A, (phi.real - np.eye(2)) @ B), rtol=1e-10)
+    # A delay of one whole period is one sample of delay, from the same exponential.
+    delayed = zoh_delayed(plant, 0.005, 0.005)
+    np.testing.assert_array_equal(delayed.A[:2, :2], Ad)
+    np.testing.assert_array_equal(delayed.A[:2, 2:], Bd)
+    # A zero step holds nothing; a negative one is refused with its value.
+    Ad0, Bd0 = zoh_matrices(A, B, 0.0)
+    assert np.array_equal(Ad0, np.eye(2)) and not Bd0.any()
+    with pytest.raises(LinearSystemError, match="-0.001"):
+        zoh_matrices(A, B, -0.001)
 
 
 def test_sampled_modes_are_the_continuous_ones_below_nyquist():

@@ -2,8 +2,10 @@
 
 SI units throughout: seconds, metres, newtons, volts; frequencies in Hz at the public
 boundary, rad/s inside. A model carries ``dt``: 0 for continuous time, otherwise the sample
-period in seconds. Matrices are checked and shaped once, by :func:`normalize_abcd`; a *mode*
-is defined once, by :func:`modes_from_poles`.
+period in seconds. Matrices are checked and shaped once, by :func:`normalize_abcd`; whether a
+pole is real or one of a pair is decided once, by :func:`is_real_pole` and :func:`is_mode_pole`
+(s-plane and z-plane scales as arguments), and a *mode* by :func:`modes_from_poles`; every
+zero-order hold is :func:`zoh_matrices`.
 
 Contents: the model (:class:`PlantModel`, :class:`Mode`), poles and modes, frequency
 responses, sampling (zero-order hold, prewarped Tustin and its inverse, alias-aware pole
@@ -29,8 +31,15 @@ from acld_core.errors import LinearSystemError
 Matrices = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 #: A pole is oscillatory (one of a mode's pair) when its imaginary part exceeds this fraction of
-#: its magnitude: repeated real poles that rounding splits into pairs stay real.
+#: its magnitude: repeated real poles that rounding splits into pairs stay real. The s-plane
+#: scale of :func:`is_real_pole` (with no floor).
 OSCILLATORY_IMAG_FRACTION = 1e-8
+#: The z-plane scale of :func:`is_real_pole`: a discrete pole is real when its imaginary part is
+#: within this fraction of ``max(SAMPLED_REAL_FLOOR, |z|)``. Identified poles sit near the unit
+#: circle, where the eigenvalue round-off of a well-conditioned realization is about 1e-15; the
+#: floor keeps poles near z = 0 from demanding a relative accuracy they cannot have.
+SAMPLED_REAL_FRACTION = 1e-12
+SAMPLED_REAL_FLOOR = 1.0
 #: Poles slower than this (Hz) are not modes (rigid-body or integrator-like).
 MIN_MODE_FREQUENCY_HZ = 1e-3
 
@@ -371,15 +380,51 @@ def zoh(plant: PlantModel, dt: float = SAMPLE_PERIOD_S) -> PlantModel:
 _ZOH_MEMO: list[tuple[PlantModel, float, PlantModel]] = []
 
 
-def _zoh(plant: PlantModel, dt: float) -> PlantModel:
-    n, m = plant.B.shape
+def zoh_matrices(A: ArrayLike, B: ArrayLike, step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The zero-order-hold map of ``x' = A x + B u`` over ``step_s``: the one matrix exponential.
+
+    ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] step_s)``, exact for an input held constant
+    over the step. :func:`zoh`, :func:`zoh_delayed`, the plant simulator and the synthetic
+    identification data all sample through it.
+
+    Parameters
+    ----------
+    A : array_like
+        State matrix, shape (n, n), 1/s.
+    B : array_like
+        Input matrix, shape (n, m).
+    step_s : float
+        Hold interval, s, finite and >= 0 (0 gives ``(I, 0)``).
+
+    Returns
+    -------
+    Ad : ndarray
+        ``expm(A step_s)``, shape (n, n).
+    Bd : ndarray
+        ``integral_0^step_s expm(A s) ds B``, shape (n, m).
+
+    Raises
+    ------
+    LinearSystemError
+        A negative or non-finite step.
+    """
+    if not (math.isfinite(step_s) and step_s >= 0):
+        raise LinearSystemError(f"step_s must be a finite hold interval >= 0 in s, got {step_s!r}")
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    n, m = A.shape[0], B.shape[1]
     block = np.zeros((n + m, n + m))
-    block[:n, :n] = plant.A * dt
-    block[:n, n:] = plant.B * dt
-    expm = scipy.linalg.expm(block)
+    block[:n, :n] = A * step_s
+    block[:n, n:] = B * step_s
+    exponential = scipy.linalg.expm(block)
+    return exponential[:n, :n].copy(), exponential[:n, n:].copy()
+
+
+def _zoh(plant: PlantModel, dt: float) -> PlantModel:
+    Ad, Bd = zoh_matrices(plant.A, plant.B, dt)
     return PlantModel(
-        A=expm[:n, :n],
-        B=expm[:n, n:],
+        A=Ad,
+        B=Bd,
         C=plant.C,
         D=plant.D,
         dt=dt,
@@ -448,14 +493,9 @@ def zoh_delayed(
     delayed = [plant.inputs.index(name) for name in plant.inputs if name in names]
     prompt = [i for i in range(len(plant.inputs)) if i not in delayed]
     if plant.is_continuous:
-        n, m = plant.B.shape
-        block = np.zeros((n + m, n + m))
-        block[:n, :n] = plant.A
-        block[:n, n:] = plant.B
-        late = scipy.linalg.expm(block * (dt - delay_s))  # Phi(T - d), G(T - d)
-        early = scipy.linalg.expm(block * delay_s)  # Phi(d), G(d)
-        phi_late, gamma_late = late[:n, :n], late[:n, n:]
-        phi_early, gamma_early = early[:n, :n], early[:n, n:]
+        n = plant.A.shape[0]
+        phi_late, gamma_late = zoh_matrices(plant.A, plant.B, dt - delay_s)  # Phi(T - d), G(T - d)
+        phi_early, gamma_early = zoh_matrices(plant.A, plant.B, delay_s)  # Phi(d), G(d)
         Ad = phi_late @ phi_early
         previous = phi_late @ gamma_early  # what u[k-1] adds over [t_k, t_k + d)
         current = gamma_late  # what u[k] adds over [t_k + d, t_{k+1})
@@ -536,13 +576,73 @@ def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray |
     return out
 
 
+def is_real_pole(
+    poles: ArrayLike, fraction: float = OSCILLATORY_IMAG_FRACTION, floor: float = 0.0
+) -> bool | np.ndarray:
+    """Whether each pole is real to round-off: the one rule that tells a real pole from a pair.
+
+    A pole p is real when ``|Im p| <= fraction * max(floor, |p|)``. The defaults are the
+    s-plane rule of :func:`modes_from_poles` (relative to |s|); discrete poles from an
+    identification use ``fraction=SAMPLED_REAL_FRACTION, floor=SAMPLED_REAL_FLOOR`` (relative
+    to max(1, |z|)). ``fraction=0`` makes only poles with an exactly zero imaginary part real.
+
+    Parameters
+    ----------
+    poles : complex or array_like
+        Poles, any shape (rad/s in the s-plane, dimensionless in the z-plane).
+    fraction : float
+        Largest imaginary part of a real pole, relative to the scale, >= 0.
+    floor : float
+        Least scale (same unit as the poles), >= 0.
+
+    Returns
+    -------
+    bool or ndarray of bool
+        A bool for a scalar pole (Python or NumPy number), else an array of the poles' shape.
+    """
+    if isinstance(poles, (complex, float, int, np.number)):
+        pole = complex(poles)  # a scalar: plain floats, the same operations as the array form
+        return abs(pole.imag) <= fraction * max(floor, abs(pole))
+    values = np.asarray(poles, dtype=complex)
+    return np.abs(values.imag) <= fraction * np.maximum(floor, np.abs(values))
+
+
+def is_mode_pole(
+    poles: ArrayLike, fraction: float = OSCILLATORY_IMAG_FRACTION, floor: float = 0.0
+) -> bool | np.ndarray:
+    """Whether each pole is the one member of a complex pair that stands for its mode.
+
+    The upper-half-plane member of a pair that is not real by :func:`is_real_pole` (same
+    ``fraction`` and ``floor``): ``Im p > fraction * max(floor, |p|)``, so each pair is counted
+    once and real poles (with either sign of a round-off imaginary part) never.
+
+    Parameters
+    ----------
+    poles : complex or array_like
+        Poles, any shape.
+    fraction, floor : float
+        As for :func:`is_real_pole`.
+
+    Returns
+    -------
+    bool or ndarray of bool
+        A bool for a scalar pole (Python or NumPy number), else an array of the poles' shape.
+    """
+    if isinstance(poles, (complex, float, int, np.number)):
+        pole = complex(poles)
+        return pole.imag > fraction * max(floor, abs(pole))
+    values = np.asarray(poles, dtype=complex)
+    return values.imag > fraction * np.maximum(floor, np.abs(values))
+
+
 def modes_from_poles(poles_s: np.ndarray, min_frequency_hz: float = MIN_MODE_FREQUENCY_HZ) -> list[Mode]:
     """The modes of a set of s-plane poles, ascending in frequency: the one definition of a mode.
 
-    A mode is a finite pole in the upper half plane whose imaginary part exceeds
-    ``OSCILLATORY_IMAG_FRACTION`` of its magnitude (so real poles, such as the GHM dissipation
-    coordinates, and real poles that rounding split into pairs are not modes) and whose
-    natural frequency is at least ``min_frequency_hz``. Each pair is listed once.
+    A mode is a finite pole that :func:`is_mode_pole` accepts with the s-plane defaults (in
+    the upper half plane, imaginary part above ``OSCILLATORY_IMAG_FRACTION`` of its magnitude:
+    real poles, such as the GHM dissipation coordinates, and real poles that rounding split
+    into pairs are not modes) and whose natural frequency is at least ``min_frequency_hz``.
+    Each pair is listed once.
 
     Parameters
     ----------
@@ -553,7 +653,7 @@ def modes_from_poles(poles_s: np.ndarray, min_frequency_hz: float = MIN_MODE_FRE
     """
     modes = []
     for pole in np.asarray(poles_s, dtype=complex).ravel():
-        if not np.isfinite(pole) or pole.imag <= OSCILLATORY_IMAG_FRACTION * abs(pole):
+        if not np.isfinite(pole) or not is_mode_pole(pole):
             continue
         wn = abs(pole)
         if wn / (2 * math.pi) < min_frequency_hz:
