@@ -308,10 +308,10 @@ def _grade(A, B, C, observability, controllability, dt, rows, cols):
     modes = []
     real_poles = []
     for i, eigenvalue in enumerate(lam):
-        if abs(eigenvalue.imag) <= 1e-12 * max(1.0, abs(eigenvalue)):
+        if modal.is_real(eigenvalue):
             real_poles.append(eigenvalue.real)
             continue
-        if eigenvalue.imag < 0:
+        if not modal.is_mode(eigenvalue):  # the lower member of a pair
             continue
         residues = np.outer(Cm[:, i], Bm[i, :])
         modes.append(grade_mode(eigenvalue, dt, float(emac_out[i]), float(emac_in[i]), residues))
@@ -379,8 +379,7 @@ def remove_modes(
     bad = {mode.eigenvalue for mode in result.modes if drop_spurious and mode.spurious}
     blocks_A, blocks_B, blocks_C = [], [], []
     for i, eigenvalue in enumerate(lam):
-        is_real = abs(eigenvalue.imag) <= 1e-12 * max(1.0, abs(eigenvalue))
-        if is_real:
+        if modal.is_real(eigenvalue):
             if drop_negative_real and eigenvalue.real <= 0:
                 continue
             if drop_unstable_real and eigenvalue.real >= 1:
@@ -389,7 +388,7 @@ def remove_modes(
             blocks_B.append(Bm[i : i + 1].real)
             blocks_C.append(Cm[:, i : i + 1].real)
             continue
-        if eigenvalue.imag < 0:
+        if not modal.is_mode(eigenvalue):
             continue
         if any(abs(eigenvalue - b) < 1e-12 for b in bad):
             continue
@@ -419,7 +418,8 @@ def to_continuous(A, B, C, D, dt: float) -> tuple[np.ndarray, np.ndarray, np.nda
     A, B = np.atleast_2d(A), np.atleast_2d(B)
     n, m = B.shape
     poles = np.linalg.eigvals(A)
-    bad = poles[(np.abs(poles.imag) <= 1e-12) & (poles.real <= 0)]
+    # The poles remove_modes drops as negative real, by the same rule.
+    bad = poles[modal.is_real(poles) & (poles.real <= 0)]
     if bad.size:
         raise IdentificationError(
             f"discrete poles {bad.real.tolist()} on the negative real axis have no continuous-time "

@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 
 from acld_core.linsys import PlantModel
 from acld_identification import closed_loop as loop
-from acld_identification import era, refine, uncertainty
+from acld_identification import era, modal, refine, uncertainty
 from acld_identification import stabilization as stab
 from acld_identification import subspace as sub
 from acld_identification.errors import IdentificationError
@@ -164,7 +164,7 @@ def _subspace(fit_part, dt, order, options):
     # Graded in the factor's scaled units (unit-RMS channels), as the diagram's modes are, so
     # that MPC and the shapes weigh every input alike; the realization itself is in data units.
     lam = np.linalg.eigvals(model.A)
-    real_poles = np.sort(lam[np.abs(lam.imag) <= 1e-12 * np.maximum(1.0, np.abs(lam))].real)
+    real_poles = np.sort(lam[modal.is_real(lam)].real)
     realization = era.EraResult(
         model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
     )

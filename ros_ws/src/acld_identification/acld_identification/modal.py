@@ -29,14 +29,32 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter
 
+from acld_core.linsys import SAMPLED_REAL_FLOOR, SAMPLED_REAL_FRACTION, is_mode_pole, is_real_pole
+
 #: Samples per block of :func:`gram` (memory O(BLOCK x columns)).
 BLOCK = 20000
-_REAL_TOL = 1e-12
 
 
-def is_real(lam: complex) -> bool:
-    """Whether a discrete pole is real (to round-off)."""
-    return abs(lam.imag) <= _REAL_TOL * max(1.0, abs(lam))
+def is_real(lam) -> bool | np.ndarray:
+    """Whether discrete poles are real (to round-off): :func:`acld_core.linsys.is_real_pole`
+    with the z-plane scale (``SAMPLED_REAL_FRACTION`` of ``max(SAMPLED_REAL_FLOOR, |z|)``).
+
+    Parameters
+    ----------
+    lam : complex or array_like
+        Discrete poles.
+
+    Returns
+    -------
+    bool or ndarray of bool
+    """
+    return is_real_pole(lam, SAMPLED_REAL_FRACTION, SAMPLED_REAL_FLOOR)
+
+
+def is_mode(lam) -> bool | np.ndarray:
+    """Whether discrete poles are the upper member of a complex pair (each pair counted once):
+    :func:`acld_core.linsys.is_mode_pole` with the z-plane scale of :func:`is_real`."""
+    return is_mode_pole(lam, SAMPLED_REAL_FRACTION, SAMPLED_REAL_FLOOR)
 
 
 def unique_poles(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -52,7 +70,7 @@ def unique_poles(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
         Eigenvectors of A and their inverse.
     """
     eig, V = np.linalg.eig(np.atleast_2d(A))
-    keep = [i for i, value in enumerate(eig) if is_real(value) or value.imag > 0]
+    keep = [i for i, value in enumerate(eig) if is_real(value) or is_mode(value)]
     index = np.array(keep, dtype=int)
     lam = eig[index].astype(complex)
     lam[[is_real(v) for v in lam]] = lam[[is_real(v) for v in lam]].real

@@ -542,7 +542,7 @@ def grade(A: np.ndarray, B: np.ndarray, C: np.ndarray, gamma: np.ndarray, dt: fl
     emac = era._coherence(predicted, data)
     modes = []
     for i, eigenvalue in enumerate(lam):
-        if eigenvalue.imag <= 1e-12 * max(1.0, abs(eigenvalue)):
+        if not modal.is_mode(eigenvalue):  # real, or the lower member of a pair
             continue
         modes.append(era.grade_mode(eigenvalue, dt, float(emac[i]), 1.0, np.outer(Cm[:, i], Bm[i, :])))
     modes.sort(key=lambda mode: mode.frequency_hz)

@@ -30,20 +30,22 @@ from pathlib import Path
 
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
-from scipy.signal import cont2discrete, lfilter
+from scipy.signal import lfilter
 
+from acld_core.contract import (
+    CONTROL_VOLTAGE,
+    PLANT_INPUTS,
+    SAMPLE_PERIOD_S,
+    SIGNAL_TYPE,
+    SIGNALS,
+    TIP_DISPLACEMENT,
+)
+from acld_core.linsys import zoh_matrices
 from acld_core.signals import encode_vector3_stamped
 from acld_identification.bag import BagWriter, qos_profile, read_info
 from acld_identification.errors import IdentificationError
 
 TRUTH_KEY = "acld_identification.truth"
-#: Contract topics and the Vector3 axis of each signal.
-TOPICS = {
-    "tip_displacement": ("/acld/tip_displacement", 2),
-    "speaker_force": ("/acld/speaker", 2),
-    "control_voltage": ("/acld/control_voltage", 0),
-}
-VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 
 
 @dataclass(frozen=True)
@@ -82,8 +84,8 @@ class Case:
     seed: int
     modes: tuple[TruthMode, ...]
     seconds: float = 60.0
-    dt: float = 0.005
-    inputs: tuple[str, ...] = ("speaker_force", "control_voltage")
+    dt: float = SAMPLE_PERIOD_S
+    inputs: tuple[str, ...] = PLANT_INPUTS
     noise_rms: float = 1e-6
     input_rms: tuple[float, ...] = (0.1, 50.0)
     feedback_pd: tuple[float, ...] = field(default_factory=tuple)
@@ -113,7 +115,7 @@ def random_case(
     inputs: int | None = None,
     close_pair: bool | None = None,
     snr_range: tuple[float, float] = (0.5, 20.0),
-    dt: float = 0.005,
+    dt: float = SAMPLE_PERIOD_S,
 ) -> Case:
     """A case drawn from the issue's class of systems (seeded).
 
@@ -142,7 +144,7 @@ def random_case(
     snr = np.exp(rng.uniform(np.log(snr_range[0]), np.log(snr_range[1]), n_modes))
     seconds = float(np.exp(rng.uniform(np.log(20.0), np.log(600.0)))) if seconds is None else seconds
     inputs = int(rng.integers(1, 3)) if inputs is None else int(inputs)
-    names = ("speaker_force", "control_voltage")[:inputs]
+    names = PLANT_INPUTS[:inputs]
     modes = tuple(
         TruthMode(float(f), float(z), float(r)) for f, z, r in zip(frequencies, damping, snr, strict=True)
     )
@@ -163,8 +165,8 @@ def _mode_blocks(mode: TruthMode, dt: float):
     A = np.array([[0.0, 1.0], [-w * w, -2 * mode.damping_ratio * w]])
     B = np.array([[0.0], [1.0]])
     C = np.array([[1.0, 0.0]])
-    Ad, Bd, Cd, _, _ = cont2discrete((A, B, C, np.zeros((1, 1))), dt)
-    return Ad, Bd, Cd
+    Ad, Bd = zoh_matrices(A, B, dt)
+    return Ad, Bd, C
 
 
 def modal_system(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -213,8 +215,8 @@ def simulate_case(case: Case) -> tuple[np.ndarray, np.ndarray]:
         y = _forced(A, B, C, np.hstack([warm_u, u]))[:, warm:]
         return u, y + noise
     kp, kd = case.feedback_pd
-    if "control_voltage" not in case.inputs:
-        raise IdentificationError("a closed-loop case needs the control_voltage input")
+    if CONTROL_VOLTAGE.name not in case.inputs:
+        raise IdentificationError(f"a closed-loop case needs the {CONTROL_VOLTAGE.name} input")
     gains = modal_system(case)[4]
     sign = 1.0 if gains[0, 1] >= 0 else -1.0  # velocity feedback that damps the first mode
     kp, kd = sign * kp, sign * kd
@@ -267,17 +269,17 @@ def write_bag(
         raise IdentificationError(f"u must have shape ({len(case.inputs)}, {N}), got {u.shape}")
     period_ns = round(case.dt * 1e9)
     stamps = (np.arange(1, N + 1, dtype=np.int64) * period_ns + 1_000_000_000).tolist()
-    channels = [("tip_displacement", y[0])] + [(name, u[i]) for i, name in enumerate(case.inputs)]
+    channels = [(TIP_DISPLACEMENT.name, y[0])] + [(name, u[i]) for i, name in enumerate(case.inputs)]
     truth = json.dumps(case.truth())
     if writer == "acld":
         with BagWriter(path, custom_data={TRUTH_KEY: truth}) as out:
             for name, _ in channels:
-                out.add_topic(TOPICS[name][0], VECTOR3_STAMPED, [qos_profile(depth=10)])
+                out.add_topic(SIGNALS[name].topic, SIGNAL_TYPE, [qos_profile(depth=10)])
             for k, stamp in enumerate(stamps):
                 for name, values in channels:
                     vec = [0.0, 0.0, 0.0]
-                    vec[TOPICS[name][1]] = float(values[k])
-                    out.write(TOPICS[name][0], encode_vector3_stamped(stamp, *vec), stamp, stamp)
+                    vec[SIGNALS[name].axis_index] = float(values[k])
+                    out.write(SIGNALS[name].topic, encode_vector3_stamped(stamp, *vec), stamp, stamp)
         return path
     if writer == "rosbags":
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -287,13 +289,13 @@ def write_bag(
         with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as out:
             out.set_custom_data(TRUTH_KEY, truth)
             connections = {
-                name: out.add_connection(TOPICS[name][0], VECTOR3_STAMPED, typestore=store)
+                name: out.add_connection(SIGNALS[name].topic, SIGNAL_TYPE, typestore=store)
                 for name, _ in channels
             }
             for k, stamp in enumerate(stamps):
                 for name, values in channels:
                     vec = [0.0, 0.0, 0.0]
-                    vec[TOPICS[name][1]] = float(values[k])
+                    vec[SIGNALS[name].axis_index] = float(values[k])
                     out.write(connections[name], stamp, encode_vector3_stamped(stamp, *vec))
         return path
     raise IdentificationError(f"writer must be 'acld' or 'rosbags', got {writer!r}")

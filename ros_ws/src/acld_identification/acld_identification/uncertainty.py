@@ -27,6 +27,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from acld_core.contract import INTERVAL_LEVEL
+from acld_identification import modal
 from acld_identification.errors import IdentificationError
 from acld_identification.stabilization import admissible
 
@@ -49,7 +50,7 @@ class Pole(NamedTuple):
 def poles(A: np.ndarray, dt: float) -> list[Pole]:
     """Oscillatory poles of a discrete A (upper half plane) as (frequency Hz, damping)."""
     lam = np.linalg.eigvals(np.atleast_2d(A)).astype(complex)
-    lam = lam[lam.imag > 1e-12 * np.maximum(1.0, np.abs(lam))]
+    lam = lam[modal.is_mode(lam)]
     s_poles = np.log(lam) / dt
     return [Pole(float(abs(p) / (2 * math.pi)), float(-p.real / abs(p))) for p in s_poles]
 
