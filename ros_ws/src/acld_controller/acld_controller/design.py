@@ -22,8 +22,8 @@ from acld_controller.errors import ControllerFileError, DesignError
 from acld_controller.hinf import HinfDesign, HinfWeights, design_hinf, weights_from_mapping
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
-from acld_core.contract import LAWS, SAMPLE_PERIOD_S
-from acld_core.linsys import Matrices, Mode, PlantModel
+from acld_core.contract import DESIGN_TEMPERATURE_C, LAWS, SAMPLE_PERIOD_S
+from acld_core.linsys import Matrices, Mode, PlantModel, continuous_poles, is_mode_pole, sampled_poles_to_s
 from acld_core.safe_files import read_plain_yaml
 from acld_plant.beam import beam_model
 
@@ -67,14 +67,6 @@ def structural_modes(plant: PlantModel) -> list[Mode]:
     ]
 
 
-def _continuous_poles(plant: PlantModel) -> np.ndarray:
-    poles = np.linalg.eigvals(plant.A).astype(complex)
-    if plant.is_continuous:
-        return poles
-    with np.errstate(divide="ignore"):
-        return np.log(poles) / plant.dt
-
-
 def loop_modes(
     plant: PlantModel, K: Matrices, dt: float = SAMPLE_PERIOD_S, actuation_delay_s: float | None = None
 ) -> tuple[list[Mode], list[Mode | None]]:
@@ -93,23 +85,15 @@ def loop_modes(
     eigenvalues, right = np.linalg.eig(loop.A)
     left = np.linalg.inv(right)
     residues = np.abs((loop.C[[0]] @ right)[0] * (left @ loop.B[:, [0]])[:, 0])
-    reference = _continuous_poles(plant)
-    ref_z = np.exp(reference * dt)
-    step = 2 * math.pi / dt
-    with np.errstate(divide="ignore"):
-        principal = np.log(eigenvalues.astype(complex)) / dt
-    s_poles = principal.copy()
-    for i, z in enumerate(eigenvalues):
-        if not np.isfinite(principal[i]):
-            continue
-        j = int(np.argmin(np.abs(ref_z - z)))
-        s_poles[i] = principal[i] + 1j * round((reference[j].imag - principal[i].imag) / step) * step
+    s_poles = sampled_poles_to_s(eigenvalues, dt, continuous_poles(plant.A, plant.dt))
     peak = residues / np.maximum(1.0 - np.abs(eigenvalues), 1e-12)
     closed: list[Mode | None] = []
     for mode in open_modes:
         w = 2 * math.pi * mode.frequency_hz
         band = [
-            i for i, s in enumerate(s_poles) if np.isfinite(s) and s.imag > 0 and 0.6 * w <= abs(s) <= 1.6 * w
+            i
+            for i, s in enumerate(s_poles)
+            if np.isfinite(s) and is_mode_pole(s) and 0.6 * w <= abs(s) <= 1.6 * w
         ]
         if not band:
             closed.append(None)
@@ -231,7 +215,9 @@ def read_design_file(path: str | Path) -> tuple[HinfWeights, PdOptions]:
 # --------------------------------------------------------------------------- built-in plant
 
 
-def built_in_plant(treatment: str = "acld", temperature_c: float = 20.0, stack: str = "paper") -> PlantModel:
+def built_in_plant(
+    treatment: str = "acld", temperature_c: float = DESIGN_TEMPERATURE_C, stack: str = "paper"
+) -> PlantModel:
     """The beam model of acld_plant (continuous, inputs N and V, output m)."""
     return beam_model(treatment=treatment, temperature_c=temperature_c, stack=stack)
 

@@ -66,7 +66,7 @@ import numpy as np
 from acld_controller.errors import DesignError, SynthesisError
 from acld_controller.loop import channel, check_plant, close_loop, design_delay, sampled_design_plant
 from acld_core import slicot
-from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE
+from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE, VOLTAGE_LIMIT_V
 from acld_core.linsys import (
     Matrices,
     PlantModel,
@@ -79,6 +79,12 @@ from acld_core.linsys import (
     sweep_norm,
     tustin,
 )
+
+#: A controller meets its H-infinity level gamma when the closed-loop norm computed
+#: independently of SB10AD (a frequency sweep, or AB13DD) is at most ``gamma (1 +
+#: LEVEL_RTOL)``: the two computations agree with SB10AD's level to about this relative
+#: accuracy, and a design is only refused when its norm exceeds the level by more.
+LEVEL_RTOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -95,7 +101,8 @@ class HinfWeights:
     w1_damping : float
         Damping ratio of the W1 band-pass (its relative width), dimensionless.
     w2_voltage_v : float
-        Voltage allowed over the target band per unit normalized disturbance, V.
+        Voltage allowed over the target band per unit normalized disturbance, V; default the
+        actuator's voltage limit (``VOLTAGE_LIMIT_V`` of the contract).
     w2_low_ratio, w2_high_ratio : float
         Corners of W2^-1 relative to the target frequency (low first order, high second order).
     w2_dc_floor, w2_hf_floor : float
@@ -129,7 +136,7 @@ class HinfWeights:
     target_hz: float | None = None
     w1_gain: float | None = None
     w1_damping: float = 0.5
-    w2_voltage_v: float = 200.0
+    w2_voltage_v: float = VOLTAGE_LIMIT_V
     w2_low_ratio: float = 0.25
     w2_high_ratio: float = 2.0
     w2_dc_floor: float = 0.01
@@ -469,7 +476,7 @@ def suboptimal_controller(
     if verify:
         # SB10AD can accept a level close to the optimum with ill-conditioned Riccati
         # solutions whose controller does not even stabilize: such a level counts as infeasible.
-        if not sweep_norm(*lft(P, F)) <= gamma * (1.0 + 1e-3):
+        if not sweep_norm(*lft(P, F)) <= gamma * (1.0 + LEVEL_RTOL):
             return None
     return F, rcond
 
@@ -520,7 +527,7 @@ def synthesize(
         if found is not None:
             F, rcond = found
             norm = hinf_norm(*lft(P, F))
-            if norm <= gamma * (1.0 + 1e-3):
+            if norm <= gamma * (1.0 + LEVEL_RTOL):
                 return Synthesis(F, float(gamma), float(gamma_opt), float(norm), rcond, float(w1_gain))
         gamma *= 1.0 + suboptimality
     raise SynthesisError(f"SB10AD found no controller meeting its level above the optimum {gamma_opt:.6g}")
@@ -714,7 +721,7 @@ def design_hinf(
         syn, history = select_w1_gain(Gn, weights, target_hz)
     else:
         syn, history = synthesize(Gn, weights, target_hz, weights.w1_gain), []
-    if not math.isfinite(syn.norm) or syn.norm > syn.gamma * (1 + 1e-3):
+    if not math.isfinite(syn.norm) or syn.norm > syn.gamma * (1.0 + LEVEL_RTOL):
         raise SynthesisError(
             f"SB10AD controller reaches ||T_zw|| = {syn.norm:.6g} above its level {syn.gamma:.6g}"
         )

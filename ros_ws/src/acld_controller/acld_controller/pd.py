@@ -50,8 +50,11 @@ from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S
 from acld_core.linsys import (
     Matrices,
     PlantModel,
+    continuous_poles,
+    is_mode_pole,
     match_poles,
     modes_from_poles,
+    prewarp_constant,
     sampled_poles_to_s,
     tustin,
 )
@@ -141,14 +144,15 @@ class ModalResidues:
 
 
 def modal_residues(A, B, C) -> ModalResidues:
-    """Residues of ``C (sI - A)^-1 B`` at the complex poles with positive imaginary part.
+    """Residues of ``C (sI - A)^-1 B`` at the poles that stand for modes (one per complex pair,
+    :func:`acld_core.linsys.is_mode_pole`).
 
     ``A`` must be diagonalizable (distinct poles), true of lightly damped structures.
     """
     eigenvalues, right = np.linalg.eig(np.asarray(A, dtype=float))
     left = np.linalg.inv(right)
     residues = (np.asarray(C) @ right)[0] * (left @ np.asarray(B))[:, 0]
-    keep = eigenvalues.imag > 0
+    keep = is_mode_pole(eigenvalues)
     order = np.argsort(np.abs(eigenvalues[keep]))
     return ModalResidues(eigenvalues[keep][order], residues[keep][order])
 
@@ -411,11 +415,7 @@ def _rule_ray(
     p1, R1 = modal.poles[i1], modal.residues[i1]
     tau = 1.0 / (options.filter_ratio * w_target)
     plant_d = sampled_design_plant(plant, dt, actuation_delay_s)
-    reference_s = (
-        np.linalg.eigvals(plant.A)
-        if plant.is_continuous
-        else sampled_poles_to_s(np.linalg.eigvals(plant.A), dt)
-    )
+    reference_s = continuous_poles(plant.A, 0.0 if plant.is_continuous else dt)
     s_target = reference_s[match_poles(np.array([complex(-0.0, w_target)]), reference_s)[0]]
     zeta_open = float(-s_target.real / abs(s_target))
     ray = _Ray(plant_d, reference_s, s_target, R1, p1 / (tau * p1 + 1.0), tau, dt, float(target_hz))
@@ -608,17 +608,13 @@ def spillover(
     A, B, C, _D = wplane_plant(plant, dt, prewarp_hz, actuation_delay_s)
     iv = channel(plant, CONTROL_VOLTAGE.name)
     modal = modal_residues(A, B[:, [iv]], C)
-    open_s = (
-        np.linalg.eigvals(plant.A)
-        if plant.is_continuous
-        else sampled_poles_to_s(np.linalg.eigvals(plant.A), dt)
-    )
+    open_s = continuous_poles(plant.A, 0.0 if plant.is_continuous else dt)
     loop = close_loop(sampled_design_plant(plant, dt, actuation_delay_s), tustin(*wplane_law, dt, prewarp_hz))
     closed_s = sampled_poles_to_s(loop.poles, dt, open_s)
-    open_modes = [s for s in open_s if s.imag > 0 and abs(s) / (2 * math.pi) < 0.5 / dt]
+    open_modes = [s for s in open_s if is_mode_pole(s) and abs(s) / (2 * math.pi) < 0.5 / dt]
     open_modes.sort(key=abs)
     matched = match_poles(np.array(open_modes), closed_s)
-    c = 2 * math.pi * prewarp_hz / math.tan(math.pi * prewarp_hz * dt)
+    c = prewarp_constant(dt, prewarp_hz)
     shifts = []
     for s_open, j in zip(open_modes, matched, strict=True):
         # The w-plane image of this pole and its residue.
