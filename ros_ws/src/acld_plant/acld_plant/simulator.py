@@ -45,8 +45,8 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from scipy.linalg import expm
 
+from acld_core import linsys
 from acld_core.contract import (
     INTERNAL_RATE_HZ,
     PLANT_INPUTS,
@@ -285,7 +285,8 @@ class SimulatorStats:
 
 
 def zoh_matrices(A: np.ndarray, B: np.ndarray, step_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization of ``x' = A x + B u`` over ``step_s`` seconds.
+    """Exact zero-order-hold discretization of ``x' = A x + B u`` over ``step_s`` seconds:
+    :func:`acld_core.linsys.zoh_matrices` for a positive step (the simulator's internal step).
 
     Parameters
     ----------
@@ -303,12 +304,7 @@ def zoh_matrices(A: np.ndarray, B: np.ndarray, step_s: float) -> tuple[np.ndarra
     """
     if not (math.isfinite(step_s) and step_s > 0):
         raise SimulatorError(f"step_s must be a positive time in s, got {step_s!r}")
-    n, m = A.shape[0], B.shape[1]
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = A * step_s
-    block[:n, n:] = B * step_s
-    exponential = expm(block)
-    return exponential[:n, :n].copy(), exponential[:n, n:].copy()
+    return linsys.zoh_matrices(A, B, step_s)
 
 
 def physical_state_indices(model: PlantModel) -> np.ndarray | None:
