@@ -34,7 +34,7 @@ from acld_bringup import evidence
 from acld_bringup import metrics as mx
 from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
-from acld_bringup.labels import LAW_LABELS, PD_EFFORT, PD_EQUAL, TREATMENT_LABELS
+from acld_bringup.labels import LAW_LABELS, LAW_STYLES, PD_EFFORT, SESSION_LAWS, TREATMENT_LABELS
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
 from acld_core.contract import (
@@ -50,12 +50,6 @@ from acld_core.signals import AlignedSignals
 from acld_plant.beam import beam_model, first_mode_gain_db, vibration_modes
 from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 
-LAW_STYLES = {
-    "off": ("0.45", "-"),
-    "pd": ("tab:orange", ":"),
-    PD_EQUAL: ("tab:red", "--"),
-    "hinf": ("tab:blue", "-"),
-}
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
 CLOSED_LOOP_FIGURES = (
     (14, "acld", DESIGN_TEMPERATURE_C),
@@ -336,7 +330,7 @@ def _twin_open_modes(
 
 
 #: Laws drawn in Figures 14 to 17, in order.
-FIGURE_LAWS = ("off", "pd", PD_EQUAL, "hinf")
+FIGURE_LAWS = SESSION_LAWS
 
 
 def figure_closed_loop(
@@ -355,7 +349,7 @@ def figure_closed_loop(
     drawn = False
     averages = set()
     for law in FIGURE_LAWS:
-        color, style = LAW_STYLES[law]
+        color, style = LAW_STYLES[law].color, LAW_STYLES[law].line
         sine = mx.session_name_for(stack, treatment, temperature_c, law, "sine")
         white = mx.session_name_for(stack, treatment, temperature_c, law, "white")
         if sine in sessions:
@@ -478,7 +472,8 @@ def figure_margins(path: Path, model: Mapping[tuple[str, str], Mapping[str, Any]
         if s != stack:
             continue
         for law, rows in (document.get("robustness") or {}).items():
-            color, style = LAW_STYLES.get(law, ("k", "-"))
+            known = LAW_STYLES.get(law)
+            color, style = (known.color, known.line) if known else ("k", "-")
             t = [r[0] for r in rows]
             margin = [min(r[1], 1e6) for r in rows]
             marker = "o" if treatment == "acld" else "s"

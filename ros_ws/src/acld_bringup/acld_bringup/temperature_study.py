@@ -45,7 +45,7 @@ from acld_bringup.experiment import (
     design_key,
     model_first_mode_hz,
 )
-from acld_bringup.labels import LAW_LABELS, PD_EQUAL, TREATMENT_LABELS
+from acld_bringup.labels import CONTROLLED_LAWS, LAW_LABELS, LAW_STYLES, SESSION_LAWS, TREATMENT_LABELS
 from acld_bringup.protocol import robustness_rows
 from acld_bringup.report import _pyplot, compute_metrics
 from acld_controller.controller_file import read_controller
@@ -56,11 +56,9 @@ from acld_core.parameters import comma_list
 
 #: The map's temperatures, C: 10 to 60 every 5.
 GRID_C = tuple(float(t) for t in range(10, 61, 5))
-#: The laws of every point: open loop, the PD at its own best, the PD at the H-infinity
-#: design's damping, H-infinity.
-STUDY_LAWS = (CONTROLLER_OFF, "pd", PD_EQUAL, "hinf")
-#: The laws with a controller (the eq 18 margin is theirs).
-CONTROLLED_LAWS = ("pd", PD_EQUAL, "hinf")
+#: The laws of every point: the session laws (open loop, the PD at its own best, the PD at the
+#: H-infinity design's damping, H-infinity).
+STUDY_LAWS = SESSION_LAWS
 #: A record whose tip RMS over its last quarter exceeds this multiple of its first quarter's
 #: is growing: unstable.
 GROWTH_LIMIT = 3.0
@@ -69,12 +67,6 @@ GROWTH_LIMIT = 3.0
 LIMIT_CYCLE_FRACTION = 0.5
 REPORT = "temperature-study.md"
 DATA = "temperature-study.json"
-LAW_STYLES = {
-    CONTROLLER_OFF: ("0.45", "o"),
-    "pd": ("tab:orange", "v"),
-    PD_EQUAL: ("tab:red", "s"),
-    "hinf": ("tab:blue", "D"),
-}
 
 
 def study_plan(
@@ -305,7 +297,7 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
         ):
             ax = axes[i, j]
             for law in STUDY_LAWS:
-                color, marker = LAW_STYLES[law]
+                color, marker = LAW_STYLES[law].color, LAW_STYLES[law].marker
                 points = [r for r in mine if r["treatment"] == treatment and r["law"] == law]
                 if not points:
                     continue
@@ -336,7 +328,7 @@ def figure(path: Path, rows: Sequence[Mapping[str, Any]], stack: str) -> Path | 
                 ax.legend(fontsize=8, title="bags [95 %]; lines: twin", title_fontsize=8)
         ax = axes[2, j]
         for law in CONTROLLED_LAWS:
-            color, marker = LAW_STYLES[law]
+            color, marker = LAW_STYLES[law].color, LAW_STYLES[law].marker
             # At the design temperature the plant is the design plant: no uncertainty, no margin
             # to draw (the table says "> 1e6").
             points = [
