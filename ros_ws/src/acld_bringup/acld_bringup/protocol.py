@@ -35,12 +35,14 @@ from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, loop_modes, structural_modes
 from acld_controller.loop import close_loop
 from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
+from acld_controller.robustness import TEMPERATURES_C as MATRIX_TEMPERATURES_C
 from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
 from acld_core.contract import DESIGN_TEMPERATURE_C, SAMPLE_PERIOD_S
 
-#: Temperatures of eq 18 and of the stability constraint, C (the paper's 10-60 C; at the 20 C
-#: design point the uncertainty is zero and every designed loop is stable by construction).
-ROBUSTNESS_TEMPERATURES_C = (10.0, 30.0, 40.0, 50.0, 60.0)
+#: Temperatures of eq 18 and of the stability constraint, C: the robustness matrix's (the
+#: paper's 10-60 C) without the design point, where the uncertainty is zero and every designed
+#: loop is stable by construction.
+ROBUSTNESS_TEMPERATURES_C = tuple(t for t in MATRIX_TEMPERATURES_C if t != DESIGN_TEMPERATURE_C)
 #: Points of the log frequency grid of eq 18 (refined around the modes).
 GRID_POINTS = 300
 #: Bisection steps on the PD gain scale.

@@ -29,7 +29,7 @@ from acld_controller.errors import AcldControllerError, DesignError, SynthesisEr
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions, UnreachableDampingError
 from acld_controller.robustness import robustness_matrix
-from acld_core.contract import ACTUATION_DELAY_S, LAWS, TREATMENTS
+from acld_core.contract import ACTUATION_DELAY_S, DESIGN_TEMPERATURE_C, LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
 from acld_core.formats import read_plant
 from acld_plant.errors import AcldPlantError
@@ -44,7 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--plant", type=Path, help="plant file (acld-statespace/1), continuous or dt = 0.005 s"
     )
     source.add_argument("--treatment", choices=TREATMENTS, help="built-in beam model")
-    parser.add_argument("--temperature", type=float, default=20.0, help="core temperature, C (default 20)")
+    parser.add_argument(
+        "--temperature",
+        type=float,
+        default=DESIGN_TEMPERATURE_C,
+        help=f"core temperature, C (default {DESIGN_TEMPERATURE_C:g})",
+    )
     parser.add_argument("--stack", default="paper", help="layer stack: paper, stiff or a stack file")
     parser.add_argument("--law", choices=LAWS, default="hinf", help="control law (default hinf)")
     parser.add_argument("--design-file", type=Path, help="YAML with 'hinf:' weights and/or 'pd:' options")

@@ -29,10 +29,18 @@ from acld_controller.design import built_in_plant, cached_design, design_control
 from acld_controller.errors import DesignError
 from acld_controller.hinf import HinfWeights
 from acld_controller.loop import channel, close_loop, design_delay, sampled_design_plant
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, LAWS, SAMPLE_PERIOD_S, STACKS
+from acld_core.contract import (
+    ACTIVE_TREATMENTS,
+    CONTROL_VOLTAGE,
+    DESIGN_TEMPERATURE_C,
+    LAWS,
+    SAMPLE_PERIOD_S,
+    STACKS,
+)
 from acld_core.linsys import Matrices, PlantModel, fast_response
 
-#: Temperatures of the robustness matrix, C.
+#: Temperatures of the robustness matrix, C: the paper's span, 10 to 60 C, every 10 C (the
+#: design temperature among them; acld_bringup.protocol's eq 18 grid is these without it).
 TEMPERATURES_C = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 
 
@@ -159,7 +167,7 @@ def robustness_matrix(
     stacks=STACKS,
     laws=LAWS,
     temperatures_c=TEMPERATURES_C,
-    design_temperature_c: float = 20.0,
+    design_temperature_c: float = DESIGN_TEMPERATURE_C,
     dt: float = SAMPLE_PERIOD_S,
     cache_dir=None,
     progress=None,
@@ -256,7 +264,7 @@ class EffortComparison:
 
 def matched_effort(
     stack: str = "paper",
-    temperature_c: float = 20.0,
+    temperature_c: float = DESIGN_TEMPERATURE_C,
     impulse: float = 1e-3,
     rtol: float = 0.03,
     max_designs: int = 8,
