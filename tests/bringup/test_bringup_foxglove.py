@@ -19,7 +19,7 @@ from support import wait_for
 
 from acld_bringup import foxglove_bridge as fb
 from acld_bringup import graph
-from acld_core.contract import DIAGNOSTICS_TOPIC, SIGNAL_TYPE, TIP_TOPIC
+from acld_core.contract import DIAGNOSTICS_TOPIC, FOXGLOVE_NODE, SIGNAL_TYPE, TIP_TOPIC
 from acld_core.signals import decode_vector3_stamped
 
 LAYOUT = Path(fb.__file__).resolve().parents[1] / "config" / "foxglove-layout.json"
@@ -234,7 +234,7 @@ def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_get
 
         # No viewer on the tip channel: the bridge is no reader of the tip topic.
         assert wait_for(lambda: "acld_controller" in tip_readers(), 60), tip_readers()
-        assert fb.NODE_NAME not in tip_readers()
+        assert FOXGLOVE_NODE not in tip_readers()
         client.send(op="subscribe", subscriptions=[{"id": 1, "channelId": tip["id"]}])
         samples = []
 

@@ -12,6 +12,7 @@ from support import wait_for
 
 from acld_bringup import graph
 from acld_bringup.errors import GraphError
+from acld_plant.beam_parameters import SPECS as BEAM_SPECS
 
 
 def test_parameter_file_has_a_section_per_node_with_the_options(tmp_path):
@@ -107,6 +108,20 @@ def test_base_file_supplies_defaults_and_options_win(tmp_path):
 def test_bad_options_are_refused_naming_the_argument(tmp_path, kwargs, word):
     with pytest.raises(GraphError, match=word):
         graph.SessionOptions(bag=tmp_path / "x", **kwargs)
+
+
+def test_the_graph_takes_the_temperatures_the_beam_takes(tmp_path):
+    # The session is refused before any child starts exactly where the beam would refuse it.
+    spec = BEAM_SPECS["temperature_c"]
+    assert (spec.low, spec.high) == (10.0, 60.0)
+    for temperature in (spec.low, 35.0, spec.high):
+        options = graph.SessionOptions(bag=tmp_path / "ok", temperature_c=temperature)
+        assert options.temperature_c == temperature
+        assert spec.check(temperature) is None
+    for temperature in (spec.low - 0.5, spec.high + 0.5, -40.0, 100.0):
+        assert spec.check(temperature) is not None
+        with pytest.raises(GraphError, match=r"temperature_c must lie in \[10, 60\] C \(the beam's range\)"):
+            graph.SessionOptions(bag=tmp_path / "no", temperature_c=temperature)
 
 
 def test_live_changes_parse_from_the_command_line():

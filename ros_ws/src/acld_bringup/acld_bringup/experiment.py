@@ -61,6 +61,7 @@ from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL
+from acld_bringup.labels import SESSION_LAWS as SHOWN_LAWS
 from acld_bringup.metrics import load_session
 from acld_bringup.metrics import session_name_for as session_name
 from acld_bringup.protocol import model_evidence
@@ -70,14 +71,18 @@ from acld_controller.design_cli import build_parser as design_parser
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
     ACTUATION_DELAY_S,
+    BEAM_NODE,
+    CONTROLLER_NODE,
     CONTROLLER_OFF,
     DESIGN_TEMPERATURE_C,
+    EXCITATION_NODE,
     HOT_TEMPERATURE_C,
     MANIFEST,
     MANIFEST_FORMAT,
     SAMPLE_PERIOD_S,
     SAMPLE_RATE_HZ,
     SPEAKER_FORCE,
+    SPEAKER_NODE,
     STACKS,
     VOLTAGE_LIMIT_V,
 )
@@ -88,9 +93,9 @@ from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
-#: Session order of the controllers: open loop, the PD at equal damping, H-infinity, and the
-#: PD at its own best.
-SESSION_LAWS = (CONTROLLER_OFF, PD_EQUAL, "hinf", "pd")
+#: Session order of the controllers: the session laws (acld_bringup.labels) with the PD at its
+#: own best last: open loop, the PD at equal damping, H-infinity, and the PD at its own best.
+SESSION_LAWS = (*(law for law in SHOWN_LAWS if law != "pd"), "pd")
 SIGNALS = ("sine", "white")
 #: The graph's controller law of each session law label.
 NODE_LAW = {CONTROLLER_OFF: CONTROLLER_OFF, "pd": "pd", "hinf": "hinf", PD_EQUAL: "pd", PD_EFFORT: "pd"}
@@ -253,9 +258,9 @@ def closed_loop_sessions(
                         windows.append((name, signal, round(start, 6), round(start + length, 6)))
                         if start > 0:
                             changes.append(
-                                (round(start, 6), "acld_speaker", "amplitude_n", plan.sine_amplitude_n)
+                                (round(start, 6), SPEAKER_NODE, "amplitude_n", plan.sine_amplitude_n)
                             )
-                            changes.append((round(start, 6), "acld_speaker", "signal", signal))
+                            changes.append((round(start, 6), SPEAKER_NODE, "signal", signal))
                         start += length
                     sessions.append(
                         Session(
@@ -268,7 +273,7 @@ def closed_loop_sessions(
                             signal=signals[0],
                             duration_s=round(start, 6),
                             design=design_key(stack, treatment, law) if law != CONTROLLER_OFF else "",
-                            overrides={"acld_speaker": speaker, "acld_beam": _beam(plan, support)},
+                            overrides={SPEAKER_NODE: speaker, BEAM_NODE: _beam(plan, support)},
                             changes=tuple(changes),
                             windows=tuple(windows),
                         )
@@ -292,9 +297,9 @@ def identification_sessions(plan: Plan, support: Mapping[str, bool] | None = Non
             duration_s=plan.durations.identification_s,
             excitation_v=plan.excitation_v,
             overrides={
-                "acld_speaker": _speaker(plan, plan.seed + 10),
-                "acld_excitation": {"seed": plan.seed + 20},
-                "acld_beam": _beam(plan, support),
+                SPEAKER_NODE: _speaker(plan, plan.seed + 10),
+                EXCITATION_NODE: {"seed": plan.seed + 20},
+                BEAM_NODE: _beam(plan, support),
             },
         )
         for stack in plan.stacks
@@ -327,11 +332,11 @@ def effort_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> li
             duration_s=plan.durations.effort_s,
             design=design_key(stack, treatment, law),
             overrides={
-                "acld_controller": {
+                CONTROLLER_NODE: {
                     "input_impulse_m": plan.effort_impulse_m,
                     "input_impulse_at_s": EFFORT_IMPULSE_AT_S,
                 },
-                "acld_beam": _beam(plan, support, sensor_noise_m=0.0),
+                BEAM_NODE: _beam(plan, support, sensor_noise_m=0.0),
             },
         )
         for stack in plan.stacks
@@ -357,7 +362,7 @@ def swap_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list
             duration_s=plan.durations.swap_s,
             design=design_key("paper", "acld", "hinf"),
             swaps=((round(third, 3), "pd"), (round(2 * third, 3), "hinf")),
-            overrides={"acld_speaker": _speaker(plan, plan.seed), "acld_beam": _beam(plan, support)},
+            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan, support)},
         )
     ]
 
@@ -378,7 +383,7 @@ def identified_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -
             signal="white",
             duration_s=plan.durations.white_s,
             design=identified_key(stack, "acld"),
-            overrides={"acld_speaker": _speaker(plan, plan.seed), "acld_beam": _beam(plan, support)},
+            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan, support)},
         )
         for stack in plan.stacks
     ]
@@ -666,9 +671,9 @@ def session_step(ctx: StepContext, session: Session) -> StepRecord:
     """Run one session through the graph (lockstep) on a ROS domain claimed for it."""
     bag = ctx.bags / session.name
     overrides = {node: dict(params) for node, params in session.overrides.items()}
-    overrides.setdefault("acld_beam", {})["voltage_limit_v"] = ctx.voltage_limit_v
+    overrides.setdefault(BEAM_NODE, {})["voltage_limit_v"] = ctx.voltage_limit_v
     if session.law is not None:
-        controller = overrides.setdefault("acld_controller", {})
+        controller = overrides.setdefault(CONTROLLER_NODE, {})
         controller["design_temperature_c"] = DESIGN_TEMPERATURE_C
         controller["voltage_limit_v"] = ctx.voltage_limit_v
     template = default_params_file()

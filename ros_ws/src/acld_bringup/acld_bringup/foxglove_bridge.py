@@ -52,9 +52,16 @@ import numpy as np
 
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
+    BEAM_NODE,
+    CONTROLLER_NODE,
     CONTROLLERS,
     DIAGNOSTICS_TOPIC,
+    FOXGLOVE_HOST,
+    FOXGLOVE_NODE,
+    FOXGLOVE_PORT,
+    PARAMETER_EVENTS_TOPIC,
     SIGNAL_TYPE,
+    SPEAKER_NODE,
     SPEAKER_SIGNALS,
     SPEAKER_TOPIC,
     TIP_TOPIC,
@@ -64,11 +71,9 @@ from acld_core.parameters import INTEGER, ParameterSpec
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.bag import message_definition
 
-#: Node name of the bridge.
-NODE_NAME = "acld_foxglove"
-#: The only address the server binds to.
-HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
+#: The only address the server binds to, and the default port (the contract's).
+HOST = FOXGLOVE_HOST
+DEFAULT_PORT = FOXGLOVE_PORT
 #: The bridge's parameters (declared by :func:`acld_ros.parameters.declare`, listed in the
 #: package README): the port is fixed at start.
 BRIDGE_PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -134,13 +139,13 @@ class Settable:
 
 
 SETTABLE: tuple[Settable, ...] = (
-    Settable("acld_controller", "controller", "string", choices=CONTROLLERS),
-    Settable("acld_controller", "kp", "double", "V/m"),
-    Settable("acld_controller", "kd", "double", "V s/m"),
-    Settable("acld_beam", "temperature_c", "double", "C"),
-    Settable("acld_speaker", "signal", "string", choices=SPEAKER_SIGNALS),
-    Settable("acld_speaker", "amplitude_n", "double", "N"),
-    Settable("acld_speaker", "frequency_hz", "double", "Hz"),
+    Settable(CONTROLLER_NODE, "controller", "string", choices=CONTROLLERS),
+    Settable(CONTROLLER_NODE, "kp", "double", "V/m"),
+    Settable(CONTROLLER_NODE, "kd", "double", "V s/m"),
+    Settable(BEAM_NODE, "temperature_c", "double", "C"),
+    Settable(SPEAKER_NODE, "signal", "string", choices=SPEAKER_SIGNALS),
+    Settable(SPEAKER_NODE, "amplitude_n", "double", "N"),
+    Settable(SPEAKER_NODE, "frequency_hz", "double", "Hz"),
 )
 
 
@@ -331,7 +336,7 @@ def layout() -> Any:
                     config=fl.DiagnosticsDetailConfig(
                         topic_to_render=DIAGNOSTICS_TOPIC,
                         selected_hardware_id="acld-testbed",
-                        selected_name="acld_beam",
+                        selected_name=BEAM_NODE,
                     )
                 )
             ),
@@ -409,7 +414,7 @@ def _make_node_class():
         """The Foxglove WebSocket server on the loop's topics and the allow-listed parameters."""
 
         def __init__(self) -> None:
-            super().__init__(NODE_NAME)
+            super().__init__(FOXGLOVE_NODE)
             # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
             os.nice(NICENESS)
             port = int(declare(self, BRIDGE_PARAMETERS)["port"])
@@ -445,7 +450,7 @@ def _make_node_class():
             self.qos = {s.topic: live_qos if s.best_effort else SIGNAL_QOS for s in STREAMED}
             self.create_timer(FOLLOW_PERIOD_S, self._follow_clients)
             self.create_subscription(
-                ParameterEvent, "/parameter_events", self._on_parameter_event, qos_profile_parameter_events
+                ParameterEvent, PARAMETER_EVENTS_TOPIC, self._on_parameter_event, qos_profile_parameter_events
             )
             self.create_timer(1.0, self._publish_spectrum)
             DiagnosticsPublisher(self, self._diagnostics)

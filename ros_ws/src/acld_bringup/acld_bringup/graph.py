@@ -54,10 +54,22 @@ from ament_index_python.packages import get_package_share_directory
 
 from acld_bringup.errors import GraphError
 from acld_core.contract import (
+    BEAM_NODE,
+    BEAM_TEMPERATURE_RANGE_C,
     CLOCK_MODES,
     CLOCK_TOPIC,
     CONTROL_VOLTAGE,
+    CONTROLLER_NODE,
     CONTROLLERS,
+    DESIGN_TEMPERATURE_C,
+    EXCITATION_NODE,
+    FOXGLOVE_HOST,
+    FOXGLOVE_NODE,
+    FOXGLOVE_PORT,
+    IDENTIFIER_NODE,
+    RECORDER_NODE,
+    SAMPLE_RATE_HZ,
+    SPEAKER_NODE,
     SPEAKER_SIGNALS,
     TREATMENTS,
     VOLTAGE_TOPIC,
@@ -78,13 +90,13 @@ STOP_ORDER = ("foxglove", "controller", "excitation", "speaker", "beam", "identi
 
 #: role -> (package, executable, node name)
 EXECUTABLES: dict[str, tuple[str, str, str]] = {
-    "beam": ("acld_plant", "beam", "acld_beam"),
-    "speaker": ("acld_plant", "speaker", "acld_speaker"),
-    "controller": ("acld_controller", "hinf", "acld_controller"),
-    "recorder": ("acld_identification", "record", "acld_recorder"),
-    "identifier": ("acld_identification", "identifier", "acld_identification"),
-    "excitation": ("acld_bringup", "graph", "acld_excitation"),
-    "foxglove": ("acld_bringup", "foxglove", "acld_foxglove"),
+    "beam": ("acld_plant", "beam", BEAM_NODE),
+    "speaker": ("acld_plant", "speaker", SPEAKER_NODE),
+    "controller": ("acld_controller", "hinf", CONTROLLER_NODE),
+    "recorder": ("acld_identification", "record", RECORDER_NODE),
+    "identifier": ("acld_identification", "identifier", IDENTIFIER_NODE),
+    "excitation": ("acld_bringup", "graph", EXCITATION_NODE),
+    "foxglove": ("acld_bringup", "foxglove", FOXGLOVE_NODE),
 }
 
 
@@ -140,7 +152,7 @@ class SessionOptions:
 
     bag: Path
     treatment: str = "acld"
-    temperature_c: float = 20.0
+    temperature_c: float = DESIGN_TEMPERATURE_C
     stack: str = "paper"
     law: str | None = "hinf"
     signal: str = "white"
@@ -163,8 +175,14 @@ class SessionOptions:
             raise GraphError(f"signal must be one of {SPEAKER_SIGNALS}, got {self.signal!r}")
         if self.clock not in CLOCK_MODES:
             raise GraphError(f"clock must be one of {CLOCK_MODES}, got {self.clock!r}")
-        if not (math.isfinite(self.temperature_c) and -50.0 <= self.temperature_c <= 150.0):
-            raise GraphError(f"temperature_c must lie in [-50, 150] C, got {self.temperature_c!r}")
+        # The beam's own range: a temperature it would refuse at start is refused here, before
+        # any child runs.
+        low_c, high_c = BEAM_TEMPERATURE_RANGE_C
+        if not (math.isfinite(self.temperature_c) and low_c <= self.temperature_c <= high_c):
+            raise GraphError(
+                f"temperature_c must lie in [{low_c:g}, {high_c:g}] C (the beam's range), "
+                f"got {self.temperature_c!r}"
+            )
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise GraphError(f"duration_s must be a positive time in s, got {self.duration_s!r}")
         if not (math.isfinite(self.excitation_v) and self.excitation_v >= 0):
@@ -799,7 +817,7 @@ class GraphMonitor:
 
     def set_controller(self, law: str, timeout_s: float = 2.0) -> str | None:
         """Set ``/acld_controller controller`` to ``law``; None on success, else the reason."""
-        return self.set_parameter("acld_controller", "controller", law, timeout_s)
+        return self.set_parameter(CONTROLLER_NODE, "controller", law, timeout_s)
 
     def set_parameter(self, node: str, name: str, value: Any, timeout_s: float = 2.0) -> str | None:
         """Set parameter ``name`` of ``/node`` through its parameter service; None or the reason."""
@@ -919,7 +937,7 @@ def run_session(
             return supervisor.stop(Outcome("child_died", failed=failed, failed_code=code))
         start_wall = time.monotonic()
         events = sorted(
-            [(at, "acld_controller", "controller", law) for at, law in options.swaps] + list(options.changes),
+            [(at, CONTROLLER_NODE, "controller", law) for at, law in options.swaps] + list(options.changes),
             key=lambda event: event[0],
         )
 
@@ -956,7 +974,7 @@ EXCITATION_STARTS = "creates its publisher"
 EXCITATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("amplitude_v", 1.0, DOUBLE, "RMS of the white voltage, V", 0.0, 1000.0),
     ParameterSpec("seed", 7, INTEGER, "noise seed", 0, 2**31 - 1),
-    ParameterSpec("sample_rate_hz", 200.0, DOUBLE, "sample rate (realtime), Hz", 1.0, 10000.0),
+    ParameterSpec("sample_rate_hz", SAMPLE_RATE_HZ, DOUBLE, "sample rate (realtime), Hz", 1.0, 10000.0),
     publisher_wait_spec(EXCITATION_STARTS),
 )
 
@@ -976,7 +994,7 @@ def excitation_main(args: Sequence[str]) -> int:
         """Seeded white-noise voltage, one sample per /clock tick (lockstep) or per timer tick."""
 
         def __init__(self) -> None:
-            super().__init__("acld_excitation")
+            super().__init__(EXCITATION_NODE)
             values = declare(self, EXCITATION_PARAMETERS)
             self.amplitude = float(values["amplitude_v"])
             self.rate = float(values["sample_rate_hz"])
@@ -1047,7 +1065,12 @@ def build_parser() -> argparse.ArgumentParser:
         "parameter file, supervise them and stop them safely (controller off first, recorder last).",
     )
     parser.add_argument("--treatment", choices=TREATMENTS, default="acld")
-    parser.add_argument("--temperature", type=float, default=20.0, help="beam temperature, C (default 20)")
+    parser.add_argument(
+        "--temperature",
+        type=float,
+        default=DESIGN_TEMPERATURE_C,
+        help=f"beam temperature, C (default {DESIGN_TEMPERATURE_C:g})",
+    )
     parser.add_argument("--stack", default="paper", help="paper, stiff or a stack file (default paper)")
     parser.add_argument(
         "--controller",
@@ -1080,10 +1103,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--foxglove",
         nargs="?",
         type=int,
-        const=8765,
+        const=FOXGLOVE_PORT,
         default=None,
         metavar="PORT",
-        help="also start the Foxglove live view on ws://127.0.0.1:PORT (default port 8765)",
+        help=f"also start the Foxglove live view on ws://{FOXGLOVE_HOST}:PORT (default port {FOXGLOVE_PORT})",
     )
     parser.add_argument(
         "--swap",
@@ -1097,7 +1120,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="T:NODE:PARAM:VALUE",
-        help="set a node's parameter at session time T s (repeatable), e.g. 10:acld_speaker:signal:sine",
+        help=f"set a node's parameter at session time T s (repeatable), e.g. 10:{SPEAKER_NODE}:signal:sine",
     )
     return parser
 
@@ -1115,7 +1138,7 @@ def parse_change(text: str) -> tuple[float, str, str, Any]:
         return float(parts[0]), parts[1], parts[2], yaml.safe_load(parts[3])
     except (ValueError, yaml.YAMLError) as err:
         raise GraphError(
-            f"--set expects T:NODE:PARAM:VALUE such as 10:acld_speaker:signal:sine, got {text!r}"
+            f"--set expects T:NODE:PARAM:VALUE such as 10:{SPEAKER_NODE}:signal:sine, got {text!r}"
         ) from err
 
 

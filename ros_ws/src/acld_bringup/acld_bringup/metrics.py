@@ -53,7 +53,15 @@ from acld_bringup.evidence import (
     spectrum,
     tone_amplitude,
 )
-from acld_core.contract import CONTROL_VOLTAGE, SIGNALS, SPEAKER_FORCE, TIP_DISPLACEMENT
+from acld_core.contract import (
+    BEAM_NODE,
+    CONTROL_VOLTAGE,
+    CONTROLLER_NODE,
+    SIGNALS,
+    SPEAKER_FORCE,
+    SPEAKER_NODE,
+    TIP_DISPLACEMENT,
+)
 from acld_core.errors import SignalError
 from acld_core.safe_files import read_plain_yaml
 from acld_core.signals import AlignedSignals, Series, align_series
@@ -140,7 +148,7 @@ def read_session_params(bag: str | os.PathLike) -> dict[str, Any]:
     }
 
     try:
-        params["recorded"] = dict(session_parameters(bag, "acld_beam"))
+        params["recorded"] = dict(session_parameters(bag, BEAM_NODE))
     except BagError as err:
         raise MetricsError(f"the parameters recorded in session {bag} are unreadable: {err}") from err
     return params
@@ -338,22 +346,20 @@ def session_metrics(
         The twin's modes 1 and 2 with the session's controller (the truth shown beside the
         identified ones); empty when not known.
     """
-    beam = dict(params.get("acld_beam", {}))
-    speaker = dict(params.get("acld_speaker", {}))
-    controller = params.get("acld_controller")
+    beam = dict(params.get(BEAM_NODE, {}))
+    speaker = dict(params.get(SPEAKER_NODE, {}))
+    controller = params.get(CONTROLLER_NODE)
     if law is None:
-        law = (
-            str(_required(controller, "acld_controller", "controller")) if controller is not None else "none"
-        )
+        law = str(_required(controller, CONTROLLER_NODE, "controller")) if controller is not None else "none"
     if signal is None:
-        signal = str(_required(speaker, "acld_speaker", "signal"))
+        signal = str(_required(speaker, SPEAKER_NODE, "signal"))
     dt = signals.dt
     metrics = SessionMetrics(
         name=name,
         kind=kind,
-        treatment=str(_required(beam, "acld_beam", "treatment")),
-        temperature_c=float(_required(beam, "acld_beam", "temperature_c")),
-        stack=str(_required(beam, "acld_beam", "stack")),
+        treatment=str(_required(beam, BEAM_NODE, "treatment")),
+        temperature_c=float(_required(beam, BEAM_NODE, "temperature_c")),
+        stack=str(_required(beam, BEAM_NODE, "stack")),
         law=law,
         signal=signal,
         duration_s=float(signals.time_s[-1] - signals.time_s[0] + dt),

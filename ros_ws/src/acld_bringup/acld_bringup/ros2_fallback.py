@@ -633,18 +633,9 @@ def topic_types(graph: GraphNode, topic: str, wait: float) -> list[str]:
 
 def subscription_qos(graph: GraphNode, topic: str, depth: int = 10):
     """A QoS compatible with every publisher of ``topic`` (as ros2 topic echo chooses)."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from acld_ros.topics import matching_qos
 
-    infos = graph.node.get_publishers_info_by_topic(topic)
-    reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-    transient = bool(infos) and all(
-        i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
-    )
-    return QoSProfile(
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
-    )
+    return matching_qos(graph.node.get_publishers_info_by_topic(topic), depth)
 
 
 def cmd_topic(args: argparse.Namespace) -> int:

@@ -40,7 +40,7 @@ from rclpy.node import Node
 from acld_controller.bank import Change, ControllerBank, check_controller_file
 from acld_controller.off_path import CheckWorker
 from acld_controller.params import ParameterTable, controller_parameters
-from acld_core.contract import SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_core.contract import CONTROLLER_NODE, SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, spin_waiting_on
@@ -72,7 +72,7 @@ class ControllerNode(Node):
     """The controller node; ``initial_law`` is the default of parameter ``controller``."""
 
     def __init__(self, initial_law: str = "hinf"):
-        super().__init__("acld_controller")
+        super().__init__(CONTROLLER_NODE)
         self.dt = SAMPLE_PERIOD_S
         *first, _, _ = controller_parameters(initial_law, 0.0, 0.0)
         value = declare(self, first)
@@ -125,7 +125,8 @@ class ControllerNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         b = self.bank
         self.get_logger().info(
-            f"acld_controller: law {b.controller.active}, designs for {value['treatment']}/{value['stack']} "
+            f"{CONTROLLER_NODE}: law {b.controller.active}, "
+            f"designs for {value['treatment']}/{value['stack']} "
             f"at {float(value['design_temperature_c']):g} C with an actuation delay of "
             f"{1e3 * b.actuation_delay_s:g} ms "
             f"(hinf {b.sources['hinf']}, pd {b.sources['pd']}) "

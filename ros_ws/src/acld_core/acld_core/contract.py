@@ -48,6 +48,26 @@ SPEAKER_TOPIC: Final = "/acld/speaker"
 APPLIED_VOLTAGE_TOPIC: Final = "/acld/applied_voltage"
 CLOCK_TOPIC: Final = "/clock"
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
+#: Where every ROS node announces its parameter changes (rclpy's, recorded with each session).
+PARAMETER_EVENTS_TOPIC: Final = "/parameter_events"
+
+#: Node names of the testbed's graph: the sections of a session's parameter file, the targets
+#: of live parameter changes, the ``custom_data`` keys of a bag (``acld_beam.<parameter>``).
+BEAM_NODE: Final = "acld_beam"
+SPEAKER_NODE: Final = "acld_speaker"
+CONTROLLER_NODE: Final = "acld_controller"
+RECORDER_NODE: Final = "acld_recorder"
+IDENTIFIER_NODE: Final = "acld_identification"
+#: The white voltage source of the identification sessions (``graph excite``).
+EXCITATION_NODE: Final = "acld_excitation"
+#: The Foxglove live view.
+FOXGLOVE_NODE: Final = "acld_foxglove"
+#: The bag player (``ros2 bag play``).
+PLAYER_NODE: Final = "acld_player"
+#: The live view's WebSocket server: the only address it binds to (whoever connects can change
+#: the controller, so a remote viewer comes through an SSH tunnel) and its default port.
+FOXGLOVE_HOST: Final = "127.0.0.1"
+FOXGLOVE_PORT: Final = 8765
 
 #: The message type of every signal topic.
 SIGNAL_TYPE: Final = "geometry_msgs/msg/Vector3Stamped"
@@ -83,6 +103,9 @@ SPEAKER_SIGNALS: Final = ("off", "sine", "white", "chirp", "impulse")
 #: and the second is where the paper finds the PD worse than open loop.
 DESIGN_TEMPERATURE_C: Final = 20.0
 HOT_TEMPERATURE_C: Final = 50.0
+#: Core temperatures the beam accepts (its ``temperature_c``), C, inclusive: the range of the
+#: data the viscoelastic core's material model is fitted to (10 to 60 C, also the paper's span).
+BEAM_TEMPERATURE_RANGE_C: Final = (10.0, 60.0)
 
 #: The controller's sample period (s): the paper's 200 Hz loop.
 SAMPLE_PERIOD_S: Final = 0.005

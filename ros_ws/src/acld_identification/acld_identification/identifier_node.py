@@ -10,29 +10,32 @@ import sys
 
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from acld_core.contract import SIGNALS
+from acld_core.contract import IDENTIFIER_NODE, SIGNALS
 from acld_core.lockstep import laser_last
 from acld_identification.errors import AcldIdentificationError
 from acld_identification.live import IDENTIFIER_PARAMETERS, LiveIdentifier, parse_inputs
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import run_node
+from acld_ros.topics import DEEP_READER_QOS
 
 
 class IdentifierNode(Node):
     def __init__(self):
-        super().__init__("acld_identification")
+        super().__init__(IDENTIFIER_NODE)
         declare(self, IDENTIFIER_PARAMETERS)
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
-        qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._identifier = LiveIdentifier()
         # The laser topic last: rule 1 of the lockstep start (acld_core.lockstep).
         for name, spec in laser_last(SIGNALS.items(), topic_of=lambda item: item[1].topic):
             self.create_subscription(
-                Vector3Stamped, spec.topic, lambda data, n=name: self._identifier.add(n, data), qos, raw=True
+                Vector3Stamped,
+                spec.topic,
+                lambda data, n=name: self._identifier.add(n, data),
+                DEEP_READER_QOS,
+                raw=True,
             )
         self.create_service(Trigger, "~/identify", self._identify)
 

@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from acld_core.contract import CLOCK_TOPIC, PLAYER_NODE
 from acld_core.parameters import BOOL, DOUBLE, STRING, ParameterSpec
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
@@ -130,7 +131,7 @@ class PlayOptions:
             return False
         if topic in self.exclude_topics or (self.exclude_regex and re.search(self.exclude_regex, topic)):
             return False
-        return not (self.clock_hz > 0 and topic == "/clock")
+        return not (self.clock_hz > 0 and topic == CLOCK_TOPIC)
 
 
 def _qos(profiles) -> QoSProfile:
@@ -160,7 +161,7 @@ class PlayerNode(Node):
     """
 
     def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None):
-        super().__init__("acld_player")
+        super().__init__(PLAYER_NODE)
         options = options or PlayOptions()
         start = {"bag": bag_path or "", "rate": float(options.rate), "lockstep": bool(options.lockstep)}
         start["clock_hz"] = float(options.clock_hz)
@@ -213,8 +214,8 @@ class PlayerNode(Node):
         if not self._pubs:
             raise bag.EmptyBagError(f"bag {path} has no messages on the topics selected for playing")
         self._clock_publisher = None
-        if clock_hz > 0 or (self._lockstep and "/clock" not in self._pubs):
-            self._clock_publisher = self.create_publisher(Clock, "/clock", 10)
+        if clock_hz > 0 or (self._lockstep and CLOCK_TOPIC not in self._pubs):
+            self._clock_publisher = self.create_publisher(Clock, CLOCK_TOPIC, 10)
         self.published = 0
         self.skipped_gaps = 0
         self._next_clock = 0.0
@@ -347,7 +348,7 @@ class PlayerNode(Node):
                 break
             publisher = self._pubs[message.topic]
             if self._lockstep:
-                if self._clock_publisher is not None and message.topic != "/clock":
+                if self._clock_publisher is not None and message.topic != CLOCK_TOPIC:
                     self._publish_clock(message.publish_time_ns)
                 publisher.publish(message.data)
                 if (self.published + 1) % ACK_EVERY == 0:

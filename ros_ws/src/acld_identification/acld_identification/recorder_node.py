@@ -3,10 +3,11 @@
 Subscribes with ``raw=True`` and hands the CDR bytes to a
 :class:`~acld_identification.recorder_session.RecorderSession`, which decides what is recorded
 and how (stamps, splits, finalization, a full disk); this node only wires it to rclpy. The
-contract topics are subscribed at once (reliable, deep queue); ``/parameter_events``,
-``/diagnostics`` and the other selected topics as soon as a publisher is discovered, with a QoS
-compatible with every publisher's. Chunks are closed at least every second, so a SIGKILL loses
-at most the last second.
+contract topics are subscribed at once (reliable, deep queue:
+:data:`acld_ros.topics.DEEP_READER_QOS`); ``/parameter_events``, ``/diagnostics`` and the other
+selected topics as soon as a publisher is discovered, with a QoS compatible with every
+publisher's (:func:`acld_ros.topics.matching_qos`). Chunks are closed at least every second, so
+a SIGKILL loses at most the last second.
 
 SIGINT and SIGTERM finalize the bag (:func:`run_recorder`): the signal only sets a flag that
 the spin loop checks (:class:`~acld_identification.recorder_session.StopSignals`), so the
@@ -36,20 +37,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
+from acld_core.contract import BEAM_NODE, PARAMETER_EVENTS_TOPIC, RECORDER_NODE
 from acld_core.parameters import STRING, STRING_ARRAY, ParameterSpec
 from acld_identification import bag
 from acld_identification.recorder_session import (
-    BEAM_NODE,
     BEAM_PARAMETERS,
     CONTRACT_TOPICS,
     DISCOVERED_TOPICS,
-    PARAMETER_EVENTS_TOPIC,
     RecorderSession,
     RecordSelection,
     StopSignals,
 )
 from acld_ros.parameters import declare, guard_parameter_sets
 from acld_ros.spin import close_executor, executor_kind, make_executor
+from acld_ros.topics import DEEP_QUEUE_DEPTH, DEEP_READER_QOS, matching_qos
 
 __all__ = [
     "BEAM_NODE",
@@ -73,8 +74,8 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
         "extra topics to record besides the contract ones; '*' records every topic",
     ),
 )
-#: Subscription queue depth: deep enough that a burst is never overwritten before it is taken.
-QUEUE_DEPTH = 10000
+#: Subscription queue depth of every recorded topic (the shared deep reader's).
+QUEUE_DEPTH = DEEP_QUEUE_DEPTH
 #: Longest time the finalization spends writing what was queued at the stop, s.
 DRAIN_LIMIT_S = 5.0
 #: Turn of the executor, s: a stop signal or a failed write is seen at most this late.
@@ -112,18 +113,6 @@ def offered_profiles(infos) -> list[dict]:
     return out
 
 
-def subscription_qos(infos) -> QoSProfile:
-    """A QoS that matches every publisher: reliable only if all offer it, same for durability."""
-    reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
-    durable = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-    return QoSProfile(
-        depth=QUEUE_DEPTH,
-        history=HistoryPolicy.KEEP_LAST,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
-    )
-
-
 class RecorderNode(Node):
     """Records topics to the bag named by the ``output`` parameter (refuses to overwrite).
 
@@ -155,7 +144,7 @@ class RecorderNode(Node):
         all_topics: bool = False,
         *,
         selection: RecordSelection | None = None,
-        node_name: str = "acld_recorder",
+        node_name: str = RECORDER_NODE,
         max_bag_size: int = 0,
         max_bag_duration_s: int = 0,
         custom_data: dict[str, str] | None = None,
@@ -186,11 +175,8 @@ class RecorderNode(Node):
             max_bag_duration_s=max_bag_duration_s,
         )
         self._subs = {}
-        contract_qos = QoSProfile(
-            depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
-        )
         for topic, type_name in self.session.contract_topics():
-            self._subscribe(topic, type_name, contract_qos)
+            self._subscribe(topic, type_name, DEEP_READER_QOS)
         self._beam_client = self.create_client(GetParameters, f"/{BEAM_NODE}/get_parameters")
         self._beam_asked = False
         self._discover()
@@ -250,7 +236,7 @@ class RecorderNode(Node):
         for topic, type_name in self.session.to_subscribe(graph):
             infos = self.get_publishers_info_by_topic(topic)
             try:
-                self._subscribe(topic, type_name, subscription_qos(infos))
+                self._subscribe(topic, type_name, matching_qos(infos, QUEUE_DEPTH))
             except (ImportError, AttributeError, bag.BagError) as err:
                 self.get_logger().warning(f"cannot record {topic} ({type_name}): {err}")
 

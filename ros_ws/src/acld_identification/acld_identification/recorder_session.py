@@ -24,8 +24,10 @@ from typing import Any
 
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
+    BEAM_NODE,
     CLOCK_TOPIC,
     DIAGNOSTICS_TOPIC,
+    PARAMETER_EVENTS_TOPIC,
     SIGNAL_TYPE,
     SPEAKER_TOPIC,
     TIP_TOPIC,
@@ -41,12 +43,10 @@ CONTRACT_TOPICS = {
     APPLIED_VOLTAGE_TOPIC: SIGNAL_TYPE,
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
 }
-PARAMETER_EVENTS_TOPIC = "/parameter_events"
 DISCOVERED_TOPICS = (PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
 #: Beam parameters stored in the bag's custom_data (as ``acld_beam.<name>``), so that ``era``
 #: knows which model the session ran: asked once when the beam appears, then followed on
-#: /parameter_events.
-BEAM_NODE = "acld_beam"
+#: /parameter_events (the beam is the contract's BEAM_NODE).
 BEAM_PARAMETERS = (
     "treatment",
     "temperature_c",

@@ -26,7 +26,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, SIGNAL_TYPE, SIGNALS
+from acld_core.contract import (
+    BEAM_NODE,
+    PARAMETER_EVENTS_TOPIC,
+    PLANT_INPUTS,
+    PLANT_OUTPUTS,
+    SIGNAL_TYPE,
+    SIGNALS,
+)
 from acld_core.errors import SignalError
 from acld_core.signals import SamplingIssue, Series, align_series, decode_vector3_stamped
 from acld_identification.bag import BagMessage, BagReader, message_definition
@@ -283,7 +290,7 @@ def signals_from_bag(
     return align(series, inputs, outputs, source=f"bag {path}", **options), reader.info
 
 
-def session_parameters(path: str | os.PathLike, node: str = "acld_beam") -> dict[str, object]:
+def session_parameters(path: str | os.PathLike, node: str = BEAM_NODE) -> dict[str, object]:
     """Parameters of ``node`` in a bag: metadata.yaml custom_data, then /parameter_events.
 
     Returns a dict such as {'treatment': 'acld', 'temperature_c': 20.0, 'stack': 'paper'};
@@ -292,7 +299,7 @@ def session_parameters(path: str | os.PathLike, node: str = "acld_beam") -> dict
     from mcap_ros2._dynamic import generate_dynamic
 
     reader = BagReader(path, allow_truncated=True)
-    events = list(reader.messages(["/parameter_events"]))
+    events = list(reader.messages([PARAMETER_EVENTS_TOPIC]))
     assert reader.info is not None
     found: dict[str, object] = {}
     prefix = f"{node}."

@@ -66,6 +66,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
+    BEAM_NODE,
     CLOCK_TOPIC,
     SPEAKER_TOPIC,
     TIP_TOPIC,
@@ -123,12 +124,12 @@ class BeamNode(Node):
     """The simulated beam: parameters, topics and the loop of its clock mode around BeamStepper."""
 
     def __init__(self) -> None:
-        super().__init__("acld_beam")
+        super().__init__(BEAM_NODE)
         values = declare(self, BEAM_PARAMETERS)
         try:
             self._p = BeamParameters(values)
         except ValueError as err:
-            raise ValueError(f"acld_beam: {err}") from err
+            raise ValueError(f"{BEAM_NODE}: {err}") from err
         p = self._p
         self._models: dict[float, PlantModel] = {}
         self._builder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="beam-model")

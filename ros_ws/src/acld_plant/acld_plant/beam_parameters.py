@@ -12,7 +12,9 @@ from typing import Final
 
 from acld_core.contract import (
     ACTUATION_DELAY_S,
+    BEAM_TEMPERATURE_RANGE_C,
     CLOCK_MODES,
+    DESIGN_TEMPERATURE_C,
     INTERNAL_RATE_HZ,
     SAMPLE_RATE_HZ,
     TREATMENTS,
@@ -23,11 +25,11 @@ from acld_core.lockstep import MAX_WAIT_SUBSCRIBERS, WAIT_SUBSCRIBERS
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, comma_list
 from acld_plant.errors import SimulatorError
 from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
-from acld_plant.viscoelastic import VALID_TEMPERATURE_C
 
 #: Inputs ``lockstep_wait_for`` may name.
 WAITABLE_INPUTS: Final = ("control_voltage", "speaker")
-_LOW_C, _HIGH_C = VALID_TEMPERATURE_C
+#: The viscoelastic model's validity range (acld_plant.viscoelastic.VALID_TEMPERATURE_C is it).
+_LOW_C, _HIGH_C = BEAM_TEMPERATURE_RANGE_C
 
 #: Every parameter of the beam node, in declaration order.
 BEAM_PARAMETERS: Final = (
@@ -49,7 +51,7 @@ BEAM_PARAMETERS: Final = (
     ),
     ParameterSpec(
         "temperature_c",
-        20.0,
+        DESIGN_TEMPERATURE_C,
         DOUBLE,
         "core temperature in degrees C ({range}, the validity range of the viscoelastic model); "
         "settable at run time",

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from acld_core.contract import CLOCK_TOPIC, SPEAKER_TOPIC
+from acld_core.contract import CLOCK_TOPIC, SPEAKER_NODE, SPEAKER_TOPIC
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
@@ -51,12 +51,12 @@ class SpeakerNode(Node):
     """Publishes the speaker force per sample, on /clock in lockstep or on a wall timer."""
 
     def __init__(self) -> None:
-        super().__init__("acld_speaker")
+        super().__init__(SPEAKER_NODE)
         values = declare(self, SPEAKER_PARAMETERS)
         try:
             self.core = SpeakerCore(values)
         except SpeakerSignalError as err:
-            raise ValueError(f"acld_speaker: {err}") from err
+            raise ValueError(f"{SPEAKER_NODE}: {err}") from err
         rate = self.core.rate_hz
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         wait = int(declare(self, (START_WAIT,))[WAIT_SUBSCRIBERS])

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, nnls
 
+from acld_core.contract import BEAM_TEMPERATURE_RANGE_C
 from acld_plant.errors import ViscoelasticError
 
 GAS_CONSTANT = 8.314462618
@@ -62,8 +63,9 @@ GAS_CONSTANT = 8.314462618
 
 KELVIN_OFFSET = 273.15
 
-VALID_TEMPERATURE_C = (10.0, 60.0)
-"""Temperature range (C) over which the DYAD-606 fit is supported by data."""
+VALID_TEMPERATURE_C = BEAM_TEMPERATURE_RANGE_C
+"""Temperature range (C) over which the DYAD-606 fit is supported by data: the range of
+``temperature_c`` the beam accepts, defined in the contract for the tools that check it."""
 
 VALID_FREQUENCY_HZ = (1.0, 200.0)
 """Frequency band (Hz) the GHM/ADF series are fitted over by default."""

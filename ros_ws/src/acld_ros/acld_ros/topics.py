@@ -7,12 +7,12 @@ messages need them.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from acld_core.contract import DIAGNOSTICS_TOPIC
 from acld_ros.spin import executor_name
@@ -32,6 +32,43 @@ LOCKSTEP_SIGNAL_QOS = QoSProfile(
 def signal_publisher_qos(lockstep: bool) -> QoSProfile:
     """QoS of a signal topic's publisher: the contract's, deeper in lockstep (see above)."""
     return LOCKSTEP_SIGNAL_QOS if lockstep else SIGNAL_QOS
+
+
+#: Queue depth of a reader that takes every message of a session (the recorder, the
+#: identifier): deep enough that a burst is never overwritten before it is taken.
+DEEP_QUEUE_DEPTH = 10000
+#: Reader QoS of such a node on the signal topics: the contract's (reliable, keep-last), with
+#: the deep queue.
+DEEP_READER_QOS = QoSProfile(
+    depth=DEEP_QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
+
+
+def matching_qos(infos: Sequence, depth: int) -> QoSProfile:
+    """A reader QoS that matches every publisher of a topic (as ``ros2 topic echo`` and
+    ``ros2 bag record`` choose it): reliable only if every publisher offers reliable, transient
+    local only if every one offers it; best effort and volatile when there is none.
+
+    Parameters
+    ----------
+    infos : sequence of rclpy.topic_endpoint_info.TopicEndpointInfo
+        The topic's publishers, as returned by ``Node.get_publishers_info_by_topic``.
+    depth : int
+        Keep-last depth of the reader's queue, messages.
+
+    Returns
+    -------
+    QoSProfile
+        Keep-last ``depth``, with the reliability and durability every publisher is compatible with.
+    """
+    reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    durable = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(
+        depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
+    )
 
 
 _NS = 1_000_000_000
