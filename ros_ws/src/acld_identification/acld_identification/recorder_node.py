@@ -46,6 +46,7 @@ from acld_identification.recorder_session import (
     DISCOVERED_TOPICS,
     RecorderSession,
     RecordSelection,
+    RetriedRequest,
     StopSignals,
 )
 from acld_ros.parameters import declare, guard_parameter_sets
@@ -178,7 +179,8 @@ class RecorderNode(Node):
         for topic, type_name in self.session.contract_topics():
             self._subscribe(topic, type_name, DEEP_READER_QOS)
         self._beam_client = self.create_client(GetParameters, f"/{BEAM_NODE}/get_parameters")
-        self._beam_asked = False
+        self._beam_request = RetriedRequest()
+        self._beam_future = None
         self._discover()
         self._timer = self.create_timer(float(polling_interval_s), self._tick)
         self.get_logger().info(f"recording to {self.session.path}")
@@ -214,16 +216,24 @@ class RecorderNode(Node):
             self.session.note_parameters(event.node, {p.name: plain_value(p.value) for p in changed})
 
     def _ask_beam(self) -> None:
-        if self._beam_asked or not self._beam_client.service_is_ready():
+        """Ask the beam for its parameters, again each :data:`REQUEST_RETRY_S` until it answers
+        (an answer can be lost while discovery is incomplete: :class:`RetriedRequest`)."""
+        now = time.monotonic()
+        if not self._beam_request.due(now) or not self._beam_client.service_is_ready():
             return
-        self._beam_asked = True
+        if self._beam_future is not None and not self._beam_future.done():
+            self._beam_client.remove_pending_request(self._beam_future)  # its answer was lost
+        self._beam_request.sent(now)
         future = self._beam_client.call_async(GetParameters.Request(names=list(BEAM_PARAMETERS)))
+        self._beam_future = future
 
         def done(result) -> None:
-            if result.exception() is not None:
+            if result.cancelled() or result.exception() is not None:
+                self._beam_request.failed()
                 return
             values = dict(zip(BEAM_PARAMETERS, map(plain_value, result.result().values), strict=False))
             self.session.note_parameters(BEAM_NODE, values, newer=False)  # events seen are newer
+            self._beam_request.answer()
 
         future.add_done_callback(done)
 
