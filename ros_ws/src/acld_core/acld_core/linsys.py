@@ -101,17 +101,40 @@ class PlantModel:
         return self.dt == 0.0
 
     def to_control(self) -> Any:
-        """Return the model as a ``control.StateSpace`` (imported lazily)."""
+        """The model as python-control's state space (imported lazily).
+
+        Returns
+        -------
+        control.StateSpace
+            Same matrices; continuous for ``dt == 0``, else discrete with period ``dt`` (s).
+        """
         import control
 
         return control.ss(self.A, self.B, self.C, self.D, self.dt if self.dt > 0 else 0)
 
     def modes(self) -> list[Mode]:
-        """Modal frequencies (Hz) and damping ratios of the oscillatory poles, ascending."""
+        """Modal frequencies (Hz) and damping ratios of the oscillatory poles, ascending.
+
+        Returns
+        -------
+        list of Mode
+            As :func:`modal_properties` of ``A`` and ``dt``.
+        """
         return modal_properties(self.A, self.dt)
 
     def frequency_response(self, frequency_hz: np.ndarray) -> np.ndarray:
-        """Complex frequency response, shape (outputs, inputs, frequencies)."""
+        """Complex frequency response of the model at ``frequency_hz``.
+
+        Parameters
+        ----------
+        frequency_hz : array_like
+            Frequencies, Hz, shape (f,).
+
+        Returns
+        -------
+        ndarray of complex
+            Shape (outputs, inputs, f), in the units of outputs per input.
+        """
         return frequency_response(self.A, self.B, self.C, self.D, frequency_hz, self.dt)
 
 
@@ -191,6 +214,11 @@ def modal_properties(
         0 for continuous time, else the sample period in s (poles mapped by s = ln(z) / dt).
     min_frequency_hz : float
         Slower poles are not modes.
+
+    Returns
+    -------
+    list of Mode
+        One per mode (:func:`modes_from_poles`), ascending in frequency.
     """
     return modes_from_poles(continuous_poles(A, dt), min_frequency_hz)
 
@@ -198,7 +226,22 @@ def modal_properties(
 def frequency_response(
     A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, frequency_hz: ArrayLike, dt: float = 0.0
 ) -> np.ndarray:
-    """Complex response C (zI - A)^-1 B + D at ``frequency_hz``; shape (outputs, inputs, freqs)."""
+    """Complex response ``C (zI - A)^-1 B + D`` at ``frequency_hz``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    frequency_hz : array_like
+        Frequencies, Hz, shape (f,).
+    dt : float
+        0 for continuous time (z = j w), else the sample period in s (z = exp(j w dt)).
+
+    Returns
+    -------
+    ndarray of complex
+        Shape (p, m, f).
+    """
     A, B, C, D = normalize_abcd(A, B, C, D)
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     omega = 2 * math.pi * f
@@ -263,6 +306,16 @@ def prewarp_constant(dt: float, prewarp_hz: float) -> float:
         Sample period in s, > 0.
     prewarp_hz : float
         Frequency in Hz where the map is exact, in (0, 1 / (2 dt)).
+
+    Returns
+    -------
+    float
+        c, 1/s.
+
+    Raises
+    ------
+    LinearSystemError
+        A period or a frequency out of range.
     """
     if not (math.isfinite(dt) and dt > 0):
         raise LinearSystemError(f"dt must be a positive sample period in s, got {dt!r}")
@@ -290,6 +343,11 @@ def tustin(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float, pr
         Sample period, s.
     prewarp_hz : float
         Frequency where the map is exact, Hz, in (0, 1 / (2 dt)).
+
+    Returns
+    -------
+    Ad, Bd, Cd, Dd : ndarray
+        The discrete matrices, the shapes of A, B, C, D.
 
     Raises
     ------
@@ -323,6 +381,11 @@ def inverse_tustin(
         Sample period, s.
     prewarp_hz : float
         Frequency where the map is exact, Hz.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+        The w-plane (continuous) matrices, the shapes of Ad, Bd, Cd, Dd.
 
     Raises
     ------
@@ -650,6 +713,11 @@ def modes_from_poles(poles_s: np.ndarray, min_frequency_hz: float = MIN_MODE_FRE
         Continuous-time poles in rad/s, shape (n,).
     min_frequency_hz : float
         Slower poles (Hz) are not modes.
+
+    Returns
+    -------
+    list of Mode
+        Natural frequency (Hz) and damping ratio of each mode, ascending in frequency.
     """
     modes = []
     for pole in np.asarray(poles_s, dtype=complex).ravel():
@@ -716,6 +784,11 @@ def modal_truncation(
     max_frequency_hz : float
         Poles faster than this (Hz) are residualized.
 
+    Returns
+    -------
+    A, B, C, D : ndarray
+        The kept model: shapes (k, k), (k, m), (p, k), (p, m), k the poles kept.
+
     Raises
     ------
     LinearSystemError
@@ -766,6 +839,11 @@ def sweep_norm(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, points: i
         State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
     points : int
         Log-spaced grid points.
+
+    Returns
+    -------
+    float
+        The largest singular value on the grid (outputs per input), or inf.
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     poles = np.linalg.eigvals(A)
@@ -789,6 +867,11 @@ def hinf_norm(
         0 for continuous time, else the sample period in s.
     tol : float
         Relative accuracy of the norm.
+
+    Returns
+    -------
+    float
+        The norm (outputs per input), or inf for an unstable A.
     """
     A, B, C, D = normalize_abcd(A, B, C, D)
     poles = np.linalg.eigvals(A)
