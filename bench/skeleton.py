@@ -223,16 +223,11 @@ def recorder_main(args: argparse.Namespace) -> int:
     lockstep = args.clock == "lockstep"
     rclpy, node, executor = _setup("recorder", lockstep)
     from geometry_msgs.msg import Vector3Stamped
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from acld_core.contract import CLOCK_TOPIC
-    from acld_identification.recorder_node import QUEUE_DEPTH
+    from acld_ros.topics import DEEP_READER_QOS  # the recorder's reader QoS
 
-    # The recorder's reader QoS: reliable, a deep queue.
-    qos = QoSProfile(
-        depth=QUEUE_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
-    )
     last: dict[str, bytes] = {}
 
     def keeper(topic: str):
@@ -243,7 +238,7 @@ def recorder_main(args: argparse.Namespace) -> int:
 
     for topic in recorded_topics():
         kind = ClockMsg if topic == CLOCK_TOPIC else Vector3Stamped
-        node.create_subscription(kind, topic, keeper(topic), qos, raw=True)
+        node.create_subscription(kind, topic, keeper(topic), DEEP_READER_QOS, raw=True)
     return _spin(rclpy, node, executor)
 
 
