@@ -72,6 +72,7 @@ def beam_main(args: argparse.Namespace) -> int:
     lockstep = args.clock == "lockstep"
     rclpy, node, executor = _setup("beam", lockstep)
     from geometry_msgs.msg import Vector3Stamped
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from acld_core.contract import (
@@ -151,6 +152,10 @@ def beam_main(args: argparse.Namespace) -> int:
                     received[topic] = max(received[topic], k)
     except KeyboardInterrupt:
         pass
+    except _rclpy.RCLError:
+        # Ctrl-C shuts the context down, and a publication in flight then fails.
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -116,7 +116,9 @@ def test_the_by_hand_session_recorded_with_ros2_bag_record(launch, tmp_path):
     echoed = ros2("topic", "echo", "/diagnostics", "--once")
     assert echoed.returncode == 0, echoed.stderr
     document = next(d for d in yaml.safe_load_all(echoed.stdout) if d is not None)
-    assert {status["name"] for status in document["status"]} & {"acld_beam", "acld_speaker"}
+    # Each node publishes its own array; --once prints the first to arrive, of any of them.
+    names = {status["name"] for status in document["status"]}
+    assert names and names <= {"acld_beam", "acld_speaker", "acld_controller"}, names
     dumped = yaml.safe_load(ros2("param", "dump", "/acld_beam").stdout)
     assert dumped["/acld_beam"]["ros__parameters"]["temperature_c"] == 50.0
     # Ctrl-C finalizes the bag, once the controller's voltages reach it.

@@ -272,7 +272,8 @@ def test_the_skeleton_graph_steps_in_lockstep_with_every_input_answered(launch):
     data = json.loads(probe.output().strip().splitlines()[-1])
     assert data["clock_backwards"] == 0 and data["sim_s"] > 0, data
     beam.stop()
-    counts = json.loads(beam.log_path.read_text().strip().splitlines()[-1])
+    lines = beam.log_path.read_text().splitlines()
+    counts = json.loads(next(line for line in reversed(lines) if line.startswith('{"steps"')))
     # Every step's inputs came (no 1 s timeout), and the probe saw part of those steps.
     assert counts["timeouts"] == 0, counts
     assert counts["steps"] >= round(data["sim_s"] * 200.0), (counts, data)
