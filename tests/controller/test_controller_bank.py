@@ -157,6 +157,10 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     ):
         assert fragment in table.refusal(updates), updates
     assert table.refusal({"controller": "pd", "kp": 1.0, "use_sim_time": True}) is None
+    # The design model's temperature has the beam's range (the material data's), checked at start.
+    design_temperature = table.specs["design_temperature_c"]
+    assert design_temperature.check(5.0) == "design_temperature_c = 5.0 is outside [10, 60]"
+    assert design_temperature.check(60.0) is None
     kp, kd = bank.pd_gains
     current = table.values
     # A PD that destabilizes the beam (the gains' sign reversed pumps the first mode).

@@ -13,7 +13,9 @@ from collections.abc import Iterable, Mapping
 
 from acld_core.contract import (
     ACTUATION_DELAY_S,
+    BEAM_TEMPERATURE_RANGE_C,
     CONTROLLERS,
+    DESIGN_TEMPERATURE_C,
     SAMPLE_PERIOD_S,
     TREATMENTS,
     VOLTAGE_LIMIT_MAX_V,
@@ -55,11 +57,12 @@ def controller_parameters(initial_law: str, kp: float, kd: float) -> tuple[Param
         ParameterSpec("stack", "paper", STRING, "layer stack of the design model: paper, stiff or a file"),
         ParameterSpec(
             "design_temperature_c",
-            20.0,
+            DESIGN_TEMPERATURE_C,
             DOUBLE,
-            "core temperature of the design model, C ({range})",
-            low=-20.0,
-            high=100.0,
+            "core temperature of the design model, C ({range}, the beam's range: the data the "
+            "core's material model is fitted to)",
+            low=BEAM_TEMPERATURE_RANGE_C[0],
+            high=BEAM_TEMPERATURE_RANGE_C[1],
         ),
         ParameterSpec(
             "actuation_delay_s",
