@@ -43,6 +43,10 @@ from scipy.signal import place_poles
 
 from acld_controller.errors import LawError
 from acld_core.contract import CONTROLLER_OFF
+from acld_core.linsys import is_real_pole
+
+#: Largest |Im z| / max(1, |z|) of a pole that the anti-windup placement treats as real.
+PLACEMENT_REAL_FRACTION = 1e-12
 
 
 def _check_matrices(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -78,10 +82,14 @@ def antiwindup_gain(A: np.ndarray, C: np.ndarray, radius: float = 0.5) -> np.nda
             return np.zeros((1, 1))
         return np.array([[(A[0, 0] - poles[0].real) / C[0, 0]]])
     # place_poles needs conjugate pairs and no repeated real pole: nudge repeated reals only.
+    # Real here is real to round-off in the z-plane (scale max(1, |z|)), the linsys rule with a
+    # tolerance tight enough that no lightly damped pair is taken for a real pole.
+    real = is_real_pole(poles, fraction=PLACEMENT_REAL_FRACTION, floor=1.0)
     poles = np.array(
-        [p.real * (1 + 1e-3 * i) if abs(p.imag) < 1e-12 else p for i, p in enumerate(poles)], dtype=complex
+        [p.real * (1 + 1e-3 * i) if r else p for i, (p, r) in enumerate(zip(poles, real, strict=True))],
+        dtype=complex,
     )
-    if np.all(np.abs(poles.imag) < 1e-12):
+    if np.all(real):
         poles = poles.real
     observability = np.vstack([C @ np.linalg.matrix_power(A, i) for i in range(n)])
     if np.linalg.cond(observability) > 1e10:

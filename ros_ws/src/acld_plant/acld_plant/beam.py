@@ -31,11 +31,10 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq, minimize_scalar
 
-from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS
-from acld_core.linsys import Mode, PlantModel
+from acld_core.contract import PLANT_INPUTS, PLANT_OUTPUTS, TREATMENTS
+from acld_core.linsys import Mode, PlantModel, is_mode_pole
 from acld_plant.errors import ModelError, StackError, ViscoelasticError
 from acld_plant.fe import (
-    TREATMENTS,
     BeamFE,
     assemble,
     build_section,
@@ -654,7 +653,7 @@ def complex_modulus_modes(
         for _ in range(iterations):
             modulus = complex(complex_shear_modulus(omega / (2 * math.pi), temperature_c, material))
             values = quadratic_eigenvalues(fe.mass, structure.damping, fe.stiffness + modulus * fe.core_unit)
-            values = values[values.imag > 0]
+            values = values[is_mode_pole(values)]
             ordered = values[np.argsort(np.abs(values))]
             target = ordered[index]
             if abs(target.imag - omega) < 1e-10 * omega:

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROL_VOLTAGE, SPEAKER_FORCE, TREATMENTS
 from acld_core.errors import AcldCoreError
 from acld_core.formats import write_plant
 from acld_core.linsys import PlantModel
@@ -58,7 +58,6 @@ from acld_plant.beam import (
     vibration_modes,
 )
 from acld_plant.errors import AcldPlantError
-from acld_plant.fe import TREATMENTS
 from acld_plant.viscoelastic import SERIES_KINDS
 
 #: Entry point group of the study ``--study`` runs, and the entry point's name in it.
