@@ -11,12 +11,14 @@ import pytest
 import yaml
 
 from acld_bringup import experiment
+from acld_controller.design_cli import build_parser as design_parser
+from acld_core.contract import BEAM_NODE
+from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 
 def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions():
     plan = experiment.Plan()
-    support = {"beam": True, "design": True}
-    closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8, support)
+    closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8)
     # graph runs: stacks x treatments x (temperatures x {off, pd_eq, hinf} + the own-best PD at 20 C)
     assert len(closed) == 2 * 2 * (2 * 3 + 1)
     assert {s.law for s in closed if s.temperature_c == 50.0} == {"off", "pd_eq", "hinf"}
@@ -45,10 +47,8 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
     assert run.design == "paper-acld-hinf"
     eq = next(s for s in closed if s.name == "paper-acld-50C-pd_eq")
     assert eq.design == "paper-acld-pd_eq" and experiment.NODE_LAW[eq.law] == "pd"
-    # The actuation delay goes to the beam where it has the parameter.
+    # The actuation delay goes to every beam.
     assert all(s.overrides["acld_beam"]["actuation_delay_s"] == plan.actuation_delay_s for s in closed)
-    bare = experiment.closed_loop_sessions(plan, lambda *a: 6.8, {"beam": False, "design": False})
-    assert all("actuation_delay_s" not in s.overrides["acld_beam"] for s in bare)
     assert all(s.overrides["acld_speaker"]["seed"] == plan.seed for s in closed)  # same disturbance
     ident = experiment.identification_sessions(plan)
     assert [s.law for s in ident] == [None] * 4 and all(s.excitation_v > 0 for s in ident)
@@ -87,14 +87,23 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
     assert experiment.damping_source("stiff", "acpcld", "pd_eq") == "stiff-acpcld-hinf"
 
 
-def test_the_delay_reaches_the_designs_only_through_an_option_the_designer_has():
-    context = experiment.StepContext(
-        results=None, voltage_limit_v=200.0, actuation_delay_s=0.002, design_delay=True
-    )
-    assert context.delay_options() == ["--actuation-delay-s", "0.002"]
-    assert experiment.StepContext(None, 200.0, 0.002, False).delay_options() == []
-    support = experiment.delay_support()
-    assert set(support) == {"beam", "design"} and all(isinstance(v, bool) for v in support.values())
+def test_the_delay_reaches_every_design_and_every_beam_of_the_plan():
+    context = experiment.StepContext(results=None, voltage_limit_v=200.0, actuation_delay_s=0.002)
+    options = context.delay_options()
+    assert options == ["--actuation-delay-s", "0.002"]
+    # The designer has the option the experiment passes, with the value it parses back.
+    assert design_parser().parse_args([*options, "--out", "k.yaml"]).actuation_delay_s == 0.002
+    plan = experiment.Plan(actuation_delay_s=0.0015)
+    beams = [
+        session.overrides[BEAM_NODE]
+        for session in experiment.closed_loop_sessions(plan, lambda *_: 7.0)
+        + experiment.identification_sessions(plan)
+        + experiment.effort_sessions(plan)
+        + experiment.swap_sessions(plan)
+        + experiment.identified_sessions(plan)
+    ]
+    assert beams and all(beam["actuation_delay_s"] == 0.0015 for beam in beams)
+    assert any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)
 
 
 def test_model_first_mode_is_the_speaker_response_peak_near_7_hz():
@@ -203,9 +212,7 @@ def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
 
 
 def test_the_era_step_is_given_its_bag_and_parameter_file_and_nothing_else(tmp_path):
-    (session,) = experiment.identification_sessions(
-        experiment.Plan(stacks=("stiff",), treatments=("acld",)), {"beam": True, "design": True}
-    )
+    (session,) = experiment.identification_sessions(experiment.Plan(stacks=("stiff",), treatments=("acld",)))
     bags = tmp_path / "bags"
     for name in (session.name, "stiff-acld-20C-off"):
         (bags / name).mkdir(parents=True)

@@ -8,8 +8,7 @@ separate ROS domains, and is recorded to a bag under ``RESULTS/bags/``. The step
    20 C model: H-infinity and the PD rule each at its own best, then a PD designed to the
    H-infinity design's first-mode damping (``pd_eq``, the equal-damping pair the claims are
    judged on) and, for the control effort at equal damping, an AC/PCLD PD designed to the
-   ACLD H-infinity design's damping; every design includes the actuation delay when the
-   designer supports it;
+   ACLD H-infinity design's damping; every design includes the actuation delay;
 2. identification (20 C, each stack and treatment): white force on the speaker and a white
    voltage on the actuator (the graph's excitation source instead of the controller), then
    ``ros2 run acld_identification era`` on each bag and an H-infinity redesign from each
@@ -47,7 +46,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -67,7 +66,6 @@ from acld_bringup.metrics import session_name_for as session_name
 from acld_bringup.protocol import model_evidence
 from acld_controller.design import built_in_plant, default_cache_dir
 from acld_controller.design import design_key as design_cache_key
-from acld_controller.design_cli import build_parser as design_parser
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
     ACTUATION_DELAY_S,
@@ -90,7 +88,6 @@ from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 from acld_core.parameters import comma_list
 from acld_plant.beam import beam_model
-from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
 #: Session order of the controllers: the session laws (acld_bringup.labels) with the PD at its
@@ -174,8 +171,7 @@ class Plan:
     effort_impulse_m: float = 2e-5
     voltage_limit_v: float = VOLTAGE_LIMIT_V
     #: Time from a sample's instant to the moment its voltage acts, s: given to the beam
-    #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``) where they
-    #: support it (see :func:`delay_support`).
+    #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``).
     actuation_delay_s: float = ACTUATION_DELAY_S
     #: The PD at its own best runs at these temperatures only (the claims use the pair at
     #: equal damping; the own-best PD is shown beside it at the design temperature).
@@ -190,15 +186,6 @@ class Plan:
 EFFORT_IMPULSE_AT_S = 0.5
 
 
-def delay_support() -> dict[str, bool]:
-    """Whether the beam has the ``actuation_delay_s`` parameter and the designer the
-    ``--actuation-delay-s`` option (``{"beam": bool, "design": bool}``)."""
-    support = {"beam": any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)}
-
-    support["design"] = any("--actuation-delay-s" in a.option_strings for a in design_parser()._actions)
-    return support
-
-
 def design_key(stack: str, treatment: str, law: str) -> str:
     return f"{stack}-{treatment}-{law}"
 
@@ -207,11 +194,8 @@ def white_length(plan: Plan, temperature_c: float) -> float:
     return plan.durations.white_s if temperature_c == DESIGN_TEMPERATURE_C else plan.durations.white_hot_s
 
 
-def _beam(plan: Plan, support: Mapping[str, bool] | None = None, **extra: Any) -> dict[str, Any]:
-    beam: dict[str, Any] = {"seed": plan.seed, **extra}
-    if support is not None and support.get("beam"):
-        beam["actuation_delay_s"] = plan.actuation_delay_s
-    return beam
+def _beam(plan: Plan, **extra: Any) -> dict[str, Any]:
+    return {"seed": plan.seed, "actuation_delay_s": plan.actuation_delay_s, **extra}
 
 
 def _speaker(plan: Plan, seed: int, signal: str = "white") -> dict[str, Any]:
@@ -226,7 +210,6 @@ def _speaker(plan: Plan, seed: int, signal: str = "white") -> dict[str, Any]:
 def closed_loop_sessions(
     plan: Plan,
     first_mode_hz: Callable[[str, str, float], float],
-    support: Mapping[str, bool] | None = None,
 ) -> list[Session]:
     """The closed-loop matrix; ``first_mode_hz(stack, treatment, temperature)`` sets the sine.
 
@@ -273,7 +256,7 @@ def closed_loop_sessions(
                             signal=signals[0],
                             duration_s=round(start, 6),
                             design=design_key(stack, treatment, law) if law != CONTROLLER_OFF else "",
-                            overrides={SPEAKER_NODE: speaker, BEAM_NODE: _beam(plan, support)},
+                            overrides={SPEAKER_NODE: speaker, BEAM_NODE: _beam(plan)},
                             changes=tuple(changes),
                             windows=tuple(windows),
                         )
@@ -281,7 +264,7 @@ def closed_loop_sessions(
     return sessions
 
 
-def identification_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+def identification_sessions(plan: Plan) -> list[Session]:
     """White force and white voltage at 20 C, each stack and treatment."""
     if not plan.identification:
         return []
@@ -299,7 +282,7 @@ def identification_sessions(plan: Plan, support: Mapping[str, bool] | None = Non
             overrides={
                 SPEAKER_NODE: _speaker(plan, plan.seed + 10),
                 EXCITATION_NODE: {"seed": plan.seed + 20},
-                BEAM_NODE: _beam(plan, support),
+                BEAM_NODE: _beam(plan),
             },
         )
         for stack in plan.stacks
@@ -315,7 +298,7 @@ def effort_laws(treatment: str, own_best: bool = True) -> tuple[tuple[str, str],
     return ((("hinf", "hinf"),) if own_best else ()) + pair
 
 
-def effort_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+def effort_sessions(plan: Plan) -> list[Session]:
     """Figure 18: the same impulse into the controller's input of each treatment's loop, on a
     quiet beam, on every stack: H-infinity at its own best and the PD pair at equal damping."""
     if not plan.effort or not set(ACTIVE_TREATMENTS) <= set(plan.treatments):
@@ -336,7 +319,7 @@ def effort_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> li
                     "input_impulse_m": plan.effort_impulse_m,
                     "input_impulse_at_s": EFFORT_IMPULSE_AT_S,
                 },
-                BEAM_NODE: _beam(plan, support, sensor_noise_m=0.0),
+                BEAM_NODE: _beam(plan, sensor_noise_m=0.0),
             },
         )
         for stack in plan.stacks
@@ -345,7 +328,7 @@ def effort_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> li
     ]
 
 
-def swap_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+def swap_sessions(plan: Plan) -> list[Session]:
     """Open loop -> PD -> H-infinity through the parameter service, ACLD at 20 C, white noise."""
     if not plan.swap or "paper" not in plan.stacks or "acld" not in plan.treatments:
         return []
@@ -362,12 +345,12 @@ def swap_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list
             duration_s=plan.durations.swap_s,
             design=design_key("paper", "acld", "hinf"),
             swaps=((round(third, 3), "pd"), (round(2 * third, 3), "hinf")),
-            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan, support)},
+            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan)},
         )
     ]
 
 
-def identified_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -> list[Session]:
+def identified_sessions(plan: Plan) -> list[Session]:
     """The H-infinity controller redesigned from each identified ACLD model (the paper's route),
     in closed loop with the twin (20 C, white), on every stack."""
     if not plan.identification or "acld" not in plan.treatments:
@@ -383,7 +366,7 @@ def identified_sessions(plan: Plan, support: Mapping[str, bool] | None = None) -
             signal="white",
             duration_s=plan.durations.white_s,
             design=identified_key(stack, "acld"),
-            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan, support)},
+            overrides={SPEAKER_NODE: _speaker(plan, plan.seed), BEAM_NODE: _beam(plan)},
         )
         for stack in plan.stacks
     ]
@@ -505,19 +488,16 @@ class StepContext:
     voltage_limit_v : float
         The actuator limit of every session, V.
     actuation_delay_s : float
-        The actuation delay every design includes, s, when ``design_delay``.
-    design_delay : bool
-        The designer has ``--actuation-delay-s``.
+        The actuation delay every design includes, s (0: designs without delay).
     """
 
     results: Path
     voltage_limit_v: float
     actuation_delay_s: float = 0.0
-    design_delay: bool = False
 
     def delay_options(self) -> list[str]:
-        """The designer's delay option, when it has one."""
-        return ["--actuation-delay-s", f"{self.actuation_delay_s:g}"] if self.design_delay else []
+        """The designer's delay option."""
+        return ["--actuation-delay-s", f"{self.actuation_delay_s:g}"]
 
     @property
     def bags(self) -> Path:
@@ -772,10 +752,7 @@ class Experiment:
         self.progress = progress
         self.records: list[StepRecord] = []
         self.sessions: list[Session] = []
-        self.support = delay_support()
-        self.context = StepContext(
-            self.results.resolve(), plan.voltage_limit_v, plan.actuation_delay_s, self.support["design"]
-        )
+        self.context = StepContext(self.results.resolve(), plan.voltage_limit_v, plan.actuation_delay_s)
         self._engine: Engine | None = None
         #: Whether the engine of the last run returned the files to the client.
         self.returned_files = False
@@ -813,10 +790,10 @@ class Experiment:
         from tqdm import tqdm
 
         start = time.monotonic()
-        closed = closed_loop_sessions(self.plan, first_mode_hz, self.support)
-        ident = identification_sessions(self.plan, self.support)
-        special = effort_sessions(self.plan, self.support) + swap_sessions(self.plan, self.support)
-        redesign = identified_sessions(self.plan, self.support)
+        closed = closed_loop_sessions(self.plan, first_mode_hz)
+        ident = identification_sessions(self.plan)
+        special = effort_sessions(self.plan) + swap_sessions(self.plan)
+        redesign = identified_sessions(self.plan)
         self.sessions = ident + closed + special + redesign
         designs = required_designs(closed + special)
         own_best = [d for d in designs if d[2] in ("hinf", "pd")]
@@ -916,10 +893,6 @@ class Experiment:
                 "excitation_v": self.plan.excitation_v,
                 "own_best_temperatures_c": list(self.plan.own_best_temperatures_c),
                 "actuation_delay_s": self.plan.actuation_delay_s,
-                "actuation_delay_in": {
-                    "beam": self.support["beam"],
-                    "designs": self.support["design"],
-                },
             },
             "designs": {r.name: asdict(r) for r in self.records if r.kind in ("design", "redesign")},
             "identified": {r.name: asdict(r) for r in self.records if r.kind == "era"},

@@ -851,7 +851,6 @@ def render_markdown(
 ) -> str:
     plan = manifest.get("plan", {})
     delay = plan.get("actuation_delay_s")
-    delay_in = plan.get("actuation_delay_in") or {}
     out = ["# ACLD testbed: the paper's experiment, reproduced through the node graph", ""]
     out.append(
         f"{len(manifest.get('sessions', []))} sessions from "
@@ -877,15 +876,7 @@ def render_markdown(
         f"session lengths (sim s) {plan.get('durations_s', {})}."
     )
     if delay is not None:
-        wired = [name for name, on in delay_in.items() if on]
-        missing = [name for name, on in delay_in.items() if not on]
-        out += [
-            "",
-            f"Actuation delay {1e3 * float(delay):g} ms: "
-            + (f"applied in {' and '.join(wired)}" if wired else "applied nowhere")
-            + (f"; not supported yet by the {' and '.join(missing)} (there it is 0)" if missing else "")
-            + ".",
-        ]
+        out += ["", f"Actuation delay {1e3 * float(delay):g} ms, in the beam and in every design."]
     out += ["", "## Claims of the paper against this testbed", "", claims_table(claims)]
     out += [
         "Each verdict is decided only when the 95 % interval of its metric lies wholly on one side of the "
