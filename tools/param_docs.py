@@ -26,7 +26,7 @@ Nodes that need more than their defaults to be constructed:
 - the Foxglove live view (``acld_foxglove``) starts its WebSocket server at construction: its
   read-only ``port`` is set to 0 (any free port) through a parameter file, so that a live view
   already running on the default port is left alone, and ``port`` is shown with the module's
-  default, ``DEFAULT_PORT``;
+  default, ``acld_core.contract.FOXGLOVE_PORT``;
 - the controller designs (or loads) its laws at construction, with its design cache in the
   scratch directory so that the user's cache is left alone. Its ``kp`` and ``kd`` defaults
   are computed by the PD rule and shown to four significant digits.
@@ -51,6 +51,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+try:
+    from acld_core.contract import FOXGLOVE_NODE, FOXGLOVE_PORT, PARAMETER_EVENTS_TOPIC
+except ImportError as err:  # run outside the project's environment
+    sys.exit(f"param_docs: {err} (run 'source ./activate' first)")
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros_ws" / "src"
 BEGIN = "<!-- parameters:begin -->"
@@ -60,7 +65,7 @@ PACKAGES = ("acld_core", "acld_plant", "acld_controller", "acld_identification",
 #: Parameters every rclpy node declares; listed once in the text instead of in every table.
 RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 #: Topics every rclpy node has.
-RCLPY_TOPICS = ("/parameter_events", "/rosout")
+RCLPY_TOPICS = (PARAMETER_EVENTS_TOPIC, "/rosout")
 #: Services every rclpy node serves (suffixes of ``<node>/...``).
 RCLPY_SERVICES = (
     "describe_parameters",
@@ -232,9 +237,7 @@ def _foxglove(_scratch: Path) -> Any:
 
 
 def _foxglove_default_port() -> str:
-    from acld_bringup.foxglove_bridge import DEFAULT_PORT
-
-    return f"`{DEFAULT_PORT}`"
+    return f"`{FOXGLOVE_PORT}`"
 
 
 NODES: tuple[NodeSpec, ...] = (
@@ -276,7 +279,7 @@ NODES: tuple[NodeSpec, ...] = (
         note="Constructed with `port` 0 (any free port), so that a running live view is left "
         "alone; shown with its default.",
         shown_defaults={"port": _foxglove_default_port},
-        node_name="acld_foxglove",
+        node_name=FOXGLOVE_NODE,
         overrides={"port": 0},
     ),
 )

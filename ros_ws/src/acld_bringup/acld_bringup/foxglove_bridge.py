@@ -71,13 +71,12 @@ from acld_core.parameters import INTEGER, ParameterSpec
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.bag import message_definition
 
-#: The only address the server binds to, and the default port (the contract's).
-HOST = FOXGLOVE_HOST
-DEFAULT_PORT = FOXGLOVE_PORT
 #: The bridge's parameters (declared by :func:`acld_ros.parameters.declare`, listed in the
 #: package README): the port is fixed at start.
 BRIDGE_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("port", DEFAULT_PORT, INTEGER, f"WebSocket port on {HOST} (0: any free port)", 0, 65535),
+    ParameterSpec(
+        "port", FOXGLOVE_PORT, INTEGER, f"WebSocket port on {FOXGLOVE_HOST} (0: any free port)", 0, 65535
+    ),
 )
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 #: The spectrum channel (JSON, computed by the bridge from the tip samples).
@@ -436,7 +435,7 @@ def _make_node_class():
             try:
                 self.server = foxglove.start_server(
                     name="ACLD testbed",
-                    host=HOST,
+                    host=FOXGLOVE_HOST,
                     port=int(port),
                     capabilities=[Capability.Parameters],
                     server_listener=_Listener(self),
@@ -444,7 +443,9 @@ def _make_node_class():
                     context=self.fox_context,
                 )
             except Exception as err:  # the SDK raises its own error type for a busy port
-                raise RuntimeError(f"cannot start the Foxglove server on {HOST}:{port}: {err}") from err
+                raise RuntimeError(
+                    f"cannot start the Foxglove server on {FOXGLOVE_HOST}:{port}: {err}"
+                ) from err
             self._status = StatusLevel
             self.ros_subscriptions: dict[str, Any] = {}
             self.qos = {s.topic: live_qos if s.best_effort else SIGNAL_QOS for s in STREAMED}
@@ -454,7 +455,7 @@ def _make_node_class():
             )
             self.create_timer(1.0, self._publish_spectrum)
             DiagnosticsPublisher(self, self._diagnostics)
-            self.get_logger().info(f"Foxglove live view on ws://{HOST}:{self.server.port}")
+            self.get_logger().info(f"Foxglove live view on ws://{FOXGLOVE_HOST}:{self.server.port}")
 
         # -- streaming -------------------------------------------------------------------------
 
@@ -500,7 +501,7 @@ def _make_node_class():
 
         def _diagnostics(self):
             values = {"port": self.server.port, **{f"{k}": v for k, v in self.counts.items()}}
-            return 0, f"serving ws://{HOST}:{self.server.port}", values
+            return 0, f"serving ws://{FOXGLOVE_HOST}:{self.server.port}", values
 
         # -- parameters ------------------------------------------------------------------------
 
