@@ -44,7 +44,7 @@ def test_every_string_parameter_of_the_beam_with_allowed_values_shows_them():
 
 
 def test_a_bool_is_a_bool_descriptor_and_the_player_table_keeps_its_read_only_flags():
-    from acld_identification.player_node import PLAYER_PARAMETERS
+    from acld_identification.playback import PLAYER_PARAMETERS
 
     descriptor = descriptor_of(ParameterSpec("lockstep", False, BOOL, "paced"))
     assert descriptor.type == ParameterType.PARAMETER_BOOL and descriptor.read_only is True

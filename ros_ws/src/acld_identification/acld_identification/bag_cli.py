@@ -31,6 +31,7 @@ from collections.abc import Callable
 
 from acld_identification import bag
 from acld_identification.errors import BagError
+from acld_identification.playback import DEFAULT_MAX_GAP_S
 
 #: Storage plugins this implementation has (rosbag2's ``-s`` choices).
 STORAGE_IDS = ("mcap",)
@@ -393,13 +394,14 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="S",
         help="(testbed) report and skip a gap longer than S seconds between two recorded messages "
-        "instead of waiting through it (default 10; 0: wait through every gap)",
+        f"instead of waiting through it (default {DEFAULT_MAX_GAP_S:g}; 0: wait through every gap)",
     )
 
 
 def play(args: argparse.Namespace) -> int:
     """Run ``ros2 bag play`` for parsed arguments (see :func:`add_play_arguments`)."""
-    from acld_identification.player_node import PlayerNode, PlayOptions
+    from acld_identification.playback import PlayOptions
+    from acld_identification.player_node import PlayerNode
     from acld_ros.spin import run_node
 
     options = PlayOptions(

@@ -8,14 +8,15 @@ missing, foreign, empty or truncated bag is refused at start with what could be 
 (``allow_truncated`` plays the readable prefix of a cut recording). A topic whose message type
 is not installed here is skipped with a warning (the others are played); a gap between two
 recorded messages longer than ``max_gap_s`` is reported and skipped instead of waited through.
+What to play and when is decided by :mod:`acld_identification.playback` (no rclpy); this node
+wires it to parameters, publishers, /clock and an executor.
 """
 
 from __future__ import annotations
 
-import re
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 from rclpy.duration import Duration
@@ -24,9 +25,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from acld_core.contract import CLOCK_TOPIC, PLAYER_NODE
-from acld_core.parameters import BOOL, DOUBLE, STRING, ParameterSpec
 from acld_identification import bag
 from acld_identification.errors import TruncatedBagError
+from acld_identification.playback import (
+    ACK_EVERY,
+    PLAYER_PARAMETERS,
+    PlaybackClock,
+    PlayOptions,
+    rate_problem,
+    start_problem,
+)
 from acld_identification.recorder_node import message_class
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import close_executor, make_executor, run_node
@@ -36,102 +44,10 @@ from acld_ros.topics import ns_to_stamp
 DISCOVERY_TIMEOUT_S = 10.0
 #: The graph's subscriber counts must stay unchanged this long before playing, s.
 DISCOVERY_SETTLE_S = 0.5
-#: In lockstep, wait for the subscribers' acknowledgements after this many messages.
-ACK_EVERY = 500
 #: Period of the progress line, s.
 PROGRESS_PERIOD_S = 0.2
-#: Highest playback factor and /clock rate (Hz) the player takes.
-MAX_RATE = 1e6
-MAX_CLOCK_HZ = 1e4
-#: Default longest gap between two recorded messages that is waited through, s.
-DEFAULT_MAX_GAP_S = 10.0
-
-#: The node form's parameters (``ros2 bag play`` gives them their values from its options).
-PLAYER_PARAMETERS = (
-    ParameterSpec("bag", "", STRING, "bag directory to play"),
-    ParameterSpec(
-        "rate", 1.0, DOUBLE, "playback speed factor (1 = recorded; > 0)", 0.0, MAX_RATE, runtime=True
-    ),
-    ParameterSpec(
-        "lockstep",
-        False,
-        BOOL,
-        "play as fast as the subscribers acknowledge, /clock from the recorded stamps",
-    ),
-    ParameterSpec(
-        "clock_hz",
-        0.0,
-        DOUBLE,
-        "publish /clock at this rate from the playback time, Hz (0: off)",
-        0.0,
-        MAX_CLOCK_HZ,
-    ),
-)
-PLAYER_SPECS = {spec.name: spec for spec in PLAYER_PARAMETERS}
-
-
-@dataclass(frozen=True)
-class PlayOptions:
-    """What ``ros2 bag play`` was asked (rosbag2's play options and the testbed's).
-
-    Attributes
-    ----------
-    rate : float
-        Playback speed factor (> 0); not used in lockstep.
-    clock_hz : float
-        Publish /clock at this rate from the playback time, Hz; 0: no /clock (the bag's own
-        /clock is excluded when > 0).
-    lockstep : bool
-        Back to back, paced by acknowledgements, /clock from the recorded stamps.
-    loop : bool
-        Start again at the end, until stopped.
-    topics, exclude_topics : tuple of str
-        Only these topics (all when empty); never these.
-    regex, exclude_regex : str
-        Only topics with a match of ``regex`` (when given); none with a match of ``exclude_regex``.
-    delay_s : float
-        Sleep before playing (each loop), s.
-    start_offset_s : float
-        Start this far into the bag, s.
-    playback_duration_s : float
-        Stop after this much bag time, s; negative: to the end.
-    wait_for_all_acked_ms : int
-        At the end, wait this long for every subscriber's acknowledgement, ms (0: forever;
-        negative: the default of 2 s).
-    allow_truncated : bool
-        Play the readable prefix of a bag that was not finalized.
-    progress : bool
-        Print rosbag2's progress line (``Bag Time ... Duration ...``) on stdout.
-    max_gap_s : float
-        A gap between two recorded messages longer than this (bag time, s) is reported and
-        skipped; 0: every gap is waited through. Not used in lockstep (nothing is waited for).
-    """
-
-    rate: float = 1.0
-    clock_hz: float = 0.0
-    lockstep: bool = False
-    loop: bool = False
-    topics: tuple[str, ...] = ()
-    regex: str = ""
-    exclude_regex: str = ""
-    exclude_topics: tuple[str, ...] = ()
-    delay_s: float = 0.0
-    start_offset_s: float = 0.0
-    playback_duration_s: float = -1.0
-    wait_for_all_acked_ms: int = -1
-    allow_truncated: bool = False
-    progress: bool = False
-    max_gap_s: float = DEFAULT_MAX_GAP_S
-
-    def plays(self, topic: str) -> bool:
-        """True when ``topic`` is to be played."""
-        if self.topics and topic not in self.topics:
-            return False
-        if self.regex and not re.search(self.regex, topic):
-            return False
-        if topic in self.exclude_topics or (self.exclude_regex and re.search(self.exclude_regex, topic)):
-            return False
-        return not (self.clock_hz > 0 and topic == CLOCK_TOPIC)
+#: Longest sleep before a message is due, s: how soon a live change of ``rate`` applies.
+WAIT_TURN_S = 0.05
 
 
 def _qos(profiles) -> QoSProfile:
@@ -171,13 +87,12 @@ class PlayerNode(Node):
         self._rate = float(values["rate"])  # type: ignore[arg-type]
         self._lockstep = bool(values["lockstep"])
         clock_hz = float(values["clock_hz"])  # type: ignore[arg-type]
-        for reason in (_rate_problem(self._rate), PLAYER_SPECS["clock_hz"].check(clock_hz)):
-            if reason:
-                raise ValueError(reason)
-        if self._lockstep and clock_hz > 0:
-            raise ValueError("lockstep publishes /clock from the recorded stamps; clock_hz must be 0 with it")
+        reason = start_problem(self._rate, clock_hz, self._lockstep)
+        if reason:
+            raise ValueError(reason)
         self.options = options = replace(options, rate=self._rate, clock_hz=clock_hz, lockstep=self._lockstep)
-        self._reanchor = False
+        #: Bag time of the pass being played (None between passes).
+        self._clock: PlaybackClock | None = None
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -225,7 +140,7 @@ class PlayerNode(Node):
     def _on_set(self, parameters):
         for parameter in parameters:
             if parameter.name == "rate":
-                reason = _rate_problem(parameter.value)
+                reason = rate_problem(parameter.value)
                 if reason:
                     return refuse(reason)
         return accept()
@@ -234,7 +149,8 @@ class PlayerNode(Node):
         for parameter in parameters:
             if parameter.name == "rate":
                 self._rate = float(parameter.value)
-                self._reanchor = True
+                if self._clock is not None:
+                    self._clock.set_rate(self._rate, time.monotonic_ns())
 
     # ----------------------------------------------------------------------------------------
 
@@ -307,7 +223,7 @@ class PlayerNode(Node):
     def _play(self) -> None:
         self._wait_for_discovery()
         options = self.options
-        first_ns = self.info.start_ns + int(options.start_offset_s * 1e9)
+        first_ns, _ = options.window(self.info.start_ns)
         while True:
             if options.delay_s > 0:
                 self._status = "D"
@@ -331,16 +247,13 @@ class PlayerNode(Node):
 
     def _play_once(self, first_ns: int) -> None:
         options = self.options
-        last_ns = (
-            first_ns + int(options.playback_duration_s * 1e9) if options.playback_duration_s >= 0 else None
-        )
-        anchor_wall, anchor_bag = time.monotonic_ns(), first_ns
+        _, last_ns = options.window(self.info.start_ns)
+        clock = self._clock = PlaybackClock(first_ns, self._rate, time.monotonic_ns(), options.max_gap_s)
 
         def bag_now() -> int:
-            return anchor_bag + int((time.monotonic_ns() - anchor_wall) * self._rate)
+            return clock.bag_now(time.monotonic_ns())
 
         reader = bag.BagReader(self._path, allow_truncated=options.allow_truncated)
-        previous_ns: int | None = None
         for message in reader.messages(self._pubs):
             if message.log_time_ns < first_ns:
                 continue
@@ -359,34 +272,24 @@ class PlayerNode(Node):
                 if options.progress:
                     self._tick(lambda m=message: m.log_time_ns)
             else:
-                if self._reanchor:
-                    # A live change of ``rate`` applies from here on, with no jump in time.
-                    anchor_bag, anchor_wall, self._reanchor = bag_now(), time.monotonic_ns(), False
-                gap_ns = 0 if previous_ns is None else message.log_time_ns - previous_ns
-                if options.max_gap_s > 0 and gap_ns > options.max_gap_s * 1e9:
+                gap_ns = clock.skip_gap(message.log_time_ns, time.monotonic_ns())
+                if gap_ns:
                     print(
                         f"play: skipping a gap of {gap_ns / 1e9:.3f} s in the recording before bag time "
                         f"{message.log_time_ns / 1e9:.6f} s (max gap {options.max_gap_s:g} s)",
                         file=sys.stderr,
                     )
                     self.skipped_gaps += 1
-                    anchor_bag, anchor_wall = message.log_time_ns, time.monotonic_ns()
-                previous_ns = message.log_time_ns
-                wait_s = (message.log_time_ns - bag_now()) / self._rate / 1e9
-                if wait_s > 0:
-                    self._sleep(wait_s, bag_now)
-                else:
+                # Sleep in short turns: a change of ``rate`` while waiting applies at once.
+                wait_s = clock.wait_s(message.log_time_ns, time.monotonic_ns())
+                if wait_s <= 0:
                     self._tick(bag_now)
+                while wait_s > 0:
+                    self._sleep(min(wait_s, WAIT_TURN_S), bag_now)
+                    wait_s = clock.wait_s(message.log_time_ns, time.monotonic_ns())
                 publisher.publish(message.data)
             self.published += 1
-
-
-def _rate_problem(rate) -> str | None:
-    """None for a usable playback factor, else the reason to refuse it."""
-    reason = PLAYER_SPECS["rate"].check(rate)
-    if reason is None and rate <= 0:
-        reason = f"rate must be a positive factor, got {rate}"
-    return reason
+        self._clock = None
 
 
 def main(args: list[str] | None = None) -> int:
