@@ -31,7 +31,7 @@ from collections.abc import Callable
 
 from acld_identification import bag
 from acld_identification.errors import BagError
-from acld_identification.playback import DEFAULT_MAX_GAP_S
+from acld_identification.playback import DEFAULT_MAX_GAP_S, PlayOptions
 
 #: Storage plugins this implementation has (rosbag2's ``-s`` choices).
 STORAGE_IDS = ("mcap",)
@@ -400,7 +400,6 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
 
 def play(args: argparse.Namespace) -> int:
     """Run ``ros2 bag play`` for parsed arguments (see :func:`add_play_arguments`)."""
-    from acld_identification.playback import PlayOptions
     from acld_identification.player_node import PlayerNode
     from acld_ros.spin import run_node
 
