@@ -18,6 +18,8 @@ from typing import Any
 from graph_nodes import cpu_table, measure_graph
 from harness import BenchContext, ratio
 
+from acld_core.contract import BEAM_NODE
+
 TITLE = "Control-loop latency (realtime) and CPU per node"
 ORDER = 10
 DEFAULT_DURATION_S = 120.0
@@ -76,7 +78,7 @@ def report(ctx: BenchContext, data: dict, cpu: dict[str, float], names, duration
         },
     ]
     diagnostics = data.get("diagnostics", {})
-    beam_diag = diagnostics.get("acld_beam", {})
+    beam_diag = diagnostics.get(BEAM_NODE, {})
     if beam_diag:
         counts.append(
             {

@@ -20,6 +20,8 @@ from typing import Any
 from graph_nodes import cpu_table, measure_graph
 from harness import BenchContext, ratio
 
+from acld_core.contract import BEAM_NODE
+
 TITLE = "Lockstep speed of the full graph"
 ORDER = 20
 DEFAULT_DURATION_S = 30.0
@@ -36,7 +38,7 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     data, cpu, names = measure_graph(ctx, "lockstep", duration, warmup, record, probe_args)
     base = ctx.baseline
     bound = ratio(data["steps_per_s"], base.round_trips_per_s) if base else float("nan")
-    beam = data.get("diagnostics", {}).get("acld_beam", {})
+    beam = data.get("diagnostics", {}).get(BEAM_NODE, {})
     rows = [
         {"quantity": "simulated s per wall s", "value": f"{data['realtime_factor']:.2f}"},
         {"quantity": "steps per second", "value": f"{data['steps_per_s']:.0f}"},

@@ -33,7 +33,7 @@ from acld_bringup.evidence import (
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL
 from acld_bringup.metrics import SessionMetrics
 from acld_controller.study import GAP_BAND_DB
-from acld_core.contract import DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C
+from acld_core.contract import ACTIVE_TREATMENTS, DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C
 
 #: The paper's H-infinity controller order before reduction, and after.
 PAPER_FULL_ORDER = 13
@@ -495,7 +495,7 @@ def _orders(stack: str, evidence: Evidence) -> Claim:
 
 def _reduction(stack: str, evidence: Evidence) -> Claim:
     parts, factors = [], []
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         result = _design_result(evidence, f"{stack}-{treatment}-hinf")
         if result is None:
             continue
@@ -532,7 +532,7 @@ def _reduction(stack: str, evidence: Evidence) -> Claim:
 
 def _robustness(stack: str, evidence: Evidence) -> Claim:
     parts, verdicts = [], []
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         for law, label in (("hinf", "H-infinity"), (PD_EQUAL, "PD (equal damping)"), ("pd", "PD (own best)")):
             rows = evidence.robustness.get((treatment, law))
             if not rows:
@@ -560,7 +560,7 @@ def _robustness(stack: str, evidence: Evidence) -> Claim:
 
 def _constrained_pd(stack: str, evidence: Evidence) -> Claim:
     parts, verdicts = [], []
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         found = evidence.constrained_pd.get(treatment)
         if not found:
             continue

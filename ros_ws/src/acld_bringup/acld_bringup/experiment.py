@@ -59,8 +59,7 @@ from acld_bringup.cli import comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
-from acld_bringup.labels import PD_EFFORT, PD_EQUAL
-from acld_bringup.labels import SESSION_LAWS as SHOWN_LAWS
+from acld_bringup.labels import PD_EFFORT, PD_EQUAL, SESSION_LAWS
 from acld_bringup.metrics import load_session
 from acld_bringup.metrics import session_name_for as session_name
 from acld_bringup.protocol import model_evidence
@@ -75,6 +74,7 @@ from acld_core.contract import (
     DESIGN_TEMPERATURE_C,
     EXCITATION_NODE,
     HOT_TEMPERATURE_C,
+    LAWS,
     MANIFEST,
     MANIFEST_FORMAT,
     SAMPLE_PERIOD_S,
@@ -90,9 +90,9 @@ from acld_core.parameters import comma_list
 from acld_plant.beam import beam_model
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
-#: Session order of the controllers: the session laws (acld_bringup.labels) with the PD at its
-#: own best last: open loop, the PD at equal damping, H-infinity, and the PD at its own best.
-SESSION_LAWS = (*(law for law in SHOWN_LAWS if law != "pd"), "pd")
+#: The order the session laws (acld_bringup.labels) run in: the PD at its own best last (open
+#: loop, the PD at equal damping, H-infinity, then the PD at its own best).
+RUN_ORDER = (*(law for law in SESSION_LAWS if law != "pd"), "pd")
 SIGNALS = ("sine", "white")
 #: The graph's controller law of each session law label.
 NODE_LAW = {CONTROLLER_OFF: CONTROLLER_OFF, "pd": "pd", "hinf": "hinf", PD_EQUAL: "pd", PD_EFFORT: "pd"}
@@ -154,7 +154,7 @@ class Plan:
     treatments: tuple[str, ...] = ACTIVE_TREATMENTS
     temperatures_c: tuple[float, ...] = TEMPERATURES_C
     stacks: tuple[str, ...] = STACKS
-    laws: tuple[str, ...] = SESSION_LAWS
+    laws: tuple[str, ...] = RUN_ORDER
     signals: tuple[str, ...] = SIGNALS
     identification: bool = True
     effort: bool = True
@@ -393,7 +393,7 @@ def required_designs(sessions: Sequence[Session]) -> list[tuple[str, str, str]]:
     for s in sessions:
         if s.law is None:
             continue
-        for law in ("hinf", "pd"):
+        for law in LAWS:
             add((s.stack, s.treatment, law))
         if s.law == PD_EQUAL or (s.law == PD_EFFORT and s.treatment == "acld"):
             add((s.stack, s.treatment, PD_EQUAL))
@@ -569,7 +569,7 @@ def design_step(
         record.message = " ".join(ctx.logs.joinpath(f"design-{key}.log").read_text(errors="replace").split())[
             -400:
         ]
-    if status == 0 and law in ("hinf", "pd"):
+    if status == 0 and law in LAWS:
         try:
             record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
         except Exception as err:  # the node then designs at start-up: slower, not wrong
@@ -796,7 +796,7 @@ class Experiment:
         redesign = identified_sessions(self.plan)
         self.sessions = ident + closed + special + redesign
         designs = required_designs(closed + special)
-        own_best = [d for d in designs if d[2] in ("hinf", "pd")]
+        own_best = [d for d in designs if d[2] in LAWS]
         targeted = [d for d in designs if d not in own_best]
         total = (
             len(designs)
@@ -1031,7 +1031,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--temperatures", default=",".join(f"{t:g}" for t in TEMPERATURES_C), help="C, comma-separated"
     )
     parser.add_argument("--stacks", default=",".join(STACKS))
-    parser.add_argument("--laws", default=",".join(SESSION_LAWS))
+    parser.add_argument("--laws", default=",".join(RUN_ORDER))
     parser.add_argument("--signals", default=",".join(SIGNALS))
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument(

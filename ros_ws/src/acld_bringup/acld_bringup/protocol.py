@@ -37,7 +37,7 @@ from acld_controller.loop import close_loop
 from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
 from acld_controller.robustness import TEMPERATURES_C as MATRIX_TEMPERATURES_C
 from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
-from acld_core.contract import DESIGN_TEMPERATURE_C, SAMPLE_PERIOD_S
+from acld_core.contract import DESIGN_TEMPERATURE_C, LAWS, SAMPLE_PERIOD_S
 
 #: Temperatures of eq 18 and of the stability constraint, C: the robustness matrix's (the
 #: paper's 10-60 C) without the design point, where the uncertainty is zero and every designed
@@ -202,7 +202,7 @@ def model_evidence(
     out["robustness"] = {
         law: [list(row) for row in rows]
         for law, rows in robustness_rows(
-            stack, treatment, {law: K for law, K in matrices.items() if law in ("hinf", "pd", PD_EQUAL)}
+            stack, treatment, {law: K for law, K in matrices.items() if law in (*LAWS, PD_EQUAL)}
         ).items()
     }
     if "hinf" in laws:

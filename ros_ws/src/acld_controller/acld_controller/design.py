@@ -204,7 +204,7 @@ def read_design_file(path: str | Path) -> tuple[HinfWeights, PdOptions]:
     path = Path(path)
     # Regular files only, size-limited, plain YAML (no aliases): one line naming the cause.
     document = read_plain_yaml(path, "design file", error=DesignError) or {}
-    if not isinstance(document, dict) or set(document) - {"hinf", "pd"}:
+    if not isinstance(document, dict) or set(document) - set(LAWS):
         raise DesignError(f"design file {path} must be a mapping with keys 'hinf' and/or 'pd'")
     try:
         return weights_from_mapping(document.get("hinf")), options_from_mapping(document.get("pd"))

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.signal import place_poles
 
 from acld_controller.errors import LawError
-from acld_core.contract import CONTROLLER_OFF
+from acld_core.contract import CONTROLLER_OFF, SAMPLE_PERIOD_S
 from acld_core.linsys import is_real_pole
 
 #: Largest |Im z| / max(1, |z|) of a pole that the anti-windup placement treats as real.
@@ -200,7 +200,7 @@ class Controller:
         laws: dict[str, tuple],
         active: str,
         voltage_limit_v: float,
-        dt: float = 0.005,
+        dt: float = SAMPLE_PERIOD_S,
         bumpless_tau_s: float = 0.05,
         max_gap_samples: int = 200,
     ):

@@ -68,7 +68,13 @@ import numpy as np
 from acld_controller.design import loop_modes, structural_modes
 from acld_controller.loop import close_loop, sampled_design_plant
 from acld_controller.pd import design_pd
-from acld_core.contract import CONTROL_VOLTAGE, DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C, SAMPLE_PERIOD_S
+from acld_core.contract import (
+    ACTIVE_TREATMENTS,
+    CONTROL_VOLTAGE,
+    DESIGN_TEMPERATURE_C,
+    HOT_TEMPERATURE_C,
+    SAMPLE_PERIOD_S,
+)
 from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model, first_mode_gain_db, shear_lag_length, vibration_modes
 from acld_plant.errors import ModelError
@@ -503,7 +509,7 @@ def evaluate(
     """
     loaded = load_stack(stack)
     row: dict[str, Any] = {"stack": loaded.name}
-    for treatment in ("acld", "acpcld"):
+    for treatment in ACTIVE_TREATMENTS:
         for temperature in (LOW_TEMPERATURE_C, HIGH_TEMPERATURE_C):
             model = beam_model(treatment, temperature, loaded, n_elements, core_model=core_model)
             modes = vibration_modes(model)
