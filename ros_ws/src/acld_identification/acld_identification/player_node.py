@@ -91,8 +91,9 @@ class PlayerNode(Node):
         if reason:
             raise ValueError(reason)
         self.options = options = replace(options, rate=self._rate, clock_hz=clock_hz, lockstep=self._lockstep)
-        #: Bag time of the pass being played (None between passes).
-        self._clock: PlaybackClock | None = None
+        #: Bag time of the pass being played (None between passes); not ``_clock``, which is
+        #: the rclpy Node's own clock (parameter events are stamped with it).
+        self._playback: PlaybackClock | None = None
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -149,8 +150,8 @@ class PlayerNode(Node):
         for parameter in parameters:
             if parameter.name == "rate":
                 self._rate = float(parameter.value)
-                if self._clock is not None:
-                    self._clock.set_rate(self._rate, time.monotonic_ns())
+                if self._playback is not None:
+                    self._playback.set_rate(self._rate, time.monotonic_ns())
 
     # ----------------------------------------------------------------------------------------
 
@@ -248,7 +249,7 @@ class PlayerNode(Node):
     def _play_once(self, first_ns: int) -> None:
         options = self.options
         _, last_ns = options.window(self.info.start_ns)
-        clock = self._clock = PlaybackClock(first_ns, self._rate, time.monotonic_ns(), options.max_gap_s)
+        clock = self._playback = PlaybackClock(first_ns, self._rate, time.monotonic_ns(), options.max_gap_s)
 
         def bag_now() -> int:
             return clock.bag_now(time.monotonic_ns())
@@ -289,7 +290,7 @@ class PlayerNode(Node):
                     wait_s = clock.wait_s(message.log_time_ns, time.monotonic_ns())
                 publisher.publish(message.data)
             self.published += 1
-        self._clock = None
+        self._playback = None
 
 
 def main(args: list[str] | None = None) -> int:
