@@ -281,6 +281,77 @@ def test_a_child_that_ignores_sigint_is_terminated(tmp_path):
     assert outcome.exit_codes["beam"] == -15  # SIGTERM after the SIGINT grace
 
 
+def test_children_get_sigterm_when_the_supervisor_is_killed(tmp_path):
+    """A supervisor killed before it could stop its children (SIGKILL runs no handler) leaves
+    none behind: each child, in a session of its own, gets SIGTERM (a recorder can still
+    finalize its bag) instead of living on."""
+    child = tmp_path / "child.py"
+    child.write_text(
+        textwrap.dedent(
+            """
+            import os, signal, sys, time
+            def on_term(*_):
+                open(sys.argv[1], "w").write(f"terminated {os.getpid()}")
+                sys.exit(0)
+            signal.signal(signal.SIGTERM, on_term)
+            print("ready", flush=True)
+            end = time.monotonic() + 60
+            while time.monotonic() < end:
+                time.sleep(0.05)
+            """
+        )
+    )
+    parent = tmp_path / "parent.py"
+    parent.write_text(
+        textwrap.dedent(
+            f"""
+            import sys, time
+            from acld_bringup import graph
+            supervisor = graph.Supervisor(
+                {{"recorder": [sys.executable, {str(child)!r}, {str(tmp_path / "out")!r}]}},
+                {str(tmp_path / "logs")!r},
+                on_event=lambda _: None,
+            )
+            supervisor.start()
+            end = time.monotonic() + 30
+            while "ready" not in supervisor.children["recorder"].tail() and time.monotonic() < end:
+                time.sleep(0.05)
+            print("child", supervisor.children["recorder"].popen.pid, flush=True)
+            time.sleep(60)
+            """
+        )
+    )
+    env = {**__import__("os").environ, "PYTHONPATH": ":".join(sys.path)}
+    process = subprocess.Popen(
+        [sys.executable, str(parent)], stdout=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    child_pid = None
+    try:
+        line = process.stdout.readline()  # bounded: the parent prints within its 30 s wait
+        assert line.startswith("child "), line
+        child_pid = int(line.split()[1])
+        process.kill()
+        process.wait(10)
+        out = tmp_path / "out"
+        assert wait_for(lambda: out.exists() and out.read_text().startswith("terminated"), timeout_s=30.0)
+        assert out.read_text() == f"terminated {child_pid}"  # the child itself, not a wrapper
+        assert wait_for(lambda: not _alive(child_pid), timeout_s=30.0)
+    finally:
+        process.kill()
+        process.wait(10)
+        if child_pid is not None and _alive(child_pid):
+            __import__("os").kill(child_pid, 9)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` is a running (not zombie) process."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def test_graph_command_refuses_bad_options_with_status_2(tmp_path):
     result = subprocess.run(
         [

@@ -53,6 +53,7 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 
 from acld_bringup.errors import GraphError
+from acld_bringup.parent_death import tied_command
 from acld_core.contract import (
     BEAM_NODE,
     BEAM_TEMPERATURE_RANGE_C,
@@ -520,9 +521,11 @@ class Child:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = self.log_path.open("wb")
         # Own session: a Ctrl-C on the terminal reaches the supervisor only, which then stops
-        # the children in the safe order.
+        # the children in the safe order. Tied to the supervisor: if it is killed before it
+        # could stop them, each child gets SIGTERM (a recorder still finalizes its bag) rather
+        # than living on in a domain the next graph may claim.
         self.popen = subprocess.Popen(
-            self.command,
+            tied_command(self.command),
             stdout=self._log,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,

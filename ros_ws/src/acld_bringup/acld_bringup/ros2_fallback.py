@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import array
-import ctypes
 import importlib
 import importlib.util
 import itertools
@@ -34,6 +33,8 @@ from ament_index_python.packages import (
     get_resource,
     get_resources,
 )
+
+from acld_bringup.parent_death import tie_to_parent
 
 VERBS = {
     "run": "Run a package specific executable",
@@ -96,16 +97,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     parent = os.getpid()
 
     def own_group_tied_to_parent() -> None:
-        # In the child, before exec: its own process group, so every signal reaches it exactly
-        # once, through this process; and death with this process, so no node outlives a
-        # killed `ros2 run` (Linux prctl PR_SET_PDEATHSIG).
+        # In the child, before exec (this process has no threads): its own process group, so
+        # every signal reaches it exactly once, through this process; and death with this
+        # process, so no node outlives a killed `ros2 run`.
         os.setpgid(0, 0)
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
-        except (OSError, AttributeError):
-            pass
-        if os.getppid() != parent:
-            os._exit(1)
+        tie_to_parent(parent, signal.SIGKILL)
 
     child = subprocess.Popen(command, preexec_fn=own_group_tied_to_parent)
     terminal = _hand_terminal_to(child.pid)
