@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import socket
+import stat
 import threading
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from acld_core.errors import FormatError, PlantFileError
 from acld_core.formats import MAX_PLANT_ORDER, read_manifest, read_plant
 from acld_core.safe_files import (
     MAX_YAML_DEPTH,
+    NEW_FILE_MODE,
     expect_mapping,
     expect_matrix,
     load_plain_yaml,
@@ -24,6 +26,7 @@ from acld_core.safe_files import (
     read_bytes,
     read_plain_yaml,
     read_text,
+    replace_file,
 )
 
 
@@ -233,3 +236,19 @@ def test_a_manifest_that_is_a_directory_is_one_line(tmp_path):
     (tmp_path / "manifest.yaml").mkdir()
     with pytest.raises(FormatError):
         read_manifest(tmp_path)
+
+
+def test_replace_file_swaps_the_whole_file_and_a_failed_write_leaves_the_old_one(tmp_path):
+    path = tmp_path / "plants" / "plant.yaml"
+    assert replace_file(path, "old: 1\n") == path  # the missing directory is made
+    assert stat.S_IMODE(path.stat().st_mode) == NEW_FILE_MODE
+    path.chmod(0o640)
+    with path.open("rb") as reader:  # a reader that opened the old file keeps reading it whole
+        replace_file(path, b"new: 2\n")
+        assert reader.read() == b"old: 1\n"
+    assert path.read_bytes() == b"new: 2\n"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o640  # the replaced file's permissions stay
+    with pytest.raises(UnicodeEncodeError):
+        replace_file(path, "broken: \udc80\n")  # fails after the temporary file was made
+    assert path.read_bytes() == b"new: 2\n"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["plant.yaml"]  # no temporary left

@@ -58,7 +58,7 @@ from types import TracebackType
 from typing import Any, TypeVar
 
 from acld_bringup.errors import ExperimentError
-from acld_core.safe_files import path_inside
+from acld_core.safe_files import path_inside, replace_file
 
 T = TypeVar("T")
 
@@ -442,10 +442,7 @@ def _write_returned(results: Path, files: Mapping[str, bytes]) -> None:
     """Write the files a task returned under ``results`` (each path must stay inside it)."""
     for relative, data in files.items():
         target = path_inside(relative, results, "a returned file", error=EngineError)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        partial = target.with_name(f".{target.name}.{uuid.uuid4().hex[:6]}.part")
-        partial.write_bytes(data)
-        os.replace(partial, target)
+        replace_file(target, data)
 
 
 class Engine:

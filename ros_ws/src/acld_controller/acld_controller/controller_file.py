@@ -14,8 +14,6 @@ gamma, gains, ...).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +24,7 @@ import yaml
 from acld_controller.errors import ControllerFileError
 from acld_core.contract import CONTROLLER_FORMAT, LAWS
 from acld_core.formats import plain_yaml_value, read_format_document
-from acld_core.safe_files import expect_mapping, expect_matrix
+from acld_core.safe_files import expect_mapping, expect_matrix, replace_file
 
 #: Largest controller order a controller file may hold (the built-in H-infinity designs have a
 #: few states; a law of this order still runs well within one 5 ms sample period).
@@ -127,16 +125,7 @@ def write_controller(path: str | Path, controller: ControllerFile) -> Path:
         "D": controller.D.tolist(),
         "meta": plain_yaml_value(controller.meta),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            yaml.safe_dump(document, stream, sort_keys=False, default_flow_style=None, width=120)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return replace_file(path, yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=120))
 
 
 def read_controller(path: str | Path) -> ControllerFile:

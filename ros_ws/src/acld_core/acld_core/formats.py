@@ -26,6 +26,7 @@ from acld_core.safe_files import (
     expect_matrix,
     expect_strings,
     read_plain_yaml,
+    replace_file,
 )
 
 #: Largest state dimension of a plant file (the 20-element beam model has 800 states).
@@ -40,7 +41,8 @@ def write_plant(path: str | Path, model: PlantModel) -> Path:
     Parameters
     ----------
     path : str or Path
-        The file to write (replaced if it exists); missing parent directories are made.
+        The file to write, replaced atomically if it exists (:func:`safe_files.replace_file`:
+        a reader sees the old or the new file whole); missing parent directories are made.
     model : PlantModel
         The plant: ``A``, ``B``, ``C``, ``D`` of shapes (n, n), (n, m), (p, n), (p, m),
         ``dt`` in s (0 for continuous time), the input and output names and ``meta`` (numpy
@@ -63,10 +65,7 @@ def write_plant(path: str | Path, model: PlantModel) -> Path:
         "D": model.D.tolist(),
         "meta": plain_yaml_value(model.meta),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", encoding="utf-8") as stream:
-        yaml.safe_dump(document, stream, sort_keys=False, default_flow_style=None, width=120)
-    return path
+    return replace_file(path, yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=120))
 
 
 def read_format_document(
@@ -215,8 +214,7 @@ def write_manifest(results: str | os.PathLike, manifest: dict[str, Any]) -> Path
     if manifest.get("format") != MANIFEST_FORMAT:
         raise FormatError(f"a manifest must have format {MANIFEST_FORMAT!r}, got {manifest.get('format')!r}")
     path = Path(results) / MANIFEST
-    path.write_text(yaml.safe_dump(plain_yaml_value(manifest), sort_keys=False), encoding="utf-8")
-    return path
+    return replace_file(path, yaml.safe_dump(plain_yaml_value(manifest), sort_keys=False))
 
 
 def read_manifest(results: str | os.PathLike) -> dict[str, Any]:

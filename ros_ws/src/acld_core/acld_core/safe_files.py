@@ -15,7 +15,9 @@ through here, so a hostile or broken file gets one clear line instead of a crash
 * :func:`expect_mapping`, :func:`expect_matrix` validate a parsed document, naming the key;
   :func:`expect_matrix` checks the shape of a nested list against a size limit before any
   numerical array is made;
-* :func:`path_inside` keeps a path inside the directory it belongs to.
+* :func:`path_inside` keeps a path inside the directory it belongs to;
+* :func:`replace_file` is the one writer of those files: a reader in another process sees the
+  old file or the new one, never a half-written one, and a failed write leaves the old intact.
 
 Every function raises the exception class its caller passes as ``error`` (the caller's own
 error type, such as a plant file error), with a message naming what was read, the path and
@@ -27,6 +29,7 @@ from __future__ import annotations
 import math
 import os
 import stat
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
@@ -40,6 +43,8 @@ from acld_core.errors import FormatError
 MAX_FILE_BYTES: Final = 32 * 1024 * 1024
 #: Deepest nesting of sequences and mappings a YAML document may have.
 MAX_YAML_DEPTH: Final = 64
+#: Permissions of a file :func:`replace_file` creates (a temporary file is private, 0o600).
+NEW_FILE_MODE: Final = 0o644
 #: Tags of the plain types, the only explicit tags a document may carry.
 PLAIN_TAGS: Final = frozenset(
     f"tag:yaml.org,2002:{name}" for name in ("str", "int", "float", "bool", "null", "seq", "map")
@@ -458,3 +463,43 @@ def _reason(err: BaseException) -> str:
     if isinstance(err, OSError) and err.strerror:
         return err.strerror
     return str(err)
+
+
+def replace_file(path: str | os.PathLike, content: str | bytes) -> Path:
+    """Write ``content`` (text as UTF-8, or bytes) to ``path`` atomically; return the path.
+
+    The content goes to a hidden temporary file beside ``path`` which then replaces it
+    (``os.replace``): a node reading the file while a command rewrites it (a plant file the
+    identifier refits, a controller file a design replaces) reads the old or the new document
+    whole. Missing parent directories are made; on any failure the temporary file is removed and
+    the old file is left as it was. The file keeps the permissions of the one it replaces
+    (a new file is readable by all, ``0o644``, as a plain write would make it).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    content : str or bytes
+        Its whole new content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        try:
+            mode = stat.S_IMODE(os.stat(path).st_mode)
+        except FileNotFoundError:
+            mode = NEW_FILE_MODE
+        os.fchmod(fd, mode)
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(content.encode("utf-8") if isinstance(content, str) else content)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path

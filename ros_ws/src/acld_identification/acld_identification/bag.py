@@ -37,7 +37,14 @@ from typing import Any
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
-from acld_core.safe_files import expect_mapping, expect_strings, load_plain_yaml, path_inside, read_plain_yaml
+from acld_core.safe_files import (
+    expect_mapping,
+    expect_strings,
+    load_plain_yaml,
+    path_inside,
+    read_plain_yaml,
+    replace_file,
+)
 from acld_identification.errors import (
     BagError,
     BagExistsError,
@@ -540,9 +547,7 @@ class BagWriter:
             self._finish_file()
         finally:
             self._closed = True
-        temporary = self.path / (METADATA_FILE + ".part")
-        temporary.write_text(yaml.safe_dump(metadata, sort_keys=False), encoding="utf-8")
-        temporary.replace(self.path / METADATA_FILE)
+        replace_file(self.path / METADATA_FILE, yaml.safe_dump(metadata, sort_keys=False))
         return read_info(self.path)
 
     def _check_open(self) -> None:
