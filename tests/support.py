@@ -152,13 +152,16 @@ class RosProbe:
         return received
 
     def call(self, client, request, timeout_s: float = 10.0):
+        """Call an (idempotent) service as the testbed does: an unanswered request is sent
+        again (Fast DDS can lose the first answer of a fresh client, see acld_core.retry)."""
+        from acld_ros.services import call_until_answered
+
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise TimeoutError(f"service {client.srv_name} not available after {timeout_s} s")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout_s)
-        if not future.done():
+        response = call_until_answered(client, request, self.spin_until, timeout_s)
+        if response is None:
             raise TimeoutError(f"service {client.srv_name} did not answer in {timeout_s} s")
-        return future.result()
+        return response
 
     def close(self) -> None:
         self.executor.shutdown()

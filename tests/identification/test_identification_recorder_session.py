@@ -19,7 +19,7 @@ import yaml
 from acld_core.signals import decode_vector3_stamped, encode_vector3_stamped
 from acld_identification import bag
 from acld_identification.errors import BagExistsError
-from acld_identification.recorder_session import RecorderSession, RecordSelection, RetriedRequest, StopSignals
+from acld_identification.recorder_session import RecorderSession, RecordSelection, StopSignals
 
 TIP = "/acld/tip_displacement"
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
@@ -201,18 +201,3 @@ def test_stop_signals_are_requests_and_are_held_while_finalizing():
             os.kill(os.getpid(), signal.SIGINT)  # ignored: no KeyboardInterrupt, no request
         assert not held.requested
     assert signal.getsignal(signal.SIGINT) is before
-
-
-def test_a_request_whose_answer_is_lost_is_sent_again_until_one_answer_comes():
-    # The beam's parameters: Fast DDS can drop a service's answer while discovery is incomplete.
-    request = RetriedRequest(retry_s=1.0)
-    assert request.due(10.0)
-    request.sent(10.0)
-    assert not request.due(10.5)  # an answer may still come
-    assert request.due(11.0)  # none within retry_s: send again
-    request.sent(11.0)
-    request.failed()  # the call raised: the next chance sends again
-    assert request.due(11.1)
-    request.sent(11.1)
-    request.answer()
-    assert not request.due(100.0) and request.requests == 3

@@ -796,6 +796,7 @@ class GraphMonitor:
         if lockstep:
             self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
         self._lock = threading.Lock()
+        self._clients: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._running = True
         self._thread.start()
@@ -827,6 +828,8 @@ class GraphMonitor:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
         from rcl_interfaces.srv import SetParameters
 
+        from acld_ros.services import call_until_answered, sleep_until
+
         if isinstance(value, bool):
             parameter_value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
         elif isinstance(value, int):
@@ -837,22 +840,19 @@ class GraphMonitor:
             parameter_value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
         service = f"/{node}/set_parameters"
         with self._lock:
-            client = self.node.create_client(SetParameters, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                return f"parameter service {service} not available"
-            request = SetParameters.Request(parameters=[Parameter(name=name, value=parameter_value)])
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout_s
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.002)
-            if not future.done():
-                return f"no answer from {service} in {timeout_s} s"
-            result = future.result().results[0]
-            return None if result.successful else (result.reason or "refused")
-        finally:
-            with self._lock:
-                self.node.destroy_client(client)
+            # One client per service for the session: a fresh client's first answer is the one
+            # Fast DDS can lose (acld_core.retry), and a kept client pays discovery once.
+            client = self._clients.get(service)
+            if client is None:
+                client = self._clients[service] = self.node.create_client(SetParameters, service)
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return f"parameter service {service} not available"
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=parameter_value)])
+        response = call_until_answered(client, request, sleep_until, timeout_s)
+        if response is None:
+            return f"no answer from {service} in {timeout_s} s"
+        result = response.results[0]
+        return None if result.successful else (result.reason or "refused")
 
     def close(self) -> None:
         self._running = False

@@ -39,6 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from acld_core.contract import BEAM_NODE, PARAMETER_EVENTS_TOPIC, RECORDER_NODE
 from acld_core.parameters import STRING, STRING_ARRAY, ParameterSpec
+from acld_core.retry import RetriedRequest
 from acld_identification import bag
 from acld_identification.recorder_session import (
     BEAM_PARAMETERS,
@@ -46,7 +47,6 @@ from acld_identification.recorder_session import (
     DISCOVERED_TOPICS,
     RecorderSession,
     RecordSelection,
-    RetriedRequest,
     StopSignals,
 )
 from acld_ros.parameters import declare, guard_parameter_sets
@@ -216,8 +216,9 @@ class RecorderNode(Node):
             self.session.note_parameters(event.node, {p.name: plain_value(p.value) for p in changed})
 
     def _ask_beam(self) -> None:
-        """Ask the beam for its parameters, again each :data:`REQUEST_RETRY_S` until it answers
-        (an answer can be lost while discovery is incomplete: :class:`RetriedRequest`)."""
+        """Ask the beam for its parameters, again each :data:`acld_core.retry.REQUEST_RETRY_S`
+        until it answers (an answer can be lost while discovery is incomplete:
+        :class:`acld_core.retry.RetriedRequest`)."""
         now = time.monotonic()
         if not self._beam_request.due(now) or not self._beam_client.service_is_ready():
             return

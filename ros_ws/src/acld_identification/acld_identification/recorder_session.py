@@ -46,7 +46,7 @@ CONTRACT_TOPICS = {
 DISCOVERED_TOPICS = (PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
 #: Beam parameters stored in the bag's custom_data (as ``acld_beam.<name>``), so that ``era``
 #: knows which model the session ran: asked when the beam appears (again until it answers, see
-#: :class:`RetriedRequest`), then followed on /parameter_events (the beam is the contract's
+#: :class:`acld_core.retry.RetriedRequest`), then followed on /parameter_events (the beam is the contract's
 #: BEAM_NODE).
 BEAM_PARAMETERS = (
     "treatment",
@@ -99,45 +99,6 @@ class RecordSelection:
         if self.contract and (topic in CONTRACT_TOPICS or topic in DISCOVERED_TOPICS):
             return True
         return self.all_topics or topic in self.topics or bool(self.regex and re.search(self.regex, topic))
-
-
-#: How long an unanswered request waits before it is sent again, s. Fast DDS can drop a service's
-#: answer: the server writes it only once its answer writer has matched the client's reader,
-#: waits 100 ms for that, then gives up (rmw_fastrtps issue 842, open for Jazzy); a client that
-#: asks once then never hears back. A loaded machine makes that discovery slow.
-REQUEST_RETRY_S = 1.0
-
-
-class RetriedRequest:
-    """When to send a request whose answer may be lost: at once, then again every
-    ``retry_s`` (s) until an answer comes; ``failed()`` asks again at the next chance.
-
-    The recorder's request for the beam's parameters; times are the caller's monotonic
-    seconds.
-    """
-
-    def __init__(self, retry_s: float = REQUEST_RETRY_S) -> None:
-        self.retry_s = float(retry_s)
-        self.answered = False
-        self.requests = 0
-        self._sent_at: float | None = None
-
-    def due(self, now_s: float) -> bool:
-        """Whether to send (again) at ``now_s``: no answer yet, and none sent within ``retry_s``."""
-        return not self.answered and (self._sent_at is None or now_s - self._sent_at >= self.retry_s)
-
-    def sent(self, now_s: float) -> None:
-        """A request went out at ``now_s``."""
-        self._sent_at = now_s
-        self.requests += 1
-
-    def answer(self) -> None:
-        """An answer came: no more requests."""
-        self.answered = True
-
-    def failed(self) -> None:
-        """The request failed (the call raised): the next chance sends again."""
-        self._sent_at = None
 
 
 class RecorderSession:

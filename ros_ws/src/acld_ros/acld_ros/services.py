@@ -1,0 +1,98 @@
+"""Calling a service so that a lost answer costs a repeat, not the call (see :mod:`acld_core.retry`).
+
+Shell code (rclpy clients). Times are monotonic seconds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.client import Client
+from rclpy.task import Future
+
+from acld_core.retry import REQUEST_RETRY_S, RetriedRequest
+
+#: Growth of the wait between repeats of a call (1, 2, 4, ... s): a slow answer is not asked for
+#: again and again, a lost one is asked for again within a second.
+CALL_RETRY_GROWTH = 2.0
+
+#: ``wait_until(predicate, timeout_s)``: return once ``predicate()`` is true or ``timeout_s`` s have
+#: passed, while something spins the client's node (the caller's own spin loop, or a sleep while
+#: an executor thread spins).
+WaitUntil = Callable[[Callable[[], bool], float], Any]
+
+
+def sleep_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.002) -> bool:
+    """A :data:`WaitUntil` for a node spun by another thread: poll ``predicate`` every ``poll_s`` s."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(poll_s)
+    return True
+
+
+def call_until_answered(
+    client: Client,
+    request: Any,
+    wait_until: WaitUntil,
+    timeout_s: float,
+    retry_s: float = REQUEST_RETRY_S,
+    growth: float = CALL_RETRY_GROWTH,
+) -> Any | None:
+    """Send ``request`` and again while unanswered (:class:`acld_core.retry.RetriedRequest`);
+    return the first answer, or None if none came within ``timeout_s``.
+
+    The service must be idempotent: a slow answer and a repeat can both be served. The requests
+    still pending when the call returns are withdrawn from the client (a late answer to them is
+    dropped). Call it after ``client.wait_for_service``.
+
+    Parameters
+    ----------
+    client : rclpy.client.Client
+        The service client.
+    request
+        The request message.
+    wait_until : WaitUntil
+        How to wait while the client's node is spun (see :data:`WaitUntil`).
+    timeout_s : float
+        Longest wait for an answer, s.
+    retry_s, growth : float
+        First wait before a repeat, s, and the factor from one wait to the next.
+
+    Returns
+    -------
+    response or None
+        The service's answer; None when none came in time.
+
+    Raises
+    ------
+    Exception
+        What the call's future raised (the client was destroyed, the context shut down).
+    """
+    schedule = RetriedRequest(retry_s, growth)
+    deadline = time.monotonic() + timeout_s
+    pending: list[Future] = []
+
+    def answered() -> Future | None:
+        return next((future for future in pending if future.done()), None)
+
+    try:
+        while True:
+            now = time.monotonic()
+            done = answered()
+            if done is not None:
+                return done.result()
+            if now >= deadline:
+                return None
+            if schedule.due(now):
+                pending.append(client.call_async(request))
+                schedule.sent(now)
+            next_at = schedule.next_at() or now
+            wait_until(lambda: answered() is not None, max(0.0, min(next_at, deadline) - now))
+    finally:
+        for future in pending:
+            if not future.done():
+                client.remove_pending_request(future)

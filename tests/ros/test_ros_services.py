@@ -1,0 +1,94 @@
+"""A service call that survives a lost answer (acld_ros.services.call_until_answered).
+
+In-process, no DDS, on a simulated clock: a client whose first answers are lost, as Fast DDS
+loses the answer to a fresh client whose reader its server has not matched yet
+(acld_core.retry).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.task import Future
+
+from acld_ros import services
+from acld_ros.services import call_until_answered, sleep_until
+
+STEP_S = 0.005
+
+
+class LossyServer:
+    """A client and its server on a simulated clock: request ``answered_from`` (0-based) and
+    later ones are answered ``answer_after_s`` after they were sent, earlier ones are lost."""
+
+    def __init__(self, answered_from: int, answer_after_s: float = 0.0) -> None:
+        self.answered_from = answered_from
+        self.answer_after_s = answer_after_s
+        self.now = 0.0
+        self.sent: list[tuple[float, Future]] = []
+        self.removed: list[Future] = []
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def call_async(self, request) -> Future:
+        future = Future()
+        self.sent.append((self.now, future))
+        return future
+
+    def remove_pending_request(self, future: Future) -> None:
+        self.removed.append(future)
+
+    def wait_until(self, predicate, timeout_s: float) -> bool:
+        """The caller's wait: time passes in steps and the server answers what it answers."""
+        deadline = self.now + timeout_s
+        while True:
+            for index, (at, future) in enumerate(self.sent):
+                if index >= self.answered_from and not future.done() and self.now >= at + self.answer_after_s:
+                    future.set_result(f"answer {index}")
+            if predicate() or self.now >= deadline:
+                return predicate()
+            self.now = round(self.now + STEP_S, 6)
+
+
+@pytest.fixture
+def server(monkeypatch):
+    def make(answered_from: int, answer_after_s: float = 0.0) -> LossyServer:
+        made = LossyServer(answered_from, answer_after_s)
+        monkeypatch.setattr(services.time, "monotonic", made.monotonic)
+        return made
+
+    return make
+
+
+def test_an_answer_lost_twice_costs_two_repeats_and_the_call_still_answers(server):
+    lossy = server(answered_from=2)
+    answer = call_until_answered(lossy, "request", lossy.wait_until, timeout_s=5.0, retry_s=1.0, growth=2.0)
+    assert answer == "answer 2"
+    assert [at for at, _ in lossy.sent] == [0.0, 1.0, 3.0]  # waits of 1 s, then 2 s
+    assert lossy.removed == [lossy.sent[0][1], lossy.sent[1][1]]  # the lost ones are withdrawn
+
+
+def test_a_slow_answer_is_taken_and_not_asked_for_again_and_again(server):
+    lossy = server(answered_from=0, answer_after_s=2.5)  # a long identification
+    answer = call_until_answered(lossy, "request", lossy.wait_until, timeout_s=30.0, retry_s=1.0, growth=2.0)
+    assert answer == "answer 0"
+    assert [at for at, _ in lossy.sent] == [0.0, 1.0]  # the next repeat was due at 3 s
+    assert lossy.removed == [lossy.sent[1][1]]
+
+
+def test_no_answer_in_time_is_none_with_every_request_withdrawn(server):
+    lossy = server(answered_from=10**6)
+    answer = call_until_answered(lossy, "request", lossy.wait_until, timeout_s=10.0, retry_s=1.0, growth=2.0)
+    assert answer is None and lossy.now == 10.0
+    assert [at for at, _ in lossy.sent] == [0.0, 1.0, 3.0, 7.0]
+    assert lossy.removed == [future for _, future in lossy.sent]
+
+
+def test_sleep_until_returns_as_soon_as_the_predicate_holds_and_false_at_the_timeout():
+    calls = []
+    assert sleep_until(lambda: calls.append(1) or len(calls) >= 3, timeout_s=60.0, poll_s=0.0)
+    assert len(calls) == 3
+    assert sleep_until(lambda: False, timeout_s=0.0) is False
