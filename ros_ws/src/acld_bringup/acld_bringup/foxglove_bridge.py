@@ -392,6 +392,7 @@ def _make_node_class():
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
     from acld_ros.parameters import declare
+    from acld_ros.services import first_answer, sleep_until
     from acld_ros.spin import (
         EVENTS_EXECUTOR,
         SubscriptionWaiter,
@@ -562,11 +563,13 @@ def _make_node_class():
                 reason = f"{entry.node} is not running (no parameter service)"
                 return self.view.outcome(entry.name, value, False, reason)
             request = [RosParameter(entry.parameter, value=value)]
-            future = self.param_clients[entry.node].set_parameters(request)
-            if not wait(future, PARAMETER_TIMEOUT_S) or future.result() is None:
+            # Sent again while unanswered: Fast DDS can lose an answer (acld_core.retry).
+            client = self.param_clients[entry.node]
+            answer = first_answer(lambda: client.set_parameters(request), sleep_until, PARAMETER_TIMEOUT_S)
+            if answer is None:
                 reason = f"no answer from {entry.node} in {PARAMETER_TIMEOUT_S:g} s"
                 return self.view.outcome(entry.name, value, False, reason)
-            result = future.result().results[0]
+            result = answer.results[0]
             current = None if result.successful else self.get_values([entry.name]).get(entry.name)
             return self.view.outcome(entry.name, value, result.successful, result.reason, current)
 

@@ -940,12 +940,19 @@ def _parameter_client(graph: GraphNode, node_name: str, timeout: float):
     return client
 
 
-def _result(graph: GraphNode, future, what: str, timeout: float):
-    if not graph.spin_until(future.done, timeout):
+def _result(graph: GraphNode, send, what: str, timeout: float):
+    """The answer to ``send()`` (a parameter client call), sent again while unanswered: the
+    parameter services are idempotent, and Fast DDS can lose a fresh client's first answer
+    (:mod:`acld_core.retry`)."""
+    from acld_ros.services import first_answer
+
+    try:
+        answer = first_answer(send, graph.spin_until, timeout)
+    except Exception as err:  # what the call's future raised
+        raise CommandError(f"Exception while calling {what}: {err!r}") from err
+    if answer is None:
         raise CommandError(f"{what} did not answer within {timeout} s")
-    if future.result() is None:
-        raise CommandError(f"Exception while calling {what}: {future.exception()}")
-    return future.result()
+    return answer
 
 
 def cmd_param(args: argparse.Namespace) -> int:
@@ -955,13 +962,15 @@ def cmd_param(args: argparse.Namespace) -> int:
         client = _parameter_client(graph, node_name, timeout)
         verb = args.param_verb
         if verb == "list":
-            names = sorted(_result(graph, client.list_parameters(), "list_parameters", timeout).result.names)
+            names = sorted(_result(graph, client.list_parameters, "list_parameters", timeout).result.names)
             if args.filter:
                 pattern = re.compile(args.filter)
                 names = [name for name in names if pattern.match(name)]
             types = {}
             if args.param_type and names:
-                described = _result(graph, client.describe_parameters(names), "describe_parameters", timeout)
+                described = _result(
+                    graph, lambda: client.describe_parameters(names), "describe_parameters", timeout
+                )
                 types = {d.name: _TYPE_NAMES.get(d.type, str(d.type)) for d in described.descriptors}
             for name in names:
                 print(f"  {name} (type: {types[name]})" if args.param_type else f"  {name}")
@@ -969,8 +978,8 @@ def cmd_param(args: argparse.Namespace) -> int:
         if verb == "dump":
             import yaml
 
-            names = sorted(_result(graph, client.list_parameters(), "list_parameters", timeout).result.names)
-            values = _result(graph, client.get_parameters(names), "get_parameters", timeout).values
+            names = sorted(_result(graph, client.list_parameters, "list_parameters", timeout).result.names)
+            values = _result(graph, lambda: client.get_parameters(names), "get_parameters", timeout).values
             document = {node_name: {"ros__parameters": {}}}
             for name, value in zip(names, values, strict=True):
                 _insert(document[node_name]["ros__parameters"], name, parameter_python_value(value))
@@ -978,7 +987,7 @@ def cmd_param(args: argparse.Namespace) -> int:
             return 0
         if verb == "get":
             values = _result(
-                graph, client.get_parameters([args.parameter_name]), "get_parameters", timeout
+                graph, lambda: client.get_parameters([args.parameter_name]), "get_parameters", timeout
             ).values
             if not values:
                 raise CommandError("Parameter not set")
@@ -991,9 +1000,11 @@ def cmd_param(args: argparse.Namespace) -> int:
             return 0
         if verb == "describe":
             names = args.parameter_names or sorted(
-                _result(graph, client.list_parameters(), "list_parameters", timeout).result.names
+                _result(graph, client.list_parameters, "list_parameters", timeout).result.names
             )
-            described = _result(graph, client.describe_parameters(names), "describe_parameters", timeout)
+            described = _result(
+                graph, lambda: client.describe_parameters(names), "describe_parameters", timeout
+            )
             for descriptor in described.descriptors:
                 _print_descriptor(descriptor)
             return 0
@@ -1002,8 +1013,9 @@ def cmd_param(args: argparse.Namespace) -> int:
             from rclpy.parameter import get_parameter_value
 
             parameter = ParameterMsg(name=args.parameter_name, value=get_parameter_value(args.value))
-            future = client.set_parameters([parameter])
-            result = _result(graph, future, "set_parameters", timeout).results[0]
+            result = _result(
+                graph, lambda: client.set_parameters([parameter]), "set_parameters", timeout
+            ).results[0]
             if result.successful:
                 print("Set parameter successful" + (f": {result.reason}" if result.reason else ""))
                 return 0
@@ -1019,8 +1031,12 @@ def cmd_param(args: argparse.Namespace) -> int:
             parameters = list(parameter_dict_from_yaml_file(args.parameter_file, use_wildcard).values())
         except (OSError, RuntimeError, ValueError, TypeError) as err:
             raise CommandError(f"Cannot load parameter file {args.parameter_file}: {err}") from err
-        future = client.load_parameter_file(args.parameter_file, use_wildcard)
-        results = _result(graph, future, "set_parameters", timeout).results
+        results = _result(
+            graph,
+            lambda: client.load_parameter_file(args.parameter_file, use_wildcard),
+            "set_parameters",
+            timeout,
+        ).results
         failed = 0
         for parameter, result in zip(parameters, results, strict=False):
             text = f"Set parameter {parameter.name} " + ("successful" if result.successful else "failed")

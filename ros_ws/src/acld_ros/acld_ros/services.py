@@ -72,6 +72,28 @@ def call_until_answered(
     Exception
         What the call's future raised (the client was destroyed, the context shut down).
     """
+    return first_answer(
+        lambda: client.call_async(request),
+        wait_until,
+        timeout_s,
+        retry_s,
+        growth,
+        withdraw=client.remove_pending_request,
+    )
+
+
+def first_answer(
+    send: Callable[[], Future],
+    wait_until: WaitUntil,
+    timeout_s: float,
+    retry_s: float = REQUEST_RETRY_S,
+    growth: float = CALL_RETRY_GROWTH,
+    withdraw: Callable[[Future], Any] | None = None,
+) -> Any | None:
+    """:func:`call_until_answered` for any call that returns a future (``send``), such as the
+    calls of rclpy's ``AsyncParameterClient``; ``withdraw`` (if given) is applied to each future
+    still pending at the end. Returns the first future's result, or None after ``timeout_s`` s.
+    """
     schedule = RetriedRequest(retry_s, growth)
     deadline = time.monotonic() + timeout_s
     pending: list[Future] = []
@@ -88,11 +110,12 @@ def call_until_answered(
             if now >= deadline:
                 return None
             if schedule.due(now):
-                pending.append(client.call_async(request))
+                pending.append(send())
                 schedule.sent(now)
             next_at = schedule.next_at() or now
             wait_until(lambda: answered() is not None, max(0.0, min(next_at, deadline) - now))
     finally:
-        for future in pending:
-            if not future.done():
-                client.remove_pending_request(future)
+        if withdraw is not None:
+            for future in pending:
+                if not future.done():
+                    withdraw(future)
