@@ -70,11 +70,30 @@ def launch(tmp_path):
         launcher.stop_all()
 
 
+#: Longest wait of a probe's teardown for the nodes its test started to leave its graph, s: a
+#: node stopped by a signal leaves at once, a SIGKILLed one when its participant's lease expires
+#: (5 s in the testbed's Fast DDS profile, 20 s in Fast DDS's default).
+PROBE_QUIET_S = 25.0
+
+
 @pytest.fixture
-def ros():
-    """An rclpy context with one probe node for publishing, subscribing and calling services."""
+def ros(request):
+    """An rclpy context with one probe node for publishing, subscribing and calling services.
+
+    Its teardown stops the test's processes first (if the test uses ``launch``) and waits until
+    the nodes that appeared during the test have left the probe's graph, then destroys it. Fast
+    DDS 2.14 can deadlock destroying a participant while it removes a remote one: the destroying
+    thread (``DomainParticipant::set_listener``) waits for a discovery callback that waits for a
+    lock the destroying thread holds. A process-test loop run hung so for good in the teardown
+    after a SIGKILLed recorder's lease expired.
+    """
+    launcher = request.getfixturevalue("launch") if "launch" in request.fixturenames else None
     probe = RosProbe()
+    before = probe.node_names()
     try:
         yield probe
     finally:
+        if launcher is not None:
+            launcher.stop_all()
+        probe.spin_until(lambda: probe.node_names() <= before, PROBE_QUIET_S)
         probe.close()

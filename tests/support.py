@@ -145,6 +145,12 @@ class RosProbe:
                 return value
             self.executor.spin_once(timeout_sec=0.05)
 
+    def node_names(self) -> set[str]:
+        """Fully qualified names of the nodes in the probe's graph (its own included)."""
+        return {
+            f"{namespace.rstrip('/')}/{name}" for name, namespace in self.node.get_node_names_and_namespaces()
+        }
+
     def collect(self, msg_type, topic: str, qos: int = 10) -> list:
         """Subscribe to ``topic`` and return the list the messages are appended to."""
         received: list = []
