@@ -92,3 +92,12 @@ def test_sleep_until_returns_as_soon_as_the_predicate_holds_and_false_at_the_tim
     assert sleep_until(lambda: calls.append(1) or len(calls) >= 3, timeout_s=60.0, poll_s=0.0)
     assert len(calls) == 3
     assert sleep_until(lambda: False, timeout_s=0.0) is False
+
+
+def test_a_client_answered_once_is_not_repeated_so_a_slow_answer_is_served_once(server):
+    lossy = server(answered_from=1, answer_after_s=0.5)  # the first answer lost, then slow ones
+    assert call_until_answered(lossy, "first", lossy.wait_until, timeout_s=10.0) == "answer 1"
+    assert len(lossy.sent) == 2  # lost once: repeated after 1 s
+    lossy.answer_after_s = 2.5  # slower than the first repeat would wait
+    assert call_until_answered(lossy, "second", lossy.wait_until, timeout_s=10.0) == "answer 2"
+    assert len(lossy.sent) == 3  # sent once: the server counts one request

@@ -6,6 +6,7 @@ Shell code (rclpy clients). Times are monotonic seconds.
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -17,6 +18,11 @@ from acld_core.retry import REQUEST_RETRY_S, RetriedRequest
 #: Growth of the wait between repeats of a call (1, 2, 4, ... s): a slow answer is not asked for
 #: again and again, a lost one is asked for again within a second.
 CALL_RETRY_GROWTH = 2.0
+
+#: Clients that have had an answer: their server has matched their reader, so no later answer
+#: to them is lost, and a call on them is sent once (a repeat of a slow call would be served
+#: twice, and counted twice by a server that counts what it refuses).
+_ANSWERED_CLIENTS: weakref.WeakSet[Client] = weakref.WeakSet()
 
 #: ``wait_until(predicate, timeout_s)``: return once ``predicate()`` is true or ``timeout_s`` s have
 #: passed, while something spins the client's node (the caller's own spin loop, or a sleep while
@@ -45,7 +51,10 @@ def call_until_answered(
     """Send ``request`` and again while unanswered (:class:`acld_core.retry.RetriedRequest`);
     return the first answer, or None if none came within ``timeout_s``.
 
-    The service must be idempotent: a slow answer and a repeat can both be served. The requests
+    Only the calls of a client that has had no answer yet are repeated: the answer Fast DDS
+    loses is the one to a reader its server has not matched, and a client that has been answered
+    once is matched. The first call's service must be idempotent: a slow answer and a repeat can
+    both be served. The requests
     still pending when the call returns are withdrawn from the client (a late answer to them is
     dropped). Call it after ``client.wait_for_service``.
 
@@ -72,7 +81,9 @@ def call_until_answered(
     Exception
         What the call's future raised (the client was destroyed, the context shut down).
     """
-    return first_answer(
+    if client in _ANSWERED_CLIENTS:
+        retry_s = max(float(timeout_s), retry_s)  # sent once: the wait ends before a repeat is due
+    answer = first_answer(
         lambda: client.call_async(request),
         wait_until,
         timeout_s,
@@ -80,6 +91,9 @@ def call_until_answered(
         growth,
         withdraw=client.remove_pending_request,
     )
+    if answer is not None:
+        _ANSWERED_CLIENTS.add(client)
+    return answer
 
 
 def first_answer(
