@@ -169,6 +169,25 @@ class RosProbe:
             raise TimeoutError(f"service {client.srv_name} did not answer in {timeout_s} s")
         return response
 
+    def call_once(self, client, request, open_request, timeout_s: float = 10.0):
+        """Call a service that counts its calls (a parameter set) exactly once: the fresh client
+        is opened with ``open_request``, a call without effect (acld_ros.services.call_once)."""
+        from acld_ros.services import call_once
+
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f"service {client.srv_name} not available after {timeout_s} s")
+        response = call_once(
+            lambda: client.call_async(request),
+            lambda: client.call_async(open_request),
+            (client, client.srv_name),
+            self.spin_until,
+            timeout_s,
+            withdraw=client.remove_pending_request,
+        )
+        if response is None:
+            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout_s} s")
+        return response
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()

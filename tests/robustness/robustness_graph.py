@@ -180,7 +180,6 @@ class Params:
         self._describe = make(DescribeParameters, f"/{node}/describe_parameters")
         self._get = make(GetParameters, f"/{node}/get_parameters")
         self._set = make(SetParameters, f"/{node}/set_parameters")
-        self._set_answered = False
 
     def names(self) -> list[str]:
         return sorted(self.ros.call(self._list, ListParameters.Request(), self.timeout_s).result.names)
@@ -196,15 +195,12 @@ class Params:
         return {name: from_value(value) for name, value in zip(names, response.values, strict=True)}
 
     def set(self, name: str, kind: int, value) -> SetOutcome:
-        if not self._set_answered:
-            # An empty set first: the one call that may be repeated (a fresh client's answer can
-            # be lost, acld_ros.services), so that each set below reaches the node exactly once
-            # (the nodes count the sets they refuse).
-            self.ros.call(self._set, SetParameters.Request(parameters=[]), self.timeout_s)
-            self._set_answered = True
         request = SetParameters.Request(parameters=[Parameter(name=name, value=to_value(kind, value))])
         requested = time.monotonic()
-        result = self.ros.call(self._set, request, self.timeout_s).results[0]
+        # Sent exactly once: the nodes count the sets they refuse.
+        empty = SetParameters.Request(parameters=[])
+        response = self.ros.call_once(self._set, request, empty, self.timeout_s)
+        result = response.results[0]
         return SetOutcome(bool(result.successful), str(result.reason), requested, time.monotonic())
 
 

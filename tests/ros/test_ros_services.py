@@ -1,4 +1,5 @@
-"""A service call that survives a lost answer (acld_ros.services.call_until_answered).
+"""A service call that survives a lost answer (acld_ros.services.call_until_answered), and one
+sent exactly once (acld_ros.services.call_once).
 
 In-process, no DDS, on a simulated clock: a client whose first answers are lost, as Fast DDS
 loses the answer to a fresh client whose reader its server has not matched yet
@@ -14,7 +15,7 @@ pytest.importorskip("rclpy")
 from rclpy.task import Future
 
 from acld_ros import services
-from acld_ros.services import call_until_answered, sleep_until
+from acld_ros.services import call_once, call_until_answered, first_answer, has_answered, sleep_until
 
 STEP_S = 0.005
 
@@ -24,11 +25,13 @@ class LossyServer:
     later ones are answered ``answer_after_s`` after they were sent, earlier ones are lost."""
 
     def __init__(self, answered_from: int, answer_after_s: float = 0.0) -> None:
+        self.srv_name = "/node/service"
         self.answered_from = answered_from
         self.answer_after_s = answer_after_s
         self.now = 0.0
         self.sent: list[tuple[float, Future]] = []
         self.removed: list[Future] = []
+        self.requests: list = []
 
     def monotonic(self) -> float:
         return self.now
@@ -36,6 +39,7 @@ class LossyServer:
     def call_async(self, request) -> Future:
         future = Future()
         self.sent.append((self.now, future))
+        self.requests.append(request)
         return future
 
     def remove_pending_request(self, future: Future) -> None:
@@ -101,3 +105,54 @@ def test_a_client_answered_once_is_not_repeated_so_a_slow_answer_is_served_once(
     lossy.answer_after_s = 2.5  # slower than the first repeat would wait
     assert call_until_answered(lossy, "second", lossy.wait_until, timeout_s=10.0) == "answer 2"
     assert len(lossy.sent) == 3  # sent once: the server counts one request
+
+
+def test_a_counted_call_is_served_once_after_the_lost_answers_of_its_opening_call(server):
+    lossy = server(answered_from=2, answer_after_s=2.5)  # two answers lost, then slow ones
+    channel = (lossy, "set_parameters")
+    answer = call_once(
+        lambda: lossy.call_async("set"),
+        lambda: lossy.call_async("empty set"),
+        channel,
+        lossy.wait_until,
+        timeout_s=30.0,
+        withdraw=lossy.remove_pending_request,
+    )
+    assert answer == "answer 3"
+    # the opening call repeated at 1 s and 3 s and answered at 5.5 s; the set sent once after
+    assert lossy.requests == ["empty set"] * 3 + ["set"]
+    assert [at for at, _ in lossy.sent] == [0.0, 1.0, 3.0, 5.5]
+    assert has_answered(channel) and not has_answered((lossy, "get_parameters"))
+    answer = call_once(
+        lambda: lossy.call_async("second set"),
+        lambda: lossy.call_async("empty set"),
+        channel,
+        lossy.wait_until,
+        timeout_s=30.0,
+    )
+    assert answer == "answer 4" and lossy.requests[-1] == "second set" and len(lossy.sent) == 5
+
+
+def test_a_counted_call_is_not_sent_when_its_channel_never_opens(server):
+    lossy = server(answered_from=10**6)
+    answer = call_once(
+        lambda: lossy.call_async("set"),
+        lambda: lossy.call_async("empty set"),
+        (lossy, "set_parameters"),
+        lossy.wait_until,
+        timeout_s=4.0,
+    )
+    assert answer is None and "set" not in lossy.requests
+
+
+def test_first_answer_repeats_on_each_channel_until_that_channel_has_answered(server):
+    lossy = server(answered_from=1, answer_after_s=1.5)
+    get = (lossy, "get_parameters")
+    assert first_answer(lambda: lossy.call_async("get"), lossy.wait_until, 10.0, channel=get) == "answer 1"
+    assert len(lossy.sent) == 2
+    # another service of the same sender has not been answered: its slow call is repeated
+    other = first_answer(lambda: lossy.call_async("list"), lossy.wait_until, 10.0, channel=(lossy, "list"))
+    assert other == "answer 2" and len(lossy.sent) == 4
+    # the answered channel: sent once although slower than the first repeat would wait
+    assert first_answer(lambda: lossy.call_async("get"), lossy.wait_until, 10.0, channel=get) == "answer 4"
+    assert len(lossy.sent) == 5

@@ -392,7 +392,7 @@ def _make_node_class():
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
     from acld_ros.parameters import declare
-    from acld_ros.services import first_answer, sleep_until
+    from acld_ros.services import call_once, sleep_until
     from acld_ros.spin import (
         EVENTS_EXECUTOR,
         SubscriptionWaiter,
@@ -563,9 +563,16 @@ def _make_node_class():
                 reason = f"{entry.node} is not running (no parameter service)"
                 return self.view.outcome(entry.name, value, False, reason)
             request = [RosParameter(entry.parameter, value=value)]
-            # Sent again while unanswered: Fast DDS can lose an answer (acld_core.retry).
+            # Sent once, after an empty set has opened the channel (Fast DDS can lose a fresh
+            # client's first answer, and a node counts the sets it refuses): call_once.
             client = self.param_clients[entry.node]
-            answer = first_answer(lambda: client.set_parameters(request), sleep_until, PARAMETER_TIMEOUT_S)
+            answer = call_once(
+                lambda: client.set_parameters(request),
+                lambda: client.set_parameters([]),
+                (client, "set_parameters"),
+                sleep_until,
+                PARAMETER_TIMEOUT_S,
+            )
             if answer is None:
                 reason = f"no answer from {entry.node} in {PARAMETER_TIMEOUT_S:g} s"
                 return self.view.outcome(entry.name, value, False, reason)

@@ -828,7 +828,7 @@ class GraphMonitor:
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
         from rcl_interfaces.srv import SetParameters
 
-        from acld_ros.services import call_until_answered, sleep_until
+        from acld_ros.services import call_once, sleep_until
 
         if isinstance(value, bool):
             parameter_value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
@@ -848,7 +848,15 @@ class GraphMonitor:
         if not client.wait_for_service(timeout_sec=timeout_s):
             return f"parameter service {service} not available"
         request = SetParameters.Request(parameters=[Parameter(name=name, value=parameter_value)])
-        response = call_until_answered(client, request, sleep_until, timeout_s)
+        # Sent once, so a refused set is counted once by the node (acld_ros.services.call_once).
+        response = call_once(
+            lambda: client.call_async(request),
+            lambda: client.call_async(SetParameters.Request(parameters=[])),
+            (client, client.srv_name),
+            sleep_until,
+            timeout_s,
+            withdraw=client.remove_pending_request,
+        )
         if response is None:
             return f"no answer from {service} in {timeout_s} s"
         result = response.results[0]

@@ -955,6 +955,22 @@ def _result(graph: GraphNode, send, what: str, timeout: float):
     return answer
 
 
+def _set_result(graph: GraphNode, client, send, what: str, timeout: float):
+    """The answer to ``send()``, a parameter set, sent exactly once: the node counts the sets
+    it refuses (:func:`acld_ros.services.call_once` opens the channel with an empty set)."""
+    from acld_ros.services import call_once
+
+    try:
+        answer = call_once(
+            send, lambda: client.set_parameters([]), (client, "set_parameters"), graph.spin_until, timeout
+        )
+    except Exception as err:  # what the call's future raised
+        raise CommandError(f"Exception while calling {what}: {err!r}") from err
+    if answer is None:
+        raise CommandError(f"{what} did not answer within {timeout} s")
+    return answer
+
+
 def cmd_param(args: argparse.Namespace) -> int:
     node_name = absolute_name(args.node_name)
     timeout = float(args.timeout)
@@ -1013,8 +1029,8 @@ def cmd_param(args: argparse.Namespace) -> int:
             from rclpy.parameter import get_parameter_value
 
             parameter = ParameterMsg(name=args.parameter_name, value=get_parameter_value(args.value))
-            result = _result(
-                graph, lambda: client.set_parameters([parameter]), "set_parameters", timeout
+            result = _set_result(
+                graph, client, lambda: client.set_parameters([parameter]), "set_parameters", timeout
             ).results[0]
             if result.successful:
                 print("Set parameter successful" + (f": {result.reason}" if result.reason else ""))
@@ -1031,8 +1047,9 @@ def cmd_param(args: argparse.Namespace) -> int:
             parameters = list(parameter_dict_from_yaml_file(args.parameter_file, use_wildcard).values())
         except (OSError, RuntimeError, ValueError, TypeError) as err:
             raise CommandError(f"Cannot load parameter file {args.parameter_file}: {err}") from err
-        results = _result(
+        results = _set_result(
             graph,
+            client,
             lambda: client.load_parameter_file(args.parameter_file, use_wildcard),
             "set_parameters",
             timeout,

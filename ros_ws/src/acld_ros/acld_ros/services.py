@@ -5,6 +5,7 @@ Shell code (rclpy clients). Times are monotonic seconds.
 
 from __future__ import annotations
 
+import threading
 import time
 import weakref
 from collections.abc import Callable
@@ -19,10 +20,30 @@ from acld_core.retry import REQUEST_RETRY_S, RetriedRequest
 #: again and again, a lost one is asked for again within a second.
 CALL_RETRY_GROWTH = 2.0
 
-#: Clients that have had an answer: their server has matched their reader, so no later answer
-#: to them is lost, and a call on them is sent once (a repeat of a slow call would be served
-#: twice, and counted twice by a server that counts what it refuses).
-_ANSWERED_CLIENTS: weakref.WeakSet[Client] = weakref.WeakSet()
+#: A channel is the object that sends a call and the service it calls: an rclpy ``Client`` and
+#: its service name, or an ``AsyncParameterClient`` and one of its services ("set_parameters").
+Channel = tuple[object, str]
+
+#: The services each sender has had an answer from: their server has matched the sender's
+#: reader, so no later answer on that channel is lost, and a call on it is sent once (a repeat
+#: of a slow call would be served twice, and counted twice by a server that counts what it
+#: refuses).
+_ANSWERED: weakref.WeakKeyDictionary[object, set[str]] = weakref.WeakKeyDictionary()
+_ANSWERED_LOCK = threading.Lock()
+
+
+def has_answered(channel: Channel) -> bool:
+    """Whether a call on ``channel`` has had an answer (its later calls are sent once)."""
+    owner, service = channel
+    with _ANSWERED_LOCK:
+        return service in _ANSWERED.get(owner, ())
+
+
+def _record_answer(channel: Channel) -> None:
+    owner, service = channel
+    with _ANSWERED_LOCK:
+        _ANSWERED.setdefault(owner, set()).add(service)
+
 
 #: ``wait_until(predicate, timeout_s)``: return once ``predicate()`` is true or ``timeout_s`` s have
 #: passed, while something spins the client's node (the caller's own spin loop, or a sleep while
@@ -51,10 +72,9 @@ def call_until_answered(
     """Send ``request`` and again while unanswered (:class:`acld_core.retry.RetriedRequest`);
     return the first answer, or None if none came within ``timeout_s``.
 
-    Only the calls of a client that has had no answer yet are repeated: the answer Fast DDS
-    loses is the one to a reader its server has not matched, and a client that has been answered
-    once is matched. The first call's service must be idempotent: a slow answer and a repeat can
-    both be served. The requests
+    Only the calls of a client that has had no answer yet are repeated (see ``channel`` of
+    :func:`first_answer`). The first call's service must be idempotent: a slow answer and a
+    repeat can both be served (:func:`call_once` sends a call exactly once). The requests
     still pending when the call returns are withdrawn from the client (a late answer to them is
     dropped). Call it after ``client.wait_for_service``.
 
@@ -81,19 +101,15 @@ def call_until_answered(
     Exception
         What the call's future raised (the client was destroyed, the context shut down).
     """
-    if client in _ANSWERED_CLIENTS:
-        retry_s = max(float(timeout_s), retry_s)  # sent once: the wait ends before a repeat is due
-    answer = first_answer(
+    return first_answer(
         lambda: client.call_async(request),
         wait_until,
         timeout_s,
         retry_s,
         growth,
         withdraw=client.remove_pending_request,
+        channel=(client, client.srv_name),
     )
-    if answer is not None:
-        _ANSWERED_CLIENTS.add(client)
-    return answer
 
 
 def first_answer(
@@ -103,11 +119,35 @@ def first_answer(
     retry_s: float = REQUEST_RETRY_S,
     growth: float = CALL_RETRY_GROWTH,
     withdraw: Callable[[Future], Any] | None = None,
+    channel: Channel | None = None,
 ) -> Any | None:
     """:func:`call_until_answered` for any call that returns a future (``send``), such as the
-    calls of rclpy's ``AsyncParameterClient``; ``withdraw`` (if given) is applied to each future
-    still pending at the end. Returns the first future's result, or None after ``timeout_s`` s.
+    calls of rclpy's ``AsyncParameterClient``.
+
+    Parameters
+    ----------
+    send : callable
+        Sends the call once and returns its future.
+    wait_until : WaitUntil
+        How to wait while the sender's node is spun.
+    timeout_s : float
+        Longest wait for an answer, s.
+    retry_s, growth : float
+        First wait before a repeat, s, and the factor from one wait to the next.
+    withdraw : callable, optional
+        Applied to each future still pending at the end (``Client.remove_pending_request``).
+    channel : Channel, optional
+        The sender and service of the call. The answer Fast DDS loses is the one to a reader
+        its server has not matched yet, and a channel that has had an answer is matched: a
+        call on it is sent once. Without a channel every call is repeated while unanswered.
+
+    Returns
+    -------
+    result or None
+        The first future's result; None when none came within ``timeout_s``.
     """
+    if channel is not None and has_answered(channel):
+        retry_s = max(float(timeout_s), retry_s)  # sent once: the wait ends before a repeat is due
     schedule = RetriedRequest(retry_s, growth)
     deadline = time.monotonic() + timeout_s
     pending: list[Future] = []
@@ -120,7 +160,10 @@ def first_answer(
             now = time.monotonic()
             done = answered()
             if done is not None:
-                return done.result()
+                result = done.result()
+                if channel is not None:
+                    _record_answer(channel)
+                return result
             if now >= deadline:
                 return None
             if schedule.due(now):
@@ -133,3 +176,44 @@ def first_answer(
             for future in pending:
                 if not future.done():
                     withdraw(future)
+
+
+def call_once(
+    send: Callable[[], Future],
+    open_with: Callable[[], Future],
+    channel: Channel,
+    wait_until: WaitUntil,
+    timeout_s: float,
+    withdraw: Callable[[Future], Any] | None = None,
+) -> Any | None:
+    """Send ``send()`` exactly once on ``channel`` and return its answer (None after
+    ``timeout_s`` s).
+
+    A channel that has had no answer yet is opened first with ``open_with()``, a call without
+    effect on the same service (an empty parameter set), repeated until answered
+    (:func:`first_answer`): so a call the server counts (a refused set) is served once, even
+    when its answer is slower than the first repeat would wait.
+
+    Parameters
+    ----------
+    send, open_with : callable
+        Send the call, and the call without effect, once; each returns its future.
+    channel : Channel
+        The sender and the service both calls go to.
+    wait_until : WaitUntil
+        How to wait while the sender's node is spun.
+    timeout_s : float
+        Longest wait, s, for the opening call and again for the call.
+    withdraw : callable, optional
+        Applied to each future still pending at the end.
+
+    Returns
+    -------
+    result or None
+        The answer to ``send()``; None when the channel did not open or the call was not
+        answered in time.
+    """
+    if not has_answered(channel):
+        if first_answer(open_with, wait_until, timeout_s, withdraw=withdraw, channel=channel) is None:
+            return None
+    return first_answer(send, wait_until, timeout_s, withdraw=withdraw, channel=channel)
