@@ -49,8 +49,9 @@ def kill(process) -> None:
     assert process.wait(10.0) is not None, "the process survived SIGKILL"
 
 
-def stamps_and_values(samples: Timed, axis: str = "x") -> list[tuple[int, float]]:
-    return [(stamp_to_ns(m.header.stamp), getattr(m.vector, axis)) for _, m in samples.items]
+def stamps_and_values(samples: Timed, axis: str = "x", since: float = -math.inf) -> list[tuple[int, float]]:
+    """(stamp ns, value) of the messages the probe received at or after monotonic time ``since``."""
+    return [(stamp_to_ns(m.header.stamp), getattr(m.vector, axis)) for m in samples.since(since)]
 
 
 def test_beam_watchdog_zeroes_the_actuator_when_the_controller_is_killed_and_a_new_one_takes_over(
@@ -138,6 +139,9 @@ def test_controller_reports_stale_input_and_commands_nothing_harmful_when_the_be
     assert ros.spin_until(lambda: len(volts) >= 200, 90.0), launch.logs()
     kill(beam)
     killed_at = time.monotonic()
+    # The beam stamps sample k with its wall-clock instant and publishes it at or after it: no
+    # sample it sent is stamped after its death.
+    died_by_ns = time.time_ns()
     ros.spin_for(4.0)
     # (A killed participant stays in the DDS graph until its lease expires, so the graph cannot
     # tell; samples can.) Any tip sample now comes from another graph on this domain.
@@ -145,9 +149,18 @@ def test_controller_reports_stale_input_and_commands_nothing_harmful_when_the_be
     assert not stray, (
         f"{len(stray)} tip samples from another graph on ROS domain {os.environ['ROS_DOMAIN_ID']}"
     )
-    after = [m.vector.x for m in volts.since(killed_at + 0.5)]
     assert controller.alive(), launch.logs()
-    assert all(v == 0.0 for v in after), f"{len(after)} voltages commanded with no beam, e.g. {after[:3]}"
+    # What the controller commanded is judged by the sample each voltage answers (its stamp),
+    # not by when the probe got it: an answer to a sample the beam sent before it died can
+    # reach the probe late (a reliable writer repairing a lost packet, a starved process).
+    # A command without a beam answers no sample: stamped after the death, or a stamp answered
+    # twice.
+    answered = stamps_and_values(volts)
+    after = stamps_and_values(volts, since=killed_at + 0.5)
+    invented = [(stamp, v) for stamp, v in after if stamp > died_by_ns and v != 0.0]
+    assert not invented, f"{len(invented)} voltages commanded with no beam, e.g. {invented[:3]}"
+    stamps = [stamp for stamp, _ in answered]
+    assert len(stamps) == len(set(stamps)), "a sample answered twice"
     reports = statuses(diagnostics, "acld_controller")
     assert reports, "the controller published no diagnostics"
     level, message, values = reports[-1]
