@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "graph = acld_bringup.graph:main",
+            "compose = acld_bringup.compose:main",
             "experiment = acld_bringup.experiment_cli:main",
             "report = acld_bringup.report:main",
             "foxglove = acld_bringup.foxglove_bridge:main",

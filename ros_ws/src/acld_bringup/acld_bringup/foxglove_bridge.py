@@ -42,7 +42,6 @@ import math
 import os
 import sys
 import threading
-import time
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -89,10 +88,6 @@ SPECTRUM_MIN_SAMPLES = 64
 NICENESS = 10
 #: How often the bridge follows its clients' subscriptions, s.
 FOLLOW_PERIOD_S = 0.2
-#: While streaming: the executor gets EXECUTOR_TURNS turns (parameter calls, events, timers)
-#: every TURN_PERIOD_S, s.
-TURN_PERIOD_S = 0.05
-EXECUTOR_TURNS = 5
 #: How long a set or get waits for the node's parameter service to answer, s.
 PARAMETER_TIMEOUT_S = 3.0
 
@@ -393,13 +388,6 @@ def _make_node_class():
 
     from acld_ros.parameters import declare
     from acld_ros.services import call_once, sleep_until
-    from acld_ros.spin import (
-        EVENTS_EXECUTOR,
-        SubscriptionWaiter,
-        close_executor,
-        make_executor,
-        spin_until_shutdown,
-    )
     from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher
 
     # Best effort: a reliable writer of the loop never waits for, nor resends to, the bridge.
@@ -415,8 +403,6 @@ def _make_node_class():
 
         def __init__(self) -> None:
             super().__init__(FOXGLOVE_NODE)
-            # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
-            os.nice(NICENESS)
             port = int(declare(self, BRIDGE_PARAMETERS)["port"])
             self.view = LiveView()
             self.counts = {"forwarded": 0, "sets": 0, "refused": 0, "subscriptions": 0}
@@ -580,49 +566,6 @@ def _make_node_class():
             current = None if result.successful else self.get_values([entry.name]).get(entry.name)
             return self.view.outcome(entry.name, value, result.successful, result.reason, current)
 
-        def spin_forever(self) -> None:
-            """Spin on the executor of :func:`acld_ros.spin.make_executor`.
-
-            The events executor dispatches each message from its own event: a plain spin.
-            On the single-threaded executor a turn rebuilds a wait set of every entity of the
-            node (its parameter services, the clients of three nodes' parameter services,
-            timers), which costs more than forwarding the message; the streamed messages are
-            therefore taken by a :class:`SubscriptionWaiter` on those subscriptions only, and
-            the executor has a few turns every :data:`TURN_PERIOD_S` for the parameter calls,
-            events and timers.
-            """
-            executor, kind = make_executor(self.context)
-            executor.add_node(self)
-            if kind == EVENTS_EXECUTOR:
-                try:
-                    spin_until_shutdown(executor, self.context)
-                finally:
-                    close_executor(executor, self)
-                return
-            waiter, waited = None, ()
-            next_turn = 0.0
-            try:
-                while self.context.ok():
-                    current = tuple(self.ros_subscriptions.values())
-                    if current != waited:
-                        if waiter is not None:
-                            waiter.close()
-                        waiter = SubscriptionWaiter(self, list(current)) if current else None
-                        waited = current
-                    if waiter is None:
-                        executor.spin_once(timeout_sec=TURN_PERIOD_S)
-                        continue
-                    waiter.wait(TURN_PERIOD_S)
-                    now = time.monotonic()
-                    if now >= next_turn:
-                        next_turn = now + TURN_PERIOD_S
-                        for _ in range(EXECUTOR_TURNS):
-                            executor.spin_once(timeout_sec=0.0)
-            finally:
-                close_executor(executor, self)
-                if waiter is not None:
-                    waiter.close()
-
         def close(self) -> None:
             self.server.stop()
 
@@ -670,8 +613,10 @@ def _message_class(type_name: str):
 def main(args: Sequence[str] | None = None) -> int:
     from acld_ros.spin import run_node
 
-    node_class = _make_node_class()
-    return run_node(node_class, list(args) if args is not None else None)
+    # The loop's nodes go first on a busy machine: the live view's own process runs at a lower
+    # priority (in a container it shares the loop's).
+    os.nice(NICENESS)
+    return run_node(_make_node_class(), list(args) if args is not None else None)
 
 
 if __name__ == "__main__":

@@ -2,10 +2,13 @@
 
 One session is one graph: the beam, the speaker, the controller and the recorder (optionally
 a voltage excitation source for identification, the identifier, and the Foxglove live view
-with ``--foxglove [PORT]``), each a separate process
-started with ``ros2 run PKG EXE --ros-args --params-file FILE``. The one parameter file is
-standard ROS 2 YAML with a section per node name; :func:`session_parameters` makes it from
-the options (on top of an optional base file), and it is written beside the bag.
+with ``--foxglove [PORT]``). By default they run composed, in one container process
+(``ros2 run acld_bringup compose beam speaker hinf record ... --ros-args --params-file FILE``,
+:mod:`acld_bringup.compose`: one executor, no process hop between them); with
+``--process-per-node`` each is a separate process started with
+``ros2 run PKG EXE --ros-args --params-file FILE``. The one parameter file is standard ROS 2
+YAML with a section per node name; :func:`session_parameters` makes it from the options (on
+top of an optional base file), and it is written beside the bag.
 
 Supervision (the core below has no ROS in it and is tested without a graph):
 
@@ -16,15 +19,17 @@ Supervision (the core below has no ROS in it and is tested without a graph):
   subscription from each node that takes it, ``lockstep_wait_subscribers``; the speaker,
   excitation and controller wait for those takers before they start, so that every reader
   has sample 1: :mod:`acld_core.lockstep`);
-* the session ends when its duration has passed (sim seconds in lockstep, read from
-  ``/clock``; wall seconds in realtime), on Ctrl-C / SIGTERM, or when a child dies;
+* the session ends when its duration has passed (wall seconds in realtime; in lockstep the
+  beam takes exactly ``duration / dt`` steps, ``lockstep_duration_s``, and the session ends
+  when the inputs applied over its last step are seen on ``/acld/applied_voltage``), on
+  Ctrl-C / SIGTERM, or when a child dies;
 * stop order: the controller is first switched to ``off`` through its parameter service and
   stopped (so the beam's watchdog holds the actuator at 0 V), then the excitation, speaker,
   beam and identifier, and the recorder last, so that its bag is finalized with everything
   the others published. In lockstep the beam (the clock) is stopped right after the switch to
   ``off``, and the others ``LOCKSTEP_DRAIN_S`` later, so that samples still on their way to
   the recorder arrive while their writers live. Each child gets SIGINT, then SIGTERM, then
-  SIGKILL.
+  SIGKILL. A container stops its nodes in the same order (``--drain``), on one SIGINT.
 * a child that dies on its own is reported with its exit code, the rest of the graph is
   stopped in the same safe order and the command exits with status 3.
 
@@ -55,6 +60,7 @@ from ament_index_python.packages import get_package_share_directory
 from acld_bringup.errors import GraphError
 from acld_bringup.parent_death import tied_command
 from acld_core.contract import (
+    APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
     BEAM_TEMPERATURE_RANGE_C,
     CLOCK_MODES,
@@ -69,6 +75,7 @@ from acld_core.contract import (
     FOXGLOVE_PORT,
     IDENTIFIER_NODE,
     RECORDER_NODE,
+    SAMPLE_PERIOD_S,
     SAMPLE_RATE_HZ,
     SPEAKER_NODE,
     SPEAKER_SIGNALS,
@@ -79,8 +86,10 @@ from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait
 from acld_core.parameters import DOUBLE, INTEGER, ParameterSpec
 from acld_core.safe_files import read_plain_yaml
 
-#: Roles of the graph's children, in start order.
+#: Roles of the graph's nodes, in start order.
 START_ORDER = ("recorder", "identifier", "controller", "excitation", "speaker", "foxglove", "beam")
+#: The one child of a composed session: the container of every node.
+CONTAINER = "compose"
 #: Lockstep: time between stopping the beam and stopping the rest, s (see Supervisor).
 LOCKSTEP_DRAIN_S = 1.0
 #: Roles whose node subscribes to the laser topic /acld/tip_displacement.
@@ -98,6 +107,16 @@ EXECUTABLES: dict[str, tuple[str, str, str]] = {
     "identifier": ("acld_identification", "identifier", IDENTIFIER_NODE),
     "excitation": ("acld_bringup", "graph", EXCITATION_NODE),
     "foxglove": ("acld_bringup", "foxglove", FOXGLOVE_NODE),
+}
+#: role -> name of the node in ``ros2 run acld_bringup compose NAME ...`` (acld_bringup.compose).
+COMPOSE_NAMES: dict[str, str] = {
+    "beam": "beam",
+    "speaker": "speaker",
+    "controller": "hinf",
+    "recorder": "record",
+    "identifier": "identifier",
+    "excitation": "excite",
+    "foxglove": "foxglove",
 }
 
 
@@ -149,6 +168,8 @@ class SessionOptions:
     foxglove_port : int, optional
         Also run the Foxglove live view (``acld_bringup foxglove``) on ws://127.0.0.1:PORT
         (0: any free port); None runs none.
+    process_per_node : bool
+        One process per node; False (the default) runs them composed in one container.
     """
 
     bag: Path
@@ -166,6 +187,7 @@ class SessionOptions:
     swaps: tuple[tuple[float, str], ...] = ()
     changes: tuple[tuple[float, str, str, Any], ...] = ()
     foxglove_port: int | None = None
+    process_per_node: bool = False
 
     def __post_init__(self) -> None:
         if self.treatment not in TREATMENTS:
@@ -258,6 +280,9 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         if options.law is not None or options.excitation_v > 0:
             inputs.insert(0, CONTROL_VOLTAGE.name)
         beam["lockstep_wait_for"] = ",".join(inputs)
+        # Exactly duration / dt steps, then none: the session's length does not depend on when
+        # the stop reaches the beam.
+        beam["lockstep_duration_s"] = float(options.duration_s)
         # ... and until everything that takes the laser samples is matched, and the writers of
         # the speaker, the controller and the excitation have seen those takers first, so that
         # every reader has sample 1 however late its discovery came (acld_core.lockstep).
@@ -358,10 +383,12 @@ class GraphNode:
     parameters: Mapping[str, Any]
 
     def command(self, params_file: str | os.PathLike) -> list[str]:
-        """``ros2 run`` command line of this node with the session's parameter file."""
+        """``ros2 run`` command line of this node with the session's parameter file (a
+        container, ``name`` empty, takes no node-name remapping: it would rename every node)."""
+        remap = ["-r", f"__node:={self.name}"] if self.name else []
         return [
             "ros2", "run", self.package, self.executable, *self.arguments,
-            "--ros-args", "-r", f"__node:={self.name}", "--params-file", str(params_file),
+            "--ros-args", *remap, "--params-file", str(params_file),
         ]  # fmt: skip
 
 
@@ -393,6 +420,19 @@ def graph_nodes(options: SessionOptions, base: Mapping[str, Any] | None = None) 
     return nodes
 
 
+def graph_container(options: SessionOptions, base: Mapping[str, Any] | None = None) -> GraphNode:
+    """The container of a composed session (``ros2 run acld_bringup compose NAME ...``): its
+    ``parameters`` are the whole parameter file, a section per node.
+
+    In lockstep it drains LOCKSTEP_DRAIN_S after the beam stopped, as the supervisor does
+    between the processes of a session run one process per node.
+    """
+    document = session_parameters(options, base)
+    names = tuple(COMPOSE_NAMES[role] for role in options.roles)
+    drain = ("--drain", f"{LOCKSTEP_DRAIN_S:g}") if options.clock == "lockstep" else ()
+    return GraphNode(CONTAINER, "acld_bringup", "compose", "", (*names, *drain), document)
+
+
 def child_command(role: str, params_file: str | os.PathLike) -> list[str]:
     """``ros2 run`` command line of one child."""
     package, executable, node = EXECUTABLES[role]
@@ -416,6 +456,7 @@ LAUNCH_DESCRIPTIONS: dict[str, str] = {
     "excitation": "RMS V of a white voltage excitation (needs controller:=none)",
     "identifier": "also start the identifier node (true/false)",
     "foxglove": "also start the Foxglove live view on this port (empty: none)",
+    "process_per_node": "one process per node (true/false; false: every node in one container)",
 }
 
 
@@ -482,8 +523,9 @@ def options_from_launch_arguments(values: Mapping[str, str]) -> tuple[SessionOpt
         except ValueError as err:
             raise GraphError(f"{name} must be a number, got {text[name]!r}") from err
 
-    if text["identifier"].lower() not in ("true", "false"):
-        raise GraphError(f"identifier must be true or false, got {text['identifier']!r}")
+    for flag in ("identifier", "process_per_node"):
+        if text[flag].lower() not in ("true", "false"):
+            raise GraphError(f"{flag} must be true or false, got {text[flag]!r}")
     port = None
     if text["foxglove"]:
         try:
@@ -503,6 +545,7 @@ def options_from_launch_arguments(values: Mapping[str, str]) -> tuple[SessionOpt
         excitation_v=number("excitation"),
         identifier=text["identifier"].lower() == "true",
         foxglove_port=port,
+        process_per_node=text["process_per_node"].lower() == "true",
     )
     return options, (read_params_file(params_file) if params_file else None)
 
@@ -616,10 +659,12 @@ def stop_sequence(roles: Sequence[str], lockstep: bool = False) -> list[str]:
 
 
 def start_sequence(roles: Sequence[str]) -> list[str]:
-    """The roles in start order."""
+    """The roles in start order (a container, :data:`CONTAINER`, alone)."""
+    if list(roles) == [CONTAINER]:
+        return [CONTAINER]
     unknown = [role for role in roles if role not in START_ORDER]
     if unknown:
-        raise GraphError(f"unknown roles {unknown}; expected some of {START_ORDER}")
+        raise GraphError(f"unknown roles {unknown}; expected some of {START_ORDER} or {CONTAINER} alone")
     return [role for role in START_ORDER if role in roles]
 
 
@@ -752,7 +797,7 @@ class Supervisor:
         if self._stopped:
             return outcome
         self._stopped = True
-        if self.before_stop is not None and "controller" in self.children:
+        if self.before_stop is not None and ({"controller", CONTAINER} & set(self.children)):
             try:
                 self.before_stop()
             except Exception as err:  # the stop must go on whatever the parameter call did
@@ -793,8 +838,14 @@ class GraphMonitor:
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0
         self.clock_messages = 0
+        #: Lockstep: stamp of the newest report of applied inputs, s (the beam's last step
+        #: closed: its report stamped t_N comes after the step's inputs were applied).
+        self.stepped_s = 0.0
         if lockstep:
+            from geometry_msgs.msg import Vector3Stamped
+
             self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
+            self.node.create_subscription(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, self._on_applied, 10)
         self._lock = threading.Lock()
         self._clients: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -804,6 +855,9 @@ class GraphMonitor:
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
         self.clock_messages += 1
+
+    def _on_applied(self, msg) -> None:
+        self.stepped_s = max(self.stepped_s, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
 
     def _spin(self) -> None:
         while self._running and self.context.ok():
@@ -903,7 +957,12 @@ def run_session(
     document = session_parameters(options, base_params)
     params_file = write_params_file(params_path_for(bag), document)
     log_dir = Path(log_dir) if log_dir is not None else bag.with_name(bag.name + ".logs")
-    commands = {node.role: node.command(params_file.resolve()) for node in graph_nodes(options, base_params)}
+    if options.process_per_node:
+        commands = {
+            node.role: node.command(params_file.resolve()) for node in graph_nodes(options, base_params)
+        }
+    else:
+        commands = {CONTAINER: graph_container(options, base_params).command(params_file.resolve())}
     env = dict(env) if env is not None else dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
     saved_env = {key: os.environ.get(key) for key in ("ROS_DOMAIN_ID",)}
@@ -928,7 +987,7 @@ def run_session(
         commands,
         log_dir,
         env=env,
-        before_stop=switch_off,
+        before_stop=switch_off if options.law is not None else None,
         on_event=on_event,
         lockstep_drain_s=LOCKSTEP_DRAIN_S if lockstep else None,
     )
@@ -938,7 +997,8 @@ def run_session(
             previous[signum] = signal.signal(signum, lambda *_: supervisor.interrupt())
     try:
         nodes = {role: EXECUTABLES[role][2] for role in options.roles}
-        failed = supervisor.start(ready=lambda role: nodes[role] in monitor.node_names())
+        # A container's nodes start together, in start order, inside it: nothing to wait for.
+        failed = supervisor.start(ready=lambda role: nodes.get(role, role) in monitor.node_names())
         if failed is not None:
             code = supervisor.children[failed].poll()
             supervisor.on_event(f"{failed} exited while starting with code {code}")
@@ -955,6 +1015,9 @@ def run_session(
         def elapsed() -> float:
             return monitor.sim_time_s if lockstep else time.monotonic() - start_wall
 
+        # Lockstep: the beam's last step (duration / dt) closed, up to rounding of the stamps.
+        last_step_s = options.duration_s - 0.5 * SAMPLE_PERIOD_S
+
         def done() -> bool:
             now = elapsed()
             while events and now >= events[0][0]:
@@ -965,6 +1028,8 @@ def run_session(
                 )
             if progress is not None:
                 progress(now)
+            if lockstep:
+                return monitor.stepped_s >= last_step_s
             return now >= options.duration_s
 
         return supervisor.watch(done)
@@ -990,15 +1055,15 @@ EXCITATION_PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 
 
-def excitation_main(args: Sequence[str]) -> int:
-    """Run the ``acld_excitation`` node (``graph excite --ros-args ...``)."""
+def excitation_class():
+    """The ``acld_excitation`` node class (rclpy is imported here, not with this module)."""
     import numpy as np
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
     from acld_ros.parameters import declare
-    from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
+    from acld_ros.spin import laser_start_ready, start_when
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
     class Excitation(Node):
@@ -1014,7 +1079,6 @@ def excitation_main(args: Sequence[str]) -> int:
             wait = int(values[WAIT_SUBSCRIBERS])
             self.wait_subscribers = wait if self.lockstep else 0
             self.publisher = None
-            self.clock_subscriptions: list = []
             if not self.lockstep:
                 self.publisher = self.create_publisher(
                     Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(False)
@@ -1022,25 +1086,16 @@ def excitation_main(args: Sequence[str]) -> int:
                 self.create_timer(1.0 / self.rate, self.on_timer)
                 return
             # The /clock reader from the start (the beam waits for the publisher, not for it).
-            self.clock_subscriptions = [
-                self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)
-            ]
+            self.create_subscription(Clock, CLOCK_TOPIC, self.on_clock, SIGNAL_QOS)
             if not self.wait_subscribers:
                 self.start_publishing()
             else:
                 self.get_logger().info(start_wait_line(self.wait_subscribers, EXCITATION_STARTS))
+                start_when(self, laser_start_ready(self, self.wait_subscribers), self.start_publishing)
 
-        def start_publishing(self) -> list:
+        def start_publishing(self) -> None:
             # Rule 2 of acld_core.lockstep: the writer, created once every reader is known.
             self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(True))
-            return self.clock_subscriptions
-
-        def spin_forever(self) -> None:
-            if self.publisher is None:
-                ready = laser_start_ready(self, self.wait_subscribers)
-                spin_waiting_on(self, self.start_publishing, 0.1, ready=ready)
-            else:
-                spin_waiting_on(self, self.clock_subscriptions or None, 0.1)
 
         def value(self, stamp_ns: int) -> float:
             # A pure function of (seed, sample index): reproducible, independent of delivery.
@@ -1062,7 +1117,14 @@ def excitation_main(args: Sequence[str]) -> int:
         def on_timer(self) -> None:
             self.publish_at(self.get_clock().now().nanoseconds)
 
-    return run_node(Excitation, list(args))
+    return Excitation
+
+
+def excitation_main(args: Sequence[str]) -> int:
+    """Run the ``acld_excitation`` node (``graph excite --ros-args ...``)."""
+    from acld_ros.spin import run_node
+
+    return run_node(excitation_class(), list(args))
 
 
 # --------------------------------------------------------------------------------------------
@@ -1072,8 +1134,9 @@ def excitation_main(args: Sequence[str]) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run acld_bringup graph",
-        description="Start the beam, speaker, controller and recorder as separate processes from one "
-        "parameter file, supervise them and stop them safely (controller off first, recorder last).",
+        description="Start the beam, speaker, controller and recorder from one parameter file, composed "
+        "in one process (default) or one process each, supervise them and stop them safely "
+        "(controller off first, recorder last).",
     )
     parser.add_argument("--treatment", choices=TREATMENTS, default="acld")
     parser.add_argument(
@@ -1118,6 +1181,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="PORT",
         help=f"also start the Foxglove live view on ws://{FOXGLOVE_HOST}:PORT (default port {FOXGLOVE_PORT})",
+    )
+    parser.add_argument(
+        "--process-per-node",
+        action="store_true",
+        help="one process per node (fault tests, a rig); default: every node in one container process",
     )
     parser.add_argument(
         "--swap",
@@ -1191,8 +1259,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             swaps=tuple(parse_swap(text) for text in args.swap),
             changes=tuple(parse_change(text) for text in args.set),
             foxglove_port=args.foxglove,
+            process_per_node=args.process_per_node,
         )
-        print(f"[graph] session {bag}: {', '.join(options.roles)}", file=sys.stderr, flush=True)
+        arrangement = "one process per node" if options.process_per_node else "composed"
+        print(
+            f"[graph] session {bag}: {', '.join(options.roles)} ({arrangement})", file=sys.stderr, flush=True
+        )
         outcome = run_session(options, base, install_signal_handlers=True)
     except GraphError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -43,7 +43,7 @@ from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import CONTROLLER_NODE, SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, spin_waiting_on
+from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, start_when
 from acld_ros.topics import (
     SIGNAL_QOS,
     DiagnosticsPublisher,
@@ -54,8 +54,6 @@ from acld_ros.topics import (
 
 #: Wall time without a tip sample after which /diagnostics reports the input as stale, s.
 STALE_INPUT_S = 1.0
-#: How often the sample loop gives the executor a turn (parameter services, diagnostics), s.
-TURN_PERIOD_S = 0.02
 #: Longest wall time a check off the sample path (a controller_file read and checked, a PD's
 #: closed loop) may take, s; a slower one is refused (the built-in designs' files take
 #: milliseconds).
@@ -112,6 +110,7 @@ class ControllerNode(Node):
             self._subscribe_samples()
         else:
             self.get_logger().info(start_wait_line(self._wait_subscribers, START_WAIT_STARTS))
+            start_when(self, laser_start_ready(self, self._wait_subscribers), self._subscribe_samples)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="acld_controller_checks")
         # The controller_file checks' process, importing while the node starts (at the lowest
         # CPU priority: its second of imports must not slow the start of a session), so that a
@@ -234,25 +233,13 @@ class ControllerNode(Node):
         self.compute_total_s += elapsed
         self.compute_max_s = max(self.compute_max_s, elapsed)
 
-    def _subscribe_samples(self) -> list:
+    def _subscribe_samples(self) -> None:
         """The tip subscription. In lockstep with ``lockstep_wait_subscribers`` it is created
         when the other takers' subscriptions are seen (rule 2 of :mod:`acld_core.lockstep`):
         the beam, which waits for this one too, then knows the voltage writer is matched to
         every reader of the session."""
         self.subscription = self.create_subscription(Vector3Stamped, TIP_TOPIC, self._on_sample, SIGNAL_QOS)
         self._sample_waiter.add(self.subscription)
-        return [self.subscription]
-
-    def spin_forever(self) -> None:
-        """Wait on the tip samples alone; parameter services and diagnostics get a turn at most
-        every :data:`TURN_PERIOD_S` (:func:`acld_ros.spin.spin_waiting_on`: an executor
-        turn per sample costs more than the control law itself). Safe for the bumpless bound:
-        a parameter set handled at any moment is applied at a sample boundary by the bank."""
-        if self.subscription is None:
-            ready = laser_start_ready(self, self._wait_subscribers)
-            spin_waiting_on(self, self._subscribe_samples, TURN_PERIOD_S, ready=ready)
-            return
-        spin_waiting_on(self, [self.subscription], TURN_PERIOD_S)
 
     def _diagnostics(self):
         b = self.bank

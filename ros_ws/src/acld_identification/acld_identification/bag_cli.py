@@ -241,7 +241,8 @@ def record(args: argparse.Namespace) -> int:
         if args.regex:
             print("[WARN] [ros2bag]: --all or --all-topics will override --regex", file=sys.stderr)
     custom_data = dict(pair.split("=", 1) for pair in args.custom_data or [])
-    from acld_identification.recorder_node import RecorderNode, RecordSelection, run_recorder
+    from acld_identification.recorder_node import RecorderNode, RecordSelection
+    from acld_ros.spin import run_node
 
     selection = RecordSelection(
         topics=tuple(args.topics),
@@ -252,7 +253,7 @@ def record(args: argparse.Namespace) -> int:
         include_hidden=args.include_hidden_topics,
         contract=False,
     )
-    return run_recorder(
+    return run_node(
         lambda: RecorderNode(
             output=uri,
             selection=selection,

@@ -9,13 +9,15 @@ missing, foreign, empty or truncated bag is refused at start with what could be 
 is not installed here is skipped with a warning (the others are played); a gap between two
 recorded messages longer than ``max_gap_s`` is reported and skipped instead of waited through.
 What to play and when is decided by :mod:`acld_identification.playback` (no rclpy); this node
-wires it to parameters, publishers, /clock and an executor.
+wires it to parameters, publishers, /clock and the cooperative step of
+:func:`acld_ros.spin.spin_nodes` (it plays in the executor's thread, alone or in a container).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -37,7 +39,7 @@ from acld_identification.playback import (
 )
 from acld_identification.recorder_node import message_class
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import close_executor, make_executor, run_node
+from acld_ros.spin import run_node
 from acld_ros.topics import ns_to_stamp
 
 #: Longest wait for subscribers to be matched before playing, s.
@@ -48,6 +50,9 @@ DISCOVERY_SETTLE_S = 0.5
 PROGRESS_PERIOD_S = 0.2
 #: Longest sleep before a message is due, s: how soon a live change of ``rate`` applies.
 WAIT_TURN_S = 0.05
+#: Longest blocking wait for the subscribers' acknowledgements before the executor's next
+#: turn, ns.
+ACK_WAIT_NS = 1_000_000
 
 
 def _qos(profiles) -> QoSProfile:
@@ -137,6 +142,7 @@ class PlayerNode(Node):
         self._next_clock = 0.0
         self._next_progress = 0.0
         self._status = "R"
+        self._playing: Iterator[float] | None = None
 
     def _on_set(self, parameters):
         for parameter in parameters:
@@ -155,13 +161,26 @@ class PlayerNode(Node):
 
     # ----------------------------------------------------------------------------------------
 
-    def _wait_for_discovery(self) -> None:
+    # The playback is a generator that yields how long (s) the executor may spin before it
+    # goes on: the node's cooperative step (:meth:`step`) advances it, so the player shares
+    # its thread with the executor's other nodes and never blocks them.
+
+    def step(self) -> float | None:
+        """The cooperative step (:data:`acld_ros.spin.Step`): play on; None once played."""
+        if self._playing is None:
+            self._playing = self._play()
+        try:
+            return next(self._playing)
+        except StopIteration:
+            return None
+
+    def _wait_for_discovery(self) -> Iterator[float]:
         """Until every subscriber the graph lists is matched and the counts are stable for
         DISCOVERY_SETTLE_S (at most DISCOVERY_TIMEOUT_S)."""
         start = time.monotonic()
         last, stable_since = None, start
         while time.monotonic() - start < DISCOVERY_TIMEOUT_S:
-            self._spin_once(0.05)
+            yield 0.05
             counts = tuple(
                 (publisher.get_subscription_count(), self.count_subscribers(topic))
                 for topic, publisher in self._pubs.items()
@@ -172,20 +191,25 @@ class PlayerNode(Node):
             if matched and time.monotonic() - stable_since >= DISCOVERY_SETTLE_S:
                 return
 
-    def _sleep(self, seconds: float, bag_now=None) -> None:
-        """Spin for ``seconds`` (parameter services, /clock, progress line)."""
+    def _sleep(self, seconds: float, bag_now=None) -> Iterator[float]:
+        """Let the executor spin for ``seconds`` (parameter services, /clock, progress line)."""
         deadline = time.monotonic() + seconds
         while True:
             self._tick(bag_now)
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            self._spin_once(min(left, 0.02 if self._clock_publisher else 0.05))
+            yield min(left, 0.02 if self._clock_publisher else 0.05)
 
-    def _spin_once(self, timeout_s: float) -> None:
-        """One turn of the player's executor (acld_ros.spin.make_executor's), at most
-        ``timeout_s`` (s); the events executor returns early after a callback."""
-        self._executor.spin_once(timeout_sec=timeout_s)
+    def _acked(self, publishers, timeout_s: float | None) -> Iterator[float]:
+        """Until every subscriber acknowledged what ``publishers`` sent (at most ``timeout_s``,
+        None: no limit), in short blocking waits with an executor turn between two."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        for publisher in publishers:
+            while not publisher.wait_for_all_acked(Duration(nanoseconds=ACK_WAIT_NS)):
+                if deadline is not None and time.monotonic() >= deadline:
+                    return
+                yield 0.0
 
     def _tick(self, bag_now) -> None:
         """/clock at clock_hz and the progress line, from the playback time ``bag_now()`` (ns)."""
@@ -212,41 +236,27 @@ class PlayerNode(Node):
             flush=True,
         )
 
-    def spin_forever(self) -> None:
-        """Play the bag (called by run_node), then return; with ``loop``, until stopped."""
-        self._executor, _ = make_executor(self.context)
-        self._executor.add_node(self)
-        try:
-            self._play()
-        finally:
-            close_executor(self._executor, self)
-
-    def _play(self) -> None:
-        self._wait_for_discovery()
+    def _play(self) -> Iterator[float]:
+        yield from self._wait_for_discovery()
         options = self.options
         first_ns, _ = options.window(self.info.start_ns)
         while True:
             if options.delay_s > 0:
                 self._status = "D"
-                self._sleep(options.delay_s, lambda: first_ns)
+                yield from self._sleep(options.delay_s, lambda: first_ns)
                 self._status = "R"
-            self._play_once(first_ns)
+            yield from self._play_once(first_ns)
             if not options.loop:
                 break
         timeout_ms = options.wait_for_all_acked_ms
-        for publisher in self._pubs.values():
-            if timeout_ms == 0:
-                while not publisher.wait_for_all_acked(Duration(seconds=1.0)):
-                    pass
-            else:
-                publisher.wait_for_all_acked(
-                    Duration(nanoseconds=(timeout_ms if timeout_ms > 0 else 2000) * 1_000_000)
-                )
+        yield from self._acked(
+            self._pubs.values(), None if timeout_ms == 0 else (timeout_ms if timeout_ms > 0 else 2000) * 1e-3
+        )
         if options.progress:
             print()
         print(f"played {self.published} messages from {self._path}", file=sys.stderr)
 
-    def _play_once(self, first_ns: int) -> None:
+    def _play_once(self, first_ns: int) -> Iterator[float]:
         options = self.options
         _, last_ns = options.window(self.info.start_ns)
         clock = self._playback = PlaybackClock(first_ns, self._rate, time.monotonic_ns(), options.max_gap_s)
@@ -268,8 +278,7 @@ class PlayerNode(Node):
                 if (self.published + 1) % ACK_EVERY == 0:
                     # Pace to what the graph has taken, on every topic: a writer's history
                     # holds at most 2 * ACK_EVERY messages per topic.
-                    for each in self._pubs.values():
-                        each.wait_for_all_acked(Duration(seconds=10.0))
+                    yield from self._acked(self._pubs.values(), 10.0)
                 if options.progress:
                     self._tick(lambda m=message: m.log_time_ns)
             else:
@@ -286,7 +295,7 @@ class PlayerNode(Node):
                 if wait_s <= 0:
                     self._tick(bag_now)
                 while wait_s > 0:
-                    self._sleep(min(wait_s, WAIT_TURN_S), bag_now)
+                    yield from self._sleep(min(wait_s, WAIT_TURN_S), bag_now)
                     wait_s = clock.wait_s(message.log_time_ns, time.monotonic_ns())
                 publisher.publish(message.data)
             self.published += 1

@@ -9,10 +9,11 @@ selected topics as soon as a publisher is discovered, with a QoS compatible with
 publisher's (:func:`acld_ros.topics.matching_qos`). Chunks are closed at least every second, so
 a SIGKILL loses at most the last second.
 
-SIGINT and SIGTERM finalize the bag (:func:`run_recorder`): the signal only sets a flag that
-the spin loop checks (:class:`~acld_identification.recorder_session.StopSignals`), so the
-finalization runs in the main thread with the ROS context still up, and no exception lands in
-the middle of a write.
+SIGINT and SIGTERM finalize the bag (:func:`acld_ros.spin.run_nodes`, alone or in a
+container): the signal only sets a flag that the spin loop checks
+(:class:`~acld_core.stop_signals.StopSignals`), so the finalization (:meth:`RecorderNode.close`)
+runs in the main thread with the ROS context still up, and no exception lands in the middle
+of a write.
 
 A write that fails (disk full, quota, I/O error) stops the recording: nothing more is written,
 the bag is finalized as far as the disk allows (else it stays readable up to its last complete
@@ -27,15 +28,11 @@ import time
 from dataclasses import replace
 from functools import partial
 
-import rclpy
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 
 from acld_core.contract import BEAM_NODE, PARAMETER_EVENTS_TOPIC, RECORDER_NODE
 from acld_core.parameters import STRING, STRING_ARRAY, ParameterSpec
@@ -47,10 +44,9 @@ from acld_identification.recorder_session import (
     DISCOVERED_TOPICS,
     RecorderSession,
     RecordSelection,
-    StopSignals,
 )
 from acld_ros.parameters import declare, guard_parameter_sets
-from acld_ros.spin import close_executor, executor_kind, make_executor
+from acld_ros.spin import run_node
 from acld_ros.topics import DEEP_QUEUE_DEPTH, DEEP_READER_QOS, matching_qos
 
 __all__ = [
@@ -61,7 +57,6 @@ __all__ = [
     "RecordSelection",
     "RecorderNode",
     "message_class",
-    "run_recorder",
 ]
 
 #: The node's parameters (read-only). ``output``'s default is rosbag2's timestamped name, made
@@ -79,8 +74,6 @@ RECORDER_PARAMETERS: tuple[ParameterSpec, ...] = (
 QUEUE_DEPTH = DEEP_QUEUE_DEPTH
 #: Longest time the finalization spends writing what was queued at the stop, s.
 DRAIN_LIMIT_S = 5.0
-#: Turn of the executor, s: a stop signal or a failed write is seen at most this late.
-STOP_POLL_S = 0.2
 
 
 def message_class(type_name: str):
@@ -190,6 +183,16 @@ class RecorderNode(Node):
         """Why recording stopped early (a write failed), or None."""
         return self.session.failure
 
+    @property
+    def exit_code(self) -> int:
+        """The process's exit code as far as this node goes: 1 once a write failed."""
+        return 1 if self.session.failure is not None else 0
+
+    def step(self) -> float | None:
+        """The cooperative step (:data:`acld_ros.spin.Step`): None once a write failed, which
+        ends the process (the graph sees its recorder die); the bag is finalized by :meth:`close`."""
+        return None if not self.session.recording else 1.0
+
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
         # One callback per topic, made here: the message path builds no closure per message.
         offered = partial(self._offered_profiles, topic)
@@ -296,59 +299,9 @@ def plain_value(value) -> object:
     )
 
 
-def run_recorder(factory, args: list[str] | None = None) -> int:
-    """Run a recorder until SIGINT or SIGTERM, then finalize its bag; the exit code.
-
-    rclpy's own signal handling is off: it shuts the context down from its signal thread
-    while the main thread may still be writing or finalizing, which made the drain and
-    ``destroy_node`` fail now and then (an RCLError traceback after the bag was finalized).
-    Here :class:`StopSignals` only sets a flag; the loop sees it when the executor's turn
-    returns (at most STOP_POLL_S later: a Python signal handler runs between two turns), and
-    the bag is drained, finalized and the node destroyed with the context still up, the
-    signals ignored meanwhile. The executor is :func:`acld_ros.spin.make_executor`'s.
-    """
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    executor = None
-    with StopSignals() as stop:
-        try:
-            try:
-                executor_kind()
-                node = factory()
-            except (ValueError, OSError, RuntimeError) as err:
-                print(f"error: {err}", file=sys.stderr)
-                return 2
-            executor, _ = make_executor(node.context)
-            executor.add_node(node)
-            # One turn per message; the context is asked at most every STOP_POLL_S (each ask
-            # takes its lock), and a turn on a context shut down meanwhile ends the loop too.
-            context, session = node.context, node.session
-            next_check = time.monotonic()
-            while not stop.requested and session.recording:
-                now = time.monotonic()
-                if now >= next_check:
-                    if not context.ok():
-                        break
-                    next_check = now + STOP_POLL_S
-                try:
-                    executor.spin_once(timeout_sec=STOP_POLL_S)
-                except (ExternalShutdownException, _rclpy.RCLError):
-                    if context.ok():
-                        raise
-                    break
-        finally:
-            with stop.held():
-                if node is not None:
-                    node.close()
-                    if executor is not None:
-                        close_executor(executor, node)
-                    node.destroy_node()
-                rclpy.try_shutdown()
-    return 1 if node is not None and node.failure is not None else 0
-
-
 def main(args: list[str] | None = None) -> int:
-    return run_recorder(RecorderNode, args)
+    """Entry point of ``ros2 run acld_identification record``."""
+    return run_node(RecorderNode, args)
 
 
 if __name__ == "__main__":

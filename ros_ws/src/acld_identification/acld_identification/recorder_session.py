@@ -1,12 +1,11 @@
-"""What a recorder decides, without ROS: topics, stamps, splits, finalization, a full disk, a stop.
+"""What a recorder decides, without ROS: topics, stamps, splits, finalization, a full disk.
 
 :class:`RecorderSession` takes the raw CDR bytes a subscription received and writes them to a
 rosbag2-layout MCAP bag (:class:`acld_identification.bag.BagWriter`, which splits the storage
 files by size or duration); it says which topics of the graph to subscribe to, which stamp each
 message is logged with, stops at the first failed write (disk full, quota, I/O error) and
-finalizes the bag as far as the disk allows, with the one line to print. :class:`StopSignals`
-turns SIGINT and SIGTERM into a request the recorder's loop polls, and ignores them while the
-bag is finalized. ``recorder_node`` only wires these to rclpy.
+finalizes the bag as far as the disk allows, with the one line to print. ``recorder_node``
+only wires it to rclpy.
 
 Times are integer nanoseconds (log time = receive time, publish time = the message's header
 stamp where its type starts with one).
@@ -15,10 +14,7 @@ stamp where its type starts with one).
 from __future__ import annotations
 
 import re
-import signal
-import threading
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -291,52 +287,3 @@ class RecorderSession:
         except bag.BagError as read_err:
             readable = f"nothing readable: {read_err}"
         return f"error: {self.failure}{detail}; the bag is not finalized, readable: {readable}"
-
-
-class StopSignals:
-    """SIGINT and SIGTERM as a stop request the recorder polls; a context manager.
-
-    While installed, either signal only sets :attr:`requested` (no exception lands in the
-    middle of a write). :meth:`held` ignores both while the bag is finalized, so a second
-    Ctrl-C cannot leave a half-written summary. The previous handlers come back on exit.
-    Install from the main thread (Python delivers signals there only).
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self._event = threading.Event()
-        self._previous: dict[int, Any] = {}
-
-    @property
-    def requested(self) -> bool:
-        return self._event.is_set()
-
-    def request(self) -> None:
-        self._event.set()
-
-    def __enter__(self) -> StopSignals:
-        for signum in self.SIGNALS:
-            self._previous[signum] = signal.signal(signum, lambda _s, _f: self._event.set())
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        for signum, handler in self._previous.items():
-            # None: a handler installed outside Python; leave the signal ignored then.
-            signal.signal(signum, handler if handler is not None else signal.SIG_IGN)
-        self._previous.clear()
-
-    @contextmanager
-    def held(self) -> Iterator[None]:
-        """Ignore both signals inside the block (the finalization), then listen again."""
-        saved = {}
-        for signum in self.SIGNALS:
-            try:
-                saved[signum] = signal.signal(signum, signal.SIG_IGN)
-            except ValueError:  # not the main thread: nothing to hold
-                pass
-        try:
-            yield
-        finally:
-            for signum, handler in saved.items():
-                signal.signal(signum, handler if handler is not None else signal.SIG_IGN)

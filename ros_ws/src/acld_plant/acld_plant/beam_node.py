@@ -14,9 +14,14 @@ stamp, V, after clamp and watchdog: the answer to that sample, from the stamp pl
 
 Clock modes:
 
+The sample clock is the node's cooperative step (:meth:`BeamNode.step`, called by
+:func:`acld_ros.spin.spin_nodes` between turns of the executor that spins the beam, alone or
+beside other nodes of its process): it never blocks, and the inputs, parameter services and
+timers are dispatched by the executor's turns between two steps.
+
 ``realtime``
-    A loop on the steady clock at ``sample_rate_hz`` (it sleeps on the two input subscriptions
-    until the next sample instant). Each tick closes the sample period that ends there and
+    A sample clock on the steady clock at ``sample_rate_hz`` (the executor waits for the
+    inputs until the next sample instant). Each tick closes the sample period that ends there and
     publishes the laser sample stamped with its wall-clock instant ``t0 + k dt`` (a regular
     sample clock, like a DAQ's; how late the publication came is reported as
     ``publish_lateness_*`` in the diagnostics); the input-free part of the next period's
@@ -26,7 +31,7 @@ Clock modes:
     integrates the periods it missed (inputs held), publishes only the newest sample and
     counts the others as missed, so sim time keeps up with wall time.
 ``lockstep``
-    The node runs its own loop: publish ``/clock`` = t_k and the sample stamped t_k; wait until
+    Step after step: publish ``/clock`` = t_k and the sample stamped t_k; wait until
     every input topic that has a publisher delivered a message stamped t_k, or
     ``lockstep_timeout_s`` of wall time passed (a missed sample: the last good inputs stay
     held, the watchdog still runs in sample time); integrate to t_{k+1} (the voltage from
@@ -36,7 +41,10 @@ Clock modes:
     topic a subscriber, so a run started before its controller is still deterministic;
     ``lockstep_wait_subscribers`` also holds it until the laser topic has that many matched
     subscriptions (controller, recorder, identifier), so that a recorder matched late does not
-    miss the first samples.
+    miss the first samples. With ``lockstep_duration_s`` D > 0 the beam takes exactly
+    ``round(D * sample_rate_hz)`` steps, publishes the inputs applied over the last one, and
+    then publishes nothing more (it still serves its parameters and diagnostics): a session of
+    D s holds D / dt samples of each signal, whenever it is stopped after that.
 
 Voltage sources (:class:`acld_plant.simulator.VoltageGate`): a voltage is applied only if its
 stamp is one of the beam's own recent samples (lockstep: the step awaited; realtime: the
@@ -58,7 +66,6 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.executors import Executor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -80,15 +87,7 @@ from acld_plant.beam_stepper import BeamStepper
 from acld_plant.simulator import BeamSimulator, VoltageGate
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import (
-    EVENTS_EXECUTOR,
-    SubscriptionWaiter,
-    close_executor,
-    laser_subscriptions,
-    make_executor,
-    run_node,
-    spin_until,
-)
+from acld_ros.spin import GRAPH_POLL_S, SPIN_TURN_S, laser_subscriptions, run_node
 from acld_ros.topics import (
     SIGNAL_QOS,
     CdrError,
@@ -102,9 +101,10 @@ from acld_ros.topics import (
 _VOLTAGE, _SPEAKER = 0, 1
 #: How often the publishers of the voltage topic are counted, s.
 _SOURCE_CHECK_PERIOD_S = 0.1
-#: How often the loop hands one turn to the executor (parameter requests, the diagnostics
-#: timer), s; a turn costs far more than waiting on the two inputs alone.
-_SERVICE_PERIOD_S = 0.02
+#: Lockstep: after the start wait, time given to the peers to match this node's own readers, s.
+_SETTLE_S = 0.3
+#: Lockstep phases of the sample clock: the start wait, the settling, the steps, the end.
+_WAITING, _SETTLING, _STEPPING, _DONE = "waiting", "settling", "stepping", "done"
 
 
 def build_beam_model(
@@ -181,9 +181,6 @@ class BeamNode(Node):
             self.create_subscription(Vector3Stamped, SPEAKER_TOPIC, self._on_speaker, SIGNAL_QOS, raw=True),
         ]
         self._input_subscriptions = inputs
-        self._inputs: SubscriptionWaiter | None = None
-        self._wait = self._wait_on_inputs
-        self._next_service = 0.0
         self._tip_msg = Vector3Stamped()
         self._applied_msg = Vector3Stamped()
         self._clock_msg = ClockMsg()
@@ -198,6 +195,17 @@ class BeamNode(Node):
         self._graph_checked = -math.inf
         self._wait_for = p.wait_for
         self._wait_subscribers = int(p["lockstep_wait_subscribers"])
+        # Waiting for the controller's voltage implies a laser subscriber (the controller).
+        self._tip_takers = max(self._wait_subscribers, int("control_voltage" in self._wait_for))
+        self._waited = list(self._wait_for)
+        if self._wait_subscribers:
+            self._waited.append(f"{self._wait_subscribers} subscriptions of {TIP_TOPIC}")
+        # Lockstep: the phase of the sample clock, the current step's deadline (steady s) and
+        # the number of steps to take (0: until stopped).
+        self._phase = _WAITING if self._waited else _SETTLING  # no wait: sample 1 at the first step
+        self._settle_until = 0.0
+        self._deadline = 0.0
+        self._steps = round(float(p["lockstep_duration_s"]) * rate) if self._lockstep else 0
 
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)
@@ -212,6 +220,8 @@ class BeamNode(Node):
         self.get_logger().info(
             f"beam ready: {self._describe_model(model)}, {p['clock']} at {rate:g} Hz, {model.n_states} states"
         )
+        if self._lockstep and self._waited:
+            self.get_logger().info(f"lockstep: waiting for {', '.join(self._waited)} before the first step")
 
     # ------------------------------------------------------------------ parameters
     def _on_set(self, parameters: list[Parameter]):
@@ -321,66 +331,99 @@ class BeamNode(Node):
             return
         self.stepper.on_speaker(stamp_ns, force_n, time.monotonic_ns())
 
-    # ------------------------------------------------------------------ loops
-    def spin_forever(self) -> None:
-        """Run the node: the realtime loop or the lockstep loop.
+    # ------------------------------------------------------------------ the sample clock
+    def step(self) -> float:
+        """The beam's cooperative step (:data:`acld_ros.spin.Step`): what is due now.
 
-        On the executor of :func:`~acld_ros.spin.make_executor`. The events executor
-        (where rclpy has it) is waited on for the inputs, which it dispatches one by one along
-        with the timers and services; under the single-threaded executor both loops wait on
-        the two input subscriptions alone and give the executor a turn now and then.
+        Realtime: the sample due on the steady clock, if any; the wait until the next one.
+        Lockstep: the start wait, then the current step closed once answered (or timed out)
+        and the next one begun; the wait until its timeout. Called between two turns of the
+        executor that spins this node and its peers (in one process or not), so the inputs,
+        the parameter services and the timers are dispatched in those turns.
         """
-        executor, kind = make_executor(self.context)
-        executor.add_node(self)
-        if kind == EVENTS_EXECUTOR:
-            # The events executor dispatches every message from its own event: wait on it. A
-            # waiter taking the messages first would leave the executor one stale event per
-            # message, more than its turns can clear, and its timers behind them.
-            self._wait = lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)
-        else:
-            self._inputs = SubscriptionWaiter(self, self._input_subscriptions)
         try:
-            if not self._lockstep:
-                self._realtime_loop(executor)
-                return
-            self._wait_for_start(executor)
-            while self.context.ok():
-                self._lockstep_step(executor)
+            return self._realtime_step() if not self._lockstep else self._lockstep_step()
         except _rclpy.RCLError:
             if self.context.ok():
                 raise
-            # Shut down between a context check and a publish (Ctrl-C, SIGTERM): a normal exit.
-        finally:
-            close_executor(executor, self)
-            if self._inputs is not None:
-                self._inputs.close()
+            return SPIN_TURN_S  # shut down between a context check and a publish: the runner ends
 
-    def _realtime_loop(self, executor: Executor) -> None:
-        """Realtime: wait on the inputs until the next sample instant of the steady clock.
-
-        The wait ends at the next sample instant, so the loop wakes up on time. Under the
-        single-threaded executor it waits on the two input subscriptions alone (far cheaper
-        than an executor turn per tick) and gives the executor one turn after a tick at most
-        every 20 ms (parameters, diagnostics); the events executor dispatches those itself.
-        """
+    def _realtime_step(self) -> float:
+        """Realtime: tick when the next sample instant of the steady clock has come."""
         stepper = self.stepper
-        next_turn = 0.0
-        while self.context.ok():
-            due_ns = stepper.next_due_mono_ns()
-            now_ns = time.monotonic_ns()
-            if now_ns < due_ns:
-                self._wait((due_ns - now_ns) * 1e-9)
-                continue
+        now_ns = time.monotonic_ns()
+        if now_ns >= stepper.next_due_mono_ns():
             stepper.tick(now_ns)
             self._apply_pending_model(block=False)  # a new model integrates from the next period
-            now = time.monotonic()
-            if now >= next_turn:
-                next_turn = now + _SERVICE_PERIOD_S
-                executor.spin_once(timeout_sec=0.0)
+            now_ns = time.monotonic_ns()
+        return max(0, stepper.next_due_mono_ns() - now_ns) * 1e-9
 
-    def _wait_on_inputs(self, timeout_s: float) -> None:
-        """Single-threaded executor: wait up to ``timeout_s`` (s) on the two inputs alone."""
-        self._inputs.wait(timeout_s)
+    def _lockstep_step(self) -> float:
+        """Lockstep: start wait, settle, then step after step until ``lockstep_duration_s``."""
+        phase = self._phase
+        if phase == _STEPPING:
+            return self._advance()
+        now = time.monotonic()
+        if phase == _WAITING:
+            if not self._start_ready():
+                return GRAPH_POLL_S
+            # That covers the readers of the session's signals. This node's own two readers
+            # are matched by writers created before it started (the graph starts the beam
+            # last), from the announcements it sent at its start: give the peers time to handle
+            # them (a late input shows as a timed-out step, counted in missed_samples).
+            self._phase, self._settle_until = _SETTLING, now + _SETTLE_S
+            return _SETTLE_S
+        if phase == _SETTLING:
+            if now < self._settle_until:
+                return self._settle_until - now
+            if self._waited:
+                self.get_logger().info("lockstep: inputs matched, first step")
+            self._phase = _STEPPING
+            return self._begin()
+        return SPIN_TURN_S  # done: the duration is stepped, the node only serves
+
+    def _start_ready(self) -> bool:
+        """Rule 3 of :mod:`acld_core.lockstep`: every reader of the session is matched."""
+        if not self._waited:
+            return True
+        # Every taker matched: as many reliable readers seen, and the matched count covers
+        # them besides any best-effort reader (a live view's) that may be matched too.
+        reliable, seen = laser_subscriptions(self)
+        ok = reliable >= self._tip_takers
+        ok &= self._tip_pub.get_subscription_count() >= self._tip_takers + (seen - reliable)
+        if "control_voltage" in self._wait_for:
+            ok &= self.count_publishers(VOLTAGE_TOPIC) > 0
+        if "speaker" in self._wait_for:
+            ok &= self.count_publishers(SPEAKER_TOPIC) > 0
+            ok &= self._clock_pub.get_subscription_count() > 0
+        return ok
+
+    def _begin(self) -> float:
+        """Publish the next step's /clock and sample; the wait for its inputs, s."""
+        self.stepper.begin_step()
+        self._refresh_graph()
+        self._deadline = time.monotonic() + float(self._p["lockstep_timeout_s"])
+        return 0.0 if self.stepper.answered else float(self._p["lockstep_timeout_s"])
+
+    def _advance(self) -> float:
+        """Close the current step once answered or timed out, then begin the next one."""
+        stepper = self.stepper
+        if not stepper.answered:
+            remaining = self._deadline - time.monotonic()
+            if remaining > 0:
+                return remaining
+            self._refresh_graph(force=True)
+        self._apply_pending_model(block=True)
+        stepper.end_step()
+        if self._steps and stepper.published >= self._steps:
+            stepper.finish()
+            self._phase = _DONE
+            sim_s = stepper.published / float(self._p["sample_rate_hz"])
+            self.get_logger().info(
+                f"lockstep: {stepper.published} steps done ({sim_s:g} s); no further sample"
+            )
+            return SPIN_TURN_S
+        return self._begin()
 
     def _check_sources(self, labels: bool = False) -> None:
         """Count the publishers of the voltage topic; hold 0 V when the policy says so.
@@ -413,69 +456,6 @@ class BeamNode(Node):
                 self.count_publishers(VOLTAGE_TOPIC) > 0, self.count_publishers(SPEAKER_TOPIC) > 0
             )
             self._graph_checked = now
-
-    def _wait_for_start(self, executor: Executor) -> None:
-        if not self._wait_for and self._wait_subscribers == 0:
-            return
-        waited = list(self._wait_for)
-        if self._wait_subscribers:
-            waited.append(f"{self._wait_subscribers} subscriptions of {TIP_TOPIC}")
-        self.get_logger().info(f"lockstep: waiting for {', '.join(waited)} before the first step")
-
-        # Waiting for the controller's voltage implies a laser subscriber (the controller).
-        tip_subscribers = max(self._wait_subscribers, int("control_voltage" in self._wait_for))
-
-        def ready() -> bool:
-            # Every taker matched: as many reliable readers seen, and the matched count covers
-            # them besides any best-effort reader (a live view's) that may be matched too.
-            reliable, seen = laser_subscriptions(self)
-            ok = reliable >= tip_subscribers
-            ok &= self._tip_pub.get_subscription_count() >= tip_subscribers + (seen - reliable)
-            if "control_voltage" in self._wait_for:
-                ok &= self.count_publishers(VOLTAGE_TOPIC) > 0
-            if "speaker" in self._wait_for:
-                ok &= self.count_publishers(SPEAKER_TOPIC) > 0
-                ok &= self._clock_pub.get_subscription_count() > 0
-            return ok
-
-        # Rule 3 of acld_core.lockstep: then every reader of the session is matched.
-        spin_until(executor, self.context, ready)
-        # That covers the readers of the session's signals. This node's own two readers are
-        # matched by writers created before it started (the graph starts the beam last), from
-        # the announcements it sent at its start: give the peers time to handle them (a late
-        # input shows as a timed-out step, counted in missed_samples, not as a silent gap).
-        settle = time.monotonic() + 0.3
-        while self.context.ok() and time.monotonic() < settle:
-            executor.spin_once(timeout_sec=0.05)
-        self.get_logger().info("lockstep: inputs matched, first step")
-
-    def _lockstep_step(self, executor: Executor) -> None:
-        stepper = self.stepper
-        stepper.begin_step()
-        self._refresh_graph()
-        now = time.monotonic()
-        deadline = now + float(self._p["lockstep_timeout_s"])
-        while not stepper.answered:
-            remaining = deadline - now
-            if remaining <= 0:
-                self._refresh_graph(force=True)
-                break
-            self._wait(min(remaining, _SERVICE_PERIOD_S))
-            if not self.context.ok():
-                return
-            now = time.monotonic()
-            if now >= self._next_service:
-                self._service(executor, now)
-        now = time.monotonic()
-        if now >= self._next_service:  # parameters, diagnostics, graph, also in a free run
-            self._service(executor, now)
-        self._apply_pending_model(block=True)
-        stepper.end_step()
-
-    def _service(self, executor: Executor, now: float) -> None:
-        """Run what is ready besides the inputs (parameter services, diagnostics timer)."""
-        self._next_service = now + _SERVICE_PERIOD_S
-        executor.spin_once(timeout_sec=0.0)
 
     # ------------------------------------------------------------------ diagnostics
     def _collect_diagnostics(self):

@@ -136,6 +136,15 @@ BEAM_PARAMETERS: Final = (
         runtime=True,
     ),
     ParameterSpec(
+        "lockstep_duration_s",
+        0.0,
+        DOUBLE,
+        "lockstep: sim time in s after which the beam takes no further step ({range}; rounded to "
+        "whole samples; 0: step until stopped)",
+        0.0,
+        1e7,
+    ),
+    ParameterSpec(
         "lockstep_wait_for",
         "",
         STRING,

@@ -252,6 +252,10 @@ class BeamStepper:
         self._await_ns = -1
         self._end_period(self.last_stamp_ns)
 
+    def finish(self) -> None:
+        """Lockstep: the last step is closed; publish what acted over it (no next sample will)."""
+        self._report_applied()
+
     # ------------------------------------------------------------------ realtime
     def start_realtime(self, t0_wall_ns: int, t0_mono_ns: int) -> None:
         """Realtime: set the sample clock's origins and publish sample 0."""

@@ -29,7 +29,7 @@ from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait
 from acld_plant.errors import SpeakerSignalError
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
-from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
+from acld_ros.spin import laser_start_ready, run_node, start_when
 from acld_ros.topics import (
     SIGNAL_QOS,
     CdrError,
@@ -43,8 +43,6 @@ from acld_ros.topics import (
 #: What the node does once the takers are seen (its parameter text and its log line).
 START_WAIT_STARTS = "creates its publisher"
 START_WAIT = publisher_wait_spec(START_WAIT_STARTS)
-#: Under sim time: how often the /clock loop gives the executor a turn (parameters, timers), s.
-_TURN_PERIOD_S = 0.1
 
 
 class SpeakerNode(Node):
@@ -77,6 +75,7 @@ class SpeakerNode(Node):
             )
             if self._wait_subscribers:
                 self.get_logger().info(start_wait_line(self._wait_subscribers, START_WAIT_STARTS))
+                start_when(self, laser_start_ready(self, self._wait_subscribers), self._start_publishing)
             else:
                 self._start_publishing()
         else:
@@ -88,21 +87,11 @@ class SpeakerNode(Node):
             f"{'following /clock' if self._sim_time else f'{rate:g} Hz wall timer'}"
         )
 
-    def _start_publishing(self) -> list:
+    def _start_publishing(self) -> None:
         """Lockstep: the publisher (rule 2 of :mod:`acld_core.lockstep`: created once every
         reader of the session is known, the writer is matched to all of them from its first
-        sample); the subscriptions to wait on."""
+        sample)."""
         self._pub = self.create_publisher(Vector3Stamped, SPEAKER_TOPIC, signal_publisher_qos(True))
-        return [self._clock_sub]
-
-    def spin_forever(self) -> None:
-        """Spin; under sim time wait on /clock alone and give the executor a turn every 0.1 s
-        (after the start wait of ``lockstep_wait_subscribers``, if any)."""
-        if self._pub is None and self._sim_time:
-            ready = laser_start_ready(self, self._wait_subscribers)
-            spin_waiting_on(self, self._start_publishing, _TURN_PERIOD_S, ready=ready)
-            return
-        spin_waiting_on(self, [self._clock_sub] if self._clock_sub is not None else None, _TURN_PERIOD_S)
 
     def _on_set(self, parameters: list[Parameter]):
         """Validate the new settings together (no side effects); refuse with the reason."""

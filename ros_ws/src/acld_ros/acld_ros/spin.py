@@ -1,7 +1,18 @@
-"""The executor every node of the testbed runs on, and how a node is spun and stopped.
+"""The executor every node of the testbed runs on, and how nodes are spun and stopped.
 
 The events executor where the installed rclpy has it (:data:`EXECUTOR_ENV` picks one for a
-comparison), the single-threaded executor otherwise; :func:`run_node` is every node's ``main``.
+comparison), the single-threaded executor otherwise.
+
+Every node is composable: it is constructed into a context someone else initialized and added
+to an executor it does not own; none calls ``rclpy.init``, ``spin`` or ``shutdown``.
+:func:`run_nodes` is the one runner: it initializes the context, constructs the nodes, spins
+them together on one executor (:func:`spin_nodes`) and stops them in order
+(:func:`close_nodes`). :func:`run_node` (one node) is every node's ``main``; a container
+(``ros2 run acld_bringup compose``) runs several. A node whose work is a loop rather than
+callbacks (the beam's sample clock, the player) offers a cooperative :data:`step <Step>`
+instead of a loop of its own, so that several such nodes and any number of callback nodes
+share one thread.
+
 Shell code (rclpy); the numerical cores never import it.
 """
 
@@ -10,17 +21,19 @@ from __future__ import annotations
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
-from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
 
 from acld_core.contract import TIP_TOPIC
+from acld_core.stop_signals import StopSignals
 
 #: Environment variable that picks the executor of every node of the testbed (for comparisons);
 #: unset: the events executor where the installed rclpy has it.
@@ -178,18 +191,12 @@ def close_executor(executor: Executor, node: Node | None = None) -> None:
 class SubscriptionWaiter:
     """Waits on a few subscriptions only and hands their messages to their callbacks.
 
-    For lockstep loops: an executor's wait set holds every entity of the node (six parameter
-    services, timers, guard conditions) and is rebuilt on each ``spin_once``, which costs
-    several times more than waiting on the one or two subscriptions a step needs. This waits
-    on those alone, the way ``rclpy.wait_for_message`` does; the loop then gives the executor
-    a turn (``spin_once(timeout_sec=0)``) now and then for parameters and timers. A message may
-    be taken by either, and runs the subscription's own callback in both cases.
-
-    Under the single-threaded executor this saves the wait-set rebuild. It works under the
-    events executor too (used by loops that must see one subscription's message before they
-    go on): that executor queues one event per message and, when it finds the message taken
-    already, takes nothing and calls nothing. A node spun by :func:`spin_waiting_on` on the
-    events executor needs no waiter: there is no wait set to rebuild.
+    For a callback that must keep answering one subscription while it waits for something
+    else (the controller answers samples while a parameter change is checked off the sample
+    path): it waits on those subscriptions alone, the way ``rclpy.wait_for_message`` does,
+    without re-entering the executor. A message may be taken by either, and runs the
+    subscription's own callback in both cases: the events executor queues one event per
+    message and, when it finds the message taken already, takes nothing and calls nothing.
     """
 
     def __init__(self, node: Node, subscriptions: list) -> None:
@@ -226,87 +233,160 @@ class SubscriptionWaiter:
         self._sigint.destroy()
 
 
-def spin_waiting_on(
-    node: Node,
-    subscriptions: list | Callable[[], list | None] | None,
-    turn_period_s: float,
-    ready: Callable[[], bool] | None = None,
+def start_when(
+    node: Node, ready: Callable[[], bool], start: Callable[[], object], poll_s: float = GRAPH_POLL_S
 ) -> None:
-    """Spin ``node`` until shutdown on the executor of :func:`make_executor`.
+    """Call ``start()`` once, from the executor, at the first poll at which ``ready()`` holds.
 
-    On the events executor, a plain spin (each message is dispatched from its own event, no
-    wait set). On the single-threaded executor with ``subscriptions``, wait on those alone
-    (see :class:`SubscriptionWaiter`) and give the executor one turn at most every
-    ``turn_period_s`` (s) for parameter services and timers; without, a plain spin.
-
-    With ``ready``, the executor first spins until ``ready()`` holds (:func:`spin_until`); a
-    callable ``subscriptions`` is called then, and creates and returns the subscriptions (the
-    deferred start of :mod:`acld_core.lockstep`).
+    The deferred start of :mod:`acld_core.lockstep` (rule 2: a writer created once every reader
+    is seen) as a timer on the steady clock every ``poll_s`` (s), so that it runs on whatever
+    executor spins ``node``, beside the other nodes of its process. Steady, not the node's
+    clock: under sim time no ``/clock`` ticks before the start.
     """
-    executor, kind = make_executor(node.context)
-    executor.add_node(node)
-    waiter = None
+    timer = None
+
+    def poll() -> None:
+        if timer is None or timer.is_canceled() or not ready():
+            return
+        timer.cancel()
+        start()
+
+    timer = node.create_timer(poll_s, poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+#: A node's cooperative step (its ``step`` method, called by :func:`spin_nodes` between two
+#: executor turns): it does what is due now without blocking and returns the longest time (s)
+#: the executor may then spin before the next call (0: at once), or None when the node has
+#: finished its work (the player after its bag, a recorder whose disk failed).
+Step = Callable[[], "float | None"]
+
+#: Longest executor turn of :func:`spin_nodes`, s: how late a stop request is seen at most.
+STOP_POLL_S = 0.1
+
+
+def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | None = None) -> None:
+    """Spin ``nodes`` (added to ``executor`` already) until a stop, a shutdown or a node's end.
+
+    Between two executor turns each node's ``step()`` (:data:`Step`), if it has one, is called;
+    the turn then lasts at most the shortest wait they returned (and :data:`STOP_POLL_S`). A
+    turn of either executor ends early after a callback, so a step sees each message's effect
+    at once (the lockstep beam goes on as soon as its last input arrived). Returns when
+    ``stop`` is requested, the context shuts down, or a step returned None.
+    """
+    steps = [step for step in (getattr(node, "step", None) for node in nodes) if callable(step)]
+    context = nodes[0].context if nodes else None
+    next_check = 0.0
     try:
-        if ready is not None and not spin_until(executor, node.context, ready):
-            return
-        if callable(subscriptions):
-            subscriptions = subscriptions()
-        if subscriptions and kind != EVENTS_EXECUTOR:
-            waiter = SubscriptionWaiter(node, subscriptions)
-        if waiter is None:
-            spin_until_shutdown(executor, node.context)
-            return
-        next_turn = 0.0
-        while node.context.ok():
-            waiter.wait(turn_period_s)
+        while stop is None or not stop.requested:
+            timeout = STOP_POLL_S
+            for step in steps:
+                wait = step()
+                if wait is None:
+                    return
+                if wait < timeout:
+                    timeout = wait
             now = time.monotonic()
-            if now >= next_turn:
-                next_turn = now + turn_period_s
-                executor.spin_once(timeout_sec=0.0)
-    finally:
-        close_executor(executor, node)
-        if waiter is not None:
-            waiter.close()
+            if now >= next_check:  # asking the context takes its lock: not on every turn
+                if context is not None and not context.ok():
+                    return
+                next_check = now + STOP_POLL_S
+            executor.spin_once(timeout_sec=max(timeout, 0.0))
+    except (ExternalShutdownException, _rclpy.RCLError):
+        if context is not None and context.ok():
+            raise
+        # Shut down between a context check and a turn or a publication: a normal end.
+
+
+def close_nodes(
+    executor: Executor,
+    nodes: Sequence[Node],
+    order: Sequence[str] = (),
+    drain_after: str | None = None,
+    drain_s: float = 0.0,
+) -> None:
+    """Stop ``nodes``: each node's ``close()`` in order, then the executor, then the nodes.
+
+    Parameters
+    ----------
+    executor : rclpy.executors.Executor
+        The executor spinning them; it is shut down here.
+    nodes : sequence of Node
+        In creation order.
+    order : sequence of str
+        Node names closed first, in this order; the others follow in reverse creation order.
+    drain_after : str, optional
+        The node after whose close the executor spins the others for ``drain_s`` (s) more:
+        the lockstep container stops its clock (the beam) first, so that the samples still on
+        their way reach the recorder while their writers live.
+    """
+    by_name = {node.get_name(): node for node in nodes}
+    ordered = [by_name[name] for name in order if name in by_name]
+    ordered += [node for node in reversed(nodes) if node not in ordered]
+    for node in ordered:
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        if node in executor.get_nodes():
+            executor.remove_node(node)
+        if drain_s > 0 and node.get_name() == drain_after and node is not ordered[-1]:
+            deadline = time.monotonic() + drain_s
+            while node.context.ok() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+    executor.shutdown(timeout_sec=1.0)
+    for node in ordered:
+        node.destroy_node()
+
+
+def run_nodes(
+    factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    order: Sequence[str] = (),
+    drain_after: str | None = None,
+    drain_s: float = 0.0,
+) -> int:
+    """Run nodes in one process on one executor until SIGINT, SIGTERM or a node's end.
+
+    The context is initialized with ``args`` (``--ros-args``: a ``--params-file`` gives each
+    node the section of its name, as launch does) and rclpy's own signal handling off:
+    :class:`~acld_core.stop_signals.StopSignals` turns SIGINT and SIGTERM into a request the
+    loop sees within :data:`STOP_POLL_S`, so the nodes are closed with the context still up
+    (a recorder finalizes its bag), in the order of :func:`close_nodes`.
+
+    A node that cannot start (bad parameters, unreadable files, an unknown
+    :data:`EXECUTOR_ENV`) raises during its factory; its message is printed, the nodes made
+    so far are destroyed and the exit code is 2. Otherwise the exit code is the largest of the
+    nodes' ``exit_code`` attributes (a recorder whose write failed: 1), 0 by default.
+    """
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    nodes: list[Node] = []
+    executor = None
+    with StopSignals() as stop:
+        try:
+            try:
+                kind = executor_kind()  # an unknown ACLD_EXECUTOR is refused before any node starts
+                for factory in factories:
+                    nodes.append(factory())
+            except (ValueError, OSError, RuntimeError) as err:
+                print(f"error: {err}", file=sys.stderr)
+                return 2
+            executor, _ = make_executor(nodes[0].context if nodes else None, kind)
+            for node in nodes:
+                executor.add_node(node)
+            spin_nodes(executor, nodes, stop)
+        finally:
+            with stop.held():
+                if executor is not None:
+                    close_nodes(executor, nodes, order, drain_after, drain_s)
+                else:
+                    for node in reversed(nodes):
+                        close = getattr(node, "close", None)
+                        if callable(close):
+                            close()
+                        node.destroy_node()
+                rclpy.try_shutdown()
+    return max([0, *(int(getattr(node, "exit_code", 0) or 0) for node in nodes)])
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Run one node until Ctrl-C or external shutdown, both treated as normal exits.
-
-    A node that cannot start (bad parameters, unreadable files, an unknown
-    :data:`EXECUTOR_ENV`) raises during ``factory``; its message is printed and the exit code
-    is 2. The node is spun on the executor of :func:`make_executor`. A node that drives its own
-    loop (the beam, the player) provides a ``spin_forever()`` method, which is called instead
-    and makes its executor itself (:func:`make_executor`, :func:`spin_waiting_on`): a node
-    must be added to one executor only, as the events executor keeps the timers and callbacks
-    of a node removed from it until it spins again.
-    """
-    # rclpy 7.1 (Jazzy wheels) has no context-manager init; shut down explicitly instead.
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    executor = None
-    try:
-        try:
-            executor_kind()  # an unknown ACLD_EXECUTOR is refused before the node starts
-            node = factory()
-        except (ValueError, OSError, RuntimeError) as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        spin_forever = getattr(node, "spin_forever", None)
-        if callable(spin_forever):
-            spin_forever()
-        else:
-            executor, _ = make_executor(node.context)
-            executor.add_node(node)
-            spin_until_shutdown(executor, node.context)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            if executor is not None:
-                close_executor(executor, node)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Every node's ``main``: :func:`run_nodes` with this one node."""
+    return run_nodes([factory], args)
