@@ -1,4 +1,10 @@
-"""The real graph: Ctrl-C at any moment leaves a readable bag; a child that dies is reported."""
+"""The real graph: Ctrl-C at any moment leaves a readable bag; a child that dies is reported;
+composed and one process per node, a lockstep session records the same messages, exactly
+duration / dt of each signal.
+
+The fault tests (a child killed, a child that cannot start) run one process per node, the
+arrangement they are about; the others run the default, composed graph, or both.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +15,7 @@ import subprocess
 import pytest
 from support import wait_for
 
+from acld_core.contract import APPLIED_VOLTAGE_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
 from acld_identification import bag
 
 pytestmark = pytest.mark.ros
@@ -23,13 +30,19 @@ def _graph(launch, tmp_path, *extra, name="graph"):
 
 
 def _children(tmp_path) -> dict[str, int]:
-    """pid of each child node of the graph under test (their command lines name its params file)."""
+    """pid of each child of the graph under test (their command lines name its params file)."""
     marker = str(tmp_path / "session.params.yaml")
     out = subprocess.run(["pgrep", "-a", "-f", marker], capture_output=True, text=True, check=False).stdout
     found = {}
+    children = (
+        ("beam", "/beam "),
+        ("speaker", "/speaker "),
+        ("recorder", "/record "),
+        ("compose", "/compose "),
+    )
     for line in out.splitlines():
         pid, _, command = line.partition(" ")
-        for role, exe in (("beam", "/beam "), ("speaker", "/speaker "), ("recorder", "/record ")):
+        for role, exe in children:
             if exe in command and "ros2_fallback" not in command and "ros2 run" not in command:
                 found[role] = int(pid)
     return found
@@ -57,14 +70,19 @@ def _read(path):
     return reader.info, counts
 
 
-@pytest.mark.parametrize("moment", ["starting", "running"])
-def test_ctrl_c_stops_the_graph_cleanly_with_a_finalized_bag(launch, tmp_path, moment):
-    graph = _graph(launch, tmp_path)
+@pytest.mark.parametrize(
+    ("moment", "arrangement"),
+    [("starting", "--process-per-node"), ("running", "--process-per-node"), ("running", "composed")],
+)
+def test_ctrl_c_stops_the_graph_cleanly_with_a_finalized_bag(launch, tmp_path, moment, arrangement):
+    composed = arrangement == "composed"
+    graph = _graph(launch, tmp_path, *(() if composed else (arrangement,)))
+    beam_log = "compose" if composed else "beam"
     if moment == "starting":
         # The recorder is up (its bag exists), the beam not yet stepping.
         assert wait_for(lambda: (tmp_path / "session").exists(), 60), graph.output()
     else:
-        assert wait_for(lambda: "first step" in _log(tmp_path, "beam"), 60), graph.output()
+        assert wait_for(lambda: "first step" in _log(tmp_path, beam_log), 60), graph.output()
         # The recorder finds the beam's topics by discovery, which can lag a DDS announcement
         # period: the graph is "running" once tip samples reach the bag.
         assert wait_for(lambda: _recorded_tips(tmp_path / "session") > 100, 60), graph.output()
@@ -73,7 +91,7 @@ def test_ctrl_c_stops_the_graph_cleanly_with_a_finalized_bag(launch, tmp_path, m
     graph.signal(signal.SIGINT)
     assert graph.wait(60) == 0, graph.output()
     out = graph.output()
-    assert "interrupted" in out and "stopped recorder" in out
+    assert "interrupted" in out and ("stopped compose" if composed else "stopped recorder") in out
     if "stopped beam" in out:
         assert out.index("stopped beam") < out.index("stopped recorder")
     info, counts = _read(tmp_path / "session")
@@ -96,7 +114,7 @@ def test_ctrl_c_stops_the_graph_cleanly_with_a_finalized_bag(launch, tmp_path, m
 
 
 def test_a_crashed_child_is_reported_and_the_graph_stops_with_a_readable_bag(launch, tmp_path):
-    graph = _graph(launch, tmp_path)
+    graph = _graph(launch, tmp_path, "--process-per-node")
     assert wait_for(lambda: "starting beam" in graph.output(), 60), graph.output()
     assert wait_for(lambda: "speaker" in _children(tmp_path) and "beam" in _children(tmp_path), 30)
     assert wait_for(lambda: "first step" in _log(tmp_path, "beam"), 60), _log(tmp_path, "beam")
@@ -114,12 +132,65 @@ def test_a_crashed_child_is_reported_and_the_graph_stops_with_a_readable_bag(lau
 def test_a_child_that_cannot_start_is_reported_with_its_exit_code(launch, tmp_path):
     params = tmp_path / "base.yaml"
     params.write_text("acld_beam:\n  ros__parameters:\n    n_elements: 0\n")
-    graph = _graph(launch, tmp_path, "--params-file", str(params))
+    graph = _graph(launch, tmp_path, "--params-file", str(params), "--process-per-node")
     code = graph.wait(90)
     out = graph.output()
     assert code == 3, out
     assert "beam exited on its own with code" in out
     assert "stopped recorder" in out
+
+
+def test_a_container_whose_node_cannot_start_exits_with_its_reason(launch, tmp_path):
+    """Composed, a node refused at start stops the whole container: exit code 2, the node's
+    one line in its log, the nodes made before it destroyed (the recorder's bag finalized)."""
+    params = tmp_path / "base.yaml"
+    params.write_text("acld_beam:\n  ros__parameters:\n    n_elements: 0\n")
+    graph = _graph(launch, tmp_path, "--params-file", str(params))
+    code = graph.wait(90)
+    out = graph.output()
+    assert code == 3, out
+    assert "compose exited on its own with code 2" in out
+    assert "error: acld_beam: Invalid parameter value (0)" in _log(tmp_path, "compose")
+    info, _ = _read(tmp_path / "session")
+    assert info.finalized
+
+
+#: The signals of a session and /clock: every message is a pure function of the seeds.
+SIGNAL_TOPICS = ("/clock", TIP_TOPIC, VOLTAGE_TOPIC, SPEAKER_TOPIC, APPLIED_VOLTAGE_TOPIC)
+
+
+def _signal_messages(path) -> dict[str, list[bytes]]:
+    """The serialized messages of each signal topic in publication order (stamps included)."""
+    messages: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in SIGNAL_TOPICS}
+    for message in bag.BagReader(path).messages():
+        if message.topic in messages:
+            messages[message.topic].append((message.publish_time_ns, bytes(message.data)))
+    return {topic: [data for _, data in sorted(entries)] for topic, entries in messages.items()}
+
+
+def test_composed_and_process_per_node_record_the_same_lockstep_session(launch, tmp_path):
+    """The same seeds give the same bag either way: every message of every signal topic equal,
+    byte for byte (stamps included), and exactly duration / dt of each (the beam takes that many
+    steps and no more, however late the stop comes)."""
+    duration_s, dt = 1.5, 0.005
+    bags = {}
+    for arrangement in ("composed", "--process-per-node"):
+        path = tmp_path / arrangement.strip("-")
+        command = [
+            "ros2", "run", "acld_bringup", "graph", "--clock", "lockstep", "--duration", f"{duration_s}",
+            "--controller", "hinf", "--signal", "white", "--bag", str(path),
+            *(() if arrangement == "composed" else (arrangement,)),
+        ]  # fmt: skip
+        graph = launch(command, name=f"graph-{arrangement.strip('-')}")
+        assert graph.wait(180) == 0, graph.output()
+        bags[arrangement] = _signal_messages(path)
+    composed, separate = bags["composed"], bags["--process-per-node"]
+    samples = round(duration_s / dt)
+    for topic in SIGNAL_TOPICS:
+        assert len(composed[topic]) == samples, (topic, len(composed[topic]))
+        assert composed[topic] == separate[topic], topic
+    # Not a constant: the controller answered with voltages that vary from sample to sample.
+    assert len(set(composed[VOLTAGE_TOPIC])) == samples
 
 
 def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros):
@@ -146,18 +217,24 @@ def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros)
     assert ros.spin_until(lambda: all(n in seen for n in nodes), 90), (seen, graph.output())
     assert all(seen[n] in EXECUTOR_KINDS for n in nodes), seen
     assert all(seen[n] == executor_kind() for n in nodes), seen
-    # What graph started is graph_nodes' list (what launch/graph.launch.py starts too): the same
-    # nodes and command lines, each node's section of the parameter file its parameters.
-    from acld_bringup.graph import SessionOptions, default_params_file, graph_nodes, read_params_file
+    # What graph started is graph_container's command (what launch/graph.launch.py starts too),
+    # its nodes graph_nodes' list, each node's section of the parameter file its parameters.
+    from acld_bringup.graph import (
+        SessionOptions,
+        default_params_file,
+        graph_container,
+        graph_nodes,
+        read_params_file,
+    )
 
     options = SessionOptions(bag=tmp_path / "session", law="pd", clock="realtime", duration_s=600.0)
-    expected = graph_nodes(options, read_params_file(default_params_file()))
+    base = read_params_file(default_params_file())
+    expected = graph_nodes(options, base)
     params_file = tmp_path / "session.params.yaml"
     written = read_params_file(params_file)
     assert {n.name: n.parameters for n in expected} == {
         name: written[name]["ros__parameters"] for name in (n.name for n in expected)
     }
     out = subprocess.run(["pgrep", "-a", "-f", str(params_file)], capture_output=True, text=True).stdout
-    for node in expected:
-        typed = " ".join(node.command(params_file.resolve())[1:])
-        assert any(line.endswith(typed) for line in out.splitlines()), (typed, out)
+    typed = " ".join(graph_container(options, base).command(params_file.resolve())[1:])
+    assert any(line.endswith(typed) for line in out.splitlines()), (typed, out)
