@@ -455,14 +455,12 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     context = LaunchContext()
     for name in declared:
         context.launch_configurations[name] = ""
-    chosen = {"preset": "identification", "bag": str(tmp_path / "b")}
+    chosen = {"preset": "identification", "bag": str(tmp_path / "b"), "process_per_node": "true"}
     context.launch_configurations.update(chosen)
     started = []
     monkeypatch.setattr(module, "Node", lambda **kwargs: started.append(kwargs) or kwargs)
     module.launch_nodes(context)
-    options, base = graph.options_from_launch_arguments(
-        {"preset": "identification", "bag": str(tmp_path / "b")}
-    )
+    options, base = graph.options_from_launch_arguments(chosen)
     expected = graph.graph_nodes(options, base)
     assert [(k["package"], k["executable"], k["name"], k["arguments"]) for k in started] == [
         (n.package, n.executable, n.name, list(n.arguments)) for n in expected
@@ -471,3 +469,51 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     from launch_ros.actions import Node
 
     assert all(isinstance(Node(**k), Node) for k in started)  # launch_ros takes them as given
+    # By default one container: graph_container's command, its parameter file a section per node.
+    context.launch_configurations["process_per_node"] = ""
+    started.clear()
+    module.launch_nodes(context)
+    container = graph.graph_container(
+        graph.options_from_launch_arguments({**chosen, "process_per_node": ""})[0], base
+    )
+    assert [(k["package"], k["executable"], k["arguments"]) for k in started] == [
+        ("acld_bringup", "compose", list(container.arguments))
+    ]
+    assert graph.read_params_file(started[0]["parameters"][0]) == container.parameters
+    assert isinstance(Node(**started[0]), Node)
+
+
+def test_a_composed_session_is_one_container_of_its_nodes(tmp_path):
+    """graph_container: the compose names of the session's roles, the whole parameter file, a
+    drain in lockstep; no node-name remapping on its command line (it would rename every node)."""
+    from acld_bringup import compose
+
+    options = graph.SessionOptions(bag=tmp_path / "s", law="pd", identifier=True, duration_s=3.0)
+    container = graph.graph_container(options)
+    assert container.arguments == ("record", "identifier", "hinf", "speaker", "beam", "--drain", "1")
+    assert container.parameters == graph.session_parameters(options)
+    assert container.parameters["acld_controller"]["ros__parameters"]["controller"] == "pd"
+    assert container.parameters["acld_beam"]["ros__parameters"]["lockstep_duration_s"] == 3.0
+    command = container.command("p.yaml")
+    assert command[:4] == ["ros2", "run", "acld_bringup", "compose"] and "-r" not in command
+    assert command[-3:] == ["--ros-args", "--params-file", "p.yaml"]
+    realtime = graph.graph_container(graph.SessionOptions(bag=tmp_path / "r", clock="realtime"))
+    assert "--drain" not in realtime.arguments
+    assert "lockstep_duration_s" not in realtime.parameters["acld_beam"]["ros__parameters"]
+    # Every role of a session has a composable node of that role and node name.
+    for role, name in graph.COMPOSE_NAMES.items():
+        assert (compose.NODES[name].role, compose.NODES[name].node) == (role, graph.EXECUTABLES[role][2])
+    assert graph.start_sequence([graph.CONTAINER]) == [graph.CONTAINER]
+    assert graph.stop_sequence([graph.CONTAINER]) == [graph.CONTAINER]
+
+
+def test_the_container_starts_in_start_order_and_stops_the_beam_first():
+    from acld_bringup import compose
+
+    started, stopped = compose.compose_order(["beam", "speaker", "hinf", "record"])
+    assert started == ["record", "hinf", "speaker", "beam"]
+    assert stopped == ["acld_beam", "acld_controller", "acld_speaker", "acld_recorder"]
+    with pytest.raises(ValueError, match="no composable node 'laser'; known: beam, speaker"):
+        compose.compose_order(["beam", "laser"])
+    with pytest.raises(ValueError, match="one node per role in a container, got several controller"):
+        compose.compose_order(["hinf", "pd"])

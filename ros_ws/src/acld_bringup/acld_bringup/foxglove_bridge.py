@@ -401,8 +401,8 @@ def _make_node_class():
     class FoxgloveBridge(Node):
         """The Foxglove WebSocket server on the loop's topics and the allow-listed parameters."""
 
-        def __init__(self) -> None:
-            super().__init__(FOXGLOVE_NODE)
+        def __init__(self, **node_options: Any) -> None:
+            super().__init__(FOXGLOVE_NODE, **node_options)
             port = int(declare(self, BRIDGE_PARAMETERS)["port"])
             self.view = LiveView()
             self.counts = {"forwarded": 0, "sets": 0, "refused": 0, "subscriptions": 0}

@@ -755,7 +755,7 @@ class Supervisor:
             time.sleep(0.05)
         if self.interrupted:
             return None
-        self.on_event(f"started {', '.join(first)}; starting {last}")
+        self.on_event(f"started {', '.join(first)}; starting {last}" if first else f"starting {last}")
         self.children[last] = Child(last, self.commands[last], self.log_dir / f"{last}.log", self.env)
         return None
 
@@ -1069,8 +1069,8 @@ def excitation_class():
     class Excitation(Node):
         """Seeded white-noise voltage, one sample per /clock tick (lockstep) or per timer tick."""
 
-        def __init__(self) -> None:
-            super().__init__(EXCITATION_NODE)
+        def __init__(self, **node_options: Any) -> None:
+            super().__init__(EXCITATION_NODE, **node_options)
             values = declare(self, EXCITATION_PARAMETERS)
             self.amplitude = float(values["amplitude_v"])
             self.rate = float(values["sample_rate_hz"])

@@ -69,8 +69,8 @@ START_WAIT = publisher_wait_spec(START_WAIT_STARTS)
 class ControllerNode(Node):
     """The controller node; ``initial_law`` is the default of parameter ``controller``."""
 
-    def __init__(self, initial_law: str = "hinf"):
-        super().__init__(CONTROLLER_NODE)
+    def __init__(self, initial_law: str = "hinf", **node_options: Any):
+        super().__init__(CONTROLLER_NODE, **node_options)
         self.dt = SAMPLE_PERIOD_S
         *first, _, _ = controller_parameters(initial_law, 0.0, 0.0)
         value = declare(self, first)

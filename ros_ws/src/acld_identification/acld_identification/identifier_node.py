@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+from typing import Any
 
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
@@ -22,8 +23,8 @@ from acld_ros.topics import DEEP_READER_QOS
 
 
 class IdentifierNode(Node):
-    def __init__(self):
-        super().__init__(IDENTIFIER_NODE)
+    def __init__(self, **node_options: Any):
+        super().__init__(IDENTIFIER_NODE, **node_options)
         declare(self, IDENTIFIER_PARAMETERS)
         guard_parameter_sets(self)
         self.add_on_set_parameters_callback(self._on_set)

@@ -20,6 +20,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -81,8 +82,8 @@ class PlayerNode(Node):
     ``ros2 bag play``) gives them their values otherwise.
     """
 
-    def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None):
-        super().__init__(PLAYER_NODE)
+    def __init__(self, bag_path: str | None = None, options: PlayOptions | None = None, **node_options: Any):
+        super().__init__(PLAYER_NODE, **node_options)
         options = options or PlayOptions()
         start = {"bag": bag_path or "", "rate": float(options.rate), "lockstep": bool(options.lockstep)}
         start["clock_hz"] = float(options.clock_hz)

@@ -27,6 +27,7 @@ import sys
 import time
 from dataclasses import replace
 from functools import partial
+from typing import Any
 
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
@@ -129,6 +130,8 @@ class RecorderNode(Node):
         Stored in metadata.yaml's ``custom_data``.
     polling_interval_s : float
         Period of topic discovery, s.
+    **node_options
+        Passed to ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...).
     """
 
     def __init__(
@@ -143,8 +146,9 @@ class RecorderNode(Node):
         max_bag_duration_s: int = 0,
         custom_data: dict[str, str] | None = None,
         polling_interval_s: float = 0.25,
+        **node_options: Any,
     ):
-        super().__init__(node_name)
+        super().__init__(node_name, **node_options)
         output_spec, topics_spec = RECORDER_PARAMETERS
         declare(
             self,

@@ -63,6 +63,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
@@ -123,8 +124,8 @@ def build_beam_model(
 class BeamNode(Node):
     """The simulated beam: parameters, topics and the loop of its clock mode around BeamStepper."""
 
-    def __init__(self) -> None:
-        super().__init__(BEAM_NODE)
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__(BEAM_NODE, **node_options)
         values = declare(self, BEAM_PARAMETERS)
         try:
             self._p = BeamParameters(values)

@@ -15,6 +15,7 @@ signal stays a pure function of the sample time, the settings and the seed.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
@@ -48,8 +49,8 @@ START_WAIT = publisher_wait_spec(START_WAIT_STARTS)
 class SpeakerNode(Node):
     """Publishes the speaker force per sample, on /clock in lockstep or on a wall timer."""
 
-    def __init__(self) -> None:
-        super().__init__(SPEAKER_NODE)
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__(SPEAKER_NODE, **node_options)
         values = declare(self, SPEAKER_PARAMETERS)
         try:
             self.core = SpeakerCore(values)
