@@ -1,4 +1,5 @@
-"""Start the testbed's nodes for a benchmark, each as its own ``ros2 run`` process.
+"""Start the testbed's nodes for a benchmark, each as its own ``ros2 run`` process, or all in
+one container (``ros2 run acld_bringup compose``, :func:`start_container`).
 
     with NodeSet(ctx) as nodes:
         nodes.start("beam", ["-p", "clock:=realtime"])
@@ -163,6 +164,41 @@ def start_loop(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> l
     for name in ("beam", "speaker", "controller", *(("recorder",) if record else ())):
         start_node(ctx, nodes, name, clock)
     return list(nodes.children)
+
+
+#: name in NODES -> (name in ``compose``, node name).
+COMPOSED = {
+    "beam": ("beam", "acld_beam"),
+    "speaker": ("speaker", "acld_speaker"),
+    "controller": ("hinf", "acld_controller"),
+    "recorder": ("record", "acld_recorder"),
+}
+
+
+def node_parameters(ctx: BenchContext, name: str, clock: str) -> dict:
+    """The parameters of :func:`node_ros_args` as a parameter file section's mapping."""
+    args = node_ros_args(ctx, name, clock)
+    values = {}
+    for flag, assignment in zip(args[::2], args[1::2], strict=True):
+        key, _, text = assignment.partition(":=")
+        assert flag == "-p"
+        values[key] = True if text == "true" else int(text) if text.isdigit() else text
+    return values
+
+
+def start_container(ctx: BenchContext, nodes: NodeSet, clock: str, record: bool) -> list[str]:
+    """The loop of :func:`start_loop` composed in one process (``ros2 run acld_bringup compose``,
+    one executor), with the same parameters from a parameter file; the node names it runs."""
+    import yaml
+
+    names = ["beam", "speaker", "controller", *(("recorder",) if record else ())]
+    document = {COMPOSED[name][1]: {"ros__parameters": node_parameters(ctx, name, clock)} for name in names}
+    params = ctx.work_dir / f"compose_{clock}.yaml"
+    params.write_text(yaml.safe_dump(document), encoding="utf-8")
+    command = ["ros2", "run", "acld_bringup", "compose", *(COMPOSED[n][0] for n in names)]
+    command += ["--ros-args", "--params-file", str(params)]
+    nodes.children["compose"] = Child(command, ctx.env, ctx.work_dir / f"compose_{clock}.log")
+    return names
 
 
 def probe_window(

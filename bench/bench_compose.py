@@ -1,0 +1,195 @@
+"""One process or four: the composed graph against one process per node, in the same run.
+
+The loop (beam, speaker, H-infinity controller and the recorder) once as four ``ros2 run``
+processes (``graph --process-per-node``'s arrangement) and once composed in one container
+(``ros2 run acld_bringup compose beam speaker hinf record``: one process, one events
+executor), with the same parameters, measured by the same passive probe in another process
+(``loop_probe.py``), in alternation: lockstep speed (simulated s per wall s) and the realtime
+loop's latency from the tip sample's stamp to the voltage's arrival at the probe. The ratios
+composed / process-per-node are what composing buys on this machine.
+
+Options: ``compose.lockstep_s`` (default 15; quick 5), ``compose.realtime_s`` (default 30;
+quick 5), ``compose.warmup_s`` (default 3), ``compose.rounds`` (default 1: each arrangement
+once per clock; more alternate them again), ``compose.record=0|1`` (default 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from graph_nodes import NodeSet, probe_window, require, start_container, start_loop
+from harness import BenchContext, ratio
+
+TITLE = "Composed: the loop in one process against one process per node (same run)"
+ORDER = 23
+SAMPLE_RATE_HZ = 200.0
+PERIOD_S = 1.0 / SAMPLE_RATE_HZ
+#: The composed graph's targets.
+TARGET_REALTIME_FACTOR = 15.0
+TARGET_P99_S = 1.0e-3
+TARGET_P999_S = 2.0e-3
+TARGET_CPU_PERCENT = 35.0
+ARRANGEMENTS = ("process_per_node", "composed")
+
+
+def window(
+    ctx: BenchContext,
+    arrangement: str,
+    clock: str,
+    duration_s: float,
+    warmup_s: float,
+    record: bool,
+    tag: str,
+):
+    """One measuring window: the probe's figures and the CPU (% of one core) of all the loop's
+    processes together."""
+    mode = "lockstep" if clock == "lockstep" else "latency"
+    probe_args = ["--rate-hz", str(SAMPLE_RATE_HZ)] if mode == "lockstep" else []
+    ctx = dataclasses.replace(ctx, work_dir=ctx.work_dir / f"{arrangement}_{clock}_{tag}")
+    ctx.work_dir.mkdir(parents=True, exist_ok=True)
+    with NodeSet(ctx) as nodes:
+        if arrangement == "composed":
+            start_container(ctx, nodes, clock, record)
+        else:
+            start_loop(ctx, nodes, clock, record)
+        data, cpu = probe_window(
+            ctx, nodes, mode, duration_s, warmup_s, name=f"probe_{arrangement}", probe_args=probe_args
+        )
+        nodes.check_alive()
+    return {"probe": data, "cpu_percent": sum(cpu.values()), "cpu_by_process": cpu}
+
+
+def _median(values: list[float]) -> float:
+    ordered = sorted(values)
+    return ordered[len(ordered) // 2] if ordered else float("nan")
+
+
+def run(ctx: BenchContext) -> dict[str, Any]:
+    record = ctx.options.get("compose.record", "1") not in ("0", "false", "no")
+    require(["beam", "speaker", "controller", *(("recorder",) if record else ())], ctx.env)
+    lockstep_s = 5.0 if ctx.quick else float(ctx.options.get("compose.lockstep_s", "15"))
+    realtime_s = 5.0 if ctx.quick else float(ctx.options.get("compose.realtime_s", "30"))
+    warmup = float(ctx.options.get("compose.warmup_s", "3"))
+    rounds = max(1, int(ctx.options.get("compose.rounds", "1")))
+    measured: dict[str, dict[str, list[dict[str, Any]]]] = {
+        clock: {arrangement: [] for arrangement in ARRANGEMENTS} for clock in ("lockstep", "realtime")
+    }
+    for index in range(rounds):
+        for clock, duration in (("lockstep", lockstep_s), ("realtime", realtime_s)):
+            for arrangement in ARRANGEMENTS:
+                ctx.log(f"compose: round {index + 1}, {clock}, {arrangement} ({duration:g} s)")
+                measured[clock][arrangement].append(
+                    window(ctx, arrangement, clock, duration, warmup, record, tag=str(index))
+                )
+
+    def figure(clock: str, arrangement: str, key: str) -> float:
+        return _median([w["probe"][key] for w in measured[clock][arrangement]])
+
+    def cpu(clock: str, arrangement: str) -> float:
+        return _median([w["cpu_percent"] for w in measured[clock][arrangement]])
+
+    rows: list[dict[str, str]] = []
+
+    def row(quantity: str, separate: float, composed: float, fmt: str) -> None:
+        rows.append(
+            {
+                "quantity": quantity,
+                "process per node": fmt.format(separate),
+                "composed": fmt.format(composed),
+                "composed / process per node": f"{ratio(composed, separate):.2f}",
+            }
+        )
+
+    row(
+        "lockstep: simulated s per wall s",
+        figure("lockstep", "process_per_node", "realtime_factor"),
+        figure("lockstep", "composed", "realtime_factor"),
+        "{:.2f}",
+    )
+    steps = {a: figure("lockstep", a, "steps_per_s") for a in ARRANGEMENTS}
+    row(
+        "lockstep: CPU s per 1000 steps, all processes",
+        10.0 * cpu("lockstep", "process_per_node") / steps["process_per_node"],
+        10.0 * cpu("lockstep", "composed") / steps["composed"],
+        "{:.3f}",
+    )
+    for key, label in (("p50", "p50"), ("p99", "p99"), ("p999", "p99.9"), ("max", "max")):
+        row(
+            f"realtime: sample to voltage, {label}, ms",
+            1e3 * figure("realtime", "process_per_node", f"loop_{key}_s"),
+            1e3 * figure("realtime", "composed", f"loop_{key}_s"),
+            "{:.3f}",
+        )
+    for key, label in (("late_answers", "answered later than one period"), ("missed", "missed samples")):
+        row(
+            f"realtime: {label}",
+            figure("realtime", "process_per_node", key),
+            figure("realtime", "composed", key),
+            "{:.0f}",
+        )
+    row(
+        "realtime: CPU, all processes, % of one core",
+        cpu("realtime", "process_per_node"),
+        cpu("realtime", "composed"),
+        "{:.1f}",
+    )
+    base = ctx.baseline
+    composed_p99 = figure("realtime", "composed", "loop_p99_s")
+    composed_p999 = figure("realtime", "composed", "loop_p999_s")
+    factor = figure("lockstep", "composed", "realtime_factor")
+    composed_cpu = cpu("realtime", "composed")
+    if base:
+        separate_p99 = figure("realtime", "process_per_node", "loop_p99_s")
+        rows.append(
+            {
+                "quantity": "realtime p99 / two-process ping-pong RTT p99 (same run)",
+                "process per node": f"{ratio(separate_p99, base.rtt_p99_s):.2f}",
+                "composed": f"{ratio(composed_p99, base.rtt_p99_s):.2f}",
+                "composed / process per node": "",
+            }
+        )
+    late = figure("realtime", "composed", "late_answers")
+    missed = figure("realtime", "composed", "missed")
+    targets = [
+        {
+            "target": f"composed lockstep with the recorder at least {TARGET_REALTIME_FACTOR:g} x real time",
+            "met": factor >= TARGET_REALTIME_FACTOR,
+            "detail": f"{factor:.2f} x",
+        },
+        {
+            "target": f"composed realtime p99 at most {TARGET_P99_S * 1e3:g} ms",
+            "met": composed_p99 <= TARGET_P99_S,
+            "detail": f"{composed_p99 * 1e3:.3f} ms",
+        },
+        {
+            "target": f"composed realtime p99.9 at most {TARGET_P999_S * 1e3:g} ms",
+            "met": composed_p999 <= TARGET_P999_S,
+            "detail": f"{composed_p999 * 1e3:.3f} ms",
+        },
+        {
+            "target": "composed realtime: every sample answered, none later than the period",
+            "met": late == 0 and missed == 0,
+            "detail": f"{late:.0f} late, {missed:.0f} missed",
+        },
+        {
+            "target": f"composed process at 200 Hz at most {TARGET_CPU_PERCENT:g} % of one core",
+            "met": composed_cpu <= TARGET_CPU_PERCENT,
+            "detail": f"{composed_cpu:.1f} %",
+        },
+    ]
+    return {
+        "rows": rows,
+        "targets": targets,
+        "notes": [
+            f"Loop: beam, speaker (white), H-infinity controller{', recorder' if record else ''}; "
+            f"{lockstep_s:g} s of lockstep and {realtime_s:g} s of realtime measured per window after "
+            f"a {warmup:g} s warm-up; {rounds} round(s), each arrangement once per clock and round, "
+            "alternating; medians over the rounds. The probe (bench/loop_probe.py) runs in its own "
+            "process; CPU is that of every process of the loop together over the probe's window.",
+            "Process per node: four ros2 run processes (graph --process-per-node's arrangement). "
+            "Composed: ros2 run acld_bringup compose beam speaker hinf record with the same "
+            "parameters from one parameter file.",
+        ],
+        "data": {clock: {a: measured[clock][a] for a in ARRANGEMENTS} for clock in measured},
+    }
