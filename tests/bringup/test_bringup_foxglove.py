@@ -323,15 +323,20 @@ def test_a_port_outside_its_range_is_refused_in_one_line(launch):
 
 
 @pytest.mark.ros
-def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch, tmp_path):
+@pytest.mark.parametrize("arrangement", ["--process-per-node", "composed"])
+def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch, tmp_path, arrangement):
+    """The live view of a session: its own child stopped first (one process per node), or a
+    node of the session's container."""
     import signal
 
+    composed = arrangement == "composed"
     command = [
         "ros2", "run", "acld_bringup", "graph", "--clock", "realtime", "--controller", "pd",
         "--signal", "white", "--duration", "600", "--bag", str(tmp_path / "session"), "--foxglove", "0",
+        *(() if composed else (arrangement,)),
     ]  # fmt: skip
     session = launch(command, name="graph")
-    log = tmp_path / "session.logs" / "foxglove.log"
+    log = tmp_path / "session.logs" / ("compose.log" if composed else "foxglove.log")
 
     def port():
         found = PORT_LINE.search(log.read_text(errors="replace")) if log.exists() else None
@@ -351,5 +356,8 @@ def test_graph_foxglove_runs_the_live_view_as_a_child_and_stops_it_first(launch,
     session.signal(signal.SIGINT)
     assert session.wait(60) == 0, session.output()
     out = session.output()
+    if composed:
+        assert "stopped compose (exit code 0)" in out
+        return
     assert "stopped foxglove (exit code 0)" in out
     assert out.index("stopped foxglove") < out.index("stopped controller") < out.index("stopped recorder")

@@ -198,8 +198,9 @@ def test_the_tour_sessions_as_typed(tmp_path):
     info = _typed("ros2 bag info results/tour-hinf", tmp_path)
     assert info.returncode == 0, info.stdout + info.stderr
     recorded = bag.read_info(tmp_path / "results" / "tour-hinf")
-    # 10 s of sim time at 200 Hz: every tip sample recorded, the file's summary printed.
-    assert recorded.topic("/acld/tip_displacement").message_count >= 2000
+    # 10 s of sim time at 200 Hz: every tip sample recorded and no more (the beam takes exactly
+    # duration / dt steps), the file's summary printed.
+    assert recorded.topic("/acld/tip_displacement").message_count == 2000
     assert f"Messages:          {recorded.message_count}" in info.stdout
     ident = _typed(
         "ros2 run acld_bringup graph --controller none --excitation 40 --signal white --duration 20 "
