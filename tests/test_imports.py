@@ -102,6 +102,20 @@ DEFERRED_IN = {
         "index only; the other verbs bring rclpy, numpy (messages' arrays), yaml and the "
         "security probe",
     ),
+    "acld_bringup/acld_bringup/compose.py": (
+        (
+            "acld_plant.beam_node",
+            "acld_plant.speaker_node",
+            "acld_controller.controller_node",
+            "acld_identification.recorder_node",
+            "acld_identification.identifier_node",
+            "acld_identification.player_node",
+            "acld_bringup.graph",
+            "acld_bringup.foxglove_bridge",
+        ),
+        "a container imports only the node modules it runs (each brings its package's model, "
+        "designs or bag storage); `--help` and a refused name none",
+    ),
     "acld_identification/acld_identification/bag_cli.py": (
         ("acld_identification.player_node", "acld_identification.recorder_node", "acld_ros"),
         "`ros2 bag info` reads files only; the player and recorder nodes (rclpy) wait for the "

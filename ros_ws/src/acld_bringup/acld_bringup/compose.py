@@ -14,9 +14,11 @@ The nodes are constructed in the graph's start order whatever the order given (t
 first, the beam last: :data:`acld_bringup.graph.START_ORDER`) and stopped in its safe stop
 order, the recorder last; ``--drain S`` keeps the others spinning S seconds after the beam
 has stopped (lockstep: samples still on their way reach the recorder while their writers
-live). The messages between them still go through the middleware (no intra-process
-shortcut), but one process, one interpreter and one executor thread take the operating
-system's scheduling and the processes' wake-ups off every hop.
+live). The container ends on SIGINT or SIGTERM, or when one of its nodes ends its work (the
+player after its bag, a recorder whose disk failed: exit code 1). The messages between them
+still go through the middleware (no intra-process shortcut), but one process, one interpreter
+and one executor thread take the operating system's scheduling and the processes' wake-ups
+off every hop.
 
 What composing costs: a crash stops every node of the container, and all of them share one
 interpreter lock and one priority. Fault tests and a rig deployment (a real beam, a
@@ -31,6 +33,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from acld_bringup.graph import START_ORDER, stop_sequence
 from acld_core.contract import (
     BEAM_NODE,
     CONTROLLER_NODE,
@@ -41,6 +44,7 @@ from acld_core.contract import (
     RECORDER_NODE,
     SPEAKER_NODE,
 )
+from acld_ros.spin import run_nodes
 
 
 @dataclass(frozen=True)
@@ -156,8 +160,6 @@ def compose_order(names: Sequence[str]) -> tuple[list[str], list[str]]:
     ValueError
         A name that is no composable node, or two nodes of one role (one name each).
     """
-    from acld_bringup.graph import START_ORDER, stop_sequence
-
     unknown = [name for name in names if name not in NODES]
     if unknown:
         raise ValueError(f"no composable node {', '.join(map(repr, unknown))}; known: {', '.join(NODES)}")
@@ -194,8 +196,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from acld_ros.spin import run_nodes
-
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = argv, []
     if "--ros-args" in argv:

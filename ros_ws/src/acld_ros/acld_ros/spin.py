@@ -124,40 +124,24 @@ def executor_name(executor: object | None) -> str:
     return type(executor).__name__
 
 
-#: Longest single turn of :func:`spin_until_shutdown`, s (a turn ends earlier after a callback).
+#: How long a node that has nothing due asks the runner to spin before its next step, s (the
+#: runner's own turns are shorter: :data:`STOP_POLL_S`).
 SPIN_TURN_S = 0.5
-
-
-def spin_until_shutdown(executor: Executor, context: Context, turn_s: float = SPIN_TURN_S) -> None:
-    """Spin ``executor`` until ``context`` shuts down (Ctrl-C, ``rclpy.shutdown``).
-
-    Turns of at most ``turn_s`` (s) rather than ``executor.spin()``: the events executor's
-    ``spin()`` of rclpy 7.1.6 runs no timer and does not return when the context shuts down,
-    while its ``spin_once`` does both. Raises ``ExternalShutdownException`` when the context
-    shuts down during a turn (as ``rclpy.spin`` does).
-    """
-    while context.ok():
-        executor.spin_once(timeout_sec=turn_s)
-
-
-#: Poll period of :func:`spin_until`, s: how late a graph change is seen at most.
+#: Poll period of conditions on the ROS graph (publishers, subscriptions), which change in the
+#: DDS threads without an event for the executor, s: how late a graph change is seen at most.
 GRAPH_POLL_S = 0.02
 
 
-def spin_until(
-    executor: Executor, context: Context, ready: Callable[[], bool], poll_s: float = GRAPH_POLL_S
-) -> bool:
-    """Spin ``executor`` (services, timers) until ``ready()`` holds; False if shut down first.
+def spin_until_shutdown(executor: Executor, context: Context, turn_s: float = SPIN_TURN_S) -> None:
+    """Spin ``executor`` until ``context`` shuts down (for a process of one node that needs no
+    :func:`run_nodes`: the benchmarks' ping-pong).
 
-    For conditions on the ROS graph (publishers, subscriptions), which change in the DDS
-    threads without an event for the executor: ``ready`` is asked after every turn of at most
-    ``poll_s`` (s).
+    Turns of at most ``turn_s`` (s) rather than ``executor.spin()`` (see :func:`spin_nodes`).
+    Raises ``ExternalShutdownException`` when the context shuts down during a turn (as
+    ``rclpy.spin`` does).
     """
     while context.ok():
-        if ready():
-            return True
-        executor.spin_once(timeout_sec=poll_s)
-    return False
+        executor.spin_once(timeout_sec=turn_s)
 
 
 def laser_subscriptions(node: Node) -> tuple[int, int]:
@@ -272,6 +256,10 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
     turn of either executor ends early after a callback, so a step sees each message's effect
     at once (the lockstep beam goes on as soon as its last input arrived). Returns when
     ``stop`` is requested, the context shuts down, or a step returned None.
+
+    Turns of ``spin_once`` rather than ``executor.spin()``: the events executor's ``spin()`` of
+    rclpy 7.1.6 runs no timer and does not return when the context shuts down, while its
+    ``spin_once`` does both.
     """
     steps = [step for step in (getattr(node, "step", None) for node in nodes) if callable(step)]
     context = nodes[0].context if nodes else None
