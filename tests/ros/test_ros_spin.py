@@ -201,29 +201,80 @@ def test_a_subscription_waiter_and_the_executor_share_a_subscription(context, ki
         talker.destroy_node()
 
 
-def test_the_lockstep_start_counts_reliable_laser_subscriptions_and_spin_until_waits_for_them(context):
-    """Rule 2 of acld_core.lockstep: a best-effort reader (the live view's) is no taker."""
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_lockstep_start_counts_reliable_laser_subscriptions_and_starts_once(context, kind):
+    """Rule 2 of acld_core.lockstep: a best-effort reader (the live view's) is no taker; the
+    deferred start (start_when, a steady timer on whatever executor spins the node) runs once,
+    when the reliable taker is seen."""
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from acld_core.contract import TIP_TOPIC
     from acld_ros.spin import laser_start_ready, laser_subscriptions
 
-    executor, _ = make_executor(context)
+    executor, _ = make_executor(context, kind)
     node = rclpy.create_node("acld_start_probe", context=context)
     takers = rclpy.create_node("acld_start_takers", context=context)
     executor.add_node(node)
+    started: list[int] = []
     try:
         ready = laser_start_ready(node, 1)
+        spin.start_when(node, ready, lambda: started.append(len(started)))
         assert laser_subscriptions(node) == (0, 0) and not ready()
         best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         takers.create_subscription(Vector3Stamped, TIP_TOPIC, lambda m: None, best_effort)
         assert spin_until(executor, lambda: laser_subscriptions(node) == (0, 1))
-        assert not ready()  # a live view only
+        spin_until(executor, lambda: False, timeout_s=0.2)  # ten polls of the start
+        assert not ready() and started == []  # a live view only
         takers.create_subscription(Vector3Stamped, TIP_TOPIC, lambda m: None, topics.SIGNAL_QOS)
-        assert spin.spin_until(executor, context, ready)
+        assert spin_until(executor, lambda: started)
         assert laser_subscriptions(node) == (1, 2)
-        context.try_shutdown()
-        assert spin.spin_until(executor, context, lambda: False) is False  # shut down: gives up
+        spin_until(executor, lambda: False, timeout_s=0.2)
+        assert started == [0]  # once
     finally:
         spin.close_executor(executor, node)
+
+
+def test_run_nodes_ends_with_a_node_that_ends_closes_in_order_and_takes_its_exit_code(capfd):
+    """The runner: each node's step between two turns, the process's end when one returns
+    None, close() in the given order then reverse creation order, the largest exit_code; a
+    factory that raises ends it with 2 and one line, the nodes made before it closed."""
+    from rclpy.node import Node
+
+    closed: list[str] = []
+
+    class Plain(Node):
+        def __init__(self, name: str) -> None:
+            super().__init__(name)
+
+        def close(self) -> None:
+            closed.append(self.get_name())
+
+    class Finite(Plain):
+        exit_code = 1
+
+        def __init__(self) -> None:
+            super().__init__("acld_finite")
+            self.calls = 0
+
+        def step(self) -> float | None:
+            self.calls += 1
+            return None if self.calls >= 3 else 0.0
+
+    made: list[Node] = []
+
+    def make(factory):
+        return lambda: made.append(factory()) or made[-1]
+
+    factories = [make(lambda: Plain("acld_first")), make(Finite), make(lambda: Plain("acld_last"))]
+    assert spin.run_nodes(factories, ["runner"], order=("acld_finite",)) == 1
+    assert made[1].calls == 3
+    assert closed == ["acld_finite", "acld_last", "acld_first"]
+
+    def refused() -> Node:
+        raise ValueError("acld_refused: bad value")
+
+    closed.clear()
+    assert spin.run_nodes([make(lambda: Plain("acld_kept")), refused], ["runner"]) == 2
+    assert closed == ["acld_kept"]
+    assert "error: acld_refused: bad value" in capfd.readouterr().err
