@@ -8,6 +8,10 @@ executor), with the same parameters, measured by the same passive probe in anoth
 loop's latency from the tip sample's stamp to the voltage's arrival at the probe. The ratios
 composed / process-per-node are what composing buys on this machine.
 
+A third arrangement, the container without the recorder and the recorder in its own process,
+says where the recorder belongs (its MCAP writing and compression hold the interpreter lock
+of its process).
+
 Options: ``compose.lockstep_s`` (default 15; quick 5), ``compose.realtime_s`` (default 30;
 quick 5), ``compose.warmup_s`` (default 3), ``compose.rounds`` (default 1: each arrangement
 once per clock; more alternate them again), ``compose.record=0|1`` (default 1).
@@ -18,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from graph_nodes import NodeSet, probe_window, require, start_container, start_loop
+from graph_nodes import NodeSet, probe_window, require, start_container, start_loop, start_node
 from harness import BenchContext, ratio
 
 TITLE = "Composed: the loop in one process against one process per node (same run)"
@@ -30,7 +34,15 @@ TARGET_REALTIME_FACTOR = 15.0
 TARGET_P99_S = 1.0e-3
 TARGET_P999_S = 2.0e-3
 TARGET_CPU_PERCENT = 35.0
-ARRANGEMENTS = ("process_per_node", "composed")
+#: The arrangements: the loop as four processes, composed in one, composed with the recorder
+#: in a process of its own (where the recorder belongs: its MCAP writing holds the interpreter
+#: lock of whatever process it runs in).
+ARRANGEMENTS = ("process_per_node", "composed", "recorder_apart")
+LABELS = {
+    "process_per_node": "process per node",
+    "composed": "composed",
+    "recorder_apart": "composed, recorder apart",
+}
 
 
 def window(
@@ -51,6 +63,9 @@ def window(
     with NodeSet(ctx) as nodes:
         if arrangement == "composed":
             start_container(ctx, nodes, clock, record)
+        elif arrangement == "recorder_apart":
+            start_node(ctx, nodes, "recorder", clock)
+            start_container(ctx, nodes, clock, record=False)
         else:
             start_loop(ctx, nodes, clock, record)
         data, cpu = probe_window(
@@ -72,12 +87,13 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     realtime_s = 5.0 if ctx.quick else float(ctx.options.get("compose.realtime_s", "30"))
     warmup = float(ctx.options.get("compose.warmup_s", "3"))
     rounds = max(1, int(ctx.options.get("compose.rounds", "1")))
+    arrangements = [a for a in ARRANGEMENTS if record or a != "recorder_apart"]
     measured: dict[str, dict[str, list[dict[str, Any]]]] = {
-        clock: {arrangement: [] for arrangement in ARRANGEMENTS} for clock in ("lockstep", "realtime")
+        clock: {arrangement: [] for arrangement in arrangements} for clock in ("lockstep", "realtime")
     }
     for index in range(rounds):
         for clock, duration in (("lockstep", lockstep_s), ("realtime", realtime_s)):
-            for arrangement in ARRANGEMENTS:
+            for arrangement in arrangements:
                 ctx.log(f"compose: round {index + 1}, {clock}, {arrangement} ({duration:g} s)")
                 measured[clock][arrangement].append(
                     window(ctx, arrangement, clock, duration, warmup, record, tag=str(index))
@@ -91,48 +107,34 @@ def run(ctx: BenchContext) -> dict[str, Any]:
 
     rows: list[dict[str, str]] = []
 
-    def row(quantity: str, separate: float, composed: float, fmt: str) -> None:
-        rows.append(
-            {
-                "quantity": quantity,
-                "process per node": fmt.format(separate),
-                "composed": fmt.format(composed),
-                "composed / process per node": f"{ratio(composed, separate):.2f}",
-            }
-        )
+    def row(quantity: str, values: dict[str, float], fmt: str) -> None:
+        entry = {"quantity": quantity}
+        entry.update({LABELS[a]: fmt.format(values[a]) for a in arrangements})
+        entry["composed / process per node"] = f"{ratio(values['composed'], values['process_per_node']):.2f}"
+        if "recorder_apart" in values:
+            entry["recorder apart / composed"] = f"{ratio(values['recorder_apart'], values['composed']):.2f}"
+        rows.append(entry)
 
     row(
         "lockstep: simulated s per wall s",
-        figure("lockstep", "process_per_node", "realtime_factor"),
-        figure("lockstep", "composed", "realtime_factor"),
+        {a: figure("lockstep", a, "realtime_factor") for a in arrangements},
         "{:.2f}",
     )
-    steps = {a: figure("lockstep", a, "steps_per_s") for a in ARRANGEMENTS}
     row(
         "lockstep: CPU s per 1000 steps, all processes",
-        10.0 * cpu("lockstep", "process_per_node") / steps["process_per_node"],
-        10.0 * cpu("lockstep", "composed") / steps["composed"],
+        {a: 10.0 * cpu("lockstep", a) / figure("lockstep", a, "steps_per_s") for a in arrangements},
         "{:.3f}",
     )
     for key, label in (("p50", "p50"), ("p99", "p99"), ("p999", "p99.9"), ("max", "max")):
         row(
             f"realtime: sample to voltage, {label}, ms",
-            1e3 * figure("realtime", "process_per_node", f"loop_{key}_s"),
-            1e3 * figure("realtime", "composed", f"loop_{key}_s"),
+            {a: 1e3 * figure("realtime", a, f"loop_{key}_s") for a in arrangements},
             "{:.3f}",
         )
     for key, label in (("late_answers", "answered later than one period"), ("missed", "missed samples")):
-        row(
-            f"realtime: {label}",
-            figure("realtime", "process_per_node", key),
-            figure("realtime", "composed", key),
-            "{:.0f}",
-        )
+        row(f"realtime: {label}", {a: figure("realtime", a, key) for a in arrangements}, "{:.0f}")
     row(
-        "realtime: CPU, all processes, % of one core",
-        cpu("realtime", "process_per_node"),
-        cpu("realtime", "composed"),
-        "{:.1f}",
+        "realtime: CPU, all processes, % of one core", {a: cpu("realtime", a) for a in arrangements}, "{:.1f}"
     )
     base = ctx.baseline
     composed_p99 = figure("realtime", "composed", "loop_p99_s")
@@ -140,15 +142,13 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     factor = figure("lockstep", "composed", "realtime_factor")
     composed_cpu = cpu("realtime", "composed")
     if base:
-        separate_p99 = figure("realtime", "process_per_node", "loop_p99_s")
-        rows.append(
-            {
-                "quantity": "realtime p99 / two-process ping-pong RTT p99 (same run)",
-                "process per node": f"{ratio(separate_p99, base.rtt_p99_s):.2f}",
-                "composed": f"{ratio(composed_p99, base.rtt_p99_s):.2f}",
-                "composed / process per node": "",
-            }
-        )
+        entry = {"quantity": "realtime p99 / two-process ping-pong RTT p99 (same run)"}
+        for a in arrangements:
+            entry[LABELS[a]] = f"{ratio(figure('realtime', a, 'loop_p99_s'), base.rtt_p99_s):.2f}"
+        entry["composed / process per node"] = ""
+        if "recorder_apart" in arrangements:
+            entry["recorder apart / composed"] = ""
+        rows.append(entry)
     late = figure("realtime", "composed", "late_answers")
     missed = figure("realtime", "composed", "missed")
     targets = [
@@ -189,7 +189,8 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             "process; CPU is that of every process of the loop together over the probe's window.",
             "Process per node: four ros2 run processes (graph --process-per-node's arrangement). "
             "Composed: ros2 run acld_bringup compose beam speaker hinf record with the same "
-            "parameters from one parameter file.",
+            "parameters from one parameter file (graph's default). Composed, recorder apart: "
+            "compose beam speaker hinf and ros2 run acld_identification record.",
         ],
-        "data": {clock: {a: measured[clock][a] for a in ARRANGEMENTS} for clock in measured},
+        "data": {clock: {a: measured[clock][a] for a in arrangements} for clock in measured},
     }
