@@ -461,7 +461,7 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     monkeypatch.setattr(module, "Node", lambda **kwargs: started.append(kwargs) or kwargs)
     module.launch_nodes(context)
     options, base = graph.options_from_launch_arguments(chosen)
-    expected = graph.graph_nodes(options, base)
+    expected = graph.graph_nodes(options, base, until_stopped=True)
     assert [(k["package"], k["executable"], k["name"], k["arguments"]) for k in started] == [
         (n.package, n.executable, n.name, list(n.arguments)) for n in expected
     ]
@@ -474,7 +474,7 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     started.clear()
     module.launch_nodes(context)
     container = graph.graph_container(
-        graph.options_from_launch_arguments({**chosen, "process_per_node": ""})[0], base
+        graph.options_from_launch_arguments({**chosen, "process_per_node": ""})[0], base, until_stopped=True
     )
     assert [(k["package"], k["executable"], k["arguments"]) for k in started] == [
         ("acld_bringup", "compose", list(container.arguments))
@@ -500,6 +500,9 @@ def test_a_composed_session_is_one_container_of_its_nodes(tmp_path):
     realtime = graph.graph_container(graph.SessionOptions(bag=tmp_path / "r", clock="realtime"))
     assert "--drain" not in realtime.arguments
     assert "lockstep_duration_s" not in realtime.parameters["acld_beam"]["ros__parameters"]
+    # A launched graph has no duration: its lockstep beam steps until it is stopped.
+    launched = graph.graph_container(options, until_stopped=True)
+    assert launched.parameters["acld_beam"]["ros__parameters"]["lockstep_duration_s"] == 0.0
     # Every role of a session has a composable node of that role and node name.
     for role, name in graph.COMPOSE_NAMES.items():
         assert (compose.NODES[name].role, compose.NODES[name].node) == (role, graph.EXECUTABLES[role][2])

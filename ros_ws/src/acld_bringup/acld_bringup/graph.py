@@ -246,12 +246,15 @@ class SessionOptions:
         return tuple(role for role in START_ORDER if role in wanted)
 
 
-def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def session_parameters(
+    options: SessionOptions, base: Mapping[str, Any] | None = None, until_stopped: bool = False
+) -> dict[str, Any]:
     """The session's parameter file as a mapping ``{node_name: {"ros__parameters": {...}}}``.
 
     ``base`` (a parsed parameter file) supplies defaults; the options override it, and
     ``options.overrides`` override both. Nodes other than the beam get ``use_sim_time`` in
-    lockstep.
+    lockstep. The lockstep beam takes ``options.duration_s`` of steps, or, ``until_stopped``
+    (a launched graph, which has no duration), steps until it is stopped.
     """
     document: dict[str, Any] = copy.deepcopy(dict(base or {}))
     lockstep = options.clock == "lockstep"
@@ -282,7 +285,7 @@ def session_parameters(options: SessionOptions, base: Mapping[str, Any] | None =
         beam["lockstep_wait_for"] = ",".join(inputs)
         # Exactly duration / dt steps, then none: the session's length does not depend on when
         # the stop reaches the beam.
-        beam["lockstep_duration_s"] = float(options.duration_s)
+        beam["lockstep_duration_s"] = 0.0 if until_stopped else float(options.duration_s)
         # ... and until everything that takes the laser samples is matched, and the writers of
         # the speaker, the controller and the excitation have seen those takers first, so that
         # every reader has sample 1 however late its discovery came (acld_core.lockstep).
@@ -392,7 +395,9 @@ class GraphNode:
         ]  # fmt: skip
 
 
-def graph_nodes(options: SessionOptions, base: Mapping[str, Any] | None = None) -> list[GraphNode]:
+def graph_nodes(
+    options: SessionOptions, base: Mapping[str, Any] | None = None, until_stopped: bool = False
+) -> list[GraphNode]:
     """The nodes of a session in start order, with their parameters: what ``graph`` starts
     (one ``ros2 run`` per node on the session's parameter file) and what
     ``launch/graph.launch.py`` starts (one launch_ros ``Node`` each).
@@ -402,8 +407,10 @@ def graph_nodes(options: SessionOptions, base: Mapping[str, Any] | None = None) 
     options : SessionOptions
     base : mapping, optional
         A parsed parameter file the options are applied on (:func:`session_parameters`).
+    until_stopped : bool
+        A graph without a duration (the launch file's): see :func:`session_parameters`.
     """
-    document = session_parameters(options, base)
+    document = session_parameters(options, base, until_stopped)
     nodes = []
     for role in options.roles:
         package, executable, name = EXECUTABLES[role]
@@ -420,14 +427,17 @@ def graph_nodes(options: SessionOptions, base: Mapping[str, Any] | None = None) 
     return nodes
 
 
-def graph_container(options: SessionOptions, base: Mapping[str, Any] | None = None) -> GraphNode:
+def graph_container(
+    options: SessionOptions, base: Mapping[str, Any] | None = None, until_stopped: bool = False
+) -> GraphNode:
     """The container of a composed session (``ros2 run acld_bringup compose NAME ...``): its
-    ``parameters`` are the whole parameter file, a section per node.
+    ``parameters`` are the whole parameter file, a section per node (``until_stopped``: see
+    :func:`session_parameters`).
 
     In lockstep it drains LOCKSTEP_DRAIN_S after the beam stopped, as the supervisor does
     between the processes of a session run one process per node.
     """
-    document = session_parameters(options, base)
+    document = session_parameters(options, base, until_stopped)
     names = tuple(COMPOSE_NAMES[role] for role in options.roles)
     drain = ("--drain", f"{LOCKSTEP_DRAIN_S:g}") if options.clock == "lockstep" else ()
     return GraphNode(CONTAINER, "acld_bringup", "compose", "", (*names, *drain), document)

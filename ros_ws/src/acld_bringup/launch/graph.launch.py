@@ -17,7 +17,8 @@ Arguments: ``preset`` (``launch/presets/NAME.yaml`` or a path) and those of
 ``acld_bringup.graph.LAUNCH_ARGUMENTS`` (``ros2 launch acld_bringup graph.launch.py -s``
 lists them). An argument left out takes the preset's value, else its default.
 
-What the supervisor adds is not here: the session length (``--duration``), live swaps
+What the supervisor adds is not here: the session length (``--duration``; a launched
+lockstep beam steps until it is stopped), live swaps
 (``--swap``, ``--set``) and the stop order (controller off first, recorder last); stop with
 Ctrl-C, which launch sends to every node at once.
 """
@@ -45,7 +46,7 @@ def launch_nodes(context, *args, **kwargs):
     values = {name: LaunchConfiguration(name).perform(context) for name in names}
     options, base = options_from_launch_arguments(values)
     if not options.process_per_node:
-        container = graph_container(options, base)
+        container = graph_container(options, base, until_stopped=True)
         params = write_params_file(
             Path(tempfile.mkdtemp(prefix="acld-graph-")) / "params.yaml", container.parameters
         )
@@ -67,7 +68,7 @@ def launch_nodes(context, *args, **kwargs):
             parameters=[dict(node.parameters)],
             output="screen",
         )
-        for node in graph_nodes(options, base)
+        for node in graph_nodes(options, base, until_stopped=True)
     ]
 
 
