@@ -18,7 +18,7 @@ PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").g
 
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
 #: The package acld_ros is shell as a whole (the ROS layer every node shares).
-ROS_SHELL = {"ros2_fallback", "graph", "experiment", "bag_cli"}
+ROS_SHELL = {"ros2_fallback", "graph", "compose", "experiment", "bag_cli"}
 ROS_PACKAGE = "acld_ros"
 #: Modules that draw or drive command lines: they may import matplotlib.
 FIGURE_SHELL = {"plots", "report", "experiment", "graph"}
