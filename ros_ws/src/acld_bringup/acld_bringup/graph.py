@@ -993,10 +993,13 @@ def run_session(
         # Let the beam apply the 0 V command for a few samples before the controller goes.
         time.sleep(0.1)
 
+    # A container drains inside the grace its SIGINT gives it (one process per node: between two).
+    grace_s = 5.0 + (LOCKSTEP_DRAIN_S if lockstep and not options.process_per_node else 0.0)
     supervisor = Supervisor(
         commands,
         log_dir,
         env=env,
+        grace_s=grace_s,
         before_stop=switch_off if options.law is not None else None,
         on_event=on_event,
         lockstep_drain_s=LOCKSTEP_DRAIN_S if lockstep else None,
