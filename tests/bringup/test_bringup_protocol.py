@@ -83,3 +83,92 @@ def test_without_an_equal_damping_pd_the_constraint_starts_from_the_highest_reac
     for temperature in (20.0, 60.0):
         beam = protocol._sampled("acld", temperature, "stiff")
         assert close_loop(beam, protocol.scaled_law(best["controller"], found["scale"])).stable
+
+
+# --------------------------------------------------------------------------------------------
+# The disturbance amplitudes: no loop saturates by design
+
+
+def _simulate(stack, treatment, K, force, noise, limit_v):
+    """The sampled beam (ZOH with the actuation delay) with the law K, ``v = clip(K (y + n))``:
+    the voltage, shape (samples,)."""
+    from acld_controller import loop
+    from acld_core.contract import CONTROL_VOLTAGE, SPEAKER_FORCE
+
+    plant = loop.sampled_design_plant(built_in_plant(treatment, 20.0, stack))
+    i_d, i_v = plant.inputs.index(SPEAKER_FORCE.name), plant.inputs.index(CONTROL_VOLTAGE.name)
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    Ak, Bk, Ck, Dk = (np.asarray(m, dtype=float) for m in K)
+    assert abs(D[0, i_v]) < 1e-15  # no feedthrough of the voltage: the loop is explicit
+    x, xk = np.zeros(A.shape[0]), np.zeros(Ak.shape[0])
+    out = np.empty(force.size)
+    for k in range(force.size):
+        y = float(C[0] @ x + D[0, i_d] * force[k]) + noise[k]
+        v = float(np.clip(Ck[0] @ xk + Dk[0, 0] * y, -limit_v, limit_v))
+        xk = Ak @ xk + Bk[:, 0] * y
+        x = A @ x + B[:, i_d] * force[k] + B[:, i_v] * v
+        out[k] = v
+    return out
+
+
+def test_the_chosen_amplitudes_keep_every_loop_under_the_voltage_budget_without_clipping():
+    """The saturation tolerance: the amplitudes chosen from the model keep the simulated loop's
+    voltage RMS at the budget's fraction of the 200 V limit and its clipped fraction under the
+    tolerance, where the nominal 8 mN white force and 20 um laser noise through a PD with the
+    derivative filter at 10 x f1 go well over the budget."""
+    from acld_controller.pd import PdOptions
+    from acld_plant.signals import SignalGenerator, SpeakerSignal
+
+    plant = built_in_plant("acpcld", 20.0, "paper")
+    hinf = design_controller(plant, "hinf").controller.matrices
+    pd10 = design_controller(plant, "pd", pd_options=PdOptions(damping_factor=4.0)).controller.matrices
+    pd3 = design_controller(
+        plant, "pd", pd_options=PdOptions(damping_factor=4.0, filter_ratio=protocol.PD_FILTER_RATIO)
+    ).controller.matrices
+    band = (2.0, 90.0)
+    gains = {
+        law: protocol.voltage_gains("paper", "acpcld", 20.0, K, 6.9, band)
+        for law, K in (("hinf", hinf), ("pd", pd3))
+    }
+    wide = protocol.voltage_gains("paper", "acpcld", 20.0, pd10, 6.9, band)
+    noise_m, limit = 2e-5, 200.0
+    # the filter rule: the laser noise alone puts out far less through the 3 x f1 filter
+    assert gains["pd"].noise_v_per_m < 0.6 * wide.noise_v_per_m
+    assert protocol.predicted_rms_v(wide, 0.008, 0.004, noise_m)["white"] > 0.25 * limit
+    chosen = protocol.choose_amplitudes(gains, noise_m, limit, 0.008, 0.004)
+    assert chosen.binding["white"] in gains and chosen.white_n < 0.008
+    samples = 6000
+    taps_spec = SpeakerSignal(kind="white", amplitude_n=chosen.white_n, white_low_hz=2.0, white_high_hz=90.0)
+    force = SignalGenerator(taps_spec).samples(0, samples)
+    noise = np.random.default_rng(3).normal(0.0, noise_m, samples)
+    for law, K in (("hinf", hinf), ("pd", pd3)):
+        v = _simulate("paper", "acpcld", K, force, noise, limit)[1000:]
+        rms = float(np.sqrt(np.mean(v**2)))
+        predicted = chosen.predicted_v[law]["white"]
+        assert rms == pytest.approx(predicted, rel=0.15), law
+        assert rms <= 1.15 * protocol.VOLTAGE_BUDGET_FRACTION * limit
+        clipped = int(np.count_nonzero(np.abs(v) >= 0.999 * limit))
+        assert protocol.clipped_fraction_ok(clipped, v.size), (law, clipped)
+    # the same loops at 4 x the chosen force clip beyond the tolerance: the check can fail
+    v = _simulate("paper", "acpcld", pd3, 4 * force, noise, limit)[1000:]
+    assert not protocol.clipped_fraction_ok(int(np.count_nonzero(np.abs(v) >= 0.999 * limit)), v.size)
+
+
+def test_amplitudes_are_set_by_the_loudest_loop_capped_and_a_noise_bound_loop_is_named():
+    gains = {
+        "a": protocol.VoltageGains(white_v_per_n=1000.0, sine_v_per_n=5000.0, noise_v_per_m=0.0),
+        "b": protocol.VoltageGains(white_v_per_n=2000.0, sine_v_per_n=1000.0, noise_v_per_m=1e6),
+        "noisy": protocol.VoltageGains(white_v_per_n=10.0, sine_v_per_n=10.0, noise_v_per_m=1e7),
+    }
+    chosen = protocol.choose_amplitudes(gains, 2e-5, 200.0, 0.008, 0.004, fraction=0.25)
+    assert chosen.noise_limited == ["noisy"]
+    # b: sqrt(50^2 - 20^2) / 2000 for the white force; a: 50 / 5000 for the sine
+    assert chosen.white_n == pytest.approx(np.sqrt(50.0**2 - 20.0**2) / 2000.0)
+    assert chosen.sine_n == pytest.approx(0.01) and chosen.binding == {"white": "b", "sine": "a"}
+    assert chosen.predicted_v["b"]["white"] == pytest.approx(50.0)
+    quiet = {"a": protocol.VoltageGains(1.0, 1.0, 1.0)}
+    capped = protocol.choose_amplitudes(quiet, 2e-5, 200.0, 0.008, 0.004)
+    assert capped.white_n == pytest.approx(protocol.MAX_AMPLITUDE_FACTOR * 0.008)
+    assert capped.binding == {"white": "", "sine": ""}
+    assert protocol.clipped_fraction_ok(0, 100) and not protocol.clipped_fraction_ok(1, 100)
+    assert not protocol.clipped_fraction_ok(0, 0)

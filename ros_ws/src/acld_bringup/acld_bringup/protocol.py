@@ -8,6 +8,11 @@ For one stack and treatment, from the controller files the experiment designed a
   ``min over frequency of (1 / |T|) / |Delta_m|`` of
   :mod:`acld_controller.robustness` (> 1: stability guaranteed) and the eigenvalue test of the
   sampled loop on the beam at each temperature;
+* the disturbance each closed-loop session is driven with (:func:`choose_amplitudes`): the
+  speaker's white-noise standard deviation and sine amplitude of a stack, treatment and
+  temperature, chosen from the twin so that the predicted RMS actuator voltage of every loop
+  of the comparison stays under :data:`VOLTAGE_BUDGET_FRACTION` of the limit (the loops stay
+  linear by design; :func:`clipped_fraction_ok` is the check a recorded session must pass);
 * the conclusion's stability-constrained PD (:func:`stability_constrained_pd`): the PD at the
   H-infinity design's damping with both gains scaled down (bisection on the scale) until the
   loop is stable on the beam at every temperature of 10-60 C; its 20 C first-mode damping.
@@ -24,6 +29,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +43,17 @@ from acld_controller.loop import close_loop
 from acld_controller.pd import PdOptions, UnreachableDampingError, design_pd
 from acld_controller.robustness import TEMPERATURES_C as MATRIX_TEMPERATURES_C
 from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
-from acld_core.contract import DESIGN_TEMPERATURE_C, LAWS, SAMPLE_PERIOD_S
+from acld_core.contract import (
+    ACTUATION_DELAY_S,
+    CONTROL_VOLTAGE,
+    DESIGN_TEMPERATURE_C,
+    LAWS,
+    SAMPLE_PERIOD_S,
+    SAMPLE_RATE_HZ,
+    SPEAKER_FORCE,
+)
+from acld_core.linsys import fast_response
+from acld_plant.signals import SpeakerSignal, white_noise_taps
 
 #: Temperatures of eq 18 and of the stability constraint, C: the robustness matrix's (the
 #: paper's 10-60 C) without the design point, where the uncertainty is zero and every designed
@@ -222,3 +238,176 @@ def model_evidence(
                     "reachable": best["reach"],
                 }
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# The disturbance of the closed-loop sessions, chosen so that no loop saturates
+
+#: The predicted RMS actuator voltage of every window of a closed-loop session stays under
+#: this fraction of the voltage limit: a Gaussian voltage then reaches the limit at 4 standard
+#: deviations (6e-5 of its samples), a sine's peak at 0.35 x the limit.
+VOLTAGE_BUDGET_FRACTION = 0.25
+#: Largest fraction of a session's voltage samples at the limit for its loop to count as the
+#: linear loop a claim is about; above it the session is run again with the speaker's
+#: amplitudes times :data:`RERUN_AMPLITUDE_FACTOR` (at most :data:`RERUN_ATTEMPTS` more times).
+CLIPPED_FRACTION_TOLERANCE = 1e-3
+RERUN_AMPLITUDE_FACTOR = 0.5
+RERUN_ATTEMPTS = 2
+#: The speaker's amplitudes are at most this multiple of the nominal ones (a larger force
+#: raises the signal-to-noise ratio of a band over the laser noise, the open loop's included).
+MAX_AMPLITUDE_FACTOR = 4.0
+#: Derivative filter corner of every PD of the experiment, x the PD's target (first) mode: at
+#: the rule's default (10 x) the laser noise through the derivative alone drives the
+#: equal-damping PD's voltage to a large part of the limit, and on the stiff stack the 82 Hz
+#: mode goes unstable before the H-infinity damping is reached.
+PD_FILTER_RATIO = 3.0
+
+
+@dataclass(frozen=True)
+class VoltageGains:
+    """How much RMS actuator voltage a loop puts out per unit of each disturbance (sampled
+    loop at 200 Hz with the actuation delay, from the twin's model).
+
+    Attributes
+    ----------
+    white_v_per_n : float
+        RMS voltage per N standard deviation of the speaker's band-limited white force, V/N.
+    sine_v_per_n : float
+        RMS voltage per N peak of the speaker's sine at the drive frequency, V/N.
+    noise_v_per_m : float
+        RMS voltage per m standard deviation of the white laser noise (per sample), V/m.
+    """
+
+    white_v_per_n: float
+    sine_v_per_n: float
+    noise_v_per_m: float
+
+
+def _impulse_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, samples: int) -> np.ndarray:
+    """Impulse response of a discrete SISO system, shape (samples,)."""
+    out = np.empty(samples)
+    out[0] = float(D[0, 0])
+    x = B[:, 0].copy()
+    for k in range(1, samples):
+        out[k] = float(C[0] @ x)
+        x = A @ x
+    return out
+
+
+def voltage_gains(
+    stack: str,
+    treatment: str,
+    temperature_c: float,
+    K: Sequence[np.ndarray],
+    drive_hz: float,
+    white_band_hz: tuple[float, float],
+    actuation_delay_s: float = ACTUATION_DELAY_S,
+    dt: float = SAMPLE_PERIOD_S,
+) -> VoltageGains:
+    """:class:`VoltageGains` of the twin's beam at ``temperature_c`` (C) with the law ``K``.
+
+    The loop is :func:`acld_controller.loop.close_loop` of the sampled beam (its inputs: the
+    speaker force and the laser reading's additive noise, its second output the voltage). The
+    white force is the speaker's own band filter (:func:`acld_plant.signals.white_noise_taps`
+    of ``white_band_hz``, Hz) on unit white samples; its voltage variance is the sum of squares
+    of the filtered impulse response, over 60 s (the slowest loop mode has decayed by then).
+    """
+    sampled = loop.sampled_design_plant(_plant(treatment, temperature_c, stack), dt, actuation_delay_s)
+    closed = close_loop(sampled, tuple(np.asarray(m, dtype=float) for m in K))
+    if not closed.stable:
+        raise ValueError(f"the loop of {stack} {treatment} at {temperature_c:g} C is unstable")
+    samples = round(60.0 / dt)
+    A, B, C, D = closed.A, closed.B, closed.C, closed.D
+    speaker = _impulse_response(A, B[:, [0]], C[[1]], D[[1]][:, [0]], samples)
+    noise = _impulse_response(A, B[:, [1]], C[[1]], D[[1]][:, [1]], samples)
+    taps = white_noise_taps(
+        SpeakerSignal(kind="white", white_low_hz=white_band_hz[0], white_high_hz=white_band_hz[1])
+    )
+    white = np.convolve(speaker, taps)
+    sine = abs(fast_response(A, B[:, [0]], C[[1]], D[[1]][:, [0]], np.array([drive_hz]), dt)[0, 0, 0])
+    return VoltageGains(
+        white_v_per_n=float(np.sqrt(np.sum(white**2))),
+        sine_v_per_n=float(sine / math.sqrt(2.0)),
+        noise_v_per_m=float(np.sqrt(np.sum(noise**2))),
+    )
+
+
+@dataclass(frozen=True)
+class Amplitudes:
+    """The speaker's disturbance of one stack, treatment and temperature, the same for every
+    law (so that the loops are compared on the same force), and what it predicts.
+
+    Attributes
+    ----------
+    white_n, sine_n : float
+        White force standard deviation and sine peak, N.
+    predicted_v : dict
+        ``{law: {"white": RMS V, "sine": RMS V}}`` predicted for each window of each loop.
+    budget_v : float
+        The RMS voltage every window is kept under, V.
+    binding : dict
+        ``{"white": law, "sine": law}``: the loop that sets each amplitude ("" when the cap
+        :data:`MAX_AMPLITUDE_FACTOR` does).
+    noise_limited : list of str
+        Laws whose laser noise alone exceeds the budget (no amplitude keeps them under it).
+    """
+
+    white_n: float
+    sine_n: float
+    predicted_v: dict[str, dict[str, float]]
+    budget_v: float
+    binding: dict[str, str]
+    noise_limited: list[str]
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def predicted_rms_v(gains: VoltageGains, white_n: float, sine_n: float, noise_m: float) -> dict[str, float]:
+    """Predicted RMS voltage (V) of the white and the sine window of a loop: the speaker's and
+    the laser noise's contributions add in power (independent signals)."""
+    noise = (gains.noise_v_per_m * noise_m) ** 2
+    return {
+        "white": math.sqrt((gains.white_v_per_n * white_n) ** 2 + noise),
+        "sine": math.sqrt((gains.sine_v_per_n * sine_n) ** 2 + noise),
+    }
+
+
+def choose_amplitudes(
+    gains: Mapping[str, VoltageGains],
+    noise_m: float,
+    limit_v: float,
+    nominal_white_n: float,
+    nominal_sine_n: float,
+    fraction: float = VOLTAGE_BUDGET_FRACTION,
+    max_factor: float = MAX_AMPLITUDE_FACTOR,
+) -> Amplitudes:
+    """The largest speaker amplitudes (up to ``max_factor`` x the nominal ones) for which the
+    predicted RMS voltage of every loop in ``gains`` (``{law: VoltageGains}``) stays under
+    ``fraction`` x ``limit_v`` (V) with the laser noise ``noise_m`` (m per sample).
+
+    A loop whose laser noise alone exceeds the budget cannot be kept under it by the force: it
+    is listed in ``noise_limited`` and the amplitude is set by the other loops.
+    """
+    if not (0 < fraction <= 1 and limit_v > 0 and nominal_white_n > 0 and nominal_sine_n > 0):
+        raise ValueError("fraction must be in (0, 1], the limit and the nominal amplitudes positive")
+    budget = fraction * limit_v
+    chosen = {"white": max_factor * nominal_white_n, "sine": max_factor * nominal_sine_n}
+    binding = {"white": "", "sine": ""}
+    noise_limited = []
+    for law, g in gains.items():
+        room = budget**2 - (g.noise_v_per_m * noise_m) ** 2
+        if room <= 0:
+            noise_limited.append(law)
+            continue
+        for window, per_n in (("white", g.white_v_per_n), ("sine", g.sine_v_per_n)):
+            if per_n > 0 and math.sqrt(room) / per_n < chosen[window]:
+                chosen[window] = math.sqrt(room) / per_n
+                binding[window] = law
+    predicted = {law: predicted_rms_v(g, chosen["white"], chosen["sine"], noise_m) for law, g in gains.items()}
+    return Amplitudes(chosen["white"], chosen["sine"], predicted, budget, binding, noise_limited)
+
+
+def clipped_fraction_ok(clipped: int, samples: int, tolerance: float = CLIPPED_FRACTION_TOLERANCE) -> bool:
+    """Whether a session with ``clipped`` of ``samples`` voltage samples at the limit passes."""
+    return samples > 0 and clipped / samples <= tolerance
