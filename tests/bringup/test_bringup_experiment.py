@@ -10,7 +10,7 @@ import subprocess
 import pytest
 import yaml
 
-from acld_bringup import experiment
+from acld_bringup import experiment, protocol
 from acld_controller.design_cli import build_parser as design_parser
 from acld_core.contract import BEAM_NODE
 from acld_plant.beam_parameters import BEAM_PARAMETERS
@@ -19,9 +19,10 @@ from acld_plant.beam_parameters import BEAM_PARAMETERS
 def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions():
     plan = experiment.Plan()
     closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8)
-    # graph runs: stacks x treatments x (temperatures x {off, pd_eq, hinf} + the own-best PD at 20 C)
-    assert len(closed) == 2 * 2 * (2 * 3 + 1)
-    assert {s.law for s in closed if s.temperature_c == 50.0} == {"off", "pd_eq", "hinf"}
+    # graph runs: stacks x treatments x temperatures x {off, pd_eq, hinf, the own-best PD (tuned
+    # at 20 C, run at 20 and 50 C as the paper's)}
+    assert len(closed) == 2 * 2 * 2 * 4
+    assert {s.law for s in closed if s.temperature_c == 50.0} == {"off", "pd", "pd_eq", "hinf"}
     views = [view for run in closed for view in run.views()]
     assert len(views) == len(closed) * 2 and len({name for name, *_ in views}) == len(views)  # x signals
     names = {name for name, *_ in views}
@@ -50,6 +51,18 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
     # The actuation delay goes to every beam.
     assert all(s.overrides["acld_beam"]["actuation_delay_s"] == plan.actuation_delay_s for s in closed)
     assert all(s.overrides["acld_speaker"]["seed"] == plan.seed for s in closed)  # same disturbance
+    # The amplitudes chosen for a group go to every law of it (the same force for each loop).
+    chosen = protocol.Amplitudes(0.0123, 0.00145, {}, 50.0, {}, [])
+    scaled = experiment.closed_loop_sessions(plan, lambda *_: 6.8, {("paper", "acpcld", 20.0): chosen})
+    group = [s for s in scaled if (s.stack, s.treatment, s.temperature_c) == ("paper", "acpcld", 20.0)]
+    assert len(group) == 4 and all(s.overrides["acld_speaker"]["amplitude_n"] == 0.0123 for s in group)
+    assert all(s.changes[0][3] == 0.00145 for s in group)
+    others = [s for s in scaled if s not in group]
+    assert all(s.overrides["acld_speaker"]["amplitude_n"] == plan.speaker_amplitude_n for s in others)
+    # A run again at lower amplitudes scales the white force and the sine alike.
+    half = experiment.scaled_speaker(group[0], 0.5)
+    assert half.overrides["acld_speaker"]["amplitude_n"] == 0.00615 and half.changes[0][3] == 0.000725
+    assert group[0].overrides["acld_speaker"]["amplitude_n"] == 0.0123  # the original untouched
     ident = experiment.identification_sessions(plan)
     assert [s.law for s in ident] == [None] * 4 and all(s.excitation_v > 0 for s in ident)
     effort = experiment.effort_sessions(plan)

@@ -46,8 +46,8 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -60,9 +60,21 @@ from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL, SESSION_LAWS
-from acld_bringup.metrics import load_session
+from acld_bringup.metrics import load_session, saturation_count
 from acld_bringup.metrics import session_name_for as session_name
-from acld_bringup.protocol import model_evidence
+from acld_bringup.protocol import (
+    CLIPPED_FRACTION_TOLERANCE,
+    PD_FILTER_RATIO,
+    RERUN_AMPLITUDE_FACTOR,
+    RERUN_ATTEMPTS,
+    VOLTAGE_BUDGET_FRACTION,
+    Amplitudes,
+    choose_amplitudes,
+    clipped_fraction_ok,
+    model_evidence,
+    voltage_gains,
+)
+from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, default_cache_dir
 from acld_controller.design import design_key as design_cache_key
 from acld_core.contract import (
@@ -88,6 +100,7 @@ from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 from acld_core.parameters import comma_list
 from acld_plant.beam import beam_model
+from acld_plant.signals import SpeakerSignal
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
 #: The order the session laws (acld_bringup.labels) run in: the PD at its own best last (open
@@ -173,9 +186,16 @@ class Plan:
     #: Time from a sample's instant to the moment its voltage acts, s: given to the beam
     #: (``actuation_delay_s``) and to every design (``design --actuation-delay-s``).
     actuation_delay_s: float = ACTUATION_DELAY_S
-    #: The PD at its own best runs at these temperatures only (the claims use the pair at
-    #: equal damping; the own-best PD is shown beside it at the design temperature).
-    own_best_temperatures_c: tuple[float, ...] = (DESIGN_TEMPERATURE_C,)
+    #: The PD at its own best (the PD rule's, tuned at 20 C as the paper's) runs at these
+    #: temperatures: at 20 C beside the equal-damping pair, at 50 C for the paper's claim that
+    #: the PD tuned at 20 C does worse than open loop there.
+    own_best_temperatures_c: tuple[float, ...] = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
+    #: The predicted voltage RMS of every closed-loop window stays under this fraction of the
+    #: limit (:func:`acld_bringup.protocol.choose_amplitudes`).
+    voltage_budget_fraction: float = VOLTAGE_BUDGET_FRACTION
+    #: A closed-loop run with more of its voltage samples at the limit runs again at lower
+    #: amplitudes (:func:`acld_bringup.protocol.clipped_fraction_ok`).
+    clipped_fraction_tolerance: float = CLIPPED_FRACTION_TOLERANCE
     #: Stacks whose effort sessions include the H-infinity loops at their own best (the paper's
     #: Figure 18); the PD pair at equal damping runs on every stack.
     effort_own_best_stacks: tuple[str, ...] = ("paper",)
@@ -207,11 +227,19 @@ def _speaker(plan: Plan, seed: int, signal: str = "white") -> dict[str, Any]:
     }
 
 
+def newtons(value: float) -> float:
+    """A force for a parameter file, N, to 6 significant digits."""
+    return float(f"{value:.6g}")
+
+
 def closed_loop_sessions(
     plan: Plan,
     first_mode_hz: Callable[[str, str, float], float],
+    amplitudes: Mapping[tuple[str, str, float], Amplitudes] | None = None,
 ) -> list[Session]:
-    """The closed-loop matrix; ``first_mode_hz(stack, treatment, temperature)`` sets the sine.
+    """The closed-loop matrix; ``first_mode_hz(stack, treatment, temperature)`` sets the sine,
+    ``amplitudes[(stack, treatment, temperature)]`` the speaker's white standard deviation and
+    sine peak (default the plan's nominal ones), the same for every law of the group.
 
     One graph run per stack, treatment, temperature and law: the speaker plays white noise
     first, then is switched to the sine at the first mode (and its sine amplitude) through its
@@ -224,12 +252,14 @@ def closed_loop_sessions(
     for stack in plan.stacks:
         for treatment in plan.treatments:
             for temperature in plan.temperatures_c:
+                chosen = (amplitudes or {}).get((stack, treatment, temperature))
+                white_n = chosen.white_n if chosen else plan.speaker_amplitude_n
+                sine_n = chosen.sine_n if chosen else plan.sine_amplitude_n
                 for law in plan.laws:
                     if law == "pd" and temperature not in plan.own_best_temperatures_c:
                         continue
                     speaker = _speaker(plan, plan.seed, signals[0])
-                    if signals[0] == "sine":
-                        speaker["amplitude_n"] = plan.sine_amplitude_n
+                    speaker["amplitude_n"] = newtons(sine_n if signals[0] == "sine" else white_n)
                     if "sine" in signals:
                         speaker["frequency_hz"] = round(first_mode_hz(stack, treatment, temperature), 3)
                     windows, changes, start = [], [], 0.0
@@ -240,9 +270,7 @@ def closed_loop_sessions(
                         name = session_name(stack, treatment, temperature, law, signal)
                         windows.append((name, signal, round(start, 6), round(start + length, 6)))
                         if start > 0:
-                            changes.append(
-                                (round(start, 6), SPEAKER_NODE, "amplitude_n", plan.sine_amplitude_n)
-                            )
+                            changes.append((round(start, 6), SPEAKER_NODE, "amplitude_n", newtons(sine_n)))
                             changes.append((round(start, 6), SPEAKER_NODE, "signal", signal))
                         start += length
                     sessions.append(
@@ -262,6 +290,64 @@ def closed_loop_sessions(
                         )
                     )
     return sessions
+
+
+def session_noise_m() -> float:
+    """The laser noise every session with noise runs with (the base parameter file's beam
+    ``sensor_noise_m``), m per sample; 0 when it names none."""
+    template = default_params_file()
+    base = read_params_file(template) if template else {}
+    return float(((base.get(BEAM_NODE) or {}).get("ros__parameters") or {}).get("sensor_noise_m", 0.0))
+
+
+def session_amplitudes(
+    plan: Plan,
+    design_file: Callable[[str], Path],
+    designed: set[str],
+    first_mode_hz: Callable[[str, str, float], float],
+) -> dict[tuple[str, str, float], Amplitudes]:
+    """The speaker's amplitudes of every closed-loop group (stack, treatment, temperature),
+    from the twin's model and the group's designed laws
+    (:func:`acld_bringup.protocol.choose_amplitudes`); a group with no designed law keeps the
+    nominal amplitudes (it has only its open loop)."""
+    noise = session_noise_m()
+    band = (SpeakerSignal().white_low_hz, plan.white_high_hz)
+    laws: dict[str, Any] = {}
+    out = {}
+    for stack in plan.stacks:
+        for treatment in plan.treatments:
+            for temperature in plan.temperatures_c:
+                gains = {}
+                for law in plan.laws:
+                    key = design_key(stack, treatment, law)
+                    if law == CONTROLLER_OFF or key not in designed:
+                        continue
+                    if law == "pd" and temperature not in plan.own_best_temperatures_c:
+                        continue
+                    if key not in laws:
+                        laws[key] = read_controller(design_file(key)).matrices
+                    try:
+                        gains[law] = voltage_gains(
+                            stack,
+                            treatment,
+                            temperature,
+                            laws[key],
+                            first_mode_hz(stack, treatment, temperature),
+                            band,
+                            plan.actuation_delay_s,
+                        )
+                    except ValueError:  # unstable there: its session shows it, no budget to keep
+                        continue
+                if gains:
+                    out[(stack, treatment, temperature)] = choose_amplitudes(
+                        gains,
+                        noise,
+                        plan.voltage_limit_v,
+                        plan.speaker_amplitude_n,
+                        plan.sine_amplitude_n,
+                        plan.voltage_budget_fraction,
+                    )
+    return out
 
 
 def identification_sessions(plan: Plan) -> list[Session]:
@@ -489,11 +575,15 @@ class StepContext:
         The actuator limit of every session, V.
     actuation_delay_s : float
         The actuation delay every design includes, s (0: designs without delay).
+    clipped_fraction_tolerance : float
+        Largest fraction of a closed-loop run's voltage samples at the limit before it is run
+        again at lower speaker amplitudes.
     """
 
     results: Path
     voltage_limit_v: float
     actuation_delay_s: float = 0.0
+    clipped_fraction_tolerance: float = CLIPPED_FRACTION_TOLERANCE
 
     def delay_options(self) -> list[str]:
         """The designer's delay option."""
@@ -515,21 +605,16 @@ class StepContext:
         return self.designs / f"{key}.yaml"
 
 
-#: Derivative filter corner of the equal-damping (and effort) PD, x its first-mode frequency,
-#: when the rule's own filter reaches no stable PD at the target damping (the stiff stack with
-#: the 2 ms delay: its 82 Hz second mode goes unstable first; docs/control.md).
-PAIR_FILTER_RATIO = 3.0
-
-
 def design_step(
     ctx: StepContext, stack: str, treatment: str, law: str, damping_target: float | None = None
 ) -> StepRecord:
     """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``).
 
     ``law`` is a design law label: ``hinf``, ``pd`` (each at its own best), or ``pd_eq`` /
-    ``pd_effort``: the PD rule with ``--damping-target damping_target``; when the rule refuses
-    the target as unreachable, the rule with ``--filter-ratio`` :data:`PAIR_FILTER_RATIO`
-    (the refusal is kept in the record's result, ``refused_with_the_rule_filter``).
+    ``pd_effort``: the PD rule with ``--damping-target damping_target``. Every PD of the
+    experiment has its derivative filter at :data:`acld_bringup.protocol.PD_FILTER_RATIO` x its
+    target mode (``--filter-ratio``); a target no stable PD of the rule reaches is refused
+    (the command's JSON names the reachable maximum).
     """
     key = design_key(stack, treatment, law)
     out = ctx.design_file(key)
@@ -544,6 +629,8 @@ def design_step(
                 key, "design", 0.0, 2, {}, {}, f"{law}: no damping target (its H-infinity design failed)"
             )
         command += ["--damping-target", f"{damping_target:.6g}"]
+    if NODE_LAW[law] == "pd":
+        command += ["--filter-ratio", f"{PD_FILTER_RATIO:g}"]
     command += ctx.delay_options()
     files = {"controller": str(out)}
     if law == "hinf" and treatment == "acld":  # the paper's Figures 10 to 13 are ACLD's
@@ -552,16 +639,8 @@ def design_step(
         files["plots"] = str(plots)
     status, text, wall = run_command(command, ctx.logs / f"design-{key}.log")
     result = last_json(text)
-    if status != 0 and law in (PD_EQUAL, PD_EFFORT) and "reachable_damping" in result:
-        # The rule's stable gains end below the target (a second mode near Nyquist loses its
-        # damping first): the same rule with its derivative filter lowered, reported as such.
-        refused = result
-        status, text, retry_wall = run_command(
-            [*command, "--filter-ratio", f"{PAIR_FILTER_RATIO:g}"], ctx.logs / f"design-{key}.log"
-        )
-        wall += retry_wall
-        result = {**last_json(text), "refused_with_the_rule_filter": refused}
-        result["filter_ratio"] = PAIR_FILTER_RATIO
+    if NODE_LAW[law] == "pd":
+        result["filter_ratio"] = PD_FILTER_RATIO
     record = StepRecord(key, "design", wall, status, files, result)
     if damping_target is not None:
         record.result["damping_target_requested"] = damping_target
@@ -569,7 +648,9 @@ def design_step(
         record.message = " ".join(ctx.logs.joinpath(f"design-{key}.log").read_text(errors="replace").split())[
             -400:
         ]
-    if status == 0 and law in LAWS:
+    if status == 0 and law == "hinf":
+        # Only the design of the node's own default options goes into its cache (the PDs here
+        # have the experiment's filter, not the rule's default: the node designs its own).
         try:
             record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
         except Exception as err:  # the node then designs at start-up: slower, not wrong
@@ -647,8 +728,80 @@ def any_step(ctx: StepContext, kind: str, *args: Any) -> StepRecord:
     return {"session": session_step, "model": model_step}[kind](ctx, *args)
 
 
+def scaled_speaker(session: Session, factor: float) -> Session:
+    """``session`` with every speaker amplitude (its start value and its changes) times
+    ``factor``."""
+    overrides = {node: dict(params) for node, params in session.overrides.items()}
+    if "amplitude_n" in overrides.get(SPEAKER_NODE, {}):
+        overrides[SPEAKER_NODE]["amplitude_n"] = newtons(overrides[SPEAKER_NODE]["amplitude_n"] * factor)
+    changes = tuple(
+        (
+            at,
+            node,
+            name,
+            newtons(value * factor) if (node, name) == (SPEAKER_NODE, "amplitude_n") else value,
+        )
+        for at, node, name, value in session.changes
+    )
+    return replace(session, overrides=overrides, changes=changes)
+
+
+def remove_bag(bag: Path) -> None:
+    """Remove a session's bag, its parameter file and its node logs (before it runs again)."""
+    shutil.rmtree(bag, ignore_errors=True)
+    for extra in (bag.with_name(bag.name + ".params.yaml"), bag.with_name(bag.name + ".logs")):
+        if extra.is_dir():
+            shutil.rmtree(extra, ignore_errors=True)
+        elif extra.exists():
+            extra.unlink()
+
+
+def clipped_samples(bag: Path, limit_v: float) -> tuple[int, int]:
+    """(voltage samples at the limit, samples) of a recorded session (0, 0 when unreadable)."""
+    try:
+        voltage = load_session(bag).voltage_v
+    except Exception:
+        return 0, 0
+    return int(saturation_count(voltage, limit_v) or 0), int(voltage.size)
+
+
 def session_step(ctx: StepContext, session: Session) -> StepRecord:
-    """Run one session through the graph (lockstep) on a ROS domain claimed for it."""
+    """Run one session through the graph (lockstep) on a ROS domain claimed for it.
+
+    A closed-loop run whose voltage samples at the limit exceed the tolerance
+    (:func:`acld_bringup.protocol.clipped_fraction_ok`) is run again with the speaker's
+    amplitudes times :data:`~acld_bringup.protocol.RERUN_AMPLITUDE_FACTOR`, at most
+    :data:`~acld_bringup.protocol.RERUN_ATTEMPTS` times; the record lists every level's
+    clipped samples (``clipping``) and the final ``amplitude_factor``.
+    """
+    factor, clipping = 1.0, []
+    rerun = session.kind == "closed_loop" and "amplitude_n" in session.overrides.get(SPEAKER_NODE, {})
+    for level in range(RERUN_ATTEMPTS + 1):
+        record = _session_run(ctx, scaled_speaker(session, factor) if factor != 1.0 else session)
+        if record.status != 0 or not rerun or record.message:
+            break
+        clipped, samples = clipped_samples(ctx.bags / session.name, ctx.voltage_limit_v)
+        passed = clipped_fraction_ok(clipped, samples, ctx.clipped_fraction_tolerance)
+        clipping.append(
+            {"amplitude_factor": factor, "clipped": clipped, "samples": samples, "passed": passed}
+        )
+        if passed or level == RERUN_ATTEMPTS:
+            break
+        factor *= RERUN_AMPLITUDE_FACTOR
+        remove_bag(ctx.bags / session.name)
+    record.result["amplitude_factor"] = factor
+    record.result["clipping"] = clipping
+    if clipping and not clipping[-1]["passed"]:
+        record.message = (
+            f"{clipping[-1]['clipped']} of {clipping[-1]['samples']} voltage samples at the limit at "
+            f"{factor:g} x the chosen amplitudes (tolerance {ctx.clipped_fraction_tolerance:g})"
+        )
+    return record
+
+
+def _session_run(ctx: StepContext, session: Session) -> StepRecord:
+    """One run of ``session`` through the graph, recorded again (up to 3 attempts) when the
+    recorder missed samples."""
     bag = ctx.bags / session.name
     overrides = {node: dict(params) for node, params in session.overrides.items()}
     overrides.setdefault(BEAM_NODE, {})["voltage_limit_v"] = ctx.voltage_limit_v
@@ -693,12 +846,7 @@ def session_step(ctx: StepContext, session: Session) -> StepRecord:
                 gaps.append(f"attempt {attempt + 1}: {gap}")
             if status != 0 or complete or attempt == 2:
                 break
-            shutil.rmtree(bag, ignore_errors=True)
-            for extra in (bag.with_name(bag.name + ".params.yaml"), bag.with_name(bag.name + ".logs")):
-                if extra.is_dir():
-                    shutil.rmtree(extra, ignore_errors=True)
-                elif extra.exists():
-                    extra.unlink()
+            remove_bag(bag)
     record = StepRecord(
         session.name, session.kind, wall, status, {"bag": str(bag)}, {"attempts": attempt + 1, "gaps": gaps}
     )
@@ -752,8 +900,15 @@ class Experiment:
         self.progress = progress
         self.records: list[StepRecord] = []
         self.sessions: list[Session] = []
-        self.context = StepContext(self.results.resolve(), plan.voltage_limit_v, plan.actuation_delay_s)
+        self.context = StepContext(
+            self.results.resolve(),
+            plan.voltage_limit_v,
+            plan.actuation_delay_s,
+            plan.clipped_fraction_tolerance,
+        )
         self._engine: Engine | None = None
+        #: The speaker's amplitudes of each closed-loop group of the last run.
+        self.amplitudes: dict[tuple[str, str, float], Amplitudes] = {}
         #: Whether the engine of the last run returned the files to the client.
         self.returned_files = False
 
@@ -821,6 +976,12 @@ class Experiment:
                     bar,
                 )
                 designed = {r.name for r in self.records if r.kind == "design" and r.status == 0}
+                # The disturbance of each closed-loop group, from the twin and the designs.
+                self.amplitudes = session_amplitudes(
+                    self.plan, self.context.design_file, designed, first_mode_hz
+                )
+                closed = closed_loop_sessions(self.plan, first_mode_hz, self.amplitudes)
+                self.sessions = ident + closed + special + redesign
                 ident_records = self.run_many(session_step, [(s,) for s in ident], "identification", bar)
                 identified = [s for s, r in zip(ident, ident_records, strict=False) if r.status == 0]
                 era_records = self.run_many(
@@ -893,6 +1054,15 @@ class Experiment:
                 "excitation_v": self.plan.excitation_v,
                 "own_best_temperatures_c": list(self.plan.own_best_temperatures_c),
                 "actuation_delay_s": self.plan.actuation_delay_s,
+                "voltage_limit_v": self.plan.voltage_limit_v,
+                "sensor_noise_m": session_noise_m(),
+                "voltage_budget_fraction": self.plan.voltage_budget_fraction,
+                "clipped_fraction_tolerance": self.plan.clipped_fraction_tolerance,
+                "pd_filter_ratio": PD_FILTER_RATIO,
+                "amplitudes": {
+                    f"{stack}-{treatment}-{temperature:.0f}C": chosen.as_dict()
+                    for (stack, treatment, temperature), chosen in self.amplitudes.items()
+                },
             },
             "designs": {r.name: asdict(r) for r in self.records if r.kind in ("design", "redesign")},
             "identified": {r.name: asdict(r) for r in self.records if r.kind == "era"},
@@ -906,6 +1076,10 @@ class Experiment:
                     "wall_s": round(by_name[s.name].wall_s, 3) if s.name in by_name else None,
                     "attempts": by_name[s.name].result.get("attempts") if s.name in by_name else None,
                     "recording_gaps": by_name[s.name].result.get("gaps", []) if s.name in by_name else [],
+                    "amplitude_factor": by_name[s.name].result.get("amplitude_factor", 1.0)
+                    if s.name in by_name
+                    else None,
+                    "clipping": by_name[s.name].result.get("clipping", []) if s.name in by_name else [],
                     "bag_files": by_name[s.name].result.get("bag_files", {}) if s.name in by_name else {},
                     "message": by_name[s.name].message if s.name in by_name else "",
                 }

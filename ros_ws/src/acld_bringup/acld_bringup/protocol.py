@@ -45,12 +45,9 @@ from acld_controller.robustness import TEMPERATURES_C as MATRIX_TEMPERATURES_C
 from acld_controller.robustness import eq18_bound, frequency_grid, law_response, voltage_response
 from acld_core.contract import (
     ACTUATION_DELAY_S,
-    CONTROL_VOLTAGE,
     DESIGN_TEMPERATURE_C,
     LAWS,
     SAMPLE_PERIOD_S,
-    SAMPLE_RATE_HZ,
-    SPEAKER_FORCE,
 )
 from acld_core.linsys import fast_response
 from acld_plant.signals import SpeakerSignal, white_noise_taps
@@ -404,7 +401,9 @@ def choose_amplitudes(
             if per_n > 0 and math.sqrt(room) / per_n < chosen[window]:
                 chosen[window] = math.sqrt(room) / per_n
                 binding[window] = law
-    predicted = {law: predicted_rms_v(g, chosen["white"], chosen["sine"], noise_m) for law, g in gains.items()}
+    predicted = {
+        law: predicted_rms_v(g, chosen["white"], chosen["sine"], noise_m) for law, g in gains.items()
+    }
     return Amplitudes(chosen["white"], chosen["sine"], predicted, budget, binding, noise_limited)
 
 
