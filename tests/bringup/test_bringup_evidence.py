@@ -100,3 +100,72 @@ def test_intervals_refuse_what_is_no_interval():
 def test_laser_noise_power_in_a_band():
     # 20 um per sample, white over 0..100 Hz: 10 Hz of band holds a tenth of (20 um)^2.
     assert ev.noise_band_power(2e-5, DT, (40.0, 50.0)) == pytest.approx(4e-11)
+
+
+def _resonance(force: np.ndarray, frequency_hz: float = 7.0, zeta: float = 0.02) -> np.ndarray:
+    """A lightly damped mode's response (discrete resonator) to ``force``."""
+    from scipy.signal import lfilter
+
+    r = math.exp(-zeta * 2 * math.pi * frequency_hz * DT)
+    theta = 2 * math.pi * frequency_hz * DT * math.sqrt(1 - zeta**2)
+    return lfilter([1.0], [1.0, -2 * r * math.cos(theta), r * r], force)
+
+
+def test_paired_band_power_difference_finds_a_known_gain_and_its_interval_covers_it():
+    """Two loops driven by the same force: b is a at -6 dB plus a laser noise of its own.
+    The paired difference finds +6 dB, its interval covers it in 90-100 % of 20 seeded
+    sessions, and it is several times narrower than the two band powers' intervals in
+    quadrature (the force's realization cancels in each segment's difference)."""
+    truth = 6.0
+    gain = 10 ** (-truth / 20)
+    covered, ratios = 0, []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        force = rng.standard_normal(8000)
+        s = _resonance(force)
+        noise = 0.01 * s.std()
+        a = s + noise * rng.standard_normal(s.size)
+        b = gain * s + noise * rng.standard_normal(s.size)
+        band = (5.6, 8.4)
+        paired = ev.paired_db(
+            10 * np.log10(ev.segment_band_powers(a, DT, band)),
+            10 * np.log10(ev.segment_band_powers(b, DT, band)),
+        )
+        unpaired = ev.power_db(ev.band_power(a, DT, band), ev.band_power(b, DT, band))
+        covered += paired.low <= truth <= paired.high
+        ratios.append(unpaired.half_width / paired.half_width)
+        assert abs(paired.value - truth) < 0.1
+    assert covered >= 18
+    assert min(ratios) > 5
+
+
+def test_paired_tone_difference_finds_a_known_attenuation():
+    """A tone at -3.5 dB in b against a, each with its own laser noise: the paired segment
+    difference covers 3.5 dB in at least 18 of 20 seeded sessions and decides "> +1 dB"."""
+    t = np.arange(1000) * DT
+    truth, covered = 3.5, 0
+    for seed in range(20):
+        rng = np.random.default_rng(100 + seed)
+        phase = rng.uniform(0, 2 * math.pi)
+        tone = 1e-3 * np.sin(2 * math.pi * 6.6 * t + phase)
+        a = tone + 2e-5 * rng.standard_normal(t.size)
+        b = 10 ** (-truth / 20) * tone + 2e-5 * rng.standard_normal(t.size)
+        d = ev.paired_db(
+            20 * np.log10(ev.segment_tone_amplitudes(t, a, 6.6)),
+            20 * np.log10(ev.segment_tone_amplitudes(t, b, 6.6)),
+        )
+        covered += d.low <= truth <= d.high
+        assert ev.side(d, ev.MATERIAL_DB) == 1
+    assert covered >= 18
+
+
+def test_paired_difference_refuses_what_is_not_paired():
+    with pytest.raises(MetricsError):
+        ev.paired_db([1.0, 2.0, 3.0], [1.0, 2.0])
+    with pytest.raises(MetricsError):
+        ev.paired_db([1.0, 2.0], [1.0, 2.0])
+    with pytest.raises(MetricsError):
+        ev.paired_db([1.0, float("nan"), 3.0], [1.0, 2.0, 3.0])
+    # a constant difference is exact: an interval of (almost) zero width around it
+    exact = ev.paired_db([1.0, 2.0, 3.0, 4.0], [0.5, 1.5, 2.5, 3.5])
+    assert exact.value == pytest.approx(0.5) and exact.half_width < 1e-9

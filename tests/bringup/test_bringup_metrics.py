@@ -163,3 +163,61 @@ def test_the_band_centres_are_the_twins_own_modes():
     assert (f1, f2) == (modes[0].frequency_hz, modes[1].frequency_hz)
     assert 5.0 < f1 < 9.0 and 30.0 < f2 < 70.0  # the treated beam's first two bending modes
     assert twin_mode_frequencies("no-such-stack", "acld", 20.0) == (None, None)
+
+
+def _two_mode_response(u: np.ndarray, gains: tuple[float, float]) -> np.ndarray:
+    """Modes at 7 Hz (zeta 0.02) and 40 Hz (zeta 0.01) with the two modal gains, driven by u."""
+    y = np.zeros(u.size)
+    for f, zeta, g in ((7.0, 0.02, gains[0]), (40.0, 0.01, gains[1])):
+        w = 2 * math.pi * f
+        num, den, _ = cont2discrete(([g * w * w], [1.0, 2 * zeta * w, w * w]), DT)
+        y += lfilter(np.ravel(num), np.ravel(den), u)
+    return y
+
+
+def test_both_inputs_of_an_identification_session_identify_its_modes_within_5_percent():
+    """A speaker force and an excitation voltage both drive the tip (the voltage far harder):
+    from both inputs the first mode comes within 5 % of the truth in frequency and damping with
+    the truth inside its intervals; an interval is never wider than the physical range."""
+    rng = np.random.default_rng(5)
+    force = 0.008 * rng.standard_normal(6000)
+    volts = 40.0 * rng.standard_normal(6000)
+    y = _two_mode_response(force, (0.05, 0.01)) + _two_mode_response(volts, (2e-5, 4e-6))
+    y += 2e-6 * rng.standard_normal(y.size)
+    modes = mx.identify_modes(np.vstack([force, volts]), y, DT, ("speaker_force", "control_voltage"))
+    first = mx.match_mode(modes, 7.0)
+    assert first is not None and first.damping_ci is not None and first.frequency_ci is not None
+    assert first.frequency_hz == pytest.approx(7.0, rel=0.05)
+    assert first.damping_ratio == pytest.approx(0.02, rel=0.05)
+    assert first.damping_ci.low < 0.02 < first.damping_ci.high
+    for mode in modes:
+        if mode.damping_ci is not None:
+            assert 0 < mode.damping_ci.low and mode.damping_ci.high < 1
+    with pytest.raises(MetricsError, match="must be"):
+        mx.identify_modes(force, y, DT, ("speaker_force", "control_voltage"))
+
+
+def test_an_interval_beyond_the_physical_range_is_not_reported():
+    assert mx.physical_interval(0.02, 0.01, 0.03, 1.0) == Interval(0.02, 0.01, 0.03)
+    assert mx.physical_interval(0.0, 0.0, 5e89, 1.0) is None  # what an unidentified mode gives
+    assert mx.physical_interval(0.5, 0.1, 1.2, 1.0) is None
+    assert mx.physical_interval(7.0, float("nan"), 8.0, 100.0) is None
+
+
+def test_attenuation_is_paired_per_unit_force_when_both_sessions_have_segments():
+    ol = _metrics("a", "off", "white", p1=4e-9, p2=1e-10)
+    cl = _metrics("b", "hinf", "white", p1=1e-9, p2=2e-10)
+    # the same disturbance: the closed loop 6 dB quieter in each segment, +-0.1 dB scatter
+    scatter = [0.1, -0.1, 0.05, -0.05, 0.0, 0.1, -0.1, 0.0]
+    ol.first_band_segments_db = [-40.0 + k for k in range(8)]
+    cl.first_band_segments_db = [-46.0 + k + e for k, e in enumerate(scatter)]
+    ol.second_band_segments_db = [-60.0] * 8
+    cl.second_band_segments_db = [-58.0 + e for e in scatter]
+    mx.attach_references([ol, cl])
+    assert cl.attenuation_db.value == pytest.approx(6.0)
+    assert cl.attenuation_db.half_width < 0.1  # the segments' common part cancels
+    assert cl.mode2_change_db.value == pytest.approx(2.0)
+    # without segments, the unpaired ratio of the two band powers
+    ol.first_band_segments_db, cl.first_band_segments_db = [], []
+    mx.attach_references([ol, cl])
+    assert cl.attenuation_db.value == pytest.approx(10 * math.log10(4))

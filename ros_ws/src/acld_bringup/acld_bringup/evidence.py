@@ -12,6 +12,15 @@ Spectra are Welch estimates (Hann window, 50 % overlap) with at least ``MIN_AVER
 averages (:func:`welch_segment`); a band power's interval comes from the scatter of the band
 power over non-overlapping segments of the same length (Student's t with segments - 1 degrees
 of freedom, on the log of the mean).
+
+Paired statistics (:func:`paired_db`). Two sessions of the same stack, treatment and
+temperature run with the same speaker seed and amplitude and the same laser-noise seed: the
+same disturbance, sample for sample. A comparison between them is made segment by segment
+(the band power, or the tone amplitude, of each of the same non-overlapping stretches of both
+records, :func:`segment_band_powers`, :func:`segment_tone_amplitudes`): the difference of the
+two in dB per segment, its mean and Student's t interval over the segments. What the two
+records share (the realization of the force) cancels in each difference, so the interval is
+that of the difference itself, not the two intervals added in quadrature.
 """
 
 from __future__ import annotations
@@ -116,6 +125,24 @@ def amplitude_db(a: Interval, b: Interval) -> Interval:
     return Interval.from_linear(
         2 * DB_PER_NEPER_POWER * math.log(r.value), 2 * DB_PER_NEPER_POWER * r.half_width
     )
+
+
+def paired_db(a_db: np.ndarray | list[float], b_db: np.ndarray | list[float]) -> Interval:
+    """Mean of ``a_db - b_db`` over paired segments (dB) with its 95 % Student-t interval
+    (segments - 1 degrees of freedom); a linear interval."""
+    a = np.asarray(a_db, dtype=float)
+    b = np.asarray(b_db, dtype=float)
+    if a.shape != b.shape or a.ndim != 1 or a.size < 3:
+        raise MetricsError(
+            f"paired segments must be two equal 1-D series of at least 3, got {a.shape} and {b.shape}"
+        )
+    d = a - b
+    if not np.all(np.isfinite(d)):
+        raise MetricsError("a paired segment is not a finite number of dB")
+    half = (
+        float(student_t.ppf(0.5 + INTERVAL_LEVEL / 2, d.size - 1)) * float(d.std(ddof=1)) / math.sqrt(d.size)
+    )
+    return Interval.from_linear(float(d.mean()), max(half, 1e-12))
 
 
 def difference(a: Interval, b: Interval) -> Interval:
@@ -243,21 +270,60 @@ def band_power(y: np.ndarray, dt: float, band_hz: tuple[float, float]) -> Interv
         raise MetricsError(f"no spectral line in band {band_hz} Hz (resolution {f[1] - f[0]:.3g} Hz)")
     df = f[1] - f[0]
     value = float(np.sum(p[inside]) * df)
-    n = 2 * (f.size - 1)
-    count = y.size // n
-    if count < 8:
-        raise MetricsError(f"{count} non-overlapping segments: too few for a band-power interval (8 needed)")
-    powers = []
-    for k in range(count):
-        _, pk = welch(y[k * n : (k + 1) * n] - y.mean(), fs=1.0 / dt, nperseg=n, noverlap=0)
-        powers.append(float(np.sum(pk[inside]) * df))
-    powers_a = np.asarray(powers)
+    powers_a = segment_band_powers(y, dt, band_hz)
+    count = powers_a.size
     mean = float(powers_a.mean())
     if not (value > 0 and mean > 0):
         raise MetricsError(f"band {band_hz} Hz holds no power")
     se = float(powers_a.std(ddof=1)) / math.sqrt(count) / mean
     half = float(student_t.ppf(0.5 + INTERVAL_LEVEL / 2, count - 1)) * se
     return Interval.from_log(value, max(half, 1e-12))
+
+
+def segment_band_powers(y: np.ndarray, dt: float, band_hz: tuple[float, float]) -> np.ndarray:
+    """Power of ``y`` in ``band_hz`` (units^2) in each non-overlapping segment of the Welch
+    segment length of :func:`spectrum` (at least 8 of them), shape (segments,)."""
+    y = np.asarray(y, dtype=float)
+    n = welch_segment(y.size, round(MAX_SEGMENT_S / dt))
+    count = y.size // n
+    if count < 8:
+        raise MetricsError(f"{count} non-overlapping segments: too few for a band-power interval (8 needed)")
+    powers = []
+    for k in range(count):
+        f, pk = welch(y[k * n : (k + 1) * n] - y.mean(), fs=1.0 / dt, nperseg=n, noverlap=0)
+        inside = (f >= band_hz[0]) & (f <= band_hz[1])
+        if not np.any(inside):
+            raise MetricsError(f"no spectral line in band {band_hz} Hz (resolution {f[1] - f[0]:.3g} Hz)")
+        powers.append(float(np.sum(pk[inside]) * (f[1] - f[0])))
+    return np.asarray(powers)
+
+
+#: Tone segments of a sine window's settled part (fewer when a segment would hold fewer than
+#: :data:`MIN_TONE_SEGMENT_SAMPLES` samples; at least 3).
+TONE_SEGMENTS = 8
+MIN_TONE_SEGMENT_SAMPLES = 20
+
+
+def segment_tone_amplitudes(
+    time_s: np.ndarray, y: np.ndarray, frequency_hz: float, settle_fraction: float = 0.5
+) -> np.ndarray:
+    """Least-squares amplitude of the sinusoid at ``frequency_hz`` in each of up to
+    :data:`TONE_SEGMENTS` equal stretches of the part of ``y`` after ``settle_fraction`` of
+    the record (the part :func:`tone_amplitude` fits), shape (segments,), units of ``y``."""
+    time_s = np.asarray(time_s, dtype=float)
+    y = np.asarray(y, dtype=float)
+    start = int(settle_fraction * y.size)
+    t, v = time_s[start:], y[start:]
+    count = min(TONE_SEGMENTS, v.size // MIN_TONE_SEGMENT_SAMPLES)
+    if count < 3:
+        raise MetricsError(f"too few samples ({v.size}) after settling for 3 tone segments")
+    w = 2 * math.pi * frequency_hz
+    out = []
+    for part_t, part_v in zip(np.array_split(t, count), np.array_split(v, count), strict=True):
+        basis = np.column_stack([np.cos(w * part_t), np.sin(w * part_t), np.ones_like(part_t)])
+        coef, *_ = np.linalg.lstsq(basis, part_v, rcond=None)
+        out.append(float(math.hypot(coef[0], coef[1])))
+    return np.asarray(out)
 
 
 def noise_band_power(sensor_noise_m: float, dt: float, band_hz: tuple[float, float]) -> float:

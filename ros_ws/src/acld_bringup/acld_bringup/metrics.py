@@ -9,24 +9,31 @@ where a metric cannot be computed, ``notes`` says why (no value is ever filled i
 ========================  ============================================================  ======
 metric                    how                                                           unit
 ========================  ============================================================  ======
-modes 1 and 2:            OKID (speaker force -> tip) then ERA, order from the          Hz, 1
-frequency, damping        stabilization diagram, 95 % intervals by the delete-one-block
-                          jackknife (:func:`acld_identification.identify.identify`);
-                          each mode is the identified one nearest the twin's mode for
-                          that stack, treatment and temperature (within 15 %);
-                          broadband sessions only (white, chirp, impulse)
+modes 1 and 2:            OKID then ERA from every external input to the tip (the       Hz, 1
+frequency, damping        speaker force; in an identification session also the
+                          excitation voltage), order from the stabilization diagram,
+                          95 % intervals (:func:`acld_identification.identify.identify`),
+                          reported only inside the physical range (damping in (0, 1),
+                          frequency in (0, Nyquist)); each mode is the identified one
+                          nearest the twin's mode for that stack, treatment and
+                          temperature (within 15 %); broadband sessions only
 tone amplitude            least-squares sinusoid at the drive frequency over the        m
                           second half of a sine session; interval from the residual
 band powers               tip PSD (Welch, >= 16 averages) over 0.8..1.2 (mode 1) and    m^2
                           0.85..1.15 (mode 2) x the twin's mode frequency; interval
                           from non-overlapping segments; SNR against the laser noise
                           the session was run with
+force                     the speaker force the window recorded: its RMS (broadband)     N
+                          or its tone amplitude (sine); responses are compared per
+                          unit of it (a run again at lower amplitude stays comparable)
 attenuation               against the open-loop session of the same treatment,          dB
-                          temperature, stack and signal: 20 log10 of the tone
-                          amplitude ratio (sine) or 10 log10 of the band power ratio
-                          (broadband); positive = quieter than open loop
-mode-2 change             10 log10 of the mode-2 band power ratio to open loop;         dB
-                          positive = louder (spillover)
+                          temperature, stack and signal, per unit force, paired
+                          segment by segment (same seeds: the same disturbance,
+                          :func:`acld_bringup.evidence.paired_db`): 20 log10 of the
+                          tone amplitude ratio (sine) or 10 log10 of the mode-1 band
+                          power ratio (broadband); positive = quieter than open loop
+mode-2 change             10 log10 of the mode-2 band power ratio to open loop, per     dB
+                          unit force, paired; positive = louder (spillover)
 RMS / peak tip, voltage   over the whole session                                        m, V
 saturation count          voltage samples at or beyond 0.999 x ``voltage_limit_v``     1
 ========================  ============================================================  ======
@@ -49,7 +56,10 @@ from acld_bringup.evidence import (
     amplitude_db,
     band_power,
     noise_band_power,
+    paired_db,
     power_db,
+    segment_band_powers,
+    segment_tone_amplitudes,
     spectrum,
     tone_amplitude,
 )
@@ -175,28 +185,44 @@ class IdentifiedMode:
     damping_ci: Interval | None = None
 
 
-def identify_modes(u: np.ndarray, y: np.ndarray, dt: float) -> list[IdentifiedMode]:
-    """Modes from input ``u`` (samples,) to output ``y`` (samples,): OKID then ERA, the order from
-    the stabilization diagram, 95 % intervals (:func:`acld_identification.identify.identify`).
+def physical_interval(value: float, low: float, high: float, top: float) -> Interval | None:
+    """The 95 % interval of a quantity whose physical range is (0, ``top``): None when the
+    interval is not computed or reaches beyond that range (it then says nothing the range does
+    not already say)."""
+    if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (value, low, high)):
+        return None
+    if not (0 < low and high < top):
+        return None
+    return Interval.from_bounds(value, low, high)
+
+
+def identify_modes(
+    u: np.ndarray, y: np.ndarray, dt: float, inputs: Sequence[str] = (SPEAKER_FORCE.name,)
+) -> list[IdentifiedMode]:
+    """Modes from the inputs ``u`` (samples,) or (inputs, samples) to the output ``y``
+    (samples,): OKID then ERA, the order from the stabilization diagram, 95 % intervals
+    (:func:`acld_identification.identify.identify`). ``inputs`` names the rows of ``u``: every
+    external input of the session must be among them (an unmeasured one is noise to the fit).
 
     Only modes the identification keeps (stable across orders, not spurious) are returned,
-    ascending in frequency.
+    ascending in frequency; an interval outside the physical range (damping (0, 1), frequency
+    (0, Nyquist)) is left out (:func:`physical_interval`).
     """
 
-    u = np.asarray(u, dtype=float).ravel()
+    u = np.atleast_2d(np.asarray(u, dtype=float))
     y = np.asarray(y, dtype=float).ravel()
-    if u.shape != y.shape or u.size < MIN_IDENTIFICATION_SAMPLES:
+    if u.shape != (len(inputs), y.size) or y.size < MIN_IDENTIFICATION_SAMPLES:
         raise MetricsError(
-            f"u and y must have the same shape and at least {MIN_IDENTIFICATION_SAMPLES} samples, "
-            f"got {u.shape} and {y.shape}"
+            f"u must be ({len(inputs)}, samples) and y (samples,) with at least "
+            f"{MIN_IDENTIFICATION_SAMPLES} samples, got {u.shape} and {y.shape}"
         )
-    if not np.any(u):
-        raise MetricsError("the input is identically zero: nothing to identify")
+    if not np.all(np.any(u, axis=1)):
+        raise MetricsError("an input is identically zero: nothing to identify from it")
     signals = Signals(
         dt,
-        (SPEAKER_FORCE.name,),
+        tuple(inputs),
         (TIP_DISPLACEMENT.name,),
-        [(u - u.mean())[None, :]],
+        [u - u.mean(axis=1, keepdims=True)],
         [(y - y.mean())[None, :]],
         0,
         [0],
@@ -214,8 +240,8 @@ def identify_modes(u: np.ndarray, y: np.ndarray, dt: float) -> list[IdentifiedMo
             IdentifiedMode(
                 float(mode.frequency_hz),
                 float(mode.damping_ratio),
-                Interval.from_bounds(mode.frequency_hz, ci[0][0], ci[0][1]),
-                Interval.from_bounds(mode.damping_ratio, ci[1][0], ci[1][1]),
+                physical_interval(float(mode.frequency_hz), float(ci[0][0]), float(ci[0][1]), 0.5 / dt),
+                physical_interval(float(mode.damping_ratio), float(ci[1][0]), float(ci[1][1]), 1.0),
             )
         )
     return sorted(out, key=lambda m: m.frequency_hz)
@@ -256,7 +282,11 @@ class SessionMetrics:
     None; ``notes`` says for each missing one why. ``attenuation_db`` and ``mode2_change_db``
     are filled by :func:`attach_references` against the matching open-loop session;
     ``twin_*`` are the twin's own modes of the session's loop (the truth the identified ones
-    are shown next to); ``segments`` describes live-swap sessions law by law.
+    are shown next to); ``segments`` describes live-swap sessions law by law. ``force_n`` is
+    the recorded speaker force (RMS of a broadband window, tone amplitude of a sine one, N);
+    ``*_segments_db`` the band powers (10 log10 of m^2 / N^2) and tone amplitudes (20 log10 of
+    m / N) per unit force of each segment, the paired comparisons' data;
+    ``identification_inputs`` the inputs the modes were identified from.
     """
 
     name: str
@@ -286,6 +316,11 @@ class SessionMetrics:
     spectrum_averages: int | None = None
     attenuation_db: Interval | None = None
     mode2_change_db: Interval | None = None
+    force_n: float | None = None
+    first_band_segments_db: list[float] = field(default_factory=list)
+    second_band_segments_db: list[float] = field(default_factory=list)
+    tone_segments_db: list[float] = field(default_factory=list)
+    identification_inputs: list[str] = field(default_factory=list)
     tip_rms_m: float = float("nan")
     tip_peak_m: float = float("nan")
     voltage_rms_v: float = float("nan")
@@ -392,8 +427,14 @@ def session_metrics(
             )
         else:
             problem = ""
+            # An excitation voltage (identification sessions) is an input of its own; in
+            # closed loop the voltage is the controller's answer, not an input.
+            excited = kind == "identification" and bool(np.any(signals.voltage_v))
+            inputs = (SPEAKER_FORCE.name, CONTROL_VOLTAGE.name) if excited else (SPEAKER_FORCE.name,)
+            u = np.vstack([signals.speaker_n, signals.voltage_v]) if excited else signals.speaker_n
+            metrics.identification_inputs = list(inputs)
             try:
-                modes = identify_modes(signals.speaker_n, signals.tip_m, dt)
+                modes = identify_modes(u, signals.tip_m, dt, inputs)
             except MetricsError as err:  # identification failing is a finding, not a crash
                 problem = str(err)
         for prefix, index in (("first_mode", 0), ("second_mode", 1)):
@@ -411,7 +452,7 @@ def session_metrics(
             if found.damping_ci is None:
                 metrics.notes[prefix] = (
                     f"identified at {found.frequency_hz:.2f} Hz, zeta {found.damping_ratio:.4f}, but its "
-                    "interval was not computed (the mode was not found in enough data blocks)"
+                    "interval was not computed or reaches beyond the physical range (0, 1)"
                 )
     if signal == "sine":
         if "frequency_hz" in speaker:
@@ -419,6 +460,14 @@ def session_metrics(
             metrics.tone_amplitude_m = tone_amplitude(
                 signals.time_s, signals.tip_m, metrics.drive_frequency_hz
             )
+            if np.any(signals.speaker_n):
+                force = tone_amplitude(signals.time_s, signals.speaker_n, metrics.drive_frequency_hz).value
+                metrics.force_n = force
+                try:
+                    tones = segment_tone_amplitudes(signals.time_s, signals.tip_m, metrics.drive_frequency_hz)
+                    metrics.tone_segments_db = [float(20 * np.log10(a / force)) for a in tones]
+                except MetricsError as err:
+                    metrics.notes["tone_segments_db"] = str(err)
         else:
             metrics.notes["tone_amplitude_m"] = "the session's parameters hold no speaker frequency_hz"
     elif signal in BROADBAND_SIGNALS:
@@ -428,6 +477,12 @@ def session_metrics(
                 band = (lo * centre, hi * centre)
                 power = band_power(signals.tip_m, dt, band)
                 setattr(metrics, f"{prefix}_band_power_m2", power)
+                if np.any(signals.speaker_n):
+                    metrics.force_n = rms(signals.speaker_n)
+                    per_force = segment_band_powers(signals.tip_m, dt, band) / metrics.force_n**2
+                    setattr(
+                        metrics, f"{prefix}_band_segments_db", [float(10 * np.log10(p)) for p in per_force]
+                    )
                 if noise is not None and float(noise) > 0:
                     floor = noise_band_power(float(noise), dt, band)
                     setattr(metrics, f"{prefix}_band_snr", max(power.value - floor, 0.0) / floor)
@@ -472,7 +527,9 @@ def attach_references(sessions: Sequence[SessionMetrics]) -> None:
     stack and signal and law ``off``; closed-loop and redesign sessions get the numbers, the
     reference itself keeps None. Attenuation is positive when quieter than open loop; the mode-2
     change is 10 log10(P2 / P2_open_loop), positive when the second mode got louder (spillover).
-    Each carries the interval of the ratio of two independent estimates.
+    Both are per unit of the recorded force and paired segment by segment
+    (:func:`paired_response_db`); where the segments are missing, the ratio of the two
+    estimates with their intervals in quadrature.
     """
     references = {
         (s.treatment, s.temperature_c, s.stack, s.signal): s
@@ -489,13 +546,32 @@ def attach_references(sessions: Sequence[SessionMetrics]) -> None:
             )
             continue
         if s.signal == "sine":
-            if s.tone_amplitude_m is not None and ref.tone_amplitude_m is not None:
+            paired = paired_response_db(ref, s, "tone")
+            if paired is not None:
+                s.attenuation_db = paired
+            elif s.tone_amplitude_m is not None and ref.tone_amplitude_m is not None:
                 s.attenuation_db = amplitude_db(ref.tone_amplitude_m, s.tone_amplitude_m)
             else:
                 s.notes["attenuation_db"] = "a tone amplitude is missing (this session's or open loop's)"
         elif s.first_band_power_m2 is not None and ref.first_band_power_m2 is not None:
-            s.attenuation_db = power_db(ref.first_band_power_m2, s.first_band_power_m2)
+            s.attenuation_db = paired_response_db(ref, s, "first_band") or power_db(
+                ref.first_band_power_m2, s.first_band_power_m2
+            )
             if s.second_band_power_m2 is not None and ref.second_band_power_m2 is not None:
-                s.mode2_change_db = power_db(s.second_band_power_m2, ref.second_band_power_m2)
+                s.mode2_change_db = paired_response_db(s, ref, "second_band") or power_db(
+                    s.second_band_power_m2, ref.second_band_power_m2
+                )
         else:
             s.notes["attenuation_db"] = "a band power is missing (this session's or open loop's)"
+
+
+def paired_response_db(a: SessionMetrics, b: SessionMetrics, what: str) -> Interval | None:
+    """``a``'s response per unit force minus ``b``'s, dB, paired segment by segment
+    (:func:`acld_bringup.evidence.paired_db`): ``what`` is ``tone``, ``first_band`` or
+    ``second_band``. None when a session has no such segments or their counts differ (records
+    of different lengths are not the same disturbance)."""
+    x = getattr(a, f"{what}_segments_db")
+    y = getattr(b, f"{what}_segments_db")
+    if len(x) < 3 or len(x) != len(y):
+        return None
+    return paired_db(x, y)
