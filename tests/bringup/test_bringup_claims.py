@@ -32,12 +32,18 @@ def test_damping_doubled_is_decided_on_the_equal_damping_pair_and_its_intervals(
         "Damping of the first mode more than doubled at 20 C by both controllers"
     ]
     assert claim.verdict.text() == "agrees"
-    # A loop at its voltage limit is not the linear loop the claim is about.
+    # A loop at its voltage limit is not the linear loop the claim is about: more than the
+    # protocol's tolerance (1e-3 of the 4000 samples) at the limit.
     hinf.saturation_count = 3
     claim = _claims([ol, pd_eq, hinf])[
         "Damping of the first mode more than doubled at 20 C by both controllers"
     ]
-    assert claim.verdict.agrees is None and "saturated (3 samples" in claim.verdict.reason
+    assert claim.verdict.text() == "agrees"  # 3 of 4000: within the tolerance
+    hinf.saturation_count = 5
+    claim = _claims([ol, pd_eq, hinf])[
+        "Damping of the first mode more than doubled at 20 C by both controllers"
+    ]
+    assert claim.verdict.agrees is None and "saturated (5 of 4000 samples" in claim.verdict.reason
     hinf.saturation_count = 0
     # A wide interval on one law: the pair does not decide.
     pd_eq.first_mode_damping = Interval.from_log(0.05, 0.5)
@@ -87,7 +93,7 @@ def test_spillover_in_a_band_of_laser_noise_proves_nothing():
 
 
 def test_a_loop_whose_saturation_was_not_counted_decides_nothing():
-    pd = _session("pd", "pd_eq", "sine", treatment="acpcld", temperature=50.0)
+    pd = _session("pd", "pd", "sine", treatment="acpcld", temperature=50.0)
     hinf = _session("h", "hinf", "sine", treatment="acpcld", temperature=50.0)
     pd.attenuation_db, hinf.attenuation_db = Interval.from_linear(-3.0, 0.5), Interval.from_linear(5.0, 0.5)
     pd.saturation_count = None
@@ -96,13 +102,20 @@ def test_a_loop_whose_saturation_was_not_counted_decides_nothing():
 
 
 def test_a_saturated_loop_decides_nothing_at_50_c():
-    pd = _session("pd", "pd_eq", "sine", treatment="acpcld", temperature=50.0)
+    """Judged on the PD tuned at 20 C by the rule (the paper's), run at 50 C; the PD at the
+    H-infinity damping is shown beside it and decides nothing."""
+    pd = _session("pd", "pd", "sine", treatment="acpcld", temperature=50.0)
+    eq = _session("eq", "pd_eq", "sine", treatment="acpcld", temperature=50.0)
     hinf = _session("h", "hinf", "sine", treatment="acpcld", temperature=50.0)
     pd.attenuation_db, hinf.attenuation_db = Interval.from_linear(-3.0, 0.5), Interval.from_linear(5.0, 0.5)
-    assert _claims([pd, hinf])["AC/PCLD at 50 C"].verdict.text() == "agrees"
+    eq.attenuation_db = Interval.from_linear(4.0, 0.5)
+    claim = _claims([pd, eq, hinf])["AC/PCLD at 50 C"]
+    assert claim.verdict.text() == "agrees" and "at H-infinity's damping +4.0 dB" in claim.measured
     pd.saturation_count = 502
     claim = _claims([pd, hinf])["AC/PCLD at 50 C"]
-    assert claim.verdict.agrees is None and "PD: the loop saturated (502 samples" in claim.verdict.reason
+    assert (
+        claim.verdict.agrees is None and "PD: the loop saturated (502 of 4000 samples" in claim.verdict.reason
+    )
 
 
 def test_effort_at_equal_damping_on_noise_free_sessions():
@@ -114,7 +127,7 @@ def test_effort_at_equal_damping_on_noise_free_sessions():
             sessions.append(s)
     claim = _claims(sessions)["ACLD needs about half the control effort of AC/PCLD"]
     assert claim.verdict.text() == "agrees" and claim.values["equal_damping_rms_ratio"] == pytest.approx(0.5)
-    sessions[2].saturation_count = 4  # AC/PCLD's equal-damping loop saturated: not linear
+    sessions[2].saturation_count = 40  # AC/PCLD's equal-damping loop saturated: not linear
     claim = _claims(sessions)["ACLD needs about half the control effort of AC/PCLD"]
     assert claim.verdict.agrees is None and "saturated" in claim.verdict.reason
     # The H-infinity pair shown beside it, absent: the row says why, not just "missing".
@@ -230,9 +243,11 @@ def test_a_refused_equal_damping_design_makes_the_pair_claims_inconclusive_with_
     assert doubled.verdict.text() == f"inconclusive: {reason}"
     spill = claims["PD amplifies the second mode"]
     assert spill.verdict.agrees is None and reason in spill.verdict.reason
-    for name in ("AC/PCLD at 50 C", "Figure 15"):
-        verdict = claims[name].verdict
-        assert verdict.agrees is None and refused["paper-acpcld-pd_eq"] in verdict.reason, name
+    verdict = claims["Figure 15"].verdict
+    assert verdict.agrees is None and refused["paper-acpcld-pd_eq"] in verdict.reason
+    # The 50 C claim is judged on the PD the rule tuned at 20 C, which needs no damping target.
+    verdict = claims["AC/PCLD at 50 C"].verdict
+    assert verdict.agrees is None and verdict.reason == "PD (tuned at 20 C) sine: session not run"
     effort_claim = claims["ACLD needs about half the control effort of AC/PCLD"]
     assert effort_claim.verdict.text() == f"inconclusive: ACLD: {reason}; AC/PCLD: {effort_reason}"
     # Without the refusal the same sessions say only that the session was not run.
@@ -277,3 +292,40 @@ def test_the_constrained_pd_row_says_where_no_pd_reaches_the_hinf_damping():
     )
     assert "no PD up to the highest damping a stable PD reaches is unstable anywhere" in claim.measured
     assert claim.verdict.text() == "does not agree"  # x4.63: the constraint does not bind here
+
+
+def test_figure_15_is_the_paired_difference_against_both_pds():
+    """H-infinity against the equal-damping PD and the rule's own best, each paired segment by
+    segment on the same force: agrees only when it beats both by more than 1 dB."""
+    ol, eq, own, hinf = (
+        _session(n, law, "sine", treatment="acpcld")
+        for n, law in (("o", "off"), ("e", "pd_eq"), ("p", "pd"), ("h", "hinf"))
+    )
+    wobble = [0.3, -0.2, 0.1, -0.3, 0.2, 0.0, -0.1, 0.2]  # common to all: the same disturbance
+    ol.tone_segments_db = [-20.0 + w for w in wobble]
+    eq.tone_segments_db = [-30.0 + w for w in wobble]
+    own.tone_segments_db = [-26.0 + w for w in wobble]
+    hinf.tone_segments_db = [-33.0 + w + 0.05 * (-1) ** k for k, w in enumerate(wobble)]
+    mx.attach_references([ol, eq, own, hinf])
+    claim = _claims([ol, eq, own, hinf])["Figure 15"]
+    assert claim.verdict.text() == "agrees"
+    assert claim.values["pd_eq_difference_db"]["value"] == pytest.approx(3.0)
+    assert claim.values["pd_difference_db"]["value"] == pytest.approx(7.0)
+    # paired: the wobble cancels, the interval is that of the difference (+-0.05 dB scatter)
+    width = claim.values["pd_eq_difference_db"]["high"] - claim.values["pd_eq_difference_db"]["low"]
+    assert width < 0.2
+    # H-infinity level with the equal-damping PD: does not agree
+    hinf.tone_segments_db = [-30.0 + w + 0.05 * (-1) ** k for k, w in enumerate(wobble)]
+    mx.attach_references([ol, eq, own, hinf])
+    assert _claims([ol, eq, own, hinf])["Figure 15"].verdict.text() == "does not agree"
+
+
+def test_rows_the_paper_does_not_claim_are_observations():
+    claims = cl.evaluate_claims([], "paper", cl.Evidence())
+    observations = {c.claim.split(" (")[0].split(",")[0] for c in claims if not c.paper}
+    assert observations == {
+        "H-infinity controller of order 13",
+        "The reduced",
+    }
+    gaps = [c for c in claims if c.claim.startswith("About 20 dB")]
+    assert [c.values["path"] for c in gaps] == ["speaker", "voltage"] and all(c.paper for c in gaps)

@@ -31,7 +31,8 @@ from acld_bringup.evidence import (
     within_verdict,
 )
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL
-from acld_bringup.metrics import SessionMetrics
+from acld_bringup.metrics import SessionMetrics, paired_response_db
+from acld_bringup.protocol import CLIPPED_FRACTION_TOLERANCE, clipped_fraction_ok
 from acld_controller.study import GAP_BAND_DB
 from acld_core.contract import ACTIVE_TREATMENTS, DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C
 
@@ -56,6 +57,9 @@ class Claim:
     measured: str
     verdict: Verdict
     values: dict[str, Any] = field(default_factory=dict)
+    #: False for a check of this project's own that the paper does not claim (the report
+    #: shows those in a table of observations).
+    paper: bool = True
 
     @property
     def agrees(self) -> bool | None:
@@ -76,8 +80,9 @@ class Evidence:
     constrained_pd : dict
         ``{treatment: {...}}`` from :func:`acld_bringup.protocol.stability_constrained_pd`.
     first_mode_gap_db : dict
-        ``{"identified": Interval or None, "twin": float, "note": str}``: ACLD minus AC/PCLD peak
-        gain at the first mode of the tip/voltage transfer functions.
+        ``{"speaker" | "voltage": {"identified": Interval or None, "twin": float, "note": str,
+        "why": str}}``: ACLD minus AC/PCLD peak gain at the first mode of the identified open
+        loop's speaker -> tip and voltage -> tip transfer functions.
     failures : dict
         ``{design key or session name: reason}`` of what failed.
     refused : dict
@@ -148,14 +153,18 @@ def _why(session: SessionMetrics | None, field_name: str, what: str, absent: str
 
 
 def saturated(session: SessionMetrics | None, label: str) -> str:
-    """Why a session's loop is not the linear loop a claim is about ("" when it is): samples at
-    the voltage limit, or no limit known to count them against."""
+    """Why a session's loop is not the linear loop a claim is about ("" when it is): more of its
+    samples at the voltage limit than the protocol's tolerance
+    (:func:`acld_bringup.protocol.clipped_fraction_ok`), or no limit known to count them."""
     if session is None:
         return ""
     if session.saturation_count is None:
         return f"{label}: saturation unknown (the session's parameters hold no voltage_limit_v)"
-    if session.saturation_count:
-        return f"{label}: the loop saturated ({session.saturation_count} samples at the voltage limit)"
+    if not clipped_fraction_ok(session.saturation_count, session.samples):
+        return (
+            f"{label}: the loop saturated ({session.saturation_count} of {session.samples} samples at "
+            f"the voltage limit, more than {CLIPPED_FRACTION_TOLERANCE:g} of them)"
+        )
     return ""
 
 
@@ -196,7 +205,8 @@ def evaluate_claims(sessions: Sequence[SessionMetrics], stack: str, evidence: Ev
         _hot_acpcld(on, stack, evidence),
         _figure15(on, stack, evidence),
         _effort(on, stack, evidence),
-        _gap(stack, evidence),
+        _gap(stack, evidence, "speaker"),
+        _gap(stack, evidence, "voltage"),
         _orders(stack, evidence),
         _reduction(stack, evidence),
         _robustness(stack, evidence),
@@ -329,20 +339,19 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
 
 
 def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "sine")
+    # The paper's PD: tuned at 20 C by the PD rule, run at 50 C; the equal-damping PD beside it.
+    pd = _loop(on, "acpcld", HOT_TEMPERATURE_C, "pd", "sine")
+    eq = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "sine")
     hinf = _loop(on, "acpcld", HOT_TEMPERATURE_C, "hinf", "sine")
-    wpd = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "white")
+    wpd = _loop(on, "acpcld", HOT_TEMPERATURE_C, "pd", "white")
     whinf = _loop(on, "acpcld", HOT_TEMPERATURE_C, "hinf", "white")
     a_pd = pd.attenuation_db if pd else None
+    a_eq = eq.attenuation_db if eq else None
     a_hinf = hinf.attenuation_db if hinf else None
     verdict = all_of(
         [
             _gated(
-                linear(
-                    a_pd,
-                    _why(pd, "attenuation_db", "PD sine", _absent(evidence, stack, "acpcld")),
-                    saturated(pd, "PD"),
-                ),
+                linear(a_pd, _why(pd, "attenuation_db", "PD (tuned at 20 C) sine"), saturated(pd, "PD")),
                 0.0,
                 False,
                 "PD's attenuation (dB)",
@@ -356,51 +365,67 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) ->
                 "H-infinity's attenuation (dB)",
             ),
         ],
-        "sine at the first mode: PD's attenuation wholly < 0 dB and H-infinity's wholly > 0 dB",
+        "sine at the first mode: the 20 C-tuned PD's attenuation wholly < 0 dB and H-infinity's "
+        "wholly > 0 dB",
     )
     return Claim(
-        "AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating",
+        "AC/PCLD at 50 C: PD (tuned at 20 C) worse than open loop while H-infinity keeps attenuating",
         stack,
-        "first-mode attenuation vs open loop (positive = quieter), sine: PD (equal damping) "
-        f"{_txt(a_pd, '+.1f', ' dB')}, H-infinity {_txt(a_hinf, '+.1f', ' dB')}; white: PD "
+        "first-mode attenuation vs open loop (positive = quieter, paired, per unit force), sine: PD "
+        f"tuned at 20 C by the rule {_txt(a_pd, '+.1f', ' dB')}, H-infinity {_txt(a_hinf, '+.1f', ' dB')}; "
+        f"beside them, PD at H-infinity's damping {_txt(a_eq, '+.1f', ' dB')}; white (mode-1 band): PD "
         f"{_txt(wpd.attenuation_db if wpd else None, '+.1f', ' dB')}, H-infinity "
         f"{_txt(whinf.attenuation_db if whinf else None, '+.1f', ' dB')}",
         verdict,
         {
-            "sine_pd_eq_db": a_pd.as_dict() if a_pd else None,
+            "sine_pd_db": a_pd.as_dict() if a_pd else None,
+            "sine_pd_eq_db": a_eq.as_dict() if a_eq else None,
             "sine_hinf_db": a_hinf.as_dict() if a_hinf else None,
         },
     )
 
 
+def hinf_minus_pd_db(
+    hinf: SessionMetrics | None, pd: SessionMetrics | None, label: str, absent: str = ""
+) -> tuple[Interval | None, str]:
+    """H-infinity's sine attenuation minus ``pd``'s (dB), paired segment by segment on the same
+    force (:func:`acld_bringup.metrics.paired_response_db`; the two attenuations' difference
+    in quadrature where segments are missing), or why it is missing."""
+    if pd is None or pd.attenuation_db is None:
+        return None, _why(pd, "attenuation_db", f"{label} sine attenuation", absent)
+    if hinf is None or hinf.attenuation_db is None:
+        return None, _why(hinf, "attenuation_db", "H-infinity sine attenuation")
+    diff = paired_response_db(pd, hinf, "tone") or difference(hinf.attenuation_db, pd.attenuation_db)
+    return linear(diff, "", saturated(hinf, "H-infinity"), saturated(pd, label))
+
+
 def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    pd = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, PD_EQUAL, "sine")
+    eq = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, PD_EQUAL, "sine")
     hinf = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, "hinf", "sine")
     own = _loop(on, "acpcld", DESIGN_TEMPERATURE_C, "pd", "sine")
-    diff = None
-    why = ""
-    if pd and hinf and pd.attenuation_db and hinf.attenuation_db:
-        diff = difference(hinf.attenuation_db, pd.attenuation_db)
-    else:
-        why = (
-            _why(pd, "attenuation_db", "sine attenuation", _absent(evidence, stack, "acpcld"))
-            if not (pd and pd.attenuation_db)
-            else _why(hinf, "attenuation_db", "sine attenuation")
+    verdicts, values, parts = [], {}, []
+    for law, label, pd, absent in (
+        (PD_EQUAL, "PD (equal damping)", eq, _absent(evidence, stack, "acpcld")),
+        ("pd", "PD (the rule's own best)", own, ""),
+    ):
+        diff, why = hinf_minus_pd_db(hinf, pd, label, absent)
+        values[f"{law}_difference_db"] = diff.as_dict() if diff else None
+        verdicts.append(_gated((diff, why), MATERIAL_DB, True, f"H-infinity minus {label} attenuation (dB)"))
+        parts.append(
+            f"{label} {_txt(pd.attenuation_db if pd else None, '+.1f', ' dB')}, H-infinity minus it "
+            f"{_txt(diff, '+.1f', ' dB')}"
         )
     return Claim(
         "Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD",
         stack,
-        f"sine at the first mode: H-infinity {_txt(hinf.attenuation_db if hinf else None, '+.1f', ' dB')}, "
-        f"PD (equal damping) {_txt(pd.attenuation_db if pd else None, '+.1f', ' dB')}, difference "
-        f"{_txt(diff, '+.1f', ' dB')}; PD at its own best "
-        f"{_txt(own.attenuation_db if own else None, '+.1f', ' dB')}",
-        _gated(
-            linear(diff, why, saturated(hinf, "H-infinity"), saturated(pd, "PD")),
-            MATERIAL_DB,
-            True,
-            "H-infinity minus PD attenuation (dB)",
+        f"sine at the first mode, attenuation vs open loop (paired, per unit force): H-infinity "
+        f"{_txt(hinf.attenuation_db if hinf else None, '+.1f', ' dB')}; " + "; ".join(parts),
+        all_of(
+            verdicts,
+            f"95 % interval of H-infinity's minus each PD's attenuation (paired) wholly > "
+            f"{MATERIAL_DB:g} dB: against the PD at equal damping and against the PD rule's own best",
         ),
-        {"difference_db": diff.as_dict() if diff else None},
+        values,
     )
 
 
@@ -452,12 +477,15 @@ def _effort(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Cla
     )
 
 
-def _gap(stack: str, evidence: Evidence) -> Claim:
-    gap = evidence.first_mode_gap_db
+def _gap(stack: str, evidence: Evidence, path: str) -> Claim:
+    """The 20 dB row on the identified open loop's ``path``: ``speaker`` (the paper's Figure 9,
+    speaker -> laser) or ``voltage`` (tip / voltage, shown second)."""
+    gap = evidence.first_mode_gap_db.get(path) or {}
     identified = gap.get("identified")
     twin = gap.get("twin")
+    what = "speaker -> laser, Figure 9" if path == "speaker" else "tip / voltage, beside Figure 9"
     return Claim(
-        "About 20 dB between ACLD and AC/PCLD at the first mode (tip / voltage, identified open loop)",
+        f"About 20 dB between ACLD and AC/PCLD at the first mode ({what}; identified open loop)",
         stack,
         f"ACLD minus AC/PCLD peak gain at the first mode: identified {_txt(identified, '+.1f', ' dB')}, "
         f"twin {_txt(twin, '+.1f', ' dB')}" + (f" ({gap['note']})" if gap.get("note") else ""),
@@ -467,7 +495,7 @@ def _gap(stack: str, evidence: Evidence) -> Claim:
             "the identified gap (dB; interval from the two first-mode damping intervals)",
             gap.get("why", "identified plants missing"),
         ),
-        {"identified_db": identified.as_dict() if identified else None, "twin_db": twin},
+        {"identified_db": identified.as_dict() if identified else None, "twin_db": twin, "path": path},
     )
 
 
@@ -490,6 +518,7 @@ def _orders(stack: str, evidence: Evidence) -> Claim:
         stack,
         "; ".join(parts),
         all_of([Verdict(e, "") for e in exact], gate, NO_HINF_DESIGN),
+        paper=False,
     )
 
 
@@ -527,6 +556,7 @@ def _reduction(stack: str, evidence: Evidence) -> Claim:
         summary,
         verdict,
         {"norm_factors": factors},
+        paper=False,
     )
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import html
 import json
 import math
 import os
@@ -47,7 +46,7 @@ from acld_core.contract import (
 from acld_core.errors import FormatError, SignalError
 from acld_core.formats import read_manifest, read_plant
 from acld_core.signals import AlignedSignals
-from acld_plant.beam import beam_model, first_mode_gain_db, vibration_modes
+from acld_plant.beam import beam_model, vibration_modes
 from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 
 #: Figures 14 to 17 of the paper: (figure number, treatment, temperature in C).
@@ -280,10 +279,11 @@ def figure_identified_tf(
         ref = reference.frequency_response(frequency)
         fig, axes = plt.subplots(1, len(plant.inputs), figsize=(6 * len(plant.inputs), 4.6), squeeze=False)
         modes = (era.get(treatment) or {}).get("modes", [])
+        method = identification_method(era.get(treatment) or {})
         for j, name in enumerate(plant.inputs):
             ax = axes[0, j]
             unit = "m/N" if name == SPEAKER_FORCE.name else "m/V"
-            ax.loglog(frequency, np.abs(response[0, j]), color="tab:blue", label="identified (ERA)")
+            ax.loglog(frequency, np.abs(response[0, j]), color="tab:blue", label=f"identified ({method})")
             if name in reference.inputs:
                 k = reference.inputs.index(name)
                 ax.loglog(frequency, np.abs(ref[0, k]), "--", color="0.3", label="twin model")
@@ -311,14 +311,25 @@ def figure_identified_tf(
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=8, loc="lower left")
         fig.suptitle(
-            f"Figure 9 - identified open loop vs twin, {TREATMENT_LABELS[treatment]}, {stack} stack, 20 C "
-            "(shaded: 95 % frequency interval of each identified mode; dotted: twin modes 1 and 2)",
+            f"Figure 9 - open loop identified by {method} vs twin, {TREATMENT_LABELS[treatment]}, "
+            f"{stack} stack, 20 C (shaded: 95 % frequency interval of each identified mode; dotted: twin "
+            "modes 1 and 2)",
             fontsize=9,
         )
         fig.tight_layout()
         path = figures / f"fig09-identified-tf-{treatment}-{stack}.png"
         out[treatment] = _save(fig, path)
     return out
+
+
+#: Display names of the identification methods (``era --json``'s ``method``).
+METHOD_LABELS = {"okid-era": "OKID/ERA", "subspace": "subspace (PO-MOESP)"}
+
+
+def identification_method(result: Mapping[str, Any]) -> str:
+    """The method that identified a plant (the one ``auto`` picked), from ``era --json``."""
+    method = str(result.get("method") or "unknown method")
+    return METHOD_LABELS.get(method, method)
 
 
 @functools.lru_cache(maxsize=16)
@@ -369,7 +380,7 @@ def figure_closed_loop(
             m = by_name[white]
             if m.first_mode_damping is not None:
                 label += f" (zeta1 {m.first_mode_damping.value:.3f})"
-            ax2.semilogy(f[1:], p[1:], style, color=color, label=label, lw=1.1)
+            ax2.loglog(f[1:], p[1:], style, color=color, label=label, lw=1.1)
             drawn = True
     if not drawn:
         plt.close(fig)
@@ -628,9 +639,9 @@ def interval_widths(rows: Sequence[mx.SessionMetrics]) -> list[str]:
     return lines
 
 
-def claims_table(claims: Sequence[Claim]) -> str:
+def claims_table(claims: Sequence[Claim], heading: str = "claim of the paper") -> str:
     lines = [
-        "| claim of the paper | stack | measured here (95 % intervals in brackets) | gate | verdict |",
+        f"| {heading} | stack | measured here (95 % intervals in brackets) | gate | verdict |",
         "|---|---|---|---|---|",
     ]
     for c in claims:
@@ -685,16 +696,26 @@ def _resolve(results: Path, recorded: str) -> Path:
 def first_mode_gap_db(
     identified: Mapping[str, Path], era: Mapping[str, Mapping[str, Any]], stack: str
 ) -> dict[str, Any]:
-    """ACLD minus AC/PCLD peak gain (dB) at the first mode of the tip/voltage transfer
-    functions: identified (with an interval) and the twin's.
+    """``{"speaker": gap, "voltage": gap}``: :func:`first_mode_gap_path_db` of the identified
+    open loop's speaker -> tip (the paper's Figure 9) and voltage -> tip responses."""
+    return {
+        "speaker": first_mode_gap_path_db(identified, era, stack, SPEAKER_FORCE.name),
+        "voltage": first_mode_gap_path_db(identified, era, stack, CONTROL_VOLTAGE.name),
+    }
+
+
+def first_mode_gap_path_db(
+    identified: Mapping[str, Path], era: Mapping[str, Mapping[str, Any]], stack: str, input_name: str
+) -> dict[str, Any]:
+    """ACLD minus AC/PCLD peak gain (dB) at the first mode of the transfer function from
+    ``input_name`` to the tip: identified (with an interval) and the twin's.
 
     The peak of a lightly damped mode scales as 1 / zeta, so the identified gap's 95 % interval
     is taken from the two first-mode damping intervals (log half-widths in quadrature, x 20 /
     ln 10); gains' own scatter is smaller and left out.
     """
     out: dict[str, Any] = {
-        "twin": first_mode_gain_db(beam_model("acld", DESIGN_TEMPERATURE_C, stack))[0]
-        - first_mode_gain_db(beam_model("acpcld", DESIGN_TEMPERATURE_C, stack))[0]
+        "twin": _twin_peak_db("acld", stack, input_name) - _twin_peak_db("acpcld", stack, input_name)
     }
     if not {"acld", "acpcld"} <= set(identified):
         out["why"] = "an identification (era) of ACLD or AC/PCLD failed or was not run"
@@ -717,13 +738,23 @@ def first_mode_gap_db(
             return out
         halves.append(z.half_width)
         frequency = np.linspace(0.8 * f1, 1.2 * f1, 400)
-        column = plant.inputs.index(CONTROL_VOLTAGE.name)
+        column = plant.inputs.index(input_name)
         peaks[treatment] = float(20 * np.log10(np.abs(plant.frequency_response(frequency)[0, column]).max()))
     value = peaks["acld"] - peaks["acpcld"]
     out["identified"] = evidence.Interval.from_linear(
         value, 2 * evidence.DB_PER_NEPER_POWER * math.hypot(*halves)
     )
     return out
+
+
+def _twin_peak_db(treatment: str, stack: str, input_name: str) -> float:
+    """Peak gain (dB of the input's unit) of the twin's 20 C response from ``input_name`` to the
+    tip within 0.8-1.2 x its first mode."""
+    model = beam_model(treatment, DESIGN_TEMPERATURE_C, stack)
+    f1 = twin_mode_frequencies(stack, treatment, DESIGN_TEMPERATURE_C)[0]
+    frequency = np.linspace(0.8 * f1, 1.2 * f1, 800)
+    column = model.inputs.index(input_name)
+    return float(20 * np.log10(np.abs(model.frequency_response(frequency)[0, column]).max()))
 
 
 def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
@@ -742,6 +773,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
             problems.append(f"{name}: {record.get('message', 'failed')}")
     designs, failures, refused = _design_results(manifest)
     made: dict[str, Path] = {}
+    captions: dict[str, str] = {}
 
     def attempt(key: str, make) -> None:
         try:
@@ -763,11 +795,17 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
         try:
             for treatment, path in figure_identified_tf(figures, identified, era, stack).items():
                 made[f"fig09-{treatment}-{stack}"] = path
+                captions[f"fig09-{treatment}-{stack}"] = (
+                    f"Figure 9 - open loop identified by {identification_method(era.get(treatment) or {})} "
+                    "against the twin, modes with 95 % intervals "
+                    f"({TREATMENT_LABELS[treatment]}, {stack} stack)"
+                )
         except Exception as err:
             problems.append(f"figure 9 ({stack}): {type(err).__name__}: {err}")
         for number, path in copy_design_plots(results, figures, f"{stack}-acld-hinf").items():
-            if number != "13":
-                made[f"fig{number}-{stack}"] = path
+            # the design command's Figure 13 (its robustness bound over temperature) beside the
+            # report's own eq 18 margins of every law
+            made[f"fig{number}{'b' if number == '13' else ''}-{stack}"] = path
         attempt(
             f"fig13-{stack}", lambda st=stack: figure_margins(figures / f"fig13-margins-{st}.png", model, st)
         )
@@ -791,7 +829,9 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
             proof.first_mode_gap_db = first_mode_gap_db(identified, era, stack)
         except Exception as err:
             problems.append(f"first-mode gap ({stack}): {type(err).__name__}: {err}")
-            proof.first_mode_gap_db = {"why": f"not computed: {err}"}
+            proof.first_mode_gap_db = {
+                path: {"why": f"not computed: {err}"} for path in ("speaker", "voltage")
+            }
         claims += evaluate_claims(rows, stack, proof)
     attempt("fig18", lambda: figure_effort(figures / "fig18-control-effort.png", signals, rows))
     for m in rows:
@@ -803,7 +843,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
                     figures / "swap-session.png", signals[m.name], m, entry["swaps"]
                 ),
             )
-    text = render_markdown(manifest, rows, claims, made, problems, results)
+    text = render_markdown(manifest, rows, claims, made, problems, results, captions)
     path = results / "report.md"
     path.write_text(text, encoding="utf-8")
     (results / "report.html").write_text(render_html(text), encoding="utf-8")
@@ -813,12 +853,13 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
 FIGURE_TITLES = {
     "fig06": "Figure 6 - complex modulus of the viscoelastic core",
     "fig07": "Figure 7 - model transfer functions at 20 and 50 C",
-    "fig09": "Figure 9 - open-loop transfer functions identified by ERA against the twin, "
-    "modes with 95 % intervals",
+    "fig09": "Figure 9 - identified open-loop transfer functions against the twin, modes with 95 % intervals",
     "fig10": "Figure 10 - weighting functions of the H-infinity design (ACLD)",
     "fig11": "Figure 11 - H-infinity and PD controllers (ACLD)",
     "fig12": "Figure 12 - simulated damping with the two controllers (ACLD)",
     "fig13": "Figure 13 - eq 18 robustness margin of each law from 10 to 60 C",
+    "fig13b": "Figure 13 - the H-infinity design's robustness bound against the uncertainty over temperature "
+    "(the design command's plot)",
     "fig14": "Figure 14 - ACLD closed loop, 20 C",
     "fig15": "Figure 15 - AC/PCLD closed loop, 20 C",
     "fig16": "Figure 16 - ACLD closed loop, 50 C",
@@ -841,6 +882,92 @@ def figure_caption(key: str) -> str:
     return f"{title} ({', '.join(details)})" if details else title
 
 
+#: The assumptions every session rests on, with where each comes from.
+ASSUMPTIONS = (
+    "actuator voltage limit {limit} V: an assumption (the paper states no limit; plausible for its "
+    "PVDF layers at about 30 V/um), `acld_core.contract.VOLTAGE_LIMIT_V`, the beam's `voltage_limit_v`",
+    "laser noise {noise} um per sample, white: the paper's laser accuracy (20 um over 0-1000 Hz, "
+    "experimental set-up); its white spectrum is an assumption, the beam's `sensor_noise_m`",
+    "speaker force in N: the paper gives the speaker's drive, not its force (no speaker gain); the "
+    "force amplitudes here are the protocol's choice (below), the speaker's `amplitude_n`",
+)
+
+
+def protocol_section(manifest: Mapping[str, Any]) -> list[str]:
+    """The protocol the sessions ran (from the manifest): assumptions with their source, the
+    PD filter rule, the speaker's amplitudes chosen per group and what they predict, the
+    clipped-fraction tolerance and the runs that ran again at lower amplitudes."""
+    plan = manifest.get("plan", {})
+    limit = plan.get("voltage_limit_v")
+    noise = plan.get("sensor_noise_m")
+    out = ["## Protocol and assumptions", ""]
+    out += [
+        "- "
+        + a.format(
+            limit=f"{float(limit):g}" if limit is not None else "?",
+            noise=f"{1e6 * float(noise):g}" if noise is not None else "?",
+        )
+        for a in ASSUMPTIONS
+    ]
+    if "pd_filter_ratio" in plan:
+        out.append(
+            f"- every PD's derivative filter corner at {float(plan['pd_filter_ratio']):g} x its first mode "
+            "(`acld_bringup.protocol.PD_FILTER_RATIO`)"
+        )
+    chosen = plan.get("amplitudes") or {}
+    if chosen:
+        fraction = plan.get("voltage_budget_fraction")
+        out += [
+            "",
+            "The speaker's amplitudes of each closed-loop group (every law of a group gets the same "
+            "force, the same seeds), chosen on the twin's model so that the predicted RMS voltage of "
+            f"every window of every loop stays under {float(fraction or 0):g} x the limit "
+            "(`acld_bringup.protocol.choose_amplitudes`):",
+            "",
+            "| group | white (N RMS) | sine (N peak) | set by | highest predicted RMS, white / sine (V) "
+            "| laser noise alone over the budget |",
+            "|---|---|---|---|---|---|",
+        ]
+        for group, a in sorted(chosen.items()):
+            predicted = a.get("predicted_v") or {}
+            white = max((v["white"] for v in predicted.values()), default=float("nan"))
+            sine = max((v["sine"] for v in predicted.values()), default=float("nan"))
+            binding = a.get("binding") or {}
+            out.append(
+                f"| {group} | {a['white_n']:.4g} | {a['sine_n']:.4g} | "
+                f"{LAW_LABELS.get(binding.get('white', ''), binding.get('white') or 'the cap')} / "
+                f"{LAW_LABELS.get(binding.get('sine', ''), binding.get('sine') or 'the cap')} | "
+                f"{white:.3g} / {sine:.3g} | {', '.join(a.get('noise_limited') or []) or 'none'} |"
+            )
+    tolerance = plan.get("clipped_fraction_tolerance")
+    if tolerance is not None:
+        reruns = [
+            r
+            for r in manifest.get("runs", [])
+            if len(r.get("clipping") or []) > 1 or r.get("amplitude_factor", 1) != 1
+        ]
+        out += [
+            "",
+            f"A closed-loop run with more than {float(tolerance):g} of its voltage samples at the limit "
+            "runs again with the speaker's amplitudes halved (at most twice); responses are compared per "
+            "unit of the recorded force. "
+            + (
+                "Runs that ran again: "
+                + "; ".join(
+                    f"{r['name']} ("
+                    + ", ".join(
+                        f"x{c['amplitude_factor']:g}: {c['clipped']} of {c['samples']}" for c in r["clipping"]
+                    )
+                    + ")"
+                    for r in reruns
+                )
+                if reruns
+                else "No run needed it."
+            ),
+        ]
+    return [*out, ""]
+
+
 def render_markdown(
     manifest: Mapping[str, Any],
     rows: Sequence[mx.SessionMetrics],
@@ -848,7 +975,9 @@ def render_markdown(
     figures: Mapping[str, Path],
     problems: Sequence[str],
     results: Path,
+    captions: Mapping[str, str] | None = None,
 ) -> str:
+    """The report in Markdown; ``captions`` overrides :func:`figure_caption` per figure key."""
     plan = manifest.get("plan", {})
     delay = plan.get("actuation_delay_s")
     out = ["# ACLD testbed: the paper's experiment, reproduced through the node graph", ""]
@@ -877,27 +1006,33 @@ def render_markdown(
     )
     if delay is not None:
         out += ["", f"Actuation delay {1e3 * float(delay):g} ms, in the beam and in every design."]
-    out += ["", "## Claims of the paper against this testbed", "", claims_table(claims)]
+    out += [
+        "",
+        "## Claims of the paper against this testbed",
+        "",
+        claims_table([c for c in claims if c.paper]),
+    ]
     out += [
         "Each verdict is decided only when the 95 % interval of its metric lies wholly on one side of the "
         "gate's threshold; otherwise it is inconclusive and says why. Loop claims are judged on the "
         "equal-damping pair (H-infinity and the PD designed to the same 20 C first-mode damping); the "
         "PD at its own best is shown beside it. Damping intervals: the identification's 95 % intervals "
         "(the output-error fit's covariance, or the delete-one-block jackknife in closed loop); "
-        "band-power and tone intervals: segment scatter and fit residual; ratios and differences "
-        "combine the intervals in quadrature. Model rows are exact computations on the designs and the twin.",
+        "band-power and tone intervals: segment scatter and fit residual. Comparisons between sessions "
+        "(attenuation, mode-2 change, H-infinity against a PD) are paired: the same seeds and the same "
+        "force, the difference per unit force segment by segment, its mean and Student-t interval; "
+        "ratios of identified dampings combine the intervals in quadrature. Model rows are exact "
+        "computations on the designs and the twin.",
         "",
     ]
-    for key, record in sorted((manifest.get("designs") or {}).items()):
-        result = record.get("result") or {}
-        if "filter_ratio" in result and "refused_with_the_rule_filter" in result:
-            refusal = unreachable_reason(key, result["refused_with_the_rule_filter"]) or "refused"
-            outcome = "designed" if record.get("status") == 0 else "refused again"
-            out += [
-                f"- `{key}`: with the rule's derivative filter, {refusal}; {outcome} with the filter "
-                f"corner at {float(result['filter_ratio']):g} x the first mode.",
-            ]
-    out += [""]
+    observations = [c for c in claims if not c.paper]
+    if observations:
+        out += [
+            "## Observations (checks of this testbed, not claims of the paper)",
+            "",
+            claims_table(observations, "observation"),
+        ]
+    out += protocol_section(manifest)
     out += ["## Results", "", results_table(rows)]
     out += [
         "Identified values carry their 95 % interval; the twin's are its own modes with the session's "
@@ -939,7 +1074,7 @@ def render_markdown(
     out += ["## Figures", ""]
     for key in sorted(figures, key=lambda k: (k.startswith("swap"), k.split("-")[0], "stiff" in k, k)):
         rel = os.path.relpath(figures[key], results)
-        title = figure_caption(key)
+        title = (captions or {}).get(key) or figure_caption(key)
         out += [f"### {title}", "", f"![{title}]({rel})", ""]
     if problems:
         out += ["## Problems", ""] + [f"- {p}" for p in problems] + [""]
@@ -947,45 +1082,17 @@ def render_markdown(
 
 
 def render_html(markdown: str) -> str:
-    """A plain HTML rendering of the report (headings, tables, images, paragraphs)."""
-    body: list[str] = []
-    table: list[str] = []
+    """The report in HTML, rendered by a CommonMark parser with tables (``markdown-it-py``)."""
+    from markdown_it import MarkdownIt
 
-    def flush_table() -> None:
-        if not table:
-            return
-        rows = [
-            r.strip().strip("|").split("|") for r in table if not set(r.replace("|", "").strip()) <= {"-"}
-        ]
-        body.append("<table border='1' cellspacing='0' cellpadding='3'>")
-        for i, cells in enumerate(rows):
-            tag = "th" if i == 0 else "td"
-            body.append("<tr>" + "".join(f"<{tag}>{html.escape(c.strip())}</{tag}>" for c in cells) + "</tr>")
-        body.append("</table>")
-        table.clear()
-
-    for line in markdown.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush_table()
-        if line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            body.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
-        elif line.startswith("!["):
-            alt, _, src = line[2:].partition("](")
-            body.append(
-                f"<p><img src='{html.escape(src.rstrip(')'))}' alt='{html.escape(alt)}' width='900'></p>"
-            )
-        elif line.startswith("- "):
-            body.append(f"<li>{html.escape(line[2:])}</li>")
-        elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    flush_table()
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(markdown)
     return (
-        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>ACLD testbed report</title></head><body>\n"
-        + "\n".join(body)
-        + "\n</body></html>\n"
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>ACLD testbed report</title>\n"
+        "<style>body{font-family:sans-serif;max-width:1400px;margin:auto}"
+        "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #999;padding:3px;"
+        "vertical-align:top}img{max-width:100%}code{background:#f3f3f3}</style></head><body>\n"
+        + body
+        + "</body></html>\n"
     )
 
 
