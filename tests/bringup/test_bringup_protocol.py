@@ -111,7 +111,29 @@ def _simulate(stack, treatment, K, force, noise, limit_v):
     return out
 
 
-def test_the_chosen_amplitudes_keep_every_loop_under_the_voltage_budget_without_clipping():
+@pytest.fixture(scope="module")
+def acpcld_hinf():
+    return design_controller(built_in_plant("acpcld", 20.0, "paper"), "hinf").controller.matrices
+
+
+def test_the_loops_poles_near_each_mode_carry_their_shares_of_the_response(acpcld_hinf):
+    """Open loop: one pole per mode, the structural mode, all of the response. The AC/PCLD
+    H-infinity loop splits mode 1 into two poles that share the response (neither alone is
+    "the" closed-loop mode)."""
+    open_loop = protocol.loop_pole_shares("paper", "acpcld", 20.0, None)
+    modes = structural_modes(built_in_plant("acpcld", 20.0, "paper"))
+    for poles, mode in zip(open_loop, modes[:2], strict=True):
+        assert poles[0]["share"] == pytest.approx(1.0, abs=0.01)
+        assert poles[0]["frequency_hz"] == pytest.approx(mode.frequency_hz, rel=1e-3)
+        assert poles[0]["damping_ratio"] == pytest.approx(mode.damping_ratio, rel=1e-2)
+    split = protocol.loop_pole_shares("paper", "acpcld", 20.0, acpcld_hinf)
+    first = split[0]
+    assert sum(p["share"] for p in first) == pytest.approx(1.0, abs=0.02)
+    assert len(first) >= 2 and all(p["share"] > 0.3 for p in first[:2])
+    assert {round(p["frequency_hz"]) for p in first[:2]} == {6, 7}
+
+
+def test_the_chosen_amplitudes_keep_every_loop_under_the_voltage_budget_without_clipping(acpcld_hinf):
     """The saturation tolerance: the amplitudes chosen from the model keep the simulated loop's
     voltage RMS at the budget's fraction of the 200 V limit and its clipped fraction under the
     tolerance, where the nominal 8 mN white force and 20 um laser noise through a PD with the
@@ -120,7 +142,7 @@ def test_the_chosen_amplitudes_keep_every_loop_under_the_voltage_budget_without_
     from acld_plant.signals import SignalGenerator, SpeakerSignal
 
     plant = built_in_plant("acpcld", 20.0, "paper")
-    hinf = design_controller(plant, "hinf").controller.matrices
+    hinf = acpcld_hinf
     pd10 = design_controller(plant, "pd", pd_options=PdOptions(damping_factor=4.0)).controller.matrices
     pd3 = design_controller(
         plant, "pd", pd_options=PdOptions(damping_factor=4.0, filter_ratio=protocol.PD_FILTER_RATIO)

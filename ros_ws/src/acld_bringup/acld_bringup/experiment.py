@@ -713,7 +713,7 @@ def model_step(
     out = ctx.results / "model" / f"{key}.json"
     start = time.monotonic()
     try:
-        evidence = model_evidence(stack, treatment, files, temperatures_c)
+        evidence = model_evidence(stack, treatment, files, temperatures_c, ctx.actuation_delay_s)
     except Exception as err:  # reported in the manifest; the report says the claim is missing
         return StepRecord(
             f"model-{key}", "model", time.monotonic() - start, 1, {}, {}, f"{type(err).__name__}: {err}"

@@ -96,6 +96,65 @@ def twin_loop_modes(
     return [None if m is None else (float(m.frequency_hz), float(m.damping_ratio)) for m in modes]
 
 
+#: A closed-loop pole belongs to an open-loop mode when its frequency is within this range of
+#: the mode's (x the open-loop frequency).
+POLE_WINDOW = (0.6, 1.6)
+#: Poles with a smaller share of a mode's response are left out of its list.
+MIN_POLE_SHARE = 0.01
+
+
+def loop_pole_shares(
+    stack: str,
+    treatment: str,
+    temperature_c: float,
+    K: Sequence[np.ndarray] | None,
+    actuation_delay_s: float = ACTUATION_DELAY_S,
+    dt: float = SAMPLE_PERIOD_S,
+) -> list[list[dict[str, float]]]:
+    """The twin's closed-loop poles near open-loop modes 1 and 2, each with its share of the
+    speaker -> tip response (``[[{frequency_hz, damping_ratio, share}, ...], [...]]``, the
+    shares of one mode summing to 1, largest first).
+
+    A loop can split one mode into two poles (the H-infinity loops put two near mode 1): one
+    damping ratio then says little, the shares say which pole carries the response. A pole's
+    share is its part of the impulse response's energy, ``2 |r|^2 / (1 - |z|^2)`` for the pole
+    ``z`` with residue ``r`` of the sampled loop (conjugate pairs counted once, cross terms
+    left out), among the poles within :data:`POLE_WINDOW` x the open-loop mode's frequency;
+    poles under :data:`MIN_POLE_SHARE` are not listed.
+    """
+    beam = _plant(treatment, temperature_c, stack)
+    sampled = loop.sampled_design_plant(beam, dt, actuation_delay_s)
+    if K is None:
+        A, B, C = sampled.A, sampled.B[:, [sampled.inputs.index("speaker_force")]], sampled.C
+    else:
+        closed = close_loop(sampled, tuple(np.asarray(m, dtype=float) for m in K))
+        A, B, C = closed.A, closed.B[:, [0]], closed.C[[0]]
+    z, V = np.linalg.eig(A)
+    residue = (C @ V)[0] * np.linalg.solve(V, B)[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):  # the delay's pole at z = 0
+        s_poles = np.log(z.astype(complex)) / dt
+    out = []
+    for mode in structural_modes(beam)[:2]:
+        lo, hi = POLE_WINDOW[0] * mode.frequency_hz, POLE_WINDOW[1] * mode.frequency_hz
+        near = [
+            i
+            for i in range(z.size)
+            if z[i].imag > 0 and abs(z[i]) < 1 and lo <= abs(s_poles[i]) / (2 * math.pi) <= hi
+        ]
+        energy = {i: 2 * abs(residue[i]) ** 2 / (1 - abs(z[i]) ** 2) for i in near}
+        total = sum(energy.values())
+        poles = [
+            {
+                "frequency_hz": float(abs(s_poles[i]) / (2 * math.pi)),
+                "damping_ratio": float(-s_poles[i].real / abs(s_poles[i])),
+                "share": float(energy[i] / total) if total > 0 else float("nan"),
+            }
+            for i in near
+        ]
+        out.append(sorted((p for p in poles if p["share"] >= MIN_POLE_SHARE), key=lambda p: -p["share"]))
+    return out
+
+
 def robustness_rows(
     stack: str,
     treatment: str,
@@ -192,6 +251,7 @@ def model_evidence(
     treatment: str,
     controller_files: Mapping[str, str | Path],
     session_temperatures_c: Sequence[float],
+    actuation_delay_s: float = ACTUATION_DELAY_S,
 ) -> dict[str, Any]:
     """Everything above for one stack and treatment, as plain JSON.
 
@@ -203,13 +263,24 @@ def model_evidence(
         stability-constrained PD starts from :func:`reachable_pd`.
     session_temperatures_c : sequence of float
         Temperatures of the sessions whose twin loop modes are wanted, C.
+    actuation_delay_s : float
+        The sessions' actuation delay, s (the twin's loop poles, :func:`loop_pole_shares`).
     """
     laws = {law: read_controller(path) for law, path in controller_files.items()}
     matrices = {law: c.matrices for law, c in laws.items()}
-    out: dict[str, Any] = {"stack": stack, "treatment": treatment, "twin_loop_modes": {}}
+    out: dict[str, Any] = {
+        "stack": stack,
+        "treatment": treatment,
+        "twin_loop_modes": {},
+        "twin_loop_poles": {},
+    }
     for temperature in session_temperatures_c:
         out["twin_loop_modes"][f"{temperature:g}"] = {
             law: twin_loop_modes(stack, treatment, temperature, matrices.get(law))
+            for law in ("off", *matrices)
+        }
+        out["twin_loop_poles"][f"{temperature:g}"] = {
+            law: loop_pole_shares(stack, treatment, temperature, matrices.get(law), actuation_delay_s)
             for law in ("off", *matrices)
         }
     out["robustness"] = {

@@ -843,7 +843,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2) -> Path:
                     figures / "swap-session.png", signals[m.name], m, entry["swaps"]
                 ),
             )
-    text = render_markdown(manifest, rows, claims, made, problems, results, captions)
+    text = render_markdown(manifest, rows, claims, made, problems, results, captions, model)
     path = results / "report.md"
     path.write_text(text, encoding="utf-8")
     (results / "report.html").write_text(render_html(text), encoding="utf-8")
@@ -968,6 +968,45 @@ def protocol_section(manifest: Mapping[str, Any]) -> list[str]:
     return [*out, ""]
 
 
+def loop_poles_section(model: Mapping[tuple[str, str], Mapping[str, Any]]) -> list[str]:
+    """The twin's closed-loop poles near modes 1 and 2 with their shares of the response, per
+    stack, treatment, temperature and law (:func:`acld_bringup.protocol.loop_pole_shares`)."""
+    rows = []
+    for (stack, treatment), document in sorted(model.items()):
+        for temperature, laws in sorted(
+            (document.get("twin_loop_poles") or {}).items(), key=lambda x: float(x[0])
+        ):
+            for law in (*SESSION_LAWS, *(law for law in laws if law not in SESSION_LAWS)):
+                if law not in laws:
+                    continue
+                cells = [
+                    ", ".join(
+                        f"{p['frequency_hz']:.2f} Hz / {p['damping_ratio']:.3f} ({100 * p['share']:.0f} %)"
+                        for p in mode
+                    )
+                    or "-"
+                    for mode in laws[law][:2]
+                ]
+                rows.append(
+                    f"| {stack} | {TREATMENT_LABELS.get(treatment, treatment)} | {float(temperature):g} | "
+                    f"{LAW_LABELS.get(law, law)} | " + " | ".join(cells) + " |"
+                )
+    if not rows:
+        return []
+    return [
+        "### The loops' poles near each mode (twin)",
+        "",
+        "One damping ratio per loop can mislead: a loop may split a mode into two poles. The twin's "
+        "closed-loop poles within 0.6-1.6 x each open-loop mode's frequency, with each pole's share of the "
+        "speaker -> tip response (frequency / damping ratio (share)):",
+        "",
+        "| stack | treatment | C | law | near mode 1 | near mode 2 |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
 def render_markdown(
     manifest: Mapping[str, Any],
     rows: Sequence[mx.SessionMetrics],
@@ -976,8 +1015,10 @@ def render_markdown(
     problems: Sequence[str],
     results: Path,
     captions: Mapping[str, str] | None = None,
+    model: Mapping[tuple[str, str], Mapping[str, Any]] | None = None,
 ) -> str:
-    """The report in Markdown; ``captions`` overrides :func:`figure_caption` per figure key."""
+    """The report in Markdown; ``captions`` overrides :func:`figure_caption` per figure key;
+    ``model`` is the model steps' evidence (the loops' poles)."""
     plan = manifest.get("plan", {})
     delay = plan.get("actuation_delay_s")
     out = ["# ACLD testbed: the paper's experiment, reproduced through the node graph", ""]
@@ -999,9 +1040,10 @@ def render_markdown(
         f"stacks {', '.join(plan.get('stacks', []))}; "
         f"laws {', '.join(plan.get('laws', []))} (the PD at its own best at "
         f"{', '.join(f'{t:g}' for t in plan.get('own_best_temperatures_c', []))} C only); "
-        f"speaker: white {plan.get('speaker_amplitude_n', float('nan')):g} N RMS up to "
-        f"{plan.get('white_high_hz', float('nan')):g} Hz, "
-        f"sine {plan.get('sine_amplitude_n', float('nan')):g} N; "
+        f"speaker: white noise up to {plan.get('white_high_hz', float('nan')):g} Hz, then the sine at "
+        "the first mode, at the amplitudes chosen per group (see Protocol; nominal white "
+        f"{plan.get('speaker_amplitude_n', float('nan')):g} N RMS, sine "
+        f"{plan.get('sine_amplitude_n', float('nan')):g} N); "
         f"session lengths (sim s) {plan.get('durations_s', {})}."
     )
     if delay is not None:
@@ -1045,6 +1087,7 @@ def render_markdown(
         "power in the band. Saturated samples: commands at the voltage limit.",
         "",
     ]
+    out += loop_poles_section(model or {})
     widths = interval_widths(rows)
     if widths:
         out += [
