@@ -221,3 +221,26 @@ def test_attenuation_is_paired_per_unit_force_when_both_sessions_have_segments()
     ol.first_band_segments_db, cl.first_band_segments_db = [], []
     mx.attach_references([ol, cl])
     assert cl.attenuation_db.value == pytest.approx(10 * math.log10(4))
+
+
+def test_two_input_intervals_cover_the_truth_in_at_least_90_percent_of_20_seeded_sessions():
+    """Nominal 95 % intervals of both modes' frequency and damping, identified from both inputs
+    with noise at a tenth of the tip's RMS: each covers the truth in at least 18 of 20 seeded
+    sessions, and every estimate is within 5 % of the truth."""
+    truth = {7.0: 0.02, 40.0: 0.01}
+    covered = {(f, what): 0 for f in truth for what in ("frequency", "damping")}
+    for seed in range(20):
+        rng = np.random.default_rng(1000 + seed)
+        force = 0.008 * rng.standard_normal(6000)
+        volts = 40.0 * rng.standard_normal(6000)
+        y = _two_mode_response(force, (0.05, 0.01)) + _two_mode_response(volts, (2e-5, 4e-6))
+        y += 0.1 * y.std() * rng.standard_normal(y.size)
+        modes = mx.identify_modes(np.vstack([force, volts]), y, DT, ("speaker_force", "control_voltage"))
+        for f, zeta in truth.items():
+            mode = mx.match_mode(modes, f)
+            assert mode is not None and mode.frequency_ci is not None and mode.damping_ci is not None
+            assert mode.frequency_hz == pytest.approx(f, rel=0.05)
+            assert mode.damping_ratio == pytest.approx(zeta, rel=0.05)
+            covered[(f, "frequency")] += mode.frequency_ci.low <= f <= mode.frequency_ci.high
+            covered[(f, "damping")] += mode.damping_ci.low <= zeta <= mode.damping_ci.high
+    assert all(count >= 18 for count in covered.values()), covered
