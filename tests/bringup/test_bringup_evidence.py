@@ -169,3 +169,24 @@ def test_paired_difference_refuses_what_is_not_paired():
     # a constant difference is exact: an interval of (almost) zero width around it
     exact = ev.paired_db([1.0, 2.0, 3.0, 4.0], [0.5, 1.5, 2.5, 3.5])
     assert exact.value == pytest.approx(0.5) and exact.half_width < 1e-9
+
+
+def test_the_measured_frf_peak_reduction_finds_a_doubled_damping():
+    """Mode at 7 Hz, damping 0.05 against 0.10 on the same force: the peak of |H1| drops by
+    6.0 dB; the paired jackknife interval covers it in at least 16 of 20 seeded records (the
+    block's resolution reads a peak slightly low: a few tenths of a dB here)."""
+    truth = 20 * math.log10(0.10 * math.sqrt(1 - 0.10**2) / (0.05 * math.sqrt(1 - 0.05**2)))
+    covered, values = 0, []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        force = rng.standard_normal(6000)
+        a = _resonance(force, zeta=0.05) + 1e-3 * rng.standard_normal(force.size)
+        b = _resonance(force, zeta=0.10) + 1e-3 * rng.standard_normal(force.size)
+        band = (5.6, 8.4)
+        d = ev.jackknife_difference(*ev.frf_peak_db(force, a, DT, band), *ev.frf_peak_db(force, b, DT, band))
+        covered += d.low <= truth <= d.high
+        values.append(d.value)
+    assert covered >= 16
+    assert float(np.mean(values)) == pytest.approx(truth, abs=0.6)
+    with pytest.raises(MetricsError):
+        ev.frf_peak_db(force[:100], a[:100], DT, band)

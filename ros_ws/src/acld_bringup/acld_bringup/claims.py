@@ -227,7 +227,9 @@ def _damping_doubled(on: Sequence[SessionMetrics], stack: str, evidence: Evidenc
         verdicts.append(threshold_verdict(gain, 2.0, True, f"{label} zeta1 / open loop", why))
         parts.append(
             f"{label}: zeta1 {_txt(ol.first_mode_damping if ol else None, '.4f')} -> "
-            f"{_txt(cl.first_mode_damping if cl else None, '.4f')}, x{_txt(gain, '.2f')}"
+            f"{_txt(cl.first_mode_damping if cl else None, '.4f')}, x{_txt(gain, '.2f')} "
+            "(model-free: FRF peak at mode 1 lower by "
+            f"{_txt(cl.peak_reduction_db if cl else None, '+.1f', ' dB')})"
         )
     own = _loop(on, "acld", DESIGN_TEMPERATURE_C, "pd", "white")
     gain, _ = damping_gain(ol, own, "PD (own best)")
@@ -303,7 +305,9 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
         f"mode-2 band at {_txt(centre, '.1f', ' Hz')} (ACLD, 20 C, white), open-loop SNR {_txt(snr, '.2g')}: "
         f"PD (equal damping) {_txt(pd.mode2_change_db if pd else None, '+.1f', ' dB')}, "
         f"H-infinity {_txt(hinf.mode2_change_db if hinf else None, '+.1f', ' dB')}; "
-        f"PD at its own best {_txt(own.mode2_change_db if own else None, '+.1f', ' dB')}; "
+        f"PD at its own best {_txt(own.mode2_change_db if own else None, '+.1f', ' dB')}; model-free FRF "
+        f"peak at mode 2: PD (equal damping) {_txt(pd.mode2_peak_change_db if pd else None, '+.1f', ' dB')}, "
+        f"H-infinity {_txt(hinf.mode2_peak_change_db if hinf else None, '+.1f', ' dB')}; "
         f"zeta2 open loop {_txt(ol.second_mode_damping if ol else None, '.4f')}, "
         f"PD (equal damping) {_txt(pd.second_mode_damping if pd else None, '.4f')} "
         f"(x{_txt(pd_loss, '.2f')}), "

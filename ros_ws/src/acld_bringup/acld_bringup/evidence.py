@@ -326,6 +326,70 @@ def segment_tone_amplitudes(
     return np.asarray(out)
 
 
+#: Blocks of a record for the FRF peak and its jackknife (one Hann segment per block).
+FRF_BLOCKS = 4
+#: Zero padding of each block's FFT (x the block length): the peak is read on a finer grid.
+FRF_PADDING = 8
+
+
+def frf_peak_db(
+    u: np.ndarray, y: np.ndarray, dt: float, band_hz: tuple[float, float], blocks: int = FRF_BLOCKS
+) -> tuple[float, np.ndarray]:
+    """Peak of the measured transfer function ``|H1(f)| = |S_uy / S_uu|`` from ``u`` to ``y``
+    in ``band_hz``, dB of (units of y / units of u), model-free, and its delete-one-block
+    replicates, shape (blocks,).
+
+    The record is cut into ``blocks`` equal blocks, each one Hann-windowed segment (FFT zero
+    padded :data:`FRF_PADDING` x); the cross and auto spectra are summed over the blocks (all of
+    them, or all but one for each replicate). The block length sets the resolution: a lightly
+    damped peak narrower than it is read low.
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = min(u.size, y.size) // blocks
+    if blocks < 3 or n < 64:
+        raise MetricsError(f"{min(u.size, y.size)} samples are too few for {blocks} FRF blocks of 64 or more")
+    window = np.hanning(n)
+    nfft = FRF_PADDING * n
+    f = np.fft.rfftfreq(nfft, dt)
+    inside = (f >= band_hz[0]) & (f <= band_hz[1])
+    if not np.any(inside):
+        raise MetricsError(f"no FRF line in band {band_hz} Hz")
+    suu, suy = [], []
+    for b in range(blocks):
+        ub = u[b * n : (b + 1) * n]
+        yb = y[b * n : (b + 1) * n]
+        U = np.fft.rfft(window * (ub - ub.mean()), nfft)[inside]
+        Y = np.fft.rfft(window * (yb - yb.mean()), nfft)[inside]
+        suu.append(np.abs(U) ** 2)
+        suy.append(np.conj(U) * Y)
+    Suu, Suy = np.array(suu), np.array(suy)
+
+    def peak(keep: np.ndarray) -> float:
+        h = np.abs(Suy[keep].sum(axis=0)) / Suu[keep].sum(axis=0)
+        return float(20 * np.log10(np.max(h)))
+
+    everything = np.ones(blocks, dtype=bool)
+    replicates = np.array([peak(np.arange(blocks) != k) for k in range(blocks)])
+    return peak(everything), replicates
+
+
+def jackknife_difference(a: float, a_replicates: np.ndarray, b: float, b_replicates: np.ndarray) -> Interval:
+    """``a - b`` of two delete-one-block estimates from the same blocks of two records of the
+    same disturbance (paired), with the jackknife's 95 % Student-t interval; linear."""
+    ra = np.asarray(a_replicates, dtype=float)
+    rb = np.asarray(b_replicates, dtype=float)
+    if ra.shape != rb.shape or ra.ndim != 1 or ra.size < 3:
+        raise MetricsError(
+            f"jackknife replicates must be two equal series of 3 or more, got {ra.shape}, {rb.shape}"
+        )
+    d = ra - rb
+    count = d.size
+    se = math.sqrt((count - 1) / count * float(np.sum((d - d.mean()) ** 2)))
+    half = float(student_t.ppf(0.5 + INTERVAL_LEVEL / 2, count - 1)) * se
+    return Interval.from_linear(a - b, max(half, 1e-12))
+
+
 def noise_band_power(sensor_noise_m: float, dt: float, band_hz: tuple[float, float]) -> float:
     """Mean square (m^2) a white laser noise of ``sensor_noise_m`` per sample puts in ``band_hz``."""
     nyquist = 0.5 / dt

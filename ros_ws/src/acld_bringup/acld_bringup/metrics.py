@@ -34,6 +34,11 @@ attenuation               against the open-loop session of the same treatment,  
                           power ratio (broadband); positive = quieter than open loop
 mode-2 change             10 log10 of the mode-2 band power ratio to open loop, per     dB
                           unit force, paired; positive = louder (spillover)
+FRF peak change           model-free: the peak of the measured speaker -> tip transfer  dB
+                          function |H1| in each mode's band against open loop's
+                          (:func:`acld_bringup.evidence.frf_peak_db`), the interval by
+                          the delete-one-block jackknife of the paired difference;
+                          mode 1 positive = lower peak, mode 2 positive = higher
 RMS / peak tip, voltage   over the whole session                                        m, V
 saturation count          voltage samples at or beyond 0.999 x ``voltage_limit_v``     1
 ========================  ============================================================  ======
@@ -55,6 +60,8 @@ from acld_bringup.evidence import (
     Interval,
     amplitude_db,
     band_power,
+    frf_peak_db,
+    jackknife_difference,
     noise_band_power,
     paired_db,
     power_db,
@@ -286,7 +293,10 @@ class SessionMetrics:
     the recorded speaker force (RMS of a broadband window, tone amplitude of a sine one, N);
     ``*_segments_db`` the band powers (10 log10 of m^2 / N^2) and tone amplitudes (20 log10 of
     m / N) per unit force of each segment, the paired comparisons' data;
-    ``identification_inputs`` the inputs the modes were identified from.
+    ``identification_inputs`` the inputs the modes were identified from; ``frf_peaks_db`` the
+    measured speaker -> tip FRF peak (dB of m/N) in the mode-1 and mode-2 bands and
+    ``frf_peak_replicates_db`` their delete-one-block replicates; ``peak_reduction_db`` (mode
+    1, positive = lower) and ``mode2_peak_change_db`` (positive = higher) against open loop.
     """
 
     name: str
@@ -321,6 +331,10 @@ class SessionMetrics:
     second_band_segments_db: list[float] = field(default_factory=list)
     tone_segments_db: list[float] = field(default_factory=list)
     identification_inputs: list[str] = field(default_factory=list)
+    frf_peaks_db: list[float] = field(default_factory=list)
+    frf_peak_replicates_db: list[list[float]] = field(default_factory=list)
+    peak_reduction_db: Interval | None = None
+    mode2_peak_change_db: Interval | None = None
     tip_rms_m: float = float("nan")
     tip_peak_m: float = float("nan")
     voltage_rms_v: float = float("nan")
@@ -483,6 +497,12 @@ def session_metrics(
                     setattr(
                         metrics, f"{prefix}_band_segments_db", [float(10 * np.log10(p)) for p in per_force]
                     )
+                    try:
+                        value, replicates = frf_peak_db(signals.speaker_n, signals.tip_m, dt, band)
+                        metrics.frf_peaks_db.append(value)
+                        metrics.frf_peak_replicates_db.append([float(r) for r in replicates])
+                    except MetricsError as err:
+                        metrics.notes["frf_peaks_db"] = str(err)
                 if noise is not None and float(noise) > 0:
                     floor = noise_band_power(float(noise), dt, band)
                     setattr(metrics, f"{prefix}_band_snr", max(power.value - floor, 0.0) / floor)
@@ -560,6 +580,19 @@ def attach_references(sessions: Sequence[SessionMetrics]) -> None:
             if s.second_band_power_m2 is not None and ref.second_band_power_m2 is not None:
                 s.mode2_change_db = paired_response_db(s, ref, "second_band") or power_db(
                     s.second_band_power_m2, ref.second_band_power_m2
+                )
+            if len(s.frf_peaks_db) == 2 and len(ref.frf_peaks_db) == 2:
+                s.peak_reduction_db = jackknife_difference(
+                    ref.frf_peaks_db[0],
+                    ref.frf_peak_replicates_db[0],
+                    s.frf_peaks_db[0],
+                    s.frf_peak_replicates_db[0],
+                )
+                s.mode2_peak_change_db = jackknife_difference(
+                    s.frf_peaks_db[1],
+                    s.frf_peak_replicates_db[1],
+                    ref.frf_peaks_db[1],
+                    ref.frf_peak_replicates_db[1],
                 )
         else:
             s.notes["attenuation_db"] = "a band power is missing (this session's or open loop's)"

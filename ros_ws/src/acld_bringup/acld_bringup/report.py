@@ -584,9 +584,10 @@ def results_table(rows: Sequence[mx.SessionMetrics]) -> str:
     header = (
         "| session | law | f1 (Hz): identified / twin | zeta1: identified / twin "
         "| f2 (Hz): identified / twin "
-        "| zeta2: identified / twin | attenuation at mode 1 (dB) | mode-2 change (dB) | band SNR mode 1 / 2 "
+        "| zeta2: identified / twin | attenuation at mode 1 (dB) | mode-2 change (dB) "
+        "| FRF peak lower at mode 1 / higher at mode 2 (dB) | band SNR mode 1 / 2 "
         "| tip RMS (mm) | V RMS (V) | V peak (V) | saturated samples |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for m in rows:
@@ -597,7 +598,8 @@ def results_table(rows: Sequence[mx.SessionMetrics]) -> str:
             f"| {_vs_twin(m.first_mode_damping, m.twin_first_mode_damping, '.4f')} "
             f"| {_vs_twin(m.second_mode_hz, m.twin_second_mode_hz, '.1f')} "
             f"| {_vs_twin(m.second_mode_damping, m.twin_second_mode_damping, '.4f')} "
-            f"| {_cell(m.attenuation_db, '+.1f')} | {_cell(m.mode2_change_db, '+.1f')} | {snr} "
+            f"| {_cell(m.attenuation_db, '+.1f')} | {_cell(m.mode2_change_db, '+.1f')} "
+            f"| {_cell(m.peak_reduction_db, '+.1f')} / {_cell(m.mode2_peak_change_db, '+.1f')} | {snr} "
             f"| {_cell(m.tip_rms_m, '.3f', 1e3)} | {_cell(m.voltage_rms_v, '.3g')} "
             f"| {_cell(m.voltage_peak_v, '.3g')} | {_cell(m.saturation_count, 'd')} |"
         )
@@ -1084,7 +1086,10 @@ def render_markdown(
         "times the twin's first-mode frequency. Mode-2 change: tip power within 0.85 to 1.15 times the "
         "twin's "
         "second-mode frequency, relative to open loop. Band SNR: structural power over the laser noise's "
-        "power in the band. Saturated samples: commands at the voltage limit.",
+        "power in the band. FRF peak: the model-free peak of the measured speaker -> tip transfer "
+        "function in each mode's band against open loop's (4 blocks, delete-one-block jackknife of the "
+        "paired difference; a peak narrower than a block's resolution is read low, so a reduction from "
+        "a lightly damped open loop is an underestimate). Saturated samples: commands at the voltage limit.",
         "",
     ]
     out += loop_poles_section(model or {})
