@@ -249,7 +249,9 @@ def test_claims_table_states_the_verdicts_of_these_bags(written):
     assert by_claim["Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD"] == (
         "does not agree"
     )
-    hot = by_claim["AC/PCLD at 50 C: PD worse than open loop while H-infinity keeps attenuating"]
+    hot = by_claim[
+        "AC/PCLD at 50 C: PD (tuned at 20 C) worse than open loop while H-infinity keeps attenuating"
+    ]
     assert hot.startswith("inconclusive: ") and "session not run" in hot
     # Every row prints its gate; no bare "n/a" or "not measured".
     text = path.read_text()

@@ -11,7 +11,8 @@ metric                    how                                                   
 ========================  ============================================================  ======
 modes 1 and 2:            OKID then ERA from every external input to the tip (the       Hz, 1
 frequency, damping        speaker force; in an identification session also the
-                          excitation voltage), order from the stabilization diagram,
+                          excitation voltage, and the better held-out fit of OKID/ERA
+                          and subspace, as the era command), order from the stabilization diagram,
                           95 % intervals (:func:`acld_identification.identify.identify`),
                           reported only inside the physical range (damping in (0, 1),
                           frequency in (0, Nyquist)); each mode is the identified one
@@ -204,12 +205,18 @@ def physical_interval(value: float, low: float, high: float, top: float) -> Inte
 
 
 def identify_modes(
-    u: np.ndarray, y: np.ndarray, dt: float, inputs: Sequence[str] = (SPEAKER_FORCE.name,)
+    u: np.ndarray,
+    y: np.ndarray,
+    dt: float,
+    inputs: Sequence[str] = (SPEAKER_FORCE.name,),
+    method: str = "okid-era",
 ) -> list[IdentifiedMode]:
     """Modes from the inputs ``u`` (samples,) or (inputs, samples) to the output ``y``
     (samples,): OKID then ERA, the order from the stabilization diagram, 95 % intervals
     (:func:`acld_identification.identify.identify`). ``inputs`` names the rows of ``u``: every
     external input of the session must be among them (an unmeasured one is noise to the fit).
+    ``method``: :func:`acld_identification.identify.identify`'s (``auto``: the better held-out
+    fit of OKID/ERA and subspace, as the ``era`` command identifies an identification session).
 
     Only modes the identification keeps (stable across orders, not spurious) are returned,
     ascending in frequency; an interval outside the physical range (damping (0, 1), frequency
@@ -236,7 +243,7 @@ def identify_modes(
         [],
     )
     try:
-        result = identify(signals, validation_fraction=0.2, max_order=24)
+        result = identify(signals, validation_fraction=0.2, max_order=24, method=method)
     except IdentificationError as err:
         raise MetricsError(f"identification failed: {err}") from err
     out = []
@@ -448,7 +455,7 @@ def session_metrics(
             u = np.vstack([signals.speaker_n, signals.voltage_v]) if excited else signals.speaker_n
             metrics.identification_inputs = list(inputs)
             try:
-                modes = identify_modes(u, signals.tip_m, dt, inputs)
+                modes = identify_modes(u, signals.tip_m, dt, inputs, "auto" if excited else "okid-era")
             except MetricsError as err:  # identification failing is a finding, not a crash
                 problem = str(err)
         for prefix, index in (("first_mode", 0), ("second_mode", 1)):

@@ -118,6 +118,8 @@ def _twin_loop(
     stored = (document.get("twin_loop_modes") or {}).get(f"{float(entry['temperature_c']):g}", {})
     if entry.get("kind") == "closed_loop" and law in stored:
         return [tuple(m) if m else None for m in stored[law]]
+    if entry.get("kind") == "identification":  # no controller: the beam's own modes
+        return twin_loop_modes(entry["stack"], entry["treatment"], float(entry["temperature_c"]), None)
     if entry.get("kind") == "redesign" and entry.get("design"):
         path = results / "designs" / f"{entry['design']}.yaml"
         if path.exists():
