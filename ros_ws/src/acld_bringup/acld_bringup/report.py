@@ -506,11 +506,25 @@ def figure_margins(path: Path, model: Mapping[tuple[str, str], Mapping[str, Any]
         plt.close(fig)
         return None
     ax.axhline(1.0, color="k", lw=1)
+    # The design point: the model is the beam there, the uncertainty is zero, the margin unbounded.
+    ax.axvline(DESIGN_TEMPERATURE_C, color="0.5", lw=0.8, ls=":")
+    ax.text(
+        DESIGN_TEMPERATURE_C,
+        0.97,
+        " 20 C: design point\n (no uncertainty,\n margin unbounded)",
+        transform=ax.get_xaxis_transform(),
+        fontsize=7,
+        va="top",
+    )
     ax.set(
         xlabel="beam temperature (C)",
-        ylabel="eq 18 margin: min over f of (1/|T|) / |Delta_m| (1)",
-        title=f"Figure 13 - robustness to the core's temperature, {stack} stack "
-        "(> 1: guaranteed stable; x: unstable)",
+        ylabel="eq 18 margin (ratio, dimensionless)",
+        xlim=(5.0, 65.0),
+    )
+    ax.set_title(
+        f"Figure 13 - robustness to the core's temperature, {stack} stack\n"
+        "(margin = min over f of (1/|T|) / |Delta_m|; > 1: stability guaranteed by eq 18; x: unstable)",
+        fontsize=9,
     )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
