@@ -315,3 +315,29 @@ def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_
     }
     assert zeta["pd"] > zeta["off"]  # the PD damps the first mode, read from the returned bags
     assert (results / "report.md").exists()
+
+
+def test_a_run_over_the_clipped_fraction_tolerance_runs_again_at_half_the_amplitudes(tmp_path, monkeypatch):
+    """The session runs again with the speaker's amplitudes halved while more than the tolerance
+    of its voltage samples sit at the limit, at most twice; the record keeps every level."""
+    plan = experiment.Plan(stacks=("paper",), treatments=("acld",), temperatures_c=(20.0,), laws=("pd_eq",))
+    (session,) = experiment.closed_loop_sessions(plan, lambda *_: 6.6)
+    ctx = experiment.StepContext(tmp_path, 200.0)
+    ran, counts = [], iter([(40, 2000), (9, 2000), (1, 2000)])
+
+    def fake_run(_ctx, s):
+        ran.append((s.overrides["acld_speaker"]["amplitude_n"], s.changes[0][3]))
+        return experiment.StepRecord(s.name, s.kind, 1.0, 0, {}, {"attempts": 1, "gaps": []})
+
+    monkeypatch.setattr(experiment, "_session_run", fake_run)
+    monkeypatch.setattr(experiment, "clipped_samples", lambda bag, limit: next(counts))
+    record = experiment.session_step(ctx, session)
+    white, sine = plan.speaker_amplitude_n, plan.sine_amplitude_n
+    assert ran == [(white, sine), (white / 2, sine / 2), (white / 4, sine / 4)]
+    assert record.result["amplitude_factor"] == 0.25 and record.message == ""
+    assert [c["passed"] for c in record.result["clipping"]] == [False, False, True]
+    # Still over the tolerance after the last level: the record says so.
+    counts = iter([(40, 2000)] * 3)
+    ran.clear()
+    record = experiment.session_step(ctx, session)
+    assert len(ran) == 3 and "40 of 2000 voltage samples at the limit" in record.message
