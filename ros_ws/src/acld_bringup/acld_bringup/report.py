@@ -361,6 +361,7 @@ def figure_closed_loop(
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [1, 1.4]})
     drawn = False
     averages = set()
+    shown_s = 2.0  # the last 2 s of the sine window, or the whole window when shorter
     for law in FIGURE_LAWS:
         color, style = LAW_STYLES[law].color, LAW_STYLES[law].line
         sine = mx.session_name_for(stack, treatment, temperature_c, law, "sine")
@@ -368,7 +369,8 @@ def figure_closed_loop(
         if sine in sessions:
             s = sessions[sine]
             t = s.time_s
-            keep = t >= t[-1] - 2.0
+            shown_s = min(shown_s, float(t[-1] - t[0] + s.dt))
+            keep = t >= t[-1] - shown_s
             label = LAW_LABELS[law]
             if by_name[sine].attenuation_db is not None:
                 label += f" ({by_name[sine].attenuation_db.value:+.1f} dB)"
@@ -409,7 +411,7 @@ def figure_closed_loop(
         None,
     )  # fmt: skip
     ax1.set(
-        xlabel="time in the last 2 s of the sine window (s)",
+        xlabel=f"time in the last {shown_s:.3g} s of the sine window (s)",
         ylabel="tip displacement (mm)",
         title=f"speaker sine at the first mode ({drive:.2f} Hz)" if drive else "speaker sine",
     )
