@@ -443,10 +443,19 @@ def figure_effort(
     stacks = sorted({m.stack for m in effort})
     if not stacks:
         return None
-    fig, axes = plt.subplots(2, len(stacks), figsize=(7 * len(stacks), 6), squeeze=False, sharex=True)
+    laws = [law for law in ("hinf", PD_EFFORT) if any(m.law == law for m in effort)]
+    fig, axes = plt.subplots(
+        len(laws), len(stacks), figsize=(7 * len(stacks), 3 * len(laws)), squeeze=False, sharex=True
+    )
     for j, stack in enumerate(stacks):
-        for i, law in enumerate(("hinf", PD_EFFORT)):
+        for i, law in enumerate(laws):
             ax = axes[i, j]
+            if not any(m.stack == stack and m.law == law for m in effort):
+                # not run on this stack (the paper's own-best pair is the paper stack's): no
+                # empty panel, a line that says so
+                ax.text(0.5, 0.5, "not run on this stack", ha="center", va="center", transform=ax.transAxes)
+                ax.set_axis_off()
+                continue
             for treatment, color in (("acld", "tab:blue"), ("acpcld", "tab:red")):
                 m = next(
                     (m for m in effort if m.stack == stack and m.treatment == treatment and m.law == law),
