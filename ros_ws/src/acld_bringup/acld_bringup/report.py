@@ -908,7 +908,7 @@ def render_summary(manifest: Mapping[str, Any], claims: Sequence[Claim]) -> str:
             "",
             claims_table(observations, "observation"),
         ]
-    return "\n".join(out + protocol_section(manifest)[2:])
+    return "\n".join([*out, "Protocol and assumptions:", "", *protocol_section(manifest)[2:]])
 
 
 FIGURE_TITLES = {
