@@ -147,7 +147,6 @@ def replica_step(matrices, k):
 def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     table = ParameterTable(controller_parameters("hinf", *bank.pd_gains))
     for updates, fragment in (
-        ({"controller": "lqr"}, "controller must be one of hinf, pd, off, got 'lqr'"),
         ({"kd": 1e9}, "kd = 1000000000.0 is outside [-10000000, 10000000]"),
         ({"voltage_limit_v": -5.0}, "voltage_limit_v = -5.0 is outside [0.001, 2000]"),
         ({"voltage_limit_v": math.nan}, "voltage_limit_v must be finite"),
@@ -168,6 +167,11 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     assert reason == (
         f"PD with kp = {-kp:g} V/m, kd = {-kd:g} V s/m does not stabilize the design model of the beam"
     )
+    # An unknown law: the bank knows the names (the laws loaded, the plug-ins installed).
+    reason = bank.change_for({"controller": "lqr"}, current)
+    assert reason.startswith(
+        "controller must be one of hinf, pd, off or a plug-in law ("
+    ) and reason.endswith("got 'lqr'")
     assert bank.change_for({"controller_file": str(tmp_path / "none.yaml")}, current).startswith(
         "controller_file refused: "
     )
@@ -175,13 +179,15 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     slow = ControllerFile(law="hinf", A=hinf.A, B=hinf.B, C=hinf.C, D=hinf.D, dt=0.01)
     write_controller(tmp_path / "slow.yaml", slow)
     assert bank.change_for({"controller_file": str(tmp_path / "slow.yaml")}, current) == (
-        "controller_file refused: dt = 0.01 s, the node runs at 0.005 s"
+        "controller_file refused: controller file "
+        f"{tmp_path / 'slow.yaml'}: dt = 0.01 s, the node runs at 0.005 s (a discrete law runs at its "
+        "own period only; save it continuous, dt 0, to have it discretized)"
     )
     unstable = ControllerFile(law="pd", A=[[1.2]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=DT)
     write_controller(tmp_path / "unstable.yaml", unstable)
     reason = bank.change_for({"controller_file": str(tmp_path / "unstable.yaml")}, current)
     assert "is itself unstable" in reason
-    assert bank.refused_files == 3 and bank.refused_changes == 4
+    assert bank.refused_files == 3 and bank.refused_changes == 5
     # Nothing was posted, nothing changed: the answers are still the built-in hinf's.
     assert bank.pending == 0
     replica = shadow(bank, "hinf")
@@ -197,7 +203,7 @@ def test_a_controller_file_replaces_its_law_and_empty_restores_the_built_in_desi
     change = bank.change_for({"controller_file": str(path), "controller": "pd"}, current)
     bank.post(change)
     half = run(bank, range(1, 101))
-    assert bank.sources["pd"] == "file"
+    assert bank.sources["pd"] == f"file {path}"
     full = alone(bank, "pd", range(1, 101))
     # From rest at sample 1 with no voltage before it: the offset is zero, half the built-in PD.
     np.testing.assert_allclose(half, 0.5 * np.array(full), rtol=1e-9, atol=1e-12)

@@ -45,8 +45,12 @@ def test_round_trip_keeps_every_number_exactly(tmp_path):
         ("format: acld-statespace/1\n", "expected 'acld-controller/1'"),
         ("format: acld-controller/1\nlaw: hinf\n", "lacks keys"),
         (
-            "format: acld-controller/1\nlaw: lqr\ndt: 0.005\nA: [[0.5]]\nB: [[1]]\nC: [[1]]\nD: [[0]]\n",
-            "law must be",
+            "format: acld-controller/1\nlaw: 'off'\ndt: 0.005\nA: [[0.5]]\nB: [[1]]\nC: [[1]]\nD: [[0]]\n",
+            "law must not be 'off': that is the zero law",
+        ),
+        (
+            "format: acld-controller/1\nlaw: 3x\ndt: 0.005\nA: [[0.5]]\nB: [[1]]\nC: [[1]]\nD: [[0]]\n",
+            "law must be a name",
         ),
         (
             "format: acld-controller/1\nlaw: pd\ndt: 0.005\nA: [[0.5]]\nB: [[1, 2]]\nC: [[1]]\nD: [[0]]\n",

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from support import wait_for
 
-from acld_controller.bank import check_controller_file
+from acld_controller.bank import CheckedLaw, check_controller_file
 from acld_controller.controller_file import ControllerFile, write_controller
 from acld_controller.design import built_in_plant
 from acld_controller.loop import sampled_design_plant
@@ -63,10 +63,15 @@ def test_a_controller_file_is_checked_in_the_process_as_in_this_one(worker, tmp_
     good = str(write_controller(tmp_path / "zero.yaml", zero))
     bad = str(write_controller(tmp_path / "unstable.yaml", unstable))
     loaded = run_check(worker, check_controller_file, good, 0.005, sampled)
-    assert isinstance(loaded, ControllerFile) and loaded.law == "pd" and loaded.dt == 0.005
-    assert float(loaded.A[0][0]) == 0.0 and float(loaded.D[0][0]) == 0.0
+    assert isinstance(loaded, CheckedLaw) and loaded.law == "pd" and loaded.warning is None
+    assert loaded.controller.dt == 0.005 and loaded.path == good
+    assert float(loaded.controller.A[0][0]) == 0.0 and float(loaded.controller.D[0][0]) == 0.0
     for path, dt, reason in [
-        (good, 0.01, "controller_file refused: dt = 0.005 s, the node runs at 0.01 s"),
+        (
+            good,
+            0.01,
+            f"controller_file refused: controller file {good}: dt = 0.005 s, the node runs at 0.01 s",
+        ),
         (bad, 0.005, f"controller_file refused: controller_file {bad} is itself unstable"),
         (str(tmp_path / "none.yaml"), 0.005, "controller_file refused: "),
     ]:

@@ -37,12 +37,19 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from acld_controller.bank import Change, ControllerBank, check_controller_file
+from acld_controller.bank import Change, ControllerBank, check_controller_file, check_controller_files
 from acld_controller.off_path import CheckWorker
 from acld_controller.params import ParameterTable, controller_parameters
-from acld_core.contract import CONTROLLER_NODE, SAMPLE_PERIOD_S, TIP_TOPIC, VOLTAGE_TOPIC
+from acld_core.contract import (
+    CONTROLLER_NODE,
+    CONTROLLER_OFF,
+    CONTROLLERS,
+    SAMPLE_PERIOD_S,
+    TIP_TOPIC,
+    VOLTAGE_TOPIC,
+)
 from acld_core.lockstep import WAIT_SUBSCRIBERS, publisher_wait_spec, start_wait_line
-from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
+from acld_ros.parameters import accept, declare, descriptor_of, guard_parameter_sets, refuse
 from acld_ros.spin import SubscriptionWaiter, laser_start_ready, run_node, spin_waiting_on
 from acld_ros.topics import (
     SIGNAL_QOS,
@@ -80,7 +87,8 @@ class ControllerNode(Node):
             str(value["treatment"]),
             str(value["stack"]),
             float(value["design_temperature_c"]),
-            str(value["controller"]),
+            # A law of the files or a plug-in is installed by start_with below.
+            str(value["controller"]) if value["controller"] in CONTROLLERS else CONTROLLER_OFF,
             float(value["voltage_limit_v"]),
             self.dt,
             (float(value["input_impulse_m"]), float(value["input_impulse_at_s"])),
@@ -93,7 +101,10 @@ class ControllerNode(Node):
             float(self.table.values["kp"]),  # type: ignore[arg-type]
             float(self.table.values["kd"]),  # type: ignore[arg-type]
             str(self.table.values["controller_file"]),
+            [str(path) for path in self.table.values["controller_files"]],  # type: ignore[attr-defined]
+            str(self.table.values["controller"]),
         )
+        self._describe_controller()
         self._accepted: tuple[dict[str, object], Change] | None = None
         self.last_sample_wall_s: float | None = None
         self.compute_total_s = 0.0
@@ -129,7 +140,11 @@ class ControllerNode(Node):
             f"designs for {value['treatment']}/{value['stack']} "
             f"at {float(value['design_temperature_c']):g} C with an actuation delay of "
             f"{1e3 * b.actuation_delay_s:g} ms "
-            f"(hinf {b.sources['hinf']}, pd {b.sources['pd']}) "
+            f"(hinf {b.sources['hinf']}, pd {b.sources['pd']}"
+            + "".join(
+                f", {name} {source}" for name, source in b.sources.items() if name not in ("hinf", "pd")
+            )
+            + ") "
             f"ready in {b.startup_s:.2f} s"
         )
 
@@ -138,6 +153,14 @@ class ControllerNode(Node):
         """The bank's runner: its check ``function(*args)`` off the sample path (:meth:`_off_path`)."""
         if function == self.bank.check_file:
             return self._load_file_in_time(*args)
+        if function == self.bank.check_files:
+            return self._off_path(
+                f"controller_files refused: reading and checking {', '.join(args[0])}",
+                check_controller_files,
+                *args,
+                self.bank.dt,
+                self.bank.sampled_plant,
+            )
         # A check of numbers only (a PD's closed loop): in the worker thread, whose linear
         # algebra runs outside the interpreter lock, while this thread answers samples.
         future = self._worker.submit(function, *args)
@@ -199,9 +222,16 @@ class ControllerNode(Node):
             else:
                 self._accepted = (updates, change)
                 return accept()
-        if reason.startswith("controller_file refused"):
+        if reason.startswith(("controller_file", "controller refused")):
             self.get_logger().warning(reason)
         return refuse(reason)
+
+    def _describe_controller(self) -> None:
+        """Write the names ``controller`` may take (the laws loaded, the plug-ins installed)
+        into its descriptor, so that ``ros2 param describe`` lists them."""
+        descriptor = descriptor_of(self.table.specs["controller"])
+        descriptor.additional_constraints = self.bank.choices_text()
+        self.set_descriptor("controller", descriptor)
 
     def _apply(self, parameters) -> None:
         accepted, self._accepted = self._accepted, None
@@ -210,6 +240,10 @@ class ControllerNode(Node):
         updates, change = accepted
         self.table.commit(updates)
         self.bank.post(change)
+        for name, warning in change.warnings:
+            self.get_logger().warning(f"law {name}: {warning}")
+        if change.laws or change.plugins or change.remove:
+            self._describe_controller()
         if change.active is not None:
             self.get_logger().info(f"switch to {change.active} at the next sample (bumpless)")
 
@@ -263,6 +297,13 @@ class ControllerNode(Node):
         if c.missed or c.out_of_order:
             level = DiagnosticStatus.WARN
             message += f", {c.missed} missed, {c.out_of_order} out of order"
+        if c.stopped:
+            # A plug-in stopped by the watchdog: the loop runs on (at 0 V if it was active).
+            level = DiagnosticStatus.ERROR
+            message += f", {c.last_fault}"
+        if b.warnings:
+            level = max(level, DiagnosticStatus.WARN)
+            message += "".join(f", law {name}: {warning}" for name, warning in b.warnings.items())
         input_age_s = (
             time.monotonic() - self.last_sample_wall_s if self.last_sample_wall_s is not None else -1.0
         )
@@ -302,6 +343,10 @@ class ControllerNode(Node):
             "last_voltage_v": c.last_voltage,
             "hinf_source": b.sources["hinf"],
             "pd_source": b.sources["pd"],
+            "laws": ", ".join(f"{name} ({source})" for name, source in b.sources.items()),
+            "watchdog_stops": c.watchdog_stops,
+            "stopped_laws": "; ".join(f"{name}: {reason}" for name, reason in c.stopped.items()),
+            "law_warnings": "; ".join(f"{name}: {warning}" for name, warning in b.warnings.items()),
             "startup_design_s": b.startup_s,
             "input_impulses": b.impulse.applied,
             "refused_controller_files": b.refused_files,

@@ -3,8 +3,15 @@
 No ROS here: the node feeds one tip-displacement sample per call of :meth:`Controller.step`
 and publishes what it returns.
 
-Every available law (``hinf``, ``pd``) runs on every sample, active or not ("hot standby"),
-so each one's state always reflects the true measurement history; ``off`` is the zero law.
+Every available law (the built-in ``hinf`` and ``pd``, the laws of controller files, the
+plug-ins) runs on every sample, active or not ("hot standby"), so each one's state always
+reflects the true measurement history; ``off`` is the zero law. A linear law is a
+:class:`DiscreteLaw`; a Python plug-in is wrapped in :class:`acld_controller.plugins.PluginLaw`.
+
+Watchdog. A plug-in whose step raises, returns no finite number, leaves a non-finite state or
+takes longer than the period is stopped: it is taken out of the laws (named in ``stopped``
+with the reason, counted in ``watchdog_stops``); when it was the active law the controller
+falls back to ``off`` at once, and that sample is answered with 0 V. The other laws go on.
 
 Saturation and anti-windup. The voltage is clipped to ``+-voltage_limit_v``. Each law is
 realized in observer form ``x+ = A x + B y + L (v_law - (C x + D y))``, where ``v_law`` is the
@@ -36,12 +43,15 @@ the voltage by then). A sample not newer than the last is refused (out of order)
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import place_poles
 
 from acld_controller.errors import LawError
+from acld_controller.plugins import LawFaultError, PluginLaw
 from acld_core.contract import CONTROLLER_OFF, SAMPLE_PERIOD_S
 from acld_core.linsys import is_real_pole
 
@@ -134,9 +144,18 @@ class DiscreteLaw:
             x += self.L[:, 0] * (applied - output)
             self.x = x
 
+    @property
+    def finite(self) -> bool:
+        """True while the state holds finite numbers only."""
+        return bool(np.isfinite(self.x).all())
+
     def reset(self) -> None:
         self.x = np.zeros_like(self.x)
         self.last_output = 0.0
+
+
+#: A law of the runtime: linear or a plug-in.
+Law = DiscreteLaw | PluginLaw
 
 
 @dataclass
@@ -182,7 +201,8 @@ class Controller:
     Parameters
     ----------
     laws : dict of str to (A, B, C, D)
-        Discrete voltage laws by name (``hinf``, ``pd``), all at period ``dt``.
+        Discrete voltage laws by name (``hinf``, ``pd``, any other), all at period ``dt``;
+        :meth:`set_plugin` adds Python laws.
     active : str
         Initial law: a key of ``laws`` or ``off``.
     voltage_limit_v : float
@@ -211,7 +231,12 @@ class Controller:
         self.dt = float(dt)
         self.decay = math.exp(-self.dt / bumpless_tau_s)
         self.max_gap_samples = int(max_gap_samples)
-        self.laws: dict[str, DiscreteLaw] = {}
+        self.laws: dict[str, Law] = {}
+        #: Plug-in laws stopped by the watchdog: name -> reason.
+        self.stopped: dict[str, str] = {}
+        self.watchdog_stops = 0
+        #: The last watchdog stop, one line ("" before any).
+        self.last_fault = ""
         for name, matrices in laws.items():
             self.set_law(name, matrices)
         self.voltage_limit_v = 1.0
@@ -236,12 +261,43 @@ class Controller:
         """Install (or replace) law ``name``; a replaced active law switches bumplessly."""
         if name == CONTROLLER_OFF:
             raise LawError("'off' is the zero law and cannot be replaced")
-        law = DiscreteLaw(*matrices)
+        self._install(name, DiscreteLaw(*matrices))
+
+    def set_plugin(
+        self, name: str, law: object, time_limit_s: float | None = None, clock: Any = time.perf_counter
+    ) -> None:
+        """Install (or replace) the plug-in ``law`` as ``name``, reset to rest; its steps may take
+        at most ``time_limit_s`` (default: the period), s, on ``clock``."""
+        if name == CONTROLLER_OFF:
+            raise LawError("'off' is the zero law and cannot be replaced")
+        runtime = PluginLaw(name, law, self.dt if time_limit_s is None else time_limit_s, clock)
+        runtime.reset()
+        self._install(name, runtime)
+
+    def _install(self, name: str, law: Law) -> None:
         old = self.laws.get(name)
         self.laws[name] = law
+        self.stopped.pop(name, None)
         if old is not None and getattr(self, "active", None) == name:
             # The new law starts from rest: carry the last voltage over as the decaying offset.
             self._begin_switch(name)
+
+    def remove_law(self, name: str) -> None:
+        """Take law ``name`` out (not the active one: switch away first)."""
+        if name == self.active:
+            raise LawError(f"law {name} is active: switch to another law before removing it")
+        self.laws.pop(name, None)
+
+    def _stop(self, name: str, reason: str) -> None:
+        """The watchdog: take the faulty law out; the active one falls back to ``off`` (0 V)."""
+        self.laws.pop(name, None)
+        self.stopped[name] = reason
+        self.watchdog_stops += 1
+        self.last_fault = f"law {name} stopped by the watchdog: {reason}"
+        if self.active == name:
+            self.active = CONTROLLER_OFF
+            self.offset = 0.0
+            self.last_fault += "; running off (0 V)"
 
     def set_voltage_limit(self, voltage_limit_v: float) -> None:
         if isinstance(voltage_limit_v, bool) or not (
@@ -276,13 +332,20 @@ class Controller:
     def _advance_laws(self, y: float) -> float:
         """One sample for every law; returns the applied voltage."""
         limit = self.voltage_limit_v
-        outputs = {name: law.output(y) for name, law in self.laws.items()}
+        outputs: dict[str, float] = {}
+        for name, law in list(self.laws.items()):
+            try:
+                outputs[name] = law.output(y)
+            except LawFaultError as fault:
+                self._stop(name, str(fault))
         own = 0.0 if self.active == CONTROLLER_OFF else outputs[self.active]
         self.offset *= self.decay
         command = own + self.offset
         voltage = min(max(command, -limit), limit)
         saturated = voltage != command
         for name, law in self.laws.items():
+            if name not in outputs:
+                continue
             if name == self.active:
                 law.update(y, outputs[name], voltage - self.offset)
             else:
@@ -324,7 +387,7 @@ class Controller:
             self.last_index = index
         saturations_before = self.saturations
         voltage = self._advance_laws(y)
-        if not (math.isfinite(voltage) and all(np.isfinite(law.x).all() for law in self.laws.values())):
+        if not (math.isfinite(voltage) and all(law.finite for law in self.laws.values())):
             # A state overflowed (a reading near the float limit got through): restart the laws
             # rather than ever command a NaN or infinite voltage (counted in resets).
             self.reset()

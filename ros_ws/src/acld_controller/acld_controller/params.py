@@ -2,9 +2,9 @@
 
 No rclpy here: the node declares each :class:`~acld_core.parameters.ParameterSpec` with the
 descriptor helpers of the ROS layer and hands every set to :meth:`ParameterTable.refusal` before anything else
-looks at it. The expensive checks (a PD's closed loop, a controller file) belong to the bank
-(:mod:`acld_controller.bank`); this table only checks types, ranges and choices, and keeps the
-values the node runs with.
+looks at it. The expensive checks (a PD's closed loop, a controller file) and the names ``controller`` may
+take (the laws loaded, the plug-ins installed) belong to the bank (:mod:`acld_controller.bank`);
+this table only checks types, ranges and choices, and keeps the values the node runs with.
 """
 
 from __future__ import annotations
@@ -14,14 +14,13 @@ from collections.abc import Iterable, Mapping
 from acld_core.contract import (
     ACTUATION_DELAY_S,
     BEAM_TEMPERATURE_RANGE_C,
-    CONTROLLERS,
     DESIGN_TEMPERATURE_C,
     SAMPLE_PERIOD_S,
     TREATMENTS,
     VOLTAGE_LIMIT_MAX_V,
     VOLTAGE_LIMIT_V,
 )
-from acld_core.parameters import DOUBLE, STRING, ParameterSpec
+from acld_core.parameters import DOUBLE, STRING, STRING_ARRAY, ParameterSpec
 
 #: Bounds of the live gains (V/m and V s/m) and of the voltage limit (V).
 GAIN_LIMIT = 1e7
@@ -41,16 +40,24 @@ def controller_parameters(initial_law: str, kp: float, kd: float) -> tuple[Param
             "controller",
             initial_law,
             STRING,
-            "active control law; the live swap (bumpless)",
-            choices=CONTROLLERS,
+            "active control law: hinf, pd, off, a law of the controller files or an installed "
+            "plug-in; the live swap (bumpless)",
+            runtime=True,
+        ),
+        ParameterSpec(
+            "controller_files",
+            ("",),
+            STRING_ARRAY,
+            "controller files (.yaml, .npz, .mat) and directories of them, loaded as laws by "
+            "their names (hinf and pd replace the built-in designs); [''] loads none",
             runtime=True,
         ),
         ParameterSpec(
             "controller_file",
             "",
             STRING,
-            "controller file (acld-controller/1) replacing the built-in design of its law; "
-            "empty restores the built-in designs",
+            "one controller file (.yaml, .npz, .mat) loaded as its law (hinf and pd replace the "
+            "built-in designs); empty restores the built-in designs",
             runtime=True,
         ),
         ParameterSpec("treatment", "acld", STRING, "beam treatment of the design model", choices=TREATMENTS),
