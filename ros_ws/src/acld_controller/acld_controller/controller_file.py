@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.io
 import yaml
 
 from acld_controller.errors import ControllerFileError
@@ -270,8 +271,6 @@ def write_controller(path: str | Path, controller: ControllerFile) -> Path:
         np.savez(buffer, **_arrays(controller))
         return replace_file(path, buffer.getvalue())
     if suffix == ".mat":
-        import scipy.io
-
         buffer = io.BytesIO()
         scipy.io.savemat(buffer, _arrays(controller))
         return replace_file(path, buffer.getvalue())
@@ -501,8 +500,6 @@ def _load_npz(data: bytes, where: str) -> dict[str, np.ndarray]:
 
 def _load_mat(data: bytes, where: str) -> dict[str, np.ndarray]:
     """The variables of a MATLAB 5 / 7 ``.mat`` file, their shapes checked before loading."""
-    import scipy.io
-
     if data[:128].lstrip().startswith(b"MATLAB 7.3") or data[:8] == b"\x89HDF\r\n\x1a\n":
         raise ControllerFileError(f"{where} is a MATLAB 7.3 (HDF5) file: save it with -v7")
     try:
