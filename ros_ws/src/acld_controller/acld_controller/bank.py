@@ -574,10 +574,6 @@ class ControllerBank:
                 controller.set_voltage_limit(change.voltage_limit_v)
             if change.impulse is not None:
                 self.impulse.arm(*change.impulse)
-            for name in change.remove:
-                if name != controller.active:  # the checks never remove the active law
-                    controller.remove_law(name)
-                    self.sources.pop(name, None)
             installs = [(name, matrices, source, False) for name, matrices, source in change.laws]
             installs += [(name, law, source, True) for name, law, source in change.plugins]
             for name, law, source, plugin in installs:
@@ -594,6 +590,11 @@ class ControllerBank:
                 self.applied.log.append(
                     f"switched to {change.active} (mismatch {self.applied.last_mismatch_v:.4g} V, bumpless)"
                 )
+            # After the switch: a change may swap away from a law it unloads.
+            for name in change.remove:
+                if name != controller.active:  # the checks never remove the active law
+                    controller.remove_law(name)
+                    self.sources.pop(name, None)
             self.applied.changes += 1
 
     # ------------------------------------------------------------------ samples
