@@ -170,7 +170,7 @@ def test_refusals_come_with_their_reason_and_change_nothing(bank, tmp_path):
     # An unknown law: the bank knows the names (the laws loaded, the plug-ins installed).
     reason = bank.change_for({"controller": "lqr"}, current)
     assert reason.startswith(
-        "controller must be one of hinf, pd, off or a plug-in law ("
+        "controller must be one of hinf, pd, off or an installed plug-in law ("
     ) and reason.endswith("got 'lqr'")
     assert bank.change_for({"controller_file": str(tmp_path / "none.yaml")}, current).startswith(
         "controller_file refused: "

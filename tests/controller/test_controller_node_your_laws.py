@@ -63,7 +63,7 @@ def test_the_node_runs_a_users_lqg_lists_the_laws_and_survives_a_failing_plug_in
     assert ready, process.output()
     describer = ros.node.create_client(DescribeParameters, "/acld_controller/describe_parameters")
     (descriptor,) = ros.call(describer, DescribeParameters.Request(names=["controller"])).descriptors
-    assert descriptor.additional_constraints.startswith("one of: hinf, pd, lqg, off; plug-ins: ")
+    assert descriptor.additional_constraints.startswith("one of: hinf, pd, lqg, off; installed plug-ins: ")
     for name in ("counting", "nan", "ppf", "raising", "sleeping"):
         assert name in descriptor.additional_constraints
     ros.spin_for(0.3)

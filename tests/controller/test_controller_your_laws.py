@@ -289,7 +289,7 @@ def test_plug_ins_that_cannot_run_are_refused_with_the_reason(bank, faulty, monk
     table = ParameterTable(controller_parameters("hinf", *bank.pd_gains))
     assert table.refusal({"controller": "anything"}) is None  # the bank knows the names
     reason = bank.change_for({"controller": "nonesuch"}, current(bank))
-    assert reason.startswith("controller must be one of hinf, pd, off or a plug-in law (")
+    assert reason.startswith("controller must be one of hinf, pd, off or an installed plug-in law (")
     assert "counting" in reason and "ppf" in reason and reason.endswith("got 'nonesuch'")
     monkeypatch.setattr(PositivePositionFeedback, "__init__", lambda self, dt: setattr(self, "dt", 0.01))
     assert bank.change_for({"controller": "ppf"}, current(bank)) == (

@@ -383,14 +383,13 @@ class ControllerBank:
 
     def choices(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """What ``controller`` may be set to: the loaded laws and ``off``, and the installed
-        plug-ins not loaded yet."""
-        loaded = (*self.loaded, CONTROLLER_OFF)
-        return loaded, tuple(name for name in installed_plugins() if name not in self.loaded)
+        plug-ins (loaded at their first selection)."""
+        return (*self.loaded, CONTROLLER_OFF), installed_plugins()
 
     def choices_text(self) -> str:
         """:meth:`choices` in one line (the ``controller`` descriptor's constraints)."""
         loaded, plugins = self.choices()
-        return f"one of: {', '.join(loaded)}; plug-ins: {', '.join(plugins) or 'none installed'}"
+        return f"one of: {', '.join(loaded)}; installed plug-ins: {', '.join(plugins) or 'none'}"
 
     def _refuse(self, reason: str, file: bool = False) -> str:
         self.refused_changes += 1
@@ -514,8 +513,11 @@ class ControllerBank:
     def unknown_law(self, name: str, loaded: Mapping[str, str] | None = None) -> str:
         """The refusal of an unknown law name (one line)."""
         names = (*(self.loaded if loaded is None else loaded), CONTROLLER_OFF)
-        plugins = ", ".join(installed_plugins()) or "none installed"
-        return f"controller must be one of {', '.join(names)} or a plug-in law ({plugins}), got {name!r}"
+        plugins = ", ".join(installed_plugins()) or "none"
+        return (
+            f"controller must be one of {', '.join(names)} or an installed plug-in law ({plugins}), "
+            f"got {name!r}"
+        )
 
     def start_with(
         self,
