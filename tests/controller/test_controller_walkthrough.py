@@ -1,0 +1,146 @@
+"""docs/your-controller.md, typed as it is written: every line of its ``bash`` blocks and every
+``python`` block (saved under the name the text gives it) run in order in a scratch directory,
+and what the page says they print (the comments' answers, the tables' numbers) checked against
+what they print.
+
+Lines that would change the workspace are not typed (:data:`NOT_TYPED`, with the reason).
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = ROOT / "docs" / "your-controller.md"
+
+#: Line prefixes not typed here, with the reason.
+NOT_TYPED = {
+    "source ./activate": "the tests run inside the activated environment",
+    "cp -r ros_ws/src/acld_law_example": "it would add a package to the workspace under test",
+    "(cd ros_ws &&": "it would rebuild the workspace under test",
+}
+#: How long one documented command may take, s (a 10 s lockstep session takes about 25 s).
+COMMAND_TIMEOUT_S = 300
+
+
+def steps() -> list[tuple[str, str, str]]:
+    """The page's blocks in order: ``("bash", line, comment)`` per command line (continuations
+    joined) and ``("python", file name, code)`` per Python block, named by the nearest
+    "save as `NAME`" before it."""
+    text = PAGE.read_text()
+    found: list[tuple[str, str, str]] = []
+    for match in re.finditer(r"```(bash|python)\n(.*?)```", text, flags=re.S):
+        kind, body = match.groups()
+        if kind == "python":
+            names = re.findall(r"[Ss]ave (?:this )?as `([^`]+)`", text[: match.start()])
+            found.append(("python", names[-1], body))
+            continue
+        for line in body.replace("\\\n", " ").splitlines():
+            command, _, comment = line.partition(" #")
+            if command.strip():
+                found.append(("bash", " ".join(command.split()), comment.strip()))
+    return found
+
+
+def run(command: str, cwd: Path) -> subprocess.CompletedProcess:
+    shell = command.startswith("for ")  # a loop: the shell runs it, as typed
+    return subprocess.run(
+        command if shell else shlex.split(command),
+        shell=shell,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=COMMAND_TIMEOUT_S,
+        check=False,
+    )
+
+
+def table_rows(after: str) -> list[list[str]]:
+    """The cells of the first Markdown table after the text ``after``."""
+    text = PAGE.read_text()
+    rows = []
+    for line in text[text.index(after) :].splitlines()[1:]:
+        if not line.startswith("|"):
+            if rows:
+                break
+            continue
+        cells = [cell.strip() for cell in line.strip("|").split("|")]
+        if not set(cells[0]) <= set("-"):
+            rows.append(cells)
+    return rows[1:]  # without the header
+
+
+def numbers(text: str) -> list[float]:
+    return [float(x) for x in re.findall(r"-?\d+\.\d+", text)]
+
+
+def check_compare(out: str) -> None:
+    """compare.py prints what the page's table of dampings says."""
+    printed = {line.split()[0]: numbers(line) for line in out.splitlines() if line.strip()}
+    for law, mode1, mode2 in table_rows("Measured (`python compare.py`"):
+        name = law.split()[0]
+        # Printed: f1, zeta1 open, zeta1 closed, f2, zeta2 open, zeta2 closed.
+        f1, z1o, z1, _, z2o, z2 = printed[name]
+        doc1, doc2 = numbers(mode1), numbers(mode2)
+        assert doc1 == [z1o, z1, f1] and doc2 == [z2o, z2], (name, printed[name], mode1, mode2)
+
+
+def check_rms(out: str) -> None:
+    """rms.py prints the page's table of RMS values, within 2 % (the swap at 1 s lands on a
+    sample that depends on the machine's timing)."""
+    printed = {line.split(":")[0]: numbers(line) for line in out.splitlines() if ":" in line}
+    for law, tip, volts in table_rows("Measured (`python rms.py`"):
+        name = law.split()[0]
+        got_tip, got_volts = printed[name]
+        assert got_tip == pytest.approx(numbers(tip)[0], rel=0.02, abs=0.1), (name, out)
+        assert got_volts == pytest.approx(numbers(volts)[0], rel=0.02, abs=0.1), (name, out)
+
+
+def test_the_walkthrough_runs_as_typed(launch, tmp_path, design_cache, monkeypatch):
+    monkeypatch.setenv("ACLD_CACHE_DIR", str(design_cache))
+    typed = []
+    for kind, what, body in steps():
+        if kind == "python":
+            (tmp_path / what).write_text(body)
+            continue
+        command, comment = what, body
+        if any(command.startswith(prefix) for prefix in NOT_TYPED):
+            continue
+        typed.append(command)
+        if command.startswith("ros2 run acld_controller hinf"):
+            node = launch(shlex.split(command), name="controller", cwd=tmp_path)
+            ready = run("ros2 param get /acld_controller controller", tmp_path)
+            for _ in range(60):
+                if ready.returncode == 0:
+                    break
+                ready = run("ros2 param get /acld_controller controller", tmp_path)
+            assert ready.stdout.strip() == "String value is: lqg", ready.stderr + node.output()
+            continue
+        result = run(command, tmp_path)
+        said = result.stdout + result.stderr
+        if comment.startswith("refused: "):
+            assert result.returncode == 1, said
+            assert result.stderr.startswith("Setting parameter failed: " + comment[len("refused: ") :]), said
+            continue
+        assert result.returncode == 0, f"{command}\n{said[-3000:]}"
+        if comment.startswith("Additional constraints: "):
+            assert comment in result.stdout, said
+        if command.startswith("ros2 param set"):
+            assert result.stdout.strip() == "Set parameter successful", said
+        if command.startswith("ros2 run acld_bringup graph"):
+            assert "controller -> lqg" in said and "refused" not in said, said
+        if command == "python compare.py":
+            check_compare(result.stdout)
+        if command == "python rms.py":
+            check_rms(result.stdout)
+        if command == "python first_sample.py":
+            assert result.stdout.strip() == "finished", said
+    assert "python design_lqg.py" in typed and "python rms.py" in typed and "python compare.py" in typed
+    assert (tmp_path / "lqg.npz").is_file()
