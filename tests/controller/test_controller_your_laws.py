@@ -295,3 +295,38 @@ def test_plug_ins_that_cannot_run_are_refused_with_the_reason(bank, faulty, monk
     assert bank.change_for({"controller": "ppf"}, current(bank)) == (
         "controller refused: plug-in law ppf runs at dt = 0.01 s, the node at 0.005 s"
     )
+
+
+class _Drifting:
+    """A plug-in whose state turns NaN at its 5th step while its voltage stays finite."""
+
+    dt = DT
+
+    def __init__(self):
+        self.x = 0.0
+
+    def reset(self):
+        self.x = 0.0
+
+    def step(self, y):
+        self.x = math.nan if self.x >= 4 else self.x + 1
+        return 0.0 if math.isnan(self.x) else y
+
+    def state(self):
+        return [self.x]
+
+
+def test_the_watchdog_reads_the_state_and_the_clock_it_is_given():
+    """A non-finite state() stops the law before its voltage goes wrong; the time limit is
+    judged on the clock the runtime is given (here a clock that advances 6 ms per call)."""
+    controller = Controller({}, CONTROLLER_OFF, 200.0, dt=DT)
+    controller.set_plugin("drifting", _Drifting())
+    controller.switch("drifting")
+    volts = [controller.step(1e-3, k).voltage_v for k in range(1, 8)]
+    assert volts[:4] == [1e-3] * 4 and volts[4:] == [0.0, 0.0, 0.0]
+    assert controller.stopped == {"drifting": "state() is not a sequence of finite numbers"}
+    ticks = iter(np.arange(0.0, 1.0, 0.006))
+    controller.set_plugin("slow", PositivePositionFeedback(DT), clock=lambda: float(next(ticks)))
+    controller.switch("slow")
+    assert controller.step(1e-3, 8).voltage_v == 0.0 and controller.active == CONTROLLER_OFF
+    assert controller.stopped["slow"] == "step took 0.006 s, longer than the period 0.005 s"
