@@ -34,7 +34,7 @@ demo: setup
 	$(ENV) ros2 run acld_bringup experiment
 
 test: setup
-	$(ENV) python -m pytest $(PYTEST_ARGS) tests
+	$(ENV) python -m pytest $(PYTEST_ARGS) tests ros_ws/src/acld_law_example/test
 
 bench: setup
 	$(ENV) python bench/run.py

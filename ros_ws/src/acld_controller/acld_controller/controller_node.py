@@ -6,7 +6,10 @@ and everything it does with them and with the samples is the controller bank's
 (:class:`acld_controller.bank.ControllerBank`): at start-up both laws are designed from the
 built-in beam model (``treatment``, ``stack``, ``design_temperature_c``; designs are cached on
 disk, see :func:`acld_controller.design.cached_design`) or one of them is loaded from
-``controller_file``, so a swap never waits for a design.
+``controller_file``, so a swap never waits for a design; the laws of ``controller_files`` are
+loaded beside them, and ``controller`` may name any of them or an installed plug-in
+(:mod:`acld_controller.plugins`). The names it may take are written into its descriptor
+(``ros2 param describe``) whenever they change.
 
 Sample-driven: each ``/acld/tip_displacement`` sample y_k produces u_k on
 ``/acld/control_voltage``, stamped with y_k's stamp. Missing and out-of-order samples are
