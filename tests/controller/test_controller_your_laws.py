@@ -330,3 +330,22 @@ def test_the_watchdog_reads_the_state_and_the_clock_it_is_given():
     controller.switch("slow")
     assert controller.step(1e-3, 8).voltage_v == 0.0 and controller.active == CONTROLLER_OFF
     assert controller.stopped["slow"] == "step took 0.006 s, longer than the period 0.005 s"
+
+
+def test_the_node_may_start_on_a_law_of_its_files_or_a_plug_in(template, lqg, tmp_path):
+    """start_with: the start-up parameters go through the same checks as a live set."""
+    save(lqg, tmp_path / "lqg.npz", prewarp_hz=PREWARP_HZ)
+    kp, kd = template.pd_gains
+    for files, law in (([str(tmp_path / "lqg.npz")], "lqg"), ((), "ppf")):
+        bank = ControllerBank(
+            template.plant, template.builtin, CONTROLLER_OFF, 200.0, DT, template.builtin_sources
+        )
+        bank.start_with(kp, kd, "", files, law)
+        assert bank.controller.active == law and bank.pending == 0 and law in bank.loaded
+    bank = ControllerBank(
+        template.plant, template.builtin, CONTROLLER_OFF, 200.0, DT, template.builtin_sources
+    )
+    with pytest.raises(
+        ValueError, match="controller must be one of hinf, pd, off or an installed plug-in law"
+    ):
+        bank.start_with(kp, kd, "", (), "lqr")
