@@ -139,6 +139,12 @@ def test_bad_array_files_are_refused_in_one_line_before_their_arrays_are_unpacke
     no_period = tmp_path / "no_period.npz"
     np.savez(no_period, A=[[0.5]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
     cases[no_period] = "lacks arrays ['dt (or Ts)']"
+    unspecified = tmp_path / "unspecified.mat"
+    scipy.io.savemat(unspecified, {"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]], "Ts": -1.0})
+    cases[unspecified] = "dt = -1 (MATLAB's unspecified sample time)"
+    unnamed = tmp_path / "2nd try.mat"
+    scipy.io.savemat(unnamed, {"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]], "Ts": 0.005})
+    cases[unnamed] = "its file name '2nd try' is none"
     text_matrix = tmp_path / "text.npz"
     np.savez(text_matrix, A=np.array([["a"]]), B=[[1.0]], C=[[1.0]], D=[[0.0]], Ts=0.0)
     cases[text_matrix] = "matrices must hold real numbers"

@@ -448,9 +448,19 @@ def _read_arrays(path: Path, suffix: str) -> ControllerFile:
         raise ControllerFileError(f"{where} lacks arrays {missing}")
     try:
         law = _text(arrays["law"], "law") if "law" in arrays else path.stem
+        if "law" not in arrays and law_name_problem(law):
+            raise ControllerFileError(
+                f"the file has no law name and its file name {law!r} is none (a letter, then letters, "
+                "digits, _ - or .): add a string variable law or rename the file"
+            )
         meta = json.loads(_text(arrays["meta"], "meta")) if "meta" in arrays else {}
         if not isinstance(meta, dict):
             raise ControllerFileError("meta must be a JSON object")
+        dt = _number(arrays["dt"] if "dt" in arrays else arrays["Ts"], "dt")
+        if dt == -1:
+            raise ControllerFileError(
+                "dt = -1 (MATLAB's unspecified sample time): give the period in s, or 0 for a continuous law"
+            )
         allow = _number(arrays["allow_unstable"], "allow_unstable") if "allow_unstable" in arrays else 0.0
         if allow not in (0.0, 1.0):
             raise ControllerFileError(f"allow_unstable must be 0 or 1, got {allow:g}")
@@ -460,7 +470,7 @@ def _read_arrays(path: Path, suffix: str) -> ControllerFile:
             B=_matrix(arrays["B"]),
             C=_matrix(arrays["C"]),
             D=_matrix(arrays["D"]),
-            dt=_number(arrays["dt"] if "dt" in arrays else arrays["Ts"], "dt"),
+            dt=dt,
             meta=meta,
             method=_text(arrays["method"], "method") if "method" in arrays else "tustin",
             prewarp_hz=_number(arrays["prewarp_hz"], "prewarp_hz") if "prewarp_hz" in arrays else None,
