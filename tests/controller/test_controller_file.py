@@ -6,6 +6,7 @@ import control as ct
 import numpy as np
 import pytest
 import scipy.io
+import scipy.sparse
 import yaml
 
 from acld_controller.controller_file import (
@@ -145,6 +146,16 @@ def test_bad_array_files_are_refused_in_one_line_before_their_arrays_are_unpacke
     unnamed = tmp_path / "2nd try.mat"
     scipy.io.savemat(unnamed, {"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]], "Ts": 0.005})
     cases[unnamed] = "its file name '2nd try' is none"
+    sparse = tmp_path / "sparse.mat"
+    scipy.io.savemat(
+        sparse, {"A": scipy.sparse.eye(2), "B": [[1.0], [0.0]], "C": [[1.0, 0.0]], "D": [[0.0]], "Ts": 0.0}
+    )
+    cases[sparse] = "A is a MATLAB sparse; save full numeric matrices and strings"
+    nested = tmp_path / "nested.mat"
+    scipy.io.savemat(
+        nested, {"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]], "Ts": 0.0, "extra": {"x": [1.0]}}
+    )
+    cases[nested] = "extra is a MATLAB struct"
     text_matrix = tmp_path / "text.npz"
     np.savez(text_matrix, A=np.array([["a"]]), B=[[1.0]], C=[[1.0]], D=[[0.0]], Ts=0.0)
     cases[text_matrix] = "matrices must hold real numbers"

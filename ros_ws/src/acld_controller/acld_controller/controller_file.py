@@ -60,6 +60,23 @@ MAX_CONTROLLER_FILE_BYTES = 2 * 1024 * 1024
 MAX_UNPACKED_BYTES = 4 * MAX_CONTROLLER_FILE_BYTES
 #: A law's name: a letter, then letters, digits, ``_``, ``-`` or ``.``, at most 64 characters.
 LAW_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.-]{0,63}")
+#: MATLAB classes a ``.mat`` controller file may hold (full numeric arrays and strings).
+MAT_CLASSES = frozenset(
+    (
+        "double",
+        "single",
+        "logical",
+        "char",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+    )
+)
 #: Discretization methods of a continuous law.
 METHODS = ("tustin", "zoh")
 #: Suffixes of the three formats.
@@ -476,8 +493,8 @@ def _read_arrays(path: Path, suffix: str) -> ControllerFile:
             prewarp_hz=_number(arrays["prewarp_hz"], "prewarp_hz") if "prewarp_hz" in arrays else None,
             allow_unstable=bool(allow),
         )
-    except (ControllerFileError, json.JSONDecodeError) as err:
-        raise ControllerFileError(f"{where}: {err}") from err
+    except (ValueError, TypeError) as err:  # ControllerFileError and JSON's errors included
+        raise ControllerFileError(f"{where}: {' '.join(str(err).split())}") from err
 
 
 def _shape_problem(name: str, shape: tuple[int, ...]) -> str | None:
@@ -516,7 +533,12 @@ def _load_mat(data: bytes, where: str) -> dict[str, np.ndarray]:
         listing = scipy.io.whosmat(io.BytesIO(data))
     except NotImplementedError as err:
         raise ControllerFileError(f"{where} is a MATLAB 7.3 (HDF5) file: save it with -v7") from err
-    for name, shape, _ in listing:
+    for name, shape, kind in listing:
+        if kind not in MAT_CLASSES:
+            # A struct, cell or sparse variable may unpack to far more than its shape says.
+            raise ControllerFileError(
+                f"{where}: {name} is a MATLAB {kind}; save full numeric matrices and strings"
+            )
         problem = _shape_problem(name, tuple(shape))
         if problem:
             raise ControllerFileError(f"{where}: {problem}")
@@ -524,7 +546,9 @@ def _load_mat(data: bytes, where: str) -> dict[str, np.ndarray]:
     return {name: value for name, value in loaded.items() if not name.startswith("__")}
 
 
-def _matrix(value: np.ndarray) -> np.ndarray:
+def _matrix(value: Any) -> np.ndarray:
+    if not isinstance(value, np.ndarray):  # a MATLAB sparse matrix, as scipy.io reads one
+        raise ControllerFileError(f"matrices must be full numeric arrays, got {type(value).__name__}")
     if value.dtype.kind not in "biuf":
         raise ControllerFileError(f"matrices must hold real numbers, got an array of {value.dtype}")
     return np.atleast_2d(np.asarray(value, dtype=float))
