@@ -391,7 +391,7 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-    from acld_ros.parameters import declare
+    from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.services import call_once, sleep_until
     from acld_ros.spin import (
         EVENTS_EXECUTOR,
@@ -418,6 +418,7 @@ def _make_node_class():
             # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
             os.nice(NICENESS)
             port = int(declare(self, BRIDGE_PARAMETERS)["port"])
+            guard_parameter_sets(self)
             self.view = LiveView()
             self.counts = {"forwarded": 0, "sets": 0, "refused": 0, "subscriptions": 0}
             self.fox_context = foxglove.Context()

@@ -997,7 +997,7 @@ def excitation_main(args: Sequence[str]) -> int:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from acld_ros.parameters import declare
+    from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.spin import laser_start_ready, run_node, spin_waiting_on
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
@@ -1007,6 +1007,7 @@ def excitation_main(args: Sequence[str]) -> int:
         def __init__(self) -> None:
             super().__init__(EXCITATION_NODE)
             values = declare(self, EXCITATION_PARAMETERS)
+            guard_parameter_sets(self)
             self.amplitude = float(values["amplitude_v"])
             self.rate = float(values["sample_rate_hz"])
             self.seed = int(values["seed"])

@@ -23,6 +23,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 
 from acld_core.parameters import BOOL, DOUBLE, INTEGER, STRING_ARRAY, ParameterSpec
+from acld_ros.parameter_service import harden_parameter_services
 
 
 def float_descriptor(
@@ -85,6 +86,8 @@ def guard_parameter_sets(node: Node) -> None:
     lockstep on the beam's /clock), fixed at start: switched on a running realtime node it
     would stop every ROS timer (diagnostics included) until a /clock arrives. Call this after
     the node has declared all its parameters: the callback also runs for declarations.
+    It also hardens the node's parameter services (:func:`harden_parameter_services`): a
+    malformed request is answered with the reason instead of ending the node.
     """
     started_with = bool(node.get_parameter("use_sim_time").value)
 
@@ -100,6 +103,7 @@ def guard_parameter_sets(node: Node) -> None:
         return accept()
 
     node.add_on_set_parameters_callback(check)
+    harden_parameter_services(node)
 
 
 def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from acld_core.contract import DIAGNOSTICS_TOPIC
+from acld_ros.parameter_service import refusal_counts
 from acld_ros.spin import executor_name
 
 #: The contract's QoS for every signal topic: reliable, keep-last 10.
@@ -167,7 +168,8 @@ class DiagnosticsPublisher:
     """Publishes one DiagnosticStatus per node on /diagnostics at a fixed wall rate.
 
     Every status carries the key ``executor``: the executor that spins the node
-    (:func:`executor_name`), after the node's own values.
+    (:func:`executor_name`), after the node's own values, and, for a node whose parameter
+    services are hardened, what they refused (:class:`acld_ros.parameter_service.RefusalCounts`).
     """
 
     def __init__(
@@ -182,6 +184,9 @@ class DiagnosticsPublisher:
     def publish(self) -> None:
         level, message, values = self._collect()
         values = {**values, "executor": executor_name(self._node.executor)}
+        counts = refusal_counts(self._node)
+        if counts is not None:
+            values.update(counts.as_diagnostics())
         status = DiagnosticStatus(
             level=bytes([level]) if isinstance(level, int) else level,
             name=f"{self._node.get_name()}",
