@@ -170,7 +170,9 @@ def test_controller_reports_stale_input_and_commands_nothing_harmful_when_the_be
     )
 
 
-def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk(launch, ros, tmp_path):
+def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk_and_reindex_recovers_it(
+    launch, ros, tmp_path
+):
     from rclpy.serialization import deserialize_message
 
     from acld_identification import bag
@@ -210,6 +212,22 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk(launch, ros,
     text = result.stdout + result.stderr
     assert "Traceback" not in text, text
     assert "not finalized" in text.lower(), text
+
+    # `ros2 bag reindex` makes it a finalized bag that rosbags opens, with every message read above.
+    from rosbags.highlevel import AnyReader
+
+    done = subprocess.run(
+        ["ros2", "bag", "reindex", str(output)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and done.stdout.startswith(f"reindexed {output}: recovered"), done
+    assert bag.read_info(output).finalized
+    with AnyReader([output]) as reader:
+        count = sum(1 for _ in reader.messages())
+    assert count == len(messages)
+    reindexed, _ = bag.read_messages(output)
+    assert [(m.topic, m.data, m.log_time_ns) for m in reindexed] == [
+        (m.topic, m.data, m.log_time_ns) for m in messages
+    ]
 
 
 def test_ctrl_c_on_the_terminal_finalizes_the_bag(launch, ros, tmp_path):

@@ -44,7 +44,7 @@ VERBS = {
     "service": "Various service related sub-commands (list, type, call)",
     "param": "Various param related sub-commands (list, get, set, dump, load, describe)",
     "interface": "Show information about ROS interfaces (list, show)",
-    "bag": "Various rosbag related sub-commands (record, play, info)",
+    "bag": "Various rosbag related sub-commands (record, play, info, reindex)",
     "security": "Whether the middleware supports DDS-Security (check); sros2 verbs explain why not",
 }
 

@@ -30,7 +30,7 @@ import os
 import struct
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -376,8 +376,6 @@ class BagWriter:
         self._topics: dict[str, BagTopic] = {}
         self._counts: dict[str, int] = {}
         self._sequence = 0
-        self._start_ns: int | None = None
-        self._end_ns = 0
         #: Per storage file: [path, first log time or None, last log time, message count].
         self._files: list[list[Any]] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
@@ -503,10 +501,6 @@ class BagWriter:
         self._sequence += 1
         self._pending_bytes += len(data) + 31  # message record overhead
         self._counts[topic] += 1
-        if self._start_ns is None or log_time_ns < self._start_ns:
-            self._start_ns = log_time_ns
-        if log_time_ns > self._end_ns:
-            self._end_ns = log_time_ns
         current = self._files[-1]
         if current[1] is None or log_time_ns < current[1]:
             current[1] = log_time_ns
@@ -555,52 +549,83 @@ class BagWriter:
             raise BagError(f"bag {self.path} is already closed")
 
     def _metadata(self) -> dict[str, Any]:
-        start = self._start_ns or 0
-        duration = max(0, self._end_ns - start)
-        total = sum(self._counts.values())
-        return {
-            "rosbag2_bagfile_information": {
-                "version": METADATA_VERSION,
-                "storage_identifier": "mcap",
-                "duration": {"nanoseconds": duration},
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "message_count": total,
-                "topics_with_message_count": [
-                    {
-                        "topic_metadata": {
-                            "name": topic.name,
-                            "type": topic.type,
-                            "serialization_format": "cdr",
-                            "offered_qos_profiles": [dict(p) for p in topic.offered_qos_profiles],
-                            "type_description_hash": topic.type_description_hash,
-                        },
-                        "message_count": self._counts[topic.name],
-                    }
-                    for topic in self._topics.values()
-                ],
-                "compression_format": "",
-                "compression_mode": "",
-                "relative_file_paths": [entry[0].name for entry in self._files],
-                "files": [
-                    {
-                        "path": file_path.name,
-                        "starting_time": {"nanoseconds_since_epoch": first or 0},
-                        "duration": {"nanoseconds": max(0, last - (first or 0))},
-                        "message_count": count,
-                    }
-                    for file_path, first, last, count in self._files
-                ],
-                "custom_data": {str(k): str(v) for k, v in self.custom_data.items()} or None,
-                "ros_distro": "jazzy",
-            }
+        topics = [replace(topic, message_count=self._counts[topic.name]) for topic in self._topics.values()]
+        files = [
+            StorageFileSpan(path.name, first or 0, last, count) for path, first, last, count in self._files
+        ]
+        return bagfile_information(topics, files, self.custom_data)
+
+
+@dataclass(frozen=True)
+class StorageFileSpan:
+    """One storage file as metadata.yaml lists it: name, first and last log time (ns), count."""
+
+    name: str
+    start_ns: int
+    end_ns: int
+    message_count: int
+
+
+def bagfile_information(
+    topics: Sequence[BagTopic], files: Sequence[StorageFileSpan], custom_data: Mapping[str, str] | None
+) -> dict[str, Any]:
+    """The metadata.yaml document (``rosbag2_bagfile_information``, version 9) of a bag.
+
+    Parameters
+    ----------
+    topics : sequence of BagTopic
+        Every topic, in the order to list, each with its message count.
+    files : sequence of StorageFileSpan
+        The storage files in order; the bag's start and duration are taken from them.
+    custom_data : mapping of str to str, optional
+        rosbag2 ``custom_data`` (None or empty: none).
+    """
+    used = [f for f in files if f.message_count]
+    start = min((f.start_ns for f in used), default=0)
+    end = max((f.end_ns for f in used), default=0)
+    return {
+        "rosbag2_bagfile_information": {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": max(0, end - start)},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(topic.message_count for topic in topics),
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": topic.name,
+                        "type": topic.type,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": [dict(p) for p in topic.offered_qos_profiles],
+                        "type_description_hash": topic.type_description_hash,
+                    },
+                    "message_count": topic.message_count,
+                }
+                for topic in topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [f.name for f in files],
+            "files": [
+                {
+                    "path": f.name,
+                    "starting_time": {"nanoseconds_since_epoch": f.start_ns},
+                    "duration": {"nanoseconds": max(0, f.end_ns - f.start_ns)},
+                    "message_count": f.message_count,
+                }
+                for f in files
+            ],
+            "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()} or None,
+            "ros_distro": "jazzy",
         }
+    }
 
 
 # --------------------------------------------------------------------------------------------
 # Reader
 
 
-def _file_order(path: Path) -> tuple[int, str]:
+def file_order(path: Path) -> tuple[int, str]:
     """Sort key of ``NAME_<k>.mcap``: the split index k, then the name."""
     head, _, tail = path.stem.rpartition("_")
     return (int(tail) if head and tail.isdigit() else -1, path.name)
@@ -664,7 +689,7 @@ def _storage_files(path: Path) -> list[Path]:
                     f"bag {path}: storage file {candidate.name} listed in metadata is missing"
                 )
         return files
-    candidates = sorted(path.glob("*.mcap"), key=_file_order)
+    candidates = sorted(path.glob("*.mcap"), key=file_order)
     if not candidates:
         if any(path.iterdir()):
             raise ForeignBagError(f"{path} holds neither metadata.yaml nor an .mcap file: not a rosbag2 bag")
@@ -748,6 +773,8 @@ class BagReader:
         self.storage_file = self.storage_files[0]
         _check_magic(self.path, self.storage_file)
         self.info: BagInfo | None = None
+        #: Message definition (``ros2msg`` schema text) of each type read so far.
+        self.definitions: dict[str, str] = {}
 
     def __enter__(self) -> BagReader:
         return self
@@ -836,6 +863,7 @@ class BagReader:
                             )
                     elif isinstance(record, Schema):
                         schemas[record.id] = record.name
+                        self.definitions.setdefault(record.name, record.data.decode("utf-8", "replace"))
                     elif isinstance(record, Channel):
                         if record.message_encoding != "cdr":
                             raise ForeignBagError(

@@ -1,4 +1,4 @@
-"""The ``ros2 bag`` verbs of the fallback ``ros2`` command: record, play, info.
+"""The ``ros2 bag`` verbs of the fallback ``ros2`` command: record, play, info, reindex.
 
 The options, their defaults and their meaning are rosbag2's (Jazzy), for the subset the testbed
 implements; anything else is refused as argparse refuses it (usage, one error line, exit 2)::
@@ -9,6 +9,7 @@ implements; anything else is refused as argparse refuses it (usage, one error li
     ros2 bag play BAG [-r RATE] [--clock [HZ]] [-l] [--start-offset S] [--topics T [T ...]]
                   [-e REGEX] [-x REGEX] [--remap OLD:=NEW ...] [-d DELAY] [--lockstep]
     ros2 bag info BAG [-s mcap] [-t]
+    ros2 bag reindex BAG [-s mcap]
 
 Testbed extensions: ``play --lockstep`` (publish back to back, paced by the subscribers'
 acknowledgements, /clock driven from the recorded stamps), ``play --allow-truncated`` (play the
@@ -469,6 +470,35 @@ def info(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_reindex_arguments(parser: argparse.ArgumentParser) -> None:
+    """rosbag2's reindex options."""
+    parser.add_argument("bag_path", type=existing_path, help="Bag to reindex")
+    parser.add_argument(
+        "-s",
+        "--storage",
+        default="",
+        choices=STORAGE_IDS,
+        help="Storage implementation of bag. By default attempts to detect automatically - use "
+        "this argument to override.",
+    )
+
+
+def reindex(args: argparse.Namespace) -> int:
+    """``ros2 bag reindex``: metadata.yaml and finalized storage files from what the bag holds
+    (:mod:`acld_identification.bag_reindex`). Exit code 0, or 2 with one line."""
+    from acld_identification.bag_reindex import reindex as rebuild
+
+    try:
+        report = rebuild(args.bag_path)
+    except BagError as err:
+        print(f"ros2 bag reindex: error: {err}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    for name, problem in zip(report.rewritten, report.problems, strict=True):
+        print(f"  {name}: {problem}")
+    return 0
+
+
 # --------------------------------------------------------------------------------------------
 # command lines
 
@@ -479,6 +509,7 @@ VERBS: dict[
     "record": ("Record ROS data to a bag", add_record_arguments, record),
     "play": ("Play back ROS data from a bag", add_play_arguments, play),
     "info": ("Print information about a bag to the screen", add_info_arguments, info),
+    "reindex": ("Reconstruct metadata file for a bag", add_reindex_arguments, reindex),
 }
 
 
@@ -523,7 +554,7 @@ def play_entry(args: list[str] | None = None) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in VERBS:
-        print("usage: python -m acld_identification.bag_cli {record,play,info} ...", file=sys.stderr)
+        print("usage: python -m acld_identification.bag_cli {record,play,info,reindex} ...", file=sys.stderr)
         return 2
     return VERBS[argv[0]][2](verb_parser(argv[0]).parse_args(argv[1:]))
 
