@@ -139,12 +139,13 @@ def test_the_beam_parameters_go_to_custom_data_newest_first(tmp_path):
     custom = yaml.safe_load((tmp_path / "session" / "metadata.yaml").read_text())[
         "rosbag2_bagfile_information"
     ]["custom_data"]
-    assert custom == {
+    assert {k: v for k, v in custom.items() if not k.startswith("acld_recording.")} == {
         "operator": "lab",
         "acld_beam.temperature_c": "35.0",
         "acld_beam.treatment": "acld",
         "acld_beam.stack": "paper",
     }
+    assert custom["acld_recording.time"] == "wall" and custom["acld_recording.missing_samples"] == "0"
 
 
 @pytest.fixture

@@ -5,8 +5,9 @@
 * The beam dies: the controller says in /diagnostics that its input is stale and commands
   nothing harmful (nothing, or 0 V).
 * The recorder dies: the bag is readable up to its last closed chunk, and ``ros2 bag info``
-  says that it was not finalized. Ctrl-C on the terminal (SIGINT to the whole process group)
-  finalizes it.
+  says that it was not finalized; ``ros2 bag reindex`` finalizes it. Ctrl-C on the terminal
+  (SIGINT to the whole process group) finalizes it. A recorder stopped for 2 s (SIGSTOP)
+  reports exactly the samples it lost.
 
 Times are judged in samples (the beam's sample clock), never against the wall clock.
 """
@@ -19,6 +20,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Vector3Stamped
@@ -228,6 +230,52 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk_and_reindex_
     assert [(m.topic, m.data, m.log_time_ns) for m in reindexed] == [
         (m.topic, m.data, m.log_time_ns) for m in messages
     ]
+
+
+def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros, tmp_path):
+    """SIGSTOP for 2 s: the tip samples published meanwhile are lost to the bag (the writer's
+    history is 10 deep), and the bag, ``ros2 bag info``, the recorder's line and /diagnostics
+    say how many, exactly the ones missing."""
+    from rclpy.serialization import deserialize_message
+
+    from acld_identification import bag
+    from acld_identification.recording_gaps import gaps_from_custom_data
+
+    tips = Timed(ros, Vector3Stamped, TIP)
+    diagnostics = diagnostics_collector(ros)
+    output = tmp_path / "stalled"
+    start(launch, "beam")
+    recorder = start(launch, "record", output=str(output))
+    assert ros.spin_until(lambda: output.exists() and len(tips) >= 200, 30.0), launch.logs()
+    ros.spin_for(1.0)
+    # The node itself: `ros2 run` puts the node it starts in a process group of its own.
+    (node_pid,) = map(int, Path(f"/proc/{recorder.pid}/task/{recorder.pid}/children").read_text().split())
+    os.killpg(node_pid, signal.SIGSTOP)
+    ros.spin_for(2.0)
+    os.killpg(node_pid, signal.SIGCONT)
+    ros.spin_for(2.0)
+
+    def reported():
+        status = latest(diagnostics, "acld_recorder")
+        values = status[2] if status is not None else {}
+        return int(values.get("missing_samples", 0)) > 0 and int(values.get("stalls", 0)) >= 1 and status
+
+    warned = ros.spin_until(reported, 10.0)
+    assert warned and warned[0] == 1 and "samples missing" in warned[1], latest(diagnostics, "acld_recorder")
+    assert "stalled" in warned[1]
+    assert recorder.stop() == 0, launch.logs()
+    assert "samples missing in" in recorder.log_path.read_text()
+
+    messages, info = bag.read_messages(output, [TIP])
+    recorded = [stamp_to_ns(deserialize_message(m.data, Vector3Stamped).header.stamp) for m in messages]
+    grid = range(recorded[0], recorded[-1] + 1, 5_000_000)
+    absent = sorted(set(grid) - set(recorded))
+    assert len(absent) > 200, "the stall lost nothing: the test did not stall the recorder"
+    table = [g for g in gaps_from_custom_data(info.custom_data) if g.topic == TIP]
+    assert sum(g.missing for g in table) == len(absent)
+    assert all(any(g.after_ns < t < g.before_ns for g in table) for t in absent)
+    shown = subprocess.run(["ros2", "bag", "info", str(output)], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "Gaps:" in shown.stdout and "/acld/tip_displacement:" in shown.stdout
 
 
 def test_ctrl_c_on_the_terminal_finalizes_the_bag(launch, ros, tmp_path):

@@ -54,6 +54,7 @@ from acld_identification.errors import (
     SchemaError,
     TruncatedBagError,
 )
+from acld_identification.recording_gaps import GAPS_KEY, MISSING_KEY, TIME_KEY, gaps_from_custom_data
 
 METADATA_FILE = "metadata.yaml"
 #: Size limit of a bag's metadata.yaml, bytes (a day of recording split hourly needs a few kB).
@@ -1066,8 +1067,11 @@ def _info_size(n: int) -> str:
 def format_info(info: BagInfo) -> str:
     """The bag as ``ros2 bag info`` prints it (rosbag2's layout, times in local time).
 
-    After rosbag2's lines, the testbed adds ``Custom data:`` when the bag has some, and
-    ``Status: NOT FINALIZED`` for the readable prefix of a recording that was not finalized.
+    After rosbag2's lines, the testbed adds ``Custom data:`` when the bag has some, ``Gaps:``
+    when its recorder found samples missing on the sample grid
+    (:mod:`acld_identification.recording_gaps`), and ``Status: NOT FINALIZED`` for the readable
+    prefix of a recording that was not finalized. Start and end of a lockstep recording are
+    marked as simulated time.
     """
     pad = " " * 19
     files = [p.name for p in (info.storage_files or (info.storage_file,))]
@@ -1079,8 +1083,11 @@ def format_info(info: BagInfo) -> str:
     out.write("Storage id:        mcap\n")
     out.write(f"ROS Distro:        {info.ros_distro or 'unknown'}\n")
     out.write(f"Duration:          {seconds}.{nanoseconds:09d}s\n")
-    out.write(f"Start:             {_info_time(info.start_ns)}\n")
-    out.write(f"End:               {_info_time(info.start_ns + info.duration_ns)}\n")
+    simulated = (
+        " (simulated time: the beam's lockstep clock)" if info.custom_data.get(TIME_KEY) == "sim" else ""
+    )
+    out.write(f"Start:             {_info_time(info.start_ns)}{simulated}\n")
+    out.write(f"End:               {_info_time(info.start_ns + info.duration_ns)}{simulated}\n")
     out.write(f"Messages:          {info.message_count}\n")
     lines = [
         f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | Serialization Format: cdr"
@@ -1089,8 +1096,14 @@ def format_info(info: BagInfo) -> str:
     out.write("Topic information: " + f"\n{pad}".join(lines) + "\n")
     out.write("Service:           0\n")
     out.write("Service information: \n")
-    if info.custom_data:
-        out.write("Custom data:       " + ", ".join(f"{k}={v}" for k, v in info.custom_data.items()) + "\n")
+    shown = {k: v for k, v in info.custom_data.items() if k != GAPS_KEY}
+    if shown:
+        out.write("Custom data:       " + ", ".join(f"{k}={v}" for k, v in shown.items()) + "\n")
+    gaps = gaps_from_custom_data(info.custom_data)
+    if gaps:
+        listed = [gap.describe() for gap in gaps]
+        total = info.custom_data.get(MISSING_KEY, str(sum(g.missing for g in gaps)))
+        out.write(f"Gaps:              {total} samples missing: " + f"\n{pad}".join(listed) + "\n")
     if not info.finalized:
         out.write(f"Status:            NOT FINALIZED: {info.problem}; counts are of the readable prefix\n")
     return out.getvalue()

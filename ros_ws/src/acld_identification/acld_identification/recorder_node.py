@@ -28,6 +28,7 @@ from dataclasses import replace
 from functools import partial
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException
@@ -51,7 +52,7 @@ from acld_identification.recorder_session import (
 )
 from acld_ros.parameters import declare, guard_parameter_sets
 from acld_ros.spin import close_executor, executor_kind, make_executor
-from acld_ros.topics import DEEP_QUEUE_DEPTH, DEEP_READER_QOS, matching_qos
+from acld_ros.topics import DEEP_QUEUE_DEPTH, DEEP_READER_QOS, DiagnosticsPublisher, matching_qos
 
 __all__ = [
     "BEAM_NODE",
@@ -174,7 +175,10 @@ class RecorderNode(Node):
             custom_data=custom_data,
             max_bag_size=max_bag_size,
             max_bag_duration_s=max_bag_duration_s,
+            tick_period_s=float(polling_interval_s),
+            sim_time=self._sim_time,
         )
+        self._gaps_reported = 0
         self._subs = {}
         for topic, type_name in self.session.contract_topics():
             self._subscribe(topic, type_name, DEEP_READER_QOS)
@@ -183,6 +187,7 @@ class RecorderNode(Node):
         self._beam_future = None
         self._discover()
         self._timer = self.create_timer(float(polling_interval_s), self._tick)
+        DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(f"recording to {self.session.path}")
 
     @property
@@ -255,6 +260,28 @@ class RecorderNode(Node):
         if self.session.tick():
             self._discover()
             self._ask_beam()
+        gaps = self.session.gaps
+        for gap in gaps.gaps[self._gaps_reported :]:
+            self.get_logger().warning(f"recording gap: {gap.describe()}")
+        self._gaps_reported = len(gaps.gaps)
+
+    def _diagnostics(self):
+        """WARN while the bag misses samples or the recorder stalled, ERROR after a failed write."""
+        gaps, stalls = self.session.gaps, self.session.stalls
+        values = {
+            "messages": self.session.received,
+            "missing_samples": gaps.missing_samples,
+            "gaps": gaps.gap_count,
+            "stalls": stalls.stalls,
+            "longest_stall_s": stalls.longest_s,
+            "checked_topics": ",".join(gaps.checked()) or "none yet",
+        }
+        if self.session.failure is not None:
+            return DiagnosticStatus.ERROR, self.session.failure, values
+        losses = self.session.losses()
+        if losses:
+            return DiagnosticStatus.WARN, losses.removeprefix("; warning: "), values
+        return DiagnosticStatus.OK, f"recording to {self.session.path}", values
 
     def _drain(self) -> None:
         """Write what is still queued in the subscriptions (received, not yet taken) when the

@@ -17,6 +17,7 @@ from __future__ import annotations
 import re
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from acld_core.contract import (
 )
 from acld_core.lockstep import laser_last
 from acld_identification import bag
+from acld_identification.recording_gaps import TIME_KEY, GapDetector, StallWatch
 
 CONTRACT_TOPICS = {
     TIP_TOPIC: SIGNAL_TYPE,
@@ -44,6 +46,9 @@ CONTRACT_TOPICS = {
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
 }
 DISCOVERED_TOPICS = (PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
+#: Topics whose stamps follow the beam's sample grid: checked for gaps
+#: (:class:`acld_identification.recording_gaps.GapDetector`).
+GRID_TOPICS = tuple(topic for topic, kind in CONTRACT_TOPICS.items() if kind == SIGNAL_TYPE)
 #: Beam parameters stored in the bag's custom_data (as ``acld_beam.<name>``), so that ``era``
 #: knows which model the session ran: asked when the beam appears (again until it answers, see
 #: :class:`acld_core.retry.RetriedRequest`), then followed on /parameter_events (the beam is the contract's
@@ -119,6 +124,16 @@ class RecorderSession:
     chunk_period_s : float
         A chunk is closed at the latest this long after it was opened, s (wall clock): what
         a SIGKILL can lose.
+    tick_period_s : float
+        The period at which :meth:`tick` is called, s: a longer pause is a stall of the
+        recorder (:attr:`stalls`).
+    sim_time : bool
+        Log times are the beam's /clock (lockstep) rather than the wall clock; stored in
+        custom_data (``acld_recording.time``) so that ``ros2 bag info`` can say so.
+
+    What the bag misses is kept as it is recorded: :attr:`gaps` (the sample grid of the signal
+    topics) and :attr:`stalls` (the recorder's own pauses); :meth:`finish` stores both in
+    custom_data and says so in its line.
     """
 
     def __init__(
@@ -130,6 +145,8 @@ class RecorderSession:
         max_bag_size: int = 0,
         max_bag_duration_s: int = 0,
         chunk_period_s: float = 1.0,
+        tick_period_s: float = 0.25,
+        sim_time: bool = False,
     ) -> None:
         self.selection = selection if selection is not None else RecordSelection()
         self.writer = bag.BagWriter(
@@ -148,6 +165,9 @@ class RecorderSession:
         self.received = 0
         #: Why recording stopped early (a write failed), or None.
         self.failure: str | None = None
+        self.writer.custom_data.setdefault(TIME_KEY, "sim" if sim_time else "wall")
+        self.gaps = GapDetector(GRID_TOPICS)
+        self.stalls = StallWatch(tick_period_s)
 
     @property
     def path(self):
@@ -232,6 +252,8 @@ class RecorderSession:
             self._fail(err)
             return False
         self.received += 1
+        if self._stamped[topic]:
+            self.gaps.note(topic, stamp)
         return True
 
     def note_parameters(self, node: str, values: Mapping[str, object], newer: bool = True) -> None:
@@ -246,10 +268,12 @@ class RecorderSession:
                 continue
             self.writer.custom_data[key] = str(value)
 
-    def tick(self) -> bool:
-        """The periodic work: close a chunk that is due. True while still recording."""
+    def tick(self, now_s: float | None = None) -> bool:
+        """The periodic work: close a chunk that is due, and time the pause since the last
+        tick (monotonic ``now_s``, s; default now). True while still recording."""
         if not self.recording:
             return False
+        self.stalls.tick(time.monotonic() if now_s is None else now_s)
         try:
             self.writer.flush_due()
         except OSError as err:
@@ -271,13 +295,28 @@ class RecorderSession:
         ``error:`` and :attr:`failure` is set; what is on disk stays readable up to its last
         complete chunk. Calling it again returns the same kind of line without writing.
         """
+        if not self.writer.closed:
+            self.writer.custom_data.update(self.gaps.custom_data(self.stalls.longest_s))
         try:
             info = self.writer.close()
         except Exception as err:  # the disk is still full: what is on disk stays readable
             return self._unfinalized(err)
         if self.failure is not None:
             return f"error: {self.failure}; bag finalized ({bag.describe_prefix(info)})"
-        return f"recorded {info.message_count} messages to {info.path} ({bag.describe_prefix(info)})"
+        line = f"recorded {info.message_count} messages to {info.path} ({bag.describe_prefix(info)})"
+        return line + self.losses()
+
+    def losses(self) -> str:
+        """``""``, or what the recording misses, as the tail of the recorder's line."""
+        parts = []
+        if self.gaps.missing_samples:
+            missing, count = self.gaps.missing_samples, self.gaps.gap_count
+            parts.append(f"{missing} samples missing in {count} gaps of the sample grid")
+        if self.stalls.stalls:
+            parts.append(
+                f"the recorder stalled {self.stalls.stalls} times, {self.stalls.longest_s:.2f} s at most"
+            )
+        return f"; warning: {'; '.join(parts)} (ros2 bag info lists them)" if parts else ""
 
     def _unfinalized(self, err: Exception) -> str:
         reason = err.strerror if isinstance(err, OSError) and err.strerror else f"{type(err).__name__}: {err}"
