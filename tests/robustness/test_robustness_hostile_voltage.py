@@ -204,6 +204,37 @@ def test_a_second_voltage_publisher_is_an_error_and_the_beam_holds_zero_until_on
 
 @pytest.mark.ros
 @pytest.mark.timeout(180)
+def test_a_publisher_of_another_type_on_the_voltage_topic_is_reported_and_takes_nothing(launch, ros):
+    """A std_msgs/String publisher on /acld/control_voltage held the actuator at 0 V on 612 of
+    1002 samples when every publisher counted: it is no source of voltages (DDS never
+    delivers its messages to the beam), so it is reported and the controller keeps control."""
+    diagnostics = diagnostics_collector(ros)
+    applied = Timed(ros, Vector3Stamped, APPLIED)
+    controller = ros.node.create_publisher(Vector3Stamped, VOLTAGE, SIGNAL_QOS)
+
+    def answer(msg) -> None:
+        controller.publish(vector(stamp_to_ns(msg.header.stamp), x=7.0))
+
+    ros.node.create_subscription(Vector3Stamped, TIP, answer, SIGNAL_QOS)
+    beam = start(launch, "beam", watchdog_timeout_s=5.0)
+    assert ros.spin_until(lambda: any(m.vector.x == 7.0 for _, m in applied.items), 60.0), launch.logs()
+    # Another participant, as the neighbour did it (one participant cannot use two types).
+    stranger = launch(["ros2", "topic", "pub", VOLTAGE, "std_msgs/msg/String", "{data: '0'}", "-r", "100"])
+    status = beam_values(
+        ros, diagnostics, lambda s: "std_msgs/msg/String" in s[2]["foreign_voltage_publishers"], 30.0
+    )
+    assert status is not None, latest(diagnostics, "acld_beam")
+    assert status[2]["voltage_publishers"] == "1" and int(status[2]["refused_multiple_sources"]) == 0
+    assert status[0] == 1 and "ignored: publishers of another type on /acld/control_voltage" in status[1]
+    since = time.monotonic()
+    assert ros.spin_until(lambda: len(applied.since(since)) >= 400, 20.0)
+    assert stranger.alive(), stranger.output()
+    assert {m.vector.x for m in applied.since(since)} == {7.0}, "control was denied"
+    assert beam.alive()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(180)
 def test_policy_first_reports_the_second_publisher_and_applies_only_first_answers(launch, ros):
     diagnostics = diagnostics_collector(ros)
     applied = Timed(ros, Vector3Stamped, APPLIED)

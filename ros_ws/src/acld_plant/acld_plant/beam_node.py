@@ -68,6 +68,7 @@ from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
     CLOCK_TOPIC,
+    SIGNAL_TYPE,
     SPEAKER_TOPIC,
     TIP_TOPIC,
     VOLTAGE_TOPIC,
@@ -94,9 +95,11 @@ from acld_ros.topics import (
     CdrError,
     DiagnosticsPublisher,
     cdr_vector3_stamped,
+    publisher_label,
     publisher_labels,
     set_stamp,
     signal_publisher_qos,
+    split_by_type,
 )
 
 _VOLTAGE, _SPEAKER = 0, 1
@@ -164,6 +167,8 @@ class BeamNode(Node):
             str(p["voltage_source_policy"]),
         )
         self._voltage_sources: list[str] = []
+        # Publishers of another type on the voltage topic: reported, never counted as sources.
+        self._foreign_voltage_sources: list[str] = []
         self._clamped_at_last_diag = (0, 0)
         self._forged_at_last_diag = 0
         self._missed_at_last_diag = 0
@@ -389,10 +394,14 @@ class BeamNode(Node):
         are read only when the count changed or ``labels`` asks (each diagnostics period).
         """
         try:
-            count = self.count_publishers(VOLTAGE_TOPIC)
-            if labels or count != len(self._voltage_sources):
-                self._voltage_sources = publisher_labels(self.get_publishers_info_by_topic(VOLTAGE_TOPIC))
-                count = len(self._voltage_sources)
+            total = self.count_publishers(VOLTAGE_TOPIC)
+            if labels or total != len(self._voltage_sources) + len(self._foreign_voltage_sources):
+                same, other = split_by_type(self.get_publishers_info_by_topic(VOLTAGE_TOPIC), SIGNAL_TYPE)
+                self._voltage_sources = publisher_labels(same)
+                self._foreign_voltage_sources = sorted(
+                    f"{publisher_label(i)} ({i.topic_type})" for i in other
+                )
+            count = len(self._voltage_sources)
         except _rclpy.RCLError:
             return  # shutting down
         was_holding = self._gate.holding
@@ -406,11 +415,17 @@ class BeamNode(Node):
         elif was_holding and not self._gate.holding:
             self.get_logger().info(f"one publisher on {VOLTAGE_TOPIC} again: voltages applied again")
 
+    def _has_signal_publisher(self, topic: str) -> bool:
+        """A publisher of the signal's type on ``topic`` (one of another type delivers nothing)."""
+        if self.count_publishers(topic) == 0:
+            return False
+        return bool(split_by_type(self.get_publishers_info_by_topic(topic), SIGNAL_TYPE)[0])
+
     def _refresh_graph(self, force: bool = False) -> None:
         now = time.monotonic()
         if force or now - self._graph_checked > 0.2:
             self.stepper.set_awaited(
-                self.count_publishers(VOLTAGE_TOPIC) > 0, self.count_publishers(SPEAKER_TOPIC) > 0
+                self._has_signal_publisher(VOLTAGE_TOPIC), self._has_signal_publisher(SPEAKER_TOPIC)
             )
             self._graph_checked = now
 
@@ -432,9 +447,9 @@ class BeamNode(Node):
             ok = reliable >= tip_subscribers
             ok &= self._tip_pub.get_subscription_count() >= tip_subscribers + (seen - reliable)
             if "control_voltage" in self._wait_for:
-                ok &= self.count_publishers(VOLTAGE_TOPIC) > 0
+                ok &= self._has_signal_publisher(VOLTAGE_TOPIC)
             if "speaker" in self._wait_for:
-                ok &= self.count_publishers(SPEAKER_TOPIC) > 0
+                ok &= self._has_signal_publisher(SPEAKER_TOPIC)
                 ok &= self._clock_pub.get_subscription_count() > 0
             return ok
 
@@ -506,6 +521,7 @@ class BeamNode(Node):
             "voltage_source_policy": self._gate.policy,
             "voltage_publishers": gate.publishers,
             "voltage_sources": ", ".join(self._voltage_sources),
+            "foreign_voltage_publishers": ", ".join(self._foreign_voltage_sources),
             "speaker_force_limit_n": self.sim.speaker_force_limit_n,
             "refused_inputs": stats.refused_voltage,
             "refused_speaker": stats.refused_speaker,
@@ -555,6 +571,9 @@ class BeamNode(Node):
                 values,
             )
         warnings = []
+        if self._foreign_voltage_sources:
+            foreign = ", ".join(self._foreign_voltage_sources)
+            warnings.append(f"ignored: publishers of another type on {VOLTAGE_TOPIC}: {foreign}")
         if stats.watchdog_active:
             warnings.append("watchdog: no valid voltage command, actuator at 0 V")
         if missed_now:

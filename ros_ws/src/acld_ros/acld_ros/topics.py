@@ -159,6 +159,18 @@ def publisher_label(info) -> str:
     return f"{info.node_namespace.rstrip('/')}/{info.node_name} ({gid_tail})"
 
 
+def split_by_type(infos: Iterable, type_name: str) -> tuple[list, list]:
+    """The endpoints of ``infos`` whose type is ``type_name`` (``pkg/msg/Type``), and the others.
+
+    A publisher of another type on a signal topic cannot deliver a message to the signal's
+    readers (DDS matches a reader only with writers of its type): it is no second source of
+    the signal and must not count as one, only be reported.
+    """
+    same = [info for info in infos if info.topic_type == type_name]
+    other = [info for info in infos if info.topic_type != type_name]
+    return same, other
+
+
 def publisher_labels(infos: Iterable) -> list[str]:
     """:func:`publisher_label` of each endpoint of ``infos``, sorted (the diagnostics' order)."""
     return sorted(publisher_label(info) for info in infos)
