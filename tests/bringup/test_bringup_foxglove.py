@@ -46,6 +46,19 @@ def test_the_allow_list_takes_the_named_parameters_with_their_types_and_refuses_
     assert view.nodes() == ["acld_controller", "acld_beam", "acld_speaker"]
 
 
+def test_parameter_writes_are_refused_with_the_way_to_allow_them_when_off():
+    view = fb.LiveView(writes_allowed=False)
+    refusal = view.check("/acld_controller.controller", "off")
+    assert refusal == (
+        "parameter writes from Foxglove are off: start the bridge with -p allow_parameter_writes:=true "
+        "to allow them"
+    )
+    assert "cannot be set from Foxglove" in view.check("/acld_beam.clock", "lockstep")  # listed first
+    spec = {p.name: p for p in fb.BRIDGE_PARAMETERS}
+    assert spec["allow_parameter_writes"].default is False and spec["token"].default == ""
+    assert spec["allowed_origins"].default == ("",)
+
+
 def test_a_nodes_answer_becomes_the_value_shown_and_one_refusal_line():
     view = fb.LiveView()
     done = view.outcome("/acld_controller.controller", "pd", True, "")
@@ -212,7 +225,7 @@ def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_get
 
     launch(["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=realtime"], name="beam")
     launch(["ros2", "run", "acld_controller", "hinf"], name="controller")
-    bridge, port = _start_bridge(launch)
+    bridge, port = _start_bridge(launch, "-p", "allow_parameter_writes:=true")
     client = Client(port)
     try:
         # Every streamed topic is advertised with the recorder's ros2msg schema, as raw CDR.
@@ -291,6 +304,51 @@ def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_get
 
 
 @pytest.mark.ros
+def test_a_browser_page_is_refused_and_an_older_viewer_watches_but_cannot_set(launch, ros):
+    """What a page open in the lab's browser did (Origin: http://evil.example.com), and a viewer
+    that speaks only foxglove.websocket.v1, against the bridge as it starts by default."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    launch(["ros2", "run", "acld_controller", "pd"], name="controller")
+    bridge, port = _start_bridge(launch)
+    with pytest.raises(InvalidStatus) as refused:
+        connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=["foxglove.sdk.v1"],
+            origin="http://evil.example.com",
+            open_timeout=10,
+        )
+    assert refused.value.response.status_code == 403
+    assert b"origin 'http://evil.example.com' is not allowed" in refused.value.response.body
+
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"], open_timeout=10)
+    try:
+        assert ws.subprotocol == "foxglove.websocket.v1"
+        info = json.loads(ws.recv(timeout=10))
+        assert info["op"] == "serverInfo" and info["name"] == "ACLD testbed"
+        name = "/acld_controller.controller"
+        ws.send(
+            json.dumps({"op": "setParameters", "parameters": [{"name": name, "value": "off"}], "id": "s"})
+        )
+        deadline = time.monotonic() + 20
+        status = None
+        while status is None and time.monotonic() < deadline:
+            message = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+            if isinstance(message, str) and json.loads(message).get("op") == "status":
+                status = json.loads(message)
+        assert status and "parameter writes from Foxglove are off" in status["message"], status
+    finally:
+        ws.close()
+    from rcl_interfaces.srv import GetParameters
+
+    get = ros.node.create_client(GetParameters, "/acld_controller/get_parameters")
+    answer = ros.call(get, GetParameters.Request(names=["controller"]), timeout_s=30.0)
+    assert answer is not None and answer.values[0].string_value == "pd"  # unchanged
+    assert bridge.alive()
+
+
+@pytest.mark.ros
 def test_a_busy_port_is_refused_in_one_line(launch):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
@@ -311,7 +369,7 @@ def test_a_port_outside_its_range_is_refused_in_one_line(launch):
     65535 stops the node with one line, like every node's out-of-range start value."""
     from acld_bringup.foxglove_bridge import BRIDGE_PARAMETERS
 
-    (port,) = BRIDGE_PARAMETERS
+    port = BRIDGE_PARAMETERS[0]
     assert (port.name, port.default, port.range_text, port.runtime) == ("port", 8765, "0 to 65535", False)
     process = launch(
         ["ros2", "run", "acld_bringup", "foxglove", "--ros-args", "-p", "port:=70000"], name="foxglove"

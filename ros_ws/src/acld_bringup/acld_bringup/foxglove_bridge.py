@@ -1,9 +1,10 @@
 """``ros2 run acld_bringup foxglove``: a live view of the running loop in Foxglove.
 
-The ``acld_foxglove`` node runs foxglove-sdk's WebSocket server on ``ws://127.0.0.1:PORT``
-(parameter ``port``, 8765 by default; 0 takes any free port, and the node prints the one it got).
-It binds to the loopback address only: whoever connects can change the controller, so a remote
-viewer reaches it through an SSH tunnel, never through an open port.
+The ``acld_foxglove`` node serves the live view on ``ws://127.0.0.1:PORT`` (parameter
+``port``, 8765 by default; 0 takes any free port, and the node prints the one it got), through
+:mod:`acld_bringup.foxglove_gate`: browser pages are refused unless their Origin is in
+``allowed_origins``, a ``token`` can be required, and both Foxglove subprotocols are spoken.
+It binds to the loopback address only; a remote viewer reaches it through an SSH tunnel.
 
 What it streams, each as a Foxglove channel with the ``ros2msg`` schema of its type (the same
 definition text as the recorder's MCAP schemas) and the raw CDR bytes of every message, as
@@ -15,7 +16,8 @@ they arrived (``cdr`` message encoding, nothing decoded or re-encoded on the way
 * ``/acld/tip_spectrum`` (JSON): the amplitude spectrum of the last :data:`SPECTRUM_SAMPLES`
   tip samples, once a second, computed only while a client subscribes to it.
 
-What a client may set (Foxglove's Parameters panel), named ``/NODE.PARAMETER`` as ROS
+With ``allow_parameter_writes`` (off by default), a client may set (Foxglove's Parameters
+panel), named ``/NODE.PARAMETER`` as ROS
 bridges name them: the controller's ``controller``, ``kp`` and ``kd``, the beam's
 ``temperature_c`` and the speaker's ``signal``, ``amplitude_n`` and ``frequency_hz``
 (:data:`SETTABLE`). Anything else is refused by the bridge. An allowed set goes to the node
@@ -67,7 +69,7 @@ from acld_core.contract import (
     TIP_TOPIC,
     VOLTAGE_TOPIC,
 )
-from acld_core.parameters import INTEGER, ParameterSpec
+from acld_core.parameters import BOOL, INTEGER, STRING, STRING_ARRAY, ParameterSpec
 from acld_core.signals import decode_vector3_stamped
 from acld_identification.bag import message_definition
 
@@ -76,6 +78,20 @@ from acld_identification.bag import message_definition
 BRIDGE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "port", FOXGLOVE_PORT, INTEGER, f"WebSocket port on {FOXGLOVE_HOST} (0: any free port)", 0, 65535
+    ),
+    ParameterSpec(
+        "allowed_origins",
+        ("",),
+        STRING_ARRAY,
+        "browser Origins admitted (e.g. https://app.foxglove.dev); clients without an Origin header "
+        "are always admitted, every other Origin is refused",
+    ),
+    ParameterSpec("token", "", STRING, "when set, clients must connect to ws://HOST:PORT/?token=TOKEN"),
+    ParameterSpec(
+        "allow_parameter_writes",
+        False,
+        BOOL,
+        "let clients set the allow-listed parameters (controller, kp, kd, temperature, speaker)",
     ),
 )
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
@@ -167,10 +183,19 @@ class LiveView:
         The allow-list (default :data:`SETTABLE`).
     spectrum_samples : int
         Tip samples per spectrum.
+    writes_allowed : bool
+        False: every set is refused, saying how to allow them (the bridge's
+        ``allow_parameter_writes``, off by default).
     """
 
-    def __init__(self, settable: Sequence[Settable] = SETTABLE, spectrum_samples: int = SPECTRUM_SAMPLES):
+    def __init__(
+        self,
+        settable: Sequence[Settable] = SETTABLE,
+        spectrum_samples: int = SPECTRUM_SAMPLES,
+        writes_allowed: bool = True,
+    ):
         self.settable = {entry.name: entry for entry in settable}
+        self.writes_allowed = bool(writes_allowed)
         self._tip: deque[tuple[int, float]] = deque(maxlen=int(spectrum_samples))
         self._lock = threading.Lock()
 
@@ -196,6 +221,11 @@ class LiveView:
         if entry is None:
             allowed = ", ".join(self.settable)
             return f"{name} cannot be set from Foxglove (allowed: {allowed})"
+        if not self.writes_allowed:
+            return (
+                "parameter writes from Foxglove are off: start the bridge with "
+                "-p allow_parameter_writes:=true to allow them"
+            )
         if entry.kind == "double":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 return f"{name} takes a number in {entry.unit}, got {_describe(value)}"
@@ -391,6 +421,7 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
+    from acld_bringup.foxglove_gate import Admission, Gate, ephemeral_certificate, trusting
     from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.services import call_once, sleep_until
     from acld_ros.spin import (
@@ -417,9 +448,11 @@ def _make_node_class():
             super().__init__(FOXGLOVE_NODE)
             # The loop's nodes go first on a busy machine: the live view runs at a lower priority.
             os.nice(NICENESS)
-            port = int(declare(self, BRIDGE_PARAMETERS)["port"])
+            values = declare(self, BRIDGE_PARAMETERS)
             guard_parameter_sets(self)
-            self.view = LiveView()
+            port = int(values["port"])
+            self.view = LiveView(writes_allowed=bool(values["allow_parameter_writes"]))
+            admission = Admission.of(values["allowed_origins"], str(values["token"]))
             self.counts = {"forwarded": 0, "sets": 0, "refused": 0, "subscriptions": 0}
             self.fox_context = foxglove.Context()
             self.channels = {}
@@ -434,19 +467,27 @@ def _make_node_class():
                 )
             self.spectrum_channel = Channel(SPECTRUM_TOPIC, schema=SPECTRUM_SCHEMA, context=self.fox_context)
             self.param_clients = {node: AsyncParameterClient(self, node) for node in self.view.nodes()}
+            # The SDK server on a port of its own, over TLS with a certificate only the gate
+            # trusts; clients connect to the gate (foxglove_gate), which checks who they are.
+            cert, key = ephemeral_certificate(FOXGLOVE_HOST)
+            self.server = foxglove.start_server(
+                name="ACLD testbed",
+                host=FOXGLOVE_HOST,
+                port=0,
+                capabilities=[Capability.Parameters],
+                server_listener=_Listener(self),
+                supported_encodings=["cdr", "json"],
+                context=self.fox_context,
+                tls_cert=cert,
+                tls_key=key,
+            )
+            self.gate = Gate(FOXGLOVE_HOST, port, self.server.port, trusting(cert), admission)
             try:
-                self.server = foxglove.start_server(
-                    name="ACLD testbed",
-                    host=FOXGLOVE_HOST,
-                    port=int(port),
-                    capabilities=[Capability.Parameters],
-                    server_listener=_Listener(self),
-                    supported_encodings=["cdr", "json"],
-                    context=self.fox_context,
-                )
-            except Exception as err:  # the SDK raises its own error type for a busy port
+                self.gate.start()
+            except OSError as err:
+                self.server.stop()
                 raise RuntimeError(
-                    f"cannot start the Foxglove server on {FOXGLOVE_HOST}:{port}: {err}"
+                    f"cannot start the Foxglove server on {FOXGLOVE_HOST}:{port}: {err.strerror or err}"
                 ) from err
             self._status = StatusLevel
             self.ros_subscriptions: dict[str, Any] = {}
@@ -457,7 +498,7 @@ def _make_node_class():
             )
             self.create_timer(1.0, self._publish_spectrum)
             DiagnosticsPublisher(self, self._diagnostics)
-            self.get_logger().info(f"Foxglove live view on ws://{FOXGLOVE_HOST}:{self.server.port}")
+            self.get_logger().info(f"Foxglove live view on ws://{FOXGLOVE_HOST}:{self.gate.port}")
 
         # -- streaming -------------------------------------------------------------------------
 
@@ -502,8 +543,16 @@ def _make_node_class():
                 self.spectrum_channel.log(spectrum)
 
         def _diagnostics(self):
-            values = {"port": self.server.port, **{f"{k}": v for k, v in self.counts.items()}}
-            return 0, f"serving ws://{FOXGLOVE_HOST}:{self.server.port}", values
+            gate = self.gate.counts
+            values = {
+                "port": self.gate.port,
+                **{f"{k}": v for k, v in self.counts.items()},
+                "clients_admitted": gate.admitted,
+                "clients_refused": gate.refused,
+                "last_refusal": gate.last_refusal,
+                "parameter_writes": "allowed" if self.view.writes_allowed else "off",
+            }
+            return 0, f"serving ws://{FOXGLOVE_HOST}:{self.gate.port}", values
 
         # -- parameters ------------------------------------------------------------------------
 
@@ -625,6 +674,7 @@ def _make_node_class():
                     waiter.close()
 
         def close(self) -> None:
+            self.gate.stop()
             self.server.stop()
 
     class _Listener:
