@@ -14,7 +14,8 @@ foxglove = pytest.importorskip("foxglove")
 from websockets.exceptions import InvalidMessage, InvalidStatus  # noqa: E402
 from websockets.sync.client import connect  # noqa: E402
 
-from acld_bringup.foxglove_gate import Admission, Gate, ephemeral_certificate, trusting  # noqa: E402
+from acld_bringup.certificates import self_signed  # noqa: E402
+from acld_bringup.foxglove_gate import Admission, Gate, trusting  # noqa: E402
 
 HOST = "127.0.0.1"
 
@@ -35,7 +36,7 @@ def test_admission_refuses_foreign_origins_and_missing_tokens():
 
 @pytest.fixture
 def gated():
-    cert, key = ephemeral_certificate(HOST)
+    cert, key = self_signed(HOST)
     context = foxglove.Context()
     channel = foxglove.Channel("/probe", message_encoding="json", context=context)
     server = foxglove.start_server(
@@ -119,7 +120,7 @@ def test_a_busy_port_is_an_oserror_at_start():
     with socket.socket() as taken:
         taken.bind((HOST, 0))
         taken.listen()
-        cert, _ = ephemeral_certificate(HOST)
+        cert, _ = self_signed(HOST)
         gate = Gate(HOST, taken.getsockname()[1], 1, trusting(cert), Admission.of())
         with pytest.raises(OSError):
             gate.start()

@@ -345,6 +345,8 @@ def run_attempt(
     except Exception:  # not on a dask worker (called directly): nothing to tell
         pass
     keep_discovery_local()
+    # Unpickling runs code: the payload is trusted as far as the cluster is (a tls:// cluster
+    # admits only holders of its CA's certificates; see unencrypted_warning).
     function, args = pickle.loads(payload)
     staging: Path | None = None
     try:
@@ -445,6 +447,16 @@ def _write_returned(results: Path, files: Mapping[str, bytes]) -> None:
         replace_file(target, data)
 
 
+def unencrypted_warning(scheduler: str) -> str:
+    """The line the engine prints before it uses a scheduler that is not ``tls://``."""
+    return (
+        f"[engine] warning: tasks and their results go to and from {scheduler} pickled and "
+        "unauthenticated: whoever can reach that port can run code on every worker and on this "
+        "machine. Use a tls:// scheduler with distributed's TLS settings (docs/experiment.md, "
+        "'Running the sessions on Dask')."
+    )
+
+
 class Engine:
     """A dask.distributed client on a local cluster (``jobs`` workers) or on ``scheduler``.
 
@@ -504,6 +516,8 @@ class Engine:
             )
             self._client = Client(self._cluster)
         else:
+            if not self.scheduler.startswith("tls://"):
+                self.log(unencrypted_warning(self.scheduler))
             try:
                 self._client = Client(self.scheduler, timeout=f"{self.connect_timeout_s}s")
             except Exception as err:

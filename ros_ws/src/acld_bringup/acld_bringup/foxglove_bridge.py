@@ -421,7 +421,8 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-    from acld_bringup.foxglove_gate import Admission, Gate, ephemeral_certificate, trusting
+    from acld_bringup.certificates import self_signed
+    from acld_bringup.foxglove_gate import Admission, Gate, trusting
     from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.services import call_once, sleep_until
     from acld_ros.spin import (
@@ -469,7 +470,7 @@ def _make_node_class():
             self.param_clients = {node: AsyncParameterClient(self, node) for node in self.view.nodes()}
             # The SDK server on a port of its own, over TLS with a certificate only the gate
             # trusts; clients connect to the gate (foxglove_gate), which checks who they are.
-            cert, key = ephemeral_certificate(FOXGLOVE_HOST)
+            cert, key = self_signed(FOXGLOVE_HOST)
             self.server = foxglove.start_server(
                 name="ACLD testbed",
                 host=FOXGLOVE_HOST,

@@ -14,7 +14,7 @@ client, frame for frame, to the SDK server:
   messages under their former name); the relay speaks ``foxglove.sdk.v1`` to the SDK.
 
 The SDK server itself listens on another loopback port over TLS, with a certificate made at
-start and trusted only by the gate (:func:`ephemeral_certificate`): a browser page that finds
+start and trusted only by the gate (:func:`acld_bringup.certificates.self_signed`): a browser page that finds
 that port cannot complete a handshake with an unknown certificate, so the gate is the only way
 in.
 """
@@ -22,7 +22,6 @@ in.
 from __future__ import annotations
 
 import asyncio
-import datetime
 import hmac
 import logging
 import ssl
@@ -78,43 +77,6 @@ class Admission:
             if not hmac.compare_digest(given.encode(), self.token.encode()):
                 return "a token is required: connect to ws://HOST:PORT/?token=TOKEN"
         return None
-
-
-def ephemeral_certificate(host: str) -> tuple[bytes, bytes]:
-    """A self-signed certificate for ``host`` (an IP address), valid for one day, and its key.
-
-    Returns
-    -------
-    (cert_pem, key_pem) : tuple of bytes
-        PEM certificate and PKCS#8 private key, as foxglove-sdk takes them.
-    """
-    import ipaddress
-
-    from cryptography import x509
-    from cryptography.hazmat.primitives import hashes, serialization
-    from cryptography.hazmat.primitives.asymmetric import ec
-    from cryptography.x509.oid import NameOID
-
-    key = ec.generate_private_key(ec.SECP256R1())
-    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "acld live view (this run only)")])
-    now = datetime.datetime.now(datetime.timezone.utc)
-    cert = (
-        x509.CertificateBuilder()
-        .subject_name(name)
-        .issuer_name(name)
-        .public_key(key.public_key())
-        .serial_number(x509.random_serial_number())
-        .not_valid_before(now - datetime.timedelta(minutes=5))
-        .not_valid_after(now + datetime.timedelta(days=1))
-        .add_extension(
-            x509.SubjectAlternativeName([x509.IPAddress(ipaddress.ip_address(host))]), critical=False
-        )
-        .sign(key, hashes.SHA256())
-    )
-    key_pem = key.private_bytes(
-        serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
-    )
-    return cert.public_bytes(serialization.Encoding.PEM), key_pem
 
 
 def trusting(cert_pem: bytes) -> ssl.SSLContext:
