@@ -27,7 +27,10 @@ build: $(REQ_STAMP)
 	@printf '%s\n' '#!/usr/bin/env bash' \
 		'# Fallback ros2 command of the ACLD testbed (written by make setup).' \
 		'here="$$(cd "$$(dirname "$${BASH_SOURCE[0]}")" && pwd)"' \
-		'exec "$$here/python" -m acld_bringup.ros2_fallback "$$@"' > $(VENV)/bin/ros2
+		'IFS=: read -ra _paths <<< "$${PYTHONPATH:-}"' \
+		'for _path in "$${_paths[@]}"; do [ -d "$$_path/acld_bringup" ] && exec "$$here/python" -m acld_bringup.ros2_fallback "$$@"; done' \
+		'echo "ros2: the testbed workspace is not sourced in this shell: run '"'"'source ./activate'"'"' in the checkout (.venv/bin/activate alone does not source it)" >&2' \
+		'exit 1' > $(VENV)/bin/ros2
 	@chmod +x $(VENV)/bin/ros2
 
 demo: setup

@@ -267,3 +267,17 @@ def test_hands_over_to_a_real_ros2cli_when_importable(tmp_path):
 def test_fallback_module_does_not_shadow_ros2cli():
     root = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "acld_bringup" / "acld_bringup"
     assert not (root / "ros2cli.py").exists()
+
+
+def test_without_the_workspace_sourced_the_command_says_to_source_activate():
+    """`source .venv/bin/activate` alone: the virtual environment, not the colcon workspace."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    done = subprocess.run(
+        [ROS2, "run", "acld_plant", "beam"], capture_output=True, text=True, timeout=60, env=env, check=False
+    )
+    assert done.returncode == 1
+    assert done.stderr.strip() == (
+        "ros2: the testbed workspace is not sourced in this shell: run 'source ./activate' in the "
+        "checkout (.venv/bin/activate alone does not source it)"
+    )
+    assert "Traceback" not in done.stderr

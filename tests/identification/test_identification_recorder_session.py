@@ -177,7 +177,8 @@ def test_a_failed_write_stops_the_recording_and_the_prefix_stays_readable(tmp_pa
         session.tick()
     assert not session.recording and 0 < written < 20_000
     assert session.failure == (
-        f"recording to {tmp_path / 'session'} stopped after {written} messages: File too large"
+        f"recording to {tmp_path / 'session'} stopped at message {written + 1}, whose write failed: "
+        "File too large"
     )
     assert not session.record(TIP, _tip(0), T0)  # nothing more after the failure
     line = session.finish()  # the summary does not fit either

@@ -51,10 +51,10 @@ def test_recorder_on_a_full_disk_stops_keeps_what_is_written_and_exits_with_one_
     assert len(errors) == 1, text
     line = errors[0]
     assert line.startswith("error: recording to ") and "No space left on device" in line, line
-    written = int(re.search(r"stopped after (\d+) messages", line).group(1))
+    stopped_at = int(re.search(r"stopped at message (\d+), whose write failed", line).group(1))
     reader = bag.BagReader(output, allow_truncated=True)
     readable = sum(1 for _ in reader.messages())
-    # The message whose write failed may already be in the chunk the failing write handed to
-    # the operating system: it is readable, but not counted as written.
-    assert 0 < readable <= written + 1, (readable, written, line)
+    # The message whose write failed is the last one that can be in the bag (its chunk may
+    # have fitted): never more are readable than the line says.
+    assert 0 < readable <= stopped_at, (readable, stopped_at, line)
     assert f"readable: {readable} messages" in line or f"finalized ({readable} messages" in line, line

@@ -187,3 +187,48 @@ def test_a_real_call_through_the_executor_reaches_the_guard_and_the_node_lives(n
     finally:
         executor.shutdown()
         client_node.destroy_node()
+
+
+def test_a_misspelled_start_parameter_is_named_with_the_nearest_declared_one():
+    from acld_ros.parameters import unknown_start_parameters
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context, args=["x", "--ros-args", "-p", "controler:=pd", "-p", "gain:=2.0"])
+    try:
+        made = rclpy.node.Node("spelled", context=context)
+        made.declare_parameter("controller", "hinf")
+        made.declare_parameter("gain", 1.0)
+        assert unknown_start_parameters(made) == [
+            "parameter 'controler' given at start is not declared by spelled: ignored "
+            "(did you mean 'controller'?)"
+        ]
+        assert made.get_parameter("gain").value == 2.0 and made.get_parameter("controller").value == "hinf"
+        made.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.ros
+def test_a_parameter_set_of_an_undeclared_name_says_the_name_through_ros2_param_set(launch):
+    """What the new user typed: `ros2 param set` of a name the node does not have."""
+    import shutil
+    import subprocess
+
+    from support import wait_for
+
+    ros2 = shutil.which("ros2") or "ros2"
+    node = launch(
+        ["ros2", "run", "acld_plant", "speaker", "--ros-args", "-p", "amplitde_n:=0.1"], name="speaker"
+    )
+    assert wait_for(lambda: "given at start is not declared" in node.output() or not node.alive(), 60.0)
+    assert "parameter 'amplitde_n' given at start is not declared by acld_speaker: ignored (did you mean" in (
+        node.output()
+    )
+    done = subprocess.run(
+        [ros2, "param", "set", "/acld_speaker", "amplitde_n", "0.2"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 1
+    assert "parameter 'amplitde_n' is not declared by acld_speaker" in done.stderr + done.stdout

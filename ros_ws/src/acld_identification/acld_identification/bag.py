@@ -924,6 +924,32 @@ class BagReader:
             )
 
 
+def type_disagreements(info: BagInfo) -> list[str]:
+    """Topics whose type in metadata.yaml is not the type of their MCAP schema, one line each.
+
+    The MCAP schema is what the messages were serialized with, and what the reader and the
+    player go by; a metadata.yaml that says otherwise was edited or belongs to another bag.
+    """
+    if not info.path.is_dir() or not (info.path / METADATA_FILE).is_file():
+        return []
+    listed = read_bag_metadata(info.path).get("topics_with_message_count") or []
+    said: dict[str, str] = {}
+    for entry in listed if isinstance(listed, list) else []:
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if (
+            isinstance(topic, dict)
+            and isinstance(topic.get("name"), str)
+            and isinstance(topic.get("type"), str)
+        ):
+            said[topic["name"]] = normalize_type_name(topic["type"])
+    return [
+        f"{topic.name}: metadata.yaml says {said[topic.name]}, its MCAP schema is {topic.type}; "
+        "the messages are read as the schema's type"
+        for topic in info.topics
+        if topic.name in said and topic.type and said[topic.name] != topic.type
+    ]
+
+
 def describe_prefix(info: BagInfo) -> str:
     """One line: messages per topic and the time span of what could be read."""
     per_topic = ", ".join(f"{t.name} {t.message_count}" for t in info.topics) or "no topics"

@@ -421,6 +421,11 @@ def play(args: argparse.Namespace) -> int:
         progress=args.progress_bar or sys.stdout.isatty(),
         **({} if args.max_gap is None else {"max_gap_s": args.max_gap}),
     )
+    try:
+        for line in bag.type_disagreements(bag.read_info(args.bag_path)):
+            print(f"[WARN] [ros2bag]: {line}", file=sys.stderr)
+    except BagError:
+        pass  # the player refuses such a bag itself, with its own line
     ros_args = ["ros2-bag-play"]
     if args.remap:
         ros_args += ["--ros-args", *[item for rule in args.remap for item in ("--remap", rule)]]
@@ -461,6 +466,8 @@ def info(args: argparse.Namespace) -> int:
             print(topic.name)
     else:
         print(bag.format_info(found))
+    for line in bag.type_disagreements(found):
+        print(f"ros2 bag info: warning: {line}", file=sys.stderr)
     if not found.finalized:
         # The readable prefix is shown, but a bag that was not finalized is not a success.
         print(

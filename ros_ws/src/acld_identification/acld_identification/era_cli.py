@@ -24,7 +24,7 @@ from pathlib import Path
 from acld_core.formats import read_plant, write_plant
 from acld_core.parameters import comma_list
 from acld_identification import era, plots, signals
-from acld_identification.errors import AcldIdentificationError
+from acld_identification.errors import AcldIdentificationError, BagNotFoundError
 from acld_identification.identify import identify
 from acld_plant.beam import beam_model
 
@@ -148,6 +148,9 @@ def check_output(out: Path, bag: Path, force: bool) -> None:
     """Refuse, before any work, a plant file inside the bag (it would replace or join the
     recording) or over an existing file without ``force``; raise OSError with the reason."""
     bag_dir = Path(bag).resolve()
+    if not bag_dir.exists():
+        # Said first: a bag path that does not exist has no inside to compare with.
+        raise BagNotFoundError(f"no bag at {bag}")
     bag_dir = bag_dir if bag_dir.is_dir() else bag_dir.parent
     target = Path(out).resolve()
     if target == bag_dir or bag_dir in target.parents:
@@ -169,6 +172,13 @@ def run(args: argparse.Namespace) -> dict:
             args.bag, inputs=inputs, allow_truncated=args.allow_truncated, progress=bar.update
         )
     read_s = time.perf_counter() - started
+    if not info.finalized:
+        # Readable, but not as its recorder would have closed it: say so before using it.
+        print(
+            f"era: warning: bag {args.bag} was not finalized ({info.problem}); identifying from what it "
+            f"holds; `ros2 bag reindex {args.bag}` repairs it",
+            file=sys.stderr,
+        )
     parameters = signals.session_parameters(args.bag)
     result = identify(
         data,

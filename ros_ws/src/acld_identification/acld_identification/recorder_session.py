@@ -283,9 +283,11 @@ class RecorderSession:
 
     def _fail(self, err: OSError) -> None:
         if self.failure is None:
+            # The message whose write failed is counted: the writer holds it in the chunk whose
+            # write failed, so the bag can hold it (that chunk fitted, the next record did not).
             self.failure = (
-                f"recording to {self.writer.path} stopped after {self.received} messages: "
-                f"{err.strerror or err}"
+                f"recording to {self.writer.path} stopped at message {self.received + 1}, whose write "
+                f"failed: {err.strerror or err}"
             )
 
     def finish(self) -> str:

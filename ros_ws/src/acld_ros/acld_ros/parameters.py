@@ -104,6 +104,26 @@ def guard_parameter_sets(node: Node) -> None:
 
     node.add_on_set_parameters_callback(check)
     harden_parameter_services(node)
+    for line in unknown_start_parameters(node):
+        node.get_logger().warning(line)
+
+
+def unknown_start_parameters(node: Node) -> list[str]:
+    """One line per parameter given at start (``-p NAME:=VALUE``, a params file section) that
+    ``node`` does not declare, with the nearest declared names; rclpy ignores them silently.
+
+    Call it once every parameter is declared.
+    """
+    import difflib
+
+    declared = set(node._parameters)  # rclpy keeps no public list of what was declared
+    given = getattr(node, "_parameter_overrides", {})  # rclpy's start values, by name
+    lines = []
+    for name in sorted(n for n in given if n not in declared):
+        near = difflib.get_close_matches(name, sorted(declared), n=2)
+        hint = f" (did you mean {' or '.join(repr(n) for n in near)}?)" if near else ""
+        lines.append(f"parameter {name!r} given at start is not declared by {node.get_name()}: ignored{hint}")
+    return lines
 
 
 def descriptor_of(spec: ParameterSpec) -> ParameterDescriptor:
