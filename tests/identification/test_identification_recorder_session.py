@@ -140,12 +140,13 @@ def test_the_beam_parameters_go_to_custom_data_newest_first(tmp_path):
     custom = yaml.safe_load((tmp_path / "session" / "metadata.yaml").read_text())[
         "rosbag2_bagfile_information"
     ]["custom_data"]
-    assert custom == {
+    assert {k: v for k, v in custom.items() if not k.startswith("acld_recording.")} == {
         "operator": "lab",
         "acld_beam.temperature_c": "35.0",
         "acld_beam.treatment": "acld",
         "acld_beam.stack": "paper",
     }
+    assert custom["acld_recording.time"] == "wall" and custom["acld_recording.missing_samples"] == "0"
 
 
 @pytest.fixture
@@ -177,7 +178,8 @@ def test_a_failed_write_stops_the_recording_and_the_prefix_stays_readable(tmp_pa
         session.tick()
     assert not session.recording and 0 < written < 20_000
     assert session.failure == (
-        f"recording to {tmp_path / 'session'} stopped after {written} messages: File too large"
+        f"recording to {tmp_path / 'session'} stopped at message {written + 1}, whose write failed: "
+        "File too large"
     )
     assert not session.record(TIP, _tip(0), T0)  # nothing more after the failure
     line = session.finish()  # the summary does not fit either

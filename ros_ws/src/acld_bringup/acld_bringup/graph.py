@@ -1075,7 +1075,7 @@ def excitation_class():
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from acld_ros.parameters import declare
+    from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.spin import laser_start_ready, start_when
     from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, signal_publisher_qos, stamp_to_ns
 
@@ -1085,6 +1085,7 @@ def excitation_class():
         def __init__(self, **node_options: Any) -> None:
             super().__init__(EXCITATION_NODE, **node_options)
             values = declare(self, EXCITATION_PARAMETERS)
+            guard_parameter_sets(self)
             self.amplitude = float(values["amplitude_v"])
             self.rate = float(values["sample_rate_hz"])
             self.seed = int(values["seed"])

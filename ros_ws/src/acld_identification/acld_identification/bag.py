@@ -30,7 +30,7 @@ import os
 import struct
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ from acld_identification.errors import (
     SchemaError,
     TruncatedBagError,
 )
+from acld_identification.recording_gaps import GAPS_KEY, MISSING_KEY, TIME_KEY, gaps_from_custom_data
 
 METADATA_FILE = "metadata.yaml"
 #: Size limit of a bag's metadata.yaml, bytes (a day of recording split hourly needs a few kB).
@@ -376,8 +377,6 @@ class BagWriter:
         self._topics: dict[str, BagTopic] = {}
         self._counts: dict[str, int] = {}
         self._sequence = 0
-        self._start_ns: int | None = None
-        self._end_ns = 0
         #: Per storage file: [path, first log time or None, last log time, message count].
         self._files: list[list[Any]] = []
         self.custom_data: dict[str, str] = dict(custom_data or {})
@@ -503,10 +502,6 @@ class BagWriter:
         self._sequence += 1
         self._pending_bytes += len(data) + 31  # message record overhead
         self._counts[topic] += 1
-        if self._start_ns is None or log_time_ns < self._start_ns:
-            self._start_ns = log_time_ns
-        if log_time_ns > self._end_ns:
-            self._end_ns = log_time_ns
         current = self._files[-1]
         if current[1] is None or log_time_ns < current[1]:
             current[1] = log_time_ns
@@ -555,52 +550,83 @@ class BagWriter:
             raise BagError(f"bag {self.path} is already closed")
 
     def _metadata(self) -> dict[str, Any]:
-        start = self._start_ns or 0
-        duration = max(0, self._end_ns - start)
-        total = sum(self._counts.values())
-        return {
-            "rosbag2_bagfile_information": {
-                "version": METADATA_VERSION,
-                "storage_identifier": "mcap",
-                "duration": {"nanoseconds": duration},
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "message_count": total,
-                "topics_with_message_count": [
-                    {
-                        "topic_metadata": {
-                            "name": topic.name,
-                            "type": topic.type,
-                            "serialization_format": "cdr",
-                            "offered_qos_profiles": [dict(p) for p in topic.offered_qos_profiles],
-                            "type_description_hash": topic.type_description_hash,
-                        },
-                        "message_count": self._counts[topic.name],
-                    }
-                    for topic in self._topics.values()
-                ],
-                "compression_format": "",
-                "compression_mode": "",
-                "relative_file_paths": [entry[0].name for entry in self._files],
-                "files": [
-                    {
-                        "path": file_path.name,
-                        "starting_time": {"nanoseconds_since_epoch": first or 0},
-                        "duration": {"nanoseconds": max(0, last - (first or 0))},
-                        "message_count": count,
-                    }
-                    for file_path, first, last, count in self._files
-                ],
-                "custom_data": {str(k): str(v) for k, v in self.custom_data.items()} or None,
-                "ros_distro": "jazzy",
-            }
+        topics = [replace(topic, message_count=self._counts[topic.name]) for topic in self._topics.values()]
+        files = [
+            StorageFileSpan(path.name, first or 0, last, count) for path, first, last, count in self._files
+        ]
+        return bagfile_information(topics, files, self.custom_data)
+
+
+@dataclass(frozen=True)
+class StorageFileSpan:
+    """One storage file as metadata.yaml lists it: name, first and last log time (ns), count."""
+
+    name: str
+    start_ns: int
+    end_ns: int
+    message_count: int
+
+
+def bagfile_information(
+    topics: Sequence[BagTopic], files: Sequence[StorageFileSpan], custom_data: Mapping[str, str] | None
+) -> dict[str, Any]:
+    """The metadata.yaml document (``rosbag2_bagfile_information``, version 9) of a bag.
+
+    Parameters
+    ----------
+    topics : sequence of BagTopic
+        Every topic, in the order to list, each with its message count.
+    files : sequence of StorageFileSpan
+        The storage files in order; the bag's start and duration are taken from them.
+    custom_data : mapping of str to str, optional
+        rosbag2 ``custom_data`` (None or empty: none).
+    """
+    used = [f for f in files if f.message_count]
+    start = min((f.start_ns for f in used), default=0)
+    end = max((f.end_ns for f in used), default=0)
+    return {
+        "rosbag2_bagfile_information": {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": max(0, end - start)},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(topic.message_count for topic in topics),
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": topic.name,
+                        "type": topic.type,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": [dict(p) for p in topic.offered_qos_profiles],
+                        "type_description_hash": topic.type_description_hash,
+                    },
+                    "message_count": topic.message_count,
+                }
+                for topic in topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [f.name for f in files],
+            "files": [
+                {
+                    "path": f.name,
+                    "starting_time": {"nanoseconds_since_epoch": f.start_ns},
+                    "duration": {"nanoseconds": max(0, f.end_ns - f.start_ns)},
+                    "message_count": f.message_count,
+                }
+                for f in files
+            ],
+            "custom_data": {str(k): str(v) for k, v in (custom_data or {}).items()} or None,
+            "ros_distro": "jazzy",
         }
+    }
 
 
 # --------------------------------------------------------------------------------------------
 # Reader
 
 
-def _file_order(path: Path) -> tuple[int, str]:
+def file_order(path: Path) -> tuple[int, str]:
     """Sort key of ``NAME_<k>.mcap``: the split index k, then the name."""
     head, _, tail = path.stem.rpartition("_")
     return (int(tail) if head and tail.isdigit() else -1, path.name)
@@ -664,7 +690,7 @@ def _storage_files(path: Path) -> list[Path]:
                     f"bag {path}: storage file {candidate.name} listed in metadata is missing"
                 )
         return files
-    candidates = sorted(path.glob("*.mcap"), key=_file_order)
+    candidates = sorted(path.glob("*.mcap"), key=file_order)
     if not candidates:
         if any(path.iterdir()):
             raise ForeignBagError(f"{path} holds neither metadata.yaml nor an .mcap file: not a rosbag2 bag")
@@ -748,6 +774,8 @@ class BagReader:
         self.storage_file = self.storage_files[0]
         _check_magic(self.path, self.storage_file)
         self.info: BagInfo | None = None
+        #: Message definition (``ros2msg`` schema text) of each type read so far.
+        self.definitions: dict[str, str] = {}
 
     def __enter__(self) -> BagReader:
         return self
@@ -836,6 +864,7 @@ class BagReader:
                             )
                     elif isinstance(record, Schema):
                         schemas[record.id] = record.name
+                        self.definitions.setdefault(record.name, record.data.decode("utf-8", "replace"))
                     elif isinstance(record, Channel):
                         if record.message_encoding != "cdr":
                             raise ForeignBagError(
@@ -893,6 +922,32 @@ class BagReader:
                 f"bag {self.path} is truncated: {problem}; readable prefix: {describe_prefix(self.info)}",
                 readable=self.info,
             )
+
+
+def type_disagreements(info: BagInfo) -> list[str]:
+    """Topics whose type in metadata.yaml is not the type of their MCAP schema, one line each.
+
+    The MCAP schema is what the messages were serialized with, and what the reader and the
+    player go by; a metadata.yaml that says otherwise was edited or belongs to another bag.
+    """
+    if not info.path.is_dir() or not (info.path / METADATA_FILE).is_file():
+        return []
+    listed = read_bag_metadata(info.path).get("topics_with_message_count") or []
+    said: dict[str, str] = {}
+    for entry in listed if isinstance(listed, list) else []:
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if (
+            isinstance(topic, dict)
+            and isinstance(topic.get("name"), str)
+            and isinstance(topic.get("type"), str)
+        ):
+            said[topic["name"]] = normalize_type_name(topic["type"])
+    return [
+        f"{topic.name}: metadata.yaml says {said[topic.name]}, its MCAP schema is {topic.type}; "
+        "the messages are read as the schema's type"
+        for topic in info.topics
+        if topic.name in said and topic.type and said[topic.name] != topic.type
+    ]
 
 
 def describe_prefix(info: BagInfo) -> str:
@@ -1038,8 +1093,11 @@ def _info_size(n: int) -> str:
 def format_info(info: BagInfo) -> str:
     """The bag as ``ros2 bag info`` prints it (rosbag2's layout, times in local time).
 
-    After rosbag2's lines, the testbed adds ``Custom data:`` when the bag has some, and
-    ``Status: NOT FINALIZED`` for the readable prefix of a recording that was not finalized.
+    After rosbag2's lines, the testbed adds ``Custom data:`` when the bag has some, ``Gaps:``
+    when its recorder found samples missing on the sample grid
+    (:mod:`acld_identification.recording_gaps`), and ``Status: NOT FINALIZED`` for the readable
+    prefix of a recording that was not finalized. Start and end of a lockstep recording are
+    marked as simulated time.
     """
     pad = " " * 19
     files = [p.name for p in (info.storage_files or (info.storage_file,))]
@@ -1051,8 +1109,11 @@ def format_info(info: BagInfo) -> str:
     out.write("Storage id:        mcap\n")
     out.write(f"ROS Distro:        {info.ros_distro or 'unknown'}\n")
     out.write(f"Duration:          {seconds}.{nanoseconds:09d}s\n")
-    out.write(f"Start:             {_info_time(info.start_ns)}\n")
-    out.write(f"End:               {_info_time(info.start_ns + info.duration_ns)}\n")
+    simulated = (
+        " (simulated time: the beam's lockstep clock)" if info.custom_data.get(TIME_KEY) == "sim" else ""
+    )
+    out.write(f"Start:             {_info_time(info.start_ns)}{simulated}\n")
+    out.write(f"End:               {_info_time(info.start_ns + info.duration_ns)}{simulated}\n")
     out.write(f"Messages:          {info.message_count}\n")
     lines = [
         f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | Serialization Format: cdr"
@@ -1061,8 +1122,14 @@ def format_info(info: BagInfo) -> str:
     out.write("Topic information: " + f"\n{pad}".join(lines) + "\n")
     out.write("Service:           0\n")
     out.write("Service information: \n")
-    if info.custom_data:
-        out.write("Custom data:       " + ", ".join(f"{k}={v}" for k, v in info.custom_data.items()) + "\n")
+    shown = {k: v for k, v in info.custom_data.items() if k != GAPS_KEY}
+    if shown:
+        out.write("Custom data:       " + ", ".join(f"{k}={v}" for k, v in shown.items()) + "\n")
+    gaps = gaps_from_custom_data(info.custom_data)
+    if gaps:
+        listed = [gap.describe() for gap in gaps]
+        total = info.custom_data.get(MISSING_KEY, str(sum(g.missing for g in gaps)))
+        out.write(f"Gaps:              {total} samples missing: " + f"\n{pad}".join(listed) + "\n")
     if not info.finalized:
         out.write(f"Status:            NOT FINALIZED: {info.problem}; counts are of the readable prefix\n")
     return out.getvalue()

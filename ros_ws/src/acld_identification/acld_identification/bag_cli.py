@@ -1,4 +1,4 @@
-"""The ``ros2 bag`` verbs of the fallback ``ros2`` command: record, play, info.
+"""The ``ros2 bag`` verbs of the fallback ``ros2`` command: record, play, info, reindex.
 
 The options, their defaults and their meaning are rosbag2's (Jazzy), for the subset the testbed
 implements; anything else is refused as argparse refuses it (usage, one error line, exit 2)::
@@ -9,6 +9,7 @@ implements; anything else is refused as argparse refuses it (usage, one error li
     ros2 bag play BAG [-r RATE] [--clock [HZ]] [-l] [--start-offset S] [--topics T [T ...]]
                   [-e REGEX] [-x REGEX] [--remap OLD:=NEW ...] [-d DELAY] [--lockstep]
     ros2 bag info BAG [-s mcap] [-t]
+    ros2 bag reindex BAG [-s mcap]
 
 Testbed extensions: ``play --lockstep`` (publish back to back, paced by the subscribers'
 acknowledgements, /clock driven from the recorded stamps), ``play --allow-truncated`` (play the
@@ -421,6 +422,11 @@ def play(args: argparse.Namespace) -> int:
         progress=args.progress_bar or sys.stdout.isatty(),
         **({} if args.max_gap is None else {"max_gap_s": args.max_gap}),
     )
+    try:
+        for line in bag.type_disagreements(bag.read_info(args.bag_path)):
+            print(f"[WARN] [ros2bag]: {line}", file=sys.stderr)
+    except BagError:
+        pass  # the player refuses such a bag itself, with its own line
     ros_args = ["ros2-bag-play"]
     if args.remap:
         ros_args += ["--ros-args", *[item for rule in args.remap for item in ("--remap", rule)]]
@@ -461,12 +467,43 @@ def info(args: argparse.Namespace) -> int:
             print(topic.name)
     else:
         print(bag.format_info(found))
+    for line in bag.type_disagreements(found):
+        print(f"ros2 bag info: warning: {line}", file=sys.stderr)
     if not found.finalized:
         # The readable prefix is shown, but a bag that was not finalized is not a success.
         print(
             f"ros2 bag info: error: bag {args.bag_path} was not finalized: {found.problem}", file=sys.stderr
         )
         return 1
+    return 0
+
+
+def add_reindex_arguments(parser: argparse.ArgumentParser) -> None:
+    """rosbag2's reindex options."""
+    parser.add_argument("bag_path", type=existing_path, help="Bag to reindex")
+    parser.add_argument(
+        "-s",
+        "--storage",
+        default="",
+        choices=STORAGE_IDS,
+        help="Storage implementation of bag. By default attempts to detect automatically - use "
+        "this argument to override.",
+    )
+
+
+def reindex(args: argparse.Namespace) -> int:
+    """``ros2 bag reindex``: metadata.yaml and finalized storage files from what the bag holds
+    (:mod:`acld_identification.bag_reindex`). Exit code 0, or 2 with one line."""
+    from acld_identification.bag_reindex import reindex as rebuild
+
+    try:
+        report = rebuild(args.bag_path)
+    except BagError as err:
+        print(f"ros2 bag reindex: error: {err}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    for name, problem in zip(report.rewritten, report.problems, strict=True):
+        print(f"  {name}: {problem}")
     return 0
 
 
@@ -480,6 +517,7 @@ VERBS: dict[
     "record": ("Record ROS data to a bag", add_record_arguments, record),
     "play": ("Play back ROS data from a bag", add_play_arguments, play),
     "info": ("Print information about a bag to the screen", add_info_arguments, info),
+    "reindex": ("Reconstruct metadata file for a bag", add_reindex_arguments, reindex),
 }
 
 
@@ -524,7 +562,7 @@ def play_entry(args: list[str] | None = None) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in VERBS:
-        print("usage: python -m acld_identification.bag_cli {record,play,info} ...", file=sys.stderr)
+        print("usage: python -m acld_identification.bag_cli {record,play,info,reindex} ...", file=sys.stderr)
         return 2
     return VERBS[argv[0]][2](verb_parser(argv[0]).parse_args(argv[1:]))
 

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from acld_core.contract import DIAGNOSTICS_TOPIC
+from acld_ros.parameter_service import refusal_counts
 from acld_ros.spin import executor_name
 
 #: The contract's QoS for every signal topic: reliable, keep-last 10.
@@ -158,6 +159,18 @@ def publisher_label(info) -> str:
     return f"{info.node_namespace.rstrip('/')}/{info.node_name} ({gid_tail})"
 
 
+def split_by_type(infos: Iterable, type_name: str) -> tuple[list, list]:
+    """The endpoints of ``infos`` whose type is ``type_name`` (``pkg/msg/Type``), and the others.
+
+    A publisher of another type on a signal topic cannot deliver a message to the signal's
+    readers (DDS matches a reader only with writers of its type): it is no second source of
+    the signal and must not count as one, only be reported.
+    """
+    same = [info for info in infos if info.topic_type == type_name]
+    other = [info for info in infos if info.topic_type != type_name]
+    return same, other
+
+
 def publisher_labels(infos: Iterable) -> list[str]:
     """:func:`publisher_label` of each endpoint of ``infos``, sorted (the diagnostics' order)."""
     return sorted(publisher_label(info) for info in infos)
@@ -167,7 +180,8 @@ class DiagnosticsPublisher:
     """Publishes one DiagnosticStatus per node on /diagnostics at a fixed wall rate.
 
     Every status carries the key ``executor``: the executor that spins the node
-    (:func:`executor_name`), after the node's own values.
+    (:func:`executor_name`), after the node's own values, and, for a node whose parameter
+    services are hardened, what they refused (:class:`acld_ros.parameter_service.RefusalCounts`).
     """
 
     def __init__(
@@ -182,6 +196,9 @@ class DiagnosticsPublisher:
     def publish(self) -> None:
         level, message, values = self._collect()
         values = {**values, "executor": executor_name(self._node.executor)}
+        counts = refusal_counts(self._node)
+        if counts is not None:
+            values.update(counts.as_diagnostics())
         status = DiagnosticStatus(
             level=bytes([level]) if isinstance(level, int) else level,
             name=f"{self._node.get_name()}",
