@@ -237,8 +237,9 @@ def test_the_lockstep_start_counts_reliable_laser_subscriptions_and_starts_once(
 
 def test_run_nodes_ends_with_a_node_that_ends_closes_in_order_and_takes_its_exit_code(capfd):
     """The runner: each node's step between two turns, the process's end when one returns
-    None, close() in the given order then reverse creation order, the largest exit_code; a
-    factory that raises ends it with 2 and one line, the nodes made before it closed."""
+    None, close() in the given order then reverse creation order (one that fails is reported
+    and the others are closed still), the largest exit_code; a factory that raises ends it
+    with 2 and one line, the nodes made before it closed."""
     from rclpy.node import Node
 
     closed: list[str] = []
@@ -261,15 +262,20 @@ def test_run_nodes_ends_with_a_node_that_ends_closes_in_order_and_takes_its_exit
             self.calls += 1
             return None if self.calls >= 3 else 0.0
 
+    class Failing(Plain):
+        def close(self) -> None:
+            super().close()
+            raise OSError("disk gone")
+
     made: list[Node] = []
 
     def make(factory):
         return lambda: made.append(factory()) or made[-1]
 
-    factories = [make(lambda: Plain("acld_first")), make(Finite), make(lambda: Plain("acld_last"))]
+    factories = [make(lambda: Plain("acld_first")), make(Finite), make(lambda: Failing("acld_last"))]
     assert spin.run_nodes(factories, ["runner"], order=("acld_finite",)) == 1
     assert made[1].calls == 3
-    assert closed == ["acld_finite", "acld_last", "acld_first"]
+    assert closed == ["acld_finite", "acld_last", "acld_first"]  # a close that fails stops no other
 
     def refused() -> Node:
         raise ValueError("acld_refused: bad value")
@@ -277,4 +283,6 @@ def test_run_nodes_ends_with_a_node_that_ends_closes_in_order_and_takes_its_exit
     closed.clear()
     assert spin.run_nodes([make(lambda: Plain("acld_kept")), refused], ["runner"]) == 2
     assert closed == ["acld_kept"]
-    assert "error: acld_refused: bad value" in capfd.readouterr().err
+    err = capfd.readouterr().err
+    assert "error: closing acld_last: OSError: disk gone" in err
+    assert "error: acld_refused: bad value" in err

@@ -285,6 +285,18 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
         # Shut down between a context check and a turn or a publication: a normal end.
 
 
+def _close(node: Node) -> None:
+    """``node.close()`` if it has one; a failure is printed and the others are closed still
+    (the recorder, last, finalizes its bag whatever a node before it did)."""
+    close = getattr(node, "close", None)
+    if not callable(close):
+        return
+    try:
+        close()
+    except Exception as err:  # one node's failure must not keep the bag open
+        print(f"error: closing {node.get_name()}: {type(err).__name__}: {err}", file=sys.stderr)
+
+
 def close_nodes(
     executor: Executor,
     nodes: Sequence[Node],
@@ -311,9 +323,7 @@ def close_nodes(
     ordered = [by_name[name] for name in order if name in by_name]
     ordered += [node for node in reversed(nodes) if node not in ordered]
     for node in ordered:
-        close = getattr(node, "close", None)
-        if callable(close):
-            close()
+        _close(node)
         if node in executor.get_nodes():
             executor.remove_node(node)
         if drain_s > 0 and node.get_name() == drain_after and node is not ordered[-1]:
@@ -367,9 +377,7 @@ def run_nodes(
                     close_nodes(executor, nodes, order, drain_after, drain_s)
                 else:
                     for node in reversed(nodes):
-                        close = getattr(node, "close", None)
-                        if callable(close):
-                            close()
+                        _close(node)
                         node.destroy_node()
                 rclpy.try_shutdown()
     return max([0, *(int(getattr(node, "exit_code", 0) or 0) for node in nodes)])
