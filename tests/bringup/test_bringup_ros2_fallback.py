@@ -25,7 +25,7 @@ CONTRACT_EXECUTABLES = {
     "acld_plant": {"beam", "speaker", "model"},
     "acld_controller": {"hinf", "pd", "design"},
     "acld_identification": {"record", "play", "identifier", "era"},
-    "acld_bringup": {"graph", "experiment", "report"},
+    "acld_bringup": {"graph", "compose", "experiment", "report"},
 }
 
 
