@@ -102,6 +102,24 @@ def test_lockstep_publishes_k_dt_waits_for_both_inputs_and_equals_the_core_run()
     assert (stepper.published, stepper.missed, stepper.stale) == (61, 0, 0)
 
 
+def test_lockstep_finish_reports_the_last_step_so_n_steps_give_n_of_each_signal():
+    """A session of N steps (lockstep_duration_s): finish() publishes the inputs applied over
+    step N, which no next sample would report; N clocks, samples and reports, nothing more."""
+    stepper, out = lockstep()
+    volts = np.linspace(-5.0, 5.0, 20)
+    for k in range(20):
+        stamp = stepper.begin_step()
+        stepper.set_awaited(True, False)
+        stepper.on_voltage(stamp, volts[k])
+        stepper.end_step()
+    assert len(out.applied) == 19  # period 20 is reported after a sample 21 only
+    stepper.finish()
+    assert out.clocks == [stamp for stamp, _ in out.tips] == [(k + 1) * DT_NS for k in range(20)]
+    assert [(stamp, v) for stamp, v, _ in out.applied] == [((k + 1) * DT_NS, volts[k]) for k in range(20)]
+    stepper.finish()  # nothing pending: nothing more
+    assert len(out.applied) == 20 and (stepper.published, stepper.missed) == (20, 0)
+
+
 def test_lockstep_stale_and_late_inputs_change_nothing_and_a_step_without_answer_is_missed():
     stepper, out = lockstep(noise=0.0)
     stepper.begin_step()
