@@ -1,4 +1,4 @@
-"""Composed nodes in-process: the beam and the speaker in one context, on one executor.
+"""Composed nodes in-process: the beam and the speaker in one context, on one executor (each kind).
 
 Each keeps its own name, its own section of one parameter file and its own parameter
 services; the lockstep beam's cooperative step and the speaker's /clock callback share one
@@ -23,7 +23,24 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from acld_plant.beam_node import BeamNode  # noqa: E402
 from acld_plant.speaker_node import SpeakerNode  # noqa: E402
-from acld_ros.spin import close_nodes, make_executor, spin_nodes  # noqa: E402
+from acld_ros import spin  # noqa: E402
+from acld_ros.spin import (  # noqa: E402
+    EVENTS_EXECUTOR,
+    SINGLE_THREADED_EXECUTOR,
+    close_nodes,
+    make_executor,
+    spin_nodes,
+)
+
+KINDS = [
+    pytest.param(
+        EVENTS_EXECUTOR,
+        marks=pytest.mark.skipif(
+            not spin.events_executor_available(), reason="this rclpy has no events executor"
+        ),
+    ),
+    SINGLE_THREADED_EXECUTOR,
+]
 
 
 class Until:
@@ -38,7 +55,8 @@ class Until:
         return self.predicate() or time.monotonic() > self.deadline
 
 
-def test_beam_and_speaker_in_one_process_keep_their_parameters_and_step_together(tmp_path):
+@pytest.mark.parametrize("kind", KINDS)
+def test_beam_and_speaker_in_one_process_keep_their_parameters_and_step_together(tmp_path, kind):
     steps = 20
     params = tmp_path / "params.yaml"
     params.write_text(
@@ -59,7 +77,7 @@ def test_beam_and_speaker_in_one_process_keep_their_parameters_and_step_together
     )
     context = Context()
     rclpy.init(args=["compose", "--ros-args", "--params-file", str(params)], context=context)
-    executor, _ = make_executor(context)
+    executor, _ = make_executor(context, kind)
     nodes = [SpeakerNode(context=context), BeamNode(context=context)]
     speaker, beam = nodes
     caller = rclpy.create_node("acld_compose_caller", context=context, start_parameter_services=False)
