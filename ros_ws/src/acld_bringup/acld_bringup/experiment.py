@@ -8,14 +8,18 @@ separate ROS domains, and is recorded to a bag under ``RESULTS/bags/``. The step
    20 C model: H-infinity and the PD rule each at its own best, then a PD designed to the
    H-infinity design's first-mode damping (``pd_eq``, the equal-damping pair the claims are
    judged on) and, for the control effort at equal damping, an AC/PCLD PD designed to the
-   ACLD H-infinity design's damping; every design includes the actuation delay;
+   ACLD H-infinity design's damping; every design includes the actuation delay, every PD has
+   its derivative filter at :data:`acld_bringup.protocol.PD_FILTER_RATIO` x its first mode;
 2. identification (20 C, each stack and treatment): white force on the speaker and a white
    voltage on the actuator (the graph's excitation source instead of the controller), then
    ``ros2 run acld_identification era`` on each bag and an H-infinity redesign from each
    identified ACLD model (``design --plant``, the paper's route), run in closed loop;
 3. closed loop, on the ``paper`` and the ``stiff`` stack: {ACLD, AC/PCLD} x {20 C, 50 C} x
-   {open loop, PD at the H-infinity damping, H-infinity designed at 20 C} x {white, sine at
-   the first mode}, and the PD at its own best at 20 C;
+   {open loop, PD at the H-infinity damping, PD at its own best, H-infinity designed at 20 C}
+   x {white, sine at the first mode}, the speaker's amplitudes of each group chosen from the
+   twin so that no loop of it saturates (:func:`session_amplitudes`); a run with more
+   voltage samples at the limit than the tolerance runs again at half the amplitudes
+   (:func:`session_step`);
 4. control effort (Figure 18): as in the paper, the same one-sample impulse goes into the
    controller's input (``input_impulse_m`` of the controller node, in metres of laser reading)
    of the H-infinity loop of each treatment, and of the PD loops at equal damping, at 20 C on
