@@ -9,7 +9,11 @@ the H-infinity design and the PD designed to the same 20 C first-mode damping (l
 the PD at its own best is shown beside it. Where no stable PD of the PD rule reaches the
 H-infinity damping (the design refuses the target and names the reachable maximum), the pair
 does not exist and a claim judged on it is inconclusive with that reason
-(:func:`unreachable_reason`): never a PD of another damping in its place.
+(:func:`unreachable_reason`): never a PD of another damping in its place. Comparisons between
+sessions are paired (the same seeds and force; :func:`acld_bringup.metrics.paired_response_db`);
+a loop with more of its samples at the voltage limit than the protocol's tolerance decides
+nothing (:func:`saturated`). Rows the paper does not claim (the controller's order, the
+reduced controller's weighted norm) are ``paper=False``: the report's observations.
 """
 
 from __future__ import annotations
