@@ -135,12 +135,16 @@ def test_the_walkthrough_runs_as_typed(launch, tmp_path, design_cache, monkeypat
         if command.startswith("ros2 param set"):
             assert result.stdout.strip() == "Set parameter successful", said
         if command.startswith("ros2 run acld_bringup graph"):
-            assert "controller -> lqg" in said and "refused" not in said, said
+            assert "refused" not in said, said
+            if "--set" in command:
+                assert "controller -> lqg" in said, said
+            else:  # the law from the first sample, as the session's parameter file says
+                bag_name = command.split("--bag ")[1].split()[0]
+                params = (tmp_path / f"{bag_name}.params.yaml").read_text()
+                assert "controller: lqg" in params, params
         if command == "python compare.py":
             check_compare(result.stdout)
         if command == "python rms.py":
             check_rms(result.stdout)
-        if command == "python first_sample.py":
-            assert result.stdout.strip() == "finished", said
     assert "python design_lqg.py" in typed and "python rms.py" in typed and "python compare.py" in typed
     assert (tmp_path / "lqg.npz").is_file()

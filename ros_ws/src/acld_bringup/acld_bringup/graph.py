@@ -44,6 +44,7 @@ import argparse
 import copy
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -74,6 +75,7 @@ from acld_core.contract import (
     FOXGLOVE_NODE,
     FOXGLOVE_PORT,
     IDENTIFIER_NODE,
+    LAW_NAME_PATTERN,
     RECORDER_NODE,
     SAMPLE_PERIOD_S,
     SAMPLE_RATE_HZ,
@@ -192,8 +194,11 @@ class SessionOptions:
     def __post_init__(self) -> None:
         if self.treatment not in TREATMENTS:
             raise GraphError(f"treatment must be one of {TREATMENTS}, got {self.treatment!r}")
-        if self.law is not None and self.law not in CONTROLLERS:
-            raise GraphError(f"law must be one of {CONTROLLERS} or None, got {self.law!r}")
+        if self.law is not None and not is_law_name(self.law):
+            raise GraphError(
+                f"law must be one of {CONTROLLERS}, the name of a law of a controller file or plug-in, "
+                f"or None, got {self.law!r}"
+            )
         if self.signal not in SPEAKER_SIGNALS:
             raise GraphError(f"signal must be one of {SPEAKER_SIGNALS}, got {self.signal!r}")
         if self.clock not in CLOCK_MODES:
@@ -213,8 +218,8 @@ class SessionOptions:
                 f"excitation_v must be a non-negative RMS voltage in V, got {self.excitation_v!r}"
             )
         for time_s, law in self.swaps:
-            if law not in CONTROLLERS:
-                raise GraphError(f"swap law must be one of {CONTROLLERS}, got {law!r}")
+            if not is_law_name(law):
+                raise GraphError(f"swap law must be one of {CONTROLLERS} or a law's name, got {law!r}")
             if not (math.isfinite(time_s) and 0 <= time_s < self.duration_s):
                 raise GraphError(f"swap time must lie in [0, duration_s={self.duration_s}) s, got {time_s!r}")
         for time_s, node, name, _ in self.changes:
@@ -1145,6 +1150,19 @@ def excitation_main(args: Sequence[str]) -> int:
 # Command line
 
 
+def is_law_name(name: object) -> bool:
+    """A name the controller node may run: a built-in one, or any law name
+    (:data:`acld_core.contract.LAW_NAME_PATTERN`); whether the node has it is the node's to say."""
+    return isinstance(name, str) and (name in CONTROLLERS or re.fullmatch(LAW_NAME_PATTERN, name) is not None)
+
+
+def law_argument(text: str) -> str:
+    """argparse type of ``--controller``: ``none`` or a law name."""
+    if text == "none" or is_law_name(text):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is no law name (a letter, then letters, digits, _ - or .)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2 run acld_bringup graph",
@@ -1162,11 +1180,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stack", default="paper", help="paper, stiff or a stack file (default paper)")
     parser.add_argument(
         "--controller",
-        choices=(*CONTROLLERS, "none"),
+        type=law_argument,
         default="hinf",
-        help="law at start; none: no controller node",
+        metavar="LAW",
+        help=f"law at start: {', '.join(CONTROLLERS)}, a law of --controller-file or an installed "
+        "plug-in (the node refuses a name it does not have); none: no controller node",
     )
-    parser.add_argument("--controller-file", default="", help="controller.yaml for the controller node")
+    parser.add_argument(
+        "--controller-file",
+        default="",
+        help="controller file for the controller node (YAML, .npz or .mat; its law runs under its name)",
+    )
     parser.add_argument(
         "--signal", choices=SPEAKER_SIGNALS, default="white", help="speaker signal (default white)"
     )

@@ -44,7 +44,7 @@ import scipy.io
 import yaml
 
 from acld_controller.errors import ControllerFileError
-from acld_core.contract import CONTROLLER_FORMAT, CONTROLLER_OFF
+from acld_core.contract import CONTROLLER_FORMAT, CONTROLLER_OFF, LAW_NAME_PATTERN
 from acld_core.errors import LinearSystemError
 from acld_core.formats import plain_yaml_value, read_format_document
 from acld_core.linsys import tustin, zoh_matrices
@@ -58,8 +58,8 @@ MAX_CONTROLLER_FILE_BYTES = 2 * 1024 * 1024
 #: Size limit of the unpacked arrays of a ``.npz`` file, bytes (a zip may unpack to far more
 #: than its own size).
 MAX_UNPACKED_BYTES = 4 * MAX_CONTROLLER_FILE_BYTES
-#: A law's name: a letter, then letters, digits, ``_``, ``-`` or ``.``, at most 64 characters.
-LAW_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_.-]{0,63}")
+#: A law's name (:data:`acld_core.contract.LAW_NAME_PATTERN`).
+LAW_NAME = re.compile(LAW_NAME_PATTERN)
 #: MATLAB classes a ``.mat`` controller file may hold (full numeric arrays and strings).
 MAT_CLASSES = frozenset(
     (

@@ -94,6 +94,9 @@ LAWS: Final = ("hinf", "pd")
 #: The controller node's ``controller`` parameter: a law, or no control.
 CONTROLLER_OFF: Final = "off"
 CONTROLLERS: Final = (*LAWS, CONTROLLER_OFF)
+#: What may name a law (a user's from a controller file or a plug-in, besides LAWS): a
+#: letter, then letters, digits, ``_``, ``-`` or ``.``, at most 64 characters.
+LAW_NAME_PATTERN: Final = r"[A-Za-z][A-Za-z0-9_.-]{0,63}"
 #: The beam's clock modes.
 CLOCK_MODES: Final = ("realtime", "lockstep")
 #: The speaker's disturbance signals.
