@@ -52,6 +52,8 @@ HEAVY_OPTIONAL = {
     "slycot": "SLICOT routines",
     # tqdm: progress bars of long commands, not needed by their parsers and library functions.
     "tqdm": "progress bars",
+    # OpenSSL's bindings: only making certificates (the live view's start, a cluster's TLS files).
+    "cryptography": "certificates",
     # The real ros2cli, present in a full ROS 2 install only.
     "ros2cli": "hand-over to the real ros2 command",
 }

@@ -94,13 +94,13 @@ def test_base_file_supplies_defaults_and_options_win(tmp_path):
     ("kwargs", "word"),
     [
         ({"treatment": "foam"}, "treatment"),
-        ({"law": "lqr"}, "law"),
+        ({"law": "no law!"}, "law"),
         ({"signal": "square"}, "signal"),
         ({"clock": "fast"}, "clock"),
         ({"duration_s": 0.0}, "duration_s"),
         ({"temperature_c": float("nan")}, "temperature_c"),
         ({"swaps": ((20.0, "pd"),), "duration_s": 10.0}, "swap time"),
-        ({"swaps": ((2.0, "lqr"),)}, "swap law"),
+        ({"swaps": ((2.0, "9lqr"),)}, "swap law"),
         ({"swaps": ((2.0, "pd"),), "law": None}, "swaps need a controller"),
         ({"changes": ((12.0, "acld_speaker", "signal", "sine"),), "duration_s": 10.0}, "change time"),
     ],
@@ -430,7 +430,7 @@ def test_launch_arguments_and_presets_give_the_graph_options(tmp_path):
         ({"preset": "nope"}, "no launch preset 'nope' \\(known: identification, live_view"),
         ({"temperature": "warm"}, "temperature must be a number, got 'warm'"),
         ({"identifier": "yes"}, "identifier must be true or false"),
-        ({"controller": "lqr"}, "law must be one of"),
+        ({"controller": "lqr gains"}, "law must be one of"),
         ({"speed": "1"}, "unknown launch arguments \\['speed'\\]"),
     ):
         with pytest.raises(GraphError, match=message):

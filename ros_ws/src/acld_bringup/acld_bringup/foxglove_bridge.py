@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from acld_bringup.certificates import self_signed
+from acld_bringup.foxglove_gate import Admission, Gate, trusting
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
@@ -416,8 +418,6 @@ def _make_node_class():
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_parameter_events
 
-    from acld_bringup.certificates import self_signed
-    from acld_bringup.foxglove_gate import Admission, Gate, trusting
     from acld_ros.parameters import declare, guard_parameter_sets
     from acld_ros.services import call_once, sleep_until
     from acld_ros.topics import SIGNAL_QOS, DiagnosticsPublisher

@@ -33,6 +33,10 @@ from http import HTTPStatus
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
+from websockets.asyncio.client import connect
+from websockets.asyncio.server import serve
+from websockets.exceptions import ConnectionClosed
+
 #: Subprotocols a client may offer, in order of preference.
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 #: The one foxglove-sdk 0.30 accepts.
@@ -129,7 +133,6 @@ class Gate:
 
     def start(self) -> int:
         """Bind and serve in a thread of its own; the port bound. Raises OSError (busy port)."""
-        from websockets.asyncio.server import serve
 
         async def open_server():
             return await serve(
@@ -176,8 +179,6 @@ class Gate:
         return connection.respond(HTTPStatus.FORBIDDEN, reason + "\n")
 
     async def _relay(self, client) -> None:
-        from websockets.asyncio.client import connect
-
         self.counts.admitted += 1
         offered = client.subprotocol or ""
         self.counts.by_subprotocol[offered] = self.counts.by_subprotocol.get(offered, 0) + 1
@@ -197,7 +198,6 @@ class Gate:
 
 async def _pump_both(a, b) -> None:
     """Copy frames both ways (text stays text, binary stays binary) until one side closes."""
-    from websockets.exceptions import ConnectionClosed
 
     async def pump(source, sink) -> None:
         try:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from markdown_it import MarkdownIt
 
 from acld_bringup import evidence
 from acld_bringup import metrics as mx
@@ -1190,7 +1191,6 @@ def render_markdown(
 
 def render_html(markdown: str) -> str:
     """The report in HTML, rendered by a CommonMark parser with tables (``markdown-it-py``)."""
-    from markdown_it import MarkdownIt
 
     body = MarkdownIt("commonmark", {"html": False}).enable("table").render(markdown)
     return (

@@ -30,7 +30,7 @@ import re
 import sys
 from collections.abc import Callable
 
-from acld_identification import bag
+from acld_identification import bag, bag_reindex
 from acld_identification.errors import BagError
 from acld_identification.playback import DEFAULT_MAX_GAP_S, PlayOptions
 
@@ -494,10 +494,8 @@ def add_reindex_arguments(parser: argparse.ArgumentParser) -> None:
 def reindex(args: argparse.Namespace) -> int:
     """``ros2 bag reindex``: metadata.yaml and finalized storage files from what the bag holds
     (:mod:`acld_identification.bag_reindex`). Exit code 0, or 2 with one line."""
-    from acld_identification.bag_reindex import reindex as rebuild
-
     try:
-        report = rebuild(args.bag_path)
+        report = bag_reindex.reindex(args.bag_path)
     except BagError as err:
         print(f"ros2 bag reindex: error: {err}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ The beam and the speaker describe their parameters in plain tables
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable
 
 from rcl_interfaces.msg import (
@@ -114,8 +115,6 @@ def unknown_start_parameters(node: Node) -> list[str]:
 
     Call it once every parameter is declared.
     """
-    import difflib
-
     declared = set(node._parameters)  # rclpy keeps no public list of what was declared
     given = getattr(node, "_parameter_overrides", {})  # rclpy's start values, by name
     lines = []
