@@ -3,6 +3,8 @@ parsed one way by both commands, with the same one-line errors."""
 
 from __future__ import annotations
 
+import subprocess
+
 import pytest
 
 from acld_bringup import experiment
@@ -32,3 +34,19 @@ def test_both_commands_refuse_bad_temperatures_with_the_same_line(main, tmp_path
     err = capsys.readouterr().err
     assert err == "error: --temperatures must be numbers in C, got '20,warm'\n"
     assert not (tmp_path / "r").exists()
+
+
+def test_the_experiments_subsets_list_their_choices_and_refuse_others():
+    parser = experiment.build_parser()
+    text = parser.format_help()
+    assert "comma-separated, of acld, acpcld (default all)" in text
+    assert "comma-separated, of off, pd_eq, hinf, pd (default all)" in text
+    typed = subprocess.run(
+        ["ros2", "run", "acld_bringup", "experiment", "--laws", "hinf,lqr"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert typed.returncode == 2
+    assert "error: argument --laws: 'lqr' given; choose from off, pd_eq, hinf, pd" in typed.stderr

@@ -189,3 +189,13 @@ def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_seri
     assert pd["zeta1"]["low"] > points["paper-acld-20C-off-white"]["zeta1"]["high"]
     assert pd["twin_zeta1"] > points["paper-acld-20C-off-white"]["twin_zeta1"]
     assert serial["run"]["cpu_s_per_simulated_s"] > 0
+
+
+def test_eq18_looks_only_for_the_designs_of_the_laws_the_plan_ran(tmp_path):
+    """`--laws off,hinf` ended with 'eq 18 paper/acld/pd_eq: no design file' for a law it was
+    not asked to run."""
+    (tmp_path / "designs").mkdir()
+    rows, problems = ts.margins(tmp_path, ["paper"], ["acld"], [20.0], laws_run=["off"])
+    assert rows == {} and problems == []
+    rows, problems = ts.margins(tmp_path, ["paper"], ["acld"], [20.0], laws_run=["off", "hinf"])
+    assert rows == {} and problems == ["eq 18 paper/acld/hinf: no design file paper-acld-hinf.yaml"]

@@ -4,6 +4,9 @@ parsed one way for both."""
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Callable, Sequence
+
 from acld_core.parameters import comma_list
 
 
@@ -30,3 +33,18 @@ def comma_temperatures(text: str) -> tuple[float, ...]:
         return tuple(float(item) for item in comma_list(text))
     except ValueError:
         raise ValueError(f"--temperatures must be numbers in C, got {text!r}") from None
+
+
+def comma_subset(choices: Sequence[str]) -> Callable[[str], str]:
+    """argparse type: a comma-separated list of some of ``choices``, each named once at most."""
+
+    def parse(text: str) -> str:
+        given = comma_list(text)
+        unknown = [name for name in given if name not in choices]
+        if unknown or not given:
+            raise argparse.ArgumentTypeError(
+                f"{', '.join(map(repr, unknown)) or 'nothing'} given; choose from {', '.join(choices)}"
+            )
+        return text
+
+    return parse

@@ -59,7 +59,7 @@ import numpy as np
 import yaml
 
 from acld_bringup import report
-from acld_bringup.cli import comma_temperatures
+from acld_bringup.cli import comma_subset, comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
 from acld_bringup.graph import default_params_file, read_params_file
@@ -1204,13 +1204,33 @@ def build_parser() -> argparse.ArgumentParser:
         help="workers send each step's files (bags, logs, designs) back and the client writes them "
         "under --results (no shared storage needed)",
     )
-    parser.add_argument("--treatments", default=",".join(ACTIVE_TREATMENTS))
+    parser.add_argument(
+        "--treatments",
+        type=comma_subset(ACTIVE_TREATMENTS),
+        default=",".join(ACTIVE_TREATMENTS),
+        help=f"comma-separated, of {', '.join(ACTIVE_TREATMENTS)} (default all)",
+    )
     parser.add_argument(
         "--temperatures", default=",".join(f"{t:g}" for t in TEMPERATURES_C), help="C, comma-separated"
     )
-    parser.add_argument("--stacks", default=",".join(STACKS))
-    parser.add_argument("--laws", default=",".join(RUN_ORDER))
-    parser.add_argument("--signals", default=",".join(SIGNALS))
+    parser.add_argument(
+        "--stacks",
+        type=comma_subset(STACKS),
+        default=",".join(STACKS),
+        help=f"comma-separated, of {', '.join(STACKS)} (default all)",
+    )
+    parser.add_argument(
+        "--laws",
+        type=comma_subset(RUN_ORDER),
+        default=",".join(RUN_ORDER),
+        help=f"comma-separated, of {', '.join(RUN_ORDER)} (default all)",
+    )
+    parser.add_argument(
+        "--signals",
+        type=comma_subset(SIGNALS),
+        default=",".join(SIGNALS),
+        help=f"comma-separated, of {', '.join(SIGNALS)} (default all)",
+    )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument(
         "--actuation-delay-s",

@@ -190,17 +190,22 @@ def point_row(
 
 
 def margins(
-    results: Path, stacks: Sequence[str], treatments: Sequence[str], temperatures_c: Sequence[float]
+    results: Path,
+    stacks: Sequence[str],
+    treatments: Sequence[str],
+    temperatures_c: Sequence[float],
+    laws_run: Sequence[str] = CONTROLLED_LAWS,
 ) -> tuple[dict[tuple[str, str, str], dict[float, tuple[float, float, bool]]], list[str]]:
     """``{(stack, treatment, law): {temperature: (temperature, eq 18 margin, stable)}}`` of the
-    designs under ``results/designs`` (:func:`acld_bringup.protocol.robustness_rows`), and the
-    problems met."""
+    designs under ``results/designs`` (:func:`acld_bringup.protocol.robustness_rows`) of the
+    controlled laws among ``laws_run`` (the plan's), and the problems met: a law the plan did
+    not run has no design to miss."""
     out: dict[tuple[str, str, str], dict[float, tuple[float, float, bool]]] = {}
     problems = []
     for stack in stacks:
         for treatment in treatments:
             laws = {}
-            for law in CONTROLLED_LAWS:
+            for law in (law for law in CONTROLLED_LAWS if law in laws_run):
                 path = results / "designs" / f"{design_key(stack, treatment, law)}.yaml"
                 if path.exists():
                     laws[law] = read_controller(path).matrices
@@ -225,7 +230,7 @@ def study_rows(results: Path, jobs: int = 2) -> tuple[list[dict[str, Any]], list
     metrics, problems, signals = compute_metrics(results, manifest, jobs)
     stacks, treatments = plan.get("stacks", []), plan.get("treatments", [])
     temperatures = [float(t) for t in plan.get("temperatures_c", [])]
-    eq18, trouble = margins(results, stacks, treatments, temperatures)
+    eq18, trouble = margins(results, stacks, treatments, temperatures, plan.get("laws", CONTROLLED_LAWS))
     problems = list(problems) + trouble
     rows = []
     for m in metrics:
