@@ -215,6 +215,23 @@ def test_play_loop_starts_again_until_stopped(launch, ros, tmp_path):
 
 
 @pytest.mark.ros
+def test_ctrl_c_during_a_looped_short_playback_ends_without_a_traceback(launch, ros, tmp_path):
+    """Ctrl-C (SIGINT to the terminal's process group) during `ros2 bag play BAG -l
+    --playback-duration 1`: it ended in 'publisher's context is invalid', 5 of 5 times."""
+    session = write_session(tmp_path / "session", samples=400)
+    tips = _subscribe(ros, Vector3Stamped, TIP)
+    for attempt in range(3):
+        player = launch(
+            [ROS2, "bag", "play", str(session), "-l", "--playback-duration", "1"], name=f"play{attempt}"
+        )
+        before = len(tips)
+        assert ros.spin_until(lambda b=before: len(tips) >= b + 50, 60.0), player.output()
+        player.signal(signal.SIGINT)
+        assert player.wait(20.0) == 0, player.output()
+        assert "Traceback" not in player.output() and "context is invalid" not in player.output()
+
+
+@pytest.mark.ros
 def test_record_regex_and_exclude_and_a_clean_stop_on_sigint(launch, tmp_path):
     start_talker(launch, tmp_path, "acld_bag_talker", {TIP: "vector", "/acld/noise": "string"}, 0.002)
     path = tmp_path / "recorded"
