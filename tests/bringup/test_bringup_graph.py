@@ -520,3 +520,17 @@ def test_the_container_starts_in_start_order_and_stops_the_beam_first():
         compose.compose_order(["beam", "laser"])
     with pytest.raises(ValueError, match="one node per role in a container, got several controller"):
         compose.compose_order(["hinf", "pd"])
+
+
+def test_a_long_session_says_its_progress_every_ten_seconds_of_session_time():
+    import io
+
+    out = io.StringIO()
+    report = graph.ProgressLines(60.0, "realtime", out)
+    for t in (0.0, 4.9, 10.02, 10.5, 19.99, 31.0, 59.9, 60.0):
+        report(t)
+    assert out.getvalue().splitlines() == [
+        "[graph] session time 10 of 60 s (realtime)",
+        "[graph] session time 30 of 60 s (realtime)",
+        "[graph] session time 50 of 60 s (realtime)",
+    ]
