@@ -238,3 +238,26 @@ def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros)
     out = subprocess.run(["pgrep", "-a", "-f", str(params_file)], capture_output=True, text=True).stdout
     typed = " ".join(graph_container(options, base).command(params_file.resolve())[1:])
     assert any(line.endswith(typed) for line in out.splitlines()), (typed, out)
+
+
+def test_a_supervisor_that_joins_after_the_last_step_still_learns_the_session_ended(launch):
+    """A container's beam waits for the session's readers, not for the supervisor: with a
+    recorder and a speaker matched fast, it took all its steps before the supervisor's monitor
+    was matched, the monitor never saw the last applied voltage, and the graph waited for good.
+    The beam's latched /acld/lockstep_done reaches a monitor matched later."""
+    from acld_bringup.graph import GraphMonitor
+
+    beam = launch(
+        ["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=lockstep",
+         "-p", "lockstep_duration_s:=0.5", "-p", "use_sim_time:=true"],
+        name="beam",
+    )  # fmt: skip
+    assert wait_for(lambda: "steps done" in beam.output() or not beam.alive(), 60.0), beam.output()
+    assert "lockstep: 100 steps done (0.5 s)" in beam.output()
+    monitor = GraphMonitor(lockstep=True)
+    try:
+        assert wait_for(lambda: monitor.finished_s is not None, 20.0), "the monitor never learned of the end"
+        assert monitor.finished_s == pytest.approx(0.5)
+        assert monitor.stepped_s == 0.0  # the applied voltages went by before it was matched
+    finally:
+        monitor.close()

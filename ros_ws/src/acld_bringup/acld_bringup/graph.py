@@ -76,6 +76,7 @@ from acld_core.contract import (
     FOXGLOVE_PORT,
     IDENTIFIER_NODE,
     LAW_NAME_PATTERN,
+    LOCKSTEP_DONE_TOPIC,
     RECORDER_NODE,
     SAMPLE_PERIOD_S,
     SAMPLE_RATE_HZ,
@@ -856,11 +857,18 @@ class GraphMonitor:
         #: Lockstep: stamp of the newest report of applied inputs, s (the beam's last step
         #: closed: its report stamped t_N comes after the step's inputs were applied).
         self.stepped_s = 0.0
+        #: Lockstep: sim time of the beam's last step once it said so (latched), s; else None.
+        self.finished_s: float | None = None
         if lockstep:
             from geometry_msgs.msg import Vector3Stamped
 
+            from acld_ros.topics import LATCHED_QOS
+
             self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
             self.node.create_subscription(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, self._on_applied, 10)
+            # A container's beam can take every step before this node is matched: the applied
+            # voltages are then missed, the latched word that it is done is not.
+            self.node.create_subscription(Clock, LOCKSTEP_DONE_TOPIC, self._on_done, LATCHED_QOS)
         self._lock = threading.Lock()
         self._clients: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -870,6 +878,9 @@ class GraphMonitor:
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
         self.clock_messages += 1
+
+    def _on_done(self, msg) -> None:
+        self.finished_s = msg.clock.sec + msg.clock.nanosec * 1e-9
 
     def _on_applied(self, msg) -> None:
         self.stepped_s = max(self.stepped_s, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -1047,7 +1058,7 @@ def run_session(
             if progress is not None:
                 progress(now)
             if lockstep:
-                return monitor.stepped_s >= last_step_s
+                return monitor.stepped_s >= last_step_s or monitor.finished_s is not None
             return now >= options.duration_s
 
         return supervisor.watch(done)

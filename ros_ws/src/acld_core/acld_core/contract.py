@@ -47,6 +47,10 @@ SPEAKER_TOPIC: Final = "/acld/speaker"
 #: The beam's own record of the voltage it applied (an extension of the first contract).
 APPLIED_VOLTAGE_TOPIC: Final = "/acld/applied_voltage"
 CLOCK_TOPIC: Final = "/clock"
+#: Lockstep: the beam's word that it took its last step (``rosgraph_msgs/Clock``, the sim time
+#: of that step), latched (transient local, depth 1) so that a supervisor that matched late
+#: still reads it. An extension of the contract.
+LOCKSTEP_DONE_TOPIC: Final = "/acld/lockstep_done"
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 #: Where every ROS node announces its parameter changes (rclpy's, recorded with each session).
 PARAMETER_EVENTS_TOPIC: Final = "/parameter_events"

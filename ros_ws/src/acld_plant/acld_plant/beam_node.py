@@ -76,6 +76,7 @@ from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
     CLOCK_TOPIC,
+    LOCKSTEP_DONE_TOPIC,
     SIGNAL_TYPE,
     SPEAKER_TOPIC,
     TIP_TOPIC,
@@ -91,6 +92,7 @@ from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import GRAPH_POLL_S, SPIN_TURN_S, laser_subscriptions, run_node
 from acld_ros.topics import (
+    LATCHED_QOS,
     SIGNAL_QOS,
     CdrError,
     DiagnosticsPublisher,
@@ -180,6 +182,9 @@ class BeamNode(Node):
         self._tip_pub = self.create_publisher(Vector3Stamped, TIP_TOPIC, writer_qos)
         self._applied_pub = self.create_publisher(Vector3Stamped, APPLIED_VOLTAGE_TOPIC, writer_qos)
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, writer_qos) if self._lockstep else None
+        self._done_pub = (
+            self.create_publisher(ClockMsg, LOCKSTEP_DONE_TOPIC, LATCHED_QOS) if self._lockstep else None
+        )
         # Raw: the two inputs are read from their CDR bytes (acld_ros.topics), not built into a
         # message object per take, on the sample path.
         inputs = [
@@ -425,6 +430,10 @@ class BeamNode(Node):
             stepper.finish()
             self._phase = _DONE
             sim_s = stepper.published / float(self._p["sample_rate_hz"])
+            # Latched: a supervisor that matched after the last step still learns of it.
+            done = ClockMsg()
+            set_stamp(done.clock, round(sim_s * 1e9))
+            self._done_pub.publish(done)
             self.get_logger().info(
                 f"lockstep: {stepper.published} steps done ({sim_s:g} s); no further sample"
             )

@@ -30,6 +30,16 @@ LOCKSTEP_SIGNAL_QOS = QoSProfile(
 )
 
 
+#: QoS of a state said once and read by whoever joins later (a latched topic, as ROS calls
+#: it): reliable, transient local, the last message kept.
+LATCHED_QOS = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
 def signal_publisher_qos(lockstep: bool) -> QoSProfile:
     """QoS of a signal topic's publisher: the contract's, deeper in lockstep (see above)."""
     return LOCKSTEP_SIGNAL_QOS if lockstep else SIGNAL_QOS
