@@ -216,6 +216,32 @@ def test_the_tour_sessions_as_typed(tmp_path):
     assert (tmp_path / "from-data.yaml").is_file()
 
 
+def test_the_reindex_of_a_killed_recording_as_typed(tmp_path):
+    """docs/ros2-cli.md: ``ros2 bag reindex`` on a bag as a SIGKILLed recorder leaves it (its
+    file copied while the writer held a chunk open, no metadata.yaml), then ``ros2 bag info``."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import serialize_message
+
+    live = tmp_path / "live" / "killed"
+    writer = bag.BagWriter(live, chunk_period_s=60.0)
+    writer.add_topic("/acld/tip_displacement", "geometry_msgs/msg/Vector3Stamped")
+    for k in range(1, 301):
+        msg = Vector3Stamped()
+        msg.header.stamp.nanosec = 5_000_000 * (k % 200)
+        msg.header.stamp.sec = k // 200
+        writer.write("/acld/tip_displacement", serialize_message(msg), 1_000_000_000 + 5_000_000 * k)
+        if k == 200:
+            writer.flush()  # the chunk on disk; the 100 after it stay in the open chunk
+    (tmp_path / "results" / "killed").mkdir(parents=True)
+    shutil.copyfile(live / "killed_0.mcap", tmp_path / "results" / "killed" / "killed_0.mcap")
+    writer.close()
+    done = _typed("ros2 bag reindex results/killed", tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("reindexed results/killed: recovered 200 messages"), done.stdout
+    info = _typed("ros2 bag info results/killed", tmp_path)
+    assert info.returncode == 0 and "Messages:          200\n" in info.stdout, info.stdout + info.stderr
+
+
 def test_every_documented_command_is_typed_by_a_test():
     """Run after the tests above (file order): each ``ros2`` line of the docs was typed by one
     of them, or is one NOT_HERE explains. Run alone, it checks the parser and says it skipped."""
