@@ -221,7 +221,8 @@ def test_lockstep_beam_holds_its_first_step_until_every_laser_subscriber_is_matc
     ros.spin_for(1.5)
     assert responder.samples == []  # one subscriber of two: the beam has not stepped
     late = ros.collect(Vector3Stamped, TIP, SIGNAL_QOS)  # the second one, matched late
-    assert ros.spin_until(lambda: len(late) >= 50, 30.0), logs(launch)
+    # Both readers are callbacks of this probe: wait for both (the late one can be ahead).
+    assert ros.spin_until(lambda: len(late) >= 50 and len(responder.samples) >= 50, 30.0), logs(launch)
     # Both subscribers have the run from its first sample on.
     expected = [k * DT_NS for k in range(1, 51)]
     assert [stamp for stamp, _ in responder.samples[:50]] == expected

@@ -6,7 +6,7 @@
   nothing harmful (nothing, or 0 V).
 * The recorder dies: the bag is readable up to its last closed chunk, and ``ros2 bag info``
   says that it was not finalized; ``ros2 bag reindex`` finalizes it. Ctrl-C on the terminal
-  (SIGINT to the whole process group) finalizes it. A recorder stopped for 2 s (SIGSTOP)
+  (SIGINT to the whole process group) finalizes it. A recorder stopped for 4 s (SIGSTOP)
   reports exactly the samples it lost.
 
 Times are judged in samples (the beam's sample clock), never against the wall clock.
@@ -43,6 +43,8 @@ pytestmark = pytest.mark.ros
 
 FS = 200.0
 WATCHDOG_S = 0.2
+#: How long the stalled recorder is stopped, s (800 samples at 200 Hz).
+STALL_S = 4.0
 
 
 def kill(process) -> None:
@@ -233,9 +235,10 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk_and_reindex_
 
 
 def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros, tmp_path):
-    """SIGSTOP for 2 s: the tip samples published meanwhile are lost to the bag (the writer's
-    history is 10 deep), and the bag, ``ros2 bag info``, the recorder's line and /diagnostics
-    say how many, exactly the ones missing."""
+    """SIGSTOP for STALL_S: tip samples published meanwhile are lost to the bag (the writer's
+    history is 10 deep, the stopped process's socket buffers hold some more), and the bag,
+    ``ros2 bag info``, the recorder's line and /diagnostics say how many, exactly the ones
+    missing."""
     from rclpy.serialization import deserialize_message
 
     from acld_identification import bag
@@ -251,7 +254,7 @@ def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros
     # The node itself: `ros2 run` puts the node it starts in a process group of its own.
     (node_pid,) = map(int, Path(f"/proc/{recorder.pid}/task/{recorder.pid}/children").read_text().split())
     os.killpg(node_pid, signal.SIGSTOP)
-    ros.spin_for(2.0)
+    ros.spin_for(STALL_S)
     os.killpg(node_pid, signal.SIGCONT)
     ros.spin_for(2.0)
 
@@ -270,7 +273,9 @@ def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros
     recorded = [stamp_to_ns(deserialize_message(m.data, Vector3Stamped).header.stamp) for m in messages]
     grid = range(recorded[0], recorded[-1] + 1, 5_000_000)
     absent = sorted(set(grid) - set(recorded))
-    assert len(absent) > 200, "the stall lost nothing: the test did not stall the recorder"
+    # What is lost depends on how much the stopped process's socket buffers held (a fresh-clone
+    # run lost 140 of 400 samples in a 2 s stall): some, never a given number.
+    assert absent, "the stall lost nothing: the test did not stall the recorder"
     table = [g for g in gaps_from_custom_data(info.custom_data) if g.topic == TIP]
     assert sum(g.missing for g in table) == len(absent)
     assert all(any(g.after_ns < t < g.before_ns for g in table) for t in absent)
