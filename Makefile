@@ -39,7 +39,13 @@ demo: setup
 test: setup
 	$(ENV) python -m pytest $(PYTEST_ARGS) tests ros_ws/src/acld_law_example/test
 
-bench: setup
+# The benchmark peers (bench/requirements.txt) are installed here only, not by make setup.
+BENCH_STAMP := $(VENV)/.bench-requirements-installed
+$(BENCH_STAMP): bench/requirements.txt $(REQ_STAMP)
+	$(VPY) -m pip install --quiet -r bench/requirements.txt
+	touch $@
+
+bench: setup $(BENCH_STAMP)
 	$(ENV) python bench/run.py
 
 lint: $(REQ_STAMP)
