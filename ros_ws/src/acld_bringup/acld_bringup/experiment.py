@@ -1205,32 +1205,20 @@ def build_parser() -> argparse.ArgumentParser:
         "under --results (no shared storage needed)",
     )
     parser.add_argument(
-        "--treatments",
-        type=comma_subset(ACTIVE_TREATMENTS),
-        default=",".join(ACTIVE_TREATMENTS),
-        help=f"comma-separated, of {', '.join(ACTIVE_TREATMENTS)} (default all)",
-    )
-    parser.add_argument(
         "--temperatures", default=",".join(f"{t:g}" for t in TEMPERATURES_C), help="C, comma-separated"
     )
-    parser.add_argument(
-        "--stacks",
-        type=comma_subset(STACKS),
-        default=",".join(STACKS),
-        help=f"comma-separated, of {', '.join(STACKS)} (default all)",
-    )
-    parser.add_argument(
-        "--laws",
-        type=comma_subset(RUN_ORDER),
-        default=",".join(RUN_ORDER),
-        help=f"comma-separated, of {', '.join(RUN_ORDER)} (default all)",
-    )
-    parser.add_argument(
-        "--signals",
-        type=comma_subset(SIGNALS),
-        default=",".join(SIGNALS),
-        help=f"comma-separated, of {', '.join(SIGNALS)} (default all)",
-    )
+    for option, choices in (
+        ("--treatments", ACTIVE_TREATMENTS),
+        ("--stacks", STACKS),
+        ("--laws", RUN_ORDER),
+        ("--signals", SIGNALS),
+    ):
+        parser.add_argument(
+            option,
+            type=comma_subset(choices),
+            default=",".join(choices),
+            help=f"comma-separated, of {', '.join(choices)} (default all)",
+        )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument(
         "--actuation-delay-s",

@@ -268,13 +268,9 @@ def record(args: argparse.Namespace) -> int:
     )
 
 
-# --------------------------------------------------------------------------------------------
-# play
-
-
-def add_play_arguments(parser: argparse.ArgumentParser) -> None:
-    """rosbag2's play options that the testbed's player implements, and its extensions."""
-    parser.add_argument("bag_path", type=existing_path, help="Bag to open")
+def add_bag_arguments(parser: argparse.ArgumentParser, text: str) -> None:
+    """The bag path and rosbag2's ``-s/--storage`` of the verbs that open a bag."""
+    parser.add_argument("bag_path", type=existing_path, help=text)
     parser.add_argument(
         "-s",
         "--storage",
@@ -283,6 +279,15 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
         help="Storage implementation of bag. By default attempts to detect automatically - use "
         "this argument to override.",
     )
+
+
+# --------------------------------------------------------------------------------------------
+# play
+
+
+def add_play_arguments(parser: argparse.ArgumentParser) -> None:
+    """rosbag2's play options that the testbed's player implements, and its extensions."""
+    add_bag_arguments(parser, "Bag to open")
     parser.add_argument(
         "-r",
         "--rate",
@@ -439,15 +444,7 @@ def play(args: argparse.Namespace) -> int:
 
 def add_info_arguments(parser: argparse.ArgumentParser) -> None:
     """rosbag2's info options."""
-    parser.add_argument("bag_path", type=existing_path, help="Bag to open")
-    parser.add_argument(
-        "-s",
-        "--storage",
-        default="",
-        choices=STORAGE_IDS,
-        help="Storage implementation of bag. By default attempts to detect automatically - use "
-        "this argument to override.",
-    )
+    add_bag_arguments(parser, "Bag to open")
     parser.add_argument("-t", "--topic-name", action="store_true", help="Only display topic names.")
 
 
@@ -480,15 +477,7 @@ def info(args: argparse.Namespace) -> int:
 
 def add_reindex_arguments(parser: argparse.ArgumentParser) -> None:
     """rosbag2's reindex options."""
-    parser.add_argument("bag_path", type=existing_path, help="Bag to reindex")
-    parser.add_argument(
-        "-s",
-        "--storage",
-        default="",
-        choices=STORAGE_IDS,
-        help="Storage implementation of bag. By default attempts to detect automatically - use "
-        "this argument to override.",
-    )
+    add_bag_arguments(parser, "Bag to reindex")
 
 
 def reindex(args: argparse.Namespace) -> int:
