@@ -16,7 +16,7 @@ from scipy.signal import cont2discrete
 from acld_core import linsys
 from acld_core.linsys import PlantModel
 from acld_plant.errors import AcldPlantError, SimulatorError
-from acld_plant.simulator import BeamSimulator, zoh_matrices
+from acld_plant.simulator import BeamSimulator
 
 FS = 200.0
 DT = 1.0 / FS
@@ -270,7 +270,7 @@ def test_discrete_or_misnamed_models_are_refused():
     with pytest.raises(ValueError, match="inputs"):  # SimulatorError is a ValueError too
         BeamSimulator(renamed)
     with pytest.raises(AcldPlantError):
-        zoh_matrices(model.A, model.B, 0.0)
+        BeamSimulator(model, internal_rate_hz=0.0)
 
 
 def test_an_absurd_but_finite_speaker_force_is_clamped_and_counted():

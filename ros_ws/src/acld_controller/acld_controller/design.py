@@ -23,7 +23,15 @@ from acld_controller.hinf import HinfDesign, HinfWeights, design_hinf, weights_f
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
 from acld_core.contract import DESIGN_TEMPERATURE_C, LAWS, SAMPLE_PERIOD_S
-from acld_core.linsys import Matrices, Mode, PlantModel, continuous_poles, is_mode_pole, sampled_poles_to_s
+from acld_core.linsys import (
+    Matrices,
+    Mode,
+    PlantModel,
+    continuous_poles,
+    is_mode_pole,
+    pole_mode,
+    sampled_poles_to_s,
+)
 from acld_core.safe_files import read_plain_yaml
 from acld_plant.beam import beam_model
 
@@ -99,8 +107,7 @@ def loop_modes(
             closed.append(None)
             continue
         best = max(band, key=lambda i: peak[i])
-        s = s_poles[best]
-        closed.append(Mode(frequency_hz=float(abs(s) / (2 * math.pi)), damping_ratio=float(-s.real / abs(s))))
+        closed.append(pole_mode(s_poles[best]))
     return open_modes, closed
 
 

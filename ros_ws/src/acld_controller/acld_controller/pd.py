@@ -625,8 +625,7 @@ def spillover(
         p_new = p + R * K_p
         # Back to the s-plane exactly: z = (c + w) / (c - w), s = ln z / dt on the open pole's branch.
         z_new = (c + p_new) / (c - p_new)
-        s_new = np.log(z_new) / dt
-        s_new += 1j * round((s_open.imag - s_new.imag) * dt / (2 * math.pi)) * 2 * math.pi / dt
+        s_new = complex(sampled_poles_to_s(z_new, dt, [s_open]))
         zeta_open = float(-s_open.real / abs(s_open))
         s_cl = closed_s[j]
         shifts.append(

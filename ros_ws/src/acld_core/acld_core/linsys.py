@@ -195,10 +195,14 @@ def continuous_poles(A: np.ndarray, dt: float = 0.0) -> np.ndarray:
         Complex poles, shape (n,), rad/s.
     """
     poles = np.linalg.eigvals(np.asarray(A, dtype=float))
-    if dt > 0:
-        with np.errstate(divide="ignore"):
-            poles = np.log(poles.astype(complex)) / dt
-    return poles
+    return sampled_poles_to_s(poles, dt) if dt > 0 else poles
+
+
+def pole_mode(pole_s: complex) -> Mode:
+    """Natural frequency (Hz) and damping ratio of one s-plane pole (rad/s): |s| / 2 pi, -Re s / |s|."""
+    pole = complex(pole_s)
+    wn = abs(pole)
+    return Mode(frequency_hz=float(wn / (2 * math.pi)), damping_ratio=float(-pole.real / wn))
 
 
 def modal_properties(
@@ -599,8 +603,8 @@ def zoh_delayed(
     )
 
 
-def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray | None = None) -> np.ndarray:
-    """Map z-plane poles to the s-plane, choosing the alias branch nearest a reference pole.
+def sampled_poles_to_s(poles_z: ArrayLike, dt: float, reference_s: ArrayLike | None = None) -> np.ndarray:
+    """Map z-plane poles to the s-plane: the one z -> s map of the testbed.
 
     ``s = (ln z + 2 pi j k) / dt``. Without ``reference_s`` the principal branch is used. With
     it (the open-loop continuous poles), each pole takes the branch that brings it nearest to a
@@ -610,7 +614,7 @@ def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray |
     Parameters
     ----------
     poles_z : array_like
-        Discrete poles, shape (n,).
+        Discrete poles, shape (n,) (or a scalar: a 0-d array is returned).
     dt : float
         Sample period, s.
     reference_s : array_like, optional
@@ -624,19 +628,19 @@ def sampled_poles_to_s(poles_z: np.ndarray, dt: float, reference_s: np.ndarray |
     poles_z = np.asarray(poles_z, dtype=complex)
     with np.errstate(divide="ignore"):
         principal = np.log(poles_z) / dt
-    if reference_s is None or len(reference_s) == 0:
+    if reference_s is None or np.size(reference_s) == 0:
         return principal
-    reference_s = np.asarray(reference_s, dtype=complex)
+    reference_s = np.asarray(reference_s, dtype=complex).ravel()
     ref_z = np.exp(reference_s * dt)
-    out = principal.copy()
+    out = principal.ravel().copy()
     step = 2 * math.pi / dt
-    for i, (z, s0) in enumerate(zip(poles_z, principal, strict=True)):
+    for i, (z, s0) in enumerate(zip(poles_z.ravel(), principal.ravel(), strict=True)):
         if not np.isfinite(s0):
             continue
         j = int(np.argmin(np.abs(ref_z - z)))
         k = round((reference_s[j].imag - s0.imag) / step)
         out[i] = s0 + 1j * k * step
-    return out
+    return out.reshape(principal.shape)
 
 
 def is_real_pole(
@@ -723,10 +727,10 @@ def modes_from_poles(poles_s: np.ndarray, min_frequency_hz: float = MIN_MODE_FRE
     for pole in np.asarray(poles_s, dtype=complex).ravel():
         if not np.isfinite(pole) or not is_mode_pole(pole):
             continue
-        wn = abs(pole)
-        if wn / (2 * math.pi) < min_frequency_hz:
+        mode = pole_mode(pole)
+        if mode.frequency_hz < min_frequency_hz:
             continue
-        modes.append(Mode(frequency_hz=float(wn / (2 * math.pi)), damping_ratio=float(-pole.real / wn)))
+        modes.append(mode)
     modes.sort(key=lambda mode: mode.frequency_hz)
     return modes
 

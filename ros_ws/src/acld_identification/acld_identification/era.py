@@ -43,6 +43,7 @@ import numpy as np
 from scipy.linalg import block_diag, logm
 from scipy.signal import lfilter
 
+from acld_core.linsys import pole_mode, sampled_poles_to_s
 from acld_identification import modal
 from acld_identification.errors import IdentificationError
 
@@ -333,10 +334,8 @@ def grade_mode(eigenvalue: complex, dt: float, emac_output: float, emac_input: f
     residues : ndarray, shape (outputs, inputs)
         C_i B_i of the mode (complex), for the MPC and the shape.
     """
-    s_pole = np.log(complex(eigenvalue)) / dt
-    wn = abs(s_pole)
-    zeta = -s_pole.real / wn
-    frequency = wn / (2 * math.pi)
+    s_mode = pole_mode(sampled_poles_to_s(complex(eigenvalue), dt))
+    frequency, zeta = s_mode.frequency_hz, s_mode.damping_ratio
     residues = np.atleast_2d(np.asarray(residues, dtype=complex))
     indicator = float(emac_output * emac_input)
     collinearity = mpc(residues)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from acld_core.linsys import PlantModel
+from acld_core.linsys import PlantModel, pole_mode, sampled_poles_to_s
 from acld_identification import closed_loop as loop
 from acld_identification import era, modal, refine, uncertainty
 from acld_identification import stabilization as stab
@@ -188,12 +188,12 @@ def _with_poles(model: era.EraResult, ref: refine.Refined) -> era.EraResult:
     for mode in model.modes:
         i = int(np.argmin(np.abs(ref.start_poles - mode.eigenvalue)))
         lam = complex(ref.poles[i])
-        s_pole = np.log(lam) / model.dt
+        s_mode = pole_mode(sampled_poles_to_s(lam, model.dt))
         modes.append(
             replace(
                 mode,
-                frequency_hz=float(abs(s_pole) / (2 * np.pi)),
-                damping_ratio=float(-s_pole.real / abs(s_pole)),
+                frequency_hz=s_mode.frequency_hz,
+                damping_ratio=s_mode.damping_ratio,
                 eigenvalue=lam,
             )
         )

@@ -27,7 +27,6 @@ Markov parameters: theory and experiments", J. Guidance, Control, and Dynamics 1
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,7 @@ import scipy.linalg
 from numpy.lib.stride_tricks import sliding_window_view
 
 from acld_identification.errors import IdentificationError
+from acld_identification.segments import pairs_u, pairs_y, segments, unit_rms_scales
 
 #: Mean-square one-step residual (of unit-RMS scaled outputs) below which a fit is exact.
 EXACT_FIT = 1e-20
@@ -77,36 +77,6 @@ class OkidResult:
     residual_rms: np.ndarray
     rows: int
     exact: bool = False
-
-
-def _segments(u, y) -> list[tuple[np.ndarray, np.ndarray]]:
-    if isinstance(u, np.ndarray) or not isinstance(u, Sequence):
-        u, y = [u], [y]
-    if not isinstance(y, Sequence) or len(u) != len(y):
-        raise IdentificationError("u and y must both be arrays or equally long lists of segments")
-    pairs = []
-    for index, (u_seg, y_seg) in enumerate(zip(u, y, strict=True)):
-        u_seg = np.atleast_2d(np.asarray(u_seg, dtype=float))
-        y_seg = np.atleast_2d(np.asarray(y_seg, dtype=float))
-        if u_seg.ndim != 2 or y_seg.ndim != 2:
-            raise IdentificationError(f"segment {index}: u and y must be 2-D (channels, samples)")
-        if u_seg.shape[1] != y_seg.shape[1]:
-            raise IdentificationError(
-                f"segment {index}: u has {u_seg.shape[1]} samples, y has {y_seg.shape[1]}; expected equal"
-            )
-        if not (np.all(np.isfinite(u_seg)) and np.all(np.isfinite(y_seg))):
-            raise IdentificationError(f"segment {index}: u or y holds NaN or infinite samples")
-        pairs.append((u_seg, y_seg))
-    if not pairs:
-        raise IdentificationError("no data segments given")
-    m, q = pairs[0][0].shape[0], pairs[0][1].shape[0]
-    for index, (u_seg, y_seg) in enumerate(pairs):
-        if u_seg.shape[0] != m or y_seg.shape[0] != q:
-            raise IdentificationError(
-                f"segment {index} has {u_seg.shape[0]} inputs and {y_seg.shape[0]} outputs; "
-                f"segment 0 has {m} and {q}"
-            )
-    return pairs
 
 
 def _regressor(u: np.ndarray, y: np.ndarray, p: int, start: int, stop: int) -> np.ndarray:
@@ -158,7 +128,7 @@ def okid(
     IdentificationError
         Bad shapes, non-finite data, or fewer equations than unknowns.
     """
-    pairs = _segments(u, y)
+    pairs = segments(u, y)
     m, q = pairs[0][0].shape[0], pairs[0][1].shape[0]
     if not isinstance(n_markov, (int, np.integer)) or n_markov < 1:
         raise IdentificationError(f"n_markov must be a positive integer, got {n_markov!r}")
@@ -188,13 +158,7 @@ def okid(
         )
 
     # Scale channels to unit RMS for conditioning; undone on the Markov parameters.
-    u_scale = np.sqrt(np.mean(np.hstack([seg_u for seg_u, _ in pairs]) ** 2, axis=1))
-    y_scale = np.sqrt(np.mean(np.hstack([seg_y for _, seg_y in pairs]) ** 2, axis=1))
-    for name, scale in (("u", u_scale), ("y", y_scale)):
-        if np.any(scale == 0):
-            raise IdentificationError(
-                f"{name} has a channel that is identically zero: {np.flatnonzero(scale == 0)}"
-            )
+    u_scale, y_scale = unit_rms_scales(pairs)
 
     R = _triangular_factor(pairs, u_scale, y_scale, p_max, columns + q, rows, progress)
 
@@ -364,14 +328,6 @@ def lag_products(v: np.ndarray, p: int) -> np.ndarray:
     # r[a, b, k] = sum_t v_a(t) v_b(t - p + k): lag d = p - k
     r = scipy.fft.irfft(spectra, size, axis=2)[:, :, : p + 1]
     return np.ascontiguousarray(r[:, :, ::-1].transpose(2, 0, 1))
-
-
-def pairs_u(pairs):
-    return [seg_u for seg_u, _ in pairs]
-
-
-def pairs_y(pairs):
-    return [seg_y for _, seg_y in pairs]
 
 
 def system_markov(D: np.ndarray, observer_markov: np.ndarray, n_markov: int) -> np.ndarray:

@@ -53,7 +53,10 @@ from scipy.signal import lfilter
 from scipy.stats import t as student_t
 
 from acld_core.contract import INTERVAL_LEVEL
+from acld_core.linsys import sampled_poles_to_s
 from acld_identification import modal
+from acld_identification.errors import IdentificationError
+from acld_identification.segments import unit_rms_scales
 
 #: Contiguous blocks of samples for the sandwich covariance.
 BLOCKS = 20
@@ -257,12 +260,12 @@ def refine(
     columns = (m + 1) * int(modal.widths(np.r_[complex_poles, fixed]).sum()) + m
     if samples < max(20 * columns, 2 * blocks * 10):
         return None
-    u_scale = np.sqrt(np.mean(np.hstack([u for u, _ in data]) ** 2, axis=1))
-    y_scale = np.sqrt(np.mean(np.hstack([y for _, y in data]) ** 2, axis=1))
-    if np.any(u_scale == 0) or np.any(y_scale == 0):
+    try:
+        u_scale, y_scale = unit_rms_scales(data)
+    except IdentificationError:
         return None
     scaled = [(u / u_scale[:, None], y / y_scale[:, None]) for u, y in data]
-    s0 = np.log(complex_poles) / dt
+    s0 = sampled_poles_to_s(complex_poles, dt)
     f0 = np.abs(s0) / (2 * math.pi)
     z0 = -s0.real / np.abs(s0)
     if np.any(z0 <= 0) or np.any(z0 >= 0.5):

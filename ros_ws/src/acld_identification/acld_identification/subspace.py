@@ -44,7 +44,7 @@ from scipy.signal import correlate
 
 from acld_identification import era, modal
 from acld_identification.errors import IdentificationError
-from acld_identification.okid import _segments
+from acld_identification.segments import pairs_u, pairs_y, segments, unit_rms_scales
 
 
 @dataclass(frozen=True)
@@ -235,7 +235,7 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
     IdentificationError
         Bad shapes or values, a zero channel, or fewer Hankel columns than twice its rows.
     """
-    pairs = _segments(u, y)
+    pairs = segments(u, y)
     if not isinstance(horizon, (int, np.integer)) or horizon < 2:
         raise IdentificationError(f"horizon must be an integer >= 2, got {horizon!r}")
     if not isinstance(blocks, (int, np.integer)) or blocks < 1:
@@ -250,13 +250,7 @@ def factor(u, y, horizon: int, blocks: int = 1) -> SubspaceFactor:
             f"at least {2 * width + 2 * s - 1} samples are needed, "
             f"{sum(seg_u.shape[1] for seg_u, _ in pairs)} given"
         )
-    u_scale = np.sqrt(np.mean(np.hstack([seg_u for seg_u, _ in pairs]) ** 2, axis=1))
-    y_scale = np.sqrt(np.mean(np.hstack([seg_y for _, seg_y in pairs]) ** 2, axis=1))
-    for name, scale in (("u", u_scale), ("y", y_scale)):
-        if np.any(scale == 0):
-            raise IdentificationError(
-                f"{name} has a channel that is identically zero: {np.flatnonzero(scale == 0)}"
-            )
+    u_scale, y_scale = unit_rms_scales(pairs)
     # Hankel columns numbered over all segments; block k holds columns k*per .. (k+1)*per - 1.
     per = columns / blocks
     grams: list = [None] * blocks  # a block's first share is kept as computed, later ones added
@@ -503,21 +497,13 @@ def subspace(u, y, order: int, horizon: int | None = None) -> SubspaceModel:
     IdentificationError
         Bad data, too few samples for the horizon, or an order the horizon cannot hold.
     """
-    pairs = _segments(u, y)
+    pairs = segments(u, y)
     if not isinstance(order, (int, np.integer)) or order < 1:
         raise IdentificationError(f"order must be a positive integer, got {order!r}")
     q = pairs[0][1].shape[0]
     horizon = horizon_for(int(order), q) if horizon is None else horizon
     fac = factor(pairs_u(pairs), pairs_y(pairs), horizon)
     return realize(fac, pairs, int(order))
-
-
-def pairs_u(pairs):
-    return [seg_u for seg_u, _ in pairs]
-
-
-def pairs_y(pairs):
-    return [seg_y for _, seg_y in pairs]
 
 
 def grade(A: np.ndarray, B: np.ndarray, C: np.ndarray, gamma: np.ndarray, dt: float):

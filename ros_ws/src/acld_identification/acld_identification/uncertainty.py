@@ -27,6 +27,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from acld_core.contract import INTERVAL_LEVEL
+from acld_core.linsys import pole_mode, sampled_poles_to_s
 from acld_identification import modal
 from acld_identification.errors import IdentificationError
 from acld_identification.stabilization import admissible
@@ -51,8 +52,8 @@ def poles(A: np.ndarray, dt: float) -> list[Pole]:
     """Oscillatory poles of a discrete A (upper half plane) as (frequency Hz, damping)."""
     lam = np.linalg.eigvals(np.atleast_2d(A)).astype(complex)
     lam = lam[modal.is_mode(lam)]
-    s_poles = np.log(lam) / dt
-    return [Pole(float(abs(p) / (2 * math.pi)), float(-p.real / abs(p))) for p in s_poles]
+    modes = [pole_mode(s) for s in sampled_poles_to_s(lam, dt)]
+    return [Pole(mode.frequency_hz, mode.damping_ratio) for mode in modes]
 
 
 def match(modes, replicate, dt: float, priority=None) -> np.ndarray:

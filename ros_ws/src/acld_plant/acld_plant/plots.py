@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -28,6 +29,15 @@ from acld_plant.viscoelastic import (
     complex_shear_modulus,
     fit_adf,
 )
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write (120 dpi) and close a figure; the folder is made when missing."""
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def modulus_figure(
@@ -77,11 +87,7 @@ def modulus_figure(
     ax_eta.set_ylabel("loss factor G''/G'")
     ax_eta.set_xlabel("frequency (Hz)")
     ax_eta.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def bode_figure(
@@ -128,11 +134,7 @@ def bode_figure(
     for ax in axes.flat:
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize="small")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def authority_figure(
@@ -163,8 +165,4 @@ def authority_figure(
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -284,29 +284,6 @@ class SimulatorStats:
     plant_changed_at: int
 
 
-def zoh_matrices(A: np.ndarray, B: np.ndarray, step_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization of ``x' = A x + B u`` over ``step_s`` seconds:
-    :func:`acld_core.linsys.zoh_matrices` for a positive step (the simulator's internal step).
-
-    Parameters
-    ----------
-    A : ndarray, shape (n, n)
-    B : ndarray, shape (n, m)
-    step_s : float
-        Hold interval in s, positive.
-
-    Returns
-    -------
-    Ad : ndarray, shape (n, n)
-        ``expm(A step_s)``.
-    Bd : ndarray, shape (n, m)
-        ``integral_0^step_s expm(A s) ds B``.
-    """
-    if not (math.isfinite(step_s) and step_s > 0):
-        raise SimulatorError(f"step_s must be a positive time in s, got {step_s!r}")
-    return linsys.zoh_matrices(A, B, step_s)
-
-
 def physical_state_indices(model: PlantModel) -> np.ndarray | None:
     """Indices of the model's physical states (displacements and velocities), from ``meta``.
 
@@ -493,7 +470,7 @@ class BeamSimulator:
             raise SimulatorError(f"model inputs must be {PLANT_INPUTS}, got {tuple(model.inputs)}")
         if tuple(model.outputs) != PLANT_OUTPUTS:
             raise SimulatorError(f"model outputs must be {PLANT_OUTPUTS}, got {tuple(model.outputs)}")
-        Ad, Bd = zoh_matrices(model.A, model.B, 1.0 / self.internal_rate_hz)
+        Ad, Bd = linsys.zoh_matrices(model.A, model.B, 1.0 / self.internal_rate_hz)
         Phi = np.linalg.matrix_power(Ad, self.substeps)
         Gamma = np.zeros_like(Bd)
         power = np.eye(Ad.shape[0])

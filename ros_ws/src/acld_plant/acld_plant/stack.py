@@ -28,12 +28,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from acld_core.contract import STACKS
 from acld_core.safe_files import load_plain_yaml, read_text
 from acld_plant.errors import StackError, ViscoelasticError
 from acld_plant.viscoelastic import MATERIALS, FractionalZener
 
 STACK_FORMAT = "acld-stack/1"
-BUILTIN_STACKS = ("paper", "stiff")
 #: Speaker force limit of a rig whose stack file does not state one, N (see :class:`Rig`).
 DEFAULT_SPEAKER_FORCE_LIMIT_N = 10.0
 #: Size limit of a stack file, bytes (the shipped files are about 3 kB).
@@ -175,19 +175,17 @@ def load_stack(name_or_path: str | Path | Stack) -> Stack:
     """
     if isinstance(name_or_path, Stack):
         return name_or_path
-    if isinstance(name_or_path, str) and name_or_path in BUILTIN_STACKS:
+    if isinstance(name_or_path, str) and name_or_path in STACKS:
         resource = resources.files("acld_plant").joinpath("data", f"{name_or_path}.yaml")
         text = resource.read_text(encoding="utf-8")
         return stack_from_document(
             _parse(text, f"built-in stack {name_or_path!r}"), f"builtin:{name_or_path}"
         )
     if not isinstance(name_or_path, (str, Path)):
-        raise StackError(f"stack must be a name {BUILTIN_STACKS} or a file path, got {name_or_path!r}")
+        raise StackError(f"stack must be a name {STACKS} or a file path, got {name_or_path!r}")
     path = Path(name_or_path)
     if not path.exists():
-        raise StackError(
-            f"stack {str(name_or_path)!r} is neither a built-in stack {BUILTIN_STACKS} nor a file"
-        )
+        raise StackError(f"stack {str(name_or_path)!r} is neither a built-in stack {STACKS} nor a file")
     text = read_text(path, "stack file", max_bytes=MAX_STACK_FILE_BYTES, error=StackError)
     return stack_from_document(_parse(text, f"stack file {path}"), str(path))
 
