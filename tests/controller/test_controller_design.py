@@ -21,7 +21,8 @@ from acld_controller.design_cli import main
 from acld_controller.loop import close_loop, sampled_design_plant
 from acld_core.contract import ACTUATION_DELAY_S
 from acld_core.formats import write_plant
-from acld_core.linsys import frequency_response, zoh
+from acld_core.linsys import frequency_response
+from acld_core.sampling import zoh
 
 DT = 0.005
 

@@ -22,7 +22,9 @@ from acld_controller.hinf import (
     wplane_plant,
 )
 from acld_controller.loop import close_loop
-from acld_core.linsys import frequency_response, hinf_norm, zoh
+from acld_core.linsys import frequency_response
+from acld_core.reduction import hinf_norm
+from acld_core.sampling import zoh
 
 DT = 0.005
 

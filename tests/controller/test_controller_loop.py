@@ -12,15 +12,9 @@ from scipy.signal import cont2discrete
 
 from acld_controller.loop import close_loop
 from acld_core.errors import LinearSystemError
-from acld_core.linsys import (
-    PlantModel,
-    frequency_response,
-    inverse_tustin,
-    modal_truncation,
-    prewarp_constant,
-    tustin,
-    zoh,
-)
+from acld_core.linsys import PlantModel, frequency_response
+from acld_core.reduction import modal_truncation
+from acld_core.sampling import inverse_tustin, prewarp_constant, tustin, zoh
 
 DT = 0.005
 

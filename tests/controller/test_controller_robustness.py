@@ -13,7 +13,7 @@ from controller_plants import modal_plant
 from acld_controller.design import built_in_plant, cached_design, loop_modes
 from acld_controller.loop import close_loop
 from acld_controller.robustness import TEMPERATURES_C, assess, eq18_bound, matched_effort, voltage_response
-from acld_core.linsys import zoh
+from acld_core.sampling import zoh
 
 DT = 0.005
 

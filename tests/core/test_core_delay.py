@@ -1,4 +1,4 @@
-"""Zero-order hold with an input delay (acld_core.linsys.zoh_delayed) against a fine-step
+"""Zero-order hold with an input delay (acld_core.sampling.zoh_delayed) against a fine-step
 simulation of the continuous plant, and its limits: d = 0 is the plain ZOH, d = T one sample."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import pytest
 import scipy.linalg
 
 from acld_core.errors import LinearSystemError
-from acld_core.linsys import PlantModel, zoh, zoh_delayed
+from acld_core.linsys import PlantModel
+from acld_core.sampling import zoh, zoh_delayed
 
 T = 0.005
 INPUTS = ("speaker_force", "control_voltage")

@@ -15,16 +15,13 @@ from acld_core.linsys import (
     SAMPLED_REAL_FLOOR,
     SAMPLED_REAL_FRACTION,
     PlantModel,
-    balanced_truncation,
-    hinf_norm,
     is_mode_pole,
     is_real_pole,
     modal_properties,
     modes_from_poles,
-    zoh,
-    zoh_delayed,
-    zoh_matrices,
 )
+from acld_core.reduction import balanced_truncation, hinf_norm
+from acld_core.sampling import zoh, zoh_delayed, zoh_matrices
 
 
 def oscillator(frequency_hz: float, damping: float) -> tuple[np.ndarray, ...]:

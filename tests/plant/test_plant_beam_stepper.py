@@ -14,13 +14,13 @@ import pytest
 
 from acld_core.linsys import PlantModel
 from acld_plant.beam_stepper import BeamStepper, TimingBuffer
-from acld_plant.simulator import (
+from acld_plant.simulator import BeamSimulator
+from acld_plant.voltage_gate import (
     ACCEPTED,
     DUPLICATE,
     EXPIRED,
     FORGED,
     MULTIPLE_SOURCES,
-    BeamSimulator,
     VoltageGate,
 )
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from acld_core import linsys
+from acld_core import sampling
 from acld_core.linsys import PlantModel
 from acld_plant.errors import AcldPlantError, SimulatorError
 from acld_plant.simulator import BeamSimulator
@@ -68,11 +68,11 @@ def test_the_internal_step_is_the_foundation_zero_order_hold():
     model = modal_model()
     sim = BeamSimulator(model, sample_rate_hz=FS, internal_rate_hz=1000.0, sensor_noise_m=0.0)
     Ad, Bd = sim.internal_matrices
-    Ad_ref, Bd_ref = linsys.zoh_matrices(model.A, model.B, 1e-3)
+    Ad_ref, Bd_ref = sampling.zoh_matrices(model.A, model.B, 1e-3)
     np.testing.assert_array_equal(Ad, Ad_ref)
     np.testing.assert_array_equal(Bd, Bd_ref)
     # One internal step of zoh() on the plant is the same map.
-    sampled = linsys.zoh(model, 1e-3)
+    sampled = sampling.zoh(model, 1e-3)
     np.testing.assert_allclose(Ad, sampled.A, rtol=1e-12, atol=0)
     np.testing.assert_allclose(Bd, sampled.B, rtol=1e-12, atol=0)
 

@@ -1,7 +1,7 @@
 """Hostile neighbours on the actuator (issue 16): forged stamps, floods, a second publisher.
 
 The beam applies a voltage only if its stamp is one of its own recent samples
-(:class:`acld_plant.simulator.VoltageGate`, tested here in-process), refuses and counts the
+(:class:`acld_plant.voltage_gate.VoltageGate`, tested here in-process), refuses and counts the
 others, reports more than one publisher of the voltage topic at ERROR and, with
 ``voltage_source_policy`` ``refuse-multiple``, holds 0 V until one remains. Clamping shows in
 the diagnostics level. All traffic stays on loopback, bounded in count and time.
@@ -30,7 +30,8 @@ from robustness_graph import (
 )
 
 from acld_plant.errors import SimulatorError
-from acld_plant.simulator import (
+from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
+from acld_plant.voltage_gate import (
     ACCEPTED,
     DUPLICATE,
     EXPIRED,
@@ -38,7 +39,6 @@ from acld_plant.simulator import (
     MULTIPLE_SOURCES,
     VoltageGate,
 )
-from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
 from acld_ros.topics import SIGNAL_QOS, stamp_to_ns
 
 ORIGIN = 1_797_000_000_000_000_000  # a realtime beam's t0 on the wall clock, ns

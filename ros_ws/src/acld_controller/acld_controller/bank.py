@@ -53,7 +53,8 @@ from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdOptions, pd_wplane
 from acld_controller.plugins import installed_plugins, load_plugin, plugin_source
 from acld_core.contract import CONTROLLER_OFF, CONTROLLERS, SAMPLE_PERIOD_S
-from acld_core.linsys import Matrices, PlantModel, tustin
+from acld_core.linsys import Matrices, PlantModel
+from acld_core.sampling import tustin
 
 #: Largest plausible laser reading, m: the beam is 0.3 m long; a larger value is refused
 #: (counted in ``rejected_samples``) instead of driving the laws' states towards overflow.

@@ -47,8 +47,8 @@ from acld_controller.errors import ControllerFileError
 from acld_core.contract import CONTROLLER_FORMAT, CONTROLLER_OFF, LAW_NAME_PATTERN
 from acld_core.errors import LinearSystemError
 from acld_core.formats import plain_yaml_value, read_format_document
-from acld_core.linsys import tustin, zoh_matrices
 from acld_core.safe_files import expect_mapping, expect_matrix, read_bytes, replace_file
+from acld_core.sampling import tustin, zoh_matrices
 
 #: Largest controller order a controller file may hold (the built-in H-infinity designs have a
 #: few states; a law of this order still runs well within one 5 ms sample period).
@@ -249,7 +249,7 @@ class ControllerFile:
 
 def _bilinear(A, B, C, D, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Tustin without prewarping (``s = 2/dt (z - 1)/(z + 1)``), the balanced form of
-    :func:`acld_core.linsys.tustin` with ``c = 2 / dt``."""
+    :func:`acld_core.sampling.tustin` with ``c = 2 / dt``."""
     n = A.shape[0]
     alpha = dt / 2
     M = np.eye(n) - alpha * A

@@ -67,18 +67,9 @@ from acld_controller.errors import DesignError, SynthesisError
 from acld_controller.loop import channel, check_plant, close_loop, design_delay, sampled_design_plant
 from acld_core import slicot
 from acld_core.contract import CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE, VOLTAGE_LIMIT_V
-from acld_core.linsys import (
-    Matrices,
-    PlantModel,
-    balanced_truncation,
-    frequency_response,
-    hinf_norm,
-    inverse_tustin,
-    modal_truncation,
-    normalize_abcd,
-    sweep_norm,
-    tustin,
-)
+from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd
+from acld_core.reduction import balanced_truncation, hinf_norm, modal_truncation, sweep_norm
+from acld_core.sampling import inverse_tustin, tustin
 
 #: A controller meets its H-infinity level gamma when the closed-loop norm computed
 #: independently of SB10AD (a frequency sweep, or AB13DD) is at most ``gamma (1 +

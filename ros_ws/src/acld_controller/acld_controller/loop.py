@@ -10,9 +10,9 @@ The controller runs at 200 Hz against a beam that holds each voltage over the sa
 3. the controller is designed there in continuous time and mapped back with the same Tustin
    transform.
 
-The maps themselves (:func:`~acld_core.linsys.zoh`, :func:`~acld_core.linsys.zoh_delayed`,
-:func:`~acld_core.linsys.tustin`, :func:`~acld_core.linsys.inverse_tustin`) live in
-:mod:`acld_core.linsys`.
+The maps themselves (:func:`~acld_core.sampling.zoh`, :func:`~acld_core.sampling.zoh_delayed`,
+:func:`~acld_core.sampling.tustin`, :func:`~acld_core.sampling.inverse_tustin`) live in
+:mod:`acld_core.sampling`.
 
 Actuation delay. The voltage that answers sample k acts ``actuation_delay_s`` after the sample
 instant (the computation and the hop to the beam; the beam's ``actuation_delay_s``), so step 1
@@ -43,7 +43,8 @@ import numpy as np
 
 from acld_controller.errors import DesignError
 from acld_core.contract import ACTUATION_DELAY_S, CONTROL_VOLTAGE, SAMPLE_PERIOD_S, SPEAKER_FORCE
-from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd, zoh, zoh_delayed
+from acld_core.linsys import Matrices, PlantModel, frequency_response, normalize_abcd
+from acld_core.sampling import zoh, zoh_delayed
 
 
 def channel(plant: PlantModel, name: str) -> int:

@@ -54,10 +54,9 @@ from acld_core.linsys import (
     is_mode_pole,
     match_poles,
     modes_from_poles,
-    prewarp_constant,
     sampled_poles_to_s,
-    tustin,
 )
+from acld_core.sampling import prewarp_constant, tustin
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from acld_core.contract import (
     SIGNALS,
     TIP_DISPLACEMENT,
 )
-from acld_core.linsys import zoh_matrices
+from acld_core.sampling import zoh_matrices
 from acld_core.signals import encode_vector3_stamped
 from acld_identification.bag import BagWriter, qos_profile, read_info
 from acld_identification.errors import IdentificationError

@@ -46,7 +46,7 @@ timers are dispatched by the executor's turns between two steps.
     then publishes nothing more (it still serves its parameters and diagnostics): a session of
     D s holds D / dt samples of each signal, whenever it is stopped after that.
 
-Voltage sources (:class:`acld_plant.simulator.VoltageGate`): a voltage is applied only if its
+Voltage sources (:class:`acld_plant.voltage_gate.VoltageGate`): a voltage is applied only if its
 stamp is one of the beam's own recent samples (lockstep: the step awaited; realtime: the
 samples published within the watchdog window); others are refused and counted
 (``forged_inputs``, ``expired_inputs``, ``duplicate_inputs``, all of them in
@@ -87,8 +87,9 @@ from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model
 from acld_plant.beam_parameters import BEAM_PARAMETERS, RUNTIME_PARAMETERS, BeamParameters
 from acld_plant.beam_stepper import BeamStepper
-from acld_plant.simulator import BeamSimulator, VoltageGate
+from acld_plant.simulator import BeamSimulator
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N, load_stack
+from acld_plant.voltage_gate import VoltageGate
 from acld_ros.parameters import accept, declare, guard_parameter_sets, refuse
 from acld_ros.spin import GRAPH_POLL_S, SPIN_TURN_S, laser_subscriptions, run_node
 from acld_ros.topics import (

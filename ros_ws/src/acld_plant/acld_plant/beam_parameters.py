@@ -24,7 +24,9 @@ from acld_core.contract import (
 from acld_core.lockstep import MAX_WAIT_SUBSCRIBERS, WAIT_SUBSCRIBERS
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec, comma_list
 from acld_plant.errors import SimulatorError
-from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M, VOLTAGE_SOURCE_POLICIES, delay_steps
+from acld_plant.sample_hold import delay_steps
+from acld_plant.simulator import DEFAULT_SENSOR_NOISE_M
+from acld_plant.voltage_gate import VOLTAGE_SOURCE_POLICIES
 
 #: Inputs ``lockstep_wait_for`` may name.
 WAITABLE_INPUTS: Final = ("control_voltage", "speaker")

@@ -1,7 +1,7 @@
 """What the beam does when time passes and inputs arrive: the two clock modes, without ROS.
 
 :class:`BeamStepper` owns the sample clock of a :class:`~acld_plant.simulator.BeamSimulator`
-and its :class:`~acld_plant.simulator.VoltageGate`, and decides which sample is published when,
+and its :class:`~acld_plant.voltage_gate.VoltageGate`, and decides which sample is published when,
 which inputs act and what is counted. It publishes through three callables given to it (the
 node hands it functions that fill preallocated messages; tests hand it lists), so every rule
 here is tested in-process (``tests/plant/test_plant_beam_stepper.py``).
@@ -44,7 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acld_plant.simulator import ACCEPTED, MULTIPLE_SOURCES, BeamSimulator, VoltageGate
+from acld_plant.simulator import BeamSimulator
+from acld_plant.voltage_gate import ACCEPTED, MULTIPLE_SOURCES, VoltageGate
 
 #: How many timing values (voltage latency, publication lateness) are kept between two reports.
 TIMING_CAPACITY = 2000
@@ -169,7 +170,7 @@ class BeamStepper:
         Lockstep: it acts from ``t_k + actuation_delay_s`` (``now_mono_ns`` is not used).
         Realtime: the same if it arrived by then; if later, it acts from the first internal
         step after its arrival and is counted in :attr:`late_voltages`.
-        Returns the gate's verdict (:data:`~acld_plant.simulator.ACCEPTED` when it is applied).
+        Returns the gate's verdict (:data:`~acld_plant.voltage_gate.ACCEPTED` when it is applied).
         """
         verdict = self.gate.judge(stamp_ns)
         if self.lockstep and stamp_ns == self._await_ns and verdict in (ACCEPTED, MULTIPLE_SOURCES):

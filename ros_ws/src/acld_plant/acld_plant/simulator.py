@@ -1,52 +1,21 @@
 """Discrete-time simulator of a continuous beam model: zero-order hold, laser noise, input guards.
 
-The simulator is the numerical heart of the ``beam`` node and has no ROS in it. It wraps ANY
-continuous :class:`~acld_plant.statespace.PlantModel` with inputs
-``(speaker_force [N], control_voltage [V])`` and one output ``tip_displacement [m]``.
-
-Time is counted in samples. Sample ``k`` is taken at ``t_k = start_time_s + k * dt`` with
-``dt = 1 / sample_rate_hz``. One call of :meth:`BeamSimulator.advance` integrates the plant from
-``t_k`` to ``t_{k+1}`` with both inputs held (zero-order hold), exactly: the model is discretized
-at the internal rate (``h = 1 / internal_rate_hz``, ``dt = n h`` with an integer ``n``) with the
-exact ZOH map ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] h)``, and the ``n`` internal steps of
-one sample period are composed once into ``x_{k+1} = Phi x_k + Gamma u_k``
-(``Phi = Ad^n``, ``Gamma = sum_i Ad^i Bd``). With inputs held over the whole sample period that is
-identical to stepping the internal rate ``n`` times, at the cost of one matrix-vector product
-per sample.
-
-The laser (the paper's sensor: 20 um accuracy over 0 to 1000 Hz) is modelled as the noise-free
-tip displacement plus white Gaussian noise of standard deviation ``sensor_noise_m`` per sample.
-Its 1000 Hz bandwidth lies far above the 100 Hz Nyquist frequency of the 200 Hz sampling, so
-the sensor's own dynamics are neglected and its noise, aliased into the sampled band, is white.
-The noise of sample ``k`` is a pure function of ``(seed, k)``: runs are reproducible and do not
-depend on how often a sample is read.
-
-Input guards (the voltage is what a controller commands; the plant never sees a bad value):
-
-* a NaN or infinite voltage is refused and counted; the previously applied good value stays
-  held (0 V if there was none), and the refused command does not feed the watchdog;
-* a finite voltage beyond ``+-voltage_limit_v`` is clamped to the limit and counted; it is a
-  valid command;
-* watchdog: when no valid command has arrived for ``watchdog_timeout_s`` (counted in sample
-  time: ``ceil(watchdog_timeout_s * sample_rate_hz)`` samples), the actuator is put at 0 V until
-  a valid command arrives again; each transition into that state is one trip. Before the first
-  command the actuator is at 0 V and the watchdog is not armed.
-* a NaN or infinite speaker force is refused and counted; the previous force stays held.
-
-Which voltage commands reach :meth:`BeamSimulator.command_voltage` at all is decided by a
-:class:`VoltageGate`: only answers to the beam's own recent samples, from one source.
+Owns :class:`BeamSimulator` (no ROS): any continuous :class:`~acld_core.linsys.PlantModel`
+with inputs ``(speaker_force [N], control_voltage [V])`` and output ``tip_displacement [m]``,
+sampled at ``sample_rate_hz`` and integrated exactly (ZOH over ``internal_rate_hz`` steps,
+:func:`acld_plant.sample_hold.period_matrices`); laser noise (m) is a pure function of
+``(seed, k)``. Guards: a non-finite input is refused and counted, an out-of-range one clamped,
+and a watchdog holds 0 V when commands stop. Which voltages reach it is
+:mod:`acld_plant.voltage_gate`; the rules in full are in docs/model.md (Running the beam).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
-from typing import Final
 
 import numpy as np
 
-from acld_core import linsys
 from acld_core.contract import (
     INTERNAL_RATE_HZ,
     PLANT_INPUTS,
@@ -56,6 +25,13 @@ from acld_core.contract import (
 )
 from acld_core.linsys import PlantModel
 from acld_plant.errors import SimulatorError
+from acld_plant.sample_hold import (
+    check_nonnegative,
+    check_positive,
+    delay_steps,
+    period_matrices,
+    physical_state_indices,
+)
 from acld_plant.signals import GaussianSequence
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
 
@@ -66,178 +42,6 @@ DEFAULT_SENSOR_NOISE_M = 20e-6
 SENSOR_NOISE_STREAM = 1
 
 _SPEAKER, _VOLTAGE = 0, 1
-
-#: Parameter ``voltage_source_policy`` of the beam: what it does with more than one publisher
-#: on the voltage topic (see :class:`VoltageGate`).
-VOLTAGE_SOURCE_POLICIES: Final = ("any", "first", "refuse-multiple")
-#: Verdicts of :meth:`VoltageGate.judge`.
-ACCEPTED: Final = "accepted"
-FORGED: Final = "forged"
-EXPIRED: Final = "expired"
-DUPLICATE: Final = "duplicate"
-MULTIPLE_SOURCES: Final = "multiple_sources"
-
-
-@dataclass(frozen=True)
-class GateStats:
-    """Counters of a :class:`VoltageGate`.
-
-    Attributes
-    ----------
-    accepted : int
-        Voltages passed on to the actuator.
-    forged : int
-        Stamps that were never a sample of this beam: off its sample grid, ahead of its newest
-        sample, before its first one, or a sample it never published.
-    expired : int
-        Stamps of its samples older than the window, or older than the voltage last accepted.
-    duplicate : int
-        Second answers to the sample last accepted (refused unless the policy is ``any``).
-    multiple_sources : int
-        Voltages refused because more than one publisher was on the topic
-        (policy ``refuse-multiple``).
-    publishers : int
-        Publishers on the voltage topic at the last count.
-    """
-
-    accepted: int
-    forged: int
-    expired: int
-    duplicate: int
-    multiple_sources: int
-    publishers: int
-
-    @property
-    def refused_stamps(self) -> int:
-        """Voltages refused for their stamp (forged, expired or duplicate)."""
-        return self.forged + self.expired + self.duplicate
-
-
-class VoltageGate:
-    """Which voltage commands the beam applies: answers to its own recent samples, one source.
-
-    The contract stamps a voltage with the laser sample it answers, so a voltage is applied
-    only if its stamp is one of the samples the beam published within the last
-    ``window_samples`` sample periods (lockstep: 1, the step being awaited; realtime: the
-    watchdog window). Every other voltage is refused and counted by kind (see
-    :class:`GateStats`). With policy ``first`` or ``refuse-multiple`` only the first answer to
-    a sample is applied; with ``any`` a later answer to the same sample replaces it. With
-    ``refuse-multiple``, while more than one publisher is on the voltage topic
-    (:meth:`set_publishers`), every voltage is refused and :attr:`holding` is True: the beam
-    then holds its actuator at 0 V until one publisher remains.
-
-    Parameters
-    ----------
-    sample_period_ns : int
-        The beam's sample period, ns (positive).
-    origin_ns : int
-        Stamp of sample 0, ns: every sample's stamp is ``origin_ns + k * sample_period_ns``.
-    window_samples : int
-        Number of newest sample periods whose samples may be answered (>= 1).
-    policy : str
-        One of :data:`VOLTAGE_SOURCE_POLICIES`.
-    """
-
-    def __init__(
-        self, sample_period_ns: int, origin_ns: int, window_samples: int, policy: str = "refuse-multiple"
-    ) -> None:
-        if (
-            isinstance(sample_period_ns, bool)
-            or not isinstance(sample_period_ns, int)
-            or sample_period_ns <= 0
-        ):
-            raise SimulatorError(f"sample_period_ns must be a positive integer, got {sample_period_ns!r}")
-        if policy not in VOLTAGE_SOURCE_POLICIES:
-            raise SimulatorError(f"policy must be one of {VOLTAGE_SOURCE_POLICIES}, got {policy!r}")
-        self.sample_period_ns = sample_period_ns
-        self.origin_ns = int(origin_ns)
-        self.policy = policy
-        self.window_samples = 1
-        self.set_window(window_samples)
-        self._recent: deque[int] = deque()
-        self._recent_set: set[int] = set()
-        self._first_ns: int | None = None
-        self._last_accepted_ns: int | None = None
-        self._publishers = 0
-        self._counts = dict.fromkeys((ACCEPTED, FORGED, EXPIRED, DUPLICATE, MULTIPLE_SOURCES), 0)
-
-    def set_window(self, window_samples: int) -> None:
-        """Set how many newest sample periods may be answered (>= 1)."""
-        if isinstance(window_samples, bool) or not isinstance(window_samples, int) or window_samples < 1:
-            raise SimulatorError(f"window_samples must be an integer >= 1, got {window_samples!r}")
-        self.window_samples = window_samples
-
-    def published(self, stamp_ns: int) -> None:
-        """Record a sample the beam has just published (stamps strictly increasing)."""
-        stamp_ns = int(stamp_ns)
-        if self._recent and stamp_ns <= self._recent[-1]:
-            raise SimulatorError(f"sample stamps must increase: {stamp_ns} after {self._recent[-1]} ns")
-        if self._first_ns is None:
-            self._first_ns = stamp_ns
-        self._recent.append(stamp_ns)
-        self._recent_set.add(stamp_ns)
-        oldest_allowed = stamp_ns - (self.window_samples - 1) * self.sample_period_ns
-        while self._recent[0] < oldest_allowed:
-            self._recent_set.discard(self._recent.popleft())
-
-    def set_publishers(self, count: int) -> None:
-        """Record how many publishers the voltage topic has now."""
-        self._publishers = max(0, int(count))
-
-    @property
-    def holding(self) -> bool:
-        """True while policy ``refuse-multiple`` refuses every voltage (more than one source)."""
-        return self.policy == "refuse-multiple" and self._publishers > 1
-
-    @property
-    def multiple_sources(self) -> bool:
-        """True while more than one publisher is on the voltage topic."""
-        return self._publishers > 1
-
-    def judge(self, stamp_ns: int) -> str:
-        """The verdict on a voltage stamped ``stamp_ns``: :data:`ACCEPTED` or why not.
-
-        Stamps are judged first, so a verdict of :data:`MULTIPLE_SOURCES` means the stamp was
-        a valid answer (a lockstep beam counts the step as answered) that the policy refused.
-        """
-        stamp_ns = int(stamp_ns)
-        verdict = self._judge_stamp(stamp_ns)
-        if verdict == ACCEPTED and self.holding:
-            verdict = MULTIPLE_SOURCES
-        elif verdict == ACCEPTED:
-            self._last_accepted_ns = stamp_ns
-        self._counts[verdict] += 1
-        return verdict
-
-    def _judge_stamp(self, stamp_ns: int) -> str:
-        if stamp_ns in self._recent_set:
-            last = self._last_accepted_ns
-            if last is not None and stamp_ns < last:
-                return EXPIRED
-            if last is not None and stamp_ns == last and self.policy != "any":
-                return DUPLICATE
-            return ACCEPTED
-        on_grid = (stamp_ns - self.origin_ns) % self.sample_period_ns == 0
-        if (
-            on_grid
-            and self._recent
-            and self._first_ns is not None
-            and self._first_ns <= stamp_ns < self._recent[0]
-        ):
-            return EXPIRED
-        return FORGED
-
-    def stats(self) -> GateStats:
-        """Snapshot of the counters."""
-        c = self._counts
-        return GateStats(
-            accepted=c[ACCEPTED],
-            forged=c[FORGED],
-            expired=c[EXPIRED],
-            duplicate=c[DUPLICATE],
-            multiple_sources=c[MULTIPLE_SOURCES],
-            publishers=self._publishers,
-        )
 
 
 @dataclass(frozen=True)
@@ -282,80 +86,6 @@ class SimulatorStats:
     speaker_force_n: float
     plant_changes: int
     plant_changed_at: int
-
-
-def physical_state_indices(model: PlantModel) -> np.ndarray | None:
-    """Indices of the model's physical states (displacements and velocities), from ``meta``.
-
-    ``meta["state_slices"]`` (the beam model's ``displacement`` and ``velocity`` ranges,
-    ``[start, stop]`` each), ``meta["physical_states"]`` (a list of state indices) or
-    ``meta["n_physical_states"]`` (the first n states) is honoured; None when the model does
-    not say.
-    """
-    meta = model.meta or {}
-    slices = meta.get("state_slices")
-    if isinstance(slices, dict) and "displacement" in slices and "velocity" in slices:
-        indices = np.concatenate([np.arange(*slices["displacement"]), np.arange(*slices["velocity"])])
-    elif "physical_states" in meta:
-        indices = np.asarray(meta["physical_states"], dtype=int).ravel()
-    elif "n_physical_states" in meta:
-        indices = np.arange(int(meta["n_physical_states"]))
-    else:
-        return None
-    if indices.size and (indices.min() < 0 or indices.max() >= model.n_states):
-        raise SimulatorError(
-            f"meta physical state indices must lie in [0, {model.n_states}), got {indices.tolist()}"
-        )
-    return indices
-
-
-def _check_positive(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as err:
-        raise SimulatorError(f"{name} must be a number, got {value!r}") from err
-    if not (math.isfinite(value) and value > 0):
-        raise SimulatorError(f"{name} must be positive and finite, got {value!r}")
-    return value
-
-
-def delay_steps(actuation_delay_s: float, internal_rate_hz: float, substeps: int) -> int:
-    """The actuation delay in internal steps; SimulatorError unless a whole number in 0..substeps.
-
-    Parameters
-    ----------
-    actuation_delay_s : float
-        Delay, s: from 0 to one sample period (``substeps / internal_rate_hz``), a multiple of
-        the internal step ``1 / internal_rate_hz`` (to 1e-9 of a step).
-    internal_rate_hz : float
-        Internal rate, Hz.
-    substeps : int
-        Internal steps per sample period.
-    """
-    delay = _check_nonnegative("actuation_delay_s", actuation_delay_s)
-    steps = delay * internal_rate_hz
-    whole = round(steps)
-    if abs(steps - whole) > 1e-9 * max(1.0, steps):
-        raise SimulatorError(
-            f"actuation_delay_s ({delay:g} s) must be a multiple of the internal step "
-            f"({1.0 / internal_rate_hz:g} s, 1 / internal_rate_hz)"
-        )
-    if whole > substeps:
-        raise SimulatorError(
-            f"actuation_delay_s ({delay:g} s) must be at most one sample period "
-            f"({substeps / internal_rate_hz:g} s)"
-        )
-    return int(whole)
-
-
-def _check_nonnegative(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as err:
-        raise SimulatorError(f"{name} must be a number, got {value!r}") from err
-    if not (math.isfinite(value) and value >= 0):
-        raise SimulatorError(f"{name} must be non-negative and finite, got {value!r}")
-    return value
 
 
 class BeamSimulator:
@@ -407,8 +137,8 @@ class BeamSimulator:
         speaker_force_limit_n: float = DEFAULT_SPEAKER_FORCE_LIMIT_N,
         actuation_delay_s: float = 0.0,
     ) -> None:
-        self.sample_rate_hz = _check_positive("sample_rate_hz", sample_rate_hz)
-        self.internal_rate_hz = _check_positive("internal_rate_hz", internal_rate_hz)
+        self.sample_rate_hz = check_positive("sample_rate_hz", sample_rate_hz)
+        self.internal_rate_hz = check_positive("internal_rate_hz", internal_rate_hz)
         ratio = self.internal_rate_hz / self.sample_rate_hz
         substeps = round(ratio)
         if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
@@ -430,7 +160,7 @@ class BeamSimulator:
         self.voltage_limit_v = 0.0
         self.set_voltage_limit(voltage_limit_v)
         self.set_watchdog_timeout(watchdog_timeout_s)
-        self.speaker_force_limit_n = _check_positive("speaker_force_limit_n", speaker_force_limit_n)
+        self.speaker_force_limit_n = check_positive("speaker_force_limit_n", speaker_force_limit_n)
         self.delay_steps = delay_steps(actuation_delay_s, self.internal_rate_hz, self.substeps)
         self.actuation_delay_s = self.delay_steps / self.internal_rate_hz
 
@@ -470,21 +200,9 @@ class BeamSimulator:
             raise SimulatorError(f"model inputs must be {PLANT_INPUTS}, got {tuple(model.inputs)}")
         if tuple(model.outputs) != PLANT_OUTPUTS:
             raise SimulatorError(f"model outputs must be {PLANT_OUTPUTS}, got {tuple(model.outputs)}")
-        Ad, Bd = linsys.zoh_matrices(model.A, model.B, 1.0 / self.internal_rate_hz)
-        Phi = np.linalg.matrix_power(Ad, self.substeps)
-        Gamma = np.zeros_like(Bd)
-        power = np.eye(Ad.shape[0])
-        for _ in range(self.substeps):
-            Gamma += power @ Bd
-            power = Ad @ power
-        # S_j: the state at t_{k+1} per unit of input held from internal step j to the end,
-        # sum_{i < n - j} Ad^i Bd (S_0 = Gamma, S_n = 0); one column per input, contiguous.
+        Ad, Bd, Phi, Gamma, S = period_matrices(model.A, model.B, self.internal_rate_hz, self.substeps)
+        # S_j per input (one contiguous column each), for the changes within a period.
         n = self.substeps
-        S = np.zeros((n + 1, *Bd.shape))
-        power = np.eye(Ad.shape[0])
-        for i in range(n):
-            S[n - 1 - i] = S[n - i] + power @ Bd
-            power = Ad @ power
         self._S = [[np.ascontiguousarray(S[j][:, c]) for j in range(n + 1)] for c in range(Bd.shape[1])]
         self._model = model
         self._Ad, self._Bd = Ad, Bd
@@ -515,8 +233,9 @@ class BeamSimulator:
         The model is re-discretized. When both models have the same number of states (the
         beam model keeps one state ordering across temperatures) the whole state vector is
         carried over, so displacements and velocities are continuous. Otherwise both models
-        must name their physical states in ``meta`` (see :func:`physical_state_indices`), in
-        the same number; those are carried over and the new internal states start at zero.
+        must name their physical states in ``meta``
+        (:func:`~acld_plant.sample_hold.physical_state_indices`), in the same number; those
+        are carried over and the new internal states start at zero.
         Held inputs, counters and the sample clock are kept.
 
         Raises
@@ -558,7 +277,7 @@ class BeamSimulator:
     # ----------------------------------------------------------------- settings
     def set_sensor_noise(self, sensor_noise_m: float) -> None:
         """Set the laser noise standard deviation, m (>= 0)."""
-        self.sensor_noise_m = _check_nonnegative("sensor_noise_m", sensor_noise_m)
+        self.sensor_noise_m = check_nonnegative("sensor_noise_m", sensor_noise_m)
 
     def set_voltage_limit(self, voltage_limit_v: float) -> None:
         """Set the voltage clamp, V (> 0); the held command is re-clamped (not counted).
@@ -566,7 +285,7 @@ class BeamSimulator:
         The re-clamped voltage acts from the last change of the current period on (from its
         start when it had none).
         """
-        self.voltage_limit_v = _check_positive("voltage_limit_v", voltage_limit_v)
+        self.voltage_limit_v = check_positive("voltage_limit_v", voltage_limit_v)
         if hasattr(self, "_u"):
             limit = self.voltage_limit_v
             self._commanded_v = min(max(self._commanded_v, -limit), limit)
@@ -577,7 +296,7 @@ class BeamSimulator:
 
     def set_watchdog_timeout(self, watchdog_timeout_s: float) -> None:
         """Set the watchdog timeout, s (> 0); rounded up to whole samples."""
-        self.watchdog_timeout_s = _check_positive("watchdog_timeout_s", watchdog_timeout_s)
+        self.watchdog_timeout_s = check_positive("watchdog_timeout_s", watchdog_timeout_s)
         self.watchdog_samples = max(1, math.ceil(self.watchdog_timeout_s * self.sample_rate_hz - 1e-9))
 
     # ----------------------------------------------------------------- inputs
