@@ -120,14 +120,14 @@ def _twin(stack, treatment, seconds, seed):
 
 
 def _ours(u, y, dt, truth, inputs):
-    from acld_identification import signals
+    from acld_identification import preprocessing
     from acld_identification.identify import identify
 
     stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(dt * 1e9)
     series = {"tip_displacement": (stamps, y[0])}
     series.update({name: (stamps, u[i]) for i, name in enumerate(inputs)})
     start = time.perf_counter()
-    result = identify(signals.align(series, inputs=inputs), method="auto")
+    result = identify(preprocessing.align(series, inputs=inputs), method="auto")
     seconds = time.perf_counter() - start
     found = [(m.frequency_hz, m.damping_ratio) for m in result.model.modes]
     covered = total = 0

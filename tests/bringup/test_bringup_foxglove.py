@@ -19,8 +19,8 @@ from support import wait_for
 
 from acld_bringup import foxglove_bridge as fb
 from acld_bringup import graph
+from acld_core.aligned_signals import decode_vector3_stamped
 from acld_core.contract import DIAGNOSTICS_TOPIC, FOXGLOVE_NODE, SIGNAL_TYPE, TIP_TOPIC
-from acld_core.signals import decode_vector3_stamped
 
 LAYOUT = Path(fb.__file__).resolve().parents[1] / "config" / "foxglove-layout.json"
 

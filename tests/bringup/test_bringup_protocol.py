@@ -139,7 +139,7 @@ def test_the_chosen_amplitudes_keep_every_loop_under_the_voltage_budget_without_
     tolerance, where the nominal 8 mN white force and 20 um laser noise through a PD with the
     derivative filter at 10 x f1 go well over the budget."""
     from acld_controller.pd import PdOptions
-    from acld_plant.signals import SignalGenerator, SpeakerSignal
+    from acld_plant.waveforms import SignalGenerator, SpeakerSignal
 
     plant = built_in_plant("acpcld", 20.0, "paper")
     hinf = acpcld_hinf

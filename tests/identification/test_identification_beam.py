@@ -12,7 +12,7 @@ from rclpy.serialization import serialize_message
 
 from acld_core.errors import SignalError
 from acld_core.formats import read_plant
-from acld_identification import bag, era, era_cli, signals
+from acld_identification import bag, era, era_cli, preprocessing
 from acld_identification.identify import identify
 from acld_plant.beam import beam_model
 
@@ -69,7 +69,7 @@ def _relative_errors(found, truth):
 def test_beam_first_two_modes_within_targets():
     model, u, y = _beam_session()
     stamps = np.arange(1, y.size + 1, dtype=np.int64) * 5_000_000
-    data = signals.align(
+    data = preprocessing.align(
         {"tip_displacement": (stamps, y), "speaker_force": (stamps, u[0]), "control_voltage": (stamps, u[1])}
     )
     result = identify(data)
@@ -113,7 +113,7 @@ def test_signals_refuse_non_finite_samples_in_one_line():
         "control_voltage": (stamps, noise),
     }
     with pytest.raises(SignalError) as refused:
-        signals.align(series, source="bag s1")
+        preprocessing.align(series, source="bag s1")
     assert str(refused.value) == (
         "tip_displacement: 2 non-finite samples (NaN or inf) in bag s1, the first stamped 4.005 s; "
         "identification needs finite data"
@@ -124,9 +124,9 @@ def test_signals_refuse_missing_constant_and_short_data():
     stamps = np.arange(1, 2001, dtype=np.int64) * 5_000_000
     noise = np.random.default_rng(0).normal(size=2000)
     with pytest.raises(SignalError, match="control_voltage: no samples on /acld/control_voltage"):
-        signals.align({"tip_displacement": (stamps, noise), "speaker_force": (stamps, noise)})
+        preprocessing.align({"tip_displacement": (stamps, noise), "speaker_force": (stamps, noise)})
     with pytest.raises(SignalError, match="input control_voltage is constant"):
-        signals.align(
+        preprocessing.align(
             {
                 "tip_displacement": (stamps, noise),
                 "speaker_force": (stamps, noise),
@@ -134,7 +134,7 @@ def test_signals_refuse_missing_constant_and_short_data():
             }
         )
     with pytest.raises(SignalError, match="usable samples"):
-        signals.align(
+        preprocessing.align(
             {
                 "tip_displacement": (stamps[:100], noise[:100]),
                 "speaker_force": (stamps[:100], noise[:100]),
@@ -149,7 +149,7 @@ def test_signals_report_gaps_and_jitter_where_they_happen_and_hold_inputs():
     stamps[500] += 2_000_000  # 2 ms late: jitter
     rng = np.random.default_rng(1)
     speaker_stamps = stamps - 1_000_000  # speaker on its own timer, 1 ms earlier
-    data = signals.align(
+    data = preprocessing.align(
         {
             "tip_displacement": (stamps, rng.normal(size=2000)),
             "speaker_force": (speaker_stamps, rng.normal(size=2000)),
@@ -170,7 +170,7 @@ def test_a_sample_whose_stamped_input_is_missing_is_dropped_not_held():
     voltage = rng.normal(size=2000)
     keep = np.ones(2000, dtype=bool)
     keep[700] = False  # the answer to sample 700 never arrived
-    data = signals.align(
+    data = preprocessing.align(
         {
             "tip_displacement": (stamps, rng.normal(size=2000)),
             "speaker_force": (stamps, rng.normal(size=2000)),

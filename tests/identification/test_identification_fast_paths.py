@@ -9,7 +9,7 @@ import numpy as np
 from scipy.signal import detrend
 from threadpoolctl import threadpool_info
 
-from acld_identification import closed_loop, era, okid, signals, synthetic
+from acld_identification import closed_loop, era, okid, preprocessing, synthetic
 from acld_identification import identify as identify_module
 
 
@@ -72,8 +72,10 @@ def test_markov_hankel_matrix_is_the_block_definition():
 def test_linear_detrend_is_the_least_squares_line_of_each_channel():
     rng = np.random.default_rng(9)
     x = rng.normal(size=(3, 50_001)) + np.array([[5.0], [-2.0], [1e3]]) + np.arange(50_001) * 1e-2
-    assert np.allclose(signals._remove_line(x), detrend(x, axis=1), rtol=0, atol=1e-12 * np.abs(x).max())
-    assert np.allclose(signals._remove_line(x[:, :2]), 0.0, atol=1e-12)
+    assert np.allclose(
+        preprocessing._remove_line(x), detrend(x, axis=1), rtol=0, atol=1e-12 * np.abs(x).max()
+    )
+    assert np.allclose(preprocessing._remove_line(x[:, :2]), 0.0, atol=1e-12)
 
 
 def test_identify_runs_on_one_blas_thread_and_restores_the_setting(monkeypatch):
@@ -82,7 +84,7 @@ def test_identify_runs_on_one_blas_thread_and_restores_the_setting(monkeypatch):
     stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(case.dt * 1e9)
     series = {"tip_displacement": (stamps, y[0])}
     series.update({name: (stamps, u[i]) for i, name in enumerate(case.inputs)})
-    data = signals.align(series, inputs=case.inputs)
+    data = preprocessing.align(series, inputs=case.inputs)
     seen = []
     detect = closed_loop.detect
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete, lfilter
 
+from acld_core.aligned_signals import decode_vector3_stamped, encode_vector3_stamped
 from acld_core.contract import SIGNALS
 from acld_core.errors import SignalError
 from acld_core.formats import read_plant
-from acld_core.signals import decode_vector3_stamped, encode_vector3_stamped
 from acld_identification.live import LiveIdentifier, parse_inputs
 
 DT = 0.005

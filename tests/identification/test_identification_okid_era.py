@@ -12,7 +12,7 @@ from scipy.linalg import block_diag
 
 from acld_identification import era as era_module
 from acld_identification import okid as okid_module
-from acld_identification import signals
+from acld_identification import preprocessing
 from acld_identification.errors import IdentificationError
 from acld_identification.identify import identify
 
@@ -124,7 +124,7 @@ def _beam_like_data(seed, seconds=60.0, noise_fraction=0.01):
         "speaker_force": (stamps, u[0]),
         "control_voltage": (stamps, u[1]),
     }
-    return signals.align(series), u, y
+    return preprocessing.align(series), u, y
 
 
 def _errors(modes):

@@ -16,7 +16,7 @@ import signal
 import pytest
 import yaml
 
-from acld_core.signals import decode_vector3_stamped, encode_vector3_stamped
+from acld_core.aligned_signals import decode_vector3_stamped, encode_vector3_stamped
 from acld_core.stop_signals import StopSignals
 from acld_identification import bag
 from acld_identification.errors import BagExistsError

@@ -9,7 +9,7 @@ import subprocess
 
 import yaml
 
-from acld_core.signals import encode_vector3_stamped
+from acld_core.aligned_signals import encode_vector3_stamped
 from acld_identification import bag
 from acld_identification.recorder_session import RecorderSession
 from acld_identification.recording_gaps import (

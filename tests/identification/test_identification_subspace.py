@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from acld_identification import signals, subspace, synthetic, uncertainty
+from acld_identification import preprocessing, subspace, synthetic, uncertainty
 from acld_identification.identify import identify
 
 #: Three modes, two white inputs (force and voltage), 40 s at 200 Hz.
@@ -117,7 +117,7 @@ def test_identify_jackknife_intervals_equal_those_of_the_explicit_replicates():
     stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(CASE.dt * 1e9)
     series = {"tip_displacement": (stamps, y[0])}
     series.update({name: (stamps, u[i]) for i, name in enumerate(CASE.inputs)})
-    data = signals.align(series, inputs=CASE.inputs)
+    data = preprocessing.align(series, inputs=CASE.inputs)
     result = identify(data, method="subspace", refine_modes=False, low_hz=5.0)
     # No mode was dropped after the matching (which saw these same modes).
     assert not any(uncertainty.NOT_REPRODUCED in m.flags for m in result.realization.modes)

@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from acld_identification import era, refine, signals, stabilization, synthetic, uncertainty
+from acld_identification import era, preprocessing, refine, stabilization, synthetic, uncertainty
 from acld_identification.errors import IdentificationError
 from acld_identification.identify import identify
 
@@ -32,7 +32,7 @@ def _signals(case, u, y):
     stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(case.dt * 1e9)
     series = {"tip_displacement": (stamps, y[0])}
     series.update({name: (stamps, u[i]) for i, name in enumerate(case.inputs)})
-    return signals.align(series, inputs=case.inputs)
+    return preprocessing.align(series, inputs=case.inputs)
 
 
 def _nearest(modes, frequency):
@@ -45,7 +45,7 @@ def test_synthetic_bags_carry_their_truth_and_their_samples(tmp_path, writer):
     u, y = synthetic.simulate_case(case)
     path = synthetic.write_bag(tmp_path / "bag", case, u, y, writer=writer)
     assert synthetic.read_truth(path) == case
-    data, _ = signals.signals_from_bag(path)
+    data, _ = preprocessing.signals_from_bag(path)
     # The reader detrends each segment: compare with the detrended truth, to round-off.
     from scipy.signal import detrend
 

@@ -28,7 +28,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
 
 from acld_core.contract import ACTUATION_DELAY_S
-from acld_plant.signals import SignalGenerator, SpeakerSignal
+from acld_plant.waveforms import SignalGenerator, SpeakerSignal
 from acld_ros.topics import SIGNAL_QOS, ns_to_stamp, stamp_to_ns
 
 pytestmark = pytest.mark.ros

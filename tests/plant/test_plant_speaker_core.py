@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import SignalGenerator, SpeakerSignal
 from acld_plant.speaker_core import SPEAKER_PARAMETERS, SpeakerCore
+from acld_plant.waveforms import SignalGenerator, SpeakerSignal
 
 DT_NS = 5_000_000
 

@@ -104,7 +104,7 @@ from acld_core.domains import claimed_domain
 from acld_core.formats import write_manifest
 from acld_core.parameters import comma_list
 from acld_plant.beam import beam_model
-from acld_plant.signals import SpeakerSignal
+from acld_plant.waveforms import SpeakerSignal
 
 TEMPERATURES_C = (DESIGN_TEMPERATURE_C, HOT_TEMPERATURE_C)
 #: The order the session laws (acld_bringup.labels) run in: the PD at its own best last (open

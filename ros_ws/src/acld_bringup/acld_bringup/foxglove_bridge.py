@@ -53,6 +53,7 @@ import numpy as np
 
 from acld_bringup.certificates import self_signed
 from acld_bringup.foxglove_gate import Admission, Gate, trusting
+from acld_core.aligned_signals import decode_vector3_stamped
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
@@ -71,7 +72,6 @@ from acld_core.contract import (
     VOLTAGE_TOPIC,
 )
 from acld_core.parameters import BOOL, INTEGER, STRING, STRING_ARRAY, ParameterSpec
-from acld_core.signals import decode_vector3_stamped
 from acld_identification.bag import message_definition
 
 #: The bridge's parameters (declared by :func:`acld_ros.parameters.declare`, listed in the

@@ -71,6 +71,7 @@ from acld_bringup.evidence import (
     spectrum,
     tone_amplitude,
 )
+from acld_core.aligned_signals import AlignedSignals, Series, align_series
 from acld_core.contract import (
     BEAM_NODE,
     CONTROL_VOLTAGE,
@@ -82,11 +83,10 @@ from acld_core.contract import (
 )
 from acld_core.errors import SignalError
 from acld_core.safe_files import read_plain_yaml
-from acld_core.signals import AlignedSignals, Series, align_series
 from acld_identification.bag import BagReader
 from acld_identification.errors import BagError, IdentificationError
 from acld_identification.identify import identify
-from acld_identification.signals import Signals, series_from_messages, session_parameters
+from acld_identification.preprocessing import Signals, series_from_messages, session_parameters
 
 #: Samples a broadband window needs before its modes are identified (5 s at 200 Hz).
 MIN_IDENTIFICATION_SAMPLES = 1000
@@ -115,7 +115,7 @@ def align_signals(
     voltage: Sequence[tuple[int, float]],
     speaker: Sequence[tuple[int, float]],
 ) -> AlignedSignals:
-    """Align (stamp ns, value) lists on the tip stamps (:func:`acld_core.signals.align_series`)."""
+    """Align (stamp ns, value) lists on the tip stamps (:func:`acld_core.aligned_signals.align_series`)."""
     if len(tip) < 2:
         raise MetricsError(f"a session needs at least 2 tip samples, got {len(tip)}")
 

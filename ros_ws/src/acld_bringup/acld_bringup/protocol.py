@@ -50,7 +50,7 @@ from acld_core.contract import (
     SAMPLE_PERIOD_S,
 )
 from acld_core.linsys import fast_response
-from acld_plant.signals import SpeakerSignal, white_noise_taps
+from acld_plant.waveforms import SpeakerSignal, white_noise_taps
 
 #: Temperatures of eq 18 and of the stability constraint, C: the robustness matrix's (the
 #: paper's 10-60 C) without the design point, where the uncertainty is zero and every designed
@@ -376,7 +376,7 @@ def voltage_gains(
 
     The loop is :func:`acld_controller.loop.close_loop` of the sampled beam (its inputs: the
     speaker force and the laser reading's additive noise, its second output the voltage). The
-    white force is the speaker's own band filter (:func:`acld_plant.signals.white_noise_taps`
+    white force is the speaker's own band filter (:func:`acld_plant.waveforms.white_noise_taps`
     of ``white_band_hz``, Hz) on unit white samples; its voltage variance is the sum of squares
     of the filtered impulse response, over 60 s (the slowest loop mode has decayed by then).
     """

@@ -37,6 +37,7 @@ from acld_bringup.errors import ExperimentError, MetricsError
 from acld_bringup.labels import LAW_LABELS, LAW_STYLES, PD_EFFORT, SESSION_LAWS, TREATMENT_LABELS
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
+from acld_core.aligned_signals import AlignedSignals
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
     CONTROL_VOLTAGE,
@@ -46,7 +47,6 @@ from acld_core.contract import (
 )
 from acld_core.errors import FormatError, SignalError
 from acld_core.formats import read_manifest, read_plant
-from acld_core.signals import AlignedSignals
 from acld_plant.beam import beam_model, vibration_modes
 from acld_plant.viscoelastic import MATERIALS, complex_shear_modulus
 

@@ -96,7 +96,7 @@ def _nested_rss(X: np.ndarray, first: int, target: np.ndarray) -> tuple[float, f
 
 
 def detect(signals, lags: int = LAGS, alpha: float = ALPHA) -> LoopTest:
-    """Test ``signals`` (:class:`acld_identification.signals.Signals`) for a closed loop."""
+    """Test ``signals`` (:class:`acld_identification.preprocessing.Signals`) for a closed loop."""
     if "control_voltage" not in signals.inputs:
         return LoopTest(False, False)
     iv = signals.inputs.index("control_voltage")

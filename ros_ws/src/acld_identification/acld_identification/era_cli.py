@@ -23,7 +23,7 @@ from pathlib import Path
 
 from acld_core.formats import read_plant, write_plant
 from acld_core.parameters import comma_list
-from acld_identification import era, plots, signals
+from acld_identification import era, plots, preprocessing
 from acld_identification.errors import AcldIdentificationError, BagNotFoundError
 from acld_identification.identify import identify
 from acld_plant.beam import beam_model
@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> dict:
         check_output(args.out, args.bag, args.force)
     started = time.perf_counter()
     with tqdm(desc="reading bag", unit="msg", disable=None, file=sys.stderr, leave=False) as bar:
-        data, info = signals.signals_from_bag(
+        data, info = preprocessing.signals_from_bag(
             args.bag, inputs=inputs, allow_truncated=args.allow_truncated, progress=bar.update
         )
     read_s = time.perf_counter() - started
@@ -179,7 +179,7 @@ def run(args: argparse.Namespace) -> dict:
             f"holds; `ros2 bag reindex {args.bag}` repairs it",
             file=sys.stderr,
         )
-    parameters = signals.session_parameters(args.bag)
+    parameters = preprocessing.session_parameters(args.bag)
     result = identify(
         data,
         order=args.order,

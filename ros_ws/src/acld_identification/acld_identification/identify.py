@@ -281,7 +281,7 @@ def identify(
     horizon: int | None = None,
     refine_modes: bool = True,
 ) -> Identification:
-    """Identify the plant from :class:`acld_identification.signals.Signals`, validated on held-out data.
+    """Identify the plant from :class:`acld_identification.preprocessing.Signals`, validated on held-out data.
 
     The first ``1 - validation_fraction`` of the samples identify the model, the rest measure
     its fit. Without ``order``, the order comes from the stabilization diagram (orders 2, 4,

@@ -2,7 +2,7 @@
 
 The node hands every CDR-serialized ``Vector3Stamped`` it receives on a signal topic to
 :meth:`LiveIdentifier.add`; on ``~/identify`` it calls :meth:`LiveIdentifier.identify`, which
-aligns what was received (:func:`acld_identification.signals.align`), identifies the plant
+aligns what was received (:func:`acld_identification.preprocessing.align`), identifies the plant
 (:func:`acld_identification.identify.identify`), writes the plant file and returns the answer. No
 rclpy here: the class is tested in-process.
 """
@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from acld_core.aligned_signals import decode_vector3_stamped
 from acld_core.contract import PLANT_INPUTS, SIGNALS
 from acld_core.formats import write_plant
 from acld_core.parameters import INTEGER, STRING, ParameterSpec, comma_list
-from acld_core.signals import decode_vector3_stamped
 from acld_identification.identify import identify
-from acld_identification.signals import align
+from acld_identification.preprocessing import align
 
 #: The identifier node's parameters.
 IDENTIFIER_PARAMETERS = (

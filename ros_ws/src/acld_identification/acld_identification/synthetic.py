@@ -32,6 +32,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.signal import lfilter
 
+from acld_core.aligned_signals import encode_vector3_stamped
 from acld_core.contract import (
     CONTROL_VOLTAGE,
     PLANT_INPUTS,
@@ -41,7 +42,6 @@ from acld_core.contract import (
     TIP_DISPLACEMENT,
 )
 from acld_core.sampling import zoh_matrices
-from acld_core.signals import encode_vector3_stamped
 from acld_identification.bag import BagWriter, qos_profile, read_info
 from acld_identification.errors import IdentificationError
 

@@ -32,8 +32,8 @@ from acld_plant.sample_hold import (
     period_matrices,
     physical_state_indices,
 )
-from acld_plant.signals import GaussianSequence
 from acld_plant.stack import DEFAULT_SPEAKER_FORCE_LIMIT_N
+from acld_plant.waveforms import GaussianSequence
 
 #: Default standard deviation of the laser's noise, m: the paper's sensor accuracy (20 um).
 DEFAULT_SENSOR_NOISE_M = 20e-6

@@ -1,6 +1,6 @@
 """The speaker node's logic without ROS: its parameter table, its checks and its sample clock.
 
-:class:`SpeakerCore` holds the :class:`~acld_plant.signals.SignalGenerator` of the current
+:class:`SpeakerCore` holds the :class:`~acld_plant.waveforms.SignalGenerator` of the current
 settings and answers the two timings of the node (``acld_plant.speaker_node``):
 
 - sim time (``use_sim_time:=true``, the lockstep graph): a ``/clock`` stamp ``t_k`` is answered
@@ -19,7 +19,7 @@ from typing import Final
 from acld_core.contract import SPEAKER_SIGNALS
 from acld_core.parameters import DOUBLE, INTEGER, STRING, ParameterSpec
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import CHIRP_METHODS, SignalGenerator, SpeakerSignal
+from acld_plant.waveforms import CHIRP_METHODS, SignalGenerator, SpeakerSignal
 
 
 def _settable(*args, **kwargs) -> ParameterSpec:

@@ -1,7 +1,7 @@
 """The ``speaker`` node (``acld_speaker``): the disturbance force on the beam.
 
 A thin shell around :class:`acld_plant.speaker_core.SpeakerCore` (parameters, checks, the
-sample clock) and :class:`acld_plant.signals.SignalGenerator`. It publishes
+sample clock) and :class:`acld_plant.waveforms.SignalGenerator`. It publishes
 ``/acld/speaker`` (``geometry_msgs/Vector3Stamped``, ``vector.z`` = force in N, stamp = the
 sample instant) and ``/diagnostics``.
 

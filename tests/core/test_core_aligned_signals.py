@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from acld_core.aligned_signals import AlignedSignals, align_series
 from acld_core.errors import SignalError
-from acld_core.signals import AlignedSignals, align_series
 
 DT_NS = 5_000_000
 

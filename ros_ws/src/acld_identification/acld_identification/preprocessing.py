@@ -3,7 +3,7 @@
 Data convention: arrays of shape (channels, samples); inputs ``speaker_force`` (N) and
 ``control_voltage`` (V), output ``tip_displacement`` (m), as the contract names them
 (:mod:`acld_core.contract`). The alignment on the output's stamps (grid, duplicates, jitter and
-gaps, matching by stamp or zero-order hold) is :func:`acld_core.signals.align_series`; on top of
+gaps, matching by stamp or zero-order hold) is :func:`acld_core.aligned_signals.align_series`; on top of
 it, in this order (each step reported in :class:`Signals.issues`):
 
 1. A sample that an input matched by stamp lacks is dropped (the record is split there), and
@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from acld_core.aligned_signals import SamplingIssue, Series, align_series, decode_vector3_stamped
 from acld_core.contract import (
     BEAM_NODE,
     PARAMETER_EVENTS_TOPIC,
@@ -35,7 +36,6 @@ from acld_core.contract import (
     SIGNALS,
 )
 from acld_core.errors import SignalError
-from acld_core.signals import SamplingIssue, Series, align_series, decode_vector3_stamped
 from acld_identification.bag import BagMessage, BagReader, message_definition
 
 

@@ -9,7 +9,7 @@ import pytest
 from scipy.signal import welch
 
 from acld_plant.errors import SpeakerSignalError
-from acld_plant.signals import GaussianSequence, SignalGenerator, SpeakerSignal
+from acld_plant.waveforms import GaussianSequence, SignalGenerator, SpeakerSignal
 
 FS = 200.0
 
