@@ -1,11 +1,11 @@
-"""``model --study``: the what-would-it-take sweeps of the treatment's layers (model only).
+"""``ros2 run acld_controller study``: the what-would-it-take sweeps of the treatment's layers.
 
 Physics on small grids (a stiffer constraining layer raises f1, the ACLD - AC/PCLD gap grows
 with the core's lever arm and shrinks as the constraining layer pulls the neutral axis up, a
 softer core under a stiff layer moves f1 more between 20 and 50 C), exact reproduction of
 ``model --json`` by a point of the grid, the command's files and its refusals. The study is
-``acld_controller.study``; acld_plant's ``model`` command finds it through an entry point:
-the command as typed, and the refusal when no package provides it.
+``acld_controller.study``, its command ``acld_controller.study_cli``: the command as typed,
+and acld_plant's ``model`` refusing the study's options with one line naming it.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from importlib import resources
 import pytest
 import yaml
 
-from acld_controller import study
+from acld_controller import study, study_cli
+from acld_controller.study_cli import main
 from acld_plant import model_cli
 from acld_plant.beam import paper_comparison
-from acld_plant.model_cli import main
 from acld_plant.stack import load_stack
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -81,8 +81,7 @@ def test_one_display_of_the_swept_values_names_the_variants_and_the_figure_ticks
         "G core shear modulus factor",
     ]
     base = {"h2_m": 2e-3}
-    assert model_cli._ticks(study, "h2", [1e-3, 2e-3], base) == ["1 mm", "2 mm*"]
-    assert set(model_cli.STUDY_INTERFACE) <= set(study.__all__)
+    assert study_cli._ticks(study, "h2", [1e-3, 2e-3], base) == ["1 mm", "2 mm*"]
 
 
 def test_a_variant_reproduces_model_json_for_the_same_stack_file(capsys, tmp_path):
@@ -235,9 +234,7 @@ def test_a_point_the_stack_validation_refuses_is_reported_and_the_others_go_on()
 
 def test_the_command_writes_the_figure_the_table_and_the_json(capsys, tmp_path):
     out_dir = tmp_path / "study"
-    code, out, err = run(
-        capsys, "--study", "--sweep", "h2=5e-4,2e-3", "g=0.3,1", "--out", str(out_dir), "--json"
-    )
+    code, out, err = run(capsys, "--sweep", "h2=5e-4,2e-3", "g=0.3,1", "--out", str(out_dir), "--json")
     assert code == 0, err
     document = json.loads(out)
     assert [row["name"] for row in document["rows"]] == [
@@ -254,7 +251,7 @@ def test_the_command_writes_the_figure_the_table_and_the_json(capsys, tmp_path):
     assert "| paper | 6.624 | 0.0183 | 7.0 |" in table[3]
     assert (out_dir / "study.png").read_bytes()[:8] == PNG_MAGIC
     assert (out_dir / "study.png").stat().st_size > 30_000
-    code, out, _ = run(capsys, "--study", "--sweep", "h1=28e-6,1e-4", "--no-pd")
+    code, out, _ = run(capsys, "--sweep", "h1=28e-6,1e-4", "--no-pd")
     assert code == 0
     cells = [cell.strip() for cell in out.splitlines()[2].split("|")]
     assert cells[2] == "paper" and cells[8] == "-"  # no PD test
@@ -264,9 +261,9 @@ def test_the_command_writes_the_figure_the_table_and_the_json(capsys, tmp_path):
 @pytest.mark.parametrize(
     ("args", "reason"),
     [
-        (["--study", "--sweep", "h3=1"], "unknown parameter 'h3'"),
-        (["--study", "--sweep", "h1=1e-4,2e-4", "e1=1e9,2e9", "h2=1e-3,2e-3"], "at most two parameters"),
-        (["--study", "--sweep", "h1=1e-4", "--stack", "nonexistent"], "neither a built-in stack"),
+        (["--sweep", "h3=1"], "unknown parameter 'h3'"),
+        (["--sweep", "h1=1e-4,2e-4", "e1=1e9,2e9", "h2=1e-3,2e-3"], "at most two parameters"),
+        (["--sweep", "h1=1e-4", "--stack", "nonexistent"], "neither a built-in stack"),
     ],
 )
 def test_the_command_refuses_a_bad_sweep_with_one_line(capsys, args, reason):
@@ -276,72 +273,45 @@ def test_the_command_refuses_a_bad_sweep_with_one_line(capsys, args, reason):
 
 
 @pytest.mark.parametrize(
-    ("args", "reason"),
-    [
-        (["--study", "--bode", "x.png"], "--study cannot be combined with --bode"),
-        (["--study", "--tip-mass", "0.006"], "--study cannot be combined with --tip-mass"),
-        (["--no-pd"], "--no-pd is a --study option"),
-    ],
+    "args", [["--study"], ["--sweep", "g=1"], ["--no-pd"], ["--study", "--out", "study"]]
 )
-def test_the_command_refuses_options_that_do_not_belong_to_the_study(capsys, args, reason):
+def test_the_model_command_refuses_the_study_options_naming_the_study_command(
+    capsys, tmp_path, monkeypatch, args
+):
+    monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as exit_info:
-        main(args)
+        model_cli.main(args)
     assert exit_info.value.code == 2
-    assert reason in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].endswith(
+        "belongs to the study, which designs controllers: ros2 run acld_controller study"
+    )
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_the_plant_package_names_no_package_above_it_in_its_entry_points():
+    plant = importlib.metadata.distribution("acld_plant")
+    assert all(not point.value.startswith("acld_controller") for point in plant.entry_points)
+    groups = {point.group for dist in importlib.metadata.distributions() for point in dist.entry_points}
+    assert "acld_plant.model_study" not in groups
+    (point,) = [p for p in importlib.metadata.entry_points(group="console_scripts") if p.name == "study"]
+    assert point.value == "acld_controller.study_cli:main"
 
 
 def test_the_command_refuses_an_out_path_that_is_a_file(capsys, tmp_path):
     path = tmp_path / "plant.yaml"
     path.write_text("x", encoding="utf-8")
     with pytest.raises(SystemExit) as exit_info:
-        main(["--study", "--sweep", "g=1", "--out", str(path)])
+        main(["--sweep", "g=1", "--out", str(path)])
     assert exit_info.value.code == 2
     assert "is a file" in capsys.readouterr().err
     assert path.read_text(encoding="utf-8") == "x"
 
 
-def test_the_command_finds_the_study_of_acld_controller_through_its_entry_point():
-    (point,) = [p for p in importlib.metadata.entry_points(group=model_cli.STUDY_GROUP) if p.name == "study"]
-    assert point.value == "acld_controller.study"
-    assert model_cli.find_study() is study
-
-
-@pytest.mark.parametrize("extra", [[], ["--no-pd"], ["--out", "study"]])
-def test_without_a_package_providing_the_study_the_command_refuses_with_one_line(
-    capsys, monkeypatch, tmp_path, extra
-):
-    monkeypatch.setattr(model_cli, "entry_points", lambda **_: ())  # as if acld_controller were absent
-    monkeypatch.chdir(tmp_path)
-    code, out, err = run(capsys, "--study", "--sweep", "g=1", *extra)
-    assert code == 2 and out == ""
-    assert err.count("\n") == 1
-    assert err.startswith("model: --study needs the acld_controller package")
-    assert "acld_plant.model_study" in err
-    assert list(tmp_path.iterdir()) == []  # nothing written
-    code, out, _ = run(capsys, "--treatment", "acld", "--json")  # the rest of the command works
-    assert code == 0 and json.loads(out)["treatment"] == "acld"
-
-
-def test_a_provider_that_cannot_be_loaded_is_named_in_one_line(capsys, monkeypatch):
-    broken = importlib.metadata.EntryPoint(
-        name="study", value="acld_controller.no_such_study", group=model_cli.STUDY_GROUP
-    )
-    monkeypatch.setattr(model_cli, "entry_points", lambda **_: (broken,))
-    code, out, err = run(capsys, "--study", "--sweep", "g=1")
-    assert code == 2 and out == "" and err.count("\n") == 1
-    assert "acld_controller.no_such_study cannot be loaded (ModuleNotFoundError" in err
-    not_a_study = importlib.metadata.EntryPoint(
-        name="study", value="acld_plant.beam", group=model_cli.STUDY_GROUP
-    )
-    monkeypatch.setattr(model_cli, "entry_points", lambda **_: (not_a_study,))
-    code, out, err = run(capsys, "--study", "--sweep", "g=1")
-    assert code == 2 and "acld_plant.beam is not a study (it lacks parse_sweep" in err
-
-
 @pytest.mark.ros
 def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path):
     command = [
-        "ros2", "run", "acld_plant", "model", "--study", "--sweep", "h2=5e-4,2e-3", "--json",
+        "ros2", "run", "acld_controller", "study", "--sweep", "h2=5e-4,2e-3", "--json",
         "--out", str(tmp_path / "study"),
     ]  # fmt: skip
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)

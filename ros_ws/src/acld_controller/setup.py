@@ -25,11 +25,7 @@ setup(
             "hinf = acld_controller.controller_node:main_hinf",
             "pd = acld_controller.controller_node:main_pd",
             "design = acld_controller.design_cli:main",
-        ],
-        # ``ros2 run acld_plant model --study`` finds the study here (acld_plant does not
-        # import this package, which builds on it).
-        "acld_plant.model_study": [
-            "study = acld_controller.study",
+            "study = acld_controller.study_cli:main",
         ],
     },
 )

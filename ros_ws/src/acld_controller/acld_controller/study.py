@@ -43,16 +43,9 @@ designed on the AC/PCLD beam at 20 C and closed, sampled at 200 Hz, around the A
   decided where the rule worked at 20 C (``pd_valid``; see :func:`_pd_test`).
 
 The study needs the beam model (:mod:`acld_plant`) and the controller design (this
-package), so it lives here, in the package that builds on both. ``ros2 run acld_plant model
---study`` finds it through the entry point ``study`` of the group ``acld_plant.model_study``
-(``acld_plant.model_cli.STUDY_GROUP``, registered in this package's ``setup.py``), the way
-``ros2`` finds its verbs: the plant package never imports the controller package, and its ``model``
-command refuses ``--study`` with one line when no installed package provides the study. What
-the command uses of this module: :func:`parse_sweep`, :func:`default_sweeps`,
-:func:`run_study` and :class:`StudyError`.
-
-No rclpy and no matplotlib here; the table, the figure and the progress bar are in
-``acld_plant.model_cli``.
+package), so it lives here, in the package that builds on both; its command is
+``ros2 run acld_controller study`` (:mod:`acld_controller.study_cli`: the table, the figure and
+the progress bar). No rclpy and no matplotlib here.
 """
 
 from __future__ import annotations
