@@ -401,3 +401,15 @@ def test_a_swap_to_a_law_beyond_the_voltage_limit_keeps_the_bound_on_its_own_out
     assert clipped[k] == clipped[k - 1] == limit  # the clipped incoming law does not move
     assert step > on_clipped + 0.1  # the old check's measure: "broken"
     assert step <= on_own + 1e-9  # the documented bound holds
+
+
+def test_the_default_model_loads_shipped_files_and_a_missing_design_is_named(template, tmp_path):
+    assert template.builtin_sources == {"hinf": "cache", "pd": "cache"}  # shipped: nothing designed
+    assert template.designed_at_start("acld", "paper", 20.0) == []
+    designed = ControllerBank(
+        template.plant, template.builtin, "hinf", 200.0, DT, {"hinf": "designed", "pd": "cache"}
+    )
+    designed.cache_dir = tmp_path
+    (line,) = designed.designed_at_start("acpcld", "stiff", 50.0)
+    assert line.startswith("no shipped or cached hinf design for acpcld/stiff at 50 C with 2 ms delay")
+    assert line.endswith(f"designed at start-up and cached in {tmp_path} (the next start loads it)")

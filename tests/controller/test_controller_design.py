@@ -16,9 +16,16 @@ import pytest
 from controller_plants import modal_plant
 
 from acld_controller.controller_file import read_controller
-from acld_controller.design import PACKAGED_DESIGNS, built_in_plant, design_controller, design_key, loop_modes
+from acld_controller.design import (
+    PACKAGED_DESIGNS,
+    built_in_plant,
+    cached_design,
+    design_controller,
+    design_key,
+    loop_modes,
+)
 from acld_controller.design_cli import main
-from acld_controller.loop import close_loop, sampled_design_plant
+from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_core.contract import ACTUATION_DELAY_S
 from acld_core.formats import write_plant
 from acld_core.linsys import frequency_response
@@ -252,3 +259,21 @@ def test_design_command_takes_the_delay_and_refuses_one_beyond_a_period(tmp_path
     err = capsys.readouterr().err.strip()
     assert err.startswith("design: ") and "delay_s must lie in [0, dt]" in err and "\n" not in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("law", ["pd", "hinf"])
+def test_the_shipped_default_designs_are_what_the_design_code_makes_now(law, tmp_path):
+    """The node's default model (acld, paper, 20 C, the contract's delay) loads a shipped file:
+    designing it again gives the same law, so the file cannot go stale; no design is cached."""
+    plant = built_in_plant("acld", 20.0, "paper")
+    delay = design_delay(plant, None)
+    name = f"{law}-{design_key(plant, law, None, DT, delay)}.yaml"
+    shipped = read_controller(PACKAGED_DESIGNS / name)
+    loaded, from_file = cached_design(plant, law, None, DT, tmp_path)
+    assert from_file and list(tmp_path.iterdir()) == []
+    np.testing.assert_array_equal(loaded.matrices[0], shipped.matrices[0])
+    fresh = design_controller(plant, law, actuation_delay_s=delay)
+    f = np.logspace(-1, math.log10(0.45 / DT), 200)
+    ours = frequency_response(*fresh.controller.matrices, f, dt=DT)
+    theirs = frequency_response(*shipped.matrices, f, dt=DT)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-6 * np.max(np.abs(theirs)))

@@ -46,7 +46,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from acld_controller.controller_file import SUFFIXES, ControllerFile, read_controller
-from acld_controller.design import built_in_plant, cached_design
+from acld_controller.design import built_in_plant, cached_design, default_cache_dir
 from acld_controller.errors import AcldControllerError, ControllerFileError
 from acld_controller.law import Controller, InputImpulse, StepResult
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
@@ -317,12 +317,28 @@ class ControllerBank:
         self._posted: deque[Change] = deque()
         self._lock = threading.Lock()
         self.startup_s = 0.0
+        #: Where designs missing from the package are cached (:func:`for_beam`).
+        self.cache_dir = default_cache_dir()
         # The committed view, kept by the thread that checks and posts changes (the node's
         # parameter thread): every law a change has installed (name -> source), the names
         # ``controller_files`` loaded, and the warnings of laws accepted with allow_unstable.
         self.loaded: dict[str, str] = dict(self.builtin_sources)
         self.bank_files: tuple[str, ...] = ()
         self.warnings: dict[str, str] = {}
+
+    def designed_at_start(self, treatment: str, stack: str, temperature_c: float) -> list[str]:
+        """One line per built-in law no shipped or cached file held, so it was designed at start-up.
+
+        The package ships the files of the default models (:data:`acld_controller.design.PACKAGED_DESIGNS`);
+        another combination is designed once and cached, and the next start loads it.
+        """
+        return [
+            f"no shipped or cached {law} design for {treatment}/{stack} at {temperature_c:g} C with "
+            f"{1e3 * self.actuation_delay_s:g} ms delay: designed at start-up and cached in "
+            f"{self.cache_dir} (the next start loads it)"
+            for law, source in self.builtin_sources.items()
+            if source == "designed"
+        ]
 
     @classmethod
     def for_beam(
@@ -356,6 +372,7 @@ class ControllerBank:
             plant, {"hinf": hinf, "pd": pd}, active, voltage_limit_v, dt, sources, impulse, actuation_delay_s
         )
         bank.startup_s = time.perf_counter() - start
+        bank.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         return bank
 
     # ------------------------------------------------------------------ checks (no running state)
