@@ -251,8 +251,8 @@ def start_talker(
 def readable_tips(path: Path) -> int:
     """Laser samples in the readable prefix of a recording being written: those in its closed
     chunks (the recorder closes a chunk each 1 s); 0 before the first chunk closes."""
+    import acld_bag as bag
     from acld_core.contract import TIP_TOPIC
-    from acld_identification import bag
 
     try:
         topic = bag.read_info(path).topic(TIP_TOPIC)

@@ -115,6 +115,8 @@ def import_graph() -> dict[str, set[str]]:
                 targets = [alias.name for alias in node.names]
             else:
                 continue
+            # ``import acld_bag`` imports the package's __init__ (its public surface).
+            targets = [f"{t}.__init__" if t in PACKAGES else t for t in targets]
             graph[name].update(t for t in targets if t in paths and t != name)
     return graph
 

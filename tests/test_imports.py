@@ -41,7 +41,7 @@ HEAVY_OPTIONAL = {
     # rosbags: only synthetic rosbag2 SQLite bags (tests of the reader against rosbag2's format).
     "rosbags": "synthetic rosbag2 bags",
     # The MCAP library (it loads zstandard, lz4 and importlib.metadata): only reading or
-    # writing a bag; the message definitions in acld_identification.bag serve the live view
+    # writing a bag; the message definitions in acld_bag.definitions serve the live view
     # and the identifier, which touch no bag.
     "mcap": "bag storage",
     # mcap_ros2's internals (its dynamic CDR decoder): only a bag's /parameter_events.

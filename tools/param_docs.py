@@ -190,8 +190,8 @@ def _player(scratch: Path) -> Any:
     from geometry_msgs.msg import Vector3Stamped
     from rclpy.serialization import serialize_message
 
+    import acld_bag as bag
     from acld_core.contract import TIP_TOPIC
-    from acld_identification import bag
     from acld_identification.player_node import PlayerNode
 
     path = scratch / "player_bag"

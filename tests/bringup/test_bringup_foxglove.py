@@ -221,7 +221,7 @@ def test_a_websocket_client_receives_decoded_samples_sets_the_controller_and_get
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
-    from acld_identification.bag import message_definition
+    from acld_bag import message_definition
 
     launch(["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=realtime"], name="beam")
     launch(["ros2", "run", "acld_controller", "hinf"], name="controller")

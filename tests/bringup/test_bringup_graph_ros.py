@@ -15,8 +15,8 @@ import subprocess
 import pytest
 from support import wait_for
 
+import acld_bag as bag
 from acld_core.contract import APPLIED_VOLTAGE_TOPIC, SPEAKER_TOPIC, TIP_TOPIC, VOLTAGE_TOPIC
-from acld_identification import bag
 
 pytestmark = pytest.mark.ros
 

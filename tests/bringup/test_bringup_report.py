@@ -13,10 +13,10 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 from scipy.signal import cont2discrete, lfilter
 
+import acld_bag as bag
 from acld_bringup import experiment, graph, report
 from acld_bringup import metrics as mx
 from acld_core.formats import write_manifest
-from acld_identification import bag
 
 #: Each report identifies every white session with its jackknife intervals: on a shared, busy
 #: 2-core machine the module's fixture alone can take longer than the default per-test timeout.

@@ -20,7 +20,7 @@ import pytest
 import yaml
 from support import wait_for
 
-from acld_identification import bag
+import acld_bag as bag
 
 ROS2 = shutil.which("ros2")
 pytestmark = [

@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from support import start_talker, wait_for
 
-from acld_identification import bag
+import acld_bag as bag
 
 ROS2 = shutil.which("ros2")
 pytestmark = pytest.mark.skipif(ROS2 is None, reason="run through `make test` (source ./activate first)")

@@ -12,8 +12,8 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 
-from acld_identification import bag
-from acld_identification.errors import (
+import acld_bag as bag
+from acld_bag.errors import (
     BagExistsError,
     BagNotFoundError,
     EmptyBagError,
@@ -125,7 +125,7 @@ def test_killed_writer_leaves_bag_readable_up_to_its_last_chunk(tmp_path):
         f"""
         import os, signal, sys
         sys.path[:0] = {sys.path!r}
-        from acld_identification import bag
+        import acld_bag as bag
         writer = bag.BagWriter({str(path)!r})
         writer.add_topic("/clock", "rosgraph_msgs/msg/Clock")
         payload = bytes([0, 1, 0, 0]) + bytes(8)

@@ -10,9 +10,10 @@ import scipy.signal
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 
+import acld_bag as bag
 from acld_core.errors import SignalError
 from acld_core.formats import read_plant
-from acld_identification import bag, era, era_cli, signals
+from acld_identification import era, era_cli, signals
 from acld_identification.identify import identify
 from acld_plant.beam import beam_model
 

@@ -9,7 +9,8 @@ import subprocess
 
 import yaml
 
-from acld_identification import bag, synthetic
+import acld_bag as bag
+from acld_identification import synthetic
 
 ROS2 = shutil.which("ros2") or "ros2"
 

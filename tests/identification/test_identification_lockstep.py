@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from acld_identification import bag, era_cli
+import acld_bag as bag
+from acld_identification import era_cli
 from acld_plant.beam import beam_model
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

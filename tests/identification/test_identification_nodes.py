@@ -15,8 +15,8 @@ import time
 import pytest
 from support import readable_tips, wait_for
 
-from acld_identification import bag
-from acld_identification.errors import TruncatedBagError
+import acld_bag as bag
+from acld_bag.errors import TruncatedBagError
 
 pytestmark = pytest.mark.ros
 

@@ -16,10 +16,10 @@ import signal
 import pytest
 import yaml
 
+import acld_bag as bag
+from acld_bag.errors import BagExistsError
 from acld_core.signals import decode_vector3_stamped, encode_vector3_stamped
 from acld_core.stop_signals import StopSignals
-from acld_identification import bag
-from acld_identification.errors import BagExistsError
 from acld_identification.recorder_session import RecorderSession, RecordSelection
 
 TIP = "/acld/tip_displacement"

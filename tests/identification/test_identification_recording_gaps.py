@@ -1,4 +1,4 @@
-"""What a recording misses (acld_identification.recording_gaps): gaps of the sample grid and
+"""What a recording misses (acld_bag.recording_gaps): gaps of the sample grid and
 the recorder's stalls, found while recording, stored in the bag, printed by ``ros2 bag info``."""
 
 from __future__ import annotations
@@ -9,15 +9,15 @@ import subprocess
 
 import yaml
 
-from acld_core.signals import encode_vector3_stamped
-from acld_identification import bag
-from acld_identification.recorder_session import RecorderSession
-from acld_identification.recording_gaps import (
+import acld_bag as bag
+from acld_bag.recording_gaps import (
     LEARN_STAMPS,
     GapDetector,
     StallWatch,
     gaps_from_custom_data,
 )
+from acld_core.signals import encode_vector3_stamped
+from acld_identification.recorder_session import RecorderSession
 
 TIP = "/acld/tip_displacement"
 VOLTAGE = "/acld/control_voltage"

@@ -16,9 +16,9 @@ import yaml
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import serialize_message
 
-from acld_identification import bag
-from acld_identification.bag_reindex import UNFINALIZED_SUFFIX, reindex
-from acld_identification.errors import BagError, BagNotFoundError, EmptyBagError
+import acld_bag as bag
+from acld_bag.errors import BagError, BagNotFoundError, EmptyBagError
+from acld_bag.reindex import UNFINALIZED_SUFFIX, reindex
 
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
 TIP = "/acld/tip_displacement"

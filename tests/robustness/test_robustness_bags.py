@@ -30,8 +30,8 @@ from rclpy.serialization import serialize_message
 from robustness_graph import FS, MODES, simulated_signals
 from std_msgs.msg import Float64, String
 
-from acld_identification import bag
-from acld_identification.errors import BagError, EmptyBagError, TruncatedBagError
+import acld_bag as bag
+from acld_bag.errors import BagError, EmptyBagError, TruncatedBagError
 
 VECTOR = "geometry_msgs/msg/Vector3Stamped"
 TIP, VOLTAGE, SPEAKER = "/acld/tip_displacement", "/acld/control_voltage", "/acld/speaker"

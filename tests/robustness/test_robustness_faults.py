@@ -179,7 +179,7 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk_and_reindex_
 ):
     from rclpy.serialization import deserialize_message
 
-    from acld_identification import bag
+    import acld_bag as bag
 
     tips = Timed(ros, Vector3Stamped, TIP)
     output = tmp_path / "killed"
@@ -241,8 +241,8 @@ def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros
     missing."""
     from rclpy.serialization import deserialize_message
 
-    from acld_identification import bag
-    from acld_identification.recording_gaps import gaps_from_custom_data
+    import acld_bag as bag
+    from acld_bag.recording_gaps import gaps_from_custom_data
 
     tips = Timed(ros, Vector3Stamped, TIP)
     diagnostics = diagnostics_collector(ros)
@@ -285,7 +285,7 @@ def test_a_stalled_recorder_reports_every_sample_it_could_not_record(launch, ros
 
 def test_ctrl_c_on_the_terminal_finalizes_the_bag(launch, ros, tmp_path):
     """A terminal sends SIGINT to the whole group: ``ros2 run`` and the recorder both get it."""
-    from acld_identification import bag
+    import acld_bag as bag
 
     output = tmp_path / "interrupted"
     start(launch, "speaker", signal="white", amplitude_n=0.01)

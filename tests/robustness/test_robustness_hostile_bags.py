@@ -2,7 +2,7 @@
 
 The probes of the issue on ``metadata.yaml``: bytes that are not text, ``custom_data: "x"``,
 ``relative_file_paths: [123]``, a storage path out of the bag (``../other/x.mcap``) and a
-1.9 kB alias bomb. Each is refused by the reader (:mod:`acld_identification.bag`, which reads
+1.9 kB alias bomb. Each is refused by the reader (:mod:`acld_bag.reader`, which reads
 the file through :mod:`acld_core.safe_files`) and by ``bag info`` and ``era`` with a one-line
 reason, in bounded time; a well-formed bag next to it is still read.
 """
@@ -28,8 +28,8 @@ from test_robustness_bags import (
     write_session,
 )
 
-from acld_identification import bag
-from acld_identification.errors import BagError, ForeignBagError
+import acld_bag as bag
+from acld_bag.errors import BagError, ForeignBagError
 
 
 @pytest.fixture(scope="module")
@@ -120,8 +120,8 @@ def test_the_rosbag2_record_and_qos_metadata_of_the_mcap_are_read_as_plain_yaml(
         def __init__(self, text: str) -> None:
             self.metadata = {"offered_qos_profiles": text}
 
-    assert bag._qos_from_channel(Channel("- &a {history: 1}\n- *a\n")) == ()
-    assert bag._qos_from_channel(Channel("- {history: 1, depth: 10}\n")) == ({"history": 1, "depth": 10},)
+    assert bag.qos_from_channel(Channel("- &a {history: 1}\n- *a\n")) == ()
+    assert bag.qos_from_channel(Channel("- {history: 1, depth: 10}\n")) == ({"history": 1, "depth": 10},)
 
 
 def test_bag_info_and_era_refuse_each_hostile_metadata_with_one_line(good, tmp_path):

@@ -15,7 +15,7 @@ import subprocess
 import pytest
 from robustness_graph import start
 
-from acld_identification import bag
+import acld_bag as bag
 
 
 @pytest.fixture

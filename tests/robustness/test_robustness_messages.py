@@ -452,7 +452,7 @@ def fields(msg: Vector3Stamped) -> tuple:
 def test_recorder_keeps_every_message_of_a_burst_value_for_value(launch, ros, tmp_path):
     from rclpy.serialization import deserialize_message
 
-    from acld_identification import bag
+    import acld_bag as bag
 
     output = tmp_path / "burst"
     recorder = start(launch, "record", output=str(output))

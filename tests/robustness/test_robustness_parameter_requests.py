@@ -45,7 +45,7 @@ def call_with_type_200(node: str, name: str) -> subprocess.CompletedProcess:
 
 
 def test_a_type_code_outside_parameter_type_is_refused_and_every_node_lives(launch, ros, tmp_path):
-    from acld_identification import bag
+    import acld_bag as bag
 
     volts = Timed(ros, Vector3Stamped, VOLTAGE)
     tips = Timed(ros, Vector3Stamped, TIP)

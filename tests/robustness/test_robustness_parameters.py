@@ -362,7 +362,7 @@ def test_controller_parameters(launch, ros):
 
 
 def test_recorder_parameters(launch, ros, tmp_path):
-    from acld_identification import bag
+    import acld_bag as bag
 
     output = tmp_path / "session"
     recorder = start(launch, "record", output=str(output))
@@ -386,7 +386,7 @@ def test_recorder_parameters(launch, ros, tmp_path):
 def test_player_parameters(launch, ros, tmp_path):
     from rclpy.serialization import serialize_message
 
-    from acld_identification import bag
+    import acld_bag as bag
 
     path = tmp_path / "slow"
     with bag.BagWriter(path) as writer:

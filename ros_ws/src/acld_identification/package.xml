@@ -9,6 +9,7 @@
 
   <exec_depend>acld_core</exec_depend>
   <exec_depend>acld_ros</exec_depend>
+  <exec_depend>acld_bag</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from acld_bag import message_definition
 from acld_bringup.certificates import self_signed
 from acld_bringup.foxglove_gate import Admission, Gate, trusting
 from acld_core.contract import (
@@ -72,7 +73,6 @@ from acld_core.contract import (
 )
 from acld_core.parameters import BOOL, INTEGER, STRING, STRING_ARRAY, ParameterSpec
 from acld_core.signals import decode_vector3_stamped
-from acld_identification.bag import message_definition
 
 #: The bridge's parameters (declared by :func:`acld_ros.parameters.declare`, listed in the
 #: package README): the port is fixed at start.

@@ -56,6 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from acld_bag import BagReader
+from acld_bag.errors import BagError
 from acld_bringup.errors import MetricsError
 from acld_bringup.evidence import (
     Interval,
@@ -83,8 +85,7 @@ from acld_core.contract import (
 from acld_core.errors import SignalError
 from acld_core.safe_files import read_plain_yaml
 from acld_core.signals import AlignedSignals, Series, align_series
-from acld_identification.bag import BagReader
-from acld_identification.errors import BagError, IdentificationError
+from acld_identification.errors import IdentificationError
 from acld_identification.identify import identify
 from acld_identification.signals import Signals, series_from_messages, session_parameters
 

@@ -30,8 +30,9 @@ import re
 import sys
 from collections.abc import Callable
 
-from acld_identification import bag, bag_reindex
-from acld_identification.errors import BagError
+import acld_bag as bag
+from acld_bag import reindex as bag_reindex
+from acld_bag.errors import BagError
 from acld_identification.playback import DEFAULT_MAX_GAP_S, PlayOptions
 
 #: Storage plugins this implementation has (rosbag2's ``-s`` choices).
@@ -482,7 +483,7 @@ def add_reindex_arguments(parser: argparse.ArgumentParser) -> None:
 
 def reindex(args: argparse.Namespace) -> int:
     """``ros2 bag reindex``: metadata.yaml and finalized storage files from what the bag holds
-    (:mod:`acld_identification.bag_reindex`). Exit code 0, or 2 with one line."""
+    (:mod:`acld_bag.reindex`). Exit code 0, or 2 with one line."""
     try:
         report = bag_reindex.reindex(args.bag_path)
     except BagError as err:

@@ -21,10 +21,11 @@ import sys
 import time
 from pathlib import Path
 
+from acld_bag.errors import BagNotFoundError
 from acld_core.formats import read_plant, write_plant
 from acld_core.parameters import comma_list
 from acld_identification import era, plots, signals
-from acld_identification.errors import AcldIdentificationError, BagNotFoundError
+from acld_identification.errors import AcldIdentificationError
 from acld_identification.identify import identify
 from acld_plant.beam import beam_model
 

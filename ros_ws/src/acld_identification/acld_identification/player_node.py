@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+import acld_bag as bag
+from acld_bag.errors import TruncatedBagError
 from acld_core.contract import CLOCK_TOPIC, PLAYER_NODE
-from acld_identification import bag
-from acld_identification.errors import TruncatedBagError
 from acld_identification.playback import (
     ACK_EVERY,
     PLAYER_PARAMETERS,

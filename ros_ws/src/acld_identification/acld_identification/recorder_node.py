@@ -36,10 +36,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
+import acld_bag as bag
 from acld_core.contract import BEAM_NODE, PARAMETER_EVENTS_TOPIC, RECORDER_NODE
 from acld_core.parameters import STRING, STRING_ARRAY, ParameterSpec
 from acld_core.retry import RetriedRequest
-from acld_identification import bag
 from acld_identification.recorder_session import (
     BEAM_PARAMETERS,
     CONTRACT_TOPICS,

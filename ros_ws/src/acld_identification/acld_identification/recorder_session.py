@@ -1,7 +1,7 @@
 """What a recorder decides, without ROS: topics, stamps, splits, finalization, a full disk.
 
 :class:`RecorderSession` takes the raw CDR bytes a subscription received and writes them to a
-rosbag2-layout MCAP bag (:class:`acld_identification.bag.BagWriter`, which splits the storage
+rosbag2-layout MCAP bag (:class:`acld_bag.writer.BagWriter`, which splits the storage
 files by size or duration); it says which topics of the graph to subscribe to, which stamp each
 message is logged with, stops at the first failed write (disk full, quota, I/O error) and
 finalizes the bag as far as the disk allows, with the one line to print. ``recorder_node``
@@ -19,6 +19,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import acld_bag as bag
+from acld_bag.recording_gaps import TIME_KEY, GapDetector, StallWatch
 from acld_core.contract import (
     APPLIED_VOLTAGE_TOPIC,
     BEAM_NODE,
@@ -31,8 +33,6 @@ from acld_core.contract import (
     VOLTAGE_TOPIC,
 )
 from acld_core.lockstep import laser_last
-from acld_identification import bag
-from acld_identification.recording_gaps import TIME_KEY, GapDetector, StallWatch
 
 CONTRACT_TOPICS = {
     TIP_TOPIC: SIGNAL_TYPE,
@@ -43,7 +43,7 @@ CONTRACT_TOPICS = {
 }
 DISCOVERED_TOPICS = (PARAMETER_EVENTS_TOPIC, DIAGNOSTICS_TOPIC)
 #: Topics whose stamps follow the beam's sample grid: checked for gaps
-#: (:class:`acld_identification.recording_gaps.GapDetector`).
+#: (:class:`acld_bag.recording_gaps.GapDetector`).
 GRID_TOPICS = tuple(topic for topic, kind in CONTRACT_TOPICS.items() if kind == SIGNAL_TYPE)
 #: Beam parameters stored in the bag's custom_data (as ``acld_beam.<name>``), so that ``era``
 #: knows which model the session ran: asked when the beam appears (again until it answers, see

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from acld_bag import BagMessage, BagReader, message_definition
 from acld_core.contract import (
     BEAM_NODE,
     PARAMETER_EVENTS_TOPIC,
@@ -36,7 +37,6 @@ from acld_core.contract import (
 )
 from acld_core.errors import SignalError
 from acld_core.signals import SamplingIssue, Series, align_series, decode_vector3_stamped
-from acld_identification.bag import BagMessage, BagReader, message_definition
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ ratios, SNRs, seed) travels with the data: in :class:`Case`, and in every bag wr
 the rosbag2 custom_data key ``acld_identification.truth`` (JSON), read back by :func:`read_truth`.
 
 Bags are written in the rosbag2 layout with MCAP storage, either by the project's
-:class:`acld_identification.bag.BagWriter` (``writer="acld"``) or by the ``rosbags`` library's
+:class:`acld_bag.writer.BagWriter` (``writer="acld"``) or by the ``rosbags`` library's
 writer (``writer="rosbags"``), on the contract topics ``/acld/tip_displacement`` (.vector.z, m),
 ``/acld/speaker`` (.vector.z, N) and ``/acld/control_voltage`` (.vector.x, V).
 
@@ -32,6 +32,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.signal import lfilter
 
+from acld_bag import BagWriter, qos_profile, read_info
 from acld_core.contract import (
     CONTROL_VOLTAGE,
     PLANT_INPUTS,
@@ -42,7 +43,6 @@ from acld_core.contract import (
 )
 from acld_core.linsys import zoh_matrices
 from acld_core.signals import encode_vector3_stamped
-from acld_identification.bag import BagWriter, qos_profile, read_info
 from acld_identification.errors import IdentificationError
 
 TRUTH_KEY = "acld_identification.truth"

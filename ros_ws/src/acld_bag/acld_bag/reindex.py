@@ -26,9 +26,12 @@ from pathlib import Path
 
 import yaml
 
+from acld_bag.errors import BagError, BagNotFoundError, EmptyBagError, ForeignBagError
+from acld_bag.metadata import StorageFileSpan, bagfile_information
+from acld_bag.reader import BagReader, describe_prefix, read_info
+from acld_bag.records import METADATA_FILE, BagInfo, BagTopic, file_order
+from acld_bag.writer import BagWriter
 from acld_core.safe_files import replace_file
-from acld_identification import bag
-from acld_identification.errors import BagError, EmptyBagError, ForeignBagError
 
 #: Suffix of a storage file kept as it was before its rewrite.
 UNFINALIZED_SUFFIX = ".unfinalized"
@@ -50,7 +53,7 @@ class ReindexReport:
         The originals kept beside the bag's files (``*.unfinalized``).
     """
 
-    info: bag.BagInfo
+    info: BagInfo
     rewritten: tuple[str, ...]
     problems: tuple[str, ...]
     kept: tuple[str, ...]
@@ -59,10 +62,10 @@ class ReindexReport:
         """One line for the user."""
         info = self.info
         if not self.rewritten:
-            return f"reindexed {info.path}: metadata.yaml rebuilt, {bag.describe_prefix(info)}"
+            return f"reindexed {info.path}: metadata.yaml rebuilt, {describe_prefix(info)}"
         kept = ", ".join(self.kept)
         return (
-            f"reindexed {info.path}: recovered {bag.describe_prefix(info)}; rewrote "
+            f"reindexed {info.path}: recovered {describe_prefix(info)}; rewrote "
             f"{', '.join(self.rewritten)} (originals kept as {kept})"
         )
 
@@ -72,8 +75,8 @@ def _storage_files(path: Path) -> list[Path]:
     if not path.is_dir():
         if path.exists():
             raise ForeignBagError(f"{path} is a file; reindex takes a bag directory")
-        raise bag.BagNotFoundError(f"no bag at {path}")
-    files = sorted(path.glob("*.mcap"), key=bag.file_order)
+        raise BagNotFoundError(f"no bag at {path}")
+    files = sorted(path.glob("*.mcap"), key=file_order)
     if not files:
         raise EmptyBagError(f"bag directory {path} holds no .mcap file: nothing to reindex")
     return files
@@ -82,12 +85,12 @@ def _storage_files(path: Path) -> list[Path]:
 def _custom_data(path: Path, files: list[Path]) -> dict[str, str]:
     """custom_data of a readable metadata.yaml, else of a storage file's rosbag2 record."""
     try:
-        return dict(bag.read_info(path).custom_data)
+        return dict(read_info(path).custom_data)
     except BagError:
         pass
     for storage in files:
         try:
-            found = bag.read_info(storage).custom_data
+            found = read_info(storage).custom_data
         except BagError:
             continue
         if found:
@@ -99,11 +102,11 @@ def _rewrite(storage: Path, scratch: Path) -> tuple[Path, str]:
     """Write the readable prefix of ``storage`` as a finalized MCAP file under ``scratch``.
 
     Returns the new file and the reason the original was unreadable."""
-    reader = bag.BagReader(storage, allow_truncated=True)
+    reader = BagReader(storage, allow_truncated=True)
     messages = list(reader.messages())
     assert reader.info is not None
     target = scratch / storage.stem
-    with bag.BagWriter(target, chunk_period_s=60.0) as writer:
+    with BagWriter(target, chunk_period_s=60.0) as writer:
         for topic in reader.info.topics:
             writer.add_topic(
                 topic.name,
@@ -134,7 +137,7 @@ def reindex(path: str | os.PathLike) -> ReindexReport:
     scratch = Path(tempfile.mkdtemp(prefix=".reindex-", dir=path))
     try:
         for storage in files:
-            summary = bag.read_info(storage)
+            summary = read_info(storage)
             if summary.problem:
                 new, problem = _rewrite(storage, scratch)
                 original = storage.with_name(storage.name + UNFINALIZED_SUFFIX)
@@ -147,17 +150,17 @@ def reindex(path: str | os.PathLike) -> ReindexReport:
                 kept.append(original.name)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    infos = [bag.read_info(storage) for storage in files]
-    topics: dict[str, bag.BagTopic] = {}
+    infos = [read_info(storage) for storage in files]
+    topics: dict[str, BagTopic] = {}
     for found in infos:
         for topic in found.topics:
             earlier = topics.get(topic.name)
             count = topic.message_count + (earlier.message_count if earlier else 0)
             topics[topic.name] = replace(earlier or topic, message_count=count)
     spans = [
-        bag.StorageFileSpan(storage.name, found.start_ns, found.end_ns, found.message_count)
+        StorageFileSpan(storage.name, found.start_ns, found.end_ns, found.message_count)
         for storage, found in zip(files, infos, strict=True)
     ]
-    document = bag.bagfile_information(list(topics.values()), spans, custom_data)
-    replace_file(path / bag.METADATA_FILE, yaml.safe_dump(document, sort_keys=False))
-    return ReindexReport(bag.read_info(path), tuple(rewritten), tuple(problems), tuple(kept))
+    document = bagfile_information(list(topics.values()), spans, custom_data)
+    replace_file(path / METADATA_FILE, yaml.safe_dump(document, sort_keys=False))
+    return ReindexReport(read_info(path), tuple(rewritten), tuple(problems), tuple(kept))
