@@ -23,12 +23,12 @@ $(REQ_STAMP): requirements.txt | $(VPY)
 
 build: $(REQ_STAMP)
 	cd $(WS) && ../$(VENV)/bin/colcon build --event-handlers console_stderr- console_cohesion-
-	@# The fallback ros2 command lives in .venv only; it finds acld_bringup through the workspace.
+	@# The fallback ros2 command lives in .venv only; it finds acld_ros2cli through the workspace.
 	@printf '%s\n' '#!/usr/bin/env bash' \
 		'# Fallback ros2 command of the ACLD testbed (written by make setup).' \
 		'here="$$(cd "$$(dirname "$${BASH_SOURCE[0]}")" && pwd)"' \
 		'IFS=: read -ra _paths <<< "$${PYTHONPATH:-}"' \
-		'for _path in "$${_paths[@]}"; do [ -d "$$_path/acld_bringup" ] && exec "$$here/python" -m acld_bringup.ros2_fallback "$$@"; done' \
+		'for _path in "$${_paths[@]}"; do [ -d "$$_path/acld_ros2cli" ] && exec "$$here/python" -m acld_ros2cli.cli "$$@"; done' \
 		'echo "ros2: the testbed workspace is not sourced in this shell: run '"'"'source ./activate'"'"' in the checkout (.venv/bin/activate alone does not source it)" >&2' \
 		'exit 1' > $(VENV)/bin/ros2
 	@chmod +x $(VENV)/bin/ros2

@@ -17,9 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").glob("*/package.xml")))
 
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
-#: The package acld_ros is shell as a whole (the ROS layer every node shares).
-ROS_SHELL = {"ros2_fallback", "graph", "compose", "experiment", "bag_cli"}
-ROS_PACKAGE = "acld_ros"
+#: The packages acld_ros (the ROS layer every node shares) and acld_ros2cli (the ros2 command)
+#: are shell as a whole.
+ROS_SHELL = {"graph", "compose", "experiment", "play_cli"}
+ROS_PACKAGES = {"acld_ros", "acld_ros2cli"}
 #: Modules that draw or drive command lines: they may import matplotlib.
 FIGURE_SHELL = {"plots", "report", "experiment", "graph"}
 
@@ -34,7 +35,7 @@ def modules() -> list[tuple[str, str]]:
 
 
 def is_ros_shell(package: str, name: str) -> bool:
-    return package == ROS_PACKAGE or name in ROS_SHELL or name.endswith("_node")
+    return package in ROS_PACKAGES or name in ROS_SHELL or name.endswith("_node")
 
 
 def is_figure_shell(package: str, name: str) -> bool:

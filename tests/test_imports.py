@@ -87,23 +87,30 @@ DEFERRED_IN = {
         ("acld_plant.plots",),
         "the model figures (matplotlib) only with a figure option (--authority-plot, --modulus-plot, --out)",
     ),
-    "acld_bringup/acld_bringup/graph.py": (
-        (*ROS, "numpy"),
-        "the supervisor and the experiment runner import this module without rclpy (the nodes "
-        "are child processes); the session monitor and the excitation node (`graph excite`) "
-        "bring ROS, and numpy for the noise",
-    ),
+    **{
+        f"acld_bringup/acld_bringup/{module}.py": (
+            (*ROS, "numpy"),
+            "the supervisor and the experiment runner import the graph's modules without rclpy (the "
+            "nodes are child processes); the session monitor and the excitation node (`graph excite`) "
+            "bring ROS, and numpy for the noise",
+        )
+        for module in ("graph_monitor", "excitation")
+    },
     "acld_bringup/acld_bringup/foxglove_bridge.py": (
         ROS,
         "LiveView, the bridge's core, is tested and the layout written without ROS; main builds "
         "the node class",
     ),
-    "acld_bringup/acld_bringup/ros2_fallback.py": (
-        (*ROS, "numpy", "yaml", "acld_bringup.security"),
-        "every node starts through `ros2 run`, which needs the standard library and the ament "
-        "index only; the other verbs bring rclpy, numpy (messages' arrays), yaml and the "
-        "security probe",
-    ),
+    # The ros2 stand-in: every node starts through `ros2 run`, which needs the standard library
+    # and the ament index only; the verbs that look at the graph bring rclpy, numpy (messages'
+    # arrays), yaml and the security probe in the functions that need them.
+    **{
+        f"acld_ros2cli/acld_ros2cli/{module}.py": (
+            (*ROS, "numpy", "yaml", "acld_bringup.security"),
+            "`ros2 run` imports the stand-in's parser of every verb; what only a verb needs waits in it",
+        )
+        for module in ("cli", "introspection", "node", "topic", "service", "param", "interface", "messages")
+    },
     "acld_bringup/acld_bringup/compose.py": (
         (
             "acld_plant.beam_node",
@@ -112,16 +119,19 @@ DEFERRED_IN = {
             "acld_identification.recorder_node",
             "acld_identification.identifier_node",
             "acld_identification.player_node",
-            "acld_bringup.graph",
+            "acld_bringup.excitation",
             "acld_bringup.foxglove_bridge",
         ),
         "a container imports only the node modules it runs (each brings its package's model, "
         "designs or bag storage); `--help` and a refused name none",
     ),
-    "acld_identification/acld_identification/bag_cli.py": (
-        ("acld_identification.player_node", "acld_identification.recorder_node", "acld_ros"),
-        "`ros2 bag info` reads files only; the player and recorder nodes (rclpy) wait for the "
-        "verbs that start them",
+    "acld_ros2cli/acld_ros2cli/bag.py": (
+        ("acld_identification.recorder_node", "acld_ros"),
+        "`ros2 bag info` reads files only; the recorder node (rclpy) waits for the verb that starts it",
+    ),
+    "acld_identification/acld_identification/play_cli.py": (
+        ("acld_identification.player_node", "acld_ros"),
+        "the player's options parse without rclpy; the player node waits for the verb that starts it",
     ),
 }
 
@@ -227,10 +237,10 @@ def test_the_check_finds_an_import_inside_a_function():
     assert not allowed("acld_x/acld_x/m.py", "sys")
     assert allowed("acld_x/acld_x/m.py", "matplotlib.pyplot")
     assert not allowed("acld_x/acld_x/m.py", "rclpy.node.Node")
-    assert allowed("acld_bringup/acld_bringup/graph.py", "rclpy.node.Node")
-    assert allowed("acld_identification/acld_identification/bag_cli.py", "acld_ros.spin.run_node")
-    assert not allowed("acld_identification/acld_identification/bag_cli.py", "acld_ros_x")
-    assert not allowed("acld_identification/acld_identification/bag_cli.py", "acld_identification.bag")
+    assert allowed("acld_bringup/acld_bringup/graph_monitor.py", "rclpy.node.Node")
+    assert allowed("acld_ros2cli/acld_ros2cli/bag.py", "acld_ros.spin.run_node")
+    assert not allowed("acld_ros2cli/acld_ros2cli/bag.py", "acld_ros_x")
+    assert not allowed("acld_ros2cli/acld_ros2cli/bag.py", "acld_bag.reader")
 
 
 def entry_modules() -> list[str]:

@@ -21,7 +21,7 @@ Nodes that need more than their defaults to be constructed:
   it is given an ``output`` in the scratch directory, and ``output`` is shown as that
   timestamped default;
 - the excitation node of ``graph excite`` is a class local to
-  ``acld_bringup.graph.excitation_main``: its factory is captured by handing that function a
+  ``acld_bringup.excitation.excitation_main``: its factory is captured by handing that function a
   ``run_node`` that returns the factory instead of running it;
 - the Foxglove live view (``acld_foxglove``) starts its WebSocket server at construction: its
   read-only ``port`` is set to 0 (any free port) through a parameter file, so that a live view
@@ -211,7 +211,7 @@ def _identifier(_scratch: Path) -> Any:
 
 def _excitation(_scratch: Path) -> Any:
     import acld_ros.spin as spin
-    from acld_bringup import graph
+    from acld_bringup import excitation
 
     captured: list[Callable[[], Any]] = []
     original = spin.run_node
@@ -222,11 +222,11 @@ def _excitation(_scratch: Path) -> Any:
 
     spin.run_node = capture
     try:
-        graph.excitation_main([])
+        excitation.excitation_main([])
     finally:
         spin.run_node = original
     if not captured:
-        raise RuntimeError("acld_bringup.graph.excitation_main did not hand a node factory to run_node")
+        raise RuntimeError("acld_bringup.excitation.excitation_main did not hand a node factory to run_node")
     return captured[0]()
 
 

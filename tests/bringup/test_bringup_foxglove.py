@@ -18,7 +18,7 @@ import pytest
 from support import wait_for
 
 from acld_bringup import foxglove_bridge as fb
-from acld_bringup import graph
+from acld_bringup import graph, graph_plan
 from acld_core.contract import DIAGNOSTICS_TOPIC, FOXGLOVE_NODE, SIGNAL_TYPE, TIP_TOPIC
 from acld_core.signals import decode_vector3_stamped
 
@@ -135,23 +135,23 @@ def test_the_shipped_layout_is_the_one_the_bridge_describes_and_shows_its_topics
 
 
 def test_graph_foxglove_adds_the_bridge_as_a_child_with_its_port(tmp_path):
-    options = graph.SessionOptions(bag=tmp_path / "s", foxglove_port=9000)
+    options = graph_plan.SessionOptions(bag=tmp_path / "s", foxglove_port=9000)
     assert options.roles[-2:] == ("foxglove", "beam")
-    document = graph.session_parameters(options)
+    document = graph_plan.session_parameters(options)
     assert document["acld_foxglove"]["ros__parameters"] == {"port": 9000}  # wall timers, no sim time
-    assert graph.child_command("foxglove", tmp_path / "p.yaml")[:4] == [
+    assert graph_plan.child_command("foxglove", tmp_path / "p.yaml")[:4] == [
         "ros2",
         "run",
         "acld_bringup",
         "foxglove",
     ]
-    assert graph.stop_sequence(list(options.roles))[0] == "foxglove"
-    assert "foxglove" not in graph.SessionOptions(bag=tmp_path / "t").roles
+    assert graph_plan.stop_sequence(list(options.roles))[0] == "foxglove"
+    assert "foxglove" not in graph_plan.SessionOptions(bag=tmp_path / "t").roles
     args = graph.build_parser().parse_args(["--foxglove"])
     assert args.foxglove == 8765
     assert graph.build_parser().parse_args(["--foxglove", "9001"]).foxglove == 9001
     with pytest.raises(graph.GraphError, match="TCP port"):
-        graph.SessionOptions(bag=tmp_path / "u", foxglove_port=70000)
+        graph_plan.SessionOptions(bag=tmp_path / "u", foxglove_port=70000)
 
 
 # --------------------------------------------------------------------------------------------

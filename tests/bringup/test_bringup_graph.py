@@ -10,13 +10,13 @@ import time
 import pytest
 from support import wait_for
 
-from acld_bringup import graph
+from acld_bringup import graph, graph_plan, graph_supervisor, progress
 from acld_bringup.errors import GraphError
 from acld_plant.beam_parameters import SPECS as BEAM_SPECS
 
 
 def test_parameter_file_has_a_section_per_node_with_the_options(tmp_path):
-    options = graph.SessionOptions(
+    options = graph_plan.SessionOptions(
         bag=tmp_path / "s1",
         treatment="acpcld",
         temperature_c=50.0,
@@ -26,7 +26,7 @@ def test_parameter_file_has_a_section_per_node_with_the_options(tmp_path):
         controller_file="designs/acpcld.yaml",
         overrides={"acld_speaker": {"frequency_hz": 6.8}, "acld_beam": {"seed": 3}},
     )
-    doc = graph.session_parameters(options)
+    doc = graph_plan.session_parameters(options)
     assert set(doc) == {"acld_beam", "acld_speaker", "acld_recorder", "acld_controller"}
     beam = doc["acld_beam"]["ros__parameters"]
     assert beam["treatment"] == "acpcld" and beam["temperature_c"] == 50.0 and beam["stack"] == "stiff"
@@ -45,30 +45,32 @@ def test_parameter_file_has_a_section_per_node_with_the_options(tmp_path):
     }
     assert controller["lockstep_wait_subscribers"] == 1  # the recorder, besides itself
     assert doc["acld_recorder"]["ros__parameters"]["output"] == str(tmp_path / "s1")
-    path = graph.write_params_file(graph.params_path_for(options.bag), doc)
+    path = graph_plan.write_params_file(graph_plan.params_path_for(options.bag), doc)
     assert path.name == "s1.params.yaml"
-    assert graph.read_params_file(path) == doc
+    assert graph_plan.read_params_file(path) == doc
 
 
 def test_lockstep_beam_waits_for_every_node_that_takes_the_laser_samples(tmp_path):
-    identification = graph.SessionOptions(bag=tmp_path / "id", law=None, excitation_v=2.0, identifier=True)
-    beam = graph.session_parameters(identification)["acld_beam"]["ros__parameters"]
+    identification = graph_plan.SessionOptions(
+        bag=tmp_path / "id", law=None, excitation_v=2.0, identifier=True
+    )
+    beam = graph_plan.session_parameters(identification)["acld_beam"]["ros__parameters"]
     assert beam["lockstep_wait_for"] == "control_voltage,speaker"  # the excitation drives the voltage
     assert beam["lockstep_wait_subscribers"] == 2  # recorder and identifier; no controller
-    doc = graph.session_parameters(identification)
+    doc = graph_plan.session_parameters(identification)
     assert doc["acld_excitation"]["ros__parameters"]["lockstep_wait_subscribers"] == 2
     assert doc["acld_speaker"]["ros__parameters"]["lockstep_wait_subscribers"] == 2
-    open_loop = graph.SessionOptions(bag=tmp_path / "ol", law=None)
-    doc = graph.session_parameters(open_loop)
+    open_loop = graph_plan.SessionOptions(bag=tmp_path / "ol", law=None)
+    doc = graph_plan.session_parameters(open_loop)
     beam = doc["acld_beam"]["ros__parameters"]
     assert beam["lockstep_wait_for"] == "speaker" and beam["lockstep_wait_subscribers"] == 1
     assert doc["acld_speaker"]["ros__parameters"]["lockstep_wait_subscribers"] == 1
 
 
 def test_realtime_session_has_no_sim_time_and_identification_has_excitation_not_controller(tmp_path):
-    options = graph.SessionOptions(bag=tmp_path / "id", law=None, excitation_v=2.0, clock="realtime")
+    options = graph_plan.SessionOptions(bag=tmp_path / "id", law=None, excitation_v=2.0, clock="realtime")
     assert options.roles == ("recorder", "excitation", "speaker", "beam")
-    doc = graph.session_parameters(options)
+    doc = graph_plan.session_parameters(options)
     assert "acld_controller" not in doc
     assert doc["acld_excitation"]["ros__parameters"] == {"amplitude_v": 2.0, "use_sim_time": False}
     assert "lockstep_wait_for" not in doc["acld_beam"]["ros__parameters"]
@@ -82,8 +84,10 @@ def test_base_file_supplies_defaults_and_options_win(tmp_path):
         "acld_beam:\n  ros__parameters:\n    temperature_c: 35.0\n    sensor_noise_m: 1.0e-5\n"
         "acld_speaker:\n  ros__parameters:\n    amplitude_n: 0.2\n"
     )
-    base = graph.read_params_file(base_path)
-    doc = graph.session_parameters(graph.SessionOptions(bag=tmp_path / "b", temperature_c=20.0), base)
+    base = graph_plan.read_params_file(base_path)
+    doc = graph_plan.session_parameters(
+        graph_plan.SessionOptions(bag=tmp_path / "b", temperature_c=20.0), base
+    )
     assert doc["acld_beam"]["ros__parameters"]["temperature_c"] == 20.0
     assert doc["acld_beam"]["ros__parameters"]["sensor_noise_m"] == 1e-5
     assert doc["acld_speaker"]["ros__parameters"]["amplitude_n"] == 0.2
@@ -107,7 +111,7 @@ def test_base_file_supplies_defaults_and_options_win(tmp_path):
 )
 def test_bad_options_are_refused_naming_the_argument(tmp_path, kwargs, word):
     with pytest.raises(GraphError, match=word):
-        graph.SessionOptions(bag=tmp_path / "x", **kwargs)
+        graph_plan.SessionOptions(bag=tmp_path / "x", **kwargs)
 
 
 def test_the_graph_takes_the_temperatures_the_beam_takes(tmp_path):
@@ -115,13 +119,13 @@ def test_the_graph_takes_the_temperatures_the_beam_takes(tmp_path):
     spec = BEAM_SPECS["temperature_c"]
     assert (spec.low, spec.high) == (10.0, 60.0)
     for temperature in (spec.low, 35.0, spec.high):
-        options = graph.SessionOptions(bag=tmp_path / "ok", temperature_c=temperature)
+        options = graph_plan.SessionOptions(bag=tmp_path / "ok", temperature_c=temperature)
         assert options.temperature_c == temperature
         assert spec.check(temperature) is None
     for temperature in (spec.low - 0.5, spec.high + 0.5, -40.0, 100.0):
         assert spec.check(temperature) is not None
         with pytest.raises(GraphError, match=r"temperature_c must lie in \[10, 60\] C \(the beam's range\)"):
-            graph.SessionOptions(bag=tmp_path / "no", temperature_c=temperature)
+            graph_plan.SessionOptions(bag=tmp_path / "no", temperature_c=temperature)
 
 
 def test_live_changes_parse_from_the_command_line():
@@ -136,29 +140,29 @@ def test_bad_parameter_files_are_refused(tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text("acld_beam:\n  treatment: acld\n")
     with pytest.raises(GraphError, match="ros__parameters"):
-        graph.read_params_file(path)
+        graph_plan.read_params_file(path)
     path.write_text("- a\n- b\n")
     with pytest.raises(GraphError, match="mapping"):
-        graph.read_params_file(path)
+        graph_plan.read_params_file(path)
     with pytest.raises(GraphError, match="cannot read"):
-        graph.read_params_file(tmp_path / "missing.yaml")
+        graph_plan.read_params_file(tmp_path / "missing.yaml")
 
 
 def test_stop_order_puts_the_actuator_source_first_and_the_recorder_last():
     roles = ["recorder", "controller", "speaker", "beam", "identifier"]
-    order = graph.stop_sequence(roles)
+    order = graph_plan.stop_sequence(roles)
     assert order[0] == "controller" and order[-1] == "recorder"
     assert order.index("beam") < order.index("recorder")
-    assert graph.start_sequence(roles) == ["recorder", "identifier", "controller", "speaker", "beam"]
+    assert graph_plan.start_sequence(roles) == ["recorder", "identifier", "controller", "speaker", "beam"]
     with pytest.raises(GraphError, match="unknown roles"):
-        graph.start_sequence(["recorder", "laser"])
+        graph_plan.start_sequence(["recorder", "laser"])
 
 
 def test_child_commands_use_ros2_run_with_the_one_parameter_file(tmp_path):
-    command = graph.child_command("controller", tmp_path / "p.yaml")
+    command = graph_plan.child_command("controller", tmp_path / "p.yaml")
     assert command[:4] == ["ros2", "run", "acld_controller", "hinf"]
     assert command[-2:] == ["--params-file", str(tmp_path / "p.yaml")]
-    assert graph.child_command("excitation", "p.yaml")[:5] == [
+    assert graph_plan.child_command("excitation", "p.yaml")[:5] == [
         "ros2",
         "run",
         "acld_bringup",
@@ -211,13 +215,13 @@ def test_a_child_that_dies_is_reported_with_its_exit_code_and_the_rest_stop_in_s
     commands, log = _fake_commands(tmp_path, fail="speaker", code=7, delay=0.5)
     events: list[str] = []
     calls: list[str] = []
-    supervisor = graph.Supervisor(
+    supervisor = graph_supervisor.Supervisor(
         commands, tmp_path / "logs", on_event=events.append, before_stop=lambda: calls.append("off")
     )
     assert supervisor.start() is None
     outcome = supervisor.watch(done=lambda: False)
     assert outcome.reason == "child_died" and outcome.failed == "speaker" and outcome.failed_code == 7
-    assert outcome.exit_status == graph.EXIT_CHILD_DIED
+    assert outcome.exit_status == graph_plan.EXIT_CHILD_DIED
     assert any("speaker exited on its own with code 7" in e for e in events)
     assert any("speaker failing on purpose" in e for e in events)  # its last log lines
     assert calls == ["off"]  # the controller was switched off before anything stopped
@@ -228,7 +232,7 @@ def test_a_child_that_dies_is_reported_with_its_exit_code_and_the_rest_stop_in_s
 
 def test_interrupt_stops_every_child_controller_first_recorder_last(tmp_path):
     commands, log = _fake_commands(tmp_path)
-    supervisor = graph.Supervisor(commands, tmp_path / "logs", on_event=lambda _: None)
+    supervisor = graph_supervisor.Supervisor(commands, tmp_path / "logs", on_event=lambda _: None)
     supervisor.start()
     start = time.monotonic()
     outcome = supervisor.watch(
@@ -243,7 +247,7 @@ def test_interrupt_stops_every_child_controller_first_recorder_last(tmp_path):
 def test_lockstep_stops_the_beam_first_and_gives_the_recorder_time_before_the_rest(tmp_path):
     commands, log = _fake_commands(tmp_path)
     calls: list[str] = []
-    supervisor = graph.Supervisor(
+    supervisor = graph_supervisor.Supervisor(
         commands,
         tmp_path / "logs",
         on_event=lambda _: None,
@@ -259,7 +263,7 @@ def test_lockstep_stops_the_beam_first_and_gives_the_recorder_time_before_the_re
     assert _stop_order(log) == ["beam", "controller", "speaker", "recorder"]
     stopped = {line.split()[0]: float(line.split()[1]) for line in log.read_text().splitlines()}
     assert stopped["controller"] - stopped["beam"] >= 0.6  # the drain: sim time stands still
-    assert graph.stop_sequence(["recorder", "controller", "beam"], lockstep=True) == [
+    assert graph_plan.stop_sequence(["recorder", "controller", "beam"], lockstep=True) == [
         "beam",
         "controller",
         "recorder",
@@ -272,7 +276,7 @@ def test_a_child_that_ignores_sigint_is_terminated(tmp_path):
         "import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\nprint('ignoring', flush=True)\n"
         "time.sleep(60)\n"
     )
-    supervisor = graph.Supervisor(
+    supervisor = graph_supervisor.Supervisor(
         {"beam": [sys.executable, str(stubborn)]}, tmp_path / "logs", grace_s=0.3, on_event=lambda _: None
     )
     supervisor.start()
@@ -306,8 +310,8 @@ def test_children_get_sigterm_when_the_supervisor_is_killed(tmp_path):
         textwrap.dedent(
             f"""
             import sys, time
-            from acld_bringup import graph
-            supervisor = graph.Supervisor(
+            from acld_bringup.graph_supervisor import Supervisor
+            supervisor = Supervisor(
                 {{"recorder": [sys.executable, {str(child)!r}, {str(tmp_path / "out")!r}]}},
                 {str(tmp_path / "logs")!r},
                 on_event=lambda _: None,
@@ -377,10 +381,12 @@ def test_the_parameter_template_names_the_real_nodes_and_is_applied_under_the_op
     from pathlib import Path
 
     template = Path(graph.__file__).resolve().parents[1] / "config" / "graph.yaml"
-    base = graph.read_params_file(template)
-    nodes = {node for _, _, node in graph.EXECUTABLES.values()}
+    base = graph_plan.read_params_file(template)
+    nodes = {node for _, _, node in graph_plan.EXECUTABLES.values()}
     assert set(base) <= nodes
-    doc = graph.session_parameters(graph.SessionOptions(bag=tmp_path / "t", temperature_c=50.0), base)
+    doc = graph_plan.session_parameters(
+        graph_plan.SessionOptions(bag=tmp_path / "t", temperature_c=50.0), base
+    )
     beam = doc["acld_beam"]["ros__parameters"]
     assert (
         beam["temperature_c"] == 50.0
@@ -396,14 +402,14 @@ LAUNCH_FILE = graph.Path(graph.__file__).resolve().parents[1] / "launch" / "grap
 
 def test_graph_nodes_are_the_roles_with_their_parameter_file_sections(tmp_path):
     base = {"acld_beam": {"ros__parameters": {"seed": 7}}, "acld_other": {"ros__parameters": {"x": 1}}}
-    options = graph.SessionOptions(bag=tmp_path / "s", law=None, excitation_v=2.0, identifier=True)
-    nodes = graph.graph_nodes(options, base)
+    options = graph_plan.SessionOptions(bag=tmp_path / "s", law=None, excitation_v=2.0, identifier=True)
+    nodes = graph_plan.graph_nodes(options, base)
     assert [n.role for n in nodes] == list(options.roles)
-    document = graph.session_parameters(options, base)
+    document = graph_plan.session_parameters(options, base)
     for node in nodes:
-        assert (node.package, node.executable, node.name) == graph.EXECUTABLES[node.role]
+        assert (node.package, node.executable, node.name) == graph_plan.EXECUTABLES[node.role]
         assert node.parameters == document[node.name]["ros__parameters"]
-        assert node.command("p.yaml") == graph.child_command(node.role, "p.yaml")
+        assert node.command("p.yaml") == graph_plan.child_command(node.role, "p.yaml")
     excitation = next(n for n in nodes if n.role == "excitation")
     assert excitation.arguments == ("excite",) and excitation.parameters["amplitude_v"] == 2.0
     assert next(n for n in nodes if n.role == "beam").parameters["seed"] == 7
@@ -425,7 +431,7 @@ def test_launch_arguments_and_presets_give_the_graph_options(tmp_path):
     live, _ = graph.options_from_launch_arguments({"preset": "live_view", "foxglove": "9000", "bag": "x"})
     assert live.foxglove_port == 9000 and live.clock == "realtime"
     defaults, _ = graph.options_from_launch_arguments({"bag": "x"})
-    assert defaults == graph.SessionOptions(bag=graph.Path("x"))
+    assert defaults == graph_plan.SessionOptions(bag=graph.Path("x"))
     for values, message in (
         ({"preset": "nope"}, "no launch preset 'nope' \\(known: identification, live_view"),
         ({"temperature": "warm"}, "temperature must be a number, got 'warm'"),
@@ -461,7 +467,7 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     monkeypatch.setattr(module, "Node", lambda **kwargs: started.append(kwargs) or kwargs)
     module.launch_nodes(context)
     options, base = graph.options_from_launch_arguments(chosen)
-    expected = graph.graph_nodes(options, base, until_stopped=True)
+    expected = graph_plan.graph_nodes(options, base, until_stopped=True)
     assert [(k["package"], k["executable"], k["name"], k["arguments"]) for k in started] == [
         (n.package, n.executable, n.name, list(n.arguments)) for n in expected
     ]
@@ -473,13 +479,13 @@ def test_the_launch_file_starts_graph_nodes_with_their_parameters(tmp_path, monk
     context.launch_configurations["process_per_node"] = ""
     started.clear()
     module.launch_nodes(context)
-    container = graph.graph_container(
+    container = graph_plan.graph_container(
         graph.options_from_launch_arguments({**chosen, "process_per_node": ""})[0], base, until_stopped=True
     )
     assert [(k["package"], k["executable"], k["arguments"]) for k in started] == [
         ("acld_bringup", "compose", list(container.arguments))
     ]
-    assert graph.read_params_file(started[0]["parameters"][0]) == container.parameters
+    assert graph_plan.read_params_file(started[0]["parameters"][0]) == container.parameters
     assert isinstance(Node(**started[0]), Node)
 
 
@@ -488,26 +494,26 @@ def test_a_composed_session_is_one_container_of_its_nodes(tmp_path):
     drain in lockstep; no node-name remapping on its command line (it would rename every node)."""
     from acld_bringup import compose
 
-    options = graph.SessionOptions(bag=tmp_path / "s", law="pd", identifier=True, duration_s=3.0)
-    container = graph.graph_container(options)
+    options = graph_plan.SessionOptions(bag=tmp_path / "s", law="pd", identifier=True, duration_s=3.0)
+    container = graph_plan.graph_container(options)
     assert container.arguments == ("record", "identifier", "hinf", "speaker", "beam", "--drain", "1")
-    assert container.parameters == graph.session_parameters(options)
+    assert container.parameters == graph_plan.session_parameters(options)
     assert container.parameters["acld_controller"]["ros__parameters"]["controller"] == "pd"
     assert container.parameters["acld_beam"]["ros__parameters"]["lockstep_duration_s"] == 3.0
     command = container.command("p.yaml")
     assert command[:4] == ["ros2", "run", "acld_bringup", "compose"] and "-r" not in command
     assert command[-3:] == ["--ros-args", "--params-file", "p.yaml"]
-    realtime = graph.graph_container(graph.SessionOptions(bag=tmp_path / "r", clock="realtime"))
+    realtime = graph_plan.graph_container(graph_plan.SessionOptions(bag=tmp_path / "r", clock="realtime"))
     assert "--drain" not in realtime.arguments
     assert "lockstep_duration_s" not in realtime.parameters["acld_beam"]["ros__parameters"]
     # A launched graph has no duration: its lockstep beam steps until it is stopped.
-    launched = graph.graph_container(options, until_stopped=True)
+    launched = graph_plan.graph_container(options, until_stopped=True)
     assert launched.parameters["acld_beam"]["ros__parameters"]["lockstep_duration_s"] == 0.0
     # Every role of a session has a composable node of that role and node name.
-    for role, name in graph.COMPOSE_NAMES.items():
-        assert (compose.NODES[name].role, compose.NODES[name].node) == (role, graph.EXECUTABLES[role][2])
-    assert graph.start_sequence([graph.CONTAINER]) == [graph.CONTAINER]
-    assert graph.stop_sequence([graph.CONTAINER]) == [graph.CONTAINER]
+    for role, name in graph_plan.COMPOSE_NAMES.items():
+        assert (compose.NODES[name].role, compose.NODES[name].node) == (role, graph_plan.EXECUTABLES[role][2])
+    assert graph_plan.start_sequence([graph_plan.CONTAINER]) == [graph_plan.CONTAINER]
+    assert graph_plan.stop_sequence([graph_plan.CONTAINER]) == [graph_plan.CONTAINER]
 
 
 def test_the_container_starts_in_start_order_and_stops_the_beam_first():
@@ -526,7 +532,7 @@ def test_a_long_session_says_its_progress_every_ten_seconds_of_session_time():
     import io
 
     out = io.StringIO()
-    report = graph.ProgressLines(60.0, "realtime", out)
+    report = progress.ProgressLines(60.0, "realtime", out)
     for t in (0.0, 4.9, 10.02, 10.5, 19.99, 31.0, 59.9, 60.0):
         report(t)
     assert out.getvalue().splitlines() == [

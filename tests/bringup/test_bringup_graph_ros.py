@@ -43,7 +43,7 @@ def _children(tmp_path) -> dict[str, int]:
     for line in out.splitlines():
         pid, _, command = line.partition(" ")
         for role, exe in children:
-            if exe in command and "ros2_fallback" not in command and "ros2 run" not in command:
+            if exe in command and "acld_ros2cli" not in command and "ros2 run" not in command:
                 found[role] = int(pid)
     return found
 
@@ -219,7 +219,7 @@ def test_every_node_names_its_executor_in_its_diagnostics(launch, tmp_path, ros)
     assert all(seen[n] == executor_kind() for n in nodes), seen
     # What graph started is graph_container's command (what launch/graph.launch.py starts too),
     # its nodes graph_nodes' list, each node's section of the parameter file its parameters.
-    from acld_bringup.graph import (
+    from acld_bringup.graph_plan import (
         SessionOptions,
         default_params_file,
         graph_container,
@@ -245,7 +245,7 @@ def test_a_supervisor_that_joins_after_the_last_step_still_learns_the_session_en
     recorder and a speaker matched fast, it took all its steps before the supervisor's monitor
     was matched, the monitor never saw the last applied voltage, and the graph waited for good.
     The beam's latched /acld/lockstep_done reaches a monitor matched later."""
-    from acld_bringup.graph import GraphMonitor
+    from acld_bringup.graph_monitor import GraphMonitor
 
     beam = launch(
         ["ros2", "run", "acld_plant", "beam", "--ros-args", "-p", "clock:=lockstep",

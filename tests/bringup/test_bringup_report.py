@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 from scipy.signal import cont2discrete, lfilter
 
 import acld_bag as bag
-from acld_bringup import experiment, graph, report
+from acld_bringup import experiment, graph_plan, report
 from acld_bringup import metrics as mx
 from acld_core.formats import write_manifest
 
@@ -98,7 +98,7 @@ def write_session(
             writer.write("/acld/tip_displacement", _vector(stamp, z=tip[k]), 10 * stamp, stamp)
             writer.write("/acld/speaker", _vector(stamp, z=force[k]), 10 * stamp + 1, stamp)
             writer.write("/acld/control_voltage", _vector(stamp, x=voltage[k]), 10 * stamp + 2, stamp)
-    options = graph.SessionOptions(
+    options = graph_plan.SessionOptions(
         bag=path,
         treatment=treatment,
         temperature_c=20.0,
@@ -110,7 +110,7 @@ def write_session(
             "acld_beam": {"voltage_limit_v": 200.0, "sensor_noise_m": NOISE_M},
         },
     )
-    graph.write_params_file(graph.params_path_for(path), graph.session_parameters(options))
+    graph_plan.write_params_file(graph_plan.params_path_for(path), graph_plan.session_parameters(options))
     entry = {
         "name": name, "kind": kind, "stack": "paper", "treatment": treatment, "temperature_c": 20.0,
         "law": law, "signal": signal, "duration_s": duration_s, "swaps": [list(s) for s in swaps],

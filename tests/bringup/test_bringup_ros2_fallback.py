@@ -265,7 +265,7 @@ def test_hands_over_to_a_real_ros2cli_when_importable(tmp_path):
 
 
 def test_fallback_module_does_not_shadow_ros2cli():
-    root = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "acld_bringup" / "acld_bringup"
+    root = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "acld_ros2cli" / "acld_ros2cli"
     assert not (root / "ros2cli.py").exists()
 
 

@@ -21,7 +21,7 @@ import scipy.io
 import scipy.signal
 from your_laws import lqg_design
 
-from acld_bringup import graph
+from acld_bringup import graph_plan, graph_session
 from acld_bringup.metrics import load_session
 from acld_controller.controller_file import save
 from acld_core.contract import CONTROL_VOLTAGE, CONTROLLER_NODE, TIP_DISPLACEMENT, VOLTAGE_LIMIT_V
@@ -67,7 +67,7 @@ def test_a_users_lqg_in_a_lockstep_graph_answers_as_dlsim_of_its_file(
 ):
     directory, realizations = laws
     monkeypatch.setenv("ACLD_CACHE_DIR", str(design_cache))
-    options = graph.SessionOptions(
+    options = graph_plan.SessionOptions(
         bag=tmp_path / "session",
         law="hinf",
         signal="white",
@@ -76,7 +76,9 @@ def test_a_users_lqg_in_a_lockstep_graph_answers_as_dlsim_of_its_file(
         # The graph's --controller takes the built-in names; the node takes any loaded law.
         overrides={CONTROLLER_NODE: {"controller_files": [str(directory)], "controller": law}},
     )
-    outcome = graph.run_session(options, graph.read_params_file(graph.default_params_file()))
+    outcome = graph_session.run_session(
+        options, graph_plan.read_params_file(graph_plan.default_params_file())
+    )
     assert outcome.reason == "finished", outcome
     signals = load_session(tmp_path / "session")
     # Lockstep: every sample recorded with its answer, from the first.

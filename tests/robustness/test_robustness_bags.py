@@ -211,7 +211,7 @@ def bag_info(path: Path) -> subprocess.CompletedProcess:
 
 
 def bag_cli(verb: str, path: Path, *extra: str) -> subprocess.CompletedProcess:
-    return run([sys.executable, "-m", "acld_identification.bag_cli", verb, str(path), *extra])
+    return run([sys.executable, "-m", "acld_ros2cli.bag", verb, str(path), *extra])
 
 
 def play(path: Path) -> subprocess.CompletedProcess:

@@ -158,7 +158,7 @@ def play_and_count(launch, ros, path: Path, *extra: str, expected: int) -> tuple
     # its way) and play 200 messages in 0.25 s to nobody. rosbag2's --delay is the user's way
     # to give discovery time; matching goes on during it.
     player = launch(
-        [sys.executable, "-m", "acld_identification.bag_cli", "play", str(path), "--delay", "3", *extra],
+        [sys.executable, "-m", "acld_ros2cli.bag", "play", str(path), "--delay", "3", *extra],
         name="play",
     )
     assert ros.spin_until(lambda: len(received) >= expected, 90.0), launch.logs()

@@ -23,7 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "record = acld_identification.recorder_node:main",
-            "play = acld_identification.bag_cli:play_entry",
+            "play = acld_identification.play_cli:play_entry",
             "identifier = acld_identification.identifier_node:main",
             "era = acld_identification.era_cli:main",
         ],

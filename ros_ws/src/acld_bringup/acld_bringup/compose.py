@@ -11,7 +11,7 @@ section (and ``/**``). The names are the executables of one node each (:data:`NO
     ros2 run acld_bringup compose beam speaker hinf record --ros-args --params-file FILE
 
 The nodes are constructed in the graph's start order whatever the order given (the recorder
-first, the beam last: :data:`acld_bringup.graph.START_ORDER`) and stopped in its safe stop
+first, the beam last: :data:`acld_bringup.graph_plan.START_ORDER`) and stopped in its safe stop
 order, the recorder last; ``--drain S`` keeps the others spinning S seconds after the beam
 has stopped (lockstep: samples still on their way reach the recorder while their writers
 live). The container ends on SIGINT or SIGTERM, or when one of its nodes ends its work (the
@@ -33,7 +33,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from acld_bringup.graph import START_ORDER, stop_sequence
+from acld_bringup.graph_plan import START_ORDER, stop_sequence
 from acld_core.contract import (
     BEAM_NODE,
     CONTROLLER_NODE,
@@ -54,7 +54,7 @@ class Composable:
     Attributes
     ----------
     role : str
-        Its role in a session (:data:`acld_bringup.graph.START_ORDER`), which sets the start
+        Its role in a session (:data:`acld_bringup.graph_plan.START_ORDER`), which sets the start
         and stop order.
     node : str
         The node's name (its section of the parameter file).
@@ -110,7 +110,7 @@ def _player():
 
 
 def _excitation():
-    from acld_bringup.graph import excitation_class
+    from acld_bringup.excitation import excitation_class
 
     return excitation_class()
 

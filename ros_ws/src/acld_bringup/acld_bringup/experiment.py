@@ -62,7 +62,7 @@ from acld_bringup import report
 from acld_bringup.cli import comma_subset, comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
-from acld_bringup.graph import default_params_file, read_params_file
+from acld_bringup.graph_plan import default_params_file, read_params_file
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL, SESSION_LAWS
 from acld_bringup.metrics import load_session, saturation_count
 from acld_bringup.metrics import session_name_for as session_name

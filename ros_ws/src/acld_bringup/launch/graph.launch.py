@@ -1,7 +1,7 @@
 """The testbed's graph for ``ros2 launch acld_bringup graph.launch.py`` (a full ROS 2 install).
 
 The same nodes, names and parameters as ``ros2 run acld_bringup graph`` (both come from
-``acld_bringup.graph.graph_nodes`` and ``graph_container``), started by launch instead of the
+``acld_bringup.graph_plan.graph_nodes`` and ``graph_container``), started by launch instead of the
 graph's supervisor, composed in one container process by default or one process per node::
 
     ros2 launch acld_bringup graph.launch.py                          # lockstep, H-infinity
@@ -31,13 +31,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from acld_bringup.graph import (
-    LAUNCH_ARGUMENTS,
-    graph_container,
-    graph_nodes,
-    options_from_launch_arguments,
-    write_params_file,
-)
+from acld_bringup.graph import LAUNCH_ARGUMENTS, options_from_launch_arguments
+from acld_bringup.graph_plan import graph_container, graph_nodes, write_params_file
 
 
 def launch_nodes(context, *args, **kwargs):

@@ -31,7 +31,7 @@ What the rules do not order: the beam's own two readers, matched by writers that
 before the beam started, get 0.3 s to be matched after the rest holds; an input that is later
 than that shows as a timed-out step, counted in the beam's ``missed_samples``, not as a gap.
 The graph (``ros2 run acld_bringup graph``) sets the counts from the takers it starts
-(``acld_bringup.graph.TIP_SUBSCRIBERS``). A node started by hand with the counts at 0 starts
+(``acld_bringup.graph_plan.TIP_SUBSCRIBERS``). A node started by hand with the counts at 0 starts
 at once, as before; a taker that never appears holds the session (the waiting node says so in
 its log).
 """

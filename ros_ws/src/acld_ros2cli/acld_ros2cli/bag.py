@@ -18,82 +18,25 @@ line also when the output is not a terminal), ``record -x`` (the Humble and Iron
 ``--exclude-regex``), and ``info`` describing the readable prefix of a bag that was not finalized
 (exit code 1).
 
-Also runnable as ``python -m acld_identification.bag_cli record|play|info ...``; the player
-and recorder nodes are imported only by the verbs that start them (they need rclpy).
+Also runnable as ``python -m acld_ros2cli.bag record|play|info|reindex ...``; the player and
+recorder nodes are imported only by the verbs that start them (they need rclpy). The player's
+options are :mod:`acld_identification.play_cli`'s, shared with ``ros2 run acld_identification
+play``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import re
 import sys
 from collections.abc import Callable
 
 import acld_bag as bag
 from acld_bag import reindex as bag_reindex
 from acld_bag.errors import BagError
-from acld_identification.playback import DEFAULT_MAX_GAP_S, PlayOptions
+from acld_bag.options import STORAGE_IDS, add_bag_arguments, not_negative_int, print_error, regex
+from acld_identification.play_cli import PLAY_HELP, add_play_arguments, play
 
-#: Storage plugins this implementation has (rosbag2's ``-s`` choices).
-STORAGE_IDS = ("mcap",)
-#: rosbag2's default ``--clock`` rate when the flag is given without a value, Hz.
-DEFAULT_CLOCK_HZ = 40.0
-
-
-def print_error(text: str) -> str:
-    """A ros2bag error line (``[ERROR] [ros2bag]: ...``)."""
-    return f"[ERROR] [ros2bag]: {text}"
-
-
-def number_type(kind: type, low: float, strict: bool, range_message: str) -> Callable[[str], float]:
-    """An argparse type: a finite ``kind`` (int or float) above ``low`` (``strict``) or at
-    least ``low``, with rosbag2's messages (``{text}`` in ``range_message`` is the input)."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError as err:
-            raise argparse.ArgumentTypeError(f"{text} is not the valid type ({kind.__name__})") from err
-        inside = value > low if strict else value >= low
-        if not inside or value == float("inf"):
-            raise argparse.ArgumentTypeError(range_message.format(text=text))
-        return value
-
-    parse.__name__ = f"{'positive' if strict else 'not_negative'}_{kind.__name__}"
-    return parse
-
-
-#: argparse types: a float > 0 (rosbag2's rule for --rate, --clock and --delay), a float >= 0
-#: (--start-offset), an int >= 0.
-positive_float = number_type(float, 0.0, True, "{text} is not in the valid range (> 0.0)")
-not_negative_float = number_type(float, 0.0, False, "Value {text} is less than zero.")
-not_negative_int = number_type(int, 0, False, "Value {text} is less than zero.")
-
-
-def existing_path(text: str) -> str:
-    """argparse type: the bag path must exist (rosbag2's message)."""
-    if not os.path.exists(text):
-        raise argparse.ArgumentTypeError(f"Bag path '{text}' does not exist!")
-    return text
-
-
-def regex(text: str) -> str:
-    try:
-        re.compile(text)
-    except re.error as err:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a valid regular expression: {err}") from err
-    return text
-
-
-def remap_rule(text: str) -> str:
-    old, sep, new = text.partition(":=")
-    if not sep or not old or not new:
-        raise argparse.ArgumentTypeError(f"remap rule {text!r} is not of the form old_topic:=new_topic")
-    return text
-
-
-# --------------------------------------------------------------------------------------------
 # record
 
 
@@ -269,176 +212,6 @@ def record(args: argparse.Namespace) -> int:
     )
 
 
-def add_bag_arguments(parser: argparse.ArgumentParser, text: str) -> None:
-    """The bag path and rosbag2's ``-s/--storage`` of the verbs that open a bag."""
-    parser.add_argument("bag_path", type=existing_path, help=text)
-    parser.add_argument(
-        "-s",
-        "--storage",
-        default="",
-        choices=STORAGE_IDS,
-        help="Storage implementation of bag. By default attempts to detect automatically - use "
-        "this argument to override.",
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# play
-
-
-def add_play_arguments(parser: argparse.ArgumentParser) -> None:
-    """rosbag2's play options that the testbed's player implements, and its extensions."""
-    add_bag_arguments(parser, "Bag to open")
-    parser.add_argument(
-        "-r",
-        "--rate",
-        type=positive_float,
-        default=1.0,
-        help="rate at which to play back messages. Valid range > 0.0.",
-    )
-    parser.add_argument(
-        "--topics",
-        type=str,
-        default=[],
-        metavar="topic",
-        nargs="+",
-        help="Space-delimited list of topics to play.",
-    )
-    parser.add_argument(
-        "-e", "--regex", default="", type=regex, help="Play only topics matches with regular expression."
-    )
-    parser.add_argument(
-        "-x",
-        "--exclude-regex",
-        default="",
-        type=regex,
-        help="regular expressions to exclude topics from replay.",
-    )
-    parser.add_argument(
-        "--exclude-topics",
-        type=str,
-        default=[],
-        metavar="topic",
-        nargs="+",
-        help="Space-delimited list of topics not to play.",
-    )
-    parser.add_argument(
-        "-l",
-        "--loop",
-        action="store_true",
-        help="enables loop playback when playing a bagfile: it starts back at the beginning on "
-        "reaching the end and plays indefinitely.",
-    )
-    parser.add_argument(
-        "--remap",
-        "-m",
-        default=[],
-        nargs="+",
-        type=remap_rule,
-        help='list of topics to be remapped: in the form "old_topic1:=new_topic1 '
-        'old_topic2:=new_topic2 etc." ',
-    )
-    clock = parser.add_mutually_exclusive_group()
-    clock.add_argument(
-        "--clock",
-        type=positive_float,
-        nargs="?",
-        const=DEFAULT_CLOCK_HZ,
-        default=0,
-        metavar="CLOCK",
-        help="Publish to /clock at a specific frequency in Hz, to act as a ROS Time Source. Value "
-        "must be positive. Defaults to not publishing. If specified, /clock topic in the bag "
-        "file is excluded to publish.",
-    )
-    clock.add_argument(
-        "--lockstep",
-        action="store_true",
-        help="(testbed) play as fast as the subscribers acknowledge: messages back to back, "
-        "paced by reliable acknowledgements, /clock published from the recorded stamps before "
-        "each message; --rate does not apply.",
-    )
-    parser.add_argument(
-        "-d",
-        "--delay",
-        type=positive_float,
-        default=None,
-        help="Sleep duration before play (each loop), in seconds. Negative durations invalid.",
-    )
-    parser.add_argument(
-        "--playback-duration",
-        type=float,
-        default=-1.0,
-        help="Playback duration, in seconds. Negative durations mark an infinite playback. "
-        "Default is %(default)d.",
-    )
-    parser.add_argument(
-        "--start-offset",
-        type=not_negative_float,
-        default=0.0,
-        help="Start the playback player this many seconds into the bag file.",
-    )
-    parser.add_argument(
-        "--wait-for-all-acked",
-        type=not_negative_int,
-        default=-1,
-        metavar="TIMEOUT",
-        help="Wait until all published messages are acknowledged by all subscribers or until the "
-        "timeout elapses in millisecond before play is terminated. 0 means wait forever. Note "
-        "that this option is valid only if the publisher's QOS profile is RELIABLE.",
-    )
-    parser.add_argument(
-        "--allow-truncated",
-        action="store_true",
-        help="(testbed) play the readable prefix of a recording that was not finalized",
-    )
-    parser.add_argument(
-        "--progress-bar",
-        action="store_true",
-        help="(testbed) print the progress line even when the output is not a terminal",
-    )
-    parser.add_argument(
-        "--max-gap",
-        type=not_negative_float,
-        default=None,
-        metavar="S",
-        help="(testbed) report and skip a gap longer than S seconds between two recorded messages "
-        f"instead of waiting through it (default {DEFAULT_MAX_GAP_S:g}; 0: wait through every gap)",
-    )
-
-
-def play(args: argparse.Namespace) -> int:
-    """Run ``ros2 bag play`` for parsed arguments (see :func:`add_play_arguments`)."""
-    from acld_identification.player_node import PlayerNode
-    from acld_ros.spin import run_node
-
-    options = PlayOptions(
-        rate=args.rate,
-        clock_hz=float(args.clock or 0.0),
-        lockstep=args.lockstep,
-        loop=args.loop,
-        topics=tuple(args.topics),
-        regex=args.regex,
-        exclude_regex=args.exclude_regex,
-        exclude_topics=tuple(args.exclude_topics),
-        delay_s=args.delay or 0.0,
-        start_offset_s=args.start_offset,
-        playback_duration_s=args.playback_duration,
-        wait_for_all_acked_ms=args.wait_for_all_acked,
-        allow_truncated=args.allow_truncated,
-        progress=args.progress_bar or sys.stdout.isatty(),
-        **({} if args.max_gap is None else {"max_gap_s": args.max_gap}),
-    )
-    try:
-        for line in bag.type_disagreements(bag.read_info(args.bag_path)):
-            print(f"[WARN] [ros2bag]: {line}", file=sys.stderr)
-    except BagError:
-        pass  # the player refuses such a bag itself, with its own line
-    ros_args = ["ros2-bag-play"]
-    if args.remap:
-        ros_args += ["--ros-args", *[item for rule in args.remap for item in ("--remap", rule)]]
-    return run_node(lambda: PlayerNode(args.bag_path, options=options), ros_args)
-
-
 # --------------------------------------------------------------------------------------------
 # info
 
@@ -503,7 +276,7 @@ VERBS: dict[
     str, tuple[str, Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
 ] = {
     "record": ("Record ROS data to a bag", add_record_arguments, record),
-    "play": ("Play back ROS data from a bag", add_play_arguments, play),
+    "play": (PLAY_HELP, add_play_arguments, play),
     "info": ("Print information about a bag to the screen", add_info_arguments, info),
     "reindex": ("Reconstruct metadata file for a bag", add_reindex_arguments, reindex),
 }
@@ -516,41 +289,21 @@ def verb_parser(verb: str, prog: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def _ros_args_only(argv: list[str]) -> bool:
-    return bool(argv) and argv[0] == "--ros-args"
+def add_arguments(verbs: argparse._SubParsersAction, text: str) -> None:
+    """``ros2 bag``'s verbs."""
+    parsers = verbs.add_parser("bag", help=text).add_subparsers(dest="bag_verb", required=True)
+    for name, (verb_text, add_verb_arguments, _run) in VERBS.items():
+        add_verb_arguments(parsers.add_parser(name, help=verb_text, description=verb_text))
 
 
-def record_main(argv: list[str]) -> int:
-    """``ros2 bag record ARGS``."""
-    return record(verb_parser("record").parse_args(argv))
-
-
-def play_main(argv: list[str]) -> int:
-    """``ros2 bag play ARGS``."""
-    return play(verb_parser("play").parse_args(argv))
-
-
-def info_main(argv: list[str]) -> int:
-    """``ros2 bag info ARGS``."""
-    return info(verb_parser("info").parse_args(argv))
-
-
-def play_entry(args: list[str] | None = None) -> int:
-    """The ``play`` executable: ``play BAG [options]`` as ``ros2 bag play``, or the player node
-    alone with its ROS parameters (``play --ros-args -p bag:=BAG -p rate:=2.0``)."""
-    argv = list(sys.argv if args is None else args)
-    if _ros_args_only(argv[1:]):
-        from acld_identification.player_node import PlayerNode
-        from acld_ros.spin import run_node
-
-        return run_node(PlayerNode, argv)
-    return play(verb_parser("play", prog=os.path.basename(argv[0]) or "play").parse_args(argv[1:]))
+def cmd_bag(args: argparse.Namespace) -> int:
+    return int(VERBS[args.bag_verb][2](args))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in VERBS:
-        print("usage: python -m acld_identification.bag_cli {record,play,info,reindex} ...", file=sys.stderr)
+        print("usage: python -m acld_ros2cli.bag {record,play,info,reindex} ...", file=sys.stderr)
         return 2
     return VERBS[argv[0]][2](verb_parser(argv[0]).parse_args(argv[1:]))
 
