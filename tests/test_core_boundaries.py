@@ -19,7 +19,7 @@ PACKAGES = tuple(sorted(path.parent.name for path in (ROOT / "ros_ws" / "src").g
 #: Shell modules: they wire ROS (rclpy) to the core, so they may import it.
 #: The packages acld_ros (the ROS layer every node shares) and acld_ros2cli (the ros2 command)
 #: are shell as a whole.
-ROS_SHELL = {"graph", "compose", "experiment", "play_cli"}
+ROS_SHELL = {"graph", "compose", "experiment"}
 ROS_PACKAGES = {"acld_ros", "acld_ros2cli"}
 #: Modules that draw or drive command lines: they may import matplotlib.
 FIGURE_SHELL = {"plots", "report", "experiment", "graph"}

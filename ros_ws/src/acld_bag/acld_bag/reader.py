@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 import struct
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -163,28 +163,14 @@ class BagReader:
         finalized = all_footers and not problem and (has_metadata or self.path.is_file())
         if all_footers and not problem and not finalized:
             problem = "metadata.yaml is missing (recording was not finalized)"
-        self.info = BagInfo(
-            path=self.path,
-            storage_file=self.storage_file,
-            topics=tuple(
-                BagTopic(
-                    name=name,
-                    type=type_name,
-                    offered_qos_profiles=topic_qos[name],
-                    type_description_hash=topic_hash[name],
-                    message_count=counts.get(name, 0),
-                )
-                for name, type_name in topic_types.items()
-            ),
-            message_count=sum(counts.values()),
-            start_ns=start_ns or 0,
-            end_ns=end_ns,
-            size_bytes=size,
-            finalized=finalized,
-            problem=problem,
-            custom_data=custom_data_of(self.path, rosbag2_record),
-            storage_files=self.storage_files,
-            ros_distro=ros_distro_of(self.path, rosbag2_record),
+        self.info = _bag_info(
+            self.path,
+            self.storage_files,
+            (topic_types, topic_qos, topic_hash, counts),
+            (start_ns or 0, end_ns, size),
+            finalized,
+            problem,
+            rosbag2_record,
         )
         if read_problem and not self.allow_truncated:
             raise TruncatedBagError(
@@ -261,27 +247,51 @@ def _summary_info(path: Path, files: Sequence[Path]) -> BagInfo | None:
             start_ns = first if start_ns is None else min(start_ns, first)
             end_ns = max(end_ns, int(statistics.message_end_time))
     finalized = has_metadata or path.is_file()
+    return _bag_info(
+        path,
+        tuple(files),
+        (topic_types, topic_qos, topic_hash, counts),
+        (start_ns or 0, end_ns, size),
+        finalized,
+        "" if finalized else "metadata.yaml is missing (recording was not finalized)",
+        rosbag2_record,
+    )
+
+
+def _bag_info(
+    path: Path,
+    storage_files: tuple[Path, ...],
+    topics: tuple[dict[str, str], dict[str, tuple[dict[str, Any], ...]], dict[str, str], dict[str, int]],
+    span: tuple[int, int, int],
+    finalized: bool,
+    problem: str,
+    rosbag2_record: Mapping[str, str] | None,
+) -> BagInfo:
+    """The :class:`BagInfo` of what was read: ``topics`` is (type, QoS, hash, message count)
+    by topic name, ``span`` (first log time ns, last log time ns, bytes)."""
+    topic_types, topic_qos, topic_hash, counts = topics
+    start_ns, end_ns, size = span
     return BagInfo(
         path=path,
-        storage_file=files[0],
+        storage_file=storage_files[0],
         topics=tuple(
             BagTopic(
                 name=name,
                 type=type_name,
                 offered_qos_profiles=topic_qos[name],
                 type_description_hash=topic_hash[name],
-                message_count=counts[name],
+                message_count=counts.get(name, 0),
             )
             for name, type_name in topic_types.items()
         ),
         message_count=sum(counts.values()),
-        start_ns=start_ns or 0,
+        start_ns=start_ns,
         end_ns=end_ns,
         size_bytes=size,
         finalized=finalized,
-        problem="" if finalized else "metadata.yaml is missing (recording was not finalized)",
+        problem=problem,
         custom_data=custom_data_of(path, rosbag2_record),
-        storage_files=tuple(files),
+        storage_files=storage_files,
         ros_distro=ros_distro_of(path, rosbag2_record),
     )
 
