@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from acld_bag import BagMessage, BagReader, message_definition
 from acld_core.aligned_signals import SamplingIssue, Series, align_series, decode_vector3_stamped
 from acld_core.contract import (
     BEAM_NODE,
@@ -36,7 +37,6 @@ from acld_core.contract import (
     SIGNALS,
 )
 from acld_core.errors import SignalError
-from acld_identification.bag import BagMessage, BagReader, message_definition
 
 
 @dataclass(frozen=True)
