@@ -36,8 +36,14 @@ build: $(REQ_STAMP)
 demo: setup
 	$(ENV) ros2 run acld_bringup experiment
 
+# The whole suite runs as two sessions at once (tests/run_suite.sh: the process tests, and the
+# in-process tests beside them under nice); a selection (PYTEST_ARGS) runs as one session.
 test: setup
+ifeq ($(strip $(PYTEST_ARGS)),)
+	$(ENV) tests/run_suite.sh tests ros_ws/src/acld_law_example/test
+else
 	$(ENV) python -m pytest $(PYTEST_ARGS) tests ros_ws/src/acld_law_example/test
+endif
 
 # The benchmark peers (bench/requirements.txt) are installed here only, not by make setup.
 BENCH_STAMP := $(VENV)/.bench-requirements-installed

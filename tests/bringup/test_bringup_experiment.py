@@ -133,24 +133,40 @@ def test_last_json_reads_a_commands_json_after_other_output():
     assert experiment.last_json("no json here") == {}
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_predicts(tmp_path):
-    results = tmp_path / "results"
-    command = [
-        "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
-        "--temperatures", "20", "--stacks", "paper", "--signals", "white", "--laws", "off,pd,hinf",
-        "--no-identification", "--no-effort", "--no-swap", "--scale", "0.4", "--no-progress",
-    ]  # fmt: skip
+#: The short experiment the two tests below share: three laws through the real graph, 8 s each.
+SHORT = [
+    "--treatments", "acld", "--temperatures", "20", "--stacks", "paper", "--signals", "white",
+    "--laws", "off,pd,hinf", "--no-identification", "--no-effort", "--no-swap", "--scale", "0.4",
+    "--no-progress",
+]  # fmt: skip
+
+
+def _experiment(results, *extra: str) -> tuple[dict, dict]:
+    """``ros2 run acld_bringup experiment`` of SHORT into ``results``: (manifest, {name: metrics})."""
+    command = ["ros2", "run", "acld_bringup", "experiment", "--results", str(results), *SHORT, *extra]
     run = subprocess.run(command, capture_output=True, text=True, timeout=900, check=False)
     assert run.returncode == 0, run.stderr[-3000:]
     manifest = yaml.safe_load((results / "manifest.yaml").read_text())
+    return manifest, {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    """SHORT on one worker, run once for the two tests that read it."""
+    results = tmp_path_factory.mktemp("serial") / "results"
+    manifest, stored = _experiment(results, "--jobs", "1")
+    return results, manifest, stored
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_predicts(serial_run):
+    results, manifest, stored = serial_run
     assert [s["status"] for s in manifest["sessions"]] == [0, 0, 0]
     assert len(manifest["runs"]) == 3
     assert all(run["message"] == "" and 1 <= run["attempts"] <= 3 for run in manifest["runs"]), manifest[
         "runs"
     ]
-    stored = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
     predicted = {
         law: manifest["designs"][f"paper-acld-{law}"]["result"]["closed_loop_modes"][0]
         for law in ("pd", "hinf")
@@ -181,30 +197,16 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(tmp_path):
+def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(serial_run, tmp_path):
     """Lockstep is deterministic and each task claims its own ROS domain: the engine only
-    changes where and when the sessions run, never what they record."""
-
-    def run(jobs: int) -> dict:
-        results = tmp_path / f"jobs{jobs}"
-        command = [
-            "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
-            "--temperatures", "20", "--stacks", "paper", "--signals", "white", "--laws", "off,pd",
-            "--no-identification", "--no-effort", "--no-swap", "--scale", "0.3", "--no-progress",
-            "--jobs", str(jobs),
-        ]  # fmt: skip
-        done = subprocess.run(command, capture_output=True, text=True, timeout=900, check=False)
-        assert done.returncode == 0, done.stderr[-3000:]
-        manifest = yaml.safe_load((results / "manifest.yaml").read_text())
-        assert manifest["jobs"] == jobs and len(manifest["runs"]) == 2
-        return {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
-
-    serial, parallel = run(1), run(2)
-    assert serial.keys() == parallel.keys() == {"paper-acld-20C-off-white", "paper-acld-20C-pd-white"}
-    assert (
-        serial["paper-acld-20C-pd-white"]["voltage_rms_v"] > 0
-        and serial["paper-acld-20C-pd-white"]["samples"] > 500
-    )
+    changes where and when the sessions run, never what they record (the serial run is the
+    shared one above)."""
+    _, serial_manifest, serial = serial_run
+    manifest, parallel = _experiment(tmp_path / "jobs2", "--jobs", "2")
+    assert serial_manifest["jobs"] == 1 and manifest["jobs"] == 2 and len(manifest["runs"]) == 3
+    assert serial.keys() == parallel.keys() == {
+        "paper-acld-20C-off-white", "paper-acld-20C-pd-white", "paper-acld-20C-hinf-white",
+    }  # fmt: skip
     for name, metrics in serial.items():
         for key in ("samples", "first_mode_hz", "first_mode_damping", "voltage_rms_v", "tone_amplitude_m"):
             assert parallel[name].get(key) == metrics.get(key), (name, key)
