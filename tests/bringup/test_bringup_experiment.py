@@ -160,6 +160,7 @@ def serial_run(tmp_path_factory):
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # the shared serial run: designs, three graph runs, the report
 def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_predicts(serial_run):
     results, manifest, stored = serial_run
     assert [s["status"] for s in manifest["sessions"]] == [0, 0, 0]
@@ -197,6 +198,7 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # the serial run too when this test runs alone
 def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(serial_run, tmp_path):
     """Lockstep is deterministic and each task claims its own ROS domain: the engine only
     changes where and when the sessions run, never what they record (the serial run is the

@@ -10,7 +10,6 @@ import stat
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -228,9 +227,10 @@ def test_node_and_topic_verbs_see_a_running_talker(launch, tmp_path):
     assert message["header"]["frame_id"] == "tip"
     assert message["vector"]["z"] > 0 and message["vector"]["x"] == 0.0
 
-    started = time.monotonic()
+    # --duration ends the command by itself: ros2() raises TimeoutExpired if it is still running
+    # after its timeout (no wall-clock bound is asserted).
     hz = ros2("topic", "hz", "/acld/test_signal", "--duration", "3.5")
-    assert time.monotonic() - started < 20
+    assert hz.returncode == 0, hz.stderr
     rates = [float(line.split(":")[1]) for line in hz.stdout.splitlines() if line.startswith("average rate")]
     assert rates, hz.stdout
     # The talker's timer is 50 Hz; allow for a loaded machine.

@@ -35,6 +35,17 @@ def run_check(worker: CheckWorker, function, *args):
 
 @pytest.fixture
 def worker():
+    """A check process of the test's own (the tests that kill or stop it)."""
+    checks = CheckWorker()
+    checks.start()
+    yield checks
+    checks.stop()
+
+
+@pytest.fixture(scope="module")
+def shared_worker():
+    """One check process for the tests that only submit checks to it (each start is a fresh
+    interpreter's imports)."""
     checks = CheckWorker()
     checks.start()
     yield checks
@@ -46,14 +57,14 @@ def test_the_check_process_is_spawned_not_forked():
     assert CONTEXT.get_start_method() == "spawn"
 
 
-def test_checks_run_one_after_another_in_one_other_process(worker):
-    first = run_check(worker, os.getpid)
+def test_checks_run_one_after_another_in_one_other_process(shared_worker):
+    first = run_check(shared_worker, os.getpid)
     assert first != os.getpid()
-    assert run_check(worker, str, "second") == "second"
-    assert run_check(worker, os.getpid) == first
+    assert run_check(shared_worker, str, "second") == "second"
+    assert run_check(shared_worker, os.getpid) == first
 
 
-def test_a_controller_file_is_checked_in_the_process_as_in_this_one(worker, tmp_path):
+def test_a_controller_file_is_checked_in_the_process_as_in_this_one(shared_worker, tmp_path):
     """The node's file check gives the same answers in the check process as in-process: a
     stable law accepted, a law of another period and an unstable law refused with the reason."""
     sampled = sampled_design_plant(built_in_plant(), 0.005, 0.002)
@@ -62,7 +73,7 @@ def test_a_controller_file_is_checked_in_the_process_as_in_this_one(worker, tmp_
     unstable = ControllerFile(law="pd", A=[[1.2]], B=[[1.0]], C=[[1.0]], D=[[0.0]], dt=0.005)
     good = str(write_controller(tmp_path / "zero.yaml", zero))
     bad = str(write_controller(tmp_path / "unstable.yaml", unstable))
-    loaded = run_check(worker, check_controller_file, good, 0.005, sampled)
+    loaded = run_check(shared_worker, check_controller_file, good, 0.005, sampled)
     assert isinstance(loaded, CheckedLaw) and loaded.law == "pd" and loaded.warning is None
     assert loaded.controller.dt == 0.005 and loaded.path == good
     assert float(loaded.controller.A[0][0]) == 0.0 and float(loaded.controller.D[0][0]) == 0.0
@@ -75,14 +86,16 @@ def test_a_controller_file_is_checked_in_the_process_as_in_this_one(worker, tmp_
         (bad, 0.005, f"controller_file refused: controller_file {bad} is itself unstable"),
         (str(tmp_path / "none.yaml"), 0.005, "controller_file refused: "),
     ]:
-        there = run_check(worker, check_controller_file, path, dt, sampled)
+        there = run_check(shared_worker, check_controller_file, path, dt, sampled)
         assert there == check_controller_file(path, dt, sampled)
         assert there.startswith(reason), there
 
 
-def test_a_check_that_raises_is_reported_and_the_process_goes_on(worker):
-    assert run_check(worker, int, "x") == "the check failed (ValueError)"
-    assert run_check(worker, str, 3) == "3"
+def test_a_check_that_raises_is_reported_and_the_process_goes_on(shared_worker):
+    before = run_check(shared_worker, os.getpid)
+    assert run_check(shared_worker, int, "x") == "the check failed (ValueError)"
+    assert run_check(shared_worker, str, 3) == "3"
+    assert run_check(shared_worker, os.getpid) == before  # the same process went on
 
 
 def test_a_process_that_dies_is_reported_and_replaced(worker):
