@@ -157,6 +157,7 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # two studies (designs, four graph sessions, the report each) on a busy machine
 def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_serial_run(tmp_path):
     def run(jobs: int, *extra: str) -> dict:
         """The study as the user types it (both runs: in-process and typed runs differ at rounding)."""
