@@ -190,3 +190,23 @@ def test_the_measured_frf_peak_reduction_finds_a_doubled_damping():
     assert float(np.mean(values)) == pytest.approx(truth, abs=0.6)
     with pytest.raises(MetricsError):
         ev.frf_peak_db(force[:100], a[:100], DT, band)
+
+
+def test_a_band_without_force_power_has_no_frf_peak_and_says_so():
+    """A force with no power in the band (here constant: its mean is removed per block) used to
+    give 0 / 0 and a RuntimeWarning; it is a MetricsError naming the band, and no warning."""
+    import warnings
+
+    rng = np.random.default_rng(3)
+    tip = 1e-4 * rng.standard_normal(4000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MetricsError, match=r"no force power in band 5\.6-8\.4 Hz"):
+            ev.frf_peak_db(np.full(4000, 0.01), tip, DT, (5.6, 8.4))
+        # Power in one block only: the delete-one replicate without it has none.
+        force = np.zeros(4000)
+        force[:1000] = rng.standard_normal(1000)
+        with pytest.raises(MetricsError, match="no force power in band"):
+            ev.frf_peak_db(force, tip, DT, (5.6, 8.4))
+        value, replicates = ev.frf_peak_db(rng.standard_normal(4000), tip, DT, (5.6, 8.4))
+    assert np.isfinite(value) and np.all(np.isfinite(replicates))

@@ -342,7 +342,8 @@ def frf_peak_db(
     The record is cut into ``blocks`` equal blocks, each one Hann-windowed segment (FFT zero
     padded :data:`FRF_PADDING` x); the cross and auto spectra are summed over the blocks (all of
     them, or all but one for each replicate). The block length sets the resolution: a lightly
-    damped peak narrower than it is read low.
+    damped peak narrower than it is read low. A band where ``u`` has no power on some line
+    (in all the blocks a sum takes) has no transfer function: :class:`MetricsError`.
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -366,7 +367,12 @@ def frf_peak_db(
     Suu, Suy = np.array(suu), np.array(suy)
 
     def peak(keep: np.ndarray) -> float:
-        h = np.abs(Suy[keep].sum(axis=0)) / Suu[keep].sum(axis=0)
+        force = Suu[keep].sum(axis=0)
+        if not np.all(force > 0):  # a transfer function needs the input's power on every line
+            raise MetricsError(
+                f"no force power in band {band_hz[0]:.3g}-{band_hz[1]:.3g} Hz: no FRF peak there"
+            )
+        h = np.abs(Suy[keep].sum(axis=0)) / force
         return float(20 * np.log10(np.max(h)))
 
     everything = np.ones(blocks, dtype=bool)
