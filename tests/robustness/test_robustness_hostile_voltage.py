@@ -289,9 +289,9 @@ def test_a_huge_speaker_force_is_clamped_and_the_level_says_so(launch, ros):
 @pytest.mark.timeout(240)
 def test_forged_tip_readings_are_reported_and_their_answers_refused_by_the_beam(launch, ros):
     """0.9 m readings stamped with a stranger's clock: the controller reports the second
-    publisher of the laser topic at ERROR; its answers to those readings carry stamps that are
-    none of the beam's samples, so the beam refuses and counts them; the actuator stays within
-    its limit. (The readings do reach the law: the report is the defence there.)"""
+    publisher of the laser topic at ERROR; the readings are off the beam's sample grid, so the
+    controller's input guard drops and counts them (acld_controller.input_guard) and answers
+    none: the beam gets no answer to refuse; the actuator stays within its limit."""
     diagnostics = diagnostics_collector(ros)
     applied = Timed(ros, Vector3Stamped, APPLIED)
     volts = Timed(ros, Vector3Stamped, VOLTAGE)
@@ -309,8 +309,11 @@ def test_forged_tip_readings_are_reported_and_their_answers_refused_by_the_beam(
 
     status = wait_status(ros, diagnostics, "acld_controller", reported, 15.0)
     assert status is not None, latest(diagnostics, "acld_controller")
-    refused = beam_values(ros, diagnostics, lambda s: int(s[2]["forged_inputs"]) > 0)
-    assert refused is not None, latest(diagnostics, "acld_beam")
+    dropped = wait_status(
+        ros, diagnostics, "acld_controller", lambda s: int(s[2]["input_dropped_off_grid"]) >= 190, 15.0
+    )
+    assert dropped is not None, latest(diagnostics, "acld_controller")
+    assert int(latest(diagnostics, "acld_beam")[2]["forged_inputs"]) <= 1  # one landing on the grid, at most
     values = [m.vector.x for _, m in applied.items]
     assert all(math.isfinite(v) and abs(v) <= 150.0 for v in values)
     ros.node.destroy_publisher(forger)

@@ -352,17 +352,18 @@ def test_controller_handles_bad_tip_samples_and_keeps_controlling(launch, ros):
     publish_spaced(ros, junk, GARBAGE)
     t = stamp_now()
     publish_spaced(ros, tip, [vector(t - 10 * 10**9, z=1e-4), vector(t, z=1e-4), vector(t, z=1e-4)])
+
+    def refused(s) -> int:
+        """Samples refused for their value (rejected) or stamp (the input guard: these are
+        stamped with the probe's clock, off the beam's sample grid)."""
+        return counter(s, "rejected_samples") + counter(s, "input_dropped_samples")
+
+    sent = len(nan_like) + 3
     status = wait_status(
-        ros,
-        diagnostics,
-        "acld_controller",
-        lambda s: counter(s, "rejected_samples") - counter(before, "rejected_samples") >= len(nan_like)
-        and counter(s, "out_of_order_samples") > counter(before, "out_of_order_samples"),
-        10.0,
+        ros, diagnostics, "acld_controller", lambda s: refused(s) - refused(before) >= sent, 10.0
     )
     assert status is not None, f"NaN samples not counted: {latest(diagnostics, 'acld_controller')}"
-    assert counter(status, "rejected_samples") - counter(before, "rejected_samples") == len(nan_like)
-    assert counter(status, "out_of_order_samples") > counter(before, "out_of_order_samples")
+    assert refused(status) - refused(before) == sent
 
     # Huge displacements: refused, or saturated; counted either way. Stamped a few samples
     # ahead, each on a sample of its own, so that none is older than a beam sample the
@@ -373,8 +374,8 @@ def test_controller_handles_bad_tip_samples_and_keeps_controlling(launch, ros):
         ros,
         diagnostics,
         "acld_controller",
-        lambda s: counter(s, "rejected_samples") + counter(s, "saturation_count")
-        >= counter(status, "rejected_samples") + counter(status, "saturation_count") + len(HUGE),
+        lambda s: refused(s) + counter(s, "saturation_count")
+        >= refused(status) + counter(status, "saturation_count") + len(HUGE),
         10.0,
     )
     assert counted is not None, f"huge samples not counted: {latest(diagnostics, 'acld_controller')}"

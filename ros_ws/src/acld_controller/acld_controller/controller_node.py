@@ -12,8 +12,10 @@ loaded beside them, and ``controller`` may name any of them or an installed plug
 (``ros2 param describe``) whenever they change.
 
 Sample-driven: each ``/acld/tip_displacement`` sample y_k produces u_k on
-``/acld/control_voltage``, stamped with y_k's stamp. Missing and out-of-order samples are
-detected from the stamps (see :mod:`acld_controller.law`).
+``/acld/control_voltage``, stamped with y_k's stamp. Only one sample per slot of the beam's
+sample grid reaches the law (:mod:`acld_controller.input_guard`: samples off the grid, for a
+slot already answered or out of order are dropped and counted, a flood is reported); missing
+samples are bridged from the stamps (see :mod:`acld_controller.law`).
 
 Parameters are validated in the on-set callback (nothing changes when one is refused, and the
 reason says why); an accepted set is posted to the bank in the post-set callback and applied at
@@ -41,6 +43,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from acld_controller.bank import Change, ControllerBank, check_controller_file, check_controller_files
+from acld_controller.input_guard import ACCEPTED, OUT_OF_ORDER, InputGuard
 from acld_controller.off_path import CheckWorker
 from acld_controller.params import ParameterTable, controller_parameters
 from acld_core.contract import (
@@ -115,6 +118,7 @@ class ControllerNode(Node):
         lockstep = bool(self.get_parameter("use_sim_time").value)
         self.publisher = self.create_publisher(Vector3Stamped, VOLTAGE_TOPIC, signal_publisher_qos(lockstep))
         self._out = Vector3Stamped()
+        self.guard = InputGuard(self.dt)
         wait = int(declare(self, (START_WAIT,))[WAIT_SUBSCRIBERS])
         self._wait_subscribers = wait if lockstep else 0  # a wall-clock controller starts at once
         # The checks run off the sample path; samples are answered meanwhile.
@@ -252,6 +256,8 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ samples
     def _on_sample(self, msg: Vector3Stamped) -> None:
         start = time.perf_counter()
+        if self.guard.admit(stamp_to_ns(msg.header.stamp), time.monotonic()) != ACCEPTED:
+            return  # a forged, repeated or late sample: counted, never answered
         rejected = self.bank.rejected_samples
         result = self.bank.answer(float(msg.vector.z), stamp_to_ns(msg.header.stamp))
         if self.bank.rejected_samples == rejected:
@@ -313,13 +319,17 @@ class ControllerNode(Node):
             # beam refuses the answers to samples that are none of its own (voltage gate).
             level = DiagnosticStatus.ERROR
             message += f", {len(sources)} publishers on {TIP_TOPIC} ({', '.join(sources)})"
+        flood = self.guard.window(time.monotonic())
+        if flood.alarm:
+            level = DiagnosticStatus.ERROR
+            message += ", " + flood.text(1.0 / self.dt)
         values = {
             "input_age_s": input_age_s,
             "input_stale": input_age_s > STALE_INPUT_S,
             "active_law": c.active,
             "samples_handled": c.samples,
             "missed_samples": c.missed,
-            "out_of_order_samples": c.out_of_order,
+            "out_of_order_samples": c.out_of_order + self.guard.counts[OUT_OF_ORDER],
             "rejected_samples": b.rejected_samples,
             "state_resets": c.resets,
             "compute_time_mean_us": mean_us,
@@ -344,6 +354,9 @@ class ControllerNode(Node):
             "changes_pending": b.pending,
             "tip_publishers": len(sources),
             "tip_sources": ", ".join(sources),
+            "input_flood": flood.alarm,
+            "input_arrival_ratio": flood.ratio,
+            **self.guard.diagnostic_values(),
         }
         return level, message, values
 
