@@ -78,6 +78,7 @@ from acld_bringup.protocol import (
     model_evidence,
     voltage_gains,
 )
+from acld_bringup.your_controllers import LawOptionError, parse_law_options
 from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, default_cache_dir
 from acld_controller.design import design_key as design_cache_key
@@ -204,6 +205,10 @@ class Plan:
     #: Figure 18); the PD pair at equal damping runs on every stack.
     effort_own_best_stacks: tuple[str, ...] = ("paper",)
     seed: int = 1
+    #: Your laws (``--law NAME=FILE``): ``(name, controller file)``, each run in every
+    #: closed-loop group beside the built-in laws, at the group's amplitudes
+    #: (:mod:`acld_bringup.your_controllers`).
+    user_laws: tuple[tuple[str, str], ...] = ()
 
 
 #: Figure 18: session time of the impulse into the controller, s (the loop is at rest before).
@@ -249,9 +254,11 @@ def closed_loop_sessions(
     first, then is switched to the sine at the first mode (and its sine amplitude) through its
     parameter service (one start-up for both signals; white first, because its response has
     decayed long before the sine's steady state is fitted over the second half of its window).
-    Each signal's window is reported as a session of its own.
+    Each signal's window is reported as a session of its own. Your laws (``plan.user_laws``)
+    follow the built-in ones in every group, each from its controller file.
     """
     signals = [signal for signal in ("white", "sine") if signal in plan.signals]
+    files = dict(plan.user_laws)
     sessions = []
     for stack in plan.stacks:
         for treatment in plan.treatments:
@@ -259,7 +266,7 @@ def closed_loop_sessions(
                 chosen = (amplitudes or {}).get((stack, treatment, temperature))
                 white_n = chosen.white_n if chosen else plan.speaker_amplitude_n
                 sine_n = chosen.sine_n if chosen else plan.sine_amplitude_n
-                for law in plan.laws:
+                for law in (*plan.laws, *files):
                     if law == "pd" and temperature not in plan.own_best_temperatures_c:
                         continue
                     speaker = _speaker(plan, plan.seed, signals[0])
@@ -287,7 +294,10 @@ def closed_loop_sessions(
                             law=law,
                             signal=signals[0],
                             duration_s=round(start, 6),
-                            design=design_key(stack, treatment, law) if law != CONTROLLER_OFF else "",
+                            design=design_key(stack, treatment, law)
+                            if law not in (CONTROLLER_OFF, *files)
+                            else "",
+                            controller_file=files.get(law, ""),
                             overrides={SPEAKER_NODE: speaker, BEAM_NODE: _beam(plan)},
                             changes=tuple(changes),
                             windows=tuple(windows),
@@ -829,6 +839,8 @@ def _session_run(ctx: StepContext, session: Session) -> StepRecord:
     ]  # fmt: skip
     if session.design:
         command += ["--controller-file", str(ctx.design_file(session.design).resolve())]
+    elif session.controller_file:  # a law of yours: the node starts on it, the built-in laws beside
+        command += ["--controller-file", session.controller_file]
     if session.excitation_v > 0:
         command += ["--excitation", f"{session.excitation_v:g}"]
     for at, law in session.swaps:
@@ -1051,6 +1063,10 @@ class Experiment:
                 "stacks": list(self.plan.stacks),
                 "laws": list(self.plan.laws),
                 "signals": list(self.plan.signals),
+                "identification": self.plan.identification,
+                "effort": self.plan.effort,
+                "swap": self.plan.swap,
+                "user_laws": dict(self.plan.user_laws),
                 "durations_s": asdict(self.plan.durations),
                 "speaker_amplitude_n": self.plan.speaker_amplitude_n,
                 "sine_amplitude_n": self.plan.sine_amplitude_n,
@@ -1219,6 +1235,14 @@ def build_parser() -> argparse.ArgumentParser:
             default=",".join(choices),
             help=f"comma-separated, of {', '.join(choices)} (default all)",
         )
+    parser.add_argument(
+        "--law",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="also run your law NAME from a controller file (YAML, .npz or .mat) in every closed-loop "
+        "group, beside the built-in laws; the report compares it with them (repeatable)",
+    )
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every session length (default 1)")
     parser.add_argument(
         "--actuation-delay-s",
@@ -1252,6 +1276,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.scale) and args.scale > 0):
         print(f"error: --scale must be positive, got {args.scale}", file=sys.stderr)
         return 2
+    try:
+        user_laws = parse_law_options(
+            args.law,
+            [(st, tr) for st in comma_list(args.stacks) for tr in comma_list(args.treatments)],
+            args.actuation_delay_s,
+        )
+    except LawOptionError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     plan = Plan(
         treatments=comma_list(args.treatments),
         temperatures_c=temperatures,
@@ -1263,6 +1296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         swap=not args.no_swap,
         durations=Durations().scaled(args.scale),
         actuation_delay_s=args.actuation_delay_s,
+        user_laws=user_laws,
     )
     if args.scheduler is None and args.jobs < 1:
         print(f"error: --jobs must be at least 1, got {args.jobs}", file=sys.stderr)

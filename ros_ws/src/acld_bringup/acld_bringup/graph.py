@@ -252,6 +252,21 @@ class SessionOptions:
         return tuple(role for role in START_ORDER if role in wanted)
 
 
+def session_changes(options: SessionOptions) -> list[tuple[float, str, str, Any]]:
+    """Every parameter change of a session: its swaps (``controller`` of the controller node)
+    and its other changes, ``(time s, node, parameter, value)``."""
+    return [(at, CONTROLLER_NODE, "controller", law) for at, law in options.swaps] + list(options.changes)
+
+
+def session_events(options: SessionOptions) -> list[tuple[float, str, str, Any]]:
+    """The live parameter changes of a session (its swaps and changes) after 0 s, in time order.
+
+    A change at 0 s is no live change: :func:`session_parameters` writes it into the session's
+    parameter file, so it holds from the node's first sample whenever its parameter service
+    comes up (a set through the service at 0 s could miss a node still starting)."""
+    return sorted((e for e in session_changes(options) if e[0] > 0), key=lambda event: event[0])
+
+
 def session_parameters(
     options: SessionOptions, base: Mapping[str, Any] | None = None, until_stopped: bool = False
 ) -> dict[str, Any]:
@@ -326,6 +341,11 @@ def session_parameters(
     for node, params in options.overrides.items():
         entry = document.setdefault(node, {}).setdefault("ros__parameters", {})
         entry.update(dict(params))
+    # Swaps and changes at 0 s: start values (the live ones are session_events').
+    for at, node, name, value in session_changes(options):
+        if at > 0:
+            continue
+        document.setdefault(node, {}).setdefault("ros__parameters", {})[name] = value
     return document
 
 
@@ -903,6 +923,24 @@ class GraphMonitor:
         """Set ``/acld_controller controller`` to ``law``; None on success, else the reason."""
         return self.set_parameter(CONTROLLER_NODE, "controller", law, timeout_s)
 
+    def _client(self, service: str):
+        """The session's one SetParameters client of ``service`` (made on first use)."""
+        from rcl_interfaces.srv import SetParameters
+
+        with self._lock:
+            # One client per service for the session: a fresh client's first answer is the one
+            # Fast DDS can lose (acld_core.retry), and a kept client pays discovery once.
+            client = self._clients.get(service)
+            if client is None:
+                client = self._clients[service] = self.node.create_client(SetParameters, service)
+        return client
+
+    def parameters_ready(self, node: str) -> bool:
+        """Whether ``/node``'s parameter service answers now (a node still starting has none)."""
+        client = self._client(f"/{node}/set_parameters")
+        with self._lock:
+            return bool(client.service_is_ready())
+
     def set_parameter(self, node: str, name: str, value: Any, timeout_s: float = 2.0) -> str | None:
         """Set parameter ``name`` of ``/node`` through its parameter service; None or the reason."""
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -919,12 +957,7 @@ class GraphMonitor:
         else:
             parameter_value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
         service = f"/{node}/set_parameters"
-        with self._lock:
-            # One client per service for the session: a fresh client's first answer is the one
-            # Fast DDS can lose (acld_core.retry), and a kept client pays discovery once.
-            client = self._clients.get(service)
-            if client is None:
-                client = self._clients[service] = self.node.create_client(SetParameters, service)
+        client = self._client(service)
         if not client.wait_for_service(timeout_sec=timeout_s):
             return f"parameter service {service} not available"
         request = SetParameters.Request(parameters=[Parameter(name=name, value=parameter_value)])
@@ -1026,6 +1059,12 @@ def run_session(
             previous[signum] = signal.signal(signum, lambda *_: supervisor.interrupt())
     try:
         nodes = {role: EXECUTABLES[role][2] for role in options.roles}
+        for at, node, name, value in session_changes(options):
+            if at <= 0:
+                supervisor.on_event(
+                    f"t = 0 s: {node} {name} -> {value} (a start value in the session's parameter file)"
+                    + ("" if node in nodes.values() else f"; no node {node} runs in this session")
+                )
         # A container's nodes start together, in start order, inside it: nothing to wait for.
         failed = supervisor.start(ready=lambda role: nodes.get(role, role) in monitor.node_names())
         if failed is not None:
@@ -1036,10 +1075,8 @@ def run_session(
                 supervisor.on_event(f"last lines of {failed}:\n{tail}")
             return supervisor.stop(Outcome("child_died", failed=failed, failed_code=code))
         start_wall = time.monotonic()
-        events = sorted(
-            [(at, CONTROLLER_NODE, "controller", law) for at, law in options.swaps] + list(options.changes),
-            key=lambda event: event[0],
-        )
+        # The changes at 0 s are start values of the session's parameter file (session_events).
+        events = session_events(options)
 
         def elapsed() -> float:
             return monitor.sim_time_s if lockstep else time.monotonic() - start_wall
@@ -1049,11 +1086,19 @@ def run_session(
 
         def done() -> bool:
             now = elapsed()
-            while events and now >= events[0][0]:
-                _, node, name, value = events.pop(0)
+            for event in [e for e in events if now >= e[0]]:
+                at, node, name, value = event
+                if any(e[1] == node for e in events[: events.index(event)]):
+                    continue  # an earlier change of the same node is still queued: keep the order
+                if not monitor.parameters_ready(node):
+                    continue  # queued until the node's parameter service answers
+                events.remove(event)
                 reason = monitor.set_parameter(node, name, value)
+                late = f" (due at {at:g} s, queued until the node's parameter service answered)"
                 supervisor.on_event(
-                    f"t = {now:.3f} s: {node} {name} -> {value}" + (f" refused: {reason}" if reason else "")
+                    f"t = {now:.3f} s: {node} {name} -> {value}"
+                    + (late if now - at > 0.5 else "")
+                    + (f" refused: {reason}" if reason else "")
                 )
             if progress is not None:
                 progress(now)
@@ -1061,7 +1106,13 @@ def run_session(
                 return monitor.stepped_s >= last_step_s or monitor.finished_s is not None
             return now >= options.duration_s
 
-        return supervisor.watch(done)
+        outcome = supervisor.watch(done)
+        for at, node, name, value in events:
+            supervisor.on_event(
+                f"t = {at:g} s: {node} {name} -> {value} not applied: /{node}/set_parameters never answered "
+                "during the session"
+            )
+        return outcome
     finally:
         supervisor.stop()
         monitor.close()

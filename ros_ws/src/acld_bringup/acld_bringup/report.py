@@ -30,11 +30,12 @@ from typing import Any
 import numpy as np
 from markdown_it import MarkdownIt
 
-from acld_bringup import evidence
+from acld_bringup import claim_scope, evidence, your_controllers
 from acld_bringup import metrics as mx
 from acld_bringup.claims import Claim, Evidence, evaluate_claims, unreachable_reason
 from acld_bringup.errors import ExperimentError, MetricsError
 from acld_bringup.labels import LAW_LABELS, LAW_STYLES, PD_EFFORT, SESSION_LAWS, TREATMENT_LABELS
+from acld_bringup.markdown_sections import insert_section
 from acld_bringup.protocol import twin_loop_modes
 from acld_controller.controller_file import read_controller
 from acld_core.contract import (
@@ -876,7 +877,11 @@ def write_report(results: str | os.PathLike, jobs: int = 2, summary: str | os.Pa
                     figures / "swap-session.png", signals[m.name], m, entry["swaps"]
                 ),
             )
+    yours = your_controllers.report_section(results, manifest, rows, signals, problems)
+    claims, outside = claim_scope.outside_plan(claims, manifest.get("plan", {}))
     text = render_markdown(manifest, rows, claims, made, problems, results, captions, model)
+    text = insert_section(text, claim_scope.outside_section(outside), before="## Protocol and assumptions")
+    text = insert_section(text, yours)
     path = results / "report.md"
     path.write_text(text, encoding="utf-8")
     (results / "report.html").write_text(render_html(text), encoding="utf-8")
