@@ -249,10 +249,11 @@ def test_claims_table_states_the_verdicts_of_these_bags(written):
     assert by_claim["Figure 15: AC/PCLD at 20 C, H-infinity attenuates the first mode more than PD"] == (
         "does not agree"
     )
-    hot = by_claim[
-        "AC/PCLD at 50 C: PD (tuned at 20 C) worse than open loop while H-infinity keeps attenuating"
-    ]
-    assert hot.startswith("inconclusive: ") and "session not run" in hot
+    # This run's plan holds 20 C only: the 50 C claim is listed apart, with the option that runs it.
+    hot = "AC/PCLD at 50 C: PD (tuned at 20 C) worse than open loop while H-infinity keeps attenuating"
+    assert hot not in by_claim
+    apart = path.read_text().split("## Claims outside this run's plan")[1].split("\n## ")[0]
+    assert f"| {hot} | `--temperatures 20,50` |" in apart
     # Every row prints its gate; no bare "n/a" or "not measured".
     text = path.read_text()
     assert "n/a" not in text and "not measured" not in text

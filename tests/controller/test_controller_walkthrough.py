@@ -28,6 +28,8 @@ NOT_TYPED = {
 }
 #: How long one documented command may take, s (a 10 s lockstep session takes about 25 s).
 COMMAND_TIMEOUT_S = 300
+#: ... and the short experiment run (designs, four sessions, the model step and the report).
+EXPERIMENT_TIMEOUT_S = 1200
 
 
 def steps() -> list[tuple[str, str, str]]:
@@ -51,15 +53,36 @@ def steps() -> list[tuple[str, str, str]]:
 
 def run(command: str, cwd: Path) -> subprocess.CompletedProcess:
     shell = command.startswith("for ")  # a loop: the shell runs it, as typed
+    experiment = command.startswith("ros2 run acld_bringup experiment")
     return subprocess.run(
         command if shell else shlex.split(command),
         shell=shell,
         cwd=cwd,
         capture_output=True,
         text=True,
-        timeout=COMMAND_TIMEOUT_S,
+        timeout=EXPERIMENT_TIMEOUT_S if experiment else COMMAND_TIMEOUT_S,
         check=False,
     )
+
+
+def check_experiment(results: Path) -> None:
+    """The experiment's report compares lqg with the built-in laws, from lqg's own bag."""
+    import json
+
+    import numpy as np
+
+    from acld_bringup.metrics import load_session
+
+    report = (results / "report.md").read_text()
+    section = report[report.index("## Your controllers") : report.index("## Results")]
+    row = next(x for x in section.splitlines() if x.startswith("| paper-acld-20C-lqg-white |"))
+    volts = np.sqrt(np.mean(load_session(results / "bags" / "paper-acld-20C-lqg").voltage_v ** 2))
+    assert row.split("|")[8].strip() == f"{volts:.3g}", row
+    metrics = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
+    assert metrics["paper-acld-20C-lqg-white"]["voltage_rms_v"] == pytest.approx(volts, rel=1e-12)
+    assert "| paper-acld-20C-hinf-white |" in section and "| paper-acld-20C-pd-white |" in section
+    assert (results / "figures" / "your-controllers-paper-acld-20C.png").is_file()
+    assert "## Claims outside this run's plan" in report
 
 
 def table_rows(after: str) -> list[list[str]]:
@@ -142,9 +165,12 @@ def test_the_walkthrough_runs_as_typed(launch, tmp_path, design_cache, monkeypat
                 bag_name = command.split("--bag ")[1].split()[0]
                 params = (tmp_path / f"{bag_name}.params.yaml").read_text()
                 assert "controller: lqg" in params, params
+        if command.startswith("ros2 run acld_bringup experiment"):
+            check_experiment(tmp_path / command.split("--results ")[1].split()[0])
         if command == "python compare.py":
             check_compare(result.stdout)
         if command == "python rms.py":
             check_rms(result.stdout)
     assert "python design_lqg.py" in typed and "python rms.py" in typed and "python compare.py" in typed
+    assert any(command.startswith("ros2 run acld_bringup experiment --law lqg=lqg.npz") for command in typed)
     assert (tmp_path / "lqg.npz").is_file()
