@@ -15,7 +15,16 @@ import time
 
 import pytest
 from geometry_msgs.msg import Vector3Stamped
-from robustness_graph import APPLIED, VOLTAGE, Timed, diagnostics_collector, latest, start, wait_status
+from robustness_graph import (
+    APPLIED,
+    VOLTAGE,
+    Timed,
+    diagnostics_collector,
+    latest,
+    start,
+    statuses,
+    wait_status,
+)
 
 from acld_ros.topics import stamp_to_ns
 
@@ -67,6 +76,9 @@ def test_a_10_khz_flood_of_forged_tip_samples_is_reported_and_control_goes_on(la
     beam = start(launch, "beam", voltage_limit_v=200.0)
     controller = start(launch, "hinf")
     assert ros.spin_until(lambda: len(volts) >= 200, 120.0), launch.logs()
+    before_status = wait_status(ros, diagnostics, "acld_controller", lambda s: True, 15.0)
+    assert before_status is not None
+    before_at = time.monotonic()  # the status was published at most a period before
     script = tmp_path / "flooder.py"
     script.write_text(FLOODER)
     flooder = launch([sys.executable, str(script), str(FLOOD_SAMPLES), str(FLOOD_RATE_HZ)], name="flooder")
@@ -74,26 +86,40 @@ def test_a_10_khz_flood_of_forged_tip_samples_is_reported_and_control_goes_on(la
     flood_from = time.monotonic()
     assert ros.spin_until(lambda: "sent " in flooder.output(), 60.0), flooder.output()
     flood_to = time.monotonic()
-    ros.spin_for(0.5)
+    ros.spin_for(1.5)  # a diagnostics period after the flood
 
-    # The beam's samples during the flood: each applied the law's answer, not the watchdog's 0 V.
+    # The law ran on the beam's samples only: its steps from a status before the flood to one
+    # after it are at most the 200 Hz grid's samples in that time (the forged ones would add
+    # thousands), and the actuator got the law's voltages, not the watchdog's 0 V, on most of
+    # the beam's samples during the flood (on a loaded 2-core machine the realtime beam's own
+    # lateness trips its watchdog now and then: 85 to 100 % measured; 65 to 80 % with the guard
+    # bypassed, whose law then stepped 2266 times in 6.1 s).
+    after = wait_status(ros, diagnostics, "acld_controller", lambda s: s is not before_status, 5.0)
+    assert after is not None
+    after_at = time.monotonic()
+    steps = int(after[2]["samples_handled"]) - int(before_status[2]["samples_handled"])
+    assert 0 < steps <= 200 * (after_at - before_at + 1.0), (steps, after_at - before_at)
     answers = {stamp_to_ns(m.header.stamp): m.vector.x for _, m in volts.items}
     during = [m for t, m in applied.items if flood_from <= t <= flood_to]
     assert len(during) >= 100, (len(during), flooder.output())
     law = [m for m in during if m.vector.x != 0.0 and m.vector.x in answers.values()]
-    assert len(law) >= 0.9 * len(during), (
-        f"{len(during) - len(law)} of {len(during)} samples during the flood were not the law's voltage"
+    assert len(law) >= 0.75 * len(during), (
+        f"{len(during) - len(law)} of {len(during)} samples during the flood: not the law's voltage"
     )
-    # Every answer carries a stamp the beam gave one of its samples: none answers a forgery.
+    # Every answer but a few carries a stamp the beam gave one of its samples (0.04 % of the
+    # forged wall-clock stamps land within 1 us of the grid, and one for the next slot is taken).
     beam_stamps = {stamp_to_ns(m.header.stamp) for _, m in applied.items}
     late = [s for s in answers if s > max(beam_stamps)]
-    assert len([s for s in answers if s not in beam_stamps]) <= len(late) + 2
+    assert len([s for s in answers if s not in beam_stamps]) <= len(late) + 10  # a few land on the grid
 
-    flood = wait_status(
-        ros, diagnostics, "acld_controller", lambda s: s[2].get("input_flood") == "True", 15.0
+    # The alarm is raised in the diagnostics periods of the flood (the newest may follow it).
+    counted = wait_status(
+        ros, diagnostics, "acld_controller", lambda s: int(s[2]["input_flood_alarms"]) >= 1, 15.0
     )
-    assert flood is not None, latest(diagnostics, "acld_controller")
-    level, message, values = flood
+    assert counted is not None, latest(diagnostics, "acld_controller")
+    alarms = [s for s in statuses(diagnostics, "acld_controller") if s[2].get("input_flood") == "True"]
+    assert alarms, statuses(diagnostics, "acld_controller")[-3:]
+    level, message, values = alarms[0]
     assert level == 2 and "input flood: " in message and "x the 200 Hz sample grid" in message, message
     assert float(values["input_arrival_ratio"]) > 1.5
     final = wait_status(
