@@ -877,7 +877,7 @@ def write_report(results: str | os.PathLike, jobs: int = 2, summary: str | os.Pa
                     figures / "swap-session.png", signals[m.name], m, entry["swaps"]
                 ),
             )
-    yours = your_controllers.report_section(results, manifest, rows, signals, problems)
+    yours = your_controllers.report_section(results, manifest, rows, signals, problems, _pyplot, _save)
     claims, outside = claim_scope.outside_plan(claims, manifest.get("plan", {}))
     text = render_markdown(manifest, rows, claims, made, problems, results, captions, model)
     text = insert_section(text, claim_scope.outside_section(outside), before="## Protocol and assumptions")

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,9 @@ from acld_bringup import evidence
 from acld_bringup import metrics as mx
 from acld_bringup.labels import LAW_LABELS, LAW_STYLES, TREATMENT_LABELS
 from acld_bringup.markdown_sections import insert_section
+from acld_controller.bank import check_controller_file
+from acld_controller.design import built_in_plant
+from acld_controller.loop import sampled_design_plant
 from acld_core.contract import CONTROLLERS, DESIGN_TEMPERATURE_C, LAW_NAME_PATTERN, SAMPLE_PERIOD_S
 from acld_core.signals import AlignedSignals
 
@@ -77,10 +80,6 @@ def parse_law_options(
     LawOptionError
         With one line saying what is wrong with which option.
     """
-    from acld_controller.bank import check_controller_file
-    from acld_controller.design import built_in_plant
-    from acld_controller.loop import sampled_design_plant
-
     out: list[tuple[str, str]] = []
     plants: dict[tuple[str, str], Any] = {}
     for text in texts:
@@ -198,13 +197,14 @@ def figure_group(
     laws: Sequence[str],
     signals: Mapping[str, AlignedSignals],
     by_name: Mapping[str, mx.SessionMetrics],
+    pyplot: Callable[[], Any],
+    save: Callable[[Any, Path], Path],
 ) -> Path | None:
     """Your laws beside open loop, the PD at its own best and H-infinity in one group: the tip
     response to the sine at the first mode (its last 2 s) and the Welch spectrum of the white
-    window, as Figures 14 to 17 draw them."""
-    from acld_bringup.report import _pyplot, _save  # the report's figure helpers
-
-    plt = _pyplot()
+    window, as Figures 14 to 17 draw them; ``pyplot()`` and ``save(fig, path)`` are the
+    report's figure helpers."""
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [1, 1.4]})
     drawn = False
     styles = {law: (LAW_STYLES[law].color, LAW_STYLES[law].line) for law in ("off", *REFERENCE_LAWS)}
@@ -239,7 +239,7 @@ def figure_group(
     where = f"{TREATMENT_LABELS.get(treatment, treatment)}, {temperature_c:g} C, {stack} stack"
     fig.suptitle(f"Your controllers beside open loop, PD and H-infinity - {where}")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def report_section(
@@ -248,10 +248,12 @@ def report_section(
     rows: Sequence[mx.SessionMetrics],
     signals: Mapping[str, AlignedSignals],
     problems: list[str],
+    pyplot: Callable[[], Any] | None = None,
+    save: Callable[[Any, Path], Path] | None = None,
 ) -> list[str]:
     """The "Your controllers" section in Markdown lines (empty without laws of yours); its
-    figures go to ``results/figures``, a figure that cannot be drawn is a line in
-    ``problems``."""
+    figures go to ``results/figures`` (drawn with the report's ``pyplot`` and ``save``; none
+    without them), a figure that cannot be drawn is a line in ``problems``."""
     files = user_laws(manifest)
     if not files:
         return []
@@ -288,10 +290,12 @@ def report_section(
     by_name = {m.name: m for m in rows}
     figures = results / "figures"
     groups = sorted({_group(m) for m in rows if m.kind == "closed_loop" and m.law in laws})
-    for stack, treatment, temperature in groups:
+    for stack, treatment, temperature in groups if pyplot is not None and save is not None else []:
         name = f"your-controllers-{stack}-{treatment}-{temperature:.0f}C.png"
         try:
-            path = figure_group(figures / name, stack, treatment, temperature, laws, signals, by_name)
+            path = figure_group(
+                figures / name, stack, treatment, temperature, laws, signals, by_name, pyplot, save
+            )
         except Exception as err:  # a figure that cannot be drawn is reported, the rest go on
             problems.append(f"figure {name}: {type(err).__name__}: {err}")
             continue
