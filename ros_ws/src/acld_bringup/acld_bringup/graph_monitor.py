@@ -86,6 +86,24 @@ class GraphMonitor:
         """Set ``/acld_controller controller`` to ``law``; None on success, else the reason."""
         return self.set_parameter(CONTROLLER_NODE, "controller", law, timeout_s)
 
+    def _client(self, service: str):
+        """The session's one SetParameters client of ``service`` (made on first use)."""
+        from rcl_interfaces.srv import SetParameters
+
+        with self._lock:
+            # One client per service for the session: a fresh client's first answer is the one
+            # Fast DDS can lose (acld_core.retry), and a kept client pays discovery once.
+            client = self._clients.get(service)
+            if client is None:
+                client = self._clients[service] = self.node.create_client(SetParameters, service)
+        return client
+
+    def parameters_ready(self, node: str) -> bool:
+        """Whether ``/node``'s parameter service answers now (a node still starting has none)."""
+        client = self._client(f"/{node}/set_parameters")
+        with self._lock:
+            return bool(client.service_is_ready())
+
     def set_parameter(self, node: str, name: str, value: Any, timeout_s: float = 2.0) -> str | None:
         """Set parameter ``name`` of ``/node`` through its parameter service; None or the reason."""
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -102,12 +120,7 @@ class GraphMonitor:
         else:
             parameter_value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
         service = f"/{node}/set_parameters"
-        with self._lock:
-            # One client per service for the session: a fresh client's first answer is the one
-            # Fast DDS can lose (acld_core.retry), and a kept client pays discovery once.
-            client = self._clients.get(service)
-            if client is None:
-                client = self._clients[service] = self.node.create_client(SetParameters, service)
+        client = self._client(service)
         if not client.wait_for_service(timeout_sec=timeout_s):
             return f"parameter service {service} not available"
         request = SetParameters.Request(parameters=[Parameter(name=name, value=parameter_value)])

@@ -196,6 +196,21 @@ class SessionOptions:
         return tuple(role for role in START_ORDER if role in wanted)
 
 
+def session_changes(options: SessionOptions) -> list[tuple[float, str, str, Any]]:
+    """Every parameter change of a session: its swaps (``controller`` of the controller node)
+    and its other changes, ``(time s, node, parameter, value)``."""
+    return [(at, CONTROLLER_NODE, "controller", law) for at, law in options.swaps] + list(options.changes)
+
+
+def session_events(options: SessionOptions) -> list[tuple[float, str, str, Any]]:
+    """The live parameter changes of a session (its swaps and changes) after 0 s, in time order.
+
+    A change at 0 s is no live change: :func:`session_parameters` writes it into the session's
+    parameter file, so it holds from the node's first sample whenever its parameter service
+    comes up (a set through the service at 0 s could miss a node still starting)."""
+    return sorted((e for e in session_changes(options) if e[0] > 0), key=lambda event: event[0])
+
+
 def session_parameters(
     options: SessionOptions, base: Mapping[str, Any] | None = None, until_stopped: bool = False
 ) -> dict[str, Any]:
@@ -270,6 +285,11 @@ def session_parameters(
     for node, params in options.overrides.items():
         entry = document.setdefault(node, {}).setdefault("ros__parameters", {})
         entry.update(dict(params))
+    # Swaps and changes at 0 s: start values (the live ones are session_events').
+    for at, node, name, value in session_changes(options):
+        if at > 0:
+            continue
+        document.setdefault(node, {}).setdefault("ros__parameters", {})[name] = value
     return document
 
 

@@ -20,12 +20,13 @@ from acld_bringup.graph_plan import (
     graph_container,
     graph_nodes,
     params_path_for,
+    session_changes,
+    session_events,
     session_parameters,
     write_params_file,
 )
 from acld_bringup.graph_supervisor import Outcome, Supervisor
 from acld_core.contract import (
-    CONTROLLER_NODE,
     SAMPLE_PERIOD_S,
 )
 
@@ -106,6 +107,12 @@ def run_session(
             previous[signum] = signal.signal(signum, lambda *_: supervisor.interrupt())
     try:
         nodes = {role: EXECUTABLES[role][2] for role in options.roles}
+        for at, node, name, value in session_changes(options):
+            if at <= 0:
+                supervisor.on_event(
+                    f"t = 0 s: {node} {name} -> {value} (a start value in the session's parameter file)"
+                    + ("" if node in nodes.values() else f"; no node {node} runs in this session")
+                )
         # A container's nodes start together, in start order, inside it: nothing to wait for.
         failed = supervisor.start(ready=lambda role: nodes.get(role, role) in monitor.node_names())
         if failed is not None:
@@ -116,10 +123,8 @@ def run_session(
                 supervisor.on_event(f"last lines of {failed}:\n{tail}")
             return supervisor.stop(Outcome("child_died", failed=failed, failed_code=code))
         start_wall = time.monotonic()
-        events = sorted(
-            [(at, CONTROLLER_NODE, "controller", law) for at, law in options.swaps] + list(options.changes),
-            key=lambda event: event[0],
-        )
+        # The changes at 0 s are start values of the session's parameter file (session_events).
+        events = session_events(options)
 
         def elapsed() -> float:
             return monitor.sim_time_s if lockstep else time.monotonic() - start_wall
@@ -129,11 +134,19 @@ def run_session(
 
         def done() -> bool:
             now = elapsed()
-            while events and now >= events[0][0]:
-                _, node, name, value = events.pop(0)
+            for event in [e for e in events if now >= e[0]]:
+                at, node, name, value = event
+                if any(e[1] == node for e in events[: events.index(event)]):
+                    continue  # an earlier change of the same node is still queued: keep the order
+                if not monitor.parameters_ready(node):
+                    continue  # queued until the node's parameter service answers
+                events.remove(event)
                 reason = monitor.set_parameter(node, name, value)
+                late = f" (due at {at:g} s, queued until the node's parameter service answered)"
                 supervisor.on_event(
-                    f"t = {now:.3f} s: {node} {name} -> {value}" + (f" refused: {reason}" if reason else "")
+                    f"t = {now:.3f} s: {node} {name} -> {value}"
+                    + (late if now - at > 0.5 else "")
+                    + (f" refused: {reason}" if reason else "")
                 )
             if progress is not None:
                 progress(now)
@@ -141,7 +154,13 @@ def run_session(
                 return monitor.stepped_s >= last_step_s or monitor.finished_s is not None
             return now >= options.duration_s
 
-        return supervisor.watch(done)
+        outcome = supervisor.watch(done)
+        for at, node, name, value in events:
+            supervisor.on_event(
+                f"t = {at:g} s: {node} {name} -> {value} not applied: /{node}/set_parameters never answered "
+                "during the session"
+            )
+        return outcome
     finally:
         supervisor.stop()
         monitor.close()
