@@ -30,8 +30,8 @@ from acld_plant.stack import load_stack
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def run(capsys, *args):
-    code = main(list(args))
+def run(capsys, *args, command=main):
+    code = command(list(args))
     captured = capsys.readouterr()
     return code, captured.out, captured.err
 
@@ -50,7 +50,9 @@ def core_thickness_rows():
 def test_the_base_point_reproduces_model_json_exactly(capsys, core_thickness_rows):
     base = by_name(core_thickness_rows)["paper"]
     assert base["error"] is None and base["h2_m"] == 0.5e-3 and base["g"] == 1.0
-    code, out, _ = run(capsys, "--treatment", "acld", "acpcld", "--temperature", "20", "50", "--json")
+    code, out, _ = run(
+        capsys, "--treatment", "acld", "acpcld", "--temperature", "20", "50", "--json", command=model_cli.main
+    )
     assert code == 0
     for model in json.loads(out)["models"]:
         tag = f"{model['treatment']}_%s_{model['temperature_c']:g}"
@@ -100,7 +102,9 @@ def test_a_variant_reproduces_model_json_for_the_same_stack_file(capsys, tmp_pat
     assert core.glassy_shear_modulus_pa == 0.3 * paper.core.material.glassy_shear_modulus_pa
     row = study.evaluate(stack, pd=False)
     code, out, _ = run(
-        capsys, "--stack", str(path), "--treatment", "acld", "acpcld", "--temperature", "20", "50", "--json"
+        capsys,
+        *("--stack", str(path), "--treatment", "acld", "acpcld", "--temperature", "20", "50", "--json"),
+        command=model_cli.main,
     )
     assert code == 0
     for model in json.loads(out)["models"]:
