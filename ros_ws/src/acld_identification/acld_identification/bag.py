@@ -387,10 +387,13 @@ class BagWriter:
         """Start storage file ``NAME_<k>.mcap`` and declare every topic known so far in it."""
         from mcap.writer import CompressionType, Writer
 
+        from acld_identification import mcap_append
+
         self.storage_file = self.path / f"{self.path.name}_{len(self._files)}.mcap"
         self._stream = self.storage_file.open("xb")
         self._writer = Writer(self._stream, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="acld_identification")
+        self._append = mcap_append.appender(self._writer)  # add_message's bytes, fewer calls
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._files.append([self.storage_file, None, 0, 0])
@@ -492,12 +495,12 @@ class BagWriter:
             self._finish_file()
             self._open_file()
             channel = self._channels[topic]
-        self._writer.add_message(
-            channel_id=channel,
-            log_time=log_time_ns,
-            data=data if type(data) is bytes else bytes(data),
-            publish_time=publish_time_ns,
-            sequence=self._sequence,
+        self._append(
+            channel,
+            log_time_ns,
+            data if type(data) is bytes else bytes(data),
+            publish_time_ns,
+            self._sequence,
         )
         self._sequence += 1
         self._pending_bytes += len(data) + 31  # message record overhead

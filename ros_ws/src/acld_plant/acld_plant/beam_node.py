@@ -333,6 +333,7 @@ class BeamNode(Node):
         except CdrError:
             return  # not a Vector3Stamped: DDS hands over no such message from a conforming writer
         self.stepper.on_voltage(stamp_ns, voltage_v, time.monotonic_ns())
+        self._go_on_if_answered()
 
     def _on_speaker(self, data: bytes) -> None:
         """A serialized speaker force (``Vector3Stamped``, ``vector.z`` in N) arrived."""
@@ -341,6 +342,19 @@ class BeamNode(Node):
         except CdrError:
             return
         self.stepper.on_speaker(stamp_ns, force_n, time.monotonic_ns())
+        self._go_on_if_answered()
+
+    def _go_on_if_answered(self) -> None:
+        """Lockstep: the input that answered the current step takes the next one, in its
+        callback: the step's inputs, the next sample and its readers' callbacks then follow each
+        other in one executor turn (:func:`acld_ros.spin.spin_nodes`) instead of one turn each."""
+        if self._phase != _STEPPING or not self.stepper.answered:
+            return
+        try:
+            self._advance()
+        except _rclpy.RCLError:
+            if self.context.ok():
+                raise
 
     # ------------------------------------------------------------------ the sample clock
     def step(self) -> float:

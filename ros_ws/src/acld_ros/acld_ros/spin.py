@@ -18,6 +18,7 @@ Shell code (rclpy); the numerical cores never import it.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -31,6 +32,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
+from rclpy.task import Future
 
 from acld_core.contract import TIP_TOPIC
 from acld_core.stop_signals import StopSignals
@@ -252,17 +254,24 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
     """Spin ``nodes`` (added to ``executor`` already) until a stop, a shutdown or a node's end.
 
     Between two executor turns each node's ``step()`` (:data:`Step`), if it has one, is called;
-    the turn then lasts at most the shortest wait they returned (and :data:`STOP_POLL_S`). A
-    turn of either executor ends early after a callback, so a step sees each message's effect
-    at once (the lockstep beam goes on as soon as its last input arrived). Returns when
-    ``stop`` is requested, the context shuts down, or a step returned None.
+    the turn then lasts the shortest wait they returned (at most :data:`STOP_POLL_S`). Returns
+    when ``stop`` is requested, the context shuts down, or a step returned None.
 
-    Turns of ``spin_once`` rather than ``executor.spin()``: the events executor's ``spin()`` of
-    rclpy 7.1.6 runs no timer and does not return when the context shuts down, while its
-    ``spin_once`` does both.
+    A turn of the events executor runs every callback that comes within that wait, in the
+    executor's own loop (``spin_until_future_complete`` of a future nobody completes): no
+    return to Python between two callbacks, which is most of what an executor turn costs per
+    message. A node whose work follows its messages does it in their callbacks (the lockstep
+    beam takes its next step in the callback of the input that answered the last one); a step
+    asks for a turn of 0 when it has more to do at once, and that turn runs one callback at most
+    (``spin_once``), as every turn of the single-threaded executor does (a turn of it ends
+    after a callback).
+
+    Turns of a bounded length rather than ``executor.spin()``: the events executor's ``spin()``
+    of rclpy 7.1.6 takes no timeout and does not return when the context shuts down.
     """
     steps = [step for step in (getattr(node, "step", None) for node in nodes) if callable(step)]
     context = nodes[0].context if nodes else None
+    batch = executor_name(executor) == EVENTS_EXECUTOR
     next_check = 0.0
     try:
         while stop is None or not stop.requested:
@@ -278,11 +287,45 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
                 if context is not None and not context.ok():
                     return
                 next_check = now + STOP_POLL_S
-            executor.spin_once(timeout_sec=max(timeout, 0.0))
+            if batch and timeout > 0:
+                # A fresh future per turn: the executor adds a done callback to it each time.
+                executor.spin_until_future_complete(Future(), timeout_sec=timeout)
+            else:
+                executor.spin_once(timeout_sec=max(timeout, 0.0))
     except (ExternalShutdownException, _rclpy.RCLError):
         if context is not None and context.ok():
             raise
         # Shut down between a context check and a turn or a publication: a normal end.
+
+
+def share_sim_clock(nodes: Sequence[Node]) -> int:
+    """Let the nodes on sim time follow ``/clock`` through one reader, the first one's.
+
+    Each rclpy node on ``use_sim_time`` reads ``/clock`` itself: in one process that is one
+    delivery, one executor event and one message built per node and per tick, for the same
+    time. The others' readers are destroyed and their clocks attached to the first node's time
+    source, which sets every attached clock from each ``/clock`` it takes: each node's clock
+    reads what its own reader would have given it (the ticks come one at a time and every
+    reader of the process gets them in the order they were published). A node's
+    ``use_sim_time`` stays what it was at its start; a later change acts on its own node only.
+
+    Returns
+    -------
+    int
+        The readers of ``/clock`` destroyed.
+    """
+    on_sim_time = [
+        node
+        for node in nodes
+        if node.get_clock().ros_time_is_active and getattr(node, "_time_source", None) is not None
+    ]
+    if len(on_sim_time) < 2:
+        return 0
+    source = on_sim_time[0]._time_source
+    for node in on_sim_time[1:]:
+        node._time_source.detach_node()
+        source.attach_clock(node.get_clock())
+    return len(on_sim_time) - 1
 
 
 def _close(node: Node) -> None:
@@ -367,6 +410,12 @@ def run_nodes(
             except (ValueError, OSError, RuntimeError) as err:
                 print(f"error: {err}", file=sys.stderr)
                 return 2
+            # What the start built (modules, models, designs) lives as long as the process: out
+            # of the collector's sight, a full collection during the session scans only what
+            # the session itself made (milliseconds less on the sample path each time).
+            gc.collect()
+            gc.freeze()
+            share_sim_clock(nodes)
             executor, _ = make_executor(nodes[0].context if nodes else None, kind)
             for node in nodes:
                 executor.add_node(node)
