@@ -20,10 +20,12 @@ once per clock; more alternate them again), ``compose.record=0|1`` (default 1).
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
 from typing import Any
 
 from graph_nodes import NodeSet, probe_window, require, start_container, start_loop, start_node
-from harness import BenchContext, ratio
+from harness import BENCH_DIR, BenchContext, Child, load_json_line, ratio
 
 TITLE = "Composed: the loop in one process against one process per node (same run)"
 ORDER = 23
@@ -72,7 +74,27 @@ def window(
             ctx, nodes, mode, duration_s, warmup_s, name=f"probe_{arrangement}", probe_args=probe_args
         )
         nodes.check_alive()
-    return {"probe": data, "cpu_percent": sum(cpu.values()), "cpu_by_process": cpu}
+    return {
+        "probe": data,
+        "cpu_percent": sum(cpu.values()),
+        "cpu_by_process": cpu,
+        "load_average_1min": os.getloadavg()[0],
+    }
+
+
+def floor_window(ctx: BenchContext, steps: int) -> dict[str, Any]:
+    """``compose_floor.py``: the composed lockstep loop's traffic with no node code, one process."""
+    child = Child(
+        [sys.executable, str(BENCH_DIR / "compose_floor.py"), "--steps", str(steps)],
+        ctx.env,
+        ctx.work_dir / "compose_floor.log",
+    )
+    try:
+        data = load_json_line(child.communicate(timeout_s=600.0))
+    finally:
+        child.stop()
+    data["load_average_1min"] = os.getloadavg()[0]
+    return data
 
 
 def _median(values: list[float]) -> float:
@@ -91,7 +113,10 @@ def run(ctx: BenchContext) -> dict[str, Any]:
     measured: dict[str, dict[str, list[dict[str, Any]]]] = {
         clock: {arrangement: [] for arrangement in arrangements} for clock in ("lockstep", "realtime")
     }
+    floors: list[dict[str, Any]] = []
     for index in range(rounds):
+        ctx.log(f"compose: round {index + 1}, lockstep floor (the traffic with no node code)")
+        floors.append(floor_window(ctx, round(lockstep_s * SAMPLE_RATE_HZ)))
         for clock, duration in (("lockstep", lockstep_s), ("realtime", realtime_s)):
             for arrangement in arrangements:
                 ctx.log(f"compose: round {index + 1}, {clock}, {arrangement} ({duration:g} s)")
@@ -125,6 +150,16 @@ def run(ctx: BenchContext) -> dict[str, Any]:
         {a: 10.0 * cpu("lockstep", a) / figure("lockstep", a, "steps_per_s") for a in arrangements},
         "{:.3f}",
     )
+    floor_factor = _median([f["realtime_factor"] for f in floors])
+    floor_cpu = 1e3 * _median([f["cpu_s_per_step"] for f in floors])
+    composed_step_cpu = 10.0 * cpu("lockstep", "composed") / figure("lockstep", "composed", "steps_per_s")
+    entry = {"quantity": "lockstep floor: the same traffic, no node code, one process (compose_floor.py)"}
+    entry.update({LABELS[a]: "" for a in arrangements})
+    entry["composed"] = f"{floor_factor:.2f} x, {floor_cpu:.3f} CPU s per 1000 steps"
+    entry["composed / process per node"] = ""
+    if "recorder_apart" in arrangements:
+        entry["recorder apart / composed"] = ""
+    rows.append(entry)
     for key, label in (("p50", "p50"), ("p99", "p99"), ("p999", "p99.9"), ("max", "max")):
         row(
             f"realtime: sample to voltage, {label}, ms",
@@ -178,6 +213,8 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             "detail": f"{composed_cpu:.1f} %",
         },
     ]
+    loads = [w["load_average_1min"] for c in measured.values() for ws in c.values() for w in ws]
+    loads += [f["load_average_1min"] for f in floors]
     return {
         "rows": rows,
         "targets": targets,
@@ -187,10 +224,18 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             f"a {warmup:g} s warm-up; {rounds} round(s), each arrangement once per clock and round, "
             "alternating; medians over the rounds. The probe (bench/loop_probe.py) runs in its own "
             "process; CPU is that of every process of the loop together over the probe's window.",
+            "Lockstep floor (bench/compose_floor.py): the composed loop's messages, readers and "
+            "executor in one process with no model, law or bag; whatever the composed graph spends "
+            f"per step beyond it is node code (median {composed_step_cpu / max(floor_cpu, 1e-9):.1f} x the "
+            "floor's CPU per step in this run).",
+            "The machine is shared: 1-minute load average at the end of each window "
+            f"{min(loads):.1f} to {max(loads):.1f} (the machine line gives it at the start only); "
+            "ratios are of windows of the same run, alternating.",
             "Process per node: four ros2 run processes (graph --process-per-node's arrangement). "
             "Composed: ros2 run acld_bringup compose beam speaker hinf record with the same "
             "parameters from one parameter file (graph's default). Composed, recorder apart: "
             "compose beam speaker hinf and ros2 run acld_identification record.",
         ],
-        "data": {clock: {a: measured[clock][a] for a in arrangements} for clock in measured},
+        "data": {clock: {a: measured[clock][a] for a in arrangements} for clock in measured}
+        | {"floor": floors},
     }

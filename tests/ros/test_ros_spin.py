@@ -150,6 +150,45 @@ def test_sim_time_timer_follows_clock(context, kind):
         clock_node.destroy_node()
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_nodes_on_sim_time_share_one_clock_reader_and_keep_their_timers(context, kind):
+    """In one process the nodes on sim time follow /clock through the first one's reader: one
+    reader of /clock is left, every node's clock reads each tick and a sim-time timer of a node
+    whose reader went still fires at each 0.1 s of /clock time."""
+    executor, _ = make_executor(context, kind)
+    sim = [Parameter("use_sim_time", value=True)]
+    nodes = [
+        rclpy.create_node(f"acld_shared_clock_{k}", context=context, parameter_overrides=sim)
+        for k in range(3)
+    ]
+    wall = rclpy.create_node("acld_shared_clock_wall", context=context)
+    assert spin.share_sim_clock([*nodes, wall]) == 2
+    assert spin.share_sim_clock([wall]) == 0
+    publisher = wall.create_publisher(Clock, "/clock", 10)
+    fired: list[int] = []
+    nodes[2].create_timer(0.1, lambda: fired.append(nodes[2].get_clock().now().nanoseconds))
+    for node in (*nodes, wall):
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: publisher.get_subscription_count() >= 1)
+        assert wall.count_subscribers("/clock") == 1
+        for step in range(1, 11):  # 50 ms of sim time per message, 0.5 s in all
+            publisher.publish(Clock(clock=Time(sec=0, nanosec=step * 50_000_000)))
+            stamp = step * 50_000_000
+            assert spin_until(
+                executor, lambda t=stamp: all(n.get_clock().now().nanoseconds == t for n in nodes), 5.0
+            )
+            spin_until(executor, lambda n=step: len(fired) >= n // 2, 1.0)
+        assert fired == [k * 100_000_000 for k in range(1, 6)]
+        assert wall.get_clock().now().nanoseconds > 10**18  # the wall-time node stays on wall time
+    finally:
+        for node in (*nodes, wall):
+            executor.remove_node(node)
+        executor.shutdown(timeout_sec=1.0)
+        for node in (*nodes, wall):
+            node.destroy_node()
+
+
 def test_publisher_labels_name_the_node_and_the_gid_tail():
     from types import SimpleNamespace
 
