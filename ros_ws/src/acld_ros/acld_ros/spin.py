@@ -306,8 +306,8 @@ def share_sim_clock(nodes: Sequence[Node]) -> int:
     time. The others' readers are destroyed and their clocks attached to the first node's time
     source, which sets every attached clock from each ``/clock`` it takes: each node's clock
     reads what its own reader would have given it (the ticks come one at a time and every
-    reader of the process gets them in the order they were published). A node's
-    ``use_sim_time`` stays what it was at its start; a later change acts on its own node only.
+    reader of the process gets them in the order they were published). ``use_sim_time`` is
+    fixed at a node's start (:func:`acld_ros.parameters.guard_parameter_sets` refuses a change).
 
     Returns
     -------
