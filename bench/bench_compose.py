@@ -36,6 +36,9 @@ TARGET_REALTIME_FACTOR = 15.0
 TARGET_P99_S = 1.0e-3
 TARGET_P999_S = 2.0e-3
 TARGET_CPU_PERCENT = 35.0
+#: In the command line of the controller's check process (acld_controller.off_path), which the
+#: CPU figures leave out.
+CHECK_PROCESS_MARK = "from multiprocessing"
 #: The arrangements: the loop as four processes, composed in one, composed with the recorder
 #: in a process of its own (where the recorder belongs: its MCAP writing holds the interpreter
 #: lock of whatever process it runs in).
@@ -62,7 +65,10 @@ def window(
     probe_args = ["--rate-hz", str(SAMPLE_RATE_HZ)] if mode == "lockstep" else []
     ctx = dataclasses.replace(ctx, work_dir=ctx.work_dir / f"{arrangement}_{clock}_{tag}")
     ctx.work_dir.mkdir(parents=True, exist_ok=True)
-    with NodeSet(ctx) as nodes:
+    # Not counted: the controller's check process (multiprocessing's spawned interpreter),
+    # idle after its start but importing at the lowest priority for seconds of CPU, which on a
+    # loaded machine may fall in a window or not.
+    with NodeSet(ctx, skip_cmdline=CHECK_PROCESS_MARK) as nodes:
         if arrangement == "composed":
             start_container(ctx, nodes, clock, record)
         elif arrangement == "recorder_apart":
@@ -223,7 +229,8 @@ def run(ctx: BenchContext) -> dict[str, Any]:
             f"{lockstep_s:g} s of lockstep and {realtime_s:g} s of realtime measured per window after "
             f"a {warmup:g} s warm-up; {rounds} round(s), each arrangement once per clock and round, "
             "alternating; medians over the rounds. The probe (bench/loop_probe.py) runs in its own "
-            "process; CPU is that of every process of the loop together over the probe's window.",
+            "process; CPU is that of every process of the loop together over the probe's window "
+            "(the controller's check process, idle once started, left out).",
             "Lockstep floor (bench/compose_floor.py): the composed loop's messages, readers and "
             "executor in one process with no model, law or bag; whatever the composed graph spends "
             f"per step beyond it is node code (median {composed_step_cpu / max(floor_cpu, 1e-9):.1f} x the "

@@ -62,9 +62,11 @@ def require(names, env) -> None:
 class NodeSet:
     """The nodes of one benchmark run; all stopped on exit, even on failure."""
 
-    def __init__(self, ctx: BenchContext):
+    def __init__(self, ctx: BenchContext, skip_cmdline: str | None = None):
         self.ctx = ctx
         self.children: dict[str, Child] = {}
+        #: Descendants whose command line contains this are not counted in the CPU.
+        self.skip_cmdline = skip_cmdline
 
     def __enter__(self) -> NodeSet:
         return self
@@ -88,7 +90,10 @@ class NodeSet:
 
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system, s) of each node's process tree so far."""
-        return {name: process_tree_cpu_s(child.pid) or 0.0 for name, child in self.children.items()}
+        return {
+            name: process_tree_cpu_s(child.pid, self.skip_cmdline) or 0.0
+            for name, child in self.children.items()
+        }
 
     def stop_all(self) -> None:
         for child in reversed(list(self.children.values())):

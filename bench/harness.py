@@ -262,8 +262,11 @@ class Child:
         return self.popen.returncode
 
 
-def process_tree_cpu_s(pid: int) -> float | None:
-    """User + system CPU time (s) of ``pid`` and all its live descendants, from /proc; None if gone."""
+def process_tree_cpu_s(pid: int, skip: str | None = None) -> float | None:
+    """User + system CPU time (s) of ``pid`` and all its live descendants, from /proc; None if gone.
+
+    ``skip``: descendants whose command line contains it are left out, with theirs.
+    """
     tick = os.sysconf("SC_CLK_TCK")
     children: dict[int, list[int]] = {}
     stats: dict[int, float] = {}
@@ -284,9 +287,18 @@ def process_tree_cpu_s(pid: int) -> float | None:
     total, stack = 0.0, [pid]
     while stack:
         current = stack.pop()
+        if skip and current != pid and skip in _cmdline(current):
+            continue
         total += stats.get(current, 0.0)
         stack.extend(children.get(current, []))
     return total
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
 
 
 def process_children(pid: int) -> list[int]:
