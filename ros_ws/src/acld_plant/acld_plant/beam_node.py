@@ -17,7 +17,8 @@ Clock modes:
 The sample clock is the node's cooperative step (:meth:`BeamNode.step`, called by
 :func:`acld_ros.spin.spin_nodes` between turns of the executor that spins the beam, alone or
 beside other nodes of its process): it never blocks, and the inputs, parameter services and
-timers are dispatched by the executor's turns between two steps.
+timers are dispatched by the executor's turns between two steps. In lockstep the input that
+answers a step takes the next one in its own callback, so that a whole step runs in one turn.
 
 ``realtime``
     A sample clock on the steady clock at ``sample_rate_hz`` (the executor waits for the
