@@ -17,7 +17,8 @@ Clock modes:
 The sample clock is the node's cooperative step (:meth:`BeamNode.step`, called by
 :func:`acld_ros.spin.spin_nodes` between turns of the executor that spins the beam, alone or
 beside other nodes of its process): it never blocks, and the inputs, parameter services and
-timers are dispatched by the executor's turns between two steps.
+timers are dispatched by the executor's turns between two steps. In lockstep the input that
+answers a step takes the next one in its own callback, so that a whole step runs in one turn.
 
 ``realtime``
     A sample clock on the steady clock at ``sample_rate_hz`` (the executor waits for the
@@ -334,6 +335,7 @@ class BeamNode(Node):
         except CdrError:
             return  # not a Vector3Stamped: DDS hands over no such message from a conforming writer
         self.stepper.on_voltage(stamp_ns, voltage_v, time.monotonic_ns())
+        self._go_on_if_answered()
 
     def _on_speaker(self, data: bytes) -> None:
         """A serialized speaker force (``Vector3Stamped``, ``vector.z`` in N) arrived."""
@@ -342,6 +344,19 @@ class BeamNode(Node):
         except CdrError:
             return
         self.stepper.on_speaker(stamp_ns, force_n, time.monotonic_ns())
+        self._go_on_if_answered()
+
+    def _go_on_if_answered(self) -> None:
+        """Lockstep: the input that answered the current step takes the next one, in its
+        callback: the step's inputs, the next sample and its readers' callbacks then follow each
+        other in one executor turn (:func:`acld_ros.spin.spin_nodes`) instead of one turn each."""
+        if self._phase != _STEPPING or not self.stepper.answered:
+            return
+        try:
+            self._advance()
+        except _rclpy.RCLError:
+            if self.context.ok():
+                raise
 
     # ------------------------------------------------------------------ the sample clock
     def step(self) -> float:
