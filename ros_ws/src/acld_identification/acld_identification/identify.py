@@ -114,14 +114,18 @@ def _okid_era(fit_part, dt, order, options, progress):
             order = stab.select_order(diagram, chains)
         else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
             diagram = []
-    realization = era.era(
-        ok.markov, dt, order=order, rows=rows, cols=cols, max_order=options["max_order"], exact=ok.exact
-    )
-    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, chains=chains)
 
-    def replicate(us, ys):
+    def realize(at: int | None):
+        realization = era.era(
+            ok.markov, dt, order=at, rows=rows, cols=cols, max_order=options["max_order"], exact=ok.exact
+        )
+        return _stabilized(realization, diagram, not diagram, chains=chains)[:2]
+
+    realization, stable_orders = realize(order)
+
+    def replicate(us, ys, at):
         again = okid(us, ys, n_markov, observer_order=ok.observer_order)
-        return era.era(again.markov, dt, order=realization.order, rows=rows, cols=cols).modes
+        return era.era(again.markov, dt, order=at, rows=rows, cols=cols).modes
 
     return {
         "okid": ok,
@@ -129,8 +133,9 @@ def _okid_era(fit_part, dt, order, options, progress):
         "realization": realization,
         "stable_orders": stable_orders,
         "diagram": diagram,
-        "chains": chains,
-        "replicates": lambda: [replicate(us, ys) for us, ys in uncertainty.blocks_of(fit_part)],
+        "chains": chains or [],
+        "realize": realize,
+        "replicates": lambda at: [replicate(us, ys, at) for us, ys in uncertainty.blocks_of(fit_part)],
         "detail": {"observer_order": ok.observer_order, "hankel_block_rows": rows, "hankel_block_cols": cols},
     }
 
@@ -157,18 +162,22 @@ def _subspace(fit_part, dt, order, options):
         else:  # nothing stable: the singular values' rule, every mode graded by EMAC/MPC
             diagram = []
             order = era.choose_order(sv, max_order=min(options["max_order"], U.shape[1] - q))
-    model = sub.realize(fac, pairs, int(order), U, sv)
-    scaled_C = model.C / fac.y_scale[:, None]
-    scaled_B = model.B * fac.u_scale[None, :]
-    modes = sub.grade(model.A, scaled_B, scaled_C, model.observability, dt)
-    # Graded in the factor's scaled units (unit-RMS channels), as the diagram's modes are, so
-    # that MPC and the shapes weigh every input alike; the realization itself is in data units.
-    lam = np.linalg.eigvals(model.A)
-    real_poles = np.sort(lam[modal.is_real(lam)].real)
-    realization = era.EraResult(
-        model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
-    )
-    realization, stable_orders, chains = _stabilized(realization, diagram, not diagram, int(order), chains)
+
+    def realize(at: int):
+        model = sub.realize(fac, pairs, int(at), U, sv)
+        scaled_C = model.C / fac.y_scale[:, None]
+        scaled_B = model.B * fac.u_scale[None, :]
+        modes = sub.grade(model.A, scaled_B, scaled_C, model.observability, dt)
+        # Graded in the factor's scaled units (unit-RMS channels), as the diagram's modes are,
+        # so that MPC and the shapes weigh every input alike; the realization is in data units.
+        lam = np.linalg.eigvals(model.A)
+        real_poles = np.sort(lam[modal.is_real(lam)].real)
+        realization = era.EraResult(
+            model.A, model.B, model.C, model.D, dt, int(model.order), sv, modes, real_poles, horizon, horizon
+        )
+        return _stabilized(realization, diagram, not diagram, int(at), chains)[:2]
+
+    realization, stable_orders = realize(int(order))
 
     return {
         "okid": None,
@@ -176,8 +185,9 @@ def _subspace(fit_part, dt, order, options):
         "realization": realization,
         "stable_orders": stable_orders,
         "diagram": diagram,
-        "chains": chains,
-        "replicates": lambda: [uncertainty.poles(A, dt) for A, _ in sub.replicates(fac, int(order))],
+        "chains": chains or [],
+        "realize": realize,
+        "replicates": lambda at: [uncertainty.poles(A, dt) for A, _ in sub.replicates(fac, int(at))],
         "detail": {"horizon": horizon},
     }
 
@@ -229,6 +239,69 @@ def _refined(model, fit_part, check_part, signals):
         "cost_reduction": float(1.0 - first.cost / first.cost_start) if first.cost_start > 0 else 0.0,
     }
     return (out, ci.reshape(-1, 2, 2), fit, significant), detail
+
+
+def _best_refined_order(candidate: dict, fit_part, check_part, outputs: int) -> dict:
+    """``candidate`` at the order, among the diagram's orders at which every stable mode has a
+    converged pole (:func:`acld_identification.stabilization.converged_orders`), whose model,
+    refined by output error on the identification part, fits the held-out part best.
+
+    The output-error refinement at the lowest converged order can be biased by the dynamics
+    that order leaves out (a beam's viscoelastic poles near a mode: the stiff stack's 82 Hz
+    damping +8 to +10 % at order 6, within 1 % at 12 to 24); the held-out fit tells the orders
+    apart. ``candidate`` unchanged when at most one order qualifies.
+    """
+    orders = stab.converged_orders(candidate["diagram"], candidate["chains"])
+    if len(orders) < 2:
+        return candidate
+    best, best_fit = None, -np.inf
+    for at in orders:
+        realization, stable_orders = candidate["realize"](at)
+        model = era.remove_modes(realization)
+        if not model.modes:
+            continue
+        first = refine.refine(model.A, list(zip(fit_part.u, fit_part.y, strict=True)), model.dt)
+        fitted = model if first is None else _with_poles(model, first)
+        score = float(np.nan_to_num(np.mean(_validate(fitted, check_part, outputs)), nan=-np.inf))
+        if score > best_fit:
+            best, best_fit = (at, realization, stable_orders, model), score
+    if best is None:
+        return candidate
+    at, realization, stable_orders, model = best
+    return {
+        **candidate,
+        "order": int(at),
+        "realization": realization,
+        "stable_orders": stable_orders,
+        "model": model,
+        "fit": _validate(model, check_part, outputs),
+        "score": best_fit,
+        "converged_orders": [int(o) for o in orders],
+    }
+
+
+def _order_spread(model: era.EraResult, candidate: dict) -> list:
+    """Per mode of ``model``: its stable chain's range over the converged orders the order was
+    chosen among (else the chosen order and those above it)
+    (:func:`acld_identification.stabilization.order_spread`), or None."""
+    orders = candidate.get("converged_orders") or [
+        o for o, _ in candidate["diagram"] if o >= candidate["order"]
+    ]
+    return [stab.order_spread(candidate["chains"] or [], mode.frequency_hz, orders) for mode in model.modes]
+
+
+def _with_spread(ci: np.ndarray, spread: list) -> np.ndarray:
+    """The intervals ``ci`` (modes, 2, 2) widened to hold each mode's model-order spread: the
+    covariance (or jackknife) interval is that of one order; the orders above the chosen one fit
+    the data as well, and where their poles differ, that is uncertainty too. A mode without a
+    computed interval keeps none (the spread alone is no confidence interval)."""
+    out = np.array(ci, dtype=float, copy=True)
+    for i, extra in enumerate(spread):
+        if extra is None or i >= out.shape[0] or not np.all(np.isfinite(out[i])):
+            continue
+        out[i, :, 0] = np.minimum(out[i, :, 0], extra[:, 0])
+        out[i, :, 1] = np.maximum(out[i, :, 1], extra[:, 1])
+    return out
 
 
 def _validate(model: era.EraResult, check_part, outputs: int) -> np.ndarray:
@@ -372,6 +445,9 @@ def identify(
     wanted = ["okid-era", "subspace"] if method == "auto" else [method]
     if loop_test.closed and method == "auto":
         wanted = ["okid-era"]
+    # The output-error refinement (open loop) gives the poles, the model and the intervals; the
+    # jackknife is the fallback when it is refused or not asked for (closed loop).
+    use_oe = refine_modes and not loop_test.closed
     candidates = {}
     errors = {}
     for name in wanted:
@@ -382,6 +458,8 @@ def identify(
                 candidate = _subspace(fit_part, signals.dt, order, options)
             candidate["model"] = era.remove_modes(candidate["realization"], drop_spurious=not keep_spurious)
             candidate["fit"] = _validate(candidate["model"], check_part, len(signals.outputs))
+            if use_oe and order is None and candidate["diagram"] and not keep_spurious:
+                candidate = _best_refined_order(candidate, fit_part, check_part, len(signals.outputs))
             candidates[name] = candidate
         except IdentificationError as err:
             if method != "auto":
@@ -391,8 +469,13 @@ def identify(
         raise IdentificationError(
             "no method identified a model: " + "; ".join(f"{k}: {v}" for k, v in errors.items())
         )
+    # The refined held-out fit where the order was chosen by it (both methods alike), else the
+    # realization's own.
     chosen = max(
-        candidates, key=lambda name: float(np.nan_to_num(np.mean(candidates[name]["fit"]), nan=-1e9))
+        candidates,
+        key=lambda name: float(
+            np.nan_to_num(candidates[name].get("score", np.mean(candidates[name]["fit"])), nan=-1e9)
+        ),
     )
     candidate = candidates[chosen]
     realization, model, fit = candidate["realization"], candidate["model"], candidate["fit"]
@@ -401,9 +484,6 @@ def identify(
         complex(mode.eigenvalue): orders
         for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
     }
-    # The output-error refinement (open loop) gives the poles, the model and the intervals; the
-    # jackknife is the fallback when it is refused or not asked for (closed loop).
-    use_oe = refine_modes and not loop_test.closed
     refined, refinement = None, {"applied": False}
     ci = np.full((len(model.modes), 2, 2), np.nan)
     if use_oe and model.modes:
@@ -413,7 +493,7 @@ def identify(
         significant = refined[3]
     elif intervals and model.modes:
         try:
-            replicates = candidate["replicates"]()
+            replicates = candidate["replicates"](candidate["order"])
             full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
             orders_of = [len(stable_of.get(complex(m.eigenvalue), ())) for m in model.modes]
             priority = sorted(range(len(model.modes)), key=lambda i: -orders_of[i])
@@ -461,6 +541,8 @@ def identify(
     stable_orders = [stable_of.get(complex(mode.eigenvalue), ()) for mode in model.modes]
     if refined is not None:
         model, ci, fit, _ = refined
+    spread = _order_spread(model, candidate) if candidate["diagram"] else []
+    ci = _with_spread(ci, spread)
     if not intervals:
         ci = np.full((len(model.modes), 2, 2), np.nan)
     poles = np.linalg.eigvals(model.A)
@@ -490,6 +572,8 @@ def identify(
         "method_errors": errors,
         "closed_loop": loop_test.as_dict(),
         "refinement": refinement,
+        "converged_orders": candidate.get("converged_orders", []),
+        "order_spread": [None if x is None else x.tolist() for x in spread],
     }
     if continuous:
         A, B, C, D = era.to_continuous(model.A, model.B, model.C, model.D, signals.dt)

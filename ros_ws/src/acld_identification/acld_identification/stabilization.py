@@ -17,8 +17,17 @@ Only admissible poles enter (0 < zeta < 0.5, below 0.9 of the Nyquist frequency)
 mode* is a chain of continued poles over at least ``min_orders`` (6) orders of the diagram
 whose median MPC is at least ``era.MPC_MIN`` (a normal mode's residues share one phase line;
 the noise modes a high order picks up, stable as they may be, do not). The model order
-chosen is the lowest order of the diagram at which every stable mode has a pole (and which is
-at least the number of states those modes need). In the realization
+chosen is the lowest order of the diagram at which every stable mode has a *converged* pole:
+within :data:`CONVERGED_FREQUENCY_TOL` in frequency and :data:`CONVERGED_DAMPING_TOL` in damping
+of its chain's median over all orders (the diagram's consensus), and which is at least the
+number of states those modes need. The first order at which a mode appears is often not yet
+converged: with too few states the realization spends them on the mode and the unmodelled
+dynamics near it together (the stiff stack's 82 Hz mode at order 4: damping 12 % over its
+value at orders 6 to 24). Where no order has every mode converged, the lowest order at which
+every stable mode has a pole. Among the converged orders the identification keeps the one whose
+refined model fits the held-out data best (:mod:`acld_identification.identify`); the spread of
+a mode over the converged orders is the model-order part of its uncertainty
+(:func:`order_spread`). In the realization
 at that order, the modes that belong to a stable chain are kept whatever their EMAC and MPC
 (a mode stable across orders is never removed as spurious); the other modes are flagged
 "not stable across orders" and removed by modal truncation.
@@ -42,6 +51,9 @@ FREQUENCY_TOL = 0.01
 DAMPING_TOL = 0.10
 MAC_MIN = 0.95
 MIN_ORDERS = 6
+#: A stable mode's pole at an order is converged when within these of its chain's median.
+CONVERGED_FREQUENCY_TOL = 0.002
+CONVERGED_DAMPING_TOL = 0.05
 NOT_STABLE = "not stable across orders"
 
 
@@ -187,16 +199,34 @@ def _merge(chains, frequency_tol, damping_tol):
     return merged
 
 
-def select_order(diagram, chains: list[StableMode]) -> int:
-    """Lowest order of ``diagram`` at which every stable mode has a pole (at least 2 per mode).
+def _converged(chain: StableMode, order: int) -> bool:
+    """Whether ``chain``'s pole at ``order`` is within the convergence tolerances of its median."""
+    for chain_order, member in zip(chain.orders, chain.members, strict=True):
+        if chain_order == order:
+            return (
+                abs(member.frequency_hz - chain.frequency_hz)
+                <= (CONVERGED_FREQUENCY_TOL * chain.frequency_hz)
+                and abs(member.damping_ratio - chain.damping_ratio)
+                <= CONVERGED_DAMPING_TOL * chain.damping_ratio
+            )
+    return False
 
-    Falls back to the order at which the most stable modes have a pole when no order holds
-    them all (chains that end before others begin).
+
+def select_order(diagram, chains: list[StableMode]) -> int:
+    """Lowest order of ``diagram`` at which every stable mode has a converged pole (at least 2
+    states per mode; see the module's description).
+
+    Falls back to the lowest order at which every stable mode has a pole, converged or not, and
+    then to the order at which the most stable modes have a pole (chains that end before others
+    begin).
     """
     orders = sorted(order for order, _ in diagram)
     if not chains:
         return orders[0]
     need = 2 * len(chains)
+    converged = converged_orders(diagram, chains)
+    if converged:
+        return converged[0]
     best, best_count = orders[-1], -1
     for order in orders:
         count = sum(order in chain.orders for chain in chains)
@@ -205,6 +235,40 @@ def select_order(diagram, chains: list[StableMode]) -> int:
         if count > best_count:
             best, best_count = order, count
     return best
+
+
+def converged_orders(diagram, chains: list[StableMode]) -> list[int]:
+    """Orders of ``diagram`` (ascending) at which every stable mode has a converged pole and
+    which hold at least 2 states per mode: the candidates of the model order."""
+    if not chains:
+        return []
+    need = 2 * len(chains)
+    orders = sorted(order for order, _ in diagram)
+    return [o for o in orders if o >= need and all(_converged(chain, o) for chain in chains)]
+
+
+def order_spread(chains: list[StableMode], frequency_hz: float, orders) -> np.ndarray | None:
+    """The model-order spread of the stable mode nearest ``frequency_hz`` (Hz): the range of its
+    chain's poles at ``orders`` (the orders the model's order was chosen among),
+    ``[[f_low, f_high], [zeta_low, zeta_high]]`` (Hz, dimensionless), shape (2, 2); None when
+    no chain's median is within :data:`FREQUENCY_TOL` of ``frequency_hz`` or it has no pole
+    at those orders.
+
+    The output-error covariance of a mode assumes the model's order is right; the other orders
+    the diagram agrees on are as consistent with the data, so an honest interval holds their
+    poles too.
+    """
+    near = [c for c in chains if abs(c.frequency_hz - frequency_hz) <= FREQUENCY_TOL * c.frequency_hz]
+    if not near:
+        return None
+    chain = min(near, key=lambda c: abs(c.frequency_hz - frequency_hz))
+    wanted = set(orders)
+    members = [m for o, m in zip(chain.orders, chain.members, strict=True) if o in wanted]
+    if not members:
+        return None
+    f = [m.frequency_hz for m in members]
+    z = [m.damping_ratio for m in members]
+    return np.array([[min(f), max(f)], [min(z), max(z)]], dtype=float)
 
 
 def classify(modes, chains: list[StableMode], order: int):
