@@ -175,7 +175,7 @@ def _plots(args, plant, design, weights, options):
     beams = None
     if args.plant is None:
         treatment = args.treatment or "acld"
-        beams = {f"{t:g} C": built_in_plant(treatment, t, args.stack) for t in (10.0, 30.0, 50.0, 60.0)}
+        beams = {f"{t:g} C": built_in_plant(treatment, t, args.stack) for t in (10.0, 20.0, 30.0, 50.0, 60.0)}
     return save_design_figures(args.plots, plant, hinf, pd, beams, actuation_delay_s=args.actuation_delay_s)
 
 

@@ -118,15 +118,23 @@ def _impulse(sampled: PlantModel, K: Matrices | None, steps: int) -> np.ndarray:
     return out
 
 
+#: Below this largest |Delta_m| a beam is the design plant itself (round-off, not uncertainty).
+DESIGN_POINT_UNCERTAINTY = 1e-9
+
+
 def figure_uncertainty(
     design_plant: PlantModel,
     laws: dict[str, Matrices],
     beams: dict[str, PlantModel] | None = None,
     dt: float = SAMPLE_PERIOD_S,
 ) -> Figure:
-    """Figure 13: eq 18 bound 1/|T| for each law and the actual |Delta_m| of each beam."""
+    """Figure 13: eq 18 bound 1/|T| for each law and the actual |Delta_m| of each beam.
+
+    A beam equal to the design plant (the design temperature) has no uncertainty: it gets a
+    legend entry saying so instead of a curve (its round-off has no place on a log axis).
+    """
     f = frequency_grid(design_plant, dt, points=600)
-    fig = Figure(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.8))
     ax = fig.add_subplot()
     for name, K in laws.items():
         result = assess(design_plant, design_plant, K, dt, f)
@@ -134,12 +142,21 @@ def figure_uncertainty(
     first_law = next(iter(laws.values()))
     for label, beam in (beams or {}).items():
         result = assess(design_plant, beam, first_law, dt, f)
+        if float(np.max(result["uncertainty"])) < DESIGN_POINT_UNCERTAINTY:
+            ax.plot([], [], " ", label=f"{label}: the design point, |Delta_m| = 0 (not drawn)")
+            continue
         ax.loglog(f, result["uncertainty"], ls="--", lw=0.9, label=f"|Delta_m| {label}")
     ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("multiplicative uncertainty")
-    ax.set_title("Small-gain bound (eq 18) and actual temperature uncertainty")
+    ax.set_ylabel("magnitude (ratio, dimensionless)")
+    ax.set_title(
+        "Figure 13 - small-gain bound (eq 18) 1/|T| of each law and the actual\n"
+        "multiplicative uncertainty |Delta_m| of the beam at each temperature "
+        "(stable while |Delta_m| < 1/|T|)",
+        fontsize=9,
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
+    fig.tight_layout()
     return fig
 
 
