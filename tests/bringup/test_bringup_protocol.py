@@ -194,3 +194,43 @@ def test_amplitudes_are_set_by_the_loudest_loop_capped_and_a_noise_bound_loop_is
     assert capped.binding == {"white": "", "sine": ""}
     assert protocol.clipped_fraction_ok(0, 100) and not protocol.clipped_fraction_ok(1, 100)
     assert not protocol.clipped_fraction_ok(0, 0)
+
+
+def test_the_spillover_window_is_the_shortest_whose_predicted_half_width_clears_the_gate():
+    # A synthetic prediction with a known change and a half-width that falls as 1 / sqrt(length).
+    def predictor(changes):
+        return lambda law, seconds: {
+            "change_db": changes[law],
+            "half_width_db": 0.6 * (20.0 / seconds) ** 0.5,
+        }
+
+    # +2 dB: distance 1 dB from the gate, half of it 0.5 dB: 0.6 sqrt(20 / L) <= 0.5 from L = 28.8 s.
+    chosen = protocol.spillover_white_length(
+        predictor({"pd_eq": 2.0, "hinf": -1.0}), ("pd_eq", "hinf"), 20.0, 1.0
+    )
+    assert chosen["white_s"] == 30.0 and chosen["factor"] == 1.5 and not chosen["capped"]
+    assert chosen["binding"] == "pd_eq"
+    assert chosen["predictions"]["hinf"]["seconds"] == 20.0  # decided at the plan's length
+    # +1.05 dB: 0.025 dB of room needs 11 520 s; the longest window (4 x) is reported as capped.
+    capped = protocol.spillover_white_length(predictor({"pd_eq": 1.05}), ("pd_eq",), 20.0, 1.0)
+    assert capped["capped"] and capped["white_s"] == 80.0
+    # Far from the gate: the plan's length.
+    assert protocol.spillover_white_length(predictor({"pd_eq": 6.0}), ("pd_eq",), 20.0, 1.0)["factor"] == 1.0
+    with pytest.raises(ValueError):
+        protocol.spillover_white_length(predictor({"pd_eq": 2.0}), ("pd_eq",), 20.0, 1.0, fraction=0.0)
+
+
+def test_the_predicted_mode2_change_of_a_zero_law_is_zero_and_of_a_pd_is_positive(pd_design):
+    """A law of zero gain is the open loop: no change, no scatter (the same force, the same
+    noise); the paper stack's PD, whose derivative lifts mode 2, is predicted louder there,
+    with the scatter of the report's 8 paired segments."""
+    zero = (np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+    none = protocol.mode2_change_prediction(
+        "paper", "acld", 20.0, zero, (2.0, 90.0), 0.008, 20e-6, 10.0, seeds=1
+    )
+    assert none["change_db"] == pytest.approx(0.0, abs=1e-9)
+    assert none["half_width_db"] < 1e-6
+    pd = protocol.mode2_change_prediction(
+        "paper", "acld", 20.0, pd_design.controller.matrices, (2.0, 90.0), 0.008, 20e-6, 10.0, seeds=2
+    )
+    assert pd["change_db"] > 0 and 0 < pd["half_width_db"] < 3.0

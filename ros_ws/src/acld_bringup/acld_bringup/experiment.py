@@ -62,6 +62,7 @@ from acld_bringup import report
 from acld_bringup.cli import comma_subset, comma_temperatures
 from acld_bringup.engine import Engine, EngineError
 from acld_bringup.errors import ExperimentError
+from acld_bringup.evidence import MATERIAL_DB
 from acld_bringup.graph import default_params_file, read_params_file
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL, SESSION_LAWS
 from acld_bringup.metrics import load_session, saturation_count
@@ -75,7 +76,9 @@ from acld_bringup.protocol import (
     Amplitudes,
     choose_amplitudes,
     clipped_fraction_ok,
+    mode2_change_prediction,
     model_evidence,
+    spillover_white_length,
     voltage_gains,
 )
 from acld_controller.controller_file import read_controller
@@ -240,10 +243,12 @@ def closed_loop_sessions(
     plan: Plan,
     first_mode_hz: Callable[[str, str, float], float],
     amplitudes: Mapping[tuple[str, str, float], Amplitudes] | None = None,
+    white_lengths: Mapping[tuple[str, str, float], float] | None = None,
 ) -> list[Session]:
     """The closed-loop matrix; ``first_mode_hz(stack, treatment, temperature)`` sets the sine,
     ``amplitudes[(stack, treatment, temperature)]`` the speaker's white standard deviation and
-    sine peak (default the plan's nominal ones), the same for every law of the group.
+    sine peak (default the plan's nominal ones), ``white_lengths[...]`` the white window (s;
+    default :func:`white_length`), the same for every law of the group.
 
     One graph run per stack, treatment, temperature and law: the speaker plays white noise
     first, then is switched to the sine at the first mode (and its sine amplitude) through its
@@ -269,7 +274,11 @@ def closed_loop_sessions(
                     windows, changes, start = [], [], 0.0
                     for signal in signals:
                         length = (
-                            plan.durations.sine_s if signal == "sine" else white_length(plan, temperature)
+                            plan.durations.sine_s
+                            if signal == "sine"
+                            else (white_lengths or {}).get(
+                                (stack, treatment, temperature), white_length(plan, temperature)
+                            )
                         )
                         name = session_name(stack, treatment, temperature, law, signal)
                         windows.append((name, signal, round(start, 6), round(start + length, 6)))
@@ -351,6 +360,54 @@ def session_amplitudes(
                         plan.sine_amplitude_n,
                         plan.voltage_budget_fraction,
                     )
+    return out
+
+
+def spillover_lengths(
+    plan: Plan,
+    design_file: Callable[[str], Path],
+    designed: set[str],
+    amplitudes: Mapping[tuple[str, str, float], Amplitudes],
+) -> dict[tuple[str, str, float], dict[str, Any]]:
+    """The white window of each stack's spillover group (ACLD, 20 C), chosen from the twin
+    (:func:`acld_bringup.protocol.spillover_white_length` of each judged loop's
+    :func:`acld_bringup.protocol.mode2_change_prediction`, the equal-damping PD and
+    H-infinity): ``{(stack, "acld", 20.0): {white_s, factor, binding, capped, predictions,
+    nominal_s}}``; a group without both loops designed keeps the plan's length."""
+    out: dict[tuple[str, str, float], dict[str, Any]] = {}
+    if "white" not in plan.signals or DESIGN_TEMPERATURE_C not in plan.temperatures_c:
+        return out
+    noise = session_noise_m()
+    band = (SpeakerSignal().white_low_hz, plan.white_high_hz)
+    for stack in plan.stacks:
+        key = (stack, "acld", DESIGN_TEMPERATURE_C)
+        laws = [law for law in (PD_EQUAL, "hinf") if law in plan.laws]
+        if "acld" not in plan.treatments or key not in amplitudes or not laws:
+            continue
+        if not all(design_key(stack, "acld", law) in designed for law in laws):
+            continue
+        nominal = white_length(plan, DESIGN_TEMPERATURE_C)
+        matrices = {
+            law: read_controller(design_file(design_key(stack, "acld", law))).matrices for law in laws
+        }
+
+        def predict(law: str, seconds: float, stack: str = stack, matrices: dict = matrices) -> dict:
+            return mode2_change_prediction(
+                stack,
+                "acld",
+                DESIGN_TEMPERATURE_C,
+                matrices[law],
+                band,
+                amplitudes[(stack, "acld", DESIGN_TEMPERATURE_C)].white_n,
+                noise,
+                seconds,
+                plan.actuation_delay_s,
+            )
+
+        try:
+            out[key] = {**spillover_white_length(predict, laws, nominal, MATERIAL_DB), "nominal_s": nominal}
+        except ValueError:  # an unstable loop: its session shows it, the plan's length stays
+            continue
     return out
 
 
@@ -913,6 +970,8 @@ class Experiment:
         self._engine: Engine | None = None
         #: The speaker's amplitudes of each closed-loop group of the last run.
         self.amplitudes: dict[tuple[str, str, float], Amplitudes] = {}
+        #: The spillover group's white window of each stack (:func:`spillover_lengths`).
+        self.spillover: dict[tuple[str, str, float], dict[str, Any]] = {}
         #: Whether the engine of the last run returned the files to the client.
         self.returned_files = False
 
@@ -984,7 +1043,15 @@ class Experiment:
                 self.amplitudes = session_amplitudes(
                     self.plan, self.context.design_file, designed, first_mode_hz
                 )
-                closed = closed_loop_sessions(self.plan, first_mode_hz, self.amplitudes)
+                self.spillover = spillover_lengths(
+                    self.plan, self.context.design_file, designed, self.amplitudes
+                )
+                closed = closed_loop_sessions(
+                    self.plan,
+                    first_mode_hz,
+                    self.amplitudes,
+                    {key: v["white_s"] for key, v in self.spillover.items()},
+                )
                 self.sessions = ident + closed + special + redesign
                 ident_records = self.run_many(session_step, [(s,) for s in ident], "identification", bar)
                 identified = [s for s, r in zip(ident, ident_records, strict=False) if r.status == 0]
@@ -1066,6 +1133,10 @@ class Experiment:
                 "amplitudes": {
                     f"{stack}-{treatment}-{temperature:.0f}C": chosen.as_dict()
                     for (stack, treatment, temperature), chosen in self.amplitudes.items()
+                },
+                "spillover_lengths": {
+                    f"{stack}-{treatment}-{temperature:.0f}C": chosen
+                    for (stack, treatment, temperature), chosen in self.spillover.items()
                 },
             },
             "designs": {r.name: asdict(r) for r in self.records if r.kind in ("design", "redesign")},

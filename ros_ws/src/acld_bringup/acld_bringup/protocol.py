@@ -13,6 +13,9 @@ For one stack and treatment, from the controller files the experiment designed a
   temperature, chosen from the twin so that the predicted RMS actuator voltage of every loop
   of the comparison stays under :data:`VOLTAGE_BUDGET_FRACTION` of the limit (the loops stay
   linear by design; :func:`clipped_fraction_ok` is the check a recorded session must pass);
+* the length of the spillover claim's sessions (:func:`spillover_white_length` of
+  :func:`mode2_change_prediction`): long enough that the paired mode-2 change of each judged
+  loop is predicted to clear the claim's +1 dB gate;
 * the conclusion's stability-constrained PD (:func:`stability_constrained_pd`): the PD at the
   H-infinity design's damping with both gains scaled down (bisection on the scale) until the
   loop is stable on the beam at every temperature of 10-60 C; its 20 C first-mode damping.
@@ -28,13 +31,14 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from acld_bringup.evidence import paired_db, segment_band_powers
 from acld_bringup.labels import PD_EQUAL
 from acld_controller import loop
 from acld_controller.controller_file import read_controller
@@ -481,3 +485,138 @@ def choose_amplitudes(
 def clipped_fraction_ok(clipped: int, samples: int, tolerance: float = CLIPPED_FRACTION_TOLERANCE) -> bool:
     """Whether a session with ``clipped`` of ``samples`` voltage samples at the limit passes."""
     return samples > 0 and clipped / samples <= tolerance
+
+
+# --------------------------------------------------------------------------------------------
+# The spillover claim's record length, chosen so that its evidence can decide it
+
+#: The sessions of the spillover claim (ACLD, 20 C, white) are made long enough that the
+#: model's predicted 95 % half-width of each judged loop's paired mode-2 band change is at most
+#: this fraction of the loop's predicted distance from the claim's +1 dB gate
+#: (``acld_bringup.evidence.MATERIAL_DB``).
+SPILLOVER_HALF_WIDTH_FRACTION = 0.5
+#: ... but at most this many times the plan's 20 C white window (where it binds, the physics
+#: sits so near the gate that the length to decide it is out of the protocol's reach).
+MAX_WHITE_FACTOR = 4.0
+#: Seeded records the predicted half-width is the RMS over.
+PREDICTION_SEEDS = 3
+#: The mode-2 band of the report, x the twin's f2 (``acld_bringup.metrics.SECOND_BAND``).
+MODE2_BAND = (0.85, 1.15)
+
+
+def _simulate(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Output of a discrete single-output system for inputs ``u`` (inputs, samples), shape (samples,)."""
+    x = np.zeros(A.shape[0])
+    out = np.empty(u.shape[1])
+    for k in range(u.shape[1]):
+        out[k] = float(C[0] @ x + D[0] @ u[:, k])
+        x = A @ x + B @ u[:, k]
+    return out
+
+
+def mode2_change_prediction(
+    stack: str,
+    treatment: str,
+    temperature_c: float,
+    K: Sequence[np.ndarray],
+    white_band_hz: tuple[float, float],
+    white_n: float,
+    noise_m: float,
+    seconds: float,
+    actuation_delay_s: float = ACTUATION_DELAY_S,
+    dt: float = SAMPLE_PERIOD_S,
+    seeds: int = PREDICTION_SEEDS,
+) -> dict[str, float]:
+    """The twin's mode-2 band change of the loop ``K`` against open loop (dB, positive = louder)
+    and the 95 % half-width the report's paired estimate has at ``seconds`` of white record.
+
+    ``change_db`` is exact: the band power of the laser reading (the force through the loop,
+    the laser noise through ``1 + T_noise``) over the open loop's (the force through the beam,
+    plus the noise), from the frequency responses over the band :data:`MODE2_BAND` x f2.
+    ``half_width_db`` is the RMS over ``seeds`` seeded records of the twin's sampled loops, fed
+    the same force and noise, of :func:`acld_bringup.evidence.paired_db`'s half-width on
+    :func:`acld_bringup.evidence.segment_band_powers` (what the report computes from the bags).
+    """
+    beam = _plant(treatment, temperature_c, stack)
+    f2 = structural_modes(beam)[1].frequency_hz
+    band = (MODE2_BAND[0] * f2, MODE2_BAND[1] * f2)
+    sampled = loop.sampled_design_plant(beam, dt, actuation_delay_s)
+    closed = close_loop(sampled, tuple(np.asarray(m, dtype=float) for m in K))
+    if not closed.stable:
+        raise ValueError(f"the loop of {stack} {treatment} at {temperature_c:g} C is unstable")
+    i = sampled.inputs.index("speaker_force")
+    taps = white_noise_taps(
+        SpeakerSignal(kind="white", white_low_hz=white_band_hz[0], white_high_hz=white_band_hz[1])
+    )
+    f = np.linspace(band[0], band[1], 2000)
+    h_taps = np.abs(np.exp(-2j * math.pi * np.outer(f, np.arange(taps.size)) * dt) @ taps) ** 2
+    g = fast_response(sampled.A, sampled.B[:, [i]], sampled.C[[0]], sampled.D[[0]][:, [i]], f, dt)[0, 0]
+    t = fast_response(closed.A, closed.B, closed.C[[0]], closed.D[[0]], f, dt)[0]
+    force, noise = white_n**2, noise_m**2
+    open_power = np.sum(np.abs(g) ** 2 * h_taps * force + noise)
+    closed_power = np.sum(np.abs(t[0]) ** 2 * h_taps * force + np.abs(1 + t[1]) ** 2 * noise)
+    change = float(10 * math.log10(closed_power / open_power))
+    n, warm = round(seconds / dt), round(5.0 / dt)
+    widths = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        w = (
+            white_n
+            * np.convolve(rng.normal(size=n + warm + taps.size), taps)[taps.size : taps.size + n + warm]
+        )
+        r = noise_m * rng.normal(size=n + warm)
+        ol = _simulate(sampled.A, sampled.B[:, [i]], sampled.C[[0]], sampled.D[[0]][:, [i]], w[None, :])
+        cl = _simulate(closed.A, closed.B, closed.C[[0]], closed.D[[0]], np.vstack([w, r]))
+        a = segment_band_powers(cl[warm:] + r[warm:], dt, band)
+        b = segment_band_powers(ol[warm:] + r[warm:], dt, band)
+        widths.append(paired_db(10 * np.log10(a), 10 * np.log10(b)).half_width)
+    return {"change_db": change, "half_width_db": float(np.sqrt(np.mean(np.square(widths))))}
+
+
+#: The lengths tried, x the plan's 20 C white window, shortest first (the last is the cap).
+WHITE_FACTORS = (1.0, 1.5, 2.0, 3.0, MAX_WHITE_FACTOR)
+
+
+def spillover_white_length(
+    predict: Callable[[str, float], Mapping[str, float]],
+    laws: Sequence[str],
+    nominal_s: float,
+    gate_db: float,
+    fraction: float = SPILLOVER_HALF_WIDTH_FRACTION,
+    factors: Sequence[float] = WHITE_FACTORS,
+) -> dict[str, Any]:
+    """The shortest white window (of ``factors`` x ``nominal_s``, s) at which every loop's
+    predicted paired half-width is at most ``fraction`` x its predicted distance from
+    ``gate_db``: ``{white_s, factor, binding, capped, predictions}``.
+
+    ``predict(law, seconds)`` gives ``{change_db, half_width_db}`` (e.g.
+    :func:`mode2_change_prediction`). The half-width does not fall as 1 / sqrt(length) by
+    itself (the report's segments are 8 up to 41 s, longer rather than more), so each length
+    is predicted, not extrapolated. ``capped``: even the longest does not meet the rule (the
+    physics sits near the gate); ``binding``: the loop that set the length.
+    """
+    if not (0 < fraction <= 1 and factors and nominal_s > 0):
+        raise ValueError("fraction must be in (0, 1], factors non-empty and nominal_s positive")
+    pending = list(laws)
+    predictions: dict[str, Mapping[str, float]] = {}
+    binding = ""
+    factor = float(factors[0])
+    for factor in (float(f) for f in factors):
+        still = []
+        for law in pending:
+            p = predict(law, nominal_s * factor)
+            predictions[law] = {**p, "seconds": nominal_s * factor}
+            if p["half_width_db"] > fraction * abs(p["change_db"] - gate_db):
+                still.append(law)
+        if factor > factors[0] and pending:
+            binding = pending[0] if len(pending) == 1 else ", ".join(pending)
+        pending = still
+        if not pending:
+            break
+    return {
+        "white_s": round(nominal_s * factor, 3),
+        "factor": factor,
+        "binding": binding,
+        "capped": bool(pending),
+        "predictions": predictions,
+    }

@@ -1001,6 +1001,7 @@ def protocol_section(manifest: Mapping[str, Any]) -> list[str]:
                 f"{LAW_LABELS.get(binding.get('sine', ''), binding.get('sine') or 'the cap')} | "
                 f"{white:.3g} / {sine:.3g} | {', '.join(a.get('noise_limited') or []) or 'none'} |"
             )
+    out += spillover_length_lines(plan.get("spillover_lengths") or {})
     tolerance = plan.get("clipped_fraction_tolerance")
     if tolerance is not None:
         reruns = [
@@ -1028,6 +1029,34 @@ def protocol_section(manifest: Mapping[str, Any]) -> list[str]:
             ),
         ]
     return [*out, ""]
+
+
+def spillover_length_lines(lengths: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The spillover group's white window of each stack and the twin's prediction that chose it
+    (``plan.spillover_lengths``, :func:`acld_bringup.experiment.spillover_lengths`)."""
+    if not lengths:
+        return []
+    out = [
+        "",
+        "The white window of the spillover claim's sessions (ACLD, 20 C, every law), chosen on the "
+        "twin so that each judged loop's predicted 95 % half-width of its paired mode-2 change is at "
+        "most half its predicted distance from the +1 dB gate, trying 1 to 4 x the plan's window "
+        "(`acld_bringup.protocol.spillover_white_length`):",
+        "",
+    ]
+    for group, chosen in sorted(lengths.items()):
+        predicted = "; ".join(
+            f"{LAW_LABELS.get(law, law)} {p['change_db']:+.2f} dB, half-width {p['half_width_db']:.2f} dB "
+            f"at {p['seconds']:g} s"
+            for law, p in (chosen.get("predictions") or {}).items()
+        )
+        verdict = (
+            "the longest window does not meet the rule: the twin's change sits this near the gate"
+            if chosen.get("capped")
+            else f"x{chosen['factor']:g} of the plan's {chosen['nominal_s']:g} s"
+        )
+        out.append(f"- {group}: {chosen['white_s']:g} s ({verdict}); twin: {predicted}")
+    return out
 
 
 def loop_poles_section(model: Mapping[tuple[str, str], Mapping[str, Any]]) -> list[str]:
