@@ -42,7 +42,7 @@ def _twin_session(stack: str, seed: int, seconds: float):
     from acld_controller.design import structural_modes
     from acld_controller.loop import sampled_design_plant
     from acld_plant.beam import beam_model
-    from acld_plant.signals import SpeakerSignal, white_noise_taps
+    from acld_plant.waveforms import SpeakerSignal, white_noise_taps
 
     beam = beam_model("acld", 20.0, stack)
     plant = sampled_design_plant(beam, DT, 0.002)
