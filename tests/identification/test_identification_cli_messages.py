@@ -7,6 +7,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 
+import pytest
 import yaml
 
 import acld_bag as bag
@@ -62,3 +63,24 @@ def test_a_metadata_type_that_disagrees_with_the_schema_is_said_by_info_and_play
     assert info.returncode == 0 and f"ros2 bag info: warning: {line}" in info.stderr
     played = run("bag", "play", str(path), "--playback-duration", "0.2", timeout=120)
     assert f"[WARN] [ros2bag]: {line}" in played.stderr, played.stderr
+
+
+def test_era_without_a_held_out_fit_says_why_and_writes_strict_json(tmp_path, monkeypatch, capsys):
+    """A record whose gaps leave every held-out segment shorter than 10 x the order has no
+    held-out fit: the summary line says why (not "fit nan %"), and --json writes null (NaN is
+    not JSON)."""
+    import json
+
+    from acld_identification import era_cli
+
+    path = small_bag(tmp_path / "session")
+    real = era_cli.run(era_cli.build_parser().parse_args([str(path)]))
+    assert real["fit_percent"] is not None and 0.0 < real["fit_percent"] <= 100.0
+    monkeypatch.setattr(era_cli, "run", lambda args: {**real, "fit_percent": None})
+    assert era_cli.main([str(path)]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert "no held-out fit (every held-out segment is shorter than 10 x the order" in line
+    assert "nan" not in line
+    assert era_cli.main([str(path), "--json"]) == 0
+    document = json.loads(capsys.readouterr().out, parse_constant=lambda name: pytest.fail(name))
+    assert document["fit_percent"] is None

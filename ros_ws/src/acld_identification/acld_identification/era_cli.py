@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -225,7 +226,8 @@ def run(args: argparse.Namespace) -> dict:
         ],
         "removed_modes": [mode.as_dict() for mode in result.realization.modes if mode.spurious],
         "singular_values": [float(v) for v in result.realization.singular_values[:60]],
-        "fit_percent": float(result.fit_percent[0]),
+        # None (JSON null) when no held-out segment was long enough to fit (gaps can split one).
+        "fit_percent": float(result.fit_percent[0]) if math.isfinite(result.fit_percent[0]) else None,
         "dt": float(result.plant.dt),
         "samples": data.samples,
         "sample_period_s": data.dt,
@@ -277,6 +279,15 @@ def run(args: argparse.Namespace) -> dict:
 BLAS_THREADS = "1"
 
 
+def _fit_text(fit_percent: float | None) -> str:
+    """The held-out fit as the summary line says it, or why there is none."""
+    if fit_percent is None:
+        return (
+            "no held-out fit (every held-out segment is shorter than 10 x the order; gaps split the record)"
+        )
+    return f"fit {fit_percent:.1f} % on held-out data"
+
+
 def main(argv: list[str] | None = None) -> int:
     if "numpy" not in sys.modules:  # must precede numpy's import to take effect
         for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -292,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"{output['method']}: order {output['order']} (realization {output['era_order']}, "
-            f"{output['order_selection']['rule']}), fit {output['fit_percent']:.1f} % on held-out data, "
+            f"{output['order_selection']['rule']}), {_fit_text(output['fit_percent'])}, "
             f"{output['samples']} samples"
         )
         for mode in output["modes"]:
