@@ -111,6 +111,10 @@ DEFERRED_IN = {
         )
         for module in ("cli", "introspection", "node", "topic", "service", "param", "interface", "messages")
     },
+    "acld_bag/acld_bag/writer.py": (
+        ("acld_bag.mcap_append",),
+        "the MCAP append extends mcap's writer: it loads mcap, so it waits for the first file written",
+    ),
     "acld_bringup/acld_bringup/compose.py": (
         (
             "acld_plant.beam_node",

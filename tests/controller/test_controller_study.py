@@ -313,6 +313,23 @@ def test_the_command_refuses_an_out_path_that_is_a_file(capsys, tmp_path):
 
 
 @pytest.mark.ros
+def assert_equal_to_rounding(got, want, where: str) -> None:
+    """Floats equal to 1e-7 relative, everything else equal, through lists and dicts (the PD
+    gain sweep's rows are dicts in a list)."""
+    if isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-7, abs=1e-12), where
+    elif isinstance(want, dict):
+        assert isinstance(got, dict) and got.keys() == want.keys(), where
+        for key in want:
+            assert_equal_to_rounding(got[key], want[key], f"{where}.{key}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), where
+        for k, (g, w) in enumerate(zip(got, want, strict=True)):
+            assert_equal_to_rounding(g, w, f"{where}[{k}]")
+    else:
+        assert got == want, where
+
+
 def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path):
     command = [
         "ros2", "run", "acld_controller", "study", "--sweep", "h2=5e-4,2e-3", "--json",
@@ -332,10 +349,7 @@ def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path)
     for got, want in zip(typed["rows"], here["rows"], strict=True):
         assert got.keys() == want.keys()
         for key, value in want.items():
-            if isinstance(value, float):
-                assert got[key] == pytest.approx(value, rel=1e-7, abs=1e-12), key
-            else:
-                assert got[key] == value, key
+            assert_equal_to_rounding(got[key], value, key)
     base = typed["rows"][0]
     assert base["gap_20_db"] == pytest.approx(7.03, abs=0.01) and base["pd_valid"]
     assert base["pd_zeta1_50"] == pytest.approx(0.0525, abs=2e-4)

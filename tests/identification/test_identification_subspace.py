@@ -112,7 +112,8 @@ class _Mode:
 
 
 def test_identify_jackknife_intervals_equal_those_of_the_explicit_replicates():
-    # Without the output-error refinement the intervals are the subspace jackknife's.
+    # Without the output-error refinement the intervals are the subspace jackknife's, widened
+    # to the model-order spread.
     u, y = synthetic.simulate_case(CASE)
     stamps = np.arange(1, y.shape[1] + 1, dtype=np.int64) * round(CASE.dt * 1e9)
     series = {"tip_displacement": (stamps, y[0])}
@@ -145,6 +146,11 @@ def test_identify_jackknife_intervals_equal_those_of_the_explicit_replicates():
         )
     full = np.array([[m.frequency_hz, m.damping_ratio] for m in result.model.modes])
     reference = uncertainty.jackknife_intervals(full, np.array(matched))
+    # Widened to each mode's spread over the converged orders (the order is uncertain too).
+    for i, spread in enumerate(result.order_selection["order_spread"]):
+        if spread is not None:
+            reference[i, :, 0] = np.minimum(reference[i, :, 0], np.asarray(spread)[:, 0])
+            reference[i, :, 1] = np.maximum(reference[i, :, 1], np.asarray(spread)[:, 1])
     assert np.all(np.isfinite(result.intervals))
     assert np.allclose(result.intervals, reference, rtol=1e-9, atol=0)
     # And they are intervals about the estimate that hold the truth here.

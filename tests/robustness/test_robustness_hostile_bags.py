@@ -169,7 +169,7 @@ def play_and_count(launch, ros, path: Path, *extra: str, expected: int) -> tuple
 @pytest.mark.ros
 @pytest.mark.timeout(180)
 def test_play_skips_a_topic_of_a_type_not_installed_and_plays_the_others(launch, ros, tmp_path, monkeypatch):
-    monkeypatch.setattr(bag, "type_hash", lambda _type: "")  # the writer would look it up
+    monkeypatch.setattr(bag.writer, "type_hash", lambda _type: "")  # the writer would look it up
     path = write_tip_bag(
         tmp_path / "unknown", [T0_NS + k * DT_NS for k in range(1, 201)], extra_topic="/absent"
     )

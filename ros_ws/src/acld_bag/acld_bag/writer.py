@@ -115,13 +115,13 @@ class BagWriter:
         """Start storage file ``NAME_<k>.mcap`` and declare every topic known so far in it."""
         from mcap.writer import CompressionType, Writer
 
-        from acld_bag import mcap_append
+        from acld_bag.mcap_append import appender
 
         self.storage_file = self.path / f"{self.path.name}_{len(self._files)}.mcap"
         self._stream = self.storage_file.open("xb")
         self._writer = Writer(self._stream, chunk_size=self._chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="acld_bag")
-        self._append = mcap_append.appender(self._writer)  # add_message's bytes, fewer calls
+        self._append = appender(self._writer)  # add_message's bytes, fewer calls
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._files.append([self.storage_file, None, 0, 0])

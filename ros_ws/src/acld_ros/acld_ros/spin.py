@@ -248,6 +248,9 @@ Step = Callable[[], "float | None"]
 
 #: Longest executor turn of :func:`spin_nodes`, s: how late a stop request is seen at most.
 STOP_POLL_S = 0.1
+#: How late past its wait a turn of the events executor may end under an unbroken stream of
+#: callbacks (s): the period of the steady timer that ends a due turn.
+TURN_TICK_S = 0.005
 
 
 def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | None = None) -> None:
@@ -271,7 +274,22 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
     """
     steps = [step for step in (getattr(node, "step", None) for node in nodes) if callable(step)]
     context = nodes[0].context if nodes else None
-    batch = executor_name(executor) == EVENTS_EXECUTOR
+    batch = executor_name(executor) == EVENTS_EXECUTOR and bool(nodes)
+    # The events executor's timed turn (asio's run_for) looks at its deadline only when it has
+    # to wait: under a lockstep graph's unbroken stream of callbacks it never would, and a stop
+    # or a step would wait for good. A steady-clock timer ends a turn that is due.
+    turn: list[Future] = []
+    due = [0.0]
+
+    def end_turn_if_due() -> None:
+        if turn and not turn[0].done() and time.monotonic() >= due[0]:
+            turn[0].set_result(None)
+
+    ticker = (
+        nodes[0].create_timer(TURN_TICK_S, end_turn_if_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if batch
+        else None
+    )
     next_check = 0.0
     try:
         while stop is None or not stop.requested:
@@ -289,13 +307,18 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
                 next_check = now + STOP_POLL_S
             if batch and timeout > 0:
                 # A fresh future per turn: the executor adds a done callback to it each time.
-                executor.spin_until_future_complete(Future(), timeout_sec=timeout)
+                turn[:] = [Future()]
+                due[0] = time.monotonic() + timeout
+                executor.spin_until_future_complete(turn[0], timeout_sec=timeout)
             else:
                 executor.spin_once(timeout_sec=max(timeout, 0.0))
     except (ExternalShutdownException, _rclpy.RCLError):
         if context is not None and context.ok():
             raise
         # Shut down between a context check and a turn or a publication: a normal end.
+    finally:
+        if ticker is not None and context is not None and context.ok():
+            nodes[0].destroy_timer(ticker)
 
 
 def share_sim_clock(nodes: Sequence[Node]) -> int:
