@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from acld_bringup.engine import Engine
-from acld_bringup.experiment import StepContext
+from acld_bringup.experiment_steps import StepContext
 from acld_core.domains import claim_domain, claimed_domain
 
 

@@ -381,7 +381,9 @@ def test_a_session_returns_its_bag_to_the_client_from_workers_with_their_own_tem
 ):
     from distributed import LocalCluster
 
-    from acld_bringup.experiment import Session, StepContext, recording_gap, session_step
+    from acld_bringup.experiment_plan import Session
+    from acld_bringup.experiment_sessions import recording_gap, session_step
+    from acld_bringup.experiment_steps import StepContext
     from acld_bringup.metrics import load_session
 
     worker_tmp = tmp_path / "worker-tmp"

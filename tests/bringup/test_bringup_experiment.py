@@ -10,15 +10,15 @@ import subprocess
 import pytest
 import yaml
 
-from acld_bringup import experiment, protocol
+from acld_bringup import experiment, experiment_plan, experiment_sessions, experiment_steps, protocol
 from acld_controller.design_cli import build_parser as design_parser
 from acld_core.contract import BEAM_NODE
 from acld_plant.beam_parameters import BEAM_PARAMETERS
 
 
 def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions():
-    plan = experiment.Plan()
-    closed = experiment.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8)
+    plan = experiment_plan.Plan()
+    closed = experiment_plan.closed_loop_sessions(plan, lambda stack, treatment, temperature: 6.8)
     # graph runs: stacks x treatments x temperatures x {off, pd_eq, hinf, the own-best PD (tuned
     # at 20 C, run at 20 and 50 C as the paper's)}
     assert len(closed) == 2 * 2 * 2 * 4
@@ -47,25 +47,25 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
     # equal-damping PD has a design of its own and runs as the node's PD law.
     assert run.design == "paper-acld-hinf"
     eq = next(s for s in closed if s.name == "paper-acld-50C-pd_eq")
-    assert eq.design == "paper-acld-pd_eq" and experiment.NODE_LAW[eq.law] == "pd"
+    assert eq.design == "paper-acld-pd_eq" and experiment_plan.NODE_LAW[eq.law] == "pd"
     # The actuation delay goes to every beam.
     assert all(s.overrides["acld_beam"]["actuation_delay_s"] == plan.actuation_delay_s for s in closed)
     assert all(s.overrides["acld_speaker"]["seed"] == plan.seed for s in closed)  # same disturbance
     # The amplitudes chosen for a group go to every law of it (the same force for each loop).
     chosen = protocol.Amplitudes(0.0123, 0.00145, {}, 50.0, {}, [])
-    scaled = experiment.closed_loop_sessions(plan, lambda *_: 6.8, {("paper", "acpcld", 20.0): chosen})
+    scaled = experiment_plan.closed_loop_sessions(plan, lambda *_: 6.8, {("paper", "acpcld", 20.0): chosen})
     group = [s for s in scaled if (s.stack, s.treatment, s.temperature_c) == ("paper", "acpcld", 20.0)]
     assert len(group) == 4 and all(s.overrides["acld_speaker"]["amplitude_n"] == 0.0123 for s in group)
     assert all(s.changes[0][3] == 0.00145 for s in group)
     others = [s for s in scaled if s not in group]
     assert all(s.overrides["acld_speaker"]["amplitude_n"] == plan.speaker_amplitude_n for s in others)
     # A run again at lower amplitudes scales the white force and the sine alike.
-    half = experiment.scaled_speaker(group[0], 0.5)
+    half = experiment_sessions.scaled_speaker(group[0], 0.5)
     assert half.overrides["acld_speaker"]["amplitude_n"] == 0.00615 and half.changes[0][3] == 0.000725
     assert group[0].overrides["acld_speaker"]["amplitude_n"] == 0.0123  # the original untouched
-    ident = experiment.identification_sessions(plan)
+    ident = experiment_plan.identification_sessions(plan)
     assert [s.law for s in ident] == [None] * 4 and all(s.excitation_v > 0 for s in ident)
-    effort = experiment.effort_sessions(plan)
+    effort = experiment_plan.effort_sessions(plan)
     # Both stacks, both treatments: the PD pair at equal damping; H-infinity at its own best as
     # in the paper's Figure 18 on the paper stack.
     assert {(s.stack, s.treatment, s.law) for s in effort} == {
@@ -86,51 +86,51 @@ def test_full_plan_has_the_papers_matrix_on_both_stacks_and_the_special_sessions
         for c in (s.overrides["acld_controller"] for s in effort)
     }
     assert len(impulses) == 1 and 0 < next(iter(impulses))[1] < effort[0].duration_s
-    (swap,) = experiment.swap_sessions(plan)
+    (swap,) = experiment_plan.swap_sessions(plan)
     assert swap.law == "off" and [law for _, law in swap.swaps] == ["pd", "hinf"]
     assert 0 < swap.swaps[0][0] < swap.swaps[1][0] < swap.duration_s
-    redesign = experiment.identified_sessions(plan)
+    redesign = experiment_plan.identified_sessions(plan)
     assert [(s.stack, s.treatment) for s in redesign] == [("paper", "acld"), ("stiff", "acld")]
-    designs = experiment.required_designs(closed + effort + [swap])
+    designs = experiment_plan.required_designs(closed + effort + [swap])
     # Own-best laws first (the targeted PDs need the H-infinity damping), then the targeted PDs.
     assert len(designs) == 2 * 2 * 3 + 2 and ("stiff", "acpcld", "pd_effort") in designs
     first_targeted = min(i for i, d in enumerate(designs) if d[2] in ("pd_eq", "pd_effort"))
     assert all(d[2] in ("hinf", "pd") for d in designs[:first_targeted])
-    assert experiment.damping_source("stiff", "acpcld", "pd_effort") == "stiff-acld-hinf"
-    assert experiment.damping_source("stiff", "acpcld", "pd_eq") == "stiff-acpcld-hinf"
+    assert experiment_plan.damping_source("stiff", "acpcld", "pd_effort") == "stiff-acld-hinf"
+    assert experiment_plan.damping_source("stiff", "acpcld", "pd_eq") == "stiff-acpcld-hinf"
 
 
 def test_the_delay_reaches_every_design_and_every_beam_of_the_plan():
-    context = experiment.StepContext(results=None, voltage_limit_v=200.0, actuation_delay_s=0.002)
+    context = experiment_steps.StepContext(results=None, voltage_limit_v=200.0, actuation_delay_s=0.002)
     options = context.delay_options()
     assert options == ["--actuation-delay-s", "0.002"]
     # The designer has the option the experiment passes, with the value it parses back.
     assert design_parser().parse_args([*options, "--out", "k.yaml"]).actuation_delay_s == 0.002
-    plan = experiment.Plan(actuation_delay_s=0.0015)
+    plan = experiment_plan.Plan(actuation_delay_s=0.0015)
     beams = [
         session.overrides[BEAM_NODE]
-        for session in experiment.closed_loop_sessions(plan, lambda *_: 7.0)
-        + experiment.identification_sessions(plan)
-        + experiment.effort_sessions(plan)
-        + experiment.swap_sessions(plan)
-        + experiment.identified_sessions(plan)
+        for session in experiment_plan.closed_loop_sessions(plan, lambda *_: 7.0)
+        + experiment_plan.identification_sessions(plan)
+        + experiment_plan.effort_sessions(plan)
+        + experiment_plan.swap_sessions(plan)
+        + experiment_plan.identified_sessions(plan)
     ]
     assert beams and all(beam["actuation_delay_s"] == 0.0015 for beam in beams)
     assert any(p.name == "actuation_delay_s" for p in BEAM_PARAMETERS)
 
 
 def test_model_first_mode_is_the_speaker_response_peak_near_7_hz():
-    f1 = experiment.model_first_mode_hz("paper", "acld", 20.0)
+    f1 = experiment_plan.model_first_mode_hz("paper", "acld", 20.0)
     assert 6.0 < f1 < 7.5  # the treated beam's first mode (paper: 6.76 Hz)
-    assert experiment.model_first_mode_hz("stiff", "acld", 20.0) > f1  # the stiff core raises it
+    assert experiment_plan.model_first_mode_hz("stiff", "acld", 20.0) > f1  # the stiff core raises it
 
 
 def test_last_json_reads_a_commands_json_after_other_output():
-    assert experiment.last_json('progress...\n{\n  "law": "hinf",\n  "full_order": 20\n}\n') == {
+    assert experiment_steps.last_json('progress...\n{\n  "law": "hinf",\n  "full_order": 20\n}\n') == {
         "law": "hinf",
         "full_order": 20,
     }
-    assert experiment.last_json("no json here") == {}
+    assert experiment_steps.last_json("no json here") == {}
 
 
 #: The short experiment the two tests below share: three laws through the real graph, 8 s each.
@@ -219,7 +219,7 @@ def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
     (bag / "sub").mkdir(parents=True)
     (bag / "metadata.yaml").write_bytes(b"rosbag2_bagfile_information: {}\n")
     (bag / "sub" / "bag_0.mcap").write_bytes(bytes(range(256)) * 5000)  # more than one read chunk
-    digests = experiment.bag_digests(bag)
+    digests = experiment_sessions.bag_digests(bag)
     assert list(digests) == ["metadata.yaml", "sub/bag_0.mcap"]
     assert digests["sub/bag_0.mcap"] == {
         "bytes": 1_280_000,
@@ -229,7 +229,9 @@ def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
 
 
 def test_the_era_step_is_given_its_bag_and_parameter_file_and_nothing_else(tmp_path):
-    (session,) = experiment.identification_sessions(experiment.Plan(stacks=("stiff",), treatments=("acld",)))
+    (session,) = experiment_plan.identification_sessions(
+        experiment_plan.Plan(stacks=("stiff",), treatments=("acld",))
+    )
     bags = tmp_path / "bags"
     for name in (session.name, "stiff-acld-20C-off"):
         (bags / name).mkdir(parents=True)
@@ -237,7 +239,7 @@ def test_the_era_step_is_given_its_bag_and_parameter_file_and_nothing_else(tmp_p
         (bags / f"{name}.params.yaml").write_text("y")
     matched = sorted(
         path.relative_to(tmp_path).as_posix()
-        for pattern in experiment.era_inputs(session)
+        for pattern in experiment_steps.era_inputs(session)
         for path in tmp_path.glob(pattern)
         if path.is_file()
     )
@@ -294,7 +296,7 @@ def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_
         assert run["status"] == 0, run
         bag = results / run["bag"]
         # Byte for byte what the worker wrote: its digests, taken there, match the client's copy.
-        assert run["bag_files"] and experiment.bag_digests(bag) == run["bag_files"], run["name"]
+        assert run["bag_files"] and experiment_sessions.bag_digests(bag) == run["bag_files"], run["name"]
         assert any(name.endswith(".mcap") or name.endswith(".db3") for name in run["bag_files"])
         # The graph ran in the worker's own directory, not under --results.
         params = (results / "bags" / f"{run['name']}.params.yaml").read_text()
@@ -324,18 +326,20 @@ def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_
 def test_a_run_over_the_clipped_fraction_tolerance_runs_again_at_half_the_amplitudes(tmp_path, monkeypatch):
     """The session runs again with the speaker's amplitudes halved while more than the tolerance
     of its voltage samples sit at the limit, at most twice; the record keeps every level."""
-    plan = experiment.Plan(stacks=("paper",), treatments=("acld",), temperatures_c=(20.0,), laws=("pd_eq",))
-    (session,) = experiment.closed_loop_sessions(plan, lambda *_: 6.6)
-    ctx = experiment.StepContext(tmp_path, 200.0)
+    plan = experiment_plan.Plan(
+        stacks=("paper",), treatments=("acld",), temperatures_c=(20.0,), laws=("pd_eq",)
+    )
+    (session,) = experiment_plan.closed_loop_sessions(plan, lambda *_: 6.6)
+    ctx = experiment_steps.StepContext(tmp_path, 200.0)
     ran, counts = [], iter([(40, 2000), (9, 2000), (1, 2000)])
 
     def fake_run(_ctx, s):
         ran.append((s.overrides["acld_speaker"]["amplitude_n"], s.changes[0][3]))
-        return experiment.StepRecord(s.name, s.kind, 1.0, 0, {}, {"attempts": 1, "gaps": []})
+        return experiment_steps.StepRecord(s.name, s.kind, 1.0, 0, {}, {"attempts": 1, "gaps": []})
 
-    monkeypatch.setattr(experiment, "_session_run", fake_run)
-    monkeypatch.setattr(experiment, "clipped_samples", lambda bag, limit: next(counts))
-    record = experiment.session_step(ctx, session)
+    monkeypatch.setattr(experiment_sessions, "_session_run", fake_run)
+    monkeypatch.setattr(experiment_sessions, "clipped_samples", lambda bag, limit: next(counts))
+    record = experiment_sessions.session_step(ctx, session)
     white, sine = plan.speaker_amplitude_n, plan.sine_amplitude_n
     assert ran == [(white, sine), (white / 2, sine / 2), (white / 4, sine / 4)]
     assert record.result["amplitude_factor"] == 0.25 and record.message == ""
@@ -343,5 +347,5 @@ def test_a_run_over_the_clipped_fraction_tolerance_runs_again_at_half_the_amplit
     # Still over the tolerance after the last level: the record says so.
     counts = iter([(40, 2000)] * 3)
     ran.clear()
-    record = experiment.session_step(ctx, session)
+    record = experiment_sessions.session_step(ctx, session)
     assert len(ran) == 3 and "40 of 2000 voltage samples at the limit" in record.message

@@ -14,8 +14,9 @@ from rclpy.serialization import serialize_message
 from scipy.signal import cont2discrete, lfilter
 
 import acld_bag as bag
-from acld_bringup import experiment, graph_plan, report
+from acld_bringup import experiment_plan, experiment_sessions, graph_plan, report
 from acld_bringup import metrics as mx
+from acld_core.contract import MANIFEST_FORMAT
 from acld_core.formats import write_manifest
 
 #: Each report identifies every white session with its jackknife intervals: on a shared, busy
@@ -102,7 +103,7 @@ def write_session(
         bag=path,
         treatment=treatment,
         temperature_c=20.0,
-        law=experiment.NODE_LAW[law],
+        law=experiment_plan.NODE_LAW[law],
         signal=signal,
         duration_s=duration_s,
         overrides={
@@ -148,7 +149,7 @@ def write_results(results, damping=SPILLOVER, white_s=40.0, sine_s=8.0, special=
         sessions.append(entry)
         arrays[name] = data
     manifest = {
-        "format": experiment.MANIFEST_FORMAT,
+        "format": MANIFEST_FORMAT,
         "wall_s": 12.5,
         "jobs": 2,
         "plan": {
@@ -310,7 +311,7 @@ def _bag_from(path, first_tip: int, first_voltage: int, first_speaker: int, n: i
 
 def test_a_run_is_kept_only_when_the_recorder_has_every_step_of_the_session(tmp_path):
     duration_s = 0.15  # 30 steps; the bags go on to 40 (the graph stopping)
-    gap = experiment.recording_gap
+    gap = experiment_sessions.recording_gap
     assert gap(_bag_from(tmp_path / "whole", 1, 1, 1), duration_s) is None
     assert (
         gap(_bag_from(tmp_path / "tip_late", 3, 3, 3), duration_s)

@@ -14,7 +14,7 @@ import pytest
 
 from acld_bringup import temperature_study as ts
 from acld_bringup.evidence import Interval
-from acld_bringup.experiment import closed_loop_sessions
+from acld_bringup.experiment_plan import closed_loop_sessions
 from acld_bringup.metrics import SessionMetrics
 
 

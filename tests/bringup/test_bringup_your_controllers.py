@@ -10,7 +10,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from acld_bringup import experiment, your_controllers
+from acld_bringup import experiment, experiment_plan, your_controllers
 from acld_bringup.evidence import Interval
 from acld_bringup.metrics import SessionMetrics, paired_response_db
 from acld_bringup.your_controllers import LawOptionError, parse_law_options
@@ -67,8 +67,10 @@ def test_the_command_refuses_a_bad_option_before_any_session(tmp_path, capsys):
 
 
 def test_your_law_runs_in_every_closed_loop_group_from_its_file(quiet_law):
-    plan = experiment.Plan(stacks=("paper",), laws=("off", "hinf"), user_laws=(("quiet", str(quiet_law)),))
-    closed = experiment.closed_loop_sessions(plan, lambda *_: 6.6)
+    plan = experiment_plan.Plan(
+        stacks=("paper",), laws=("off", "hinf"), user_laws=(("quiet", str(quiet_law)),)
+    )
+    closed = experiment_plan.closed_loop_sessions(plan, lambda *_: 6.6)
     mine = [s for s in closed if s.law == "quiet"]
     assert len(mine) == len(plan.treatments) * len(plan.temperatures_c)
     for s in mine:
@@ -83,7 +85,7 @@ def test_your_law_runs_in_every_closed_loop_group_from_its_file(quiet_law):
         assert [w[1:] for w in s.views()] == [w[1:] for w in hinf.views()]
         assert s.views()[0][0] == f"paper-{s.treatment}-{s.temperature_c:.0f}C-quiet-white"
     # The node gets your file and starts on your law; the built-in laws it designs itself.
-    assert experiment.NODE_LAW.get("quiet", "quiet") == "quiet"
+    assert experiment_plan.NODE_LAW.get("quiet", "quiet") == "quiet"
 
 
 def _white(name: str, law: str, segments: list[float], volts: float) -> SessionMetrics:

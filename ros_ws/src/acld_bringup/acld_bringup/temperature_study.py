@@ -4,8 +4,8 @@ The paper measures its controllers at two temperatures; this study measures them
 60 C every 5 C, on both stacks and both treatments, open loop and each law designed at 20 C:
 the PD at its own best, the PD at the H-infinity design's 20 C first-mode damping (``pd_eq``)
 and H-infinity. Every point is one lockstep graph session of white speaker force (the
-experiment's session, :func:`acld_bringup.experiment.closed_loop_sessions`, at the 20 C white
-length at every temperature), run as a task of :mod:`acld_bringup.engine`.
+experiment's session, :func:`acld_bringup.experiment_plan.closed_loop_sessions`, at the 20 C
+white length at every temperature), run as a task of :mod:`acld_bringup.engine`.
 
 From the bags (:func:`acld_bringup.report.compute_metrics`): the first two modes' frequency and
 damping with their 95 % intervals next to the twin's modes of the same loop, RMS voltage and
@@ -38,13 +38,8 @@ import numpy as np
 from acld_bringup import engine as engine_module
 from acld_bringup.cli import comma_temperatures
 from acld_bringup.evidence import Interval
-from acld_bringup.experiment import (
-    Durations,
-    Experiment,
-    Plan,
-    design_key,
-    model_first_mode_hz,
-)
+from acld_bringup.experiment_plan import Durations, Plan, design_key, model_first_mode_hz
+from acld_bringup.experiment_runner import Experiment
 from acld_bringup.labels import CONTROLLED_LAWS, LAW_LABELS, LAW_STYLES, SESSION_LAWS, TREATMENT_LABELS
 from acld_bringup.protocol import robustness_rows
 from acld_bringup.report import _pyplot, compute_metrics
