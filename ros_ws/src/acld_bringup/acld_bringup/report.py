@@ -1038,7 +1038,7 @@ def protocol_section(manifest: Mapping[str, Any]) -> list[str]:
 
 def spillover_length_lines(lengths: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """The spillover group's white window of each stack and the twin's prediction that chose it
-    (``plan.spillover_lengths``, :func:`acld_bringup.experiment.spillover_lengths`)."""
+    (``plan.spillover_lengths``, :func:`acld_bringup.experiment_plan.spillover_lengths`)."""
     if not lengths:
         return []
     out = [
