@@ -3,7 +3,9 @@ apart, with the options that would run them; the claims inside the plan are deci
 
 from __future__ import annotations
 
-from acld_bringup import claim_scope, report
+from pathlib import Path
+
+from acld_bringup import claim_scope, report_markdown
 from acld_bringup.claims import Evidence, evaluate_claims
 from acld_bringup.markdown_sections import insert_section
 
@@ -79,7 +81,7 @@ def test_the_report_lists_them_apart_before_the_protocol():
     plan = {**FULL, "stacks": ["paper"], "laws": ["off", "hinf"]}
     inside, outside = claim_scope.outside_plan(claims_of(["paper"]), plan)
     manifest = {"plan": plan, "sessions": [], "runs": []}
-    text = report.render_markdown(manifest, [], inside, {}, [], report.Path("."))
+    text = report_markdown.render_markdown(manifest, [], inside, {}, [], Path("."))
     text = insert_section(text, claim_scope.outside_section(outside), before="## Protocol and assumptions")
     claims_table = text[
         text.index("## Claims of the paper") : text.index("## Claims outside this run's plan")

@@ -155,7 +155,7 @@ def test_the_code_holds_no_fallback_frequency():
 
 
 def test_the_band_centres_are_the_twins_own_modes():
-    from acld_bringup.report import twin_mode_frequencies
+    from acld_bringup.report_twin import twin_mode_frequencies
     from acld_plant.beam import beam_model, vibration_modes
 
     f1, f2 = twin_mode_frequencies("paper", "acld", 20.0)

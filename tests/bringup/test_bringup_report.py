@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 from scipy.signal import cont2discrete, lfilter
 
 import acld_bag as bag
-from acld_bringup import experiment, graph_plan, report
+from acld_bringup import experiment, graph_plan, report, report_twin
 from acld_bringup import metrics as mx
 from acld_core.formats import write_manifest
 
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.timeout(1800)
 
 DT = 0.005
 #: The synthetic beam's modes are the twin's (paper stack, ACLD, 20 C): the bands are centred there.
-F1, F2 = report.twin_mode_frequencies("paper", "acld", 20.0)
+F1, F2 = report_twin.twin_mode_frequencies("paper", "acld", 20.0)
 #: First- and second-mode damping of the synthetic loops: every law damps mode 1 (PD at the
 #: H-infinity damping as much as H-infinity), the PD takes damping away from mode 2 (spillover).
 SPILLOVER = {"off": (0.02, 0.05), "pd_eq": (0.08, 0.012), "hinf": (0.08, 0.05), "pd": (0.06, 0.02)}

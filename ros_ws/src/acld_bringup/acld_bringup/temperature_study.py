@@ -47,7 +47,8 @@ from acld_bringup.experiment import (
 )
 from acld_bringup.labels import CONTROLLED_LAWS, LAW_LABELS, LAW_STYLES, SESSION_LAWS, TREATMENT_LABELS
 from acld_bringup.protocol import robustness_rows
-from acld_bringup.report import _pyplot, compute_metrics
+from acld_bringup.report import compute_metrics
+from acld_bringup.report_figures import _pyplot
 from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant
 from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, DESIGN_TEMPERATURE_C, STACKS
