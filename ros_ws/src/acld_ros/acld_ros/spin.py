@@ -32,7 +32,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition, SignalHandlerOptions
-from rclpy.task import Future
 
 from acld_core.contract import TIP_TOPIC
 from acld_core.stop_signals import StopSignals
@@ -248,9 +247,6 @@ Step = Callable[[], "float | None"]
 
 #: Longest executor turn of :func:`spin_nodes`, s: how late a stop request is seen at most.
 STOP_POLL_S = 0.1
-#: How late past its wait a turn of the events executor may end under an unbroken stream of
-#: callbacks (s): the period of the steady timer that ends a due turn.
-TURN_TICK_S = 0.005
 
 
 def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | None = None) -> None:
@@ -260,36 +256,19 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
     the turn then lasts the shortest wait they returned (at most :data:`STOP_POLL_S`). Returns
     when ``stop`` is requested, the context shuts down, or a step returned None.
 
-    A turn of the events executor runs every callback that comes within that wait, in the
-    executor's own loop (``spin_until_future_complete`` of a future nobody completes): no
-    return to Python between two callbacks, which is most of what an executor turn costs per
-    message. A node whose work follows its messages does it in their callbacks (the lockstep
-    beam takes its next step in the callback of the input that answered the last one); a step
-    asks for a turn of 0 when it has more to do at once, and that turn runs one callback at most
-    (``spin_once``), as every turn of the single-threaded executor does (a turn of it ends
-    after a callback).
+    A turn is one ``spin_once``: it ends after a callback, so a step sees each message's effect
+    at once. A node whose work follows its messages does it in their callbacks (the lockstep
+    beam takes its next step in the callback of the input that answered the last one). Turns
+    of the events executor that run every callback within the wait
+    (``spin_until_future_complete``) were tried and dropped: under lockstep's unbroken stream
+    of callbacks such a turn never reaches its deadline (asio's ``run_for`` looks at it only
+    when it has to wait), so a stop waited for good.
 
     Turns of a bounded length rather than ``executor.spin()``: the events executor's ``spin()``
     of rclpy 7.1.6 takes no timeout and does not return when the context shuts down.
     """
     steps = [step for step in (getattr(node, "step", None) for node in nodes) if callable(step)]
     context = nodes[0].context if nodes else None
-    batch = executor_name(executor) == EVENTS_EXECUTOR and bool(nodes)
-    # The events executor's timed turn (asio's run_for) looks at its deadline only when it has
-    # to wait: under a lockstep graph's unbroken stream of callbacks it never would, and a stop
-    # or a step would wait for good. A steady-clock timer ends a turn that is due.
-    turn: list[Future] = []
-    due = [0.0]
-
-    def end_turn_if_due() -> None:
-        if turn and not turn[0].done() and time.monotonic() >= due[0]:
-            turn[0].set_result(None)
-
-    ticker = (
-        nodes[0].create_timer(TURN_TICK_S, end_turn_if_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if batch
-        else None
-    )
     next_check = 0.0
     try:
         while stop is None or not stop.requested:
@@ -305,20 +284,11 @@ def spin_nodes(executor: Executor, nodes: Sequence[Node], stop: StopSignals | No
                 if context is not None and not context.ok():
                     return
                 next_check = now + STOP_POLL_S
-            if batch and timeout > 0:
-                # A fresh future per turn: the executor adds a done callback to it each time.
-                turn[:] = [Future()]
-                due[0] = time.monotonic() + timeout
-                executor.spin_until_future_complete(turn[0], timeout_sec=timeout)
-            else:
-                executor.spin_once(timeout_sec=max(timeout, 0.0))
+            executor.spin_once(timeout_sec=max(timeout, 0.0))
     except (ExternalShutdownException, _rclpy.RCLError):
         if context is not None and context.ok():
             raise
         # Shut down between a context check and a turn or a publication: a normal end.
-    finally:
-        if ticker is not None and context is not None and context.ok():
-            nodes[0].destroy_timer(ticker)
 
 
 def share_sim_clock(nodes: Sequence[Node]) -> int:
