@@ -200,6 +200,41 @@ def test_a_pd_designed_to_the_hinf_first_mode_damping_reaches_it_through_the_com
     assert not (tmp_path / "x.yaml").exists()
 
 
+@pytest.mark.ros
+def test_the_design_command_writes_the_best_pd_of_its_gain_sweep(tmp_path):
+    """``design --law pd --damping-sweep 2,6,10 --filter-ratio 3`` on the AC/PCLD beam (as
+    the README types it): x10 keeps less than the gain margin of 2, so x6, which attenuates the
+    first-mode sine more than x2, is written; bad sweeps are refused with status 2."""
+    import subprocess
+
+    out = tmp_path / "pd-best.yaml"
+    command = [
+        "ros2", "run", "acld_controller", "design", "--treatment", "acpcld", "--law", "pd",
+        "--filter-ratio", "3", "--out", str(out), "--json", "--damping-sweep",
+    ]  # fmt: skip
+    done = subprocess.run([*command, "2,6,10"], capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout[done.stdout.index("{") :])
+    sweep = summary["sweep"]
+    assert [row["factor"] for row in sweep["rows"]] == [2.0, 6.0, 10.0]
+    two, six, ten = sweep["rows"]
+    assert two["rated"] and six["rated"] and not ten["rated"]
+    assert ten["gain_margin"] < sweep["min_gain_margin"] == 2.0 <= six["gain_margin"] < two["gain_margin"]
+    assert six["attenuation_db"] > two["attenuation_db"] + 6.0  # x3 the damping: about +9.5 dB
+    assert sweep["best_factor"] == 6.0
+    open_zeta = summary["open_loop_modes"][0]["damping_ratio"]
+    assert summary["damping_target"] == pytest.approx(6.0 * open_zeta, rel=1e-9)
+    assert summary["closed_loop_modes"][0]["damping_ratio"] == pytest.approx(six["zeta1"], rel=1e-9)
+    assert summary["options"]["filter_ratio"] == 3.0 and read_controller(out).law == "pd"
+    for bad, why in (("0.5,2", "must be finite and > 1"), ("2,x", "comma-separated numbers")):
+        refused = subprocess.run(
+            [*command[:-2], "--out", str(tmp_path / "x.yaml"), "--damping-sweep", bad],
+            capture_output=True, text=True, timeout=300, check=False,
+        )  # fmt: skip
+        assert refused.returncode == 2 and why in refused.stderr, refused.stderr
+    assert not (tmp_path / "x.yaml").exists()
+
+
 def test_designs_include_the_actuation_delay_and_record_it(acld):
     """The default design plant is the beam whose voltage acts ACTUATION_DELAY_S after each
     sample: one more state (the previous voltage), and the delay in the controller's meta."""

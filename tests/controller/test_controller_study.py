@@ -356,26 +356,3 @@ def test_the_study_typed_through_ros2_run_gives_the_in_process_numbers(tmp_path)
     table = (tmp_path / "study" / "study.md").read_text(encoding="utf-8").splitlines()
     assert "| paper | 6.624 | 0.0183 | 7.0 |" in table[2]
     assert (tmp_path / "study" / "study.png").read_bytes()[:8] == PNG_MAGIC
-
-
-def test_the_pd_gain_sweep_picks_the_pd_that_attenuates_the_first_mode_most():
-    """On the paper stack's AC/PCLD beam at 20 C, a PD of the rule adds first-mode damping
-    without touching much else, so its sine attenuation at the first mode is the damping ratio
-    gained, 20 log10(zeta1 / zeta1 open loop), and the most damping wins the sweep."""
-    import math
-
-    from acld_plant.beam import beam_model, vibration_modes
-
-    beam = beam_model("acpcld", 20.0, "paper")
-    open_zeta = vibration_modes(beam)[0].damping_ratio
-    sweep = study.pd_gain_sweep(beam, (3.0, 6.0, 1.5))
-    rows = sweep["rows"]
-    assert [r["factor"] for r in rows] == [3.0, 6.0, 1.5]
-    for row in rows:
-        assert row["zeta1"] == pytest.approx(row["factor"] * open_zeta, rel=0.05)
-        assert row["attenuation_db"] == pytest.approx(20 * math.log10(row["zeta1"] / open_zeta), abs=0.6)
-    assert sweep["best"] == 1 and sweep["design"] is not None
-    assert sweep["rows"][1]["attenuation_db"] == max(r["attenuation_db"] for r in rows)
-    # The measure itself: the law that does nothing attenuates nothing.
-    zero = ([[0.0]], [[0.0]], [[0.0]], [[0.0]])
-    assert study.sine_attenuation_db(beam, zero, 6.6) == pytest.approx(0.0, abs=1e-9)

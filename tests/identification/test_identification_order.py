@@ -95,3 +95,53 @@ def test_twin_sessions_of_both_stacks_give_modes_1_and_2_within_5_percent_inside
     # +-0.05 %); before the order choice its 82 Hz damping interval held the truth in none.
     least = len(seeds) if stack == "paper" else len(seeds) - 2
     assert all(count >= least for count in covered.values()), covered
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_biased_refinement_of_a_graph_session_is_refused_and_the_first_estimate_stands(tmp_path):
+    """The experiment's identification session of the stiff ACLD beam with the experiment's
+    seeds, through the graph and the era command as a user runs them. Refined by output error
+    on the model of its two structural modes, the 82 Hz damping came out 7.4 % high (0.02101,
+    the truth 0.019568 outside its interval), while every converged order's subspace estimate
+    was within 1 %: the refinement left the first estimate's interval over the converged
+    orders, so it is refused, and the first estimate is within 1 % with the truth inside."""
+    import json
+    import subprocess
+
+    import yaml
+
+    from acld_plant.beam import beam_model, vibration_modes
+
+    params = {
+        "acld_beam": {"ros__parameters": {"seed": 1, "sensor_noise_m": 2.0e-5, "actuation_delay_s": 0.002}},
+        "acld_speaker": {
+            "ros__parameters": {"amplitude_n": 0.008, "seed": 11, "white_high_hz": 90.0, "signal": "white"}
+        },
+        "acld_excitation": {"ros__parameters": {"seed": 21}},
+    }
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(params))
+    bag = tmp_path / "ident"
+    graph = [
+        "ros2", "run", "acld_bringup", "graph", "--treatment", "acld", "--temperature", "20",
+        "--stack", "stiff", "--signal", "white", "--duration", "24", "--clock", "lockstep",
+        "--bag", str(bag), "--controller", "none", "--excitation", "40", "--params-file", str(params_file),
+    ]  # fmt: skip
+    run = subprocess.run(graph, capture_output=True, text=True, timeout=300, check=False)
+    assert run.returncode == 0, run.stderr[-2000:]
+    era_run = subprocess.run(
+        ["ros2", "run", "acld_identification", "era", str(bag), "--json"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert era_run.returncode == 0, era_run.stderr[-2000:]
+    result = json.loads(era_run.stdout)
+    refinement = result["order_selection"]["refinement"]
+    assert not refinement["applied"] and "outside the first estimate's interval" in refinement["refused"]
+    truth = vibration_modes(beam_model("acld", 20.0, "stiff"))[:2]
+    for mode in truth:
+        found = min(result["modes"], key=lambda m: abs(m["frequency_hz"] - mode.frequency_hz))
+        assert found["frequency_hz"] == pytest.approx(mode.frequency_hz, rel=0.005)
+        assert found["damping_ratio"] == pytest.approx(mode.damping_ratio, rel=0.01)
+        low, high = found["damping_ratio_ci"]
+        assert low <= mode.damping_ratio <= high, (found, mode)

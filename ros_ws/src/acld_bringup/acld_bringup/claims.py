@@ -6,7 +6,8 @@ their intervals) and from numbers computed on the designs and the twin's model
 metric lies wholly on one side of the claim's threshold; otherwise "inconclusive" with the
 reason (:mod:`acld_bringup.evidence`). Claims about loops are judged on the equal-damping pair:
 the H-infinity design and the PD designed to the same 20 C first-mode damping (law ``pd_eq``);
-the PD at its own best is shown beside it. Where no stable PD of the PD rule reaches the
+the PD at its own best (the best of the design command's gain sweep, by the
+sine attenuation at the first mode) is shown beside it. Where no stable PD of the PD rule reaches the
 H-infinity damping (the design refuses the target and names the reachable maximum), the pair
 does not exist and a claim judged on it is inconclusive with that reason
 (:func:`unreachable_reason`): never a PD of another damping in its place. Comparisons between
@@ -347,7 +348,8 @@ def _spillover(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> 
 
 
 def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> Claim:
-    # The paper's PD: tuned at 20 C by the PD rule, run at 50 C; the equal-damping PD beside it.
+    # The paper's PD: tuned at 20 C (the best of the gain sweep), run at 50 C; the equal-damping
+    # PD beside it.
     pd = _loop(on, "acpcld", HOT_TEMPERATURE_C, "pd", "sine")
     eq = _loop(on, "acpcld", HOT_TEMPERATURE_C, PD_EQUAL, "sine")
     hinf = _loop(on, "acpcld", HOT_TEMPERATURE_C, "hinf", "sine")
@@ -380,7 +382,8 @@ def _hot_acpcld(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) ->
         "AC/PCLD at 50 C: PD (tuned at 20 C) worse than open loop while H-infinity keeps attenuating",
         stack,
         "first-mode attenuation vs open loop (positive = quieter, paired, per unit force), sine: PD "
-        f"tuned at 20 C by the rule {_txt(a_pd, '+.1f', ' dB')}, H-infinity {_txt(a_hinf, '+.1f', ' dB')}; "
+        f"tuned at 20 C (best of the gain sweep) {_txt(a_pd, '+.1f', ' dB')}, H-infinity "
+        f"{_txt(a_hinf, '+.1f', ' dB')}; "
         f"beside them, PD at H-infinity's damping {_txt(a_eq, '+.1f', ' dB')}; white (mode-1 band): PD "
         f"{_txt(wpd.attenuation_db if wpd else None, '+.1f', ' dB')}, H-infinity "
         f"{_txt(whinf.attenuation_db if whinf else None, '+.1f', ' dB')}",
@@ -414,7 +417,7 @@ def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> C
     verdicts, values, parts = [], {}, []
     for law, label, pd, absent in (
         (PD_EQUAL, "PD (equal damping)", eq, _absent(evidence, stack, "acpcld")),
-        ("pd", "PD (the rule's own best)", own, ""),
+        ("pd", "PD (best of the gain sweep)", own, ""),
     ):
         diff, why = hinf_minus_pd_db(hinf, pd, label, absent)
         values[f"{law}_difference_db"] = diff.as_dict() if diff else None
@@ -431,7 +434,7 @@ def _figure15(on: Sequence[SessionMetrics], stack: str, evidence: Evidence) -> C
         all_of(
             verdicts,
             f"95 % interval of H-infinity's minus each PD's attenuation (paired) wholly > "
-            f"{MATERIAL_DB:g} dB: against the PD at equal damping and against the PD rule's own best",
+            f"{MATERIAL_DB:g} dB: against the PD at equal damping and against the best PD of the gain sweep",
         ),
         values,
     )

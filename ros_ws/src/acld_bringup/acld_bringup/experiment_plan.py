@@ -63,13 +63,15 @@ class Durations:
 
     ``white_s`` is the white-noise window at the design temperature (20 C), where the first
     two modes' damping is judged; ``white_hot_s`` the one at the other temperatures, where the
-    claims rest on the sine and the spectra only.
+    claims rest on the sine and the spectra only. ``identification_s`` is the shortest length
+    at which every seeded twin session tested identified modes 1 and 2 of both stacks within
+    0.5 % / 5 % (docs/identification.md, "Session length and excitation for the twin").
     """
 
     sine_s: float = 5.0
     white_s: float = 20.0
     white_hot_s: float = 8.0
-    identification_s: float = 24.0
+    identification_s: float = 180.0
     effort_s: float = 3.0
     swap_s: float = 15.0
 

@@ -132,8 +132,10 @@ def design_step(
 ) -> StepRecord:
     """Design one law for the built-in beam at 20 C (``ros2 run acld_controller design``).
 
-    ``law`` is a design law label: ``hinf``, ``pd`` (each at its own best), or ``pd_eq`` /
-    ``pd_effort``: the PD rule with ``--damping-target damping_target``. Every PD of the
+    ``law`` is a design law label: ``hinf``, ``pd`` (each at its own best: for the PD, the best
+    of the design command's gain sweep, ``--damping-sweep``, by the sine attenuation at the
+    first mode among the PDs keeping a gain margin of 2), or ``pd_eq`` / ``pd_effort``: the PD
+    rule with ``--damping-target damping_target``. Every PD of the
     experiment has its derivative filter at :data:`acld_bringup.protocol.PD_FILTER_RATIO` x its
     target mode (``--filter-ratio``); a target no stable PD of the rule reaches is refused
     (the command's JSON names the reachable maximum).
@@ -151,6 +153,8 @@ def design_step(
                 key, "design", 0.0, 2, {}, {}, f"{law}: no damping target (its H-infinity design failed)"
             )
         command += ["--damping-target", f"{damping_target:.6g}"]
+    elif law == "pd":
+        command += ["--damping-sweep"]
     if NODE_LAW[law] == "pd":
         command += ["--filter-ratio", f"{PD_FILTER_RATIO:g}"]
     command += ctx.delay_options()

@@ -7,10 +7,11 @@ Examples::
     ros2 run acld_controller design --treatment acpcld --temperature 20 --stack stiff \\
         --design-file weights.yaml --out c.yaml
     ros2 run acld_controller design --treatment acld --out hinf.yaml --robustness --json
+    ros2 run acld_controller design --treatment acpcld --law pd --damping-sweep --out pd.yaml
 
 Exit codes: 0 done, 1 the design failed (synthesis, unstable loop, a PD damping target no
 stable PD reaches: the line names the highest damping one reaches, and ``--json`` prints it as
-``reachable_damping``), 2 bad input.
+``reachable_damping``; a sweep in which no PD keeps the gain margin), 2 bad input.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from acld_controller.design import built_in_plant, design_controller, read_desig
 from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions, UnreachableDampingError
+from acld_controller.pd_sweep import MIN_GAIN_MARGIN, PD_SWEEP_FACTORS, pd_gain_sweep
 from acld_controller.robustness import robustness_matrix
 from acld_core.contract import ACTUATION_DELAY_S, DESIGN_TEMPERATURE_C, LAWS, TREATMENTS
 from acld_core.errors import AcldCoreError, SlicotError
@@ -60,6 +62,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="PD only: first-mode damping ratio the PD rule must reach, in (0, 1) (overrides the "
         "design file's pd.damping_target; e.g. the H-infinity design's, for a comparison at equal "
         "damping); a target no stable PD reaches is refused with the highest damping one reaches",
+    )
+    parser.add_argument(
+        "--damping-sweep",
+        nargs="?",
+        const=",".join(f"{f:g}" for f in PD_SWEEP_FACTORS),
+        metavar="F1,F2,...",
+        help="PD only: the PD rule at each damping target F x the open-loop first-mode damping "
+        f"(default {','.join(f'{f:g}' for f in PD_SWEEP_FACTORS)}); writes the one whose sampled loop "
+        "attenuates the speaker's sine at the first mode most among those keeping a gain margin of "
+        f"x{MIN_GAIN_MARGIN:g} (the paper's tuning by trials; --json lists the sweep as 'sweep')",
     )
     parser.add_argument(
         "--filter-ratio",
@@ -116,13 +128,22 @@ def main(argv: list[str] | None = None) -> int:
             if args.law != "pd":
                 raise DesignError("--filter-ratio is an option of the PD rule: use it with --law pd")
             options = replace(options, filter_ratio=args.filter_ratio)  # validated by PdOptions
-        design = design_controller(
-            plant,
-            args.law,
-            hinf_weights=weights,
-            pd_options=options,
-            actuation_delay_s=args.actuation_delay_s,
-        )
+        if args.damping_sweep is not None:
+            design, sweep = _swept_design(args, plant, options)
+            if design is None:
+                print(f"design: {_no_rated_pd(sweep)}", file=sys.stderr)
+                if args.json:
+                    print(json.dumps(_finite({"sweep": sweep}), indent=2))
+                return 1
+        else:
+            sweep = None
+            design = design_controller(
+                plant,
+                args.law,
+                hinf_weights=weights,
+                pd_options=options,
+                actuation_delay_s=args.actuation_delay_s,
+            )
     except UnreachableDampingError as err:
         print(f"design: {err}", file=sys.stderr)
         if args.json:
@@ -135,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"design: {err}", file=sys.stderr)
         return 2
     summary = dict(design.summary)
+    if sweep is not None:
+        summary["sweep"] = sweep
     if not summary["stable"]:
         print(
             "design: the realized controller does not stabilize the full-order sampled plant", file=sys.stderr
@@ -161,6 +184,33 @@ def main(argv: list[str] | None = None) -> int:
     else:
         _print_human(summary)
     return 0
+
+
+def _swept_design(args, plant, options):
+    """The best PD of the ``--damping-sweep`` (None when no PD keeps the margin) and the sweep."""
+    if args.law != "pd":
+        raise DesignError("--damping-sweep is an option of the PD rule: use it with --law pd")
+    if args.damping_target is not None:
+        raise DesignError(
+            "--damping-sweep and --damping-target exclude each other: the sweep sets the targets"
+        )
+    try:
+        factors = [float(item) for item in args.damping_sweep.split(",") if item.strip()]
+    except ValueError as err:
+        raise DesignError(
+            f"--damping-sweep must be comma-separated numbers, got {args.damping_sweep!r}"
+        ) from err
+    result = pd_gain_sweep(plant, factors, options, actuation_delay_s=args.actuation_delay_s)
+    return result.design, result.as_dict()
+
+
+def _no_rated_pd(sweep: dict) -> str:
+    first = sweep["rows"][0]
+    why = first["error"] or f"gain margin x{first['gain_margin']:.3g}"
+    return (
+        f"no PD of the sweep keeps a gain margin of x{sweep['min_gain_margin']:g}; the lowest "
+        f"target (x{first['factor']:g} the open-loop damping): {why}"
+    )
 
 
 def _plots(args, plant, design, weights, options):
@@ -190,6 +240,19 @@ def _print_human(summary: dict) -> None:
         )
     else:
         print(f"kp {summary['kp']:.6g} V/m, kd {summary['kd']:.6g} V s/m, tau {summary['tau_s']:.4g} s")
+    if summary.get("sweep"):
+        sweep = summary["sweep"]
+        print(f"sweep (best by {sweep['measure']}, gain margin >= x{sweep['min_gain_margin']:g}):")
+        for row in sweep["rows"]:
+            mark = "*" if row["factor"] == sweep["best_factor"] else " "
+            if row["attenuation_db"] is None:
+                print(f" {mark} x{row['factor']:<5g} {row['error']}")
+            else:
+                zeta1 = "-" if row["zeta1"] is None else f"{row['zeta1']:.4f}"
+                print(
+                    f" {mark} x{row['factor']:<5g} zeta1 {zeta1}  attenuation "
+                    f"{row['attenuation_db']:+.2f} dB  gain margin x{row['gain_margin']:.3g}"
+                )
     print("mode   open loop (Hz, zeta)    closed loop (Hz, zeta)")
     for i, (o, c) in enumerate(zip(summary["open_loop_modes"], summary["closed_loop_modes"], strict=True)):
         closed = f"{c['frequency_hz']:8.2f}  {c['damping_ratio']:.4f}" if c else "   -"

@@ -60,7 +60,8 @@ import numpy as np
 
 from acld_controller.design import loop_modes, structural_modes
 from acld_controller.loop import close_loop, sampled_design_plant
-from acld_controller.pd import PdOptions, design_pd
+from acld_controller.pd import design_pd
+from acld_controller.pd_sweep import MIN_GAIN_MARGIN, PD_SWEEP_FACTORS, pd_gain_sweep, sine_attenuation_db
 from acld_core.contract import (
     ACTIVE_TREATMENTS,
     CONTROL_VOLTAGE,
@@ -68,7 +69,7 @@ from acld_core.contract import (
     HOT_TEMPERATURE_C,
     SAMPLE_PERIOD_S,
 )
-from acld_core.linsys import PlantModel, fast_response
+from acld_core.linsys import PlantModel
 from acld_plant.beam import beam_model, first_mode_gain_db, shear_lag_length, vibration_modes
 from acld_plant.errors import ModelError
 from acld_plant.stack import STACK_FORMAT, Layer, Stack, load_stack, stack_from_document
@@ -417,65 +418,6 @@ def _instability(poles: np.ndarray, open_loop: PlantModel, dt: float) -> tuple[f
     return pole_hz, modes[nearest].frequency_hz
 
 
-#: The PD gain sweep: the PD rule's target first-mode damping, x the open-loop damping. The
-#: paper tuned its PD by "numerous trial parameter tuning of the PD gains"; its PD is the best
-#: of such a sweep by its own measure, not one rule's.
-PD_SWEEP_FACTORS = (1.5, 3.0, 6.0)
-
-
-def sine_attenuation_db(
-    plant: PlantModel, K: Any, frequency_hz: float, dt: float = SAMPLE_PERIOD_S
-) -> float | None:
-    """How much quieter the tip is with the law ``K`` than in open loop under the speaker's
-    sine at ``frequency_hz`` (dB, positive = quieter): 20 log10 of |speaker -> tip| of the
-    sampled open loop over that of the sampled closed loop. The paper's measure of Figures 15
-    and 17 (the steady sine at the first mode); None for an unstable loop."""
-    sampled = sampled_design_plant(plant, dt)
-    closed = close_loop(sampled, K)
-    if not closed.stable:
-        return None
-    i = sampled.inputs.index("speaker_force")
-    f = np.array([frequency_hz])
-    open_gain = abs(
-        fast_response(sampled.A, sampled.B[:, [i]], sampled.C[[0]], sampled.D[[0]][:, [i]], f, dt)[0, 0, 0]
-    )
-    closed_gain = abs(
-        fast_response(closed.A, closed.B[:, [0]], closed.C[[0]], closed.D[[0]][:, [0]], f, dt)[0, 0, 0]
-    )
-    return float(20 * math.log10(open_gain / closed_gain))
-
-
-def pd_gain_sweep(
-    design_plant: PlantModel, factors: Sequence[float] = PD_SWEEP_FACTORS, dt: float = SAMPLE_PERIOD_S
-) -> dict[str, Any]:
-    """The PD rule at each damping factor of ``factors`` on ``design_plant`` and the best of
-    them by :func:`sine_attenuation_db` at the plant's first mode: ``{rows, best}``, each row
-    ``{factor, attenuation_db, zeta1, error}`` (``attenuation_db`` None for an unstable loop or a
-    refused design), ``best`` the index of the best row (None when no loop is stable) and
-    ``design`` its :class:`acld_controller.pd.PdDesign`."""
-    f1 = vibration_modes(design_plant)[0].frequency_hz
-    rows: list[dict[str, Any]] = []
-    designs: list[Any] = []
-    for factor in factors:
-        row: dict[str, Any] = {"factor": float(factor), "attenuation_db": None, "zeta1": None, "error": None}
-        try:
-            with np.errstate(all="ignore"):
-                design = design_pd(design_plant, PdOptions(damping_factor=float(factor)), dt=dt)
-        except ValueError as err:  # DesignError: out of the rule's reach
-            row["error"] = str(err)
-            rows.append(row)
-            designs.append(None)
-            continue
-        row["attenuation_db"] = sine_attenuation_db(design_plant, design.controller, f1, dt)
-        closed = loop_modes(design_plant, design.controller, dt)[1][0]
-        row["zeta1"] = None if closed is None else float(closed.damping_ratio)
-        rows.append(row)
-        designs.append(design)
-    rated = [i for i, r in enumerate(rows) if r["attenuation_db"] is not None]
-    best = max(rated, key=lambda i: rows[i]["attenuation_db"]) if rated else None
-    return {"rows": rows, "best": best, "design": None if best is None else designs[best]}
-
-
 def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
     """The paper's PD test on AC/PCLD: designed at 20 C, closed around the beam at 50 C.
 
@@ -544,25 +486,26 @@ def _pd_test(stack: Stack, n_elements: int, core_model: str) -> dict[str, Any]:
 
 
 def _best_pd_test(design_plant: PlantModel, beam: PlantModel, dt: float) -> dict[str, Any]:
-    """The paper's PD test with the best PD of the gain sweep (:func:`pd_gain_sweep`, by the
-    sine attenuation at the first mode at 20 C) instead of the rule's: ``pd_best_...`` keys and
-    ``pd_best_worse_than_open_loop`` (its 50 C loop unstable, or quieter than open loop by less
-    than 0 dB at the 50 C first mode)."""
+    """The paper's PD test with the best PD of the gain sweep
+    (:func:`acld_controller.pd_sweep.pd_gain_sweep`: by the sine attenuation at the first mode
+    at 20 C, among the PDs that keep its gain margin) instead of the rule's: ``pd_best_...``
+    keys and ``pd_best_worse_than_open_loop`` (its 50 C loop unstable, or quieter than open
+    loop by less than 0 dB at the 50 C first mode)."""
     sweep = pd_gain_sweep(design_plant, dt=dt)
     out: dict[str, Any] = {
-        "pd_sweep": sweep["rows"],
+        "pd_sweep": [row.as_dict() for row in sweep.rows],
         "pd_best_factor": None,
         "pd_best_worse_than_open_loop": None,
     }
-    if sweep["best"] is None:
+    if sweep.best is None or sweep.design is None or sweep.design.pd is None:
         return out
-    best = sweep["design"]
+    best = sweep.design.pd
     f1_50 = vibration_modes(beam)[0].frequency_hz
     attenuation_50 = sine_attenuation_db(beam, best.controller, f1_50, dt)
     out.update(
         {
-            "pd_best_factor": sweep["rows"][sweep["best"]]["factor"],
-            "pd_best_attenuation_20_db": sweep["rows"][sweep["best"]]["attenuation_db"],
+            "pd_best_factor": sweep.rows[sweep.best].factor,
+            "pd_best_attenuation_20_db": sweep.rows[sweep.best].attenuation_db,
             "pd_best_attenuation_50_db": attenuation_50,
             "pd_best_worse_than_open_loop": bool(attenuation_50 is None or attenuation_50 < 0),
         }
@@ -707,7 +650,8 @@ def run_study(
             "pd_sweep": "the PD rule at "
             + ", ".join(f"{f:g}" for f in PD_SWEEP_FACTORS)
             + " x the open-loop zeta1 on acpcld at 20 C, the best by the sine attenuation at the "
-            "first mode (the paper's Figure 15 measure), run at 50 C: worse than open loop when its "
+            f"first mode (the paper's Figure 15 measure) among those keeping a gain margin of "
+            f"x{MIN_GAIN_MARGIN:g}, run at 50 C: worse than open loop when its "
             "50 C sine attenuation is below 0 dB or its loop unstable"
             if pd
             else None,

@@ -280,6 +280,75 @@ def _best_refined_order(candidate: dict, fit_part, check_part, outputs: int) -> 
     }
 
 
+def _checked_refinement(candidate: dict, fit_part, check_part, signals) -> dict:
+    """``candidate`` with its output-error refinement (``refined``, ``refinement``: see
+    :func:`_refined`) and the jackknife intervals of its first estimate (``jackknife``); the
+    refinement refused (``refinement["refused"]``, the reason) when a refined mode leaves the
+    first estimate's interval over the converged orders (:func:`_outside_consistent`). Its
+    ``score``, which the choice between methods reads, is then the first estimate's held-out fit."""
+    model = candidate["model"]
+    refined, refinement = _refined(model, fit_part, check_part, signals)
+    stable_of = {
+        complex(mode.eigenvalue): orders
+        for mode, orders in zip(candidate["realization"].modes, candidate["stable_orders"], strict=True)
+    }
+    ci = _jackknife(candidate, model, stable_of, signals.dt)
+    out = {**candidate, "refined": refined, "refinement": refinement, "jackknife": ci}
+    if refined is not None and candidate["diagram"]:
+        moved = _outside_consistent(
+            refined[0], model, _with_spread(ci, _order_spread(model, candidate)), refined[3]
+        )
+        if moved:
+            out.update(refined=None, refinement={"applied": False, "refused": moved})
+            out["score"] = float(np.nan_to_num(np.mean(candidate["fit"]), nan=-np.inf))
+    return out
+
+
+def _jackknife(candidate: dict, model: era.EraResult, stable_of: dict, dt: float) -> np.ndarray:
+    """Delete-one-block jackknife intervals (modes, 2, 2) of ``model``'s modes at the chosen
+    order (:mod:`acld_identification.uncertainty`); NaN when a replicate has too few data."""
+    try:
+        replicates = candidate["replicates"](candidate["order"])
+    except IdentificationError:
+        return np.full((len(model.modes), 2, 2), np.nan)
+    full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
+    orders_of = [len(stable_of.get(complex(m.eigenvalue), ())) for m in model.modes]
+    priority = sorted(range(len(model.modes)), key=lambda i: -orders_of[i])
+    matched = np.array([uncertainty.match(model.modes, rep, dt, priority) for rep in replicates])
+    return uncertainty.jackknife_intervals(full, matched)
+
+
+def _outside_consistent(
+    refined: era.EraResult, model: era.EraResult, consistent: np.ndarray, significant: list[bool]
+) -> str | None:
+    """Why the output-error refinement is refused, or None: a refined mode significant in the
+    output error (``significant``, per mode; the others are fitted noise, dropped later) outside the interval
+    of the first (subspace or ERA) estimate over the converged orders (``consistent``:
+    jackknife widened by the order spread, (modes, 2, 2)).
+
+    The first estimates are consistent at every order at which the mode has converged; the
+    output error is the maximum-likelihood estimate only when the model holds every dynamic
+    the data show. The kept model holds the structural modes alone, and dynamics it leaves out
+    (a viscoelastic core's relaxation poles near a mode, higher modes aliased into the band)
+    pull the refined poles: on the twin's stiff stack the 82 Hz damping came out 7 % high,
+    outside every converged order's estimate, all of which were within 1 % of the truth.
+    A mode without a computed interval is not judged."""
+    for k, (first, after) in enumerate(zip(model.modes, refined.modes, strict=True)):
+        bounds = consistent[k]
+        if not significant[k] or not np.all(np.isfinite(bounds)):
+            continue
+        for j, (name, value) in enumerate(
+            (("frequency", after.frequency_hz), ("damping ratio", after.damping_ratio))
+        ):
+            if not bounds[j, 0] <= value <= bounds[j, 1]:
+                return (
+                    f"the output error moved the {first.frequency_hz:.4g} Hz mode's {name} to {value:.4g}, "
+                    f"outside the first estimate's interval [{bounds[j, 0]:.4g}, {bounds[j, 1]:.4g}] over "
+                    "the converged orders (dynamics the model leaves out bias it)"
+                )
+    return None
+
+
 def _order_spread(model: era.EraResult, candidate: dict) -> list:
     """Per mode of ``model``: its stable chain's range over the converged orders the order was
     chosen among (else the chosen order and those above it)
@@ -460,6 +529,8 @@ def identify(
             candidate["fit"] = _validate(candidate["model"], check_part, len(signals.outputs))
             if use_oe and order is None and candidate["diagram"] and not keep_spurious:
                 candidate = _best_refined_order(candidate, fit_part, check_part, len(signals.outputs))
+            if use_oe and candidate["model"].modes:
+                candidate = _checked_refinement(candidate, fit_part, check_part, signals)
             candidates[name] = candidate
         except IdentificationError as err:
             if method != "auto":
@@ -484,25 +555,15 @@ def identify(
         complex(mode.eigenvalue): orders
         for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
     }
-    refined, refinement = None, {"applied": False}
-    ci = np.full((len(model.modes), 2, 2), np.nan)
-    if use_oe and model.modes:
-        refined, refinement = _refined(model, fit_part, check_part, signals)
+    refined, refinement = candidate.get("refined"), candidate.get("refinement", {"applied": False})
+    ci = candidate.get("jackknife")
+    if ci is None:
+        ci = np.full((len(model.modes), 2, 2), np.nan)
+        if intervals and model.modes:
+            ci = _jackknife(candidate, model, stable_of, signals.dt)
     if refined is not None:
         ci = refined[1]
         significant = refined[3]
-    elif intervals and model.modes:
-        try:
-            replicates = candidate["replicates"](candidate["order"])
-            full = np.array([[m.frequency_hz, m.damping_ratio] for m in model.modes])
-            orders_of = [len(stable_of.get(complex(m.eigenvalue), ())) for m in model.modes]
-            priority = sorted(range(len(model.modes)), key=lambda i: -orders_of[i])
-            matched = np.array(
-                [uncertainty.match(model.modes, rep, signals.dt, priority) for rep in replicates]
-            )
-            ci = uncertainty.jackknife_intervals(full, matched)
-        except IdentificationError:
-            pass  # too little data per replicate: intervals stay NaN
     checked = refined is not None or intervals
     if checked and model.modes and candidate["diagram"] and not keep_spurious:
         # A mode the data do not pin down is fitted noise, however stable across orders.
