@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import os
 import struct
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,80 @@ from acld_bag.errors import (
 )
 from acld_bag.metadata import bag_storage_files, check_magic, custom_data_of, qos_from_channel, ros_distro_of
 from acld_bag.records import MCAP_MAGIC, METADATA_FILE, BagInfo, BagMessage, BagTopic
+
+
+@dataclass
+class _Tally:
+    """What a read of a bag adds up, from its messages (a scan) or from its summaries.
+
+    Attributes
+    ----------
+    types, qos, hashes, counts : dict by topic name
+        Each topic's type name, offered QoS profiles, type description hash and message
+        count, in the order the topics were first seen.
+    start_ns, end_ns : int or None, int
+        First and last log time of the messages counted, ns (None: none yet).
+    size : int
+        Bytes of the files read.
+    rosbag2_record : dict or None
+        The MCAP metadata record ``rosbag2`` (None: none read).
+    """
+
+    types: dict[str, str] = field(default_factory=dict)
+    qos: dict[str, tuple[dict[str, Any], ...]] = field(default_factory=dict)
+    hashes: dict[str, str] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int = 0
+    size: int = 0
+    rosbag2_record: dict[str, str] | None = None
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.counts.values())
+
+    def add_topic(self, channel: Any, type_name: str) -> None:
+        """The topic of an MCAP ``channel`` of type ``type_name`` (kept from its first channel)."""
+        if channel.topic not in self.types:
+            self.types[channel.topic] = type_name
+            self.qos[channel.topic] = qos_from_channel(channel)
+            self.hashes[channel.topic] = channel.metadata.get("topic_type_hash", "")
+            self.counts[channel.topic] = 0
+
+    def add_messages(self, topic: str, count: int) -> None:
+        """``count`` more messages of ``topic``."""
+        self.counts[topic] = self.counts.get(topic, 0) + count
+
+    def add_span(self, first_ns: int, last_ns: int) -> None:
+        """Messages logged from ``first_ns`` to ``last_ns``, ns: the span widens to hold them."""
+        self.start_ns = first_ns if self.start_ns is None else min(self.start_ns, first_ns)
+        self.end_ns = max(self.end_ns, last_ns)
+
+    def info(self, path: Path, storage_files: tuple[Path, ...], finalized: bool, problem: str) -> BagInfo:
+        """The :class:`BagInfo` of what was read."""
+        return BagInfo(
+            path=path,
+            storage_file=storage_files[0],
+            topics=tuple(
+                BagTopic(
+                    name=name,
+                    type=type_name,
+                    offered_qos_profiles=self.qos[name],
+                    type_description_hash=self.hashes[name],
+                    message_count=self.counts.get(name, 0),
+                )
+                for name, type_name in self.types.items()
+            ),
+            message_count=self.message_count,
+            start_ns=self.start_ns or 0,
+            end_ns=self.end_ns,
+            size_bytes=self.size,
+            finalized=finalized,
+            problem=problem,
+            custom_data=custom_data_of(path, self.rosbag2_record),
+            storage_files=storage_files,
+            ros_distro=ros_distro_of(path, self.rosbag2_record),
+        )
 
 
 class BagReader:
@@ -67,20 +142,13 @@ class BagReader:
         from mcap.stream_reader import StreamReader
 
         wanted = None if topics is None else set(topics)
-        topic_types: dict[str, str] = {}
-        topic_qos: dict[str, tuple[dict[str, Any], ...]] = {}
-        topic_hash: dict[str, str] = {}
-        counts: dict[str, int] = {}
-        start_ns: int | None = None
-        end_ns = 0
+        tally = _Tally()
         problem = ""
         read_problem = False
         all_footers = True
-        rosbag2_record: dict[str, str] | None = None
-        size = 0
         for storage in self.storage_files:
             check_magic(self.path, storage)
-            size += storage.stat().st_size
+            tally.size += storage.stat().st_size
             schemas: dict[int, str] = {}
             channels: dict[int, Channel] = {}
             saw_footer = False
@@ -94,19 +162,19 @@ class BagReader:
                         break
                     except EndOfFile:
                         problem = (
-                            f"{storage.name} ends without an MCAP footer after {sum(counts.values())} "
+                            f"{storage.name} ends without an MCAP footer after {tally.message_count} "
                             "messages (recording was not finalized, or the file was cut)"
                         )
                         break
                     except (McapError, EOFError, struct.error, ValueError, OSError) as err:
                         problem = (
-                            f"{storage.name} ends early or is damaged after {sum(counts.values())} "
+                            f"{storage.name} ends early or is damaged after {tally.message_count} "
                             f"messages ({err})"
                         )
                         break
                     except Exception as err:  # zstd errors have no common base class
                         problem = (
-                            f"{storage.name} ends early or is damaged after {sum(counts.values())} "
+                            f"{storage.name} ends early or is damaged after {tally.message_count} "
                             f"messages ({type(err).__name__}: {err})"
                         )
                         break
@@ -115,9 +183,8 @@ class BagReader:
                         if channel is None:
                             problem = f"message on unknown channel {record.channel_id} in {storage.name}"
                             break
-                        counts[channel.topic] = counts.get(channel.topic, 0) + 1
-                        start_ns = record.log_time if start_ns is None else min(start_ns, record.log_time)
-                        end_ns = max(end_ns, record.log_time)
+                        tally.add_messages(channel.topic, 1)
+                        tally.add_span(record.log_time, record.log_time)
                         if wanted is None or channel.topic in wanted:
                             yield BagMessage(
                                 topic=channel.topic,
@@ -142,13 +209,9 @@ class BagReader:
                             )
                         if record.id not in channels:
                             channels[record.id] = record
-                            if record.topic not in topic_types:
-                                topic_types[record.topic] = schemas.get(record.schema_id, "")
-                                topic_qos[record.topic] = qos_from_channel(record)
-                                topic_hash[record.topic] = record.metadata.get("topic_type_hash", "")
-                                counts.setdefault(record.topic, 0)
+                            tally.add_topic(record, schemas.get(record.schema_id, ""))
                     elif isinstance(record, Metadata) and record.name == "rosbag2":
-                        rosbag2_record = dict(record.metadata)
+                        tally.rosbag2_record = dict(record.metadata)
                     elif isinstance(record, (DataEnd, Statistics)):
                         pass
                     elif isinstance(record, Footer):
@@ -163,15 +226,7 @@ class BagReader:
         finalized = all_footers and not problem and (has_metadata or self.path.is_file())
         if all_footers and not problem and not finalized:
             problem = "metadata.yaml is missing (recording was not finalized)"
-        self.info = _bag_info(
-            self.path,
-            self.storage_files,
-            (topic_types, topic_qos, topic_hash, counts),
-            (start_ns or 0, end_ns, size),
-            finalized,
-            problem,
-            rosbag2_record,
-        )
+        self.info = tally.info(self.path, self.storage_files, finalized, problem)
         if read_problem and not self.allow_truncated:
             raise TruncatedBagError(
                 f"bag {self.path} is truncated: {problem}; readable prefix: {describe_prefix(self.info)}",
@@ -193,19 +248,12 @@ def _summary_info(path: Path, files: Sequence[Path]) -> BagInfo | None:
     """
     from mcap.reader import SeekingReader
 
-    topic_types: dict[str, str] = {}
-    topic_qos: dict[str, tuple[dict[str, Any], ...]] = {}
-    topic_hash: dict[str, str] = {}
-    counts: dict[str, int] = {}
-    start_ns: int | None = None
-    end_ns = 0
-    size = 0
-    rosbag2_record: dict[str, str] | None = None
+    tally = _Tally()
     has_metadata = path.is_dir() and (path / METADATA_FILE).is_file()
     for storage in files:
         check_magic(path, storage)
         file_size = storage.stat().st_size
-        size += file_size
+        tally.size += file_size
         if file_size < 2 * len(MCAP_MAGIC):
             return None
         with storage.open("rb") as stream:
@@ -222,7 +270,7 @@ def _summary_info(path: Path, files: Sequence[Path]) -> BagInfo | None:
                 if not has_metadata:
                     for record in reader.iter_metadata():
                         if record.name == "rosbag2":
-                            rosbag2_record = dict(record.metadata)
+                            tally.rosbag2_record = dict(record.metadata)
             except Exception:  # any damage: the scan says what it is
                 return None
         if header.profile != "ros2":
@@ -235,64 +283,17 @@ def _summary_info(path: Path, files: Sequence[Path]) -> BagInfo | None:
                     f"bag {path}: topic {channel.topic} has message encoding "
                     f"{channel.message_encoding!r}, expected 'cdr'"
                 )
-            if channel.topic not in topic_types:
-                schema = summary.schemas.get(channel.schema_id)
-                topic_types[channel.topic] = schema.name if schema is not None else ""
-                topic_qos[channel.topic] = qos_from_channel(channel)
-                topic_hash[channel.topic] = channel.metadata.get("topic_type_hash", "")
-                counts[channel.topic] = 0
-            counts[channel.topic] += int(statistics.channel_message_counts.get(channel_id, 0))
+            schema = summary.schemas.get(channel.schema_id)
+            tally.add_topic(channel, schema.name if schema is not None else "")
+            tally.add_messages(channel.topic, int(statistics.channel_message_counts.get(channel_id, 0)))
         if statistics.message_count:
-            first = int(statistics.message_start_time)
-            start_ns = first if start_ns is None else min(start_ns, first)
-            end_ns = max(end_ns, int(statistics.message_end_time))
+            tally.add_span(int(statistics.message_start_time), int(statistics.message_end_time))
     finalized = has_metadata or path.is_file()
-    return _bag_info(
+    return tally.info(
         path,
         tuple(files),
-        (topic_types, topic_qos, topic_hash, counts),
-        (start_ns or 0, end_ns, size),
         finalized,
         "" if finalized else "metadata.yaml is missing (recording was not finalized)",
-        rosbag2_record,
-    )
-
-
-def _bag_info(
-    path: Path,
-    storage_files: tuple[Path, ...],
-    topics: tuple[dict[str, str], dict[str, tuple[dict[str, Any], ...]], dict[str, str], dict[str, int]],
-    span: tuple[int, int, int],
-    finalized: bool,
-    problem: str,
-    rosbag2_record: Mapping[str, str] | None,
-) -> BagInfo:
-    """The :class:`BagInfo` of what was read: ``topics`` is (type, QoS, hash, message count)
-    by topic name, ``span`` (first log time ns, last log time ns, bytes)."""
-    topic_types, topic_qos, topic_hash, counts = topics
-    start_ns, end_ns, size = span
-    return BagInfo(
-        path=path,
-        storage_file=storage_files[0],
-        topics=tuple(
-            BagTopic(
-                name=name,
-                type=type_name,
-                offered_qos_profiles=topic_qos[name],
-                type_description_hash=topic_hash[name],
-                message_count=counts.get(name, 0),
-            )
-            for name, type_name in topic_types.items()
-        ),
-        message_count=sum(counts.values()),
-        start_ns=start_ns,
-        end_ns=end_ns,
-        size_bytes=size,
-        finalized=finalized,
-        problem=problem,
-        custom_data=custom_data_of(path, rosbag2_record),
-        storage_files=storage_files,
-        ros_distro=ros_distro_of(path, rosbag2_record),
     )
 
 
