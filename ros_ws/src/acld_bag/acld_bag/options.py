@@ -1,6 +1,6 @@
 """rosbag2's spelling of the options every ``ros2 bag`` verb shares: storage ids, the bag
-path argument, the ``[ERROR] [ros2bag]`` line, and the argparse types of its numbers, regular
-expressions and remap rules."""
+path argument, the topic options of record and play, the ``[ERROR] [ros2bag]`` line, and the
+argparse types of its numbers, regular expressions and remap rules."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import argparse
 import os
 import re
 from collections.abc import Callable
+from typing import Any
 
 #: Storage plugins this implementation has (rosbag2's ``-s`` choices).
 STORAGE_IDS = ("mcap",)
@@ -66,6 +67,18 @@ def remap_rule(text: str) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+
+
+def add_topic_list(parser: Any, flag: str, metavar: str, text: str) -> None:
+    """A rosbag2 option taking a space-delimited list of topic names (``--topics``,
+    ``--exclude-topics`` of record and play); ``parser`` may be a group."""
+    parser.add_argument(flag, type=str, default=[], metavar=metavar, nargs="+", help=text)
+
+
+def add_topic_regex(parser: Any, flags: tuple[str, str], text: str) -> None:
+    """A rosbag2 option taking a regular expression over topic names (``-e/--regex``,
+    ``-x/--exclude-regex`` of record and play); empty: none."""
+    parser.add_argument(*flags, default="", type=regex, help=text)
 
 
 def add_bag_arguments(parser: argparse.ArgumentParser, text: str) -> None:

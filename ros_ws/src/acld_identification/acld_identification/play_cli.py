@@ -12,10 +12,11 @@ import acld_bag as bag
 from acld_bag.errors import BagError
 from acld_bag.options import (
     add_bag_arguments,
+    add_topic_list,
+    add_topic_regex,
     not_negative_float,
     not_negative_int,
     positive_float,
-    regex,
     remap_rule,
 )
 from acld_identification.playback import DEFAULT_MAX_GAP_S, PlayOptions
@@ -36,32 +37,10 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="rate at which to play back messages. Valid range > 0.0.",
     )
-    parser.add_argument(
-        "--topics",
-        type=str,
-        default=[],
-        metavar="topic",
-        nargs="+",
-        help="Space-delimited list of topics to play.",
-    )
-    parser.add_argument(
-        "-e", "--regex", default="", type=regex, help="Play only topics matches with regular expression."
-    )
-    parser.add_argument(
-        "-x",
-        "--exclude-regex",
-        default="",
-        type=regex,
-        help="regular expressions to exclude topics from replay.",
-    )
-    parser.add_argument(
-        "--exclude-topics",
-        type=str,
-        default=[],
-        metavar="topic",
-        nargs="+",
-        help="Space-delimited list of topics not to play.",
-    )
+    add_topic_list(parser, "--topics", "topic", "Space-delimited list of topics to play.")
+    add_topic_regex(parser, ("-e", "--regex"), "Play only topics matches with regular expression.")
+    add_topic_regex(parser, ("-x", "--exclude-regex"), "regular expressions to exclude topics from replay.")
+    add_topic_list(parser, "--exclude-topics", "topic", "Space-delimited list of topics not to play.")
     parser.add_argument(
         "-l",
         "--loop",

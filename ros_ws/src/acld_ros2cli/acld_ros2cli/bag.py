@@ -34,7 +34,14 @@ from collections.abc import Callable
 import acld_bag as bag
 from acld_bag import reindex as bag_reindex
 from acld_bag.errors import BagError
-from acld_bag.options import STORAGE_IDS, add_bag_arguments, not_negative_int, print_error, regex
+from acld_bag.options import (
+    STORAGE_IDS,
+    add_bag_arguments,
+    add_topic_list,
+    add_topic_regex,
+    not_negative_int,
+    print_error,
+)
 from acld_identification.play_cli import PLAY_HELP, add_play_arguments, play
 
 # record
@@ -64,39 +71,26 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="*",
         help="Space-delimited list of topics to record. (deprecated)",
     )
-    topics.add_argument(
-        "--topics",
-        type=str,
-        default=[],
-        metavar="Topic",
-        nargs="+",
-        help="Space-delimited list of topics to record.",
-    )
+    add_topic_list(topics, "--topics", "Topic", "Space-delimited list of topics to record.")
     parser.add_argument("-a", "--all", action="store_true", help="Record all topics (Exclude hidden topic).")
     parser.add_argument("--all-topics", action="store_true", help="Record all topics (Exclude hidden topic).")
-    parser.add_argument(
-        "-e",
-        "--regex",
-        default="",
-        type=regex,
-        help="Record only topics containing provided regular expression. Note: --all or "
+    add_topic_regex(
+        parser,
+        ("-e", "--regex"),
+        "Record only topics containing provided regular expression. Note: --all or "
         "--all-topics will override --regex.",
     )
-    parser.add_argument(
-        "-x",
-        "--exclude-regex",
-        default="",
-        type=regex,
-        help="Exclude topics containing provided regular expression. Works on top of --all, "
+    add_topic_regex(
+        parser,
+        ("-x", "--exclude-regex"),
+        "Exclude topics containing provided regular expression. Works on top of --all, "
         "--all-topics, --topics or --regex. (-x: the Humble and Iron spelling)",
     )
-    parser.add_argument(
+    add_topic_list(
+        parser,
         "--exclude-topics",
-        type=str,
-        default=[],
-        metavar="Topic",
-        nargs="+",
-        help="Space-delimited list of topics not being recorded. Works on top of --all, "
+        "Topic",
+        "Space-delimited list of topics not being recorded. Works on top of --all, "
         "--all-topics, --topics or --regex.",
     )
     parser.add_argument(
