@@ -403,13 +403,16 @@ def test_a_swap_to_a_law_beyond_the_voltage_limit_keeps_the_bound_on_its_own_out
     assert step <= on_own + 1e-9  # the documented bound holds
 
 
-def test_the_default_model_loads_shipped_files_and_a_missing_design_is_named(template, tmp_path):
-    assert template.builtin_sources == {"hinf": "cache", "pd": "cache"}  # shipped: nothing designed
-    assert template.designed_at_start("acld", "paper", 20.0) == []
-    designed = ControllerBank(
-        template.plant, template.builtin, "hinf", 200.0, DT, {"hinf": "designed", "pd": "cache"}
+def test_the_default_model_loads_shipped_files_and_a_missing_design_is_refused(template, tmp_path):
+    assert template.builtin_sources == {"hinf": "shipped", "pd": "shipped"}
+    with pytest.raises(ValueError) as refused:
+        ControllerBank.for_beam("acpcld", "stiff", 50.0, "hinf", 200.0, DT, cache_dir=tmp_path)
+    assert str(refused.value) == (
+        "no shipped or cached hinf and pd design for acpcld/stiff at 50 C with a 2 ms actuation delay "
+        "(the node loads designs, it does not make them): run `ros2 run acld_controller design "
+        "--node-cache --treatment acpcld --stack stiff --temperature 50.0 --actuation-delay-s 0.002`, "
+        f"which writes both laws to the design cache {tmp_path}, where the node finds them at its next start"
     )
-    designed.cache_dir = tmp_path
-    (line,) = designed.designed_at_start("acpcld", "stiff", 50.0)
-    assert line.startswith("no shipped or cached hinf design for acpcld/stiff at 50 C with 2 ms delay")
-    assert line.endswith(f"designed at start-up and cached in {tmp_path} (the next start loads it)")
+    assert list(tmp_path.iterdir()) == []  # nothing designed
+    with pytest.raises(ValueError, match="treatment pcld has no actuator"):
+        ControllerBank.for_beam("pcld", "paper", 20.0, "hinf", 200.0, DT, cache_dir=tmp_path)

@@ -261,6 +261,28 @@ def test_design_command_takes_the_delay_and_refuses_one_beyond_a_period(tmp_path
     assert not out.exists()
 
 
+def test_node_cache_finds_the_shipped_designs_and_takes_no_option_of_one_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("ACLD_CACHE_DIR", str(tmp_path))
+    assert main(["--node-cache", "--treatment", "acpcld", "--stack", "stiff", "--json"]) == 0
+    made = json.loads(capsys.readouterr().out)
+    assert [(row["law"], row["source"]) for row in made["node_cache"]] == [
+        ("hinf", "shipped"),
+        ("pd", "shipped"),
+    ]
+    stiff = built_in_plant("acpcld", 20.0, "stiff")
+    for row in made["node_cache"]:
+        key = design_key(stiff, row["law"], None, DT, ACTUATION_DELAY_S)
+        assert row["path"] == str(PACKAGED_DESIGNS / f"{row['law']}-{key}.yaml")
+    assert made["cache_dir"] == str(tmp_path) and list(tmp_path.iterdir()) == []  # nothing designed
+    assert main(["--node-cache", "--law", "pd", "--damping-target", "0.1"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "design: --node-cache makes the node's default designs of both laws: not with --damping-target, --law"
+    )
+    with pytest.raises(SystemExit):
+        main(["--node-cache", "--out", str(tmp_path / "c.yaml")])  # one or the other
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("law", ["pd", "hinf"])
 def test_the_shipped_default_designs_are_what_the_design_code_makes_now(law, tmp_path):
     """The node's default model (acld, paper, 20 C, the contract's delay) loads a shipped file:

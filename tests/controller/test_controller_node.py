@@ -14,6 +14,10 @@ bound ``|v[k] - v[k-1]| <= |v_in[k] - v_in[k-1]| + (1 - a) |mismatch|``.
 from __future__ import annotations
 
 import math
+import os
+import re
+import shlex
+import subprocess
 
 import numpy as np
 import pytest
@@ -23,6 +27,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
 
+from acld_controller.controller_file import read_controller
 from acld_controller.design import built_in_plant, cached_design
 from acld_controller.law import Controller
 from acld_core.contract import CONTROLLER_OFF
@@ -153,7 +158,7 @@ def test_swap_through_the_parameter_service_with_probe_samples(launch, ros, desi
     assert _value(last, "out_of_order_samples") == "1"
     assert _value(last, "active_law") == "hinf"
     assert _value(last, "switches") == "3"
-    assert _value(last, "hinf_source") == "cache"
+    assert _value(last, "hinf_source") == "shipped"  # the default model: the package's file
 
 
 def _replay_with_gaps(laws, sent, by_k, answers):
@@ -199,6 +204,43 @@ def _value(array, key):
                 if item.key == key:
                     return item.value
     return None
+
+
+def test_a_combination_without_a_design_is_refused_naming_the_command_that_makes_it(launch, ros, tmp_path):
+    """The node never designs: at 25 C (not shipped) and an empty cache it exits at start with
+    one line naming the design command; after that command it loads both laws from the cache
+    and answers."""
+    cache = tmp_path / "cache"
+    refused = start_controller(launch, cache, design_temperature_c=25.0)
+    assert refused.wait(60.0) == 2, refused.output()
+    (line,) = [text for text in refused.output().splitlines() if text.strip()]
+    assert line.startswith("error: no shipped or cached hinf and pd design for acld/paper at 25 C with a 2")
+    assert line.endswith(f"design cache {cache}, where the node finds them at its next start")
+    (command,) = re.findall(r"`([^`]+)`", line)
+    assert command == (
+        "ros2 run acld_controller design --node-cache --treatment acld --stack paper "
+        "--temperature 25.0 --actuation-delay-s 0.002"
+    )
+    assert not cache.exists()  # refused before anything was made
+    made = subprocess.run(
+        shlex.split(command), env={**os.environ, "ACLD_CACHE_DIR": str(cache)}, capture_output=True, text=True
+    )
+    assert made.returncode == 0, made.stderr
+    files = sorted(path.name for path in cache.iterdir())
+    assert [name.split("-")[0] for name in files] == ["hinf", "pd"]
+    assert all(f"{cache / name} (designed in" in made.stdout for name in files)
+    process = start_controller(launch, cache, design_temperature_c=25.0)
+    pub, answers, diagnostics, _ = probe_controller(ros, process)
+    sample = Vector3Stamped()
+    sample.header.stamp = ns_to_stamp(DT_NS)
+    sample.vector.z = 1e-4
+    pub.publish(sample)
+    assert ros.spin_until(lambda: DT_NS in answers, 10.0), process.output()
+    laws = {path.name.split("-")[0]: read_controller(path).matrices for path in cache.iterdir()}
+    expected = Controller(laws, "hinf", 200.0, dt=DT).step(1e-4, 1).voltage_v
+    assert math.isclose(answers[DT_NS], expected, rel_tol=1e-9, abs_tol=1e-12)  # the cached hinf
+    assert ros.spin_until(lambda: any(_value(d, "pd_source") for d in diagnostics), 5.0)
+    assert {_value(diagnostics[-1], "hinf_source"), _value(diagnostics[-1], "pd_source")} == {"cache"}
 
 
 def test_swap_while_the_beam_runs_in_lockstep(launch, ros, designs):

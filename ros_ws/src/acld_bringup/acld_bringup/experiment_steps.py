@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import glob
 import json
-import shutil
 import subprocess
 import time
 from collections.abc import Sequence
@@ -20,9 +19,7 @@ from typing import Any
 from acld_bringup.experiment_plan import NODE_LAW, Session, design_key, identified_key
 from acld_bringup.labels import PD_EFFORT, PD_EQUAL
 from acld_bringup.protocol import CLIPPED_FRACTION_TOLERANCE, PD_FILTER_RATIO, model_evidence
-from acld_controller.design import built_in_plant, default_cache_dir
-from acld_controller.design import design_key as design_cache_key
-from acld_core.contract import DESIGN_TEMPERATURE_C, SAMPLE_PERIOD_S
+from acld_core.contract import DESIGN_TEMPERATURE_C
 
 
 @dataclass
@@ -170,13 +167,6 @@ def design_step(
         record.message = " ".join(ctx.logs.joinpath(f"design-{key}.log").read_text(errors="replace").split())[
             -400:
         ]
-    if status == 0 and law == "hinf":
-        # Only the design of the node's own default options goes into its cache (the PDs here
-        # have the experiment's filter, not the rule's default: the node designs its own).
-        try:
-            record.files["cache"] = str(seed_design_cache(stack, treatment, law, out))
-        except Exception as err:  # the node then designs at start-up: slower, not wrong
-            record.message = f"design cache not seeded: {err}"
     return record
 
 
@@ -243,19 +233,3 @@ def model_step(
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(evidence, indent=1), encoding="utf-8")
     return StepRecord(f"model-{key}", "model", time.monotonic() - start, 0, {"evidence": str(out)})
-
-
-def seed_design_cache(stack: str, treatment: str, law: str, controller_file: Path) -> Path:
-    """Put a controller file designed by the ``design`` command where the controller node's
-    design cache looks for it, so the node starts without designing.
-
-    The command's default design and the node's built-in one are the same computation
-    (``design_controller`` on ``built_in_plant`` with default options); the cache is keyed
-    by :func:`acld_controller.design.design_key` of that plant.
-    """
-    plant = built_in_plant(treatment, DESIGN_TEMPERATURE_C, stack)
-    path = default_cache_dir() / f"{law}-{design_cache_key(plant, law, None, SAMPLE_PERIOD_S)}.yaml"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(controller_file, path)
-    return path

@@ -46,15 +46,16 @@ from typing import Any, TypeVar
 import numpy as np
 
 from acld_controller.controller_file import SUFFIXES, ControllerFile, read_controller
-from acld_controller.design import built_in_plant, cached_design, default_cache_dir
+from acld_controller.design import default_cache_dir, node_design_command, node_designs
 from acld_controller.errors import AcldControllerError, ControllerFileError
 from acld_controller.law import Controller, InputImpulse, StepResult
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdOptions, pd_wplane
 from acld_controller.plugins import installed_plugins, load_plugin, plugin_source
-from acld_core.contract import CONTROLLER_OFF, CONTROLLERS, SAMPLE_PERIOD_S
+from acld_core.contract import ACTIVE_TREATMENTS, CONTROLLER_OFF, CONTROLLERS, SAMPLE_PERIOD_S
 from acld_core.linsys import Matrices, PlantModel
 from acld_core.sampling import tustin
+from acld_plant.errors import AcldPlantError
 
 #: Largest plausible laser reading, m: the beam is 0.3 m long; a larger value is refused
 #: (counted in ``rejected_samples``) instead of driving the laws' states towards overflow.
@@ -71,6 +72,26 @@ Runner = Callable[..., Any]
 def run_here(function: Callable[..., T], *args: Any) -> T:
     """The default :data:`Runner`: call ``function(*args)`` in this thread."""
     return function(*args)
+
+
+def missing_designs_text(
+    laws: list[str],
+    treatment: str,
+    stack: str,
+    temperature_c: float,
+    actuation_delay_s: float,
+    cache_dir: Path,
+) -> str:
+    """The one line refusing a start with no stored design of ``laws`` for this model: the
+    ``design`` command that makes them (:func:`acld_controller.design.node_design_command`)
+    and the cache it writes them to, where the node finds them."""
+    command = node_design_command(treatment, stack, temperature_c, actuation_delay_s)
+    return (
+        f"no shipped or cached {' and '.join(laws)} design for {treatment}/{stack} at {temperature_c:g} C "
+        f"with a {1e3 * actuation_delay_s:g} ms actuation delay (the node loads designs, it does not "
+        f"make them): run `{command}`, which writes both laws to the design cache {cache_dir}, "
+        "where the node finds them at its next start"
+    )
 
 
 def loop_problem(sampled_plant: PlantModel, matrices: Matrices, what: str) -> str | None:
@@ -268,7 +289,7 @@ class ControllerBank:
     dt : float
         Sample period, s.
     sources : mapping of str to str, optional
-        Where each built-in design came from (``cache``, ``designed``).
+        Where each built-in design came from (``shipped``, ``cache``; default ``shipped``).
     impulse : (float, float)
         Test impulse (amplitude m, session time s; negative time: none).
     actuation_delay_s : float, optional
@@ -294,7 +315,7 @@ class ControllerBank:
         self.actuation_delay_s = design_delay(plant, actuation_delay_s)
         self.sampled_plant = sampled_design_plant(plant, self.dt, self.actuation_delay_s)
         self.builtin = dict(builtin)
-        self.builtin_sources = {name: (sources or {}).get(name, "cache") for name in self.builtin}
+        self.builtin_sources = {name: (sources or {}).get(name, "shipped") for name in self.builtin}
         self.sources = dict(self.builtin_sources)
         pd_design = self.builtin["pd"].meta.get("design", {}) if "pd" in self.builtin else {}
         #: The PD design rule's gains (V/m, V s/m), derivative filter (s) and prewarp (Hz).
@@ -316,29 +337,14 @@ class ControllerBank:
         self._first_stamp_ns: int | None = None
         self._posted: deque[Change] = deque()
         self._lock = threading.Lock()
+        #: Time :meth:`for_beam` took to build the design model and load both laws, s.
         self.startup_s = 0.0
-        #: Where designs missing from the package are cached (:func:`for_beam`).
-        self.cache_dir = default_cache_dir()
         # The committed view, kept by the thread that checks and posts changes (the node's
         # parameter thread): every law a change has installed (name -> source), the names
         # ``controller_files`` loaded, and the warnings of laws accepted with allow_unstable.
         self.loaded: dict[str, str] = dict(self.builtin_sources)
         self.bank_files: tuple[str, ...] = ()
         self.warnings: dict[str, str] = {}
-
-    def designed_at_start(self, treatment: str, stack: str, temperature_c: float) -> list[str]:
-        """One line per built-in law no shipped or cached file held, so it was designed at start-up.
-
-        The package ships the files of the default models (:data:`acld_controller.design.PACKAGED_DESIGNS`);
-        another combination is designed once and cached, and the next start loads it.
-        """
-        return [
-            f"no shipped or cached {law} design for {treatment}/{stack} at {temperature_c:g} C with "
-            f"{1e3 * self.actuation_delay_s:g} ms delay: designed at start-up and cached in "
-            f"{self.cache_dir} (the next start loads it)"
-            for law, source in self.builtin_sources.items()
-            if source == "designed"
-        ]
 
     @classmethod
     def for_beam(
@@ -353,26 +359,37 @@ class ControllerBank:
         cache_dir: str | Path | None = None,
         actuation_delay_s: float | None = None,
     ) -> ControllerBank:
-        """The bank of the built-in beam model: both laws designed (or found in the design
-        cache, see :func:`acld_controller.design.cached_design`). ValueError with the reason
-        when the design fails."""
+        """The bank of the built-in beam model, both laws loaded from their stored designs
+        (:func:`acld_controller.design.node_designs`: shipped with the package, else in the
+        design cache ``cache_dir``, default :func:`~acld_controller.design.default_cache_dir`).
+
+        It never designs: a combination with no stored design is refused with a ValueError whose
+        one line names the ``design`` command that makes it (:func:`missing_designs_text`); so
+        is a model that cannot be built.
+        """
         if active not in CONTROLLERS:
             raise ValueError(f"parameter controller must be one of {list(CONTROLLERS)}, got {active!r}")
+        if treatment not in ACTIVE_TREATMENTS:
+            raise ValueError(
+                f"treatment {treatment} has no actuator: the controller's laws are for "
+                f"{' and '.join(ACTIVE_TREATMENTS)}"
+            )
         start = time.perf_counter()
         try:
-            plant = built_in_plant(treatment, temperature_c, stack)
-            hinf, hinf_cached = cached_design(plant, "hinf", None, dt, cache_dir, actuation_delay_s)
-            pd, pd_cached = cached_design(plant, "pd", None, dt, cache_dir, actuation_delay_s)
-        except (AcldControllerError, ValueError) as err:
+            plant, stored = node_designs(treatment, stack, temperature_c, actuation_delay_s, dt, cache_dir)
+            delay = design_delay(plant, actuation_delay_s)
+        except (AcldControllerError, AcldPlantError, ValueError, OSError) as err:
             raise ValueError(
-                f"cannot design the controllers for {treatment}/{stack} at {temperature_c} C: {err}"
+                f"cannot build the design model {treatment}/{stack} at {temperature_c} C: {err}"
             ) from err
-        sources = {"hinf": "cache" if hinf_cached else "designed", "pd": "cache" if pd_cached else "designed"}
-        bank = cls(
-            plant, {"hinf": hinf, "pd": pd}, active, voltage_limit_v, dt, sources, impulse, actuation_delay_s
-        )
+        missing = [law for law, found in stored.items() if found is None]
+        if missing:
+            directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+            raise ValueError(missing_designs_text(missing, treatment, stack, temperature_c, delay, directory))
+        laws = {law: found.controller for law, found in stored.items() if found is not None}
+        sources = {law: found.source for law, found in stored.items() if found is not None}
+        bank = cls(plant, laws, active, voltage_limit_v, dt, sources, impulse, actuation_delay_s)
         bank.startup_s = time.perf_counter() - start
-        bank.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         return bank
 
     # ------------------------------------------------------------------ checks (no running state)

@@ -3,11 +3,13 @@
 ``ros2 run acld_controller hinf`` and ``ros2 run acld_controller pd`` start the node with that
 law. The node only wires: its parameters come from the table of :mod:`acld_controller.params`,
 and everything it does with them and with the samples is the controller bank's
-(:class:`acld_controller.bank.ControllerBank`): at start-up both laws are loaded from the
-files the package ships for the built-in beam model (``treatment``, ``stack``,
-``design_temperature_c``; a combination it does not ship is designed once, with a warning, and
-cached: :func:`acld_controller.design.cached_design`) or one of them from ``controller_file``,
-so a swap never waits for a design; the laws of ``controller_files`` are
+(:class:`acld_controller.bank.ControllerBank`): at start-up both laws are loaded, never
+designed, from the files the package ships for the built-in beam model (``treatment``,
+``stack``, ``design_temperature_c``, ``actuation_delay_s``) or from the design cache, where
+``ros2 run acld_controller design --node-cache ...`` puts another combination's (a combination
+with neither is refused at start with that command: :meth:`ControllerBank.for_beam`), or one
+of them from ``controller_file``, so a swap never waits for a design; the laws of
+``controller_files`` are
 loaded beside them, and ``controller`` may name any of them or an installed plug-in
 (:mod:`acld_controller.plugins`). The names it may take are written into its descriptor
 (``ros2 param describe``) whenever they change.
@@ -152,12 +154,8 @@ class ControllerNode(Node):
                 f", {name} {source}" for name, source in b.sources.items() if name not in ("hinf", "pd")
             )
             + ") "
-            f"ready in {b.startup_s:.2f} s"
+            f"loaded in {b.startup_s:.2f} s"
         )
-        for line in b.designed_at_start(
-            str(value["treatment"]), str(value["stack"]), float(value["design_temperature_c"])
-        ):
-            self.get_logger().warning(line)
 
     # ------------------------------------------------------------------ off the sample path
     def _check_off_path(self, function: Callable[..., Any], *args: Any) -> Any:
@@ -352,7 +350,7 @@ class ControllerNode(Node):
             "watchdog_stops": c.watchdog_stops,
             "stopped_laws": "; ".join(f"{name}: {reason}" for name, reason in c.stopped.items()),
             "law_warnings": "; ".join(f"{name}: {warning}" for name, warning in b.warnings.items()),
-            "startup_design_s": b.startup_s,
+            "startup_load_s": b.startup_s,
             "input_impulses": b.impulse.applied,
             "refused_controller_files": b.refused_files,
             "changes_applied": b.applied.changes,

@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 import os
+import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -279,6 +280,95 @@ def design_key(plant: PlantModel, law: str, options: Any, dt: float, actuation_d
     return digest.hexdigest()[:32]
 
 
+@dataclass(frozen=True)
+class DesignRequest:
+    """What one design is made of: ``design_controller(plant, law, options, dt, actuation_delay_s)``.
+
+    Attributes
+    ----------
+    plant : PlantModel
+        The design model.
+    law : str
+        ``hinf`` or ``pd``.
+    options : HinfWeights or PdOptions or None
+        The law's weights or options; None: the defaults.
+    dt : float
+        The law's sample period, s.
+    actuation_delay_s : float or None
+        The delay the design assumes, s (None: :func:`~acld_controller.loop.design_delay`'s).
+    """
+
+    plant: PlantModel
+    law: str
+    options: HinfWeights | PdOptions | None = None
+    dt: float = SAMPLE_PERIOD_S
+    actuation_delay_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.law == "hinf" and self.options is not None and not isinstance(self.options, HinfWeights):
+            raise DesignError("options for hinf must be HinfWeights")
+        if self.law == "pd" and self.options is not None and not isinstance(self.options, PdOptions):
+            raise DesignError("options for pd must be PdOptions")
+
+    @property
+    def file_name(self) -> str:
+        """``LAW-KEY.yaml``, KEY the :func:`design_key`: the name of its file in the package's
+        ``data`` directory and in the design cache."""
+        delay = design_delay(self.plant, self.actuation_delay_s)
+        return f"{self.law}-{design_key(self.plant, self.law, self.options, self.dt, delay)}.yaml"
+
+    def cache_path(self, cache_dir: str | Path | None = None) -> Path:
+        """Its file in the design cache ``cache_dir`` (default :func:`default_cache_dir`)."""
+        return (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / self.file_name
+
+    def design(self) -> ControllerDesign:
+        """:func:`design_controller` of it."""
+        return design_controller(
+            self.plant,
+            self.law,
+            hinf_weights=self.options if isinstance(self.options, HinfWeights) else None,
+            pd_options=self.options if isinstance(self.options, PdOptions) else None,
+            dt=self.dt,
+            actuation_delay_s=self.actuation_delay_s,
+        )
+
+
+@dataclass(frozen=True)
+class StoredDesign:
+    """A design found on disk (:func:`stored_design`).
+
+    Attributes
+    ----------
+    controller : ControllerFile
+        The law.
+    source : str
+        ``shipped`` (the package's ``data`` directory) or ``cache`` (the design cache).
+    path : Path
+        The file.
+    """
+
+    controller: ControllerFile
+    source: str
+    path: Path
+
+
+def stored_design(request: DesignRequest, cache_dir: str | Path | None = None) -> StoredDesign | None:
+    """The stored design of ``request``, or None: it never designs.
+
+    Looked up by its file name (:attr:`DesignRequest.file_name`: the plant's matrices, the law,
+    its options, the actuation delay, the design code's version) first among the designs
+    shipped in :data:`PACKAGED_DESIGNS`, then in the cache; an unreadable file counts as none.
+    """
+    cached = request.cache_path(cache_dir)
+    for source, path in (("shipped", PACKAGED_DESIGNS / cached.name), ("cache", cached)):
+        if path.exists():
+            try:
+                return StoredDesign(read_controller(path), source, path)
+            except ControllerFileError:
+                pass
+    return None
+
+
 def cached_design(
     plant: PlantModel,
     law: str,
@@ -287,34 +377,64 @@ def cached_design(
     cache_dir: str | Path | None = None,
     actuation_delay_s: float | None = None,
 ) -> tuple[ControllerFile, bool]:
-    """The controller file of ``design_controller(plant, law, ...)``, from the cache if present.
+    """The controller file of ``design_controller(plant, law, ...)``: the stored one
+    (:func:`stored_design`), else designed now and written to the cache.
 
-    Returns ``(controller, from_cache)``. A cache entry is keyed by :func:`design_key` (the
-    plant's matrices, the law, its options, the actuation delay, the design code's version),
-    looked up first among the designs shipped in the package's ``data`` directory, then in
-    ``cache_dir``; an unreadable entry is ignored and rewritten. A cache that cannot be
-    written is not an error.
+    Returns ``(controller, stored)``, ``stored`` False when this call designed it. An
+    unreadable cache entry is rewritten; a cache that cannot be written is not an error.
     """
-    if law == "hinf" and options is not None and not isinstance(options, HinfWeights):
-        raise DesignError("options for hinf must be HinfWeights")
-    if law == "pd" and options is not None and not isinstance(options, PdOptions):
-        raise DesignError("options for pd must be PdOptions")
-    delay = design_delay(plant, actuation_delay_s)
-    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    name = f"{law}-{design_key(plant, law, options, dt, delay)}.yaml"
-    path = directory / name
-    for candidate in (PACKAGED_DESIGNS / name, path):
-        if candidate.exists():
-            try:
-                return read_controller(candidate), True
-            except ControllerFileError:
-                pass
-    if law == "hinf":
-        design = design_controller(plant, law, hinf_weights=options, dt=dt, actuation_delay_s=delay)
-    else:
-        design = design_controller(plant, law, pd_options=options, dt=dt, actuation_delay_s=delay)
+    request = DesignRequest(plant, law, options, dt, actuation_delay_s)
+    stored = stored_design(request, cache_dir)
+    if stored is not None:
+        return stored.controller, True
+    design = request.design()
     try:
-        write_controller(path, design.controller)
+        write_controller(request.cache_path(cache_dir), design.controller)
     except OSError:
         pass
     return design.controller, False
+
+
+# --------------------------------------------------------------------------- the node's designs
+
+#: The ``design`` command's option that writes the controller node's designs into the cache.
+NODE_CACHE_OPTION = "--node-cache"
+
+
+def node_design_command(treatment: str, stack: str, temperature_c: float, actuation_delay_s: float) -> str:
+    """The ``design`` command that makes the controller node's built-in designs (both laws,
+    default options) for this model and writes them where the node looks for them.
+
+    Numbers are written so that they read back to the same floats (the same plant, the same
+    design key)."""
+    return " ".join(
+        [
+            "ros2 run acld_controller design",
+            NODE_CACHE_OPTION,
+            "--treatment",
+            shlex.quote(treatment),
+            "--stack",
+            shlex.quote(stack),
+            "--temperature",
+            repr(float(temperature_c)),
+            "--actuation-delay-s",
+            repr(float(actuation_delay_s)),
+        ]
+    )
+
+
+def node_designs(
+    treatment: str,
+    stack: str,
+    temperature_c: float,
+    actuation_delay_s: float | None = None,
+    dt: float = SAMPLE_PERIOD_S,
+    cache_dir: str | Path | None = None,
+) -> tuple[PlantModel, dict[str, StoredDesign | None]]:
+    """The built-in beam model and, for each law, its stored design with the default options
+    (:func:`stored_design`), or None. Never designs: this is what the controller node loads
+    at start-up."""
+    plant = built_in_plant(treatment, temperature_c, stack)
+    return plant, {
+        law: stored_design(DesignRequest(plant, law, None, dt, actuation_delay_s), cache_dir) for law in LAWS
+    }

@@ -7,6 +7,15 @@ Examples::
     ros2 run acld_controller design --treatment acpcld --temperature 20 --stack stiff \\
         --design-file weights.yaml --out c.yaml
     ros2 run acld_controller design --treatment acld --out hinf.yaml --robustness --json
+    ros2 run acld_controller design --node-cache --treatment acpcld --stack stiff \\
+        --temperature 30.0 --actuation-delay-s 0.002
+
+``--node-cache`` makes the controller node's own designs instead of one file: both laws with
+their default options for the built-in model, written to the design cache
+(:func:`acld_controller.design.default_cache_dir`), where ``ros2 run acld_controller hinf``
+with the same ``treatment``, ``stack``, ``design_temperature_c`` and ``actuation_delay_s``
+loads them (the node never designs; it names this command when a design is missing). A law
+already shipped or cached is not designed again.
 
 Exit codes: 0 done, 1 the design failed (synthesis, unstable loop, a PD damping target no
 stable PD reaches: the line names the highest damping one reaches, and ``--json`` prints it as
@@ -24,8 +33,16 @@ from dataclasses import replace
 from pathlib import Path
 
 from acld_controller.controller_file import write_controller
-from acld_controller.design import built_in_plant, design_controller, read_design_file
-from acld_controller.errors import AcldControllerError, DesignError, SynthesisError
+from acld_controller.design import (
+    NODE_CACHE_OPTION,
+    DesignRequest,
+    built_in_plant,
+    default_cache_dir,
+    design_controller,
+    node_designs,
+    read_design_file,
+)
+from acld_controller.errors import AcldControllerError, DesignError, SynthesisError, UnstableLoopError
 from acld_controller.hinf import HinfWeights
 from acld_controller.pd import PdOptions, UnreachableDampingError
 from acld_controller.robustness import robustness_matrix
@@ -76,8 +93,15 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {ACTUATION_DELAY_S:g} for a built-in or continuous plant, 0 for a discrete "
         "identified one; 0 gives the designs without delay)",
     )
-    parser.add_argument(
-        "--out", type=Path, required=True, help="controller file to write (acld-controller/1)"
+    target = parser.add_mutually_exclusive_group(required=True)
+    target.add_argument("--out", type=Path, help="controller file to write (acld-controller/1)")
+    target.add_argument(
+        NODE_CACHE_OPTION,
+        action="store_true",
+        help="instead of --out: design both laws with their default options for the built-in model "
+        "and write them to the design cache the controller node loads at start-up "
+        "($ACLD_CACHE_DIR, else $XDG_CACHE_HOME/acld_controller, else ~/.cache/acld_controller); "
+        "laws already shipped or cached are not designed again",
     )
     parser.add_argument("--plots", type=Path, help="directory for Figures 10 to 13 (PNG)")
     parser.add_argument("--robustness", action="store_true", help="also run the 10-60 C robustness matrix")
@@ -96,8 +120,65 @@ def _finite(value):
     return value
 
 
+#: The options that shape one design file, which the node's own designs (``--node-cache``) do
+#: not take: those are the default designs of the built-in model.
+_NOT_WITH_NODE_CACHE = ("plant", "design_file", "damping_target", "filter_ratio", "plots")
+
+
+def node_cache(args: argparse.Namespace) -> int:
+    """``--node-cache``: the controller node's designs of the built-in model into the cache."""
+    given = [name for name in _NOT_WITH_NODE_CACHE if getattr(args, name) is not None]
+    given += ["law"] * (args.law != "hinf") + ["robustness"] * bool(args.robustness)
+    if given:
+        options = ", ".join("--" + name.replace("_", "-") for name in given)
+        print(
+            f"design: {NODE_CACHE_OPTION} makes the node's default designs of both laws: not with {options}",
+            file=sys.stderr,
+        )
+        return 2
+    treatment = args.treatment or "acld"
+    delay = ACTUATION_DELAY_S if args.actuation_delay_s is None else args.actuation_delay_s
+    rows = []
+    try:
+        if not math.isfinite(args.temperature):
+            raise DesignError(f"--temperature must be finite, got {args.temperature}")
+        plant, stored = node_designs(treatment, args.stack, args.temperature, delay)
+        for law, found in stored.items():
+            start = time.perf_counter()
+            if found is not None:
+                rows.append({"law": law, "source": found.source, "path": str(found.path), "time_s": 0.0})
+                continue
+            request = DesignRequest(plant, law, actuation_delay_s=delay)
+            design = request.design()
+            if not design.summary["stable"]:
+                raise UnstableLoopError(f"the {law} design does not stabilize the full-order sampled plant")
+            path = request.cache_path()
+            write_controller(path, design.controller)
+            rows.append(
+                {"law": law, "source": "designed", "path": str(path), "time_s": time.perf_counter() - start}
+            )
+    except (SynthesisError, SlicotError, UnstableLoopError) as err:
+        print(f"design: {err}", file=sys.stderr)
+        return 1
+    except (AcldControllerError, AcldCoreError, AcldPlantError, ValueError) as err:
+        print(f"design: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"design: cannot write the design cache: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps({"node_cache": rows, "cache_dir": str(default_cache_dir())}, indent=2))
+    else:
+        for row in rows:
+            what = f"designed in {row['time_s']:.1f} s" if row["source"] == "designed" else row["source"]
+            print(f"{row['law']}: {row['path']} ({what})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.node_cache:
+        return node_cache(args)
     try:
         if args.plant is not None:
             plant = read_plant(args.plant)
