@@ -99,7 +99,7 @@ def run(args: argparse.Namespace, diagnostics: dict[str, dict]) -> dict:
     try:
         deadline = time.monotonic() + args.start_timeout
         # Up means: every topic has a publisher and the first answer (or step) has arrived; a
-        # controller that designs its law at start-up publishes nothing before that.
+        # controller still loading its laws publishes nothing before that.
         while any(node.count_publishers(t) < 1 for t in wanted) or not seen[first]:
             if time.monotonic() > deadline:
                 missing = [t for t in wanted if node.count_publishers(t) < 1]
