@@ -334,3 +334,26 @@ def test_the_shipped_default_designs_are_what_the_design_code_makes_now(law, tmp
     ours = frequency_response(*fresh.controller.matrices, f, dt=DT)
     theirs = frequency_response(*shipped.matrices, f, dt=DT)
     np.testing.assert_allclose(ours, theirs, rtol=1e-6, atol=1e-6 * np.max(np.abs(theirs)))
+
+
+def test_a_design_runs_on_one_blas_thread_whatever_the_caller_set(monkeypatch):
+    """The shipped designs are the bits of a one-thread BLAS: the design pins it (and restores
+    the caller's setting), so a design does not change with the thread count."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import acld_controller.design as design_module
+
+    seen: list[int] = []
+    close = design_module.close_loop
+
+    def recording(*args, **kwargs):
+        seen.extend(lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas")
+        return close(*args, **kwargs)
+
+    monkeypatch.setattr(design_module, "close_loop", recording)
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+        design_module.design_controller(modal_plant(), "pd")
+        after = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+    assert seen and set(seen) == {1}
+    assert after == before

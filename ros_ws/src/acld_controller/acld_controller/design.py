@@ -23,6 +23,7 @@ from acld_controller.errors import ControllerFileError, DesignError
 from acld_controller.hinf import HinfDesign, HinfWeights, design_hinf, weights_from_mapping
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdDesign, PdOptions, design_pd, options_from_mapping
+from acld_core.blas import one_blas_thread
 from acld_core.contract import DESIGN_TEMPERATURE_C, LAWS, SAMPLE_PERIOD_S
 from acld_core.linsys import (
     Matrices,
@@ -112,6 +113,7 @@ def loop_modes(
     return open_modes, closed
 
 
+@one_blas_thread
 def design_controller(
     plant: PlantModel,
     law: str = "hinf",

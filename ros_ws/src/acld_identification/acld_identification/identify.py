@@ -11,12 +11,11 @@ closed-loop data it cannot identify (:mod:`acld_identification.closed_loop`). No
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from acld_core.blas import one_blas_thread
 from acld_core.linsys import PlantModel, pole_mode, sampled_poles_to_s
 from acld_identification import closed_loop as loop
 from acld_identification import era, modal, refine, uncertainty
@@ -384,25 +383,7 @@ def _validate(model: era.EraResult, check_part, outputs: int) -> np.ndarray:
     return np.average(np.array(fits), axis=0, weights=weights)
 
 
-def _one_blas_thread(function):
-    """Run ``function`` with one BLAS thread (both OpenBLAS copies, numpy's and scipy's).
-
-    The identification's matrices are small (the largest a 1500 x 1500 Gram matrix, most far
-    smaller): a second thread gains little on them and, on a loaded machine, OpenBLAS's
-    threads wait for each other; its threaded SVD of the subspace method's 250 x 750 block
-    took 1.8 s instead of 0.05 s on one thread (two cores, load average 5), and an hour of
-    data took 6.7 s instead of 2.3 s.
-    """
-
-    @functools.wraps(function)
-    def limited(*args, **kwargs):
-        with threadpool_limits(limits=1, user_api="blas"):
-            return function(*args, **kwargs)
-
-    return limited
-
-
-@_one_blas_thread
+@one_blas_thread
 def identify(
     signals,
     order: int | None = None,
