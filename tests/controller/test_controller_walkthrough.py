@@ -65,24 +65,57 @@ def run(command: str, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
-def check_experiment(results: Path) -> None:
-    """The experiment's report compares lqg with the built-in laws, from lqg's own bag."""
+def check_experiment(results: Path, cwd: Path) -> None:
+    """The experiment's report compares lqg with the built-in laws, from lqg's own bag: its
+    "Your controllers" rows hold the numbers of that bag (the voltage RMS of its window,
+    recomputed here), paired against H-infinity and the PD of the same group; the claims of
+    the paper do not name it."""
     import json
+    import math
 
     import numpy as np
+    import yaml
 
-    from acld_bringup.metrics import load_session
+    from acld_bringup.evidence import Interval
+    from acld_bringup.metrics import SessionMetrics, load_session, paired_response_db
 
+    manifest = yaml.safe_load((results / "manifest.yaml").read_text())
+    assert manifest["plan"]["user_laws"] == {"lqg": str(cwd / "lqg.npz")}
+    entry = next(s for s in manifest["sessions"] if s["law"] == "lqg")
+    assert entry["name"] == "paper-acld-20C-lqg-white" and entry["node_law"] == "lqg"
+    params = (results / f"{entry['bag']}.params.yaml").read_text()
+    assert "controller: lqg" in params and str(cwd / "lqg.npz") in params
+    # The numbers come from the bag: the voltage RMS of the recorded window, recomputed here.
+    window = load_session(results / entry["bag"]).window(*entry["window_s"])
+    volts = float(np.sqrt(np.mean(window.voltage_v**2)))
+    assert volts > 1.0  # the law acted
+    metrics = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
+    mine = metrics["paper-acld-20C-lqg-white"]
+    assert mine["voltage_rms_v"] == pytest.approx(volts, rel=1e-12)
+    assert mine["samples"] == window.time_s.size
+    assert mine["peak_reduction_db"] is not None and mine["first_mode_damping"] is not None
     report = (results / "report.md").read_text()
     section = report[report.index("## Your controllers") : report.index("## Results")]
     row = next(x for x in section.splitlines() if x.startswith("| paper-acld-20C-lqg-white |"))
-    volts = np.sqrt(np.mean(load_session(results / "bags" / "paper-acld-20C-lqg").voltage_v ** 2))
-    assert row.split("|")[8].strip() == f"{volts:.3g}", row
-    metrics = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
-    assert metrics["paper-acld-20C-lqg-white"]["voltage_rms_v"] == pytest.approx(volts, rel=1e-12)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "lqg" and cells[7] == f"{volts:.3g}", row
+
+    def session_metrics(law: str) -> SessionMetrics:
+        found = metrics[f"paper-acld-20C-{law}-white"]
+        return SessionMetrics(
+            **{k: Interval(**v) if isinstance(v, dict) and "log" in v else v for k, v in found.items()}
+        )
+
+    lqg, hinf, pd = (session_metrics(law) for law in ("lqg", "hinf", "pd"))
+    for cell, reference in ((cells[9], hinf), (cells[10], pd)):
+        paired = paired_response_db(lqg, reference, "first_band")
+        assert paired is not None and math.isfinite(paired.value)
+        assert cell.startswith(f"{paired.value:+.1f} ["), (cell, paired)
     assert "| paper-acld-20C-hinf-white |" in section and "| paper-acld-20C-pd-white |" in section
-    assert (results / "figures" / "your-controllers-paper-acld-20C.png").is_file()
+    figure = results / "figures" / "your-controllers-paper-acld-20C.png"
+    assert figure.is_file() and figure.stat().st_size > 10_000
     assert "## Claims outside this run's plan" in report
+    assert "lqg" not in report[: report.index("## Your controllers")]  # the paper's claims: its laws
 
 
 def table_rows(after: str) -> list[list[str]]:
@@ -166,7 +199,7 @@ def test_the_walkthrough_runs_as_typed(launch, tmp_path, design_cache, monkeypat
                 params = (tmp_path / f"{bag_name}.params.yaml").read_text()
                 assert "controller: lqg" in params, params
         if command.startswith("ros2 run acld_bringup experiment"):
-            check_experiment(tmp_path / command.split("--results ")[1].split()[0])
+            check_experiment(tmp_path / command.split("--results ")[1].split()[0], tmp_path)
         if command == "python compare.py":
             check_compare(result.stdout)
         if command == "python rms.py":
