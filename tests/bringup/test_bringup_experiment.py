@@ -136,15 +136,16 @@ def test_last_json_reads_a_commands_json_after_other_output():
 #: The short experiment the two tests below share: three laws through the real graph, 8 s each.
 SHORT = [
     "--treatments", "acld", "--temperatures", "20", "--stacks", "paper", "--signals", "white",
-    "--laws", "off,pd,hinf", "--no-identification", "--no-effort", "--no-swap", "--scale", "0.4",
-    "--no-progress",
+    "--laws", "off,pd,hinf", "--no-effort", "--no-swap", "--scale", "0.4", "--no-progress",
 ]  # fmt: skip
+#: The closed-loop sessions of SHORT.
+SHORT_SESSIONS = {"paper-acld-20C-off-white", "paper-acld-20C-pd-white", "paper-acld-20C-hinf-white"}
 
 
-def _experiment(results, *extra: str) -> tuple[dict, dict]:
+def _experiment(results, *extra: str, env=None) -> tuple[dict, dict]:
     """``ros2 run acld_bringup experiment`` of SHORT into ``results``: (manifest, {name: metrics})."""
     command = ["ros2", "run", "acld_bringup", "experiment", "--results", str(results), *SHORT, *extra]
-    run = subprocess.run(command, capture_output=True, text=True, timeout=900, check=False)
+    run = subprocess.run(command, capture_output=True, text=True, timeout=1700, check=False, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
     manifest = yaml.safe_load((results / "manifest.yaml").read_text())
     return manifest, {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
@@ -152,9 +153,9 @@ def _experiment(results, *extra: str) -> tuple[dict, dict]:
 
 @pytest.fixture(scope="module")
 def serial_run(tmp_path_factory):
-    """SHORT on one worker, run once for the two tests that read it."""
+    """SHORT on one worker without the identification, run once for the two tests that read it."""
     results = tmp_path_factory.mktemp("serial") / "results"
-    manifest, stored = _experiment(results, "--jobs", "1")
+    manifest, stored = _experiment(results, "--jobs", "1", "--no-identification")
     return results, manifest, stored
 
 
@@ -174,6 +175,7 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
     }
     model_ol = manifest["designs"]["paper-acld-hinf"]["result"]["open_loop_modes"][0]
     ol = stored["paper-acld-20C-off-white"]
+    assert stored.keys() == SHORT_SESSIONS
     for m in stored.values():
         # Every window was recorded whole, from the session's first step (8 s at 200 Hz).
         assert m["samples"] == pytest.approx(0.4 * 20 * 200, abs=2), m
@@ -198,20 +200,51 @@ def test_short_experiment_through_the_graph_damps_the_first_mode_as_the_design_p
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # the serial run too when this test runs alone
-def test_sessions_on_a_two_worker_dask_cluster_give_the_metrics_of_a_serial_run(serial_run, tmp_path):
+@pytest.mark.timeout(1800)  # the serial run too when this test runs alone; designs, ERA, a redesign
+def test_two_workers_returning_bags_give_the_metrics_of_a_serial_run_and_each_bag_as_written(
+    serial_run, tmp_path
+):
     """Lockstep is deterministic and each task claims its own ROS domain: the engine only
     changes where and when the sessions run, never what they record (the serial run is the
-    shared one above)."""
+    shared one above). No shared storage either: every step runs in a worker's own directory
+    (here one the test can watch), its files come back as bytes; the ERA step is shipped its
+    identification bag (this run adds the identification, ERA and the redesign to SHORT)."""
     _, serial_manifest, serial = serial_run
-    manifest, parallel = _experiment(tmp_path / "jobs2", "--jobs", "2")
-    assert serial_manifest["jobs"] == 1 and manifest["jobs"] == 2 and len(manifest["runs"]) == 3
-    assert serial.keys() == parallel.keys() == {
-        "paper-acld-20C-off-white", "paper-acld-20C-pd-white", "paper-acld-20C-hinf-white",
-    }  # fmt: skip
+    results = (tmp_path / "jobs2").resolve()
+    attempts = (tmp_path / "worker-attempts").resolve()
+    attempts.mkdir()
+    env = {**os.environ, "ACLD_ENGINE_ATTEMPTS_DIR": str(attempts)}
+    manifest, parallel = _experiment(results, "--jobs", "2", "--return-bags", env=env)
+    assert serial_manifest["jobs"] == 1 and not serial_manifest["return_bags"]
+    assert manifest["jobs"] == 2 and manifest["return_bags"] is True
+    kinds = {s["run"]: s["kind"] for s in manifest["sessions"]}
+    assert sorted(kinds.values()) == ["closed_loop"] * 3 + ["identification", "redesign"]
+    assert len(manifest["runs"]) == 5
+    # The engine changes nothing of what the closed-loop sessions record.
+    assert serial.keys() == SHORT_SESSIONS and SHORT_SESSIONS <= parallel.keys()
     for name, metrics in serial.items():
         for key in ("samples", "first_mode_hz", "first_mode_damping", "voltage_rms_v", "tone_amplitude_m"):
             assert parallel[name].get(key) == metrics.get(key), (name, key)
+        assert parallel[name]["voltage_coverage"] > 0.99, parallel[name]  # from the returned bags
+    for run in manifest["runs"]:
+        assert run["status"] == 0, run
+        bag = results / run["bag"]
+        # Byte for byte what the worker wrote: its digests, taken there, match the client's copy.
+        assert run["bag_files"] and experiment_sessions.bag_digests(bag) == run["bag_files"], run["name"]
+        assert any(name.endswith(".mcap") or name.endswith(".db3") for name in run["bag_files"])
+        # The graph ran in the worker's own directory, not under --results.
+        params = (results / "bags" / f"{run['name']}.params.yaml").read_text()
+        assert str(attempts) in params and str(results) not in params
+        assert (results / "logs" / f"graph-{run['name']}.log").exists()
+    assert list(attempts.iterdir()) == []  # every attempt's directory is gone
+    assert not (results / ".engine").exists()
+    # ERA ran on a worker from the shipped identification bag; the redesign used its plant.
+    (era,) = manifest["identified"].values()
+    assert era["status"] == 0 and era["files"]["bag"].startswith(str(results))
+    assert (results / "identified" / "paper-acld.yaml").exists()
+    assert manifest["designs"]["identified-paper-acld-hinf"]["status"] == 0
+    # The report is computed on the client from the returned bags.
+    assert (results / "report.md").exists()
 
 
 def test_bag_digests_are_the_size_and_sha256_of_every_file_of_the_bag(tmp_path):
@@ -269,58 +302,6 @@ def test_bad_engine_options_are_one_line_with_status_2(tmp_path, capsys):
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
     assert len(err) == 1 and f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in err[0]
     assert earlier.read_text() == "kept"  # the previous results are not cleaned for a run that cannot start
-
-
-@pytest.mark.ros
-@pytest.mark.slow
-@pytest.mark.timeout(1800)  # designs, four graph runs, ERA and a redesign on a shared, busy machine
-def test_return_bags_on_two_workers_brings_each_bag_to_the_client_as_the_worker_wrote_it(tmp_path):
-    """No shared storage: every step runs in a worker's own directory (here one the test can
-    watch), its files come back as bytes; the ERA step is shipped its identification bag."""
-    results = (tmp_path / "results").resolve()
-    attempts = (tmp_path / "worker-attempts").resolve()
-    attempts.mkdir()
-    command = [
-        "ros2", "run", "acld_bringup", "experiment", "--results", str(results), "--treatments", "acld",
-        "--temperatures", "20", "--stacks", "stiff", "--signals", "white", "--laws", "off,pd",
-        "--no-effort", "--no-swap", "--scale", "0.5", "--no-progress", "--jobs", "2", "--return-bags",
-    ]  # fmt: skip
-    env = {**os.environ, "ACLD_ENGINE_ATTEMPTS_DIR": str(attempts)}
-    done = subprocess.run(command, capture_output=True, text=True, timeout=1800, check=False, env=env)
-    assert done.returncode == 0, done.stderr[-3000:]
-    manifest = yaml.safe_load((results / "manifest.yaml").read_text())
-    assert manifest["return_bags"] is True and manifest["jobs"] == 2
-    kinds = {s["run"]: s["kind"] for s in manifest["sessions"]}
-    assert sorted(kinds.values()) == ["closed_loop", "closed_loop", "identification", "redesign"]
-    for run in manifest["runs"]:
-        assert run["status"] == 0, run
-        bag = results / run["bag"]
-        # Byte for byte what the worker wrote: its digests, taken there, match the client's copy.
-        assert run["bag_files"] and experiment_sessions.bag_digests(bag) == run["bag_files"], run["name"]
-        assert any(name.endswith(".mcap") or name.endswith(".db3") for name in run["bag_files"])
-        # The graph ran in the worker's own directory, not under --results.
-        params = (results / "bags" / f"{run['name']}.params.yaml").read_text()
-        assert str(attempts) in params and str(results) not in params
-        assert (results / "logs" / f"graph-{run['name']}.log").exists()
-    assert list(attempts.iterdir()) == []  # every attempt's directory is gone
-    assert not (results / ".engine").exists()
-    # ERA ran on a worker from the shipped identification bag; the redesign used its plant.
-    (era,) = manifest["identified"].values()
-    assert era["status"] == 0 and era["files"]["bag"].startswith(str(results))
-    assert (results / "identified" / "stiff-acld.yaml").exists()
-    assert manifest["designs"]["identified-stiff-acld-hinf"]["status"] == 0
-    # The report is computed on the client from the returned bags.
-    stored = {m["name"]: m for m in json.loads((results / "metrics.json").read_text())}
-    for law in ("off", "pd"):
-        m = stored[f"stiff-acld-20C-{law}-white"]
-        assert m["samples"] == pytest.approx(0.5 * 20 * 200, abs=2) and m["voltage_coverage"] > 0.99
-    assert stored["stiff-acld-20C-pd-white"]["voltage_rms_v"] > 0
-    assert stored["stiff-acld-20C-off-white"]["voltage_rms_v"] == 0.0
-    zeta = {
-        law: stored[f"stiff-acld-20C-{law}-white"]["first_mode_damping"]["value"] for law in ("off", "pd")
-    }
-    assert zeta["pd"] > zeta["off"]  # the PD damps the first mode, read from the returned bags
-    assert (results / "report.md").exists()
 
 
 def test_a_run_over_the_clipped_fraction_tolerance_runs_again_at_half_the_amplitudes(tmp_path, monkeypatch):
