@@ -1,6 +1,5 @@
 """The temperature-robustness map (``experiment --study temperature``): its plan, the numbers of
-a point, its bad input, and a small study on a 2-worker cluster against the same study run
-serially (lockstep is deterministic: the same bags, the same metrics)."""
+a point, its bad input, and a small study on a 2-worker cluster that returns its bags."""
 
 from __future__ import annotations
 
@@ -157,39 +156,35 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # two studies (designs, four graph sessions, the report each) on a busy machine
-def test_a_small_study_on_two_workers_returning_bags_gives_the_metrics_of_a_serial_run(tmp_path):
-    def run(jobs: int, *extra: str) -> dict:
-        """The study as the user types it (both runs: in-process and typed runs differ at rounding)."""
-        results = tmp_path / f"jobs{jobs}"
-        command = [
-            "ros2", "run", "acld_bringup", "experiment", "--study", "temperature",
-            "--results", str(results), "--stacks", "paper", "--treatments", "acld",
-            "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.3", "--jobs", str(jobs),
-            "--no-progress", *extra,
-        ]  # fmt: skip
-        done = subprocess.run(command, capture_output=True, text=True, timeout=3000)
-        assert done.returncode == 0, done.stderr[-3000:]
-        document = json.loads((results / ts.DATA).read_text())
-        assert (results / ts.REPORT).exists() and (results / "figures" / "temperature-paper.png").exists()
-        assert document["run"]["workers"] == jobs
-        return document
-
-    serial, parallel = run(1), run(2, "--return-bags")
-    assert parallel["run"]["return_bags"] and not serial["run"]["return_bags"]
-    points = {p["session"]: p for p in serial["points"]}
+@pytest.mark.timeout(1800)  # the study (designs, four graph sessions, the report) on a busy machine
+def test_a_small_study_on_two_workers_returning_bags_reports_every_point_from_the_bags(tmp_path):
+    """The study as the user types it, on two workers that send their bags back. That two
+    workers returning bags record what one worker records is asserted, for the same
+    ``Experiment.run`` on the same engine, by test_bringup_experiment.py's two-worker run."""
+    results = tmp_path / "jobs2"
+    command = [
+        "ros2", "run", "acld_bringup", "experiment", "--study", "temperature",
+        "--results", str(results), "--stacks", "paper", "--treatments", "acld",
+        "--temperatures", "20,40", "--laws", "off,pd", "--scale", "0.3", "--jobs", "2",
+        "--no-progress", "--return-bags",
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=1700)
+    assert done.returncode == 0, done.stderr[-3000:]
+    study = json.loads((results / ts.DATA).read_text())
+    assert (results / ts.REPORT).exists() and (results / "figures" / "temperature-paper.png").exists()
+    assert study["run"]["workers"] == 2 and study["run"]["return_bags"]
+    points = {p["session"]: p for p in study["points"]}
     assert set(points) == {
         "paper-acld-20C-off-white", "paper-acld-20C-pd-white",
         "paper-acld-40C-off-white", "paper-acld-40C-pd-white",
     }  # fmt: skip
-    assert serial["points"] == parallel["points"]  # every number, interval and verdict
     pd = points["paper-acld-20C-pd-white"]
     assert pd["voltage_rms_v"] > 0 and pd["eq18_margin"] > 1.0 and pd["stable_twin"] is True
     assert points["paper-acld-20C-off-white"]["voltage_rms_v"] == 0.0
     # The PD damps the first mode: identified above open loop, as the twin says.
     assert pd["zeta1"]["low"] > points["paper-acld-20C-off-white"]["zeta1"]["high"]
     assert pd["twin_zeta1"] > points["paper-acld-20C-off-white"]["twin_zeta1"]
-    assert serial["run"]["cpu_s_per_simulated_s"] > 0
+    assert study["run"]["cpu_s_per_simulated_s"] > 0
 
 
 def test_eq18_looks_only_for_the_designs_of_the_laws_the_plan_ran(tmp_path):
