@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from acld_bringup import protocol
-from acld_controller.design import built_in_plant, design_controller, structural_modes
+from acld_controller.design import built_in_plant, cached_design, design_controller, structural_modes
 from acld_controller.loop import close_loop
 
 
@@ -112,8 +112,10 @@ def _simulate(stack, treatment, K, force, noise, limit_v):
 
 
 @pytest.fixture(scope="module")
-def acpcld_hinf():
-    return design_controller(built_in_plant("acpcld", 20.0, "paper"), "hinf").controller.matrices
+def acpcld_hinf(tmp_path_factory):
+    """The node's default design (shipped with the package: no synthesis here)."""
+    plant = built_in_plant("acpcld", 20.0, "paper")
+    return cached_design(plant, "hinf", cache_dir=tmp_path_factory.mktemp("designs"))[0].matrices
 
 
 def test_the_loops_poles_near_each_mode_carry_their_shares_of_the_response(acpcld_hinf):

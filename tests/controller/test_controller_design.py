@@ -172,12 +172,14 @@ def test_loop_modes_report_the_mode_the_tip_shows(acld):
 
 
 @pytest.mark.ros
-def test_a_pd_designed_to_the_hinf_first_mode_damping_reaches_it_through_the_command(acld, tmp_path):
-    """The comparison at equal damping: ``design --law pd --damping-target`` (as typed)."""
+def test_a_pd_designed_to_the_hinf_first_mode_damping_reaches_it_through_the_command(design_cache, tmp_path):
+    """The comparison at equal damping: ``design --law pd --damping-target`` (as typed), to
+    the damping of the H-infinity design the node runs (the shipped one: no synthesis here)."""
     import subprocess
 
-    _, hinf, _ = acld
-    zeta = hinf.summary["closed_loop_modes"][0]["damping_ratio"]
+    plant = built_in_plant("acld", 20.0, "paper")
+    hinf, _ = cached_design(plant, "hinf", None, DT, design_cache)
+    zeta = loop_modes(plant, hinf.matrices)[1][0].damping_ratio
     out = tmp_path / "pd-equal.yaml"
     command = [
         "ros2", "run", "acld_controller", "design", "--treatment", "acld", "--temperature", "20",
