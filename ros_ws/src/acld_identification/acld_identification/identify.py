@@ -279,12 +279,18 @@ def _best_refined_order(candidate: dict, fit_part, check_part, outputs: int) -> 
     }
 
 
-def _checked_refinement(candidate: dict, fit_part, check_part, signals) -> dict:
+def _checked_refinement(candidate: dict, fit_part, check_part, signals, judge: bool) -> dict:
     """``candidate`` with its output-error refinement (``refined``, ``refinement``: see
-    :func:`_refined`) and the jackknife intervals of its first estimate (``jackknife``); the
-    refinement refused (``refinement["refused"]``, the reason) when a refined mode leaves the
-    first estimate's interval over the converged orders (:func:`_outside_consistent`). Its
-    ``score``, which the choice between methods reads, is then the first estimate's held-out fit."""
+    :func:`_refined`) and the jackknife intervals of its first estimate (``jackknife``); with
+    ``judge``, the refinement refused (``refinement["refused"]``, the reason) when a refined
+    mode leaves the first estimate's interval over the converged orders
+    (:func:`_outside_consistent`). Its ``score``, which the choice between methods reads, is
+    then the first estimate's held-out fit.
+
+    Only a subspace first estimate judges (``judge``): PO-MOESP's poles are consistent under
+    white measurement noise in open loop, OKID-ERA's carry the bias of a finite observer order
+    (a white-force session of the paper stack: its mode-2 damping 0.034 where the truth is
+    0.027 and the refined 0.027), so they cannot tell a biased refinement from a good one."""
     model = candidate["model"]
     refined, refinement = _refined(model, fit_part, check_part, signals)
     stable_of = {
@@ -293,7 +299,7 @@ def _checked_refinement(candidate: dict, fit_part, check_part, signals) -> dict:
     }
     ci = _jackknife(candidate, model, stable_of, signals.dt)
     out = {**candidate, "refined": refined, "refinement": refinement, "jackknife": ci}
-    if refined is not None and candidate["diagram"]:
+    if judge and refined is not None and candidate["diagram"]:
         moved = _outside_consistent(
             refined[0], model, _with_spread(ci, _order_spread(model, candidate)), refined[3]
         )
@@ -511,7 +517,7 @@ def identify(
             if use_oe and order is None and candidate["diagram"] and not keep_spurious:
                 candidate = _best_refined_order(candidate, fit_part, check_part, len(signals.outputs))
             if use_oe and candidate["model"].modes:
-                candidate = _checked_refinement(candidate, fit_part, check_part, signals)
+                candidate = _checked_refinement(candidate, fit_part, check_part, signals, name == "subspace")
             candidates[name] = candidate
         except IdentificationError as err:
             if method != "auto":
