@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from acld_controller.design import ControllerDesign, design_controller, loop_modes
+from acld_controller.design import ControllerDesign, design_controller
 from acld_controller.errors import DesignError
 from acld_controller.loop import close_loop, design_delay, sampled_design_plant
 from acld_controller.pd import PdOptions
@@ -175,14 +175,13 @@ def pd_gain_sweep(
             designs.append(None)
             stop = f"the PD at x{factor:g} was refused"
             continue
-        K = design.pd.controller if design.pd is not None else None
-        assert K is not None  # a pd design always carries its PdDesign
+        K = design.controller.matrices
         margin = gain_margin(plant, K, dt, delay)
-        closed = loop_modes(plant, K, dt, delay)[1][0]
+        closed = design.summary["closed_loop_modes"][0]  # the design's own sampled loop
         row = SweepRow(
             factor,
-            attenuation_db=sine_attenuation_db(plant, K, design.pd.target_hz, dt, delay),
-            zeta1=None if closed is None else float(closed.damping_ratio),
+            attenuation_db=sine_attenuation_db(plant, K, design.summary["target_hz"], dt, delay),
+            zeta1=None if closed is None else float(closed["damping_ratio"]),
             gain_margin=margin,
         )
         rows.append(row)

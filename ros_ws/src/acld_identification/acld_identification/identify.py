@@ -293,11 +293,7 @@ def _checked_refinement(candidate: dict, fit_part, check_part, signals, judge: b
     0.027 and the refined 0.027), so they cannot tell a biased refinement from a good one."""
     model = candidate["model"]
     refined, refinement = _refined(model, fit_part, check_part, signals)
-    stable_of = {
-        complex(mode.eigenvalue): orders
-        for mode, orders in zip(candidate["realization"].modes, candidate["stable_orders"], strict=True)
-    }
-    ci = _jackknife(candidate, model, stable_of, signals.dt)
+    ci = _jackknife(candidate, model, _stable_orders_of(candidate), signals.dt)
     out = {**candidate, "refined": refined, "refinement": refinement, "jackknife": ci}
     if judge and refined is not None and candidate["diagram"]:
         moved = _outside_consistent(
@@ -307,6 +303,14 @@ def _checked_refinement(candidate: dict, fit_part, check_part, signals, judge: b
             out.update(refined=None, refinement={"applied": False, "refused": moved})
             out["score"] = float(np.nan_to_num(np.mean(candidate["fit"]), nan=-np.inf))
     return out
+
+
+def _stable_orders_of(candidate: dict) -> dict:
+    """The orders at which each mode of ``candidate``'s realization is stable, by its eigenvalue."""
+    return {
+        complex(mode.eigenvalue): orders
+        for mode, orders in zip(candidate["realization"].modes, candidate["stable_orders"], strict=True)
+    }
 
 
 def _jackknife(candidate: dict, model: era.EraResult, stable_of: dict, dt: float) -> np.ndarray:
@@ -538,10 +542,7 @@ def identify(
     candidate = candidates[chosen]
     realization, model, fit = candidate["realization"], candidate["model"], candidate["fit"]
     # Stable orders of the kept modes, and their intervals.
-    stable_of = {
-        complex(mode.eigenvalue): orders
-        for mode, orders in zip(realization.modes, candidate["stable_orders"], strict=True)
-    }
+    stable_of = _stable_orders_of(candidate)
     refined, refinement = candidate.get("refined"), candidate.get("refinement", {"applied": False})
     ci = candidate.get("jackknife")
     if ci is None:
